@@ -1,0 +1,24 @@
+"""Scripted baselines: the paper's adaptive VSC, its fixed-gain version, computed torque, PD+G.
+
+Each is a factory ``f(context, gains=None) -> controller``; the controller maps an
+observation of ``ConstrainedArm-v0`` to joint torques and can be reset. They are registered with
+the evaluation as the ``crobot_gym.policies`` entry points of this distribution, and listed in
+:data:`CONTROLLERS`.
+"""
+
+from baselines.computed_torque import ComputedTorque, ComputedTorqueGains, PDGravity, PDGravityGains, computed_torque, pd_gravity
+from baselines.vsc import VariableStructureController, VSCGains, adaptive_vsc, fixed_vsc, modulation
+
+#: The scripted baselines by name.
+CONTROLLERS = {
+    "adaptive_vsc": adaptive_vsc,
+    "fixed_vsc": fixed_vsc,
+    "computed_torque": computed_torque,
+    "pd_gravity": pd_gravity,
+}
+
+__all__ = [
+    "CONTROLLERS", "ComputedTorque", "ComputedTorqueGains", "PDGravity", "PDGravityGains",
+    "VSCGains", "VariableStructureController", "adaptive_vsc", "computed_torque", "fixed_vsc",
+    "modulation", "pd_gravity",
+]  # fmt: skip

@@ -1,0 +1,158 @@
+"""The paper's controllers: adaptive variable-structure control (11)-(16) and Lemma 1.
+
+    s1   = e_m' + Lambda e_m                                             (10)
+    q_r' = q1d' - Lambda e_m,   q_r'' = q1d'' - Lambda e_m'              (12) (hats read as dots)
+    u    = -K_d L s1 - (b2/b1) L [r1 |q_r''| + r2 (1+b3) |q1'| |q_r'| + r3] s1/(|s1|+delta)
+           - J^T lambda_c,      lambda_c = lambda_d - K_lambda (lambda - lambda_d)   (11), (13)
+    r1'  = eta1 b2 m(|x|) |s1|^2/(|s1|+delta) |q_r''|                    (14)
+    r2'  = eta2 b2 (1+b3) m(|x|) |s1|^2/(|s1|+delta) |q1'| |q_r'|        (15)
+    r3'  = eta3 b2 m(|x|) |s1|^2/(|s1|+delta)                            (16)
+
+with ``x = [e_m, e_m']`` and ``m`` the continuous dead zone of Brogliato & Trofino-Neto
+(reading notes: 0 below ``modulation_inner``, linear, 1 above ``modulation_outer``). Written for
+the general reduced-order model: ``L(q1)`` and ``J(q)`` come from the nominal model at the
+measured ``q``; no regressor, no inertia, only the constraint's kinematics.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from baselines.base import Controller, as_matrix
+from crobot_gym.policy import ControlContext, Observation
+
+
+@dataclass(frozen=True)
+class VSCGains:
+    """Gains of (11)-(16); defaults are the paper's Section 4 (``paper`` preset).
+
+    Attributes:
+        K_d: ``n x n`` (or scalar: ``K_d I``) [N m s/rad] (paper: ``5 I``).
+        Lambda: ``k x k`` (or scalar) [1/s] (paper: ``4``).
+        K_lambda: ``m x m`` (or scalar) force feedback gain [-] (paper: ``0.8``). With the
+            sampled force sensor the force loop is stable for ``K_lambda < 1``.
+        eta: adaptation rates ``(eta1, eta2, eta3)`` (paper: ``4.5`` each).
+        delta: boundary layer of ``s1/(|s1|+delta)`` [rad/s] (paper: ``0.2``).
+        modulation_inner: ``|x|`` below which adaptation is off [-] (reading notes: ``eps = 0.2``).
+        modulation_outer: ``|x|`` above which adaptation is full (reading notes: ``2 eps = 0.4``).
+        beta1, beta2, beta3: bounds of Assumptions A.2, A.3 (paper: ``1, 1, 0``).
+        rho0: initial ``rho_hat`` (paper: ``(2, 1, 1)``); for the fixed-gain law the held
+            ``rho_d`` (paper: ``(3.5, 3.5, 20)``).
+        adapt: integrate (14)-(16) (``True``) or hold ``rho_hat = rho0`` (Lemma 1).
+
+    ``K_e = 10 I`` of the paper appears in no equation and is left out.
+    """
+
+    K_d: float | tuple = 5.0
+    Lambda: float | tuple = 4.0
+    K_lambda: float | tuple = 0.8
+    eta: tuple[float, float, float] = (4.5, 4.5, 4.5)
+    delta: float = 0.2
+    modulation_inner: float = 0.2
+    modulation_outer: float = 0.4
+    beta1: float = 1.0
+    beta2: float = 1.0
+    beta3: float = 0.0
+    rho0: tuple[float, float, float] = (2.0, 1.0, 1.0)
+    adapt: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.delta > 0:
+            raise ValueError(f"VSCGains.delta must be > 0 (it smooths the switching), got {self.delta}.")
+        if not 0 <= self.modulation_inner < self.modulation_outer:
+            raise ValueError("VSCGains needs 0 <= modulation_inner < modulation_outer.")
+        if not (self.beta1 > 0 and self.beta2 > 0 and self.beta3 >= 0):
+            raise ValueError("VSCGains needs beta1 > 0, beta2 > 0, beta3 >= 0 (Assumptions A.2, A.3).")
+        if len(self.eta) != 3 or min(self.eta) < 0 or len(self.rho0) != 3 or min(self.rho0) < 0:
+            raise ValueError("VSCGains.eta and rho0 must be three numbers >= 0.")
+
+    @classmethod
+    def paper(cls) -> VSCGains:
+        """The adaptive controller of Section 4."""
+        return cls()
+
+    @classmethod
+    def paper_fixed(cls) -> VSCGains:
+        """The fixed-gain controller of Section 4 (Lemma 1): ``rho_d = (3.5, 3.5, 20)`` held."""
+        return cls(rho0=(3.5, 3.5, 20.0), adapt=False)
+
+
+def modulation(x_norm: float, inner: float, outer: float) -> float:
+    """Continuous dead zone ``m(|x|)``: 0 up to ``inner``, 1 from ``outer``, linear between."""
+    if x_norm <= inner:
+        return 0.0
+    if x_norm >= outer:
+        return 1.0
+    return (x_norm - inner) / (outer - inner)
+
+
+class VariableStructureController(Controller):
+    """The control law (11) with ``rho_hat`` adapted by (14)-(16) or held (Lemma 1).
+
+    ``rho_hat`` is integrated with the control period (explicit Euler), after the torque of
+    the current period has been computed with the current estimate.
+    Signals: ``s1``, ``rho_hat``, ``lambda_c``, ``modulation``, ``x_norm``.
+    """
+
+    name = "vsc"
+
+    def __init__(self, context: ControlContext, gains: VSCGains):
+        super().__init__(context, gains)
+        m = self.model
+        self.K_d = as_matrix(gains.K_d, m.n, "K_d")
+        self.Lam = as_matrix(gains.Lambda, m.k, "Lambda")
+        self.K_lambda = as_matrix(gains.K_lambda, m.m, "K_lambda")
+        self.eta = np.asarray(gains.eta, dtype=float)
+        self.rho_hat = np.asarray(gains.rho0, dtype=float).copy()
+
+    def reset(self) -> None:
+        super().reset()
+        self.rho_hat = np.asarray(self.gains.rho0, dtype=float).copy()
+
+    def control(self, o: Observation) -> np.ndarray:
+        g, m = self.gains, self.model
+        k = m.k
+        J, L = m.constraint_matrices(o.q)
+        q1, qd1 = o.q[:k], o.qd[:k]
+        e = q1 - o.q1d
+        ed = qd1 - o.qd1d
+        s1 = ed + self.Lam @ e
+        qd_r = o.qd1d - self.Lam @ e
+        qdd_r = o.qdd1d - self.Lam @ ed
+        n_s, n_qdr, n_qddr, n_qd1 = (float(np.linalg.norm(v)) for v in (s1, qd_r, qdd_r, qd1))
+        factors = np.array([n_qddr, (1.0 + g.beta3) * n_qd1 * n_qdr, 1.0])
+        gain = float(self.rho_hat @ factors)
+        lam_c = self.force_command(o, self.K_lambda)
+        sat = s1 / (n_s + g.delta)
+        u = -self.K_d @ (L @ s1) - (g.beta2 / g.beta1) * gain * (L @ sat) - J.T @ lam_c
+
+        x_norm = math.sqrt(float(e @ e + ed @ ed))
+        mod = modulation(x_norm, g.modulation_inner, g.modulation_outer)
+        self.signals = {
+            "s1": s1.copy(), "rho_hat": self.rho_hat.copy(), "lambda_c": lam_c,
+            "modulation": mod, "x_norm": x_norm,
+        }  # fmt: skip
+        if g.adapt and mod > 0.0:
+            w = g.beta2 * mod * n_s * n_s / (n_s + g.delta)
+            self.rho_hat = self.rho_hat + self.dt * self.eta * w * factors
+        return u
+
+
+def adaptive_vsc(context: ControlContext, gains: VSCGains | None = None) -> VariableStructureController:
+    """The paper's adaptive controller (Theorem 1), paper gains by default."""
+    c = VariableStructureController(context, gains or VSCGains.paper())
+    c.name = "adaptive_vsc"
+    return c
+
+
+def fixed_vsc(context: ControlContext, gains: VSCGains | None = None) -> VariableStructureController:
+    """The fixed-gain controller of Lemma 1 (``rho_hat = rho_d`` held), paper gains by default."""
+    gains = gains or VSCGains.paper_fixed()
+    if gains.adapt:
+        raise ValueError("fixed_vsc holds rho_hat: pass gains with adapt=False (see VSCGains.paper_fixed()).")
+    c = VariableStructureController(context, gains)
+    c.name = "fixed_vsc"
+    return c

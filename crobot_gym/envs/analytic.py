@@ -1,0 +1,74 @@
+"""Exact analytic backend: the constrained motion integrated on the manifold.
+
+The state is the free coordinate ``(q1, q1')``; ``q2 = sigma(q1)`` and ``q2' = L q1'`` follow,
+so the end-effector never drifts off the surface (``psi(q) = 0`` to rounding). The torque is held
+over the control period and integrated with ``n_substeps`` classical RK4 steps; lambda, which is
+algebraic in the state and the torque, is evaluated at the end of the period: that is the force
+sensor's reading (reading notes, "Sampled-data semantics").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from crobot_gym.model.constrained import ConstrainedModel
+
+
+class AnalyticBackend:
+    """Integrates a :class:`ConstrainedModel` (the plant) over control periods.
+
+    Args:
+        model: the plant.
+        control_period: torque hold time [s].
+        n_substeps: RK4 steps per control period.
+    """
+
+    name = "analytic"
+
+    def __init__(self, model: ConstrainedModel, control_period: float, n_substeps: int = 2):
+        if not (isinstance(n_substeps, int) and n_substeps >= 1):
+            raise ValueError(f"n_substeps must be an integer >= 1, got {n_substeps!r}.")
+        self.model = model
+        self.dt = float(control_period)
+        self.n_substeps = n_substeps
+        self.q1 = 0.0
+        self.qd1 = 0.0
+
+    def reset(self, q1: float, qd1: float) -> None:
+        """Put the arm at ``q1`` [rad] with velocity ``qd1`` [rad/s] on the surface."""
+        if not math.isfinite(self.model.sigma(q1)):
+            raise ValueError(
+                f"The initial angle q1 = {math.degrees(q1):.2f} deg puts the end-effector out of "
+                "reach of the surface; start inside the reachable arc."
+            )
+        self.q1, self.qd1 = float(q1), float(qd1)
+
+    def step(self, u1: float, u2: float) -> float:
+        """Advance one control period under the held torque; return lambda at its end [N/m]."""
+        f = self.model.forward
+        h = self.dt / self.n_substeps
+        q, v = self.q1, self.qd1
+        for _ in range(self.n_substeps):
+            a1, _ = f(q, v, u1, u2)
+            a2, _ = f(q + 0.5 * h * v, v + 0.5 * h * a1, u1, u2)
+            v2 = v + 0.5 * h * a2
+            a3, _ = f(q + 0.5 * h * (v + 0.5 * h * a1), v2, u1, u2)
+            v3 = v + h * a3
+            a4, _ = f(q + h * v2, v3, u1, u2)
+            q, v = q + h * (v + h * (a1 + a2 + a3) / 6.0), v + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
+        self.q1, self.qd1 = float(q), float(v)
+        return float(f(self.q1, self.qd1, u1, u2)[1])
+
+    @property
+    def q(self) -> tuple[float, float]:
+        """Joint angles ``(q1, q2)`` [rad]."""
+        return self.q1, float(self.model.sigma(self.q1))
+
+    @property
+    def qd(self) -> tuple[float, float]:
+        """Joint velocities [rad/s]."""
+        q1, q2 = self.q
+        J1, J2 = self.model.jacobian(q1, q2)
+        return self.qd1, float(-J1 / J2 * self.qd1)

@@ -1,0 +1,285 @@
+"""``ConstrainedArm-v0``: a two-link arm pressing on a circle while tracking a trajectory."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from crobot_gym.envs.analytic import AnalyticBackend
+from crobot_gym.model.constrained import ConstrainedModel
+from crobot_gym.model.params import ArmParams
+from crobot_gym.model.surfaces import Circle
+from crobot_gym.policy import OBS_NAMES, ControlContext
+from crobot_gym.references import as_reference_spec
+from crobot_gym.scenarios import Scenario, get_scenario
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the per-step cost; the reward is ``-dt * cost`` so the return is ``-integral``.
+
+    Attributes:
+        tracking: weight of ``e_m^2`` [1/(deg^2 s)] (``e_m = q1 - q1d`` in degrees).
+        force: weight of ``e_lambda^2`` [1/((N/m)^2 s)] (``e_lambda = lambda - lambda_d``).
+        torque: weight of ``|u|^2`` [1/((N m)^2 s)].
+    """
+
+    tracking: float = 1.0
+    force: float = 0.01
+    torque: float = 1e-4
+
+    def __post_init__(self) -> None:
+        for k in ("tracking", "force", "torque"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"RewardWeights.{k} must be a finite number >= 0, got {v!r}.")
+
+
+class ConstrainedArmEnv(gym.Env, EzPickle):
+    """A planar two-link arm whose end-effector is held on a circle (Su & Stepanenko, Sec. 4).
+
+    The end-effector must follow a desired joint trajectory ``q1d(t)`` along the circle while
+    pressing on it with the desired multiplier ``lambda_d(t)``. The constraint is exact (the
+    analytic backend integrates the reduced-order model (6) on the manifold); the contact force
+    is the multiplier ``lambda`` [N/m] of ``psi(q) = |p|^2 - r^2``, i.e. a normal force of
+    ``2 r lambda`` newtons pushing the end-effector out of the circle when ``lambda > 0``.
+    Gravity acts along +y of the model frame, as in the paper.
+
+    ## Action Space
+    ``Box(-torque_limit, torque_limit, (2,), float32)``: the joint torques ``(u1, u2)`` [N m],
+    held over one control period. Actions outside the box are clipped to it (the actuators
+    saturate; ``info["saturated"]`` says so). A non-finite action raises ``ValueError``.
+
+    ## Observation Space
+    ``Box(-inf, inf, (9,), float64)``:
+
+    | index | name       | meaning                                  | unit     | bounds      |
+    |-------|------------|------------------------------------------|----------|-------------|
+    | 0     | `q1`       | joint 1 angle (free coordinate)          | rad      | (-inf, inf) |
+    | 1     | `q2`       | joint 2 angle (`sigma(q1)`)              | rad      | (-inf, inf) |
+    | 2     | `qd1`      | joint 1 velocity                         | rad/s    | (-inf, inf) |
+    | 3     | `qd2`      | joint 2 velocity                         | rad/s    | (-inf, inf) |
+    | 4     | `lambda`   | measured multiplier (0 at reset)         | N/m      | (-inf, inf) |
+    | 5     | `q1d`      | desired joint 1 angle                    | rad      | (-inf, inf) |
+    | 6     | `qd1d`     | desired joint 1 velocity                 | rad/s    | (-inf, inf) |
+    | 7     | `qdd1d`    | desired joint 1 acceleration             | rad/s^2  | (-inf, inf) |
+    | 8     | `lambda_d` | desired multiplier                       | N/m      | (-inf, inf) |
+
+    The references are those at the time of the observation; ``lambda`` is the force sensor's
+    reading at the end of the last control period (``0`` at reset, as the paper assumes).
+
+    ## Rewards
+    ``reward = reward_tracking + reward_force + reward_torque`` with
+    ``reward_tracking = -dt w_tracking e_m^2`` (``e_m`` in degrees),
+    ``reward_force = -dt w_force (lambda - lambda_d)^2`` and ``reward_torque = -dt w_torque |u|^2``
+    (``u`` the applied torque), all evaluated at the end of the step; the return is the negative
+    time integral of the weighted cost. Each term is in ``info``.
+
+    ## Starting State
+    ``q1 = q1d(0)`` (or the scenario's ``initial_q1``), ``q1' = 0``, ``q2 = sigma(q1)``; for the
+    paper scenario ``q = (-90, 80) deg``. Random references are drawn from ``np_random``.
+
+    ## Episode End
+    Truncation when the reference ends (``duration`` seconds, the env is the only owner of the
+    time limit). Termination, with ``info["termination"]`` saying why, when the tracking error
+    exceeds ``max_tracking_error`` (``"tracking_error"``), a joint speed exceeds
+    ``max_joint_speed`` (``"joint_speed"``), or the state stops being finite
+    (``"non_finite"``: the last finite observation is returned). Otherwise
+    ``info["termination"]`` is ``None``.
+
+    ## Info
+    ``t`` [s], ``tracking_error`` [rad], ``tracking_error_deg``, ``force_error`` [N/m],
+    ``lambda``, ``lambda_d`` [N/m], ``normal_force``, ``normal_force_d`` [N],
+    ``torque`` (applied, after clipping) [N m], ``saturated``, ``constraint_residual`` [m^2],
+    ``reward_tracking``, ``reward_force``, ``reward_torque``, ``termination``.
+
+    ## Arguments
+    ``gym.make("ConstrainedArm-v0", scenario="paper", params=None, nominal_params=None,
+    surface=None, reference=None, duration=None, control_period=None, torque_limit=None,
+    reward_weights=None, n_substeps=2, max_tracking_error=math.radians(45), max_joint_speed=50,
+    render_mode=None)``. ``scenario`` (a registered name or a
+    :class:`~crobot_gym.scenarios.Scenario`) gives every default; the other keywords override
+    its parts: ``params`` the plant's :class:`ArmParams`, ``nominal_params`` those given to
+    controllers, ``surface`` a :class:`Circle`, ``reference`` a reference spec, a callable
+    ``t -> (q1d, q1d', q1d'', lambda_d)`` or ``"paper"``/``"random"``, ``duration`` [s],
+    ``control_period`` [s], ``torque_limit`` [N m], ``reward_weights`` a
+    :class:`RewardWeights`; ``n_substeps`` RK4 steps per control period.
+    Render modes: ``"rgb_array"`` (a 2-D drawing of the arm, circle and force) and ``"human"``.
+
+    ## Version History
+    * v0: initial version (analytic backend).
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "paper",
+        *,
+        params: ArmParams | None = None,
+        nominal_params: ArmParams | None = None,
+        surface: Circle | None = None,
+        reference=None,
+        duration: float | None = None,
+        control_period: float | None = None,
+        torque_limit: float | None = None,
+        reward_weights: RewardWeights | None = None,
+        n_substeps: int = 2,
+        max_tracking_error: float = math.radians(45.0),
+        max_joint_speed: float = 50.0,
+        render_mode: str | None = None,
+    ):
+        EzPickle.__init__(
+            self, scenario, params=params, nominal_params=nominal_params, surface=surface,
+            reference=reference, duration=duration, control_period=control_period,
+            torque_limit=torque_limit, reward_weights=reward_weights, n_substeps=n_substeps,
+            max_tracking_error=max_tracking_error, max_joint_speed=max_joint_speed,
+            render_mode=render_mode,
+        )  # fmt: skip
+        sc = get_scenario(scenario)
+        overrides = {
+            "plant": params, "nominal": nominal_params, "surface": surface,
+            "reference": None if reference is None else as_reference_spec(reference),
+            "duration": duration, "control_period": control_period, "torque_limit": torque_limit,
+        }  # fmt: skip
+        sc = sc.replace(**{k: v for k, v in overrides.items() if v is not None})
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}.")
+        for key, v in (("max_tracking_error", max_tracking_error), ("max_joint_speed", max_joint_speed)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{key} must be a positive finite number, got {v!r}.")
+        self.scenario = sc
+        self.reward_weights = reward_weights or RewardWeights()
+        self.max_tracking_error = float(max_tracking_error)
+        self.max_joint_speed = float(max_joint_speed)
+        self.render_mode = render_mode
+
+        self.plant = ConstrainedModel(sc.plant, sc.surface)
+        self.backend = AnalyticBackend(self.plant, sc.control_period, n_substeps)
+        self.dt = sc.control_period
+        self.n_steps = int(round(sc.duration / self.dt))
+        self.control_context = ControlContext(
+            nominal=ConstrainedModel(sc.nominal, sc.nominal_surface or sc.surface),
+            control_period=self.dt,
+            torque_limit=sc.torque_limit,
+        )
+        tl = float(sc.torque_limit)
+        self.action_space = spaces.Box(-tl, tl, shape=(2,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(OBS_NAMES),), dtype=np.float64)
+
+        self._ref = None
+        self._k = 0
+        self._lam = 0.0
+        self._obs = np.zeros(len(OBS_NAMES))
+        self._renderer = None
+        self._last_info: dict = {}
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        sc = self.scenario
+        self._ref = sc.reference.sample(self.np_random, sc.duration)
+        q1 = sc.initial_q1 if sc.initial_q1 is not None else self._ref(0.0)[0]
+        self.backend.reset(q1, sc.initial_qd1)
+        self._k = 0
+        self._lam = 0.0  # "the initial constraint force is assumed as f2 = 0"
+        self._obs = self._observe(0.0)
+        self._last_info = {"t": 0.0, "termination": None}
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), {"t": 0.0}
+
+    def step(self, action):
+        if self._ref is None:
+            raise RuntimeError("Call reset() before step().")
+        u = np.asarray(action, dtype=np.float64).reshape(-1)
+        if u.shape != (2,):
+            raise ValueError(f"action must be two joint torques [N m], got shape {np.shape(action)}.")
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f"action must be finite joint torques [N m], got {u.tolist()}.")
+        tl = self.scenario.torque_limit
+        applied = np.clip(u, -tl, tl)
+        saturated = bool(np.any(applied != u))
+        u1, u2 = float(applied[0]), float(applied[1])
+
+        prev = (self.backend.q1, self.backend.qd1, self._lam)
+        with np.errstate(all="ignore"):
+            lam = self.backend.step(u1, u2)
+        self._k += 1
+        t = self._k * self.dt
+        termination = None
+        if not (math.isfinite(lam) and math.isfinite(self.backend.q1) and math.isfinite(self.backend.qd1)
+                and all(map(math.isfinite, self.backend.q))):  # fmt: skip
+            termination = "non_finite"
+            self.backend.q1, self.backend.qd1, lam = prev
+        self._lam = lam
+        obs = self._observe(t)
+        q1, q2, qd1, qd2 = obs[0], obs[1], obs[2], obs[3]
+        e_m = q1 - obs[5]
+        e_lam = lam - obs[8]
+        w = self.reward_weights
+        r_track = -self.dt * w.tracking * math.degrees(e_m) ** 2
+        r_force = -self.dt * w.force * e_lam**2
+        r_torque = -self.dt * w.torque * (u1 * u1 + u2 * u2)
+        if termination is None:
+            if abs(e_m) > self.max_tracking_error:
+                termination = "tracking_error"
+            elif max(abs(qd1), abs(qd2)) > self.max_joint_speed:
+                termination = "joint_speed"
+        truncated = termination is None and self._k >= self.n_steps
+        scale = float(self.plant.normal_force(q1, q2, 1.0))
+        info = {
+            "t": t,
+            "tracking_error": e_m,
+            "tracking_error_deg": math.degrees(e_m),
+            "force_error": e_lam,
+            "lambda": lam,
+            "lambda_d": float(obs[8]),
+            "normal_force": scale * lam,
+            "normal_force_d": scale * float(obs[8]),
+            "torque": applied,
+            "saturated": saturated,
+            "constraint_residual": float(self.plant.psi(q1, q2)),
+            "reward_tracking": r_track,
+            "reward_force": r_force,
+            "reward_torque": r_torque,
+            "termination": termination,
+        }
+        self._obs = obs
+        self._last_info = info
+        if self.render_mode == "human":
+            self.render()
+        return obs.copy(), r_track + r_force + r_torque, termination is not None, truncated, info
+
+    def _observe(self, t: float) -> np.ndarray:
+        q1d, qd1d, qdd1d, lam_d = self._ref(t)
+        q1, q2 = self.backend.q
+        qd1, qd2 = self.backend.qd
+        return np.array([q1, q2, qd1, qd2, self._lam, q1d, qd1d, qdd1d, lam_d], dtype=np.float64)
+
+    # ---------------------------------------------------------------- rendering
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn('render() called without a render_mode; pass render_mode="rgb_array" or "human" to gym.make.')
+            return None
+        from crobot_gym.envs.rendering import draw_arm
+
+        frame = draw_arm(self.plant, self._obs, self._last_info)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._renderer is None:
+            from crobot_gym.envs.rendering import HumanWindow
+
+            self._renderer = HumanWindow()
+        self._renderer.show(frame, 1.0 / self.metadata["render_fps"])
+        return None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

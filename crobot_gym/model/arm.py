@@ -1,0 +1,129 @@
+"""Dynamics and kinematics of the planar two-link arm, equation (27) of the paper.
+
+    D(q) q'' + B(q, q') q' + G(q) = u + J(q)^T lambda
+
+with the reading-notes fix ``F12 = m2 l1 l2 sin q2`` (the OCR'd ``sin q1`` breaks Property 1).
+
+The formulas are written entry by entry on scalars **or** arrays of any shape (``q1``, ``q2``
+may be floats or ``(N,)`` arrays): the same code is the single environment's plant, the batched
+plant and the controllers' nominal model. The ``*_matrix`` methods stack the entries into
+``(..., 2, 2)`` / ``(..., 2)`` arrays for matrix-form code (controllers, tests).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from crobot_gym.model.params import ArmParams
+
+cos, sin = np.cos, np.sin
+
+
+class TwoLinkArm:
+    """Rigid two-link arm with point masses at the link tips.
+
+    Args:
+        params: the arm's parameters.
+    """
+
+    n = 2  #: number of joints
+
+    def __init__(self, params: ArmParams):
+        self.params = params
+        p = params
+        # Constant groups of (27); names follow the paper.
+        self._a = (p.m1 + p.m2) * p.l1**2 + p.m2 * p.l2**2  # D11 without the cos term
+        self._b = p.m2 * p.l1 * p.l2  # F12 / sin q2, and the cos coefficient
+        self._c = p.m2 * p.l2**2  # D22
+        self._g1 = p.g * (p.m1 + p.m2) * p.l1
+        self._g2 = p.g * p.m2 * p.l2
+
+    def __repr__(self) -> str:
+        return f"TwoLinkArm({self.params!r})"
+
+    # ----------------------------------------------------------------- kinematics
+    def forward_kinematics(self, q1, q2):
+        """End-effector position ``(x, y)`` [m]."""
+        l1, l2 = self.params.l1, self.params.l2
+        b = q1 + q2
+        return l1 * cos(q1) + l2 * cos(b), l1 * sin(q1) + l2 * sin(b)
+
+    def elbow(self, q1):
+        """Elbow (tip of link 1) position ``(x, y)`` [m]."""
+        return self.params.l1 * cos(q1), self.params.l1 * sin(q1)
+
+    def ee_jacobian(self, q1, q2):
+        """Entries ``(x_1, x_2, y_1, y_2)`` of ``dp/dq`` (``x_i = dx/dq_i``)."""
+        l1, l2 = self.params.l1, self.params.l2
+        s12, c12 = sin(q1 + q2), cos(q1 + q2)
+        x2, y2 = -l2 * s12, l2 * c12
+        return -l1 * sin(q1) + x2, x2, l1 * cos(q1) + y2, y2
+
+    def ee_jacobian_dot(self, q1, q2, qd1, qd2):
+        """Entries of ``d/dt (dp/dq)`` along ``q'``, ordered as :meth:`ee_jacobian`."""
+        l1, l2 = self.params.l1, self.params.l2
+        b, bd = q1 + q2, qd1 + qd2
+        x2, y2 = -l2 * cos(b) * bd, -l2 * sin(b) * bd
+        return -l1 * cos(q1) * qd1 + x2, x2, -l1 * sin(q1) * qd1 + y2, y2
+
+    # ------------------------------------------------------------------- dynamics
+    def inertia(self, q2):
+        """Entries ``(D11, D12, D22)`` of the symmetric inertia matrix [kg m^2], rotors included."""
+        bc = self._b * cos(q2)
+        j1, j2 = self.params.rotor_inertia
+        return self._a + 2.0 * bc + j1, self._c + bc, self._c + j2
+
+    def coriolis_factor(self, q2):
+        """``F12(q2) = m2 l1 l2 sin q2`` [kg m^2]; ``B = [[-F q2', -F (q1'+q2')], [F q1', 0]]``."""
+        return self._b * sin(q2)
+
+    def gravity(self, q1, q2):
+        """Gravity torque ``(G1, G2)`` [N m] as printed in (27): gravity along +y."""
+        g2 = -self._g2 * cos(q1 + q2)
+        return -self._g1 * cos(q1) + g2, g2
+
+    # --------------------------------------------------------- matrix-form views
+    def inertia_matrix(self, q) -> np.ndarray:
+        """``D(q)``, shape ``(..., 2, 2)``."""
+        q = np.asarray(q, dtype=float)
+        d11, d12, d22 = self.inertia(q[..., 1])
+        return _mat2(d11, d12, d12, d22)
+
+    def inertia_dot_matrix(self, q, qd) -> np.ndarray:
+        """``dD/dt`` along ``qd``, shape ``(..., 2, 2)``."""
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        w = -self.coriolis_factor(q[..., 1]) * qd[..., 1]
+        return _mat2(2 * w, w, w, 0 * w)
+
+    def coriolis_matrix(self, q, qd) -> np.ndarray:
+        """``B(q, q')`` of (27), shape ``(..., 2, 2)``; ``D' - 2B`` is skew (Property 1)."""
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        f = self.coriolis_factor(q[..., 1])
+        return _mat2(-f * qd[..., 1], -f * (qd[..., 0] + qd[..., 1]), f * qd[..., 0], 0 * f)
+
+    def gravity_vector(self, q) -> np.ndarray:
+        """``G(q)``, shape ``(..., 2)``."""
+        q = np.asarray(q, dtype=float)
+        return np.stack(self.gravity(q[..., 0], q[..., 1]), axis=-1)
+
+    def ee_jacobian_matrix(self, q) -> np.ndarray:
+        """``dp/dq``, shape ``(..., 2, 2)``."""
+        q = np.asarray(q, dtype=float)
+        return _mat2(*self.ee_jacobian(q[..., 0], q[..., 1]))
+
+    # -------------------------------------------------------------------- energy
+    def kinetic_energy(self, q2, qd1, qd2):
+        """``0.5 q'^T D q'`` [J]."""
+        d11, d12, d22 = self.inertia(q2)
+        return 0.5 * (d11 * qd1 * qd1 + 2.0 * d12 * qd1 * qd2 + d22 * qd2 * qd2)
+
+    def potential_energy(self, q1, q2):
+        """Potential whose gradient is :meth:`gravity` [J] (zero on the x axis)."""
+        return -(self._g1 * sin(q1) + self._g2 * sin(q1 + q2))
+
+
+def _mat2(a, b, c, d) -> np.ndarray:
+    a, b, c, d = np.broadcast_arrays(a, b, c, d)
+    out = np.empty(a.shape + (2, 2))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = a, b, c, d
+    return out

@@ -1,0 +1,201 @@
+"""The constrained robot: arm + surface, and its reduced-order model (6).
+
+Generalised coordinates are split as ``q = (q1, q2)``: ``q1`` the ``k = n - m`` free joints and
+``q2 = sigma(q1)`` the rest (here ``n = 2``, ``m = 1``). From the constraint Jacobian
+``J = [J1 J2]`` (``J2 != 0``) the implicit function theorem gives ``d sigma/d q1 = -J1/J2``, so
+
+    L(q1)   = [1 ; -J1/J2]                (5)
+    L'(q1)  = [0 ; -(J' L)/J2]            (from J L = 0, differentiated)
+    B1      = D L' + B L
+    D L q1'' + B1 q1' + G = u + J^T lambda     (6)
+
+Nothing assumes ``L = [1 0]^T``: that is what the paper's circle happens to give, and an
+off-centre circle gives another ``L``. Projecting (6) with ``L^T`` removes lambda (Property 5,
+``J L = 0``):
+
+    A q1'' = L^T (u - B1 q1' - G),   A = L^T D L > 0   (Property 3)
+
+and lambda is the rest of (6): ``lambda = (J J^T)^{-1} J (D L q1'' + B1 q1' + G - u)``.
+
+As in :mod:`crobot_gym.model.arm`, the core is written entry by entry and runs on floats or on
+arrays of any shape (one arm or a batch); :meth:`ConstrainedModel.terms_at` returns the same
+terms as matrices for matrix-form controllers.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from crobot_gym.model.arm import TwoLinkArm, _mat2
+from crobot_gym.model.params import ArmParams
+from crobot_gym.model.surfaces import Circle
+
+
+class _Entries(NamedTuple):
+    J1: object
+    J2: object
+    l2: object  # lower entry of L = [1; l2]
+    l2_dot: object  # lower entry of L'
+    d11: object
+    d12: object
+    d22: object
+    f12: object  # Coriolis factor
+    g1: object
+    g2: object
+    b1_1: object  # B1 = D L' + B L, entries
+    b1_2: object
+
+
+class ReducedTerms(NamedTuple):
+    """Every term of (6) at one state as arrays (batch shape ``...``)."""
+
+    q: np.ndarray  #: (..., n) joint angles [rad]
+    qd: np.ndarray  #: (..., n) joint velocities [rad/s]
+    D: np.ndarray  #: (..., n, n) inertia [kg m^2]
+    B: np.ndarray  #: (..., n, n) Coriolis matrix [kg m^2/s]
+    G: np.ndarray  #: (..., n) gravity torque [N m]
+    J: np.ndarray  #: (..., m, n) constraint Jacobian [m^2/rad]
+    L: np.ndarray  #: (..., n, k)
+    L_dot: np.ndarray  #: (..., n, k) [1/s]
+    B1: np.ndarray  #: (..., n, k) ``D L' + B L``
+
+
+class ConstrainedModel:
+    """A rigid arm whose end-effector is held on a surface: the paper's (1)-(6).
+
+    One implementation serves the plant (true parameters) and the nominal model given to
+    controllers.
+
+    Args:
+        params: the arm's parameters.
+        surface: the constraint surface (default: the paper's circle for these parameters).
+
+    Raises:
+        ValueError: if the arm cannot reach the surface.
+    """
+
+    n, m, k = 2, 1, 1
+
+    def __init__(self, params: ArmParams, surface: Circle | None = None):
+        self.params = params
+        self.arm = TwoLinkArm(params)
+        self.surface = surface if surface is not None else Circle.paper(params)
+        self.surface.check_reachable(params)
+
+    def __repr__(self) -> str:
+        return f"ConstrainedModel({self.params!r}, {self.surface!r})"
+
+    # ---------------------------------------------------------------- constraint
+    def sigma(self, q1):
+        """``q2 = sigma(q1)`` (4) [rad]."""
+        return self.surface.sigma(self.params, q1)
+
+    def psi(self, q1, q2):
+        """Constraint residual ``psi(q) = phi(p(q))`` (2) [m^2]."""
+        return self.surface.phi(*self.arm.forward_kinematics(q1, q2))
+
+    def jacobian(self, q1, q2):
+        """Entries ``(J1, J2)`` of ``J = d psi/d q`` [m^2/rad]."""
+        x, y = self.arm.forward_kinematics(q1, q2)
+        gx, gy = self.surface.grad(x, y)
+        x1, x2, y1, y2 = self.arm.ee_jacobian(q1, q2)
+        return gx * x1 + gy * y1, gx * x2 + gy * y2
+
+    def normal_force(self, q1, q2, lam):
+        """Signed normal force [N] the surface exerts on the end-effector, ``lambda |grad phi|``.
+
+        Positive when it pushes along ``grad phi`` (out of the circle); ``2 r lambda`` for the
+        paper's circle.
+        """
+        gx, gy = self.surface.grad(*self.arm.forward_kinematics(q1, q2))
+        return lam * np.sqrt(gx * gx + gy * gy)
+
+    # ------------------------------------------------------------------ the core
+    def _entries(self, q1, q2, qd1, qd2=None) -> tuple[_Entries, object]:
+        arm, surf = self.arm, self.surface
+        x, y = arm.forward_kinematics(q1, q2)
+        gx, gy = surf.grad(x, y)
+        x1, x2, y1, y2 = arm.ee_jacobian(q1, q2)
+        J1, J2 = gx * x1 + gy * y1, gx * x2 + gy * y2
+        l2 = -J1 / J2
+        if qd2 is None:
+            qd2 = l2 * qd1  # on the manifold, q' = L q1'
+        # J' = (H p')^T dp/dq + grad^T d/dt(dp/dq)
+        hx, hy = surf.hess_times(x, y, x1 * qd1 + x2 * qd2, y1 * qd1 + y2 * qd2)
+        xd1, xd2, yd1, yd2 = arm.ee_jacobian_dot(q1, q2, qd1, qd2)
+        Jd1 = hx * x1 + hy * y1 + gx * xd1 + gy * yd1
+        Jd2 = hx * x2 + hy * y2 + gx * xd2 + gy * yd2
+        l2_dot = -(Jd1 + Jd2 * l2) / J2
+        d11, d12, d22 = arm.inertia(q2)
+        f = arm.coriolis_factor(q2)
+        g1, g2 = arm.gravity(q1, q2)
+        # B = [[-f qd2, -f (qd1 + qd2)], [f qd1, 0]];  B1 = D L' + B L
+        b1_1 = d12 * l2_dot - f * qd2 - f * (qd1 + qd2) * l2
+        b1_2 = d22 * l2_dot + f * qd1
+        e = _Entries(J1, J2, l2, l2_dot, d11, d12, d22, f, g1, g2, b1_1, b1_2)
+        return e, qd2
+
+    def forward(self, q1, qd1, u1, u2):
+        """Reduced forward dynamics of the plant on the manifold.
+
+        Args:
+            q1, qd1: free joint angle [rad] and velocity [rad/s] (floats or arrays).
+            u1, u2: joint torques [N m].
+
+        Returns:
+            ``(q1'', lambda)``: acceleration [rad/s^2] and multiplier [N/m for the circle].
+        """
+        q2 = self.sigma(q1)
+        e, _ = self._entries(q1, q2, qd1)
+        l2 = e.l2
+        a = e.d11 + 2.0 * e.d12 * l2 + e.d22 * l2 * l2
+        r1 = u1 - e.b1_1 * qd1 - e.g1
+        r2 = u2 - e.b1_2 * qd1 - e.g2
+        qdd1 = (r1 + l2 * r2) / a
+        return qdd1, self._multiplier(e, qd1, qdd1, u1, u2)
+
+    @staticmethod
+    def _multiplier(e: _Entries, qd1, qdd1, u1, u2):
+        res1 = (e.d11 + e.d12 * e.l2) * qdd1 + e.b1_1 * qd1 + e.g1 - u1
+        res2 = (e.d12 + e.d22 * e.l2) * qdd1 + e.b1_2 * qd1 + e.g2 - u2
+        return (e.J1 * res1 + e.J2 * res2) / (e.J1 * e.J1 + e.J2 * e.J2)
+
+    def multiplier(self, q1, qd1, u1, u2):
+        """``lambda`` [N/m] that holds the arm on the surface under the torques ``u``."""
+        return self.forward(q1, qd1, u1, u2)[1]
+
+    # ------------------------------------------------------ matrix-form view
+    def constraint_matrices(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """``(J, L)`` at a measured ``q`` of shape ``(..., 2)``: shapes ``(..., m, n)``, ``(..., n, k)``.
+
+        The kinematic part of (6) alone: all a regressor-free controller needs.
+        """
+        q = np.asarray(q, dtype=float)
+        J1, J2 = self.jacobian(q[..., 0], q[..., 1])
+        J = np.stack([J1, J2], axis=-1)[..., None, :]
+        L = np.stack([np.ones_like(J1), -J1 / J2], axis=-1)[..., None]
+        return J, L
+
+    def terms_at(self, q, qd) -> ReducedTerms:
+        """Terms of (6) as matrices at a measured full state ``q, q'`` of shape ``(..., 2)``.
+
+        ``L`` and ``J`` are taken at the measured ``q``; ``L'`` and ``B`` use the measured
+        ``q'``. This is what a controller given the nominal model evaluates.
+        """
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        e, _ = self._entries(q[..., 0], q[..., 1], qd[..., 0], qd[..., 1])
+        one = np.ones_like(e.l2)
+        f = e.f12
+        return ReducedTerms(
+            q=q,
+            qd=qd,
+            D=_mat2(e.d11, e.d12, e.d12, e.d22),
+            B=_mat2(-f * qd[..., 1], -f * (qd[..., 0] + qd[..., 1]), f * qd[..., 0], 0 * f),
+            G=np.stack([e.g1, e.g2], axis=-1),
+            J=np.stack([e.J1, e.J2], axis=-1)[..., None, :],
+            L=np.stack([one, e.l2], axis=-1)[..., None],
+            L_dot=np.stack([0 * one, e.l2_dot], axis=-1)[..., None],
+            B1=np.stack([e.b1_1, e.b1_2], axis=-1)[..., None],
+        )

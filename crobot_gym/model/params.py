@@ -1,0 +1,64 @@
+"""Frozen parameter sets of the arm.
+
+Every number carries its unit in the field doc. The ``paper`` preset is the two-link arm of
+Su & Stepanenko, Section 4 (see ``../shared/paper/READING-NOTES.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+
+def _check_positive(owner: str, **values: float) -> None:
+    for name, value in values.items():
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(
+                f"{owner}.{name} must be a positive finite number, got {value!r}; "
+                f"give the {name} in SI units (m, kg, s)."
+            )
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """Planar two-link arm with point masses at the link tips (the paper's model (27)).
+
+    Attributes:
+        l1: length of link 1 [m].
+        l2: length of link 2 [m].
+        m1: point mass at the tip of link 1 (the elbow) [kg].
+        m2: point mass at the tip of link 2 (the end-effector) [kg].
+        g: gravitational acceleration [m/s^2]. It acts along **+y of the model frame**, as the
+            paper's G(q) is printed (reading notes, "Model of the paper preset").
+        rotor_inertia: optional rotor inertias (J1, J2) [kg m^2] added to the diagonal of D.
+            The paper lists "J1 = J2 = 5" but uses them in no equation, so the paper preset
+            leaves them out (0, 0).
+    """
+
+    l1: float = 1.0
+    l2: float = 0.8
+    m1: float = 0.5
+    m2: float = 0.5
+    g: float = 9.8
+    rotor_inertia: tuple[float, float] = field(default=(0.0, 0.0))
+
+    def __post_init__(self) -> None:
+        _check_positive("ArmParams", l1=self.l1, l2=self.l2, m1=self.m1, m2=self.m2)
+        if not (isinstance(self.g, (int, float)) and math.isfinite(self.g) and self.g >= 0):
+            raise ValueError(f"ArmParams.g must be a finite number >= 0 [m/s^2], got {self.g!r}.")
+        ri = tuple(float(v) for v in self.rotor_inertia)
+        if len(ri) != 2 or not all(math.isfinite(v) and v >= 0 for v in ri):
+            raise ValueError(
+                "ArmParams.rotor_inertia must be two finite numbers >= 0 [kg m^2], "
+                f"got {self.rotor_inertia!r}."
+            )
+        object.__setattr__(self, "rotor_inertia", ri)
+
+    @classmethod
+    def paper(cls) -> ArmParams:
+        """The paper's arm: l1 = 1 m, l2 = 0.8 m, m1 = m2 = 0.5 kg, g = 9.8 m/s^2."""
+        return cls()
+
+    def replace(self, **changes) -> ArmParams:
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)

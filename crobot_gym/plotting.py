@@ -1,0 +1,107 @@
+"""Figures of recorded rollouts (matplotlib, loaded lazily; PNG files).
+
+:func:`paper_figures` draws the figures of the paper's Section 4 for several controllers on one
+scenario: Fig. 3 desired trajectory, Fig. 4 tracking error, Fig. 5 contact force lambda against
+lambda_d, Figs. 6-7 torques at joints 1 and 2, Fig. 8 the adapted ``rho_hat`` (for policies that
+expose it). As in the paper, the adaptive controller is solid and the fixed-gain one dashed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from crobot_gym.rollout import Rollout
+
+_STYLE = {"adaptive_vsc": "-", "fixed_vsc": "--", "computed_torque": ":", "pd_gravity": "-."}
+
+
+def _plt():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        from gymnasium.error import DependencyNotInstalled
+
+        raise DependencyNotInstalled('Figures need matplotlib: pip install "crobot-gym[plot]"') from exc
+    return plt
+
+
+def _with_t0(r: Rollout, values: np.ndarray, initial) -> tuple[np.ndarray, np.ndarray]:
+    return np.concatenate([[0.0], r.t]), np.concatenate([[initial], values])
+
+
+def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: str = "paper") -> list[Path]:
+    """Write the Section 4 figures for ``{controller: rollout}``; return the file paths."""
+    plt = _plt()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+
+    def save(fig, name):
+        p = out / f"{scenario}_{name}.png"
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+
+    first = next(iter(rollouts.values()))
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    t, q1d = _with_t0(first, first.obs[:, 5], first.obs0[5])
+    ax.plot(t, np.degrees(q1d), "k")
+    ax.set(xlabel="t [s]", ylabel="q1d [deg]", title="Fig. 3: desired trajectory")
+    save(fig, "fig3_desired_trajectory")
+
+    def per_controller(name, title, ylabel, getter, ref=None):
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        for ctrl, r in rollouts.items():
+            t, y = getter(r)
+            ax.plot(t, y, _STYLE.get(ctrl, "-"), label=ctrl, lw=1.2)
+        if ref is not None:
+            t, y = ref(first)
+            ax.plot(t, y, color="0.5", lw=0.8, label="reference")
+        ax.set(xlabel="t [s]", ylabel=ylabel, title=title)
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        save(fig, name)
+
+    per_controller("fig4_tracking_error", "Fig. 4: tracking error", "e_m = q1 - q1d [deg]",
+                   lambda r: _with_t0(r, np.degrees(r.tracking_error), 0.0))
+    per_controller("fig5_contact_force", "Fig. 5: contact force", "lambda [N/m]",
+                   lambda r: _with_t0(r, r.obs[:, 4], r.obs0[4]),
+                   ref=lambda r: _with_t0(r, r.obs[:, 8], r.obs0[8]))
+    per_controller("fig6_torque_joint1", "Fig. 6: torque at joint 1", "u1 [N m]", lambda r: (r.t, r.u[:, 0]))
+    per_controller("fig7_torque_joint2", "Fig. 7: torque at joint 2", "u2 [N m]", lambda r: (r.t, r.u[:, 1]))
+
+    adaptive = {c: r for c, r in rollouts.items() if "rho_hat" in r.signals}
+    if adaptive:
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        for ctrl, r in adaptive.items():
+            rho = r.signals["rho_hat"]
+            for i in range(rho.shape[1]):
+                ax.plot(r.t, rho[:, i], _STYLE.get(ctrl, "-"), color=f"C{i}", label=f"{ctrl} rho{i + 1}")
+        ax.set(xlabel="t [s]", ylabel="rho_hat", title="Fig. 8: adapted parameters")
+        ax.legend(fontsize=7, ncol=2)
+        ax.grid(alpha=0.3)
+        save(fig, "fig8_adapted_parameters")
+    return paths
+
+
+def summary_figure(rows: list[dict], metrics: list[str], path: str | Path) -> Path:
+    """Bar chart, one panel per metric, controllers as bars (mean with std error bars)."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.2 * len(metrics), 3.2))
+    axes = np.atleast_1d(axes)
+    for ax, m in zip(axes, metrics):
+        names = [f"{r['controller']}\n{r['scenario']}" for r in rows]
+        ax.bar(range(len(rows)), [r[m] for r in rows], yerr=[r[m + "_std"] for r in rows], color=[f"C{i}" for i in range(len(rows))])
+        ax.set_xticks(range(len(rows)), names, rotation=60, fontsize=7)
+        ax.set_title(m, fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,113 @@
+"""Scenarios: what the plant really is, what controllers are told, and the task.
+
+A :class:`Scenario` bundles the plant's true parameters, the nominal parameters given to
+controllers, the surface, the reference, the initial state and the timing. Names resolve
+through one registry (:func:`get_scenario`), which later issues grow; users register their own
+with :func:`register_scenario`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+from crobot_gym.model.params import ArmParams
+from crobot_gym.model.surfaces import Circle
+from crobot_gym.references import Reference, paper_reference, random_reference
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One benchmark task.
+
+    Attributes:
+        name: registry name.
+        plant: the arm's true parameters (what the simulator integrates).
+        nominal: the parameters controllers are given (equal to ``plant`` in ``paper``).
+        surface: the true constraint surface.
+        nominal_surface: the surface controllers are given (``None``: the true one).
+        reference: reference spec (see :mod:`crobot_gym.references`).
+        initial_q1: initial free joint angle [rad]; ``None`` starts on the reference,
+            ``q1(0) = q1d(0)`` (the paper starts at -90 deg, which is ``q1d(0)``).
+        initial_qd1: initial free joint velocity [rad/s] (``q2`` and ``q2'`` follow from the
+            constraint).
+        duration: episode length [s].
+        control_period: sampling period of the controller [s]; the torque is held over it.
+        torque_limit: actuator limit per joint [N m]; actions are clipped to it.
+        description: one line for tables and ``--help``.
+    """
+
+    name: str
+    plant: ArmParams = field(default_factory=ArmParams.paper)
+    nominal: ArmParams = field(default_factory=ArmParams.paper)
+    surface: Circle = field(default_factory=Circle.paper)
+    nominal_surface: Circle | None = None
+    reference: object = field(default_factory=paper_reference)
+    initial_q1: float | None = None
+    initial_qd1: float = 0.0
+    duration: float = 5.0
+    control_period: float = 0.002
+    torque_limit: float = 150.0
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        for key in ("duration", "control_period", "torque_limit"):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"Scenario.{key} must be a positive finite number, got {v!r}.")
+        if self.control_period > self.duration:
+            raise ValueError(
+                f"Scenario.control_period ({self.control_period} s) is longer than the episode "
+                f"({self.duration} s); choose a period of a few milliseconds."
+            )
+
+    def replace(self, **changes) -> Scenario:
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+
+_REGISTRY: dict[str, Callable[[], Scenario]] = {}
+
+
+def register_scenario(name: str, factory: Callable[[], Scenario], *, overwrite: bool = False) -> None:
+    """Register a scenario factory under ``name``."""
+    if name in _REGISTRY and not overwrite:
+        raise ValueError(f"Scenario {name!r} is already registered; pass overwrite=True to replace it.")
+    _REGISTRY[name] = factory
+
+
+def list_scenarios() -> list[str]:
+    """Names of the registered scenarios, sorted."""
+    return sorted(_REGISTRY)
+
+
+def get_scenario(name: str | Scenario) -> Scenario:
+    """Resolve a scenario name (a :class:`Scenario` passes through).
+
+    Raises:
+        ValueError: for an unknown name, listing the known ones.
+    """
+    if isinstance(name, Scenario):
+        return name
+    if name not in _REGISTRY:
+        raise ValueError(f"Unknown scenario {name!r}. Known scenarios: {', '.join(list_scenarios())}.")
+    return _REGISTRY[name]()
+
+
+register_scenario(
+    "paper",
+    lambda: Scenario(
+        name="paper",
+        reference=paper_reference(),
+        description="Su & Stepanenko Sec. 4: exact nominal model, q1d of (34), lambda_d = 10 N/m",
+    ),
+)
+register_scenario(
+    "random_reference",
+    lambda: Scenario(
+        name="random_reference",
+        reference=random_reference(),
+        description="paper arm, seeded random smooth trajectory and force profile",
+    ),
+)
