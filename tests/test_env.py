@@ -1,0 +1,215 @@
+"""ConstrainedArm-v0 against the Gymnasium contract and its own spec."""
+
+import math
+import pickle
+import re
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import crobot_gym  # noqa: F401
+from crobot_gym.envs.constrained_arm import ConstrainedArmEnv
+from crobot_gym.policy import OBS_NAMES
+from crobot_gym.references import ArrayReference, PaperTrajectory, RandomTrajectory, UserReference
+
+# Expected, by design: both checkers recommend a [-1, 1] action box, and ours is the torque in
+# N m (residual wrappers normalise it); Gymnasium flags the unbounded observations, and the
+# angles are unwrapped and lambda unbounded on purpose (the docstring's table says so).
+EXPECTED = re.compile(
+    r"symmetric and normalized (Box action space|space \(range=\[-1, 1\])"
+    r"|Box observation space (maximum|minimum) value is -?infinity"
+)
+
+
+def _check_no_unexpected(caught):
+    unexpected = [str(w.message) for w in caught if not EXPECTED.search(str(w.message))]
+    assert not unexpected, unexpected
+
+
+@pytest.mark.parametrize("scenario", ["paper", "random_reference"])
+def test_gymnasium_check_env(scenario):
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("ConstrainedArm-v0", scenario=scenario, render_mode="rgb_array")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    _check_no_unexpected(caught)
+
+
+def test_sb3_check_env():
+    from stable_baselines3.common.env_checker import check_env
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(ConstrainedArmEnv(), warn=True)
+    _check_no_unexpected(caught)
+
+
+def _rollout(env, seed, n=300):
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    out = [obs]
+    for _ in range(n):
+        obs, r, te, tr, info = env.step(rng.uniform(-5, 5, 2))
+        out.append(np.append(obs, r))
+        if te or tr:
+            break
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("scenario", ["paper", "random_reference"])
+def test_same_seed_same_rollout(scenario):
+    a = _rollout(gym.make("ConstrainedArm-v0", scenario=scenario), 7)
+    b = _rollout(gym.make("ConstrainedArm-v0", scenario=scenario), 7)
+    assert np.array_equal(a, b)
+
+
+def test_random_reference_depends_on_seed():
+    env = gym.make("ConstrainedArm-v0", scenario="random_reference")
+    o1, _ = env.reset(seed=1)
+    o2, _ = env.reset(seed=2)
+    assert not np.array_equal(o1, o2)
+
+
+def test_env_pickles_and_continues_identically():
+    env = ConstrainedArmEnv()
+    env.reset(seed=3)
+    for _ in range(10):
+        env.step(np.array([1.0, -2.0]))
+    clone = pickle.loads(pickle.dumps(env))
+    clone.reset(seed=3)
+    env.reset(seed=3)
+    for _ in range(20):
+        a, b = env.step(np.array([3.0, 1.0])), clone.step(np.array([3.0, 1.0]))
+        assert np.array_equal(a[0], b[0]) and a[1] == b[1]
+
+
+def test_reward_is_sum_of_terms_and_info_is_consistent():
+    env = gym.make("ConstrainedArm-v0")
+    obs, _ = env.reset(seed=0)
+    assert obs[4] == 0.0  # measured lambda at reset, as in the paper
+    assert_allclose(np.degrees(obs[:2]), [-90.0, 80.0])
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        obs, r, te, tr, info = env.step(rng.uniform(-20, 20, 2))
+        assert r == pytest.approx(info["reward_tracking"] + info["reward_force"] + info["reward_torque"], rel=1e-12)
+        assert info["tracking_error"] == pytest.approx(obs[0] - obs[5])
+        assert info["force_error"] == pytest.approx(obs[4] - obs[8])
+        r_circle = env.unwrapped.plant.surface.radius
+        assert info["normal_force"] == pytest.approx(2 * r_circle * obs[4])  # 2 r lambda
+        assert abs(info["constraint_residual"]) < 1e-12
+        if te or tr:
+            break
+
+
+def test_docstring_observation_table_matches_code():
+    doc = ConstrainedArmEnv.__doc__
+    rows = re.findall(r"^\s*\|\s*(\d+)\s*\|\s*`([^`]+)`", doc, flags=re.M)
+    assert [int(i) for i, _ in rows] == list(range(len(OBS_NAMES)))
+    assert tuple(name for _, name in rows) == OBS_NAMES
+    assert ConstrainedArmEnv().observation_space.shape == (len(OBS_NAMES),)
+
+
+def test_truncates_at_the_end_of_the_reference():
+    env = gym.make("ConstrainedArm-v0", duration=0.05, control_period=0.005)
+    env.reset(seed=0)
+    steps = 0
+    while True:
+        *_, te, tr, info = env.step(np.zeros(2))
+        steps += 1
+        if te or tr:
+            break
+    assert tr and not te and steps == 10 and info["t"] == pytest.approx(0.05)
+
+
+def test_terminates_on_tracking_error_with_reason():
+    env = gym.make("ConstrainedArm-v0", max_tracking_error=math.radians(5))
+    env.reset(seed=0)
+    for _ in range(2000):
+        *_, te, tr, info = env.step(np.zeros(2))
+        if te or tr:
+            break
+    assert te and info["termination"] == "tracking_error"
+    assert abs(info["tracking_error_deg"]) > 5
+
+
+def test_actions_are_clipped_and_flagged():
+    env = gym.make("ConstrainedArm-v0", torque_limit=10.0)
+    env.reset(seed=0)
+    *_, info = env.step(np.array([50.0, -3.0]))
+    assert info["saturated"] and info["torque"].tolist() == [10.0, -3.0]
+
+
+@pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf]])
+def test_non_finite_action_raises(bad):
+    env = gym.make("ConstrainedArm-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be finite"):
+        env.step(np.array(bad))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"control_period": 0.0}, "control_period must be a positive"),
+        ({"duration": -1.0}, "duration must be a positive"),
+        ({"params": None, "surface": crobot_gym.Circle(radius=3.0)}, "out of the arm's reach"),
+        ({"n_substeps": 0}, "n_substeps must be an integer"),
+        ({"reference": "nope"}, "Unknown reference"),
+        ({"scenario": "nope"}, "Unknown scenario 'nope'. Known scenarios: paper"),
+    ],
+)
+def test_bad_construction_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("ConstrainedArm-v0", **kwargs)
+
+
+def test_render_rgb_array():
+    env = gym.make("ConstrainedArm-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+    frame = env.render()
+    assert frame.shape == (400, 400, 3) and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) >= 4  # background, circle, links, force...
+
+
+# ------------------------------------------------------------------ references
+def test_paper_trajectory_is_velocity_continuous():
+    ref = PaperTrajectory()
+    ts = math.pi / 1.26
+    assert math.degrees(ref(0.0)[0]) == pytest.approx(-90.0)
+    assert math.degrees(ref(ts + 1)[0]) == pytest.approx(15.0)
+    assert ref(ts - 1e-9)[1] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_random_trajectory_respects_bounds():
+    spec = RandomTrajectory()
+    for seed in range(5):
+        traj = spec.sample(np.random.default_rng(seed), 5.0)
+        t = np.linspace(0, 5, 5001)
+        pos, vel, acc = np.array([traj(x) for x in t]).T
+        lo, hi = spec.q1_range
+        assert pos.min() >= lo - 1e-12 and pos.max() <= hi + 1e-12
+        assert np.abs(vel).max() <= spec.max_velocity * (1 + 1e-6)
+        assert np.abs(acc).max() <= spec.max_acceleration * (1 + 1e-3)
+        assert_allclose(np.gradient(pos, t)[5:-5], vel[5:-5], atol=2e-3)  # vel is d pos/dt
+
+
+def test_user_and_array_references():
+    fn = lambda t: (-1.0 + 0.1 * t, 0.1, 0.0, 8.0)  # noqa: E731
+    env = gym.make("ConstrainedArm-v0", reference=fn, duration=0.1)
+    obs, _ = env.reset(seed=0)
+    assert obs[0] == pytest.approx(-1.0) and obs[8] == 8.0
+    t = np.linspace(0, 1, 11)
+    arr = ArrayReference(t, -1 + 0 * t, 0 * t, 0 * t, 5 + t)
+    env = gym.make("ConstrainedArm-v0", reference=arr, duration=0.5)
+    obs, _ = env.reset(seed=0)
+    assert obs[8] == pytest.approx(5.0)
+    with pytest.raises(ValueError, match="4 finite numbers"):
+        UserReference(lambda t: (0.0, float("nan"), 0.0, 1.0))(0.0)
+    with pytest.raises(ValueError, match="strictly increase"):
+        ArrayReference(t[::-1], t, t, t, t)
