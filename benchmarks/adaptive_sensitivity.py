@@ -32,7 +32,7 @@ def main() -> None:
     for name, (gains, duration) in CASES.items():
         res = evaluate({name: partial(adaptive_vsc, gains=gains)}, env_kwargs={"duration": duration}, keep_rollouts=True)
         rec = res.records[0]
-        rho = res.rollouts[(name, "paper", 0)].signals["rho_hat"][-1]
+        rho = res.rollouts[(name, "paper", 0, "analytic")].signals["rho_hat"][-1]
         print(f"| {name} | {rec['tracking_rms_deg']:.3f} | {rec['tracking_final_deg']:.3f} | "
               f"{rec['force_max']:.3f} | ({rho[0]:.2f}, {rho[1]:.2f}, {rho[2]:.2f}) |")  # fmt: skip
 

@@ -33,7 +33,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scenario (repeatable); default: paper. See --list.")
     p.add_argument("--seeds", type=int, default=1, help="number of seeds per pair: seeds 0..N-1")
     p.add_argument("--seed-start", type=int, default=0, help="first seed")
-    p.add_argument("--backend", default="analytic", choices=BACKENDS, help="simulation backend")
+    p.add_argument("--backend", "-b", action="append", choices=list(BACKENDS),
+                   help="simulation backend (repeatable, for a side-by-side table): analytic (exact "
+                   "model), mujoco (MuJoCo, bilateral equality), mujoco_contact (MuJoCo, drum contact); "
+                   "default: analytic")
     p.add_argument("--duration", type=float, default=None, help="override the episode length [s]")
     p.add_argument("--out", default=None, help="output folder (default: results/<first scenario>)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -74,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out or f"results/{scenarios[0]}")
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
 
-    total = len(controllers) * len(scenarios) * args.seeds
+    backends = args.backend or ["analytic"]
+    total = len(controllers) * len(scenarios) * args.seeds * len(backends)
     bar = None
     if not args.no_progress:
         from tqdm import tqdm
@@ -90,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     try:
-        result = evaluate(factories, scenarios, seeds, backend=args.backend, env_kwargs=env_kwargs,
+        result = evaluate(factories, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
                           keep_rollouts=not args.no_figures, on_record=on_record)  # fmt: skip
     except KeyboardInterrupt:
         if bar is not None:
@@ -107,15 +111,17 @@ def main(argv: list[str] | None = None) -> int:
     print(format_table(rows, TABLE_METRICS))
     for row in rows:
         if row["terminated"]:
-            print(f"note: {row['controller']} on {row['scenario']}: {row['terminated']} of {row['n']} episodes terminated early")
+            print(f"note: {row['controller']} on {row['scenario']} ({row['backend']}): "
+                  f"{row['terminated']} of {row['n']} episodes terminated early")
     written = [out / "metrics.json", out / "metrics.csv"]
     if not args.no_figures:
         from crobot_gym.plotting import paper_figures
 
-        for scenario in scenarios:
-            first_seed = seeds[0]
-            rollouts = {c: result.rollouts[(c, scenario, first_seed)] for c in controllers}
-            written += paper_figures(rollouts, out, scenario=scenario)
+        for b in backends:
+            for scenario in scenarios:
+                rollouts = {c: result.rollouts[(c, scenario, seeds[0], b)] for c in controllers}
+                prefix = scenario if b == "analytic" else f"{scenario}_{b}"
+                written += paper_figures(rollouts, out, scenario=prefix)
     print(f"\n{total} episodes in {elapsed:.1f} s; wrote " + ", ".join(str(p) for p in written))
     return 0
 

@@ -22,7 +22,12 @@ from crobot_gym.scenarios import get_scenario
 
 PolicyFactory = Callable[[ControlContext], Policy]
 ENTRY_POINT_GROUP = "crobot_gym.policies"
-BACKENDS = ("analytic",)
+#: Backend names of the evaluation: ``name -> gym.make keywords``.
+BACKENDS = {
+    "analytic": {"backend": "analytic"},
+    "mujoco": {"backend": "mujoco", "surface_model": "bilateral"},
+    "mujoco_contact": {"backend": "mujoco", "surface_model": "contact"},
+}
 
 _RUNTIME: dict[str, PolicyFactory] = {}
 
@@ -56,17 +61,19 @@ def get_policy_factory(name: str) -> PolicyFactory:
 
 @dataclass
 class EvaluationResult:
-    """Records (one dict per policy x scenario x seed) and, if kept, the rollouts by key."""
+    """Records (one dict per policy x scenario x seed x backend) and, if kept, the rollouts keyed
+    by ``(policy, scenario, seed, backend)``."""
 
     records: list[dict] = field(default_factory=list)
-    rollouts: dict[tuple[str, str, int], Rollout] = field(default_factory=dict)
+    rollouts: dict[tuple[str, str, int, str], Rollout] = field(default_factory=dict)
 
 
 def make_env(scenario: str, backend: str = "analytic", **env_kwargs) -> gym.Env:
-    """``gym.make("ConstrainedArm-v0")`` for a scenario and backend."""
+    """``gym.make("ConstrainedArm-v0")`` for a scenario and an evaluation backend name
+    (``analytic``, ``mujoco`` (bilateral equality), ``mujoco_contact`` (drum contact))."""
     if backend not in BACKENDS:
         raise ValueError(f"Unknown backend {backend!r}; known backends: {', '.join(BACKENDS)}.")
-    return gym.make("ConstrainedArm-v0", scenario=scenario, **env_kwargs)
+    return gym.make("ConstrainedArm-v0", scenario=scenario, **BACKENDS[backend], **env_kwargs)
 
 
 def evaluate(
@@ -74,7 +81,7 @@ def evaluate(
     scenarios: Sequence[str] = ("paper",),
     seeds: Iterable[int] = (0,),
     *,
-    backend: str = "analytic",
+    backend: str | Sequence[str] = "analytic",
     env_kwargs: dict | None = None,
     keep_rollouts: bool = False,
     on_record: Callable[[dict], None] | None = None,
@@ -85,7 +92,7 @@ def evaluate(
         policies: names (resolved with :func:`get_policy_factory`) or ``{name: factory}``.
         scenarios: scenario names (see :func:`crobot_gym.list_scenarios`).
         seeds: episode seeds.
-        backend: simulation backend.
+        backend: evaluation backend name(s), see :data:`BACKENDS`.
         env_kwargs: extra keywords for ``gym.make`` (for example ``duration``).
         keep_rollouts: also return each :class:`Rollout` (for figures).
         on_record: called with each record as soon as it is made (progress, partial saves).
@@ -98,25 +105,30 @@ def evaluate(
     factories = dict(policies) if isinstance(policies, dict) else {n: get_policy_factory(n) for n in policies}
     for s in scenarios:
         get_scenario(s)  # fail fast on unknown names
+    backends = [backend] if isinstance(backend, str) else list(backend)
+    for b in backends:
+        if b not in BACKENDS:
+            raise ValueError(f"Unknown backend {b!r}; known backends: {', '.join(BACKENDS)}.")
     seeds = list(seeds)
     result = EvaluationResult()
-    for scenario in scenarios:
-        env = make_env(scenario, backend, **(env_kwargs or {}))
-        context = env.unwrapped.control_context
-        for name, factory in factories.items():
-            policy = factory(context)
-            for seed in seeds:
-                r = run_episode(env, policy, seed=int(seed))
-                rec = {"controller": name, "scenario": scenario, "seed": int(seed), "backend": backend}
-                rec.update(compute_metrics(r))
-                rec.update(compute_us_per_step=r.compute_us_per_step, steps=r.steps,
-                           terminated=r.terminated, termination=r.termination)  # fmt: skip
-                result.records.append(rec)
-                if keep_rollouts:
-                    result.rollouts[(name, scenario, int(seed))] = r
-                if on_record is not None:
-                    on_record(rec)
-        env.close()
+    for b in backends:
+        for scenario in scenarios:
+            env = make_env(scenario, b, **(env_kwargs or {}))
+            context = env.unwrapped.control_context
+            for name, factory in factories.items():
+                policy = factory(context)
+                for seed in seeds:
+                    r = run_episode(env, policy, seed=int(seed))
+                    rec = {"controller": name, "scenario": scenario, "seed": int(seed), "backend": b}
+                    rec.update(compute_metrics(r))
+                    rec.update(compute_us_per_step=r.compute_us_per_step, steps=r.steps,
+                               terminated=r.terminated, termination=r.termination)  # fmt: skip
+                    result.records.append(rec)
+                    if keep_rollouts:
+                        result.rollouts[(name, scenario, int(seed), b)] = r
+                    if on_record is not None:
+                        on_record(rec)
+            env.close()
     return result
 
 
@@ -140,10 +152,10 @@ def summarize(records: list[dict], metrics: Sequence[str] | None = None) -> list
 
 def format_table(rows: list[dict], metrics: Sequence[str]) -> str:
     """A plain-text (Markdown) table of ``mean ± std`` per metric."""
-    head = ["scenario", "controller", "n"] + list(metrics)
+    head = ["scenario", "backend", "controller", "n"] + list(metrics)
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for row in rows:
-        cells = [row["scenario"], row["controller"], str(row["n"])]
+        cells = [row["scenario"], row["backend"], row["controller"], str(row["n"])]
         for m in metrics:
             mean, std = row[m], row[m + "_std"]
             cells.append(_fmt(mean) + ("" if row["n"] < 2 else f" ± {_fmt(std)}"))

@@ -118,7 +118,7 @@ def test_unknown_names_list_the_known_ones():
 def test_python_api_returns_records():
     res = evaluate(["fixed_vsc"], seeds=[0, 1], env_kwargs={"duration": 0.1}, keep_rollouts=True)
     assert [r["seed"] for r in res.records] == [0, 1]
-    assert ("fixed_vsc", "paper", 1) in res.rollouts
+    assert ("fixed_vsc", "paper", 1, "analytic") in res.rollouts
 
 
 def test_cli_end_to_end(tmp_path, capsys):
@@ -137,7 +137,7 @@ def test_cli_end_to_end(tmp_path, capsys):
                 "fig6_torque_joint1", "fig7_torque_joint2"):  # fmt: skip
         assert (out / f"paper_{fig}.png").stat().st_size > 1000
     table = capsys.readouterr().out
-    assert "| paper | fixed_vsc | 2 |" in table
+    assert "| paper | analytic | fixed_vsc | 2 |" in table
 
 
 def test_cli_rejects_unknown_controller(capsys):

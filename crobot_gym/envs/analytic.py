@@ -61,6 +61,19 @@ class AnalyticBackend:
         self.q1, self.qd1 = float(q), float(v)
         return float(f(self.q1, self.qd1, u1, u2)[1])
 
+    def get_state(self):
+        return self.q1, self.qd1
+
+    def set_state(self, state) -> None:
+        self.q1, self.qd1 = state
+
+    def extra_info(self) -> dict:
+        """The exact constraint never penetrates nor lifts off."""
+        return {"penetration": 0.0, "in_contact": True}
+
+    def close(self) -> None:
+        pass
+
     @property
     def q(self) -> tuple[float, float]:
         """Joint angles ``(q1, q2)`` [rad]."""

@@ -19,6 +19,26 @@ from crobot_gym.references import as_reference_spec
 from crobot_gym.scenarios import Scenario, get_scenario
 
 
+BACKENDS = ("analytic", "mujoco")
+
+
+def make_backend(name: str, plant: ConstrainedModel, control_period: float, *, n_substeps: int = 2,
+                 surface_model: str = "bilateral", mujoco_params=None, torque_limit: float = 150.0):  # fmt: skip
+    """The simulation backend ``name`` for ``plant``: ``"analytic"`` or ``"mujoco"``."""
+    if name == "analytic":
+        if surface_model != "bilateral":
+            raise ValueError(
+                f"surface_model={surface_model!r} needs backend='mujoco': the analytic backend is "
+                "the exact bilateral constraint."
+            )
+        return AnalyticBackend(plant, control_period, n_substeps)
+    if name == "mujoco":
+        from crobot_gym.envs.mujoco_backend import MujocoBackend
+
+        return MujocoBackend(plant, control_period, surface_model, mujoco_params, torque_limit)
+    raise ValueError(f"Unknown backend {name!r}; known backends: {', '.join(BACKENDS)}.")
+
+
 @dataclass(frozen=True)
 class RewardWeights:
     """Weights of the per-step cost; the reward is ``-dt * cost`` so the return is ``-integral``.
@@ -130,6 +150,9 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         torque_limit: float | None = None,
         reward_weights: RewardWeights | None = None,
         n_substeps: int = 2,
+        backend: str = "analytic",
+        surface_model: str = "bilateral",
+        mujoco_params=None,
         max_tracking_error: float = math.radians(45.0),
         max_joint_speed: float = 50.0,
         render_mode: str | None = None,
@@ -138,6 +161,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             self, scenario, params=params, nominal_params=nominal_params, surface=surface,
             reference=reference, duration=duration, control_period=control_period,
             torque_limit=torque_limit, reward_weights=reward_weights, n_substeps=n_substeps,
+            backend=backend, surface_model=surface_model, mujoco_params=mujoco_params,
             max_tracking_error=max_tracking_error, max_joint_speed=max_joint_speed,
             render_mode=render_mode,
         )  # fmt: skip
@@ -160,7 +184,9 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         self.render_mode = render_mode
 
         self.plant = ConstrainedModel(sc.plant, sc.surface)
-        self.backend = AnalyticBackend(self.plant, sc.control_period, n_substeps)
+        self.backend = make_backend(backend, self.plant, sc.control_period, n_substeps=n_substeps,
+                                    surface_model=surface_model, mujoco_params=mujoco_params,
+                                    torque_limit=sc.torque_limit)  # fmt: skip
         self.dt = sc.control_period
         self.n_steps = int(round(sc.duration / self.dt))
         self.control_context = ControlContext(
@@ -207,16 +233,16 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         saturated = bool(np.any(applied != u))
         u1, u2 = float(applied[0]), float(applied[1])
 
-        prev = (self.backend.q1, self.backend.qd1, self._lam)
+        prev, prev_lam = self.backend.get_state(), self._lam
         with np.errstate(all="ignore"):
             lam = self.backend.step(u1, u2)
         self._k += 1
         t = self._k * self.dt
         termination = None
-        if not (math.isfinite(lam) and math.isfinite(self.backend.q1) and math.isfinite(self.backend.qd1)
-                and all(map(math.isfinite, self.backend.q))):  # fmt: skip
+        if not (math.isfinite(lam) and all(map(math.isfinite, (*self.backend.q, *self.backend.qd)))):
             termination = "non_finite"
-            self.backend.q1, self.backend.qd1, lam = prev
+            self.backend.set_state(prev)
+            lam = prev_lam
         self._lam = lam
         obs = self._observe(t)
         q1, q2, qd1, qd2 = obs[0], obs[1], obs[2], obs[3]
@@ -245,6 +271,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             "torque": applied,
             "saturated": saturated,
             "constraint_residual": float(self.plant.psi(q1, q2)),
+            **self.backend.extra_info(),
             "reward_tracking": r_track,
             "reward_force": r_force,
             "reward_torque": r_torque,
@@ -283,3 +310,4 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self.backend.close()

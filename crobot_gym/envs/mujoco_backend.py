@@ -1,0 +1,276 @@
+"""MuJoCo backend: the same arm in a physics engine, held by an equality or pressed on a drum.
+
+The MJCF model is generated from the same :class:`ArmParams` and :class:`Circle` as the analytic
+backend (:func:`build_mjcf`), so a parameter change reaches both. Two surface models:
+
+- ``"bilateral"``: the paper's holonomic constraint, as a MuJoCo tendon equality that holds the
+  length of a spatial tendon from the circle's centre to the end-effector at ``r``
+  (``|p - c| = r`` is ``psi(q) = 0``). MuJoCo's constraints are soft; ``solref``/``solimp``
+  default to the stiffest the time step allows, so trajectories match the analytic backend.
+- ``"contact"``: the end-effector, a small sphere, presses on a rigid drum (a cylinder along z)
+  centred on the circle's centre, through MuJoCo's soft contact. The drum's radius is
+  ``r - ee_radius``, so the end-effector's centre is on the circle at zero penetration, on the
+  outside, where a positive lambda (a push out of the circle) holds it. Frictionless by default.
+  The arm can lift off: ``in_contact`` is then ``False`` and the sensor reads lambda = 0.
+
+lambda is read from the solver: the generalised constraint force ``qfrc_constraint`` equals
+``J^T lambda`` for the paper's ``J``, so ``lambda = J qfrc / (J J^T)`` [N/m], with the same sign
+and unit as the analytic backend (the normal force in newtons is ``lambda |grad phi| = 2 r lambda``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from crobot_gym.model.constrained import ConstrainedModel
+
+SURFACE_MODELS = ("bilateral", "contact")
+
+
+def _import_mujoco():
+    try:
+        import mujoco
+    except ImportError as exc:
+        from gymnasium.error import DependencyNotInstalled
+
+        raise DependencyNotInstalled(
+            'The MuJoCo backend needs the mujoco package: pip install "crobot-gym[mujoco]" '
+            '(the analytic backend, backend="analytic", works without it).'
+        ) from exc
+    return mujoco
+
+
+@dataclass(frozen=True)
+class MujocoParams:
+    """Engine settings of the MuJoCo backend.
+
+    Attributes:
+        timestep: physics step [s]; the control period must be a whole number of them.
+        integrator: MuJoCo integrator (``"RK4"``, ``"implicitfast"``, ``"Euler"``).
+        equality_solref: ``(timeconst [s], dampratio)`` of the bilateral constraint; MuJoCo
+            keeps ``timeconst >= 2 timestep``, the default is that bound for 0.25 ms.
+        equality_solimp: impedance of the bilateral constraint (close to 1: nearly hard).
+        contact_stiffness: drum contact stiffness ``k`` of MuJoCo's direct ``solref = (-k, -b)``:
+            the contact's reference acceleration is ``-b v - k depth``, so ``k`` is in 1/s^2
+            (per unit effective mass; times the end-effector's effective radial mass, about
+            1 kg here, it is N/m). Default 2e5: about 0.1 mm of penetration at lambda = 10.
+        contact_damping: ``b`` of the same law [1/s].
+        contact_solimp: impedance of the contact.
+        friction: sliding friction coefficient; 0 is frictionless (``condim=1``).
+        ee_radius: radius of the end-effector sphere [m].
+    """
+
+    timestep: float = 0.00025
+    integrator: str = "RK4"
+    equality_solref: tuple[float, float] = (0.0005, 1.0)
+    equality_solimp: tuple[float, float, float] = (0.9999, 0.9999, 0.001)
+    contact_stiffness: float = 2.0e5
+    contact_damping: float = 2.0e3
+    contact_solimp: tuple[float, float, float] = (0.99, 0.99, 0.001)
+    friction: float = 0.0
+    ee_radius: float = 0.02
+
+    def __post_init__(self) -> None:
+        if not (self.timestep > 0 and math.isfinite(self.timestep)):
+            raise ValueError(f"MujocoParams.timestep must be > 0, got {self.timestep}.")
+        if self.integrator not in ("RK4", "implicitfast", "implicit", "Euler"):
+            raise ValueError(f"MujocoParams.integrator must be RK4, implicitfast, implicit or Euler, got {self.integrator!r}.")
+        if self.contact_stiffness <= 0 or self.contact_damping < 0 or self.friction < 0 or self.ee_radius <= 0:
+            raise ValueError("MujocoParams needs contact_stiffness > 0, contact_damping >= 0, friction >= 0, ee_radius > 0.")
+
+
+def build_mjcf(model: ConstrainedModel, surface_model: str, mj: MujocoParams, torque_limit: float) -> str:
+    """The MJCF text of the arm and surface, every number from the parameter dataclasses."""
+    if surface_model not in SURFACE_MODELS:
+        raise ValueError(f"surface_model must be one of {SURFACE_MODELS}, got {surface_model!r}.")
+    p, s = model.params, model.surface
+    cx, cy = s.centre
+    j1, j2 = p.rotor_inertia
+    tiny = 1e-9  # point masses (the paper's model): negligible rotational inertia about the mass
+    length0 = math.hypot(p.l1 + p.l2 - cx, -cy)  # spatial tendon length at qpos0 = (0, 0)
+    if surface_model == "bilateral":
+        surface = f"""
+  <tendon>
+    <!-- |p - c|: the paper's psi(q) = |p - c|^2 - r^2 = 0 holds it at r -->
+    <spatial name="radius"><site site="centre"/><site site="ee"/></spatial>
+  </tendon>
+  <equality>
+    <!-- polycoef[0] is relative to the tendon length at qpos0 ({length0:.6g} m) -->
+    <tendon name="circle" tendon1="radius" polycoef="{s.radius - length0:.12g} 0 0 0 0"
+            solref="{mj.equality_solref[0]:g} {mj.equality_solref[1]:g}"
+            solimp="{' '.join(f'{v:g}' for v in mj.equality_solimp)}"/>
+  </equality>"""
+        drum = ""
+        ee_geom = ""
+    else:
+        condim = 1 if mj.friction == 0 else 3
+        surface = ""
+        drum = f"""
+    <!-- the rigid drum: radius r - ee_radius so the end-effector's centre touches at |p - c| = r -->
+    <geom name="drum" type="cylinder" pos="{cx:g} {cy:g} 0" size="{s.radius - mj.ee_radius:.12g} 0.05"
+          contype="1" conaffinity="1"
+          condim="{condim}" friction="{mj.friction:g} 0 0" rgba="0.6 0.6 0.6 1"
+          solref="{-mj.contact_stiffness:g} {-mj.contact_damping:g}"
+          solimp="{' '.join(f'{v:g}' for v in mj.contact_solimp)}"/>"""
+        ee_geom = f"""
+          <geom name="ee" type="sphere" size="{mj.ee_radius:g}" mass="0" contype="1" conaffinity="1"
+                condim="{condim}" friction="{mj.friction:g} 0 0" rgba="0.9 0.3 0.2 1"/>"""
+    return f"""<mujoco model="constrained_two_link_arm">
+  <!-- Generated by crobot_gym.envs.mujoco_backend.build_mjcf from ArmParams / Circle:
+       Su & Stepanenko, Sec. 4 (l1 = {p.l1:g} m, l2 = {p.l2:g} m, m1 = {p.m1:g} kg, m2 = {p.m2:g} kg). -->
+  <compiler angle="radian"/>
+  <!-- gravity along +y of the model frame, as the paper's G(q) is printed; g = {p.g:g} m/s^2 -->
+  <option timestep="{mj.timestep:g}" gravity="0 {p.g:g} 0" integrator="{mj.integrator}"/>
+  <default>
+    <joint type="hinge" axis="0 0 1" damping="0" limited="false"/>
+    <geom contype="0" conaffinity="0"/>
+    <default class="link"><geom type="capsule" size="0.02" mass="0" rgba="0.2 0.35 0.8 1"/></default>
+  </default>
+  <worldbody>
+    <light pos="0 0 4" dir="0 0 -1"/>
+    <site name="centre" pos="{cx:g} {cy:g} 0" size="0.01"/>{drum}
+    <body name="link1">
+      <!-- rotor inertia J1 on the diagonal of D: MuJoCo's armature -->
+      <joint name="joint1" armature="{j1:g}"/>
+      <!-- point mass m1 at the tip of link 1 (the elbow) -->
+      <inertial pos="{p.l1:g} 0 0" mass="{p.m1:g}" diaginertia="{tiny:g} {tiny:g} {tiny:g}"/>
+      <geom name="link1" class="link" fromto="0 0 0 {p.l1:g} 0 0"/>
+      <body name="link2" pos="{p.l1:g} 0 0">
+        <joint name="joint2" armature="{j2:g}"/>
+        <!-- point mass m2 at the tip of link 2 (the end-effector) -->
+        <inertial pos="{p.l2:g} 0 0" mass="{p.m2:g}" diaginertia="{tiny:g} {tiny:g} {tiny:g}"/>
+        <geom name="link2" class="link" fromto="0 0 0 {p.l2:g} 0 0"/>
+        <body name="end_effector" pos="{p.l2:g} 0 0">
+          <site name="ee" size="0.01"/>{ee_geom}
+        </body>
+      </body>
+    </body>
+  </worldbody>{surface}
+  <actuator>
+    <motor name="joint1" joint="joint1" gear="1" ctrllimited="true" ctrlrange="{-torque_limit:g} {torque_limit:g}"/>
+    <motor name="joint2" joint="joint2" gear="1" ctrllimited="true" ctrlrange="{-torque_limit:g} {torque_limit:g}"/>
+  </actuator>
+</mujoco>
+"""
+
+
+class MujocoBackend:
+    """Steps a MuJoCo model of the arm over control periods (the backend interface of the env).
+
+    Args:
+        model: the plant (its parameters and surface generate the MJCF).
+        control_period: torque hold time [s], a whole number of ``mj.timestep``.
+        surface_model: ``"bilateral"`` or ``"contact"``.
+        mj: engine settings.
+        torque_limit: actuator limit [N m].
+    """
+
+    name = "mujoco"
+
+    def __init__(self, model: ConstrainedModel, control_period: float, surface_model: str = "bilateral",
+                 mj: MujocoParams | None = None, torque_limit: float = 150.0):  # fmt: skip
+        mujoco = _import_mujoco()
+        self._mujoco = mujoco
+        self.model = model
+        self.surface_model = surface_model
+        self.mj = mj or MujocoParams()
+        n = control_period / self.mj.timestep
+        if abs(n - round(n)) > 1e-9 or round(n) < 1:
+            raise ValueError(
+                f"control_period ({control_period} s) must be a whole number of MuJoCo time steps "
+                f"({self.mj.timestep} s); change one of them."
+            )
+        self.n_substeps = int(round(n))
+        self.xml = build_mjcf(model, surface_model, self.mj, torque_limit)
+        self.mjmodel = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.mjmodel)
+        self._ee_site = mujoco.mj_name2id(self.mjmodel, mujoco.mjtObj.mjOBJ_SITE, "ee")
+        self._drum = mujoco.mj_name2id(self.mjmodel, mujoco.mjtObj.mjOBJ_GEOM, "drum")
+        self.lam = 0.0
+        self.in_contact = surface_model == "bilateral"
+
+    # --------------------------------------------------------------- interface
+    def reset(self, q1: float, qd1: float) -> None:
+        q2 = float(self.model.sigma(q1))
+        if not math.isfinite(q2):
+            raise ValueError(
+                f"The initial angle q1 = {math.degrees(q1):.2f} deg puts the end-effector out of "
+                "reach of the surface; start inside the reachable arc."
+            )
+        J1, J2 = self.model.jacobian(q1, q2)
+        mujoco = self._mujoco
+        mujoco.mj_resetData(self.mjmodel, self.data)
+        self.data.qpos[:] = (q1, q2)
+        self.data.qvel[:] = (qd1, -J1 / J2 * qd1)
+        mujoco.mj_forward(self.mjmodel, self.data)
+        self.lam = 0.0
+
+    def step(self, u1: float, u2: float) -> float:
+        d = self.data
+        d.ctrl[:] = (u1, u2)
+        for _ in range(self.n_substeps):
+            self._mujoco.mj_step(self.mjmodel, d)
+        # mj_step leaves qfrc_constraint of the state it started from: recompute at the end.
+        self._mujoco.mj_forward(self.mjmodel, d)
+        self.lam = self._read_lambda()
+        return self.lam
+
+    def get_state(self):
+        return self.data.qpos.copy(), self.data.qvel.copy(), float(self.data.time)
+
+    def set_state(self, state) -> None:
+        qpos, qvel, t = state
+        self.data.qpos[:], self.data.qvel[:], self.data.time = qpos, qvel, t
+        self._mujoco.mj_forward(self.mjmodel, self.data)
+
+    @property
+    def q(self) -> tuple[float, float]:
+        return float(self.data.qpos[0]), float(self.data.qpos[1])
+
+    @property
+    def qd(self) -> tuple[float, float]:
+        return float(self.data.qvel[0]), float(self.data.qvel[1])
+
+    def extra_info(self) -> dict:
+        """``penetration`` [m] (depth inside the circle, 0 when outside), ``in_contact``."""
+        x, y = self.data.site_xpos[self._ee_site][:2]
+        cx, cy = self.model.surface.centre
+        depth = self.model.surface.radius - math.hypot(x - cx, y - cy)
+        return {"penetration": max(depth, 0.0), "in_contact": self.in_contact}
+
+    # ---------------------------------------------------------------- helpers
+    def _read_lambda(self) -> float:
+        d = self.data
+        if self.surface_model == "contact":
+            self.in_contact = any(
+                self._drum in (d.contact[i].geom1, d.contact[i].geom2) and d.efc_force[d.contact[i].efc_address] != 0.0
+                for i in range(d.ncon)
+            )
+            if not self.in_contact:
+                return 0.0
+        q1, q2 = self.q
+        J1, J2 = self.model.jacobian(q1, q2)
+        f = d.qfrc_constraint
+        return float((J1 * f[0] + J2 * f[1]) / (J1 * J1 + J2 * J2))
+
+    def render(self, width: int = 400, height: int = 400) -> np.ndarray:
+        """An RGB frame from MuJoCo's renderer (needs an OpenGL context: MUJOCO_GL=egl or osmesa)."""
+        mujoco = self._mujoco
+        if getattr(self, "_renderer", None) is None:
+            self._renderer = mujoco.Renderer(self.mjmodel, height, width)
+            cam = mujoco.MjvCamera()
+            cam.lookat[:] = (*self.model.surface.centre, 0.0)
+            cam.distance = 4.0 * (self.model.params.l1 + self.model.params.l2)
+            cam.elevation, cam.azimuth = -90.0, 90.0
+            self._camera = cam
+        self._renderer.update_scene(self.data, camera=self._camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        r = getattr(self, "_renderer", None)
+        if r is not None:
+            r.close()
+            self._renderer = None
