@@ -109,30 +109,44 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     time limit). Termination, with ``info["termination"]`` saying why, when the tracking error
     exceeds ``max_tracking_error`` (``"tracking_error"``), a joint speed exceeds
     ``max_joint_speed`` (``"joint_speed"``), or the state stops being finite
-    (``"non_finite"``: the last finite observation is returned). Otherwise
-    ``info["termination"]`` is ``None``.
+    (``"non_finite"``: the last finite observation is returned), or, with
+    ``terminate_on_contact_loss=True`` on the ``contact`` surface, when the end-effector lifts
+    off the drum (``"contact_lost"``). Otherwise ``info["termination"]`` is ``None``; by
+    default a lift-off does not end the episode: the force sensor reads ``lambda = 0``,
+    ``info["in_contact"]`` is ``False`` and the arm moves freely until it touches again.
 
     ## Info
     ``t`` [s], ``tracking_error`` [rad], ``tracking_error_deg``, ``force_error`` [N/m],
     ``lambda``, ``lambda_d`` [N/m], ``normal_force``, ``normal_force_d`` [N],
     ``torque`` (applied, after clipping) [N m], ``saturated``, ``constraint_residual`` [m^2],
+    ``penetration`` [m] (depth of the end-effector inside the circle; 0 on the analytic
+    backend), ``in_contact`` (always ``True`` for a bilateral constraint),
     ``reward_tracking``, ``reward_force``, ``reward_torque``, ``termination``.
 
     ## Arguments
     ``gym.make("ConstrainedArm-v0", scenario="paper", params=None, nominal_params=None,
     surface=None, reference=None, duration=None, control_period=None, torque_limit=None,
-    reward_weights=None, n_substeps=2, max_tracking_error=math.radians(45), max_joint_speed=50,
-    render_mode=None)``. ``scenario`` (a registered name or a
+    reward_weights=None, n_substeps=2, backend="analytic", surface_model="bilateral",
+    mujoco_params=None, max_tracking_error=math.radians(45), max_joint_speed=50,
+    terminate_on_contact_loss=False, render_mode=None)``. ``scenario`` (a registered name or a
     :class:`~crobot_gym.scenarios.Scenario`) gives every default; the other keywords override
     its parts: ``params`` the plant's :class:`ArmParams`, ``nominal_params`` those given to
     controllers, ``surface`` a :class:`Circle`, ``reference`` a reference spec, a callable
     ``t -> (q1d, q1d', q1d'', lambda_d)`` or ``"paper"``/``"random"``, ``duration`` [s],
     ``control_period`` [s], ``torque_limit`` [N m], ``reward_weights`` a
-    :class:`RewardWeights`; ``n_substeps`` RK4 steps per control period.
-    Render modes: ``"rgb_array"`` (a 2-D drawing of the arm, circle and force) and ``"human"``.
+    :class:`RewardWeights`; ``n_substeps`` RK4 steps per control period (analytic backend).
+    ``backend="analytic"`` integrates the exact constrained model; ``backend="mujoco"`` simulates
+    the same arm in MuJoCo (``pip install "crobot-gym[mujoco]"``) with
+    ``surface_model="bilateral"`` (a MuJoCo equality holding the circle) or ``"contact"`` (the
+    end-effector pressing on a rigid drum through MuJoCo's soft contact, which it can leave);
+    ``mujoco_params`` a :class:`~crobot_gym.envs.mujoco_backend.MujocoParams` (time step,
+    stiffness, damping, friction...).
+    Render modes: ``"rgb_array"`` and ``"human"``: a 2-D drawing of the arm, circle and force,
+    or MuJoCo's renderer on the MuJoCo backend where an OpenGL context exists (set
+    ``MUJOCO_GL=egl`` or ``osmesa``; without one, a warning and the 2-D drawing).
 
     ## Version History
-    * v0: initial version (analytic backend).
+    * v0: initial version (analytic and MuJoCo backends).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -155,6 +169,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         mujoco_params=None,
         max_tracking_error: float = math.radians(45.0),
         max_joint_speed: float = 50.0,
+        terminate_on_contact_loss: bool = False,
         render_mode: str | None = None,
     ):
         EzPickle.__init__(
@@ -163,7 +178,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             torque_limit=torque_limit, reward_weights=reward_weights, n_substeps=n_substeps,
             backend=backend, surface_model=surface_model, mujoco_params=mujoco_params,
             max_tracking_error=max_tracking_error, max_joint_speed=max_joint_speed,
-            render_mode=render_mode,
+            terminate_on_contact_loss=terminate_on_contact_loss, render_mode=render_mode,
         )  # fmt: skip
         sc = get_scenario(scenario)
         overrides = {
@@ -181,6 +196,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         self.reward_weights = reward_weights or RewardWeights()
         self.max_tracking_error = float(max_tracking_error)
         self.max_joint_speed = float(max_joint_speed)
+        self.terminate_on_contact_loss = bool(terminate_on_contact_loss)
         self.render_mode = render_mode
 
         self.plant = ConstrainedModel(sc.plant, sc.surface)
@@ -257,6 +273,9 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
                 termination = "tracking_error"
             elif max(abs(qd1), abs(qd2)) > self.max_joint_speed:
                 termination = "joint_speed"
+        extra = self.backend.extra_info()
+        if termination is None and self.terminate_on_contact_loss and not extra["in_contact"]:
+            termination = "contact_lost"
         truncated = termination is None and self._k >= self.n_steps
         scale = float(self.plant.normal_force(q1, q2, 1.0))
         info = {
@@ -271,7 +290,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             "torque": applied,
             "saturated": saturated,
             "constraint_residual": float(self.plant.psi(q1, q2)),
-            **self.backend.extra_info(),
+            **extra,
             "reward_tracking": r_track,
             "reward_force": r_force,
             "reward_torque": r_torque,
@@ -294,9 +313,11 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         if self.render_mode is None:
             gym.logger.warn('render() called without a render_mode; pass render_mode="rgb_array" or "human" to gym.make.')
             return None
-        from crobot_gym.envs.rendering import draw_arm
+        frame = self._mujoco_frame() if hasattr(self.backend, "render") else None
+        if frame is None:
+            from crobot_gym.envs.rendering import draw_arm
 
-        frame = draw_arm(self.plant, self._obs, self._last_info)
+            frame = draw_arm(self.plant, self._obs, self._last_info)
         if self.render_mode == "rgb_array":
             return frame
         if self._renderer is None:
@@ -305,6 +326,20 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             self._renderer = HumanWindow()
         self._renderer.show(frame, 1.0 / self.metadata["render_fps"])
         return None
+
+    def _mujoco_frame(self):
+        """MuJoCo's renderer where an OpenGL context exists, else None (once warned)."""
+        if getattr(self, "_mujoco_render_failed", False):
+            return None
+        try:
+            return self.backend.render()
+        except Exception as exc:  # no EGL/OSMesa/GLFW context: fall back to the 2-D drawing
+            self._mujoco_render_failed = True
+            gym.logger.warn(
+                f"MuJoCo could not render ({type(exc).__name__}: {exc}); falling back to the 2-D "
+                "drawing. Set MUJOCO_GL=egl (or osmesa) before importing mujoco for MuJoCo's renderer."
+            )
+            return None
 
     def close(self):
         if self._renderer is not None:

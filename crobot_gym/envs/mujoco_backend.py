@@ -112,7 +112,7 @@ def build_mjcf(model: ConstrainedModel, surface_model: str, mj: MujocoParams, to
     <!-- the rigid drum: radius r - ee_radius so the end-effector's centre touches at |p - c| = r -->
     <geom name="drum" type="cylinder" pos="{cx:g} {cy:g} 0" size="{s.radius - mj.ee_radius:.12g} 0.05"
           contype="1" conaffinity="1"
-          condim="{condim}" friction="{mj.friction:g} 0 0" rgba="0.6 0.6 0.6 1"
+          condim="{condim}" friction="{mj.friction:g} 0 0" rgba="0.6 0.6 0.6 0.35"
           solref="{-mj.contact_stiffness:g} {-mj.contact_damping:g}"
           solimp="{' '.join(f'{v:g}' for v in mj.contact_solimp)}"/>"""
         ee_geom = f"""
@@ -127,10 +127,10 @@ def build_mjcf(model: ConstrainedModel, surface_model: str, mj: MujocoParams, to
   <default>
     <joint type="hinge" axis="0 0 1" damping="0" limited="false"/>
     <geom contype="0" conaffinity="0"/>
-    <default class="link"><geom type="capsule" size="0.02" mass="0" rgba="0.2 0.35 0.8 1"/></default>
+    <default class="link"><geom type="capsule" size="0.035" mass="0" rgba="0.2 0.35 0.8 1"/></default>
   </default>
   <worldbody>
-    <light pos="0 0 4" dir="0 0 -1"/>
+    <light pos="0 0 -4" dir="0 0 1"/>
     <site name="centre" pos="{cx:g} {cy:g} 0" size="0.01"/>{drum}
     <body name="link1">
       <!-- rotor inertia J1 on the diagonal of D: MuJoCo's armature -->
@@ -263,8 +263,8 @@ class MujocoBackend:
             self._renderer = mujoco.Renderer(self.mjmodel, height, width)
             cam = mujoco.MjvCamera()
             cam.lookat[:] = (*self.model.surface.centre, 0.0)
-            cam.distance = 4.0 * (self.model.params.l1 + self.model.params.l2)
-            cam.elevation, cam.azimuth = -90.0, 90.0
+            cam.distance = 2.6 * (self.model.params.l1 + self.model.params.l2)
+            cam.elevation, cam.azimuth = 90.0, 90.0  # from -z: +y (gravity) points down, as in the 2-D drawing
             self._camera = cam
         self._renderer.update_scene(self.data, camera=self._camera)
         return self._renderer.render()

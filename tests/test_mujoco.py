@@ -1,0 +1,194 @@
+"""MuJoCo backend: the model, agreement with the analytic backend, contact, determinism."""
+
+import builtins
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import crobot_gym  # noqa: F401
+from baselines import CONTROLLERS
+from crobot_gym.metrics import compute_metrics
+from crobot_gym.model import ArmParams, Circle, ConstrainedModel
+from crobot_gym.rollout import run_episode
+
+mujoco = pytest.importorskip("mujoco")
+from crobot_gym.envs.mujoco_backend import MujocoBackend, MujocoParams  # noqa: E402
+
+
+def _no_warnings(data):
+    return int(np.sum(data.warning.number)) == 0
+
+
+@pytest.mark.parametrize("surface_model", ["bilateral", "contact"])
+def test_model_compiles_steps_without_warnings_and_matches_the_dataclasses(surface_model):
+    params = ArmParams(l1=1.1, l2=0.7, m1=0.6, m2=0.4, g=9.81, rotor_inertia=(0.3, 0.1))
+    plant = ConstrainedModel(params, Circle.through_elbow_angle(params, np.radians(75)))
+    b = MujocoBackend(plant, 0.002, surface_model, torque_limit=77.0)
+    m = b.mjmodel
+    body = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
+    assert m.body_mass[body("link1")] == pytest.approx(params.m1)
+    assert m.body_mass[body("link2")] == pytest.approx(params.m2)
+    assert m.body_ipos[body("link1")][0] == pytest.approx(params.l1)  # point mass at the tip
+    assert m.body_pos[body("link2")][0] == pytest.approx(params.l1)
+    assert m.body_ipos[body("link2")][0] == pytest.approx(params.l2)
+    assert m.dof_armature.tolist() == pytest.approx(list(params.rotor_inertia))
+    assert m.opt.gravity.tolist() == pytest.approx([0.0, params.g, 0.0])  # +y, as in the paper
+    assert m.actuator_ctrlrange.tolist() == [[-77.0, 77.0]] * 2
+    for name in ("joint1", "joint2"):
+        assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name) >= 0
+        assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, name) >= 0
+    # The mass matrix MuJoCo builds is D(q) of (27) with the rotor inertias.
+    b.reset(-0.7, 0.0)
+    M = np.zeros((2, 2))
+    mujoco.mj_fullM(m, b.data, M)
+    np.testing.assert_allclose(M, plant.arm.inertia_matrix(np.array(b.q)), atol=1e-8)
+    if surface_model == "bilateral":
+        assert m.tendon_length0[0] == pytest.approx(params.l1 + params.l2)
+    for _ in range(200):
+        b.step(3.0, 8.0)
+    assert _no_warnings(b.data)
+
+
+def _replay(surface_model, torques):
+    env = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model=surface_model)
+    env.reset(seed=0)
+    obs = [env.step(u)[0] for u in torques]
+    return np.array(obs), env
+
+
+@pytest.fixture(scope="module")
+def analytic_runs():
+    env = gym.make("ConstrainedArm-v0")
+    ctx = env.unwrapped.control_context
+    return {name: run_episode(env, f(ctx), seed=0) for name, f in CONTROLLERS.items()}
+
+
+def test_bilateral_matches_analytic_under_the_same_torques(analytic_runs):
+    """Open loop: the analytic run's torques replayed in MuJoCo. The equality has
+    solimp = 0.9999 (1e-4 of the constraint left to the regulariser) and a 0.5 ms time constant,
+    at a 0.25 ms RK4 step; measured differences are ~1e-8 rad and ~1e-8 N/m. Tolerances,
+    100 times that: 1e-6 rad on q, 1e-6 rad/s on q', 1e-5 N/m on lambda after the first step."""
+    ref = analytic_runs["fixed_vsc"]
+    obs, env = _replay("bilateral", ref.u)
+    np.testing.assert_allclose(obs[:, :2], ref.obs[:, :2], atol=1e-6)
+    np.testing.assert_allclose(obs[:, 2:4], ref.obs[:, 2:4], atol=1e-6)
+    np.testing.assert_allclose(obs[1:, 4], ref.obs[1:, 4], atol=1e-5)
+    assert _no_warnings(env.unwrapped.backend.data)
+
+
+# Closed loop, each baseline. Bilateral: 0.1% + 1e-4 absolute (the open-loop agreement above).
+# Contact: 3% + 2e-3 absolute: the drum's compliance (about 0.1 mm at lambda = 10) changes the
+# force loop slightly; computed torque's tiny force error (0.003 N/m) moves by 3%.
+TOL = {"mujoco": (1e-3, 1e-4), "mujoco_contact": (3e-2, 2e-3)}
+KEYS = ("tracking_rms_deg", "tracking_max_deg", "force_rms", "force_max", "torque_rms")
+
+
+@pytest.mark.parametrize("backend", list(TOL))
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_baselines_give_the_same_metrics_on_mujoco(analytic_runs, backend, name):
+    from crobot_gym.evaluation import make_env
+
+    env = make_env("paper", backend)
+    r = run_episode(env, CONTROLLERS[name](env.unwrapped.control_context), seed=0)
+    assert r.truncated and not r.terminated
+    a, b = compute_metrics(analytic_runs[name]), compute_metrics(r)
+    rel, abs_ = TOL[backend]
+    for k in KEYS:
+        assert abs(a[k] - b[k]) <= rel * abs(a[k]) + abs_, (k, a[k], b[k])
+
+
+def test_contact_lambda_nonnegative_and_lift_off_is_reported():
+    env = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact")
+    env.reset(seed=0)
+    ctrl = CONTROLLERS["fixed_vsc"](env.unwrapped.control_context)
+    obs, _ = env.reset(seed=0)
+    for _ in range(500):
+        obs, *_, info = env.step(ctrl(obs))
+        assert info["in_contact"] and obs[4] >= 0.0
+        assert 0.0 <= info["penetration"] < 1e-3
+    for _ in range(50):  # a negative u2 pulls the end-effector off the drum
+        obs, _, te, tr, info = env.step(np.array([0.0, -30.0]))
+        assert obs[4] >= 0.0
+        if not info["in_contact"]:
+            break
+    # Reported, the sensor reads 0, and by default the episode goes on.
+    assert not info["in_contact"] and obs[4] == 0.0 and info["penetration"] == 0.0
+    assert not te and info["termination"] is None
+
+    env = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact", terminate_on_contact_loss=True)
+    env.reset(seed=0)
+    for _ in range(200):
+        *_, te, tr, info = env.step(np.array([0.0, -30.0]))
+        if te:
+            break
+    assert te and info["termination"] == "contact_lost"
+
+
+@pytest.mark.parametrize("surface_model", ["bilateral", "contact"])
+def test_mujoco_determinism(surface_model):
+    def run():
+        env = gym.make("ConstrainedArm-v0", scenario="random_reference", backend="mujoco", surface_model=surface_model)
+        obs, _ = env.reset(seed=11)
+        rng = np.random.default_rng(0)
+        out = [obs]
+        for _ in range(200):
+            out.append(env.step(rng.uniform(-10, 10, 2))[0])
+        return np.array(out)
+
+    assert np.array_equal(run(), run())
+
+
+def test_gymnasium_check_env_on_mujoco():
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*(normalized|infinity).*")  # as in test_env.py
+        check_env(gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact").unwrapped, skip_render_check=True)
+
+
+def test_render_falls_back_to_the_drawing_with_a_message(monkeypatch):
+    env = gym.make("ConstrainedArm-v0", backend="mujoco", render_mode="rgb_array")
+    env.reset(seed=0)
+
+    def broken():
+        raise RuntimeError("no OpenGL context")
+
+    monkeypatch.setattr(env.unwrapped.backend, "render", broken)
+    with pytest.warns(UserWarning, match="MUJOCO_GL=egl"):
+        frame = env.render()
+    assert frame.shape == (400, 400, 3)
+
+
+def test_missing_mujoco_gives_install_hint(monkeypatch):
+    from gymnasium.error import DependencyNotInstalled
+
+    real_import = builtins.__import__
+
+    def fake_import(name, *args, **kwargs):
+        if name == "mujoco" or name.startswith("mujoco."):
+            raise ImportError("No module named 'mujoco'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.delitem(sys.modules, "mujoco", raising=False)
+    monkeypatch.setattr(builtins, "__import__", fake_import)
+    with pytest.raises(DependencyNotInstalled, match=r'pip install "crobot-gym\[mujoco\]"'):
+        gym.make("ConstrainedArm-v0", backend="mujoco")
+    env = gym.make("ConstrainedArm-v0")  # the analytic backend does not need it
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+
+
+def test_bad_mujoco_options():
+    with pytest.raises(ValueError, match="whole number of MuJoCo time steps"):
+        gym.make("ConstrainedArm-v0", backend="mujoco", control_period=0.0021)
+    with pytest.raises(ValueError, match="surface_model must be one of"):
+        gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="soft")
+    with pytest.raises(ValueError, match="needs backend='mujoco'"):
+        gym.make("ConstrainedArm-v0", surface_model="contact")
+    with pytest.raises(ValueError, match="Unknown backend"):
+        gym.make("ConstrainedArm-v0", backend="bullet")
+    with pytest.raises(ValueError, match="contact_stiffness"):
+        MujocoParams(contact_stiffness=-1.0)
