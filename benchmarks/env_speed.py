@@ -2,6 +2,8 @@
 
     python benchmarks/env_speed.py [--steps 20000] [--repeats 5]
 
+The MuJoCo rows (8 RK4 steps of 0.25 ms per 2 ms control period) appear when mujoco is installed.
+
 Both envs are made with gym.make (same wrappers) and stepped with a constant action; each is
 timed ``--repeats`` times, interleaved, and the medians and their ratio are printed. Nothing
 here is asserted: the machines are shared and noisy, read the ratio.
@@ -43,6 +45,14 @@ def main() -> None:
         "ConstrainedArm-v0 (analytic, 2 RK4 substeps)": ("ConstrainedArm-v0", np.zeros(2), {}),
         "ConstrainedArm-v0 (analytic, 1 RK4 substep)": ("ConstrainedArm-v0", np.zeros(2), {"n_substeps": 1}),
     }
+    try:
+        import mujoco  # noqa: F401
+
+        cases["ConstrainedArm-v0 (mujoco, bilateral)"] = ("ConstrainedArm-v0", np.zeros(2), {"backend": "mujoco"})
+        cases["ConstrainedArm-v0 (mujoco, contact)"] = (
+            "ConstrainedArm-v0", np.zeros(2), {"backend": "mujoco", "surface_model": "contact"})
+    except ImportError:
+        print("mujoco not installed: MuJoCo rows skipped")
     rates: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(args.repeats):
         for name, (env_id, action, kw) in cases.items():

@@ -192,3 +192,23 @@ def test_bad_mujoco_options():
         gym.make("ConstrainedArm-v0", backend="bullet")
     with pytest.raises(ValueError, match="contact_stiffness"):
         MujocoParams(contact_stiffness=-1.0)
+
+
+def test_friction_option_runs_without_warnings():
+    env = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact",
+                   mujoco_params=MujocoParams(friction=0.5))  # fmt: skip
+    r = run_episode(env, CONTROLLERS["fixed_vsc"](env.unwrapped.control_context), seed=0, max_steps=500)
+    assert 'condim="3"' in env.unwrapped.backend.xml
+    assert np.all(r.obs[:, 4] >= 0) and _no_warnings(env.unwrapped.backend.data)
+    # Friction along the surface resists the motion: the tracking error grows.
+    free = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact")
+    r0 = run_episode(free, CONTROLLERS["fixed_vsc"](free.unwrapped.control_context), seed=0, max_steps=500)
+    assert compute_metrics(r)["tracking_rms_deg"] > compute_metrics(r0)["tracking_rms_deg"]
+
+
+def test_mjcf_printer(capsys):
+    from crobot_gym.envs.mujoco_backend import main
+
+    main(["--surface-model", "contact"])
+    xml = capsys.readouterr().out
+    assert mujoco.MjModel.from_xml_string(xml).ngeom >= 4

@@ -274,3 +274,25 @@ class MujocoBackend:
         if r is not None:
             r.close()
             self._renderer = None
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Print the MJCF of the paper's arm, to load in MuJoCo's viewer or inspect.
+
+    ``python -m crobot_gym.envs.mujoco_backend --surface-model contact > arm.xml``, then
+    ``python -m mujoco.viewer --mjcf arm.xml``.
+    """
+    import argparse
+
+    from crobot_gym.scenarios import get_scenario
+
+    p = argparse.ArgumentParser(prog="python -m crobot_gym.envs.mujoco_backend", description=main.__doc__)
+    p.add_argument("--scenario", default="paper", help="scenario whose plant parameters and surface to use")
+    p.add_argument("--surface-model", default="bilateral", choices=SURFACE_MODELS)
+    args = p.parse_args(argv)
+    sc = get_scenario(args.scenario)
+    print(build_mjcf(ConstrainedModel(sc.plant, sc.surface), args.surface_model, MujocoParams(), sc.torque_limit))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
