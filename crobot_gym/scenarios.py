@@ -35,6 +35,12 @@ class Scenario:
         duration: episode length [s].
         control_period: sampling period of the controller [s]; the torque is held over it.
         torque_limit: actuator limit per joint [N m]; actions are clipped to it.
+        perturbations: :mod:`crobot_gym.perturbations` applied in order (plant, actuators,
+            external torques, sensors).
+        episode_seeds: ``(low, high)``: episodes of this scenario draw their randomness from
+            ``default_rng(low + seed)`` (``seed`` the reset seed, or one drawn from the env's
+            ``np_random`` when reset without one), never outside ``[low, high)``. This is how
+            the ``train`` and ``test`` families are kept apart. ``None``: the env's ``np_random``.
         description: one line for tables and ``--help``.
     """
 
@@ -49,6 +55,8 @@ class Scenario:
     duration: float = 5.0
     control_period: float = 0.002
     torque_limit: float = 150.0
+    perturbations: tuple = ()
+    episode_seeds: tuple[int, int] | None = None
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -56,6 +64,11 @@ class Scenario:
             v = getattr(self, key)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"Scenario.{key} must be a positive finite number, got {v!r}.")
+        object.__setattr__(self, "perturbations", tuple(self.perturbations))
+        if self.episode_seeds is not None:
+            lo, hi = self.episode_seeds
+            if not (isinstance(lo, int) and isinstance(hi, int) and 0 <= lo < hi):
+                raise ValueError(f"Scenario.episode_seeds must be (low, high) integers with 0 <= low < high, got {self.episode_seeds!r}.")
         if self.control_period > self.duration:
             raise ValueError(
                 f"Scenario.control_period ({self.control_period} s) is longer than the episode "
@@ -65,6 +78,33 @@ class Scenario:
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
+
+    def true_plant(self) -> ArmParams:
+        """The plant's parameters after the perturbations (what the simulator integrates)."""
+        params = self.plant
+        for p in self.perturbations:
+            params = p.plant(params)
+        return params
+
+    def true_surface(self) -> Circle:
+        """The true surface after the perturbations."""
+        surface = self.surface
+        for p in self.perturbations:
+            surface = p.surface(surface)
+        return surface
+
+    def episode_rng(self, seed: int | None, np_random) -> tuple[object, int | None]:
+        """The generator of one episode's reference and perturbations, and its episode seed."""
+        if self.episode_seeds is None:
+            return np_random, None
+        lo, hi = self.episode_seeds
+        if seed is None:
+            seed = int(np_random.integers(0, hi - lo))
+        if not 0 <= seed < hi - lo:
+            raise ValueError(f"Scenario {self.name!r} takes reset seeds in [0, {hi - lo}), got {seed}.")
+        import numpy as np
+
+        return np.random.default_rng(lo + seed), lo + seed
 
 
 _REGISTRY: dict[str, Callable[[], Scenario]] = {}
@@ -82,6 +122,50 @@ def list_scenarios() -> list[str]:
     return sorted(_REGISTRY)
 
 
+_FAMILIES: dict[str, tuple[str, ...]] = {}
+
+
+def register_family(name: str, members: tuple[str, ...], *, overwrite: bool = False) -> None:
+    """Register a family: a name standing for several scenarios (``train``, ``test``...)."""
+    if (name in _FAMILIES or name in _REGISTRY) and not overwrite:
+        raise ValueError(f"{name!r} is already registered; pass overwrite=True to replace it.")
+    _FAMILIES[name] = tuple(members)
+
+
+def list_families() -> dict[str, tuple[str, ...]]:
+    """Registered families and their member scenarios."""
+    return dict(_FAMILIES)
+
+
+def expand_names(names) -> list[str]:
+    """Scenario names with families (and ``all``) expanded to their members, order kept."""
+    out: list[str] = []
+    for n in names:
+        if n == "all":
+            members = [s for s in list_scenarios() if s not in out]
+        elif n in _FAMILIES:
+            members = list(_FAMILIES[n])
+        else:
+            get_scenario(n)
+            members = [n]
+        out += [m for m in members if m not in out]
+    return out
+
+
+def resolve_members(name) -> list[Scenario]:
+    """A scenario, a scenario name, or a family name -> the list of scenarios it stands for.
+
+    An env made with a family picks one member per episode from its ``np_random``.
+    """
+    if isinstance(name, Scenario):
+        return [name]
+    if isinstance(name, str) and name in _FAMILIES:
+        return [get_scenario(m) for m in _FAMILIES[name]]
+    if isinstance(name, (list, tuple)):
+        return [s for n in name for s in resolve_members(n)]
+    return [get_scenario(name)]
+
+
 def get_scenario(name: str | Scenario) -> Scenario:
     """Resolve a scenario name (a :class:`Scenario` passes through).
 
@@ -91,7 +175,8 @@ def get_scenario(name: str | Scenario) -> Scenario:
     if isinstance(name, Scenario):
         return name
     if name not in _REGISTRY:
-        raise ValueError(f"Unknown scenario {name!r}. Known scenarios: {', '.join(list_scenarios())}.")
+        fam = f" Families: {', '.join(sorted(_FAMILIES))}." if _FAMILIES else ""
+        raise ValueError(f"Unknown scenario {name!r}. Known scenarios: {', '.join(list_scenarios())}.{fam}")
     return _REGISTRY[name]()
 
 

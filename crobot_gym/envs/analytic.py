@@ -35,6 +35,7 @@ class AnalyticBackend:
         self.n_substeps = n_substeps
         self.q1 = 0.0
         self.qd1 = 0.0
+        self.t = 0.0
 
     def reset(self, q1: float, qd1: float) -> None:
         """Put the arm at ``q1`` [rad] with velocity ``qd1`` [rad/s] on the surface."""
@@ -44,28 +45,46 @@ class AnalyticBackend:
                 "reach of the surface; start inside the reachable arc."
             )
         self.q1, self.qd1 = float(q1), float(qd1)
+        self.t = 0.0
 
-    def step(self, u1: float, u2: float) -> float:
-        """Advance one control period under the held torque; return lambda at its end [N/m]."""
-        f = self.model.forward
+    def step(self, u1: float, u2: float, torque_fn=None) -> float:
+        """Advance one control period under the held torque; return lambda at its end [N/m].
+
+        ``torque_fn(t, q1, q2, qd1, qd2) -> (tau1, tau2)``, if given, adds a state-dependent
+        torque (friction, disturbances) evaluated at every RK4 stage.
+        """
+        model = self.model
+        if torque_fn is None:
+            def f(t, q, v):
+                return model.forward(q, v, u1, u2)
+        else:
+            def f(t, q, v):
+                q2 = model.sigma(q)
+                J1, J2 = model.jacobian(q, q2)
+                a, b = torque_fn(t, q, q2, v, -J1 / J2 * v)
+                return model.forward(q, v, u1 + a, u2 + b)
         h = self.dt / self.n_substeps
-        q, v = self.q1, self.qd1
+        q, v, t = self.q1, self.qd1, self.t
         for _ in range(self.n_substeps):
-            a1, _ = f(q, v, u1, u2)
-            a2, _ = f(q + 0.5 * h * v, v + 0.5 * h * a1, u1, u2)
+            a1, _ = f(t, q, v)
+            a2, _ = f(t + 0.5 * h, q + 0.5 * h * v, v + 0.5 * h * a1)
             v2 = v + 0.5 * h * a2
-            a3, _ = f(q + 0.5 * h * (v + 0.5 * h * a1), v2, u1, u2)
+            a3, _ = f(t + 0.5 * h, q + 0.5 * h * (v + 0.5 * h * a1), v2)
             v3 = v + h * a3
-            a4, _ = f(q + h * v2, v3, u1, u2)
+            a4, _ = f(t + h, q + h * v2, v3)
             q, v = q + h * (v + h * (a1 + a2 + a3) / 6.0), v + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
+            t = t + h
         self.q1, self.qd1 = float(q), float(v)
-        return float(f(self.q1, self.qd1, u1, u2)[1])
+        self.t = self.t + self.dt
+        # The sensor reads at the end of the period; the stage time just before it, so that a
+        # torque switching exactly at a period boundary counts in the period it ends.
+        return float(f(self.t - 1e-12, self.q1, self.qd1)[1])
 
     def get_state(self):
-        return self.q1, self.qd1
+        return self.q1, self.qd1, self.t
 
     def set_state(self, state) -> None:
-        self.q1, self.qd1 = state
+        self.q1, self.qd1, self.t = state
 
     def extra_info(self) -> dict:
         """The exact constraint never penetrates nor lifts off."""

@@ -16,7 +16,8 @@ from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle
 from crobot_gym.policy import OBS_NAMES, ControlContext
 from crobot_gym.references import as_reference_spec
-from crobot_gym.scenarios import Scenario, get_scenario
+from crobot_gym.perturbations import EpisodePerturbations
+from crobot_gym.scenarios import Scenario, resolve_members
 
 
 BACKENDS = ("analytic", "mujoco")
@@ -180,61 +181,89 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             max_tracking_error=max_tracking_error, max_joint_speed=max_joint_speed,
             terminate_on_contact_loss=terminate_on_contact_loss, render_mode=render_mode,
         )  # fmt: skip
-        sc = get_scenario(scenario)
+        members = resolve_members(scenario)
         overrides = {
             "plant": params, "nominal": nominal_params, "surface": surface,
             "reference": None if reference is None else as_reference_spec(reference),
             "duration": duration, "control_period": control_period, "torque_limit": torque_limit,
         }  # fmt: skip
-        sc = sc.replace(**{k: v for k, v in overrides.items() if v is not None})
+        overrides = {k: v for k, v in overrides.items() if v is not None}
+        members = [m.replace(**overrides) for m in members]
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}.")
         for key, v in (("max_tracking_error", max_tracking_error), ("max_joint_speed", max_joint_speed)):
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{key} must be a positive finite number, got {v!r}.")
-        self.scenario = sc
+        first = members[0]
+        for m in members[1:]:
+            for key in ("nominal", "nominal_surface", "surface", "control_period", "torque_limit", "duration"):
+                if getattr(m, key) != getattr(first, key):
+                    raise ValueError(
+                        f"Scenarios of one family must share {key} (what controllers are told and the "
+                        f"timing); {m.name!r} differs from {first.name!r}."
+                    )
+        self.members = members
+        self.scenario = first
         self.reward_weights = reward_weights or RewardWeights()
         self.max_tracking_error = float(max_tracking_error)
         self.max_joint_speed = float(max_joint_speed)
         self.terminate_on_contact_loss = bool(terminate_on_contact_loss)
         self.render_mode = render_mode
+        self.backend_name = backend
 
-        self.plant = ConstrainedModel(sc.plant, sc.surface)
-        self.backend = make_backend(backend, self.plant, sc.control_period, n_substeps=n_substeps,
-                                    surface_model=surface_model, mujoco_params=mujoco_params,
-                                    torque_limit=sc.torque_limit)  # fmt: skip
-        self.dt = sc.control_period
-        self.n_steps = int(round(sc.duration / self.dt))
+        def world(sc: Scenario):
+            plant = ConstrainedModel(sc.true_plant(), sc.true_surface())
+            mj = mujoco_params
+            if backend == "mujoco":
+                for pert in sc.perturbations:
+                    mj = pert.mujoco(mj)
+            return plant, make_backend(backend, plant, sc.control_period, n_substeps=n_substeps,
+                                       surface_model=surface_model, mujoco_params=mj,
+                                       torque_limit=sc.torque_limit)  # fmt: skip
+
+        self._worlds = [world(m) for m in members]
+        self.plant, self.backend = self._worlds[0]
+        self.dt = first.control_period
+        self.n_steps = int(round(first.duration / self.dt))
         self.control_context = ControlContext(
-            nominal=ConstrainedModel(sc.nominal, sc.nominal_surface or sc.surface),
+            nominal=ConstrainedModel(first.nominal, first.nominal_surface or first.surface),
             control_period=self.dt,
-            torque_limit=sc.torque_limit,
+            torque_limit=first.torque_limit,
         )
-        tl = float(sc.torque_limit)
+        tl = float(first.torque_limit)
         self.action_space = spaces.Box(-tl, tl, shape=(2,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(OBS_NAMES),), dtype=np.float64)
 
         self._ref = None
         self._k = 0
-        self._lam = 0.0
+        self._meas = np.zeros(5)
+        self._lam_true = 0.0
         self._obs = np.zeros(len(OBS_NAMES))
+        self._pert = EpisodePerturbations()
+        self._torque_fn = None
         self._renderer = None
         self._last_info: dict = {}
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        sc = self.scenario
-        self._ref = sc.reference.sample(self.np_random, sc.duration)
+        i = int(self.np_random.integers(len(self.members))) if len(self.members) > 1 else 0
+        sc = self.scenario = self.members[i]
+        self.plant, self.backend = self._worlds[i]
+        rng, episode_seed = sc.episode_rng(seed, self.np_random)
+        self._ref = sc.reference.sample(rng, sc.duration)
+        self._pert = EpisodePerturbations.start(sc.perturbations, rng, self.dt, sc.duration)
+        self._torque_fn = self._pert.torque_fn()
         q1 = sc.initial_q1 if sc.initial_q1 is not None else self._ref(0.0)[0]
         self.backend.reset(q1, sc.initial_qd1)
         self._k = 0
-        self._lam = 0.0  # "the initial constraint force is assumed as f2 = 0"
+        self._lam_true = 0.0  # "the initial constraint force is assumed as f2 = 0"
+        self._meas = self._pert.sense(0, self._true_measurement())
         self._obs = self._observe(0.0)
         self._last_info = {"t": 0.0, "termination": None}
         if self.render_mode == "human":
             self.render()
-        return self._obs.copy(), {"t": 0.0}
+        return self._obs.copy(), {"t": 0.0, "scenario": sc.name, "episode_seed": episode_seed}
 
     def step(self, action):
         if self._ref is None:
@@ -245,13 +274,14 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         if not np.all(np.isfinite(u)):
             raise ValueError(f"action must be finite joint torques [N m], got {u.tolist()}.")
         tl = self.scenario.torque_limit
-        applied = np.clip(u, -tl, tl)
-        saturated = bool(np.any(applied != u))
+        command = np.clip(u, -tl, tl)
+        saturated = bool(np.any(command != u))
+        applied = np.asarray(self._pert.actuate(self._k, command), dtype=np.float64)
         u1, u2 = float(applied[0]), float(applied[1])
 
-        prev, prev_lam = self.backend.get_state(), self._lam
+        prev, prev_lam = self.backend.get_state(), self._lam_true
         with np.errstate(all="ignore"):
-            lam = self.backend.step(u1, u2)
+            lam = self.backend.step(u1, u2, self._torque_fn)
         self._k += 1
         t = self._k * self.dt
         termination = None
@@ -259,11 +289,14 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             termination = "non_finite"
             self.backend.set_state(prev)
             lam = prev_lam
-        self._lam = lam
+        self._lam_true = lam
+        true = self._true_measurement()
+        self._meas = self._pert.sense(self._k, true)
         obs = self._observe(t)
-        q1, q2, qd1, qd2 = obs[0], obs[1], obs[2], obs[3]
-        e_m = q1 - obs[5]
-        e_lam = lam - obs[8]
+        q1, q2, qd1, qd2 = true[0], true[1], true[2], true[3]
+        q1d, lam_d = obs[5], obs[8]
+        e_m = q1 - q1d
+        e_lam = lam - lam_d
         w = self.reward_weights
         r_track = -self.dt * w.tracking * math.degrees(e_m) ** 2
         r_force = -self.dt * w.force * e_lam**2
@@ -284,10 +317,11 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             "tracking_error_deg": math.degrees(e_m),
             "force_error": e_lam,
             "lambda": lam,
-            "lambda_d": float(obs[8]),
+            "lambda_d": float(lam_d),
             "normal_force": scale * lam,
-            "normal_force_d": scale * float(obs[8]),
+            "normal_force_d": scale * float(lam_d),
             "torque": applied,
+            "torque_command": command,
             "saturated": saturated,
             "constraint_residual": float(self.plant.psi(q1, q2)),
             **extra,
@@ -302,11 +336,16 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             self.render()
         return obs.copy(), r_track + r_force + r_torque, termination is not None, truncated, info
 
-    def _observe(self, t: float) -> np.ndarray:
-        q1d, qd1d, qdd1d, lam_d = self._ref(t)
+    def _true_measurement(self) -> np.ndarray:
         q1, q2 = self.backend.q
         qd1, qd2 = self.backend.qd
-        return np.array([q1, q2, qd1, qd2, self._lam, q1d, qd1d, qdd1d, lam_d], dtype=np.float64)
+        return np.array([q1, q2, qd1, qd2, self._lam_true])
+
+    def _observe(self, t: float) -> np.ndarray:
+        """The measured signals (after the sensor perturbations) and the references at ``t``."""
+        q1d, qd1d, qdd1d, lam_d = self._ref(t)
+        m = self._meas
+        return np.array([m[0], m[1], m[2], m[3], m[4], q1d, qd1d, qdd1d, lam_d], dtype=np.float64)
 
     # ---------------------------------------------------------------- rendering
     def render(self):

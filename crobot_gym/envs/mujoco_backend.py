@@ -208,10 +208,14 @@ class MujocoBackend:
         mujoco.mj_forward(self.mjmodel, self.data)
         self.lam = 0.0
 
-    def step(self, u1: float, u2: float) -> float:
+    def step(self, u1: float, u2: float, torque_fn=None) -> float:
+        """One control period; ``torque_fn(t, q1, q2, qd1, qd2)`` is applied every physics step."""
         d = self.data
         d.ctrl[:] = (u1, u2)
         for _ in range(self.n_substeps):
+            if torque_fn is not None:
+                qp, qv = d.qpos, d.qvel
+                d.qfrc_applied[:] = torque_fn(d.time, qp[0], qp[1], qv[0], qv[1])
             self._mujoco.mj_step(self.mjmodel, d)
         # mj_step leaves qfrc_constraint of the state it started from: recompute at the end.
         self._mujoco.mj_forward(self.mjmodel, d)
