@@ -5,13 +5,16 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
-from crobot_gym.evaluation import BACKENDS, evaluate, format_table, get_policy_factory, list_policies, summarize
+from crobot_gym.evaluation import (
+    BACKENDS, evaluate, format_table, get_policy_factory, leaderboard, list_policies, summarize,
+)  # fmt: skip
 from crobot_gym.metrics import METRICS
-from crobot_gym.scenarios import get_scenario, list_scenarios
+from crobot_gym.scenarios import expand_names, list_families, list_scenarios
 
 TABLE_METRICS = ["tracking_rms_deg", "tracking_final_deg", "force_rms", "force_max", "normal_force_rms_N",
                  "torque_rms", "chattering", "return", "compute_us_per_step"]  # fmt: skip
@@ -21,27 +24,33 @@ DEFAULT_CONTROLLERS = ["adaptive_vsc", "fixed_vsc", "computed_torque", "pd_gravi
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="crobot-eval",
-        description="Run controllers x scenarios x seeds on ConstrainedArm-v0, print a table of the "
-        "metrics (mean ± std over seeds) and write metrics.json, metrics.csv and figures. With no "
-        "options: every baseline on the paper scenario, figures in results/paper.",
+        description="Run controllers x scenarios x seeds x backends on ConstrainedArm-v0, print a "
+        "table of the metrics (mean ± 95%% confidence interval over seeds) and write metrics.json, "
+        "metrics.csv, leaderboard.md and figures. With no options: every baseline on the paper "
+        "scenario, figures in results/paper.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--controller", "-c", action="append", metavar="NAME",
                    help="controller or policy to evaluate (repeatable); default: every baseline "
                    f"({', '.join(DEFAULT_CONTROLLERS)}). See --list.")
     p.add_argument("--scenario", "-s", action="append", metavar="NAME",
-                   help="scenario (repeatable); default: paper. See --list.")
-    p.add_argument("--seeds", type=int, default=1, help="number of seeds per pair: seeds 0..N-1")
-    p.add_argument("--seed-start", type=int, default=0, help="first seed")
+                   help="scenario, family (all, train, test) or YAML scenario file (repeatable); "
+                   "default: paper. See --list.")
+    p.add_argument("--seeds", type=int, default=1, help="number of seeds per pair: seeds START..START+N-1")
+    p.add_argument("--seed-start", type=int, default=0, help="first seed (START)")
     p.add_argument("--backend", "-b", action="append", choices=list(BACKENDS),
                    help="simulation backend (repeatable, for a side-by-side table): analytic (exact "
                    "model), mujoco (MuJoCo, bilateral equality), mujoco_contact (MuJoCo, drum contact); "
                    "default: analytic")
     p.add_argument("--duration", type=float, default=None, help="override the episode length [s]")
+    p.add_argument("--workers", "-j", type=int, default=1, help="local processes to run episodes in")
+    p.add_argument("--ray", metavar="ADDRESS", default=None,
+                   help="run episodes on a Ray cluster at ADDRESS ('auto', 'ray://host:port', or "
+                   "'local' to start one here with --workers CPUs); needs the ray extra")
     p.add_argument("--out", default=None, help="output folder (default: results/<first scenario>)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--list", action="store_true", help="list the known controllers and scenarios and exit")
+    p.add_argument("--list", action="store_true", help="list the known controllers, scenarios and families, and exit")
     return p
 
 
@@ -55,29 +64,43 @@ def _write(out: Path, records: list[dict]) -> None:
             w.writerows(records)
 
 
+def _resolve_scenarios(values: list[str]) -> list:
+    from crobot_gym.scenario_io import load_scenario
+
+    out: list = []
+    for v in values:
+        if v.endswith((".yaml", ".yml")) or os.sep in v:
+            out.append(load_scenario(v))
+        else:
+            out += [n for n in expand_names([v]) if n not in out]
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.list:
         print("controllers/policies:", ", ".join(list_policies()))
         print("scenarios:", ", ".join(list_scenarios()))
+        for fam, members in list_families().items():
+            print(f"family {fam}:", ", ".join(members))
         return 0
     controllers = args.controller or DEFAULT_CONTROLLERS
-    scenarios = args.scenario or ["paper"]
-    if args.seeds < 1:
-        print("crobot-eval: --seeds must be at least 1", file=sys.stderr)
+    if args.seeds < 1 or args.workers < 1:
+        print("crobot-eval: --seeds and --workers must be at least 1", file=sys.stderr)
         return 2
     try:
-        factories = {name: get_policy_factory(name) for name in controllers}
-        for s in scenarios:
-            get_scenario(s)
-    except ValueError as exc:
+        for name in controllers:
+            get_policy_factory(name)
+        scenarios = _resolve_scenarios(args.scenario or ["paper"])
+    except (ValueError, OSError) as exc:
         print(f"crobot-eval: {exc}", file=sys.stderr)
         return 2
+    names = [s if isinstance(s, str) else s.name for s in scenarios]
     seeds = range(args.seed_start, args.seed_start + args.seeds)
-    out = Path(args.out or f"results/{scenarios[0]}")
+    backends = args.backend or ["analytic"]
+    out = Path(args.out or f"results/{(args.scenario or ['paper'])[0].replace(os.sep, '_')}")
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
 
-    backends = args.backend or ["analytic"]
     total = len(controllers) * len(scenarios) * args.seeds * len(backends)
     bar = None
     if not args.no_progress:
@@ -89,13 +112,14 @@ def main(argv: list[str] | None = None) -> int:
     def on_record(rec):
         done.append(rec)
         if bar is not None:
-            bar.set_postfix_str(f"{rec['controller']}/{rec['scenario']}/seed {rec['seed']}")
+            bar.set_postfix_str(f"{rec['controller']}/{rec['scenario']}/{rec['backend']}/seed {rec['seed']}")
             bar.update(1)
 
     t0 = time.perf_counter()
     try:
-        result = evaluate(factories, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
-                          keep_rollouts=not args.no_figures, on_record=on_record)  # fmt: skip
+        result = evaluate(controllers, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
+                          keep_rollouts=False if args.no_figures else "first_seed", on_record=on_record,
+                          workers=args.workers, ray_address=args.ray)  # fmt: skip
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()
@@ -108,21 +132,27 @@ def main(argv: list[str] | None = None) -> int:
     elapsed = time.perf_counter() - t0
     _write(out, result.records)
     rows = summarize(result.records, [*METRICS, "compute_us_per_step"])
+    (out / "leaderboard.md").write_text(leaderboard(rows))
     print(format_table(rows, TABLE_METRICS))
+    if args.seeds > 1:
+        print("(mean ± 95% confidence interval over seeds)")
     for row in rows:
         if row["terminated"]:
             print(f"note: {row['controller']} on {row['scenario']} ({row['backend']}): "
-                  f"{row['terminated']} of {row['n']} episodes terminated early")
-    written = [out / "metrics.json", out / "metrics.csv"]
+                  f"{row['terminated']} of {row['n']} episodes terminated early")  # fmt: skip
+    written = [out / "metrics.json", out / "metrics.csv", out / "leaderboard.md"]
     if not args.no_figures:
-        from crobot_gym.plotting import paper_figures
+        from crobot_gym.plotting import paper_figures, summary_figure
 
         for b in backends:
-            for scenario in scenarios:
+            for scenario in names:
                 rollouts = {c: result.rollouts[(c, scenario, seeds[0], b)] for c in controllers}
                 prefix = scenario if b == "analytic" else f"{scenario}_{b}"
                 written += paper_figures(rollouts, out, scenario=prefix)
-    print(f"\n{total} episodes in {elapsed:.1f} s; wrote " + ", ".join(str(p) for p in written))
+        if len(names) > 1 or len(backends) > 1:
+            written.append(summary_figure(rows, ["tracking_rms_deg", "force_rms", "cost"], out / "summary.png"))
+    shown = written if len(written) <= 8 else [*written[:3], f"... ({len(written)} files)"]
+    print(f"\n{total} episodes in {elapsed:.1f} s; wrote " + ", ".join(str(p) for p in shown))
     return 0
 
 

@@ -91,15 +91,33 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
 
 
 def summary_figure(rows: list[dict], metrics: list[str], path: str | Path) -> Path:
-    """Bar chart, one panel per metric, controllers as bars (mean with std error bars)."""
+    """One panel per metric: scenarios (and backends) on the x axis, controllers as grouped
+    bars, 95% confidence intervals as error bars; a log scale where values span decades."""
     plt = _plt()
-    fig, axes = plt.subplots(1, len(metrics), figsize=(3.2 * len(metrics), 3.2))
+    keys = list(dict.fromkeys((r["scenario"], r["backend"]) for r in rows))
+    ctrls = list(dict.fromkeys(r["controller"] for r in rows))
+    by = {(r["scenario"], r["backend"], r["controller"]): r for r in rows}
+    fig, axes = plt.subplots(len(metrics), 1, figsize=(max(6.0, 0.55 * len(keys) * len(ctrls) / 2 + 2), 2.6 * len(metrics)))
     axes = np.atleast_1d(axes)
+    width = 0.8 / len(ctrls)
     for ax, m in zip(axes, metrics):
-        names = [f"{r['controller']}\n{r['scenario']}" for r in rows]
-        ax.bar(range(len(rows)), [r[m] for r in rows], yerr=[r[m + "_std"] for r in rows], color=[f"C{i}" for i in range(len(rows))])
-        ax.set_xticks(range(len(rows)), names, rotation=60, fontsize=7)
-        ax.set_title(m, fontsize=9)
+        for j, c in enumerate(ctrls):
+            xs, ys, es = [], [], []
+            for i, k in enumerate(keys):
+                r = by.get((*k, c))
+                if r is not None:
+                    xs.append(i + (j - (len(ctrls) - 1) / 2) * width)
+                    ys.append(r[m])
+                    es.append(r.get(m + "_ci95", 0.0))
+            ax.bar(xs, ys, width, yerr=es, label=c, color=f"C{j}", capsize=2)
+        vals = [abs(r[m]) for r in rows if r[m] != 0]
+        if vals and min(vals) > 0 and max(vals) / min(vals) > 100 and all(r[m] > 0 for r in rows):
+            ax.set_yscale("log")
+        labels = [s if b == "analytic" else f"{s}\n{b}" for s, b in keys]
+        ax.set_xticks(range(len(keys)), labels, rotation=45, ha="right", fontsize=7)
+        ax.set_ylabel(m, fontsize=8)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].legend(fontsize=7, ncol=len(ctrls))
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)

@@ -368,13 +368,32 @@ def random_reference() -> Reference:
     return Reference(RandomTrajectory(), RandomForce())
 
 
+#: Named reference families.
+REFERENCES = {
+    "paper": paper_reference,
+    "random": random_reference,
+    # Slow, small moves: half the paper's peak speed, around the middle of its arc.
+    "random_slow": lambda: Reference(
+        RandomTrajectory(q1_range=(math.radians(-70.0), math.radians(-5.0)), max_velocity=0.6, max_acceleration=1.5),
+        RandomForce(value_range=(7.0, 13.0)),
+    ),
+    # Fast, large moves over a wider arc: about twice the paper's peak speed.
+    "random_fast": lambda: Reference(
+        RandomTrajectory(q1_range=(math.radians(-120.0), math.radians(45.0)), max_velocity=2.5, max_acceleration=8.0),
+        RandomForce(value_range=(4.0, 18.0)),
+    ),
+    "paper_force_steps": lambda: Reference(PaperTrajectory(), StepForce(10.0, (1.5, 3.0), (15.0, 7.0))),
+    "paper_force_ramps": lambda: Reference(PaperTrajectory(), RampForce(5.0, 15.0, 1.0, 3.0)),
+}
+
+
 def as_reference_spec(ref) -> object:
-    """Accept a spec (has ``sample``), a callable (wrapped in :class:`UserReference`) or a name."""
+    """Accept a spec (has ``sample``), a callable (wrapped in :class:`UserReference`) or a
+    name of :data:`REFERENCES`."""
     if isinstance(ref, str):
-        named = {"paper": paper_reference, "random": random_reference}
-        if ref not in named:
-            raise ValueError(f"Unknown reference {ref!r}; known names: {sorted(named)}.")
-        return named[ref]()
+        if ref not in REFERENCES:
+            raise ValueError(f"Unknown reference {ref!r}; known names: {sorted(REFERENCES)}.")
+        return REFERENCES[ref]()
     if hasattr(ref, "sample"):
         return ref
     if callable(ref):

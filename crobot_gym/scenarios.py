@@ -138,12 +138,11 @@ def list_families() -> dict[str, tuple[str, ...]]:
 
 
 def expand_names(names) -> list[str]:
-    """Scenario names with families (and ``all``) expanded to their members, order kept."""
+    """Scenario names with families (``all``, ``train``, ``test``...) expanded to their
+    members, duplicates dropped, order kept. Unknown names raise ``ValueError``."""
     out: list[str] = []
     for n in names:
-        if n == "all":
-            members = [s for s in list_scenarios() if s not in out]
-        elif n in _FAMILIES:
+        if n in _FAMILIES:
             members = list(_FAMILIES[n])
         else:
             get_scenario(n)

@@ -160,7 +160,7 @@ def test_non_finite_action_raises(bad):
         ({"params": None, "surface": crobot_gym.Circle(radius=3.0)}, "out of the arm's reach"),
         ({"n_substeps": 0}, "n_substeps must be an integer"),
         ({"reference": "nope"}, "Unknown reference"),
-        ({"scenario": "nope"}, "Unknown scenario 'nope'. Known scenarios: paper"),
+        ({"scenario": "nope"}, "Unknown scenario .nope.. Known scenarios: .*paper"),
     ],
 )
 def test_bad_construction_arguments(kwargs, match):

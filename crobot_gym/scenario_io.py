@@ -1,0 +1,183 @@
+"""Scenarios to and from YAML files.
+
+A file holds one scenario::
+
+    name: heavy_payload
+    plant: {m2: 1.0}                 # ArmParams fields; omitted ones keep the paper's values
+    nominal: {}                      # what controllers are told (default: the paper's arm)
+    surface: {radius: 1.3849}        # Circle fields (default: the paper's circle)
+    reference:                       # a name of crobot_gym.references.REFERENCES, or:
+      trajectory: {type: paper}
+      force: {type: steps, initial: 10, times: [2.0], values: [15]}
+    perturbations:
+      - {type: friction, viscous: 0.2, coulomb: 0.5}
+      - {type: force_sensor, noise_std: 0.5}
+    duration: 5.0
+
+Every error names the file and the place in it that is wrong.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+from crobot_gym.model.params import ArmParams
+from crobot_gym.model.surfaces import Circle
+from crobot_gym.perturbations import PERTURBATIONS
+from crobot_gym.references import (
+    REFERENCES, ConstantForce, PaperTrajectory, RampForce, RandomForce, RandomTrajectory, Reference, SineForce,
+    StepForce, WaypointTrajectory,
+)  # fmt: skip
+from crobot_gym.scenarios import Scenario
+
+TRAJECTORIES = {"paper": PaperTrajectory, "waypoints": WaypointTrajectory, "random": RandomTrajectory}
+FORCES = {"constant": ConstantForce, "steps": StepForce, "ramp": RampForce, "sine": SineForce, "random": RandomForce}
+_SCENARIO_FIELDS = {f.name for f in dataclasses.fields(Scenario)}
+
+
+class ScenarioFileError(ValueError):
+    """A scenario file that cannot be read: the message names the file and the place."""
+
+
+def _tuples(x):
+    if isinstance(x, list):
+        return tuple(_tuples(v) for v in x)
+    if isinstance(x, dict):
+        return {k: _tuples(v) for k, v in x.items()}
+    return x
+
+
+def _plain(x):
+    if isinstance(x, tuple | list):
+        return [_plain(v) for v in x]
+    if isinstance(x, float) and math.isinf(x):
+        return x
+    return x
+
+
+def _build(cls, data, where: str, src: str, *, typed: bool = False):
+    if not isinstance(data, dict):
+        raise ScenarioFileError(f"{src}: {where}: expected a mapping of {cls.__name__} fields, got {data!r}.")
+    data = {k: v for k, v in data.items() if not (typed and k == "type")}
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = [k for k in data if k not in names]
+    if unknown:
+        raise ScenarioFileError(
+            f"{src}: {where}: unknown field(s) {', '.join(map(repr, unknown))} for {cls.__name__}; "
+            f"its fields are: {', '.join(names)}."
+        )
+    try:
+        return cls(**_tuples(data))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioFileError(f"{src}: {where}: {exc}") from exc
+
+
+def _typed(table: dict, data, where: str, src: str):
+    if not isinstance(data, dict) or "type" not in data:
+        raise ScenarioFileError(f"{src}: {where}: expected a mapping with a 'type' (one of {', '.join(table)}), got {data!r}.")
+    kind = data["type"]
+    if kind not in table:
+        raise ScenarioFileError(f"{src}: {where}: unknown type {kind!r}; known types: {', '.join(table)}.")
+    return _build(table[kind], data, f"{where} ({kind})", src, typed=True)
+
+
+def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
+    """Build a :class:`Scenario` from plain data (as read from YAML)."""
+    if not isinstance(data, dict):
+        raise ScenarioFileError(f"{source}: a scenario file must hold a mapping, got {type(data).__name__}.")
+    unknown = [k for k in data if k not in _SCENARIO_FIELDS]
+    if unknown:
+        raise ScenarioFileError(f"{source}: unknown key(s) {', '.join(map(repr, unknown))}; known keys: {', '.join(sorted(_SCENARIO_FIELDS))}.")
+    if "name" not in data:
+        raise ScenarioFileError(f"{source}: missing key 'name'.")
+    kw = {k: _tuples(v) for k, v in data.items() if k not in ("plant", "nominal", "surface", "nominal_surface", "reference", "perturbations")}
+    for key in ("plant", "nominal"):
+        if key in data:
+            kw[key] = _build(ArmParams, data[key] or {}, key, source)
+    for key in ("surface", "nominal_surface"):
+        if data.get(key) is not None:
+            kw[key] = _build(Circle, data[key], key, source)
+    if "surface" not in kw:
+        kw["surface"] = Circle.paper(kw.get("plant", ArmParams.paper()))
+    ref = data.get("reference", "paper")
+    if isinstance(ref, str):
+        if ref not in REFERENCES:
+            raise ScenarioFileError(f"{source}: reference: unknown name {ref!r}; known: {', '.join(REFERENCES)}.")
+        kw["reference"] = REFERENCES[ref]()
+    elif isinstance(ref, dict):
+        extra = set(ref) - {"trajectory", "force"}
+        if extra:
+            raise ScenarioFileError(f"{source}: reference: unknown key(s) {sorted(extra)}; use 'trajectory' and 'force'.")
+        traj = _typed(TRAJECTORIES, ref.get("trajectory", {"type": "paper"}), "reference.trajectory", source)
+        force = _typed(FORCES, ref.get("force", {"type": "constant"}), "reference.force", source)
+        kw["reference"] = Reference(traj, force)
+    else:
+        raise ScenarioFileError(f"{source}: reference: expected a name or a mapping, got {ref!r}.")
+    perts = data.get("perturbations") or []
+    if not isinstance(perts, list):
+        raise ScenarioFileError(f"{source}: perturbations: expected a list, got {perts!r}.")
+    kw["perturbations"] = tuple(_typed(PERTURBATIONS, p, f"perturbations[{i}]", source) for i, p in enumerate(perts))
+    try:
+        return Scenario(**kw)
+    except (ValueError, TypeError) as exc:
+        raise ScenarioFileError(f"{source}: {exc}") from exc
+
+
+def _fields(obj) -> dict:
+    return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+
+
+def scenario_to_dict(sc: Scenario) -> dict:
+    """Plain data for :func:`scenario_from_dict` (round-trips)."""
+    ref = sc.reference
+    if not isinstance(ref, Reference):
+        raise ValueError(f"Scenario {sc.name!r}: only Reference(trajectory, force) references can be saved, not {type(ref).__name__}.")
+    inv_t = {v: k for k, v in TRAJECTORIES.items()}
+    inv_f = {v: k for k, v in FORCES.items()}
+    if type(ref.trajectory) not in inv_t or type(ref.force) not in inv_f:
+        raise ValueError(f"Scenario {sc.name!r}: the reference parts {type(ref.trajectory).__name__}, {type(ref.force).__name__} cannot be saved.")
+    out = {
+        "name": sc.name,
+        "description": sc.description,
+        "plant": _fields(sc.plant),
+        "nominal": _fields(sc.nominal),
+        "surface": _fields(sc.surface),
+        "nominal_surface": None if sc.nominal_surface is None else _fields(sc.nominal_surface),
+        "reference": {
+            "trajectory": {"type": inv_t[type(ref.trajectory)], **_fields(ref.trajectory)},
+            "force": {"type": inv_f[type(ref.force)], **_fields(ref.force)},
+        },
+        "perturbations": [{"type": p.kind, **_fields(p)} for p in sc.perturbations],
+        "initial_q1": sc.initial_q1,
+        "initial_qd1": sc.initial_qd1,
+        "duration": sc.duration,
+        "control_period": sc.control_period,
+        "torque_limit": sc.torque_limit,
+        "episode_seeds": None if sc.episode_seeds is None else list(sc.episode_seeds),
+    }
+    return out
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario from a YAML file (errors name the file and the place in it)."""
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioFileError(f"{path}: no such scenario file.")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ScenarioFileError(f"{path}: not valid YAML: {exc}") from exc
+    return scenario_from_dict(data, str(path))
+
+
+def save_scenario(sc: Scenario, path: str | Path) -> Path:
+    """Write ``sc`` as YAML; :func:`load_scenario` reads it back equal."""
+    import yaml
+
+    path = Path(path)
+    path.write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
+    return path
