@@ -36,6 +36,7 @@ class AnalyticBackend:
         self.q1 = 0.0
         self.qd1 = 0.0
         self.t = 0.0
+        self._k = 0
 
     def reset(self, q1: float, qd1: float) -> None:
         """Put the arm at ``q1`` [rad] with velocity ``qd1`` [rad/s] on the surface."""
@@ -46,6 +47,7 @@ class AnalyticBackend:
             )
         self.q1, self.qd1 = float(q1), float(qd1)
         self.t = 0.0
+        self._k = 0
 
     def step(self, u1: float, u2: float, torque_fn=None) -> float:
         """Advance one control period under the held torque; return lambda at its end [N/m].
@@ -64,27 +66,31 @@ class AnalyticBackend:
                 a, b = torque_fn(t, q, q2, v, -J1 / J2 * v)
                 return model.forward(q, v, u1 + a, u2 + b)
         h = self.dt / self.n_substeps
-        q, v, t = self.q1, self.qd1, self.t
-        for _ in range(self.n_substeps):
+        q, v = self.q1, self.qd1
+        for j in range(self.n_substeps):
+            # Stage times from counters (no drift); the last stage is the left limit of the
+            # substep's end, so a torque that switches exactly there acts from the next one.
+            t = self.t + j * h
+            t_end = self.t + (j + 1) * h - 1e-9 * h
             a1, _ = f(t, q, v)
             a2, _ = f(t + 0.5 * h, q + 0.5 * h * v, v + 0.5 * h * a1)
             v2 = v + 0.5 * h * a2
             a3, _ = f(t + 0.5 * h, q + 0.5 * h * (v + 0.5 * h * a1), v2)
             v3 = v + h * a3
-            a4, _ = f(t + h, q + h * v2, v3)
+            a4, _ = f(t_end, q + h * v2, v3)
             q, v = q + h * (v + h * (a1 + a2 + a3) / 6.0), v + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
-            t = t + h
         self.q1, self.qd1 = float(q), float(v)
-        self.t = self.t + self.dt
-        # The sensor reads at the end of the period; the stage time just before it, so that a
-        # torque switching exactly at a period boundary counts in the period it ends.
-        return float(f(self.t - 1e-12, self.q1, self.qd1)[1])
+        self._k += 1
+        self.t = self._k * self.dt
+        # The sensor reads at the end of the period, under the torques of the period it ends.
+        return float(f(self.t - 1e-9 * h, self.q1, self.qd1)[1])
 
     def get_state(self):
-        return self.q1, self.qd1, self.t
+        return self.q1, self.qd1, self._k
 
     def set_state(self, state) -> None:
-        self.q1, self.qd1, self.t = state
+        self.q1, self.qd1, self._k = state
+        self.t = self._k * self.dt
 
     def extra_info(self) -> dict:
         """The exact constraint never penetrates nor lifts off."""

@@ -184,6 +184,8 @@ class MujocoBackend:
                 f"({self.mj.timestep} s); change one of them."
             )
         self.n_substeps = int(round(n))
+        self._dt = float(control_period)
+        self._k = 0
         self.xml = build_mjcf(model, surface_model, self.mj, torque_limit)
         self.mjmodel = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.mjmodel)
@@ -207,26 +209,29 @@ class MujocoBackend:
         self.data.qvel[:] = (qd1, -J1 / J2 * qd1)
         mujoco.mj_forward(self.mjmodel, self.data)
         self.lam = 0.0
+        self._k = 0
 
     def step(self, u1: float, u2: float, torque_fn=None) -> float:
         """One control period; ``torque_fn(t, q1, q2, qd1, qd2)`` is applied every physics step."""
         d = self.data
         d.ctrl[:] = (u1, u2)
-        for _ in range(self.n_substeps):
-            if torque_fn is not None:
+        h = self.mj.timestep
+        for j in range(self.n_substeps):
+            if torque_fn is not None:  # held over the physics step, taken at its start
                 qp, qv = d.qpos, d.qvel
-                d.qfrc_applied[:] = torque_fn(d.time, qp[0], qp[1], qv[0], qv[1])
+                d.qfrc_applied[:] = torque_fn(self._k * self._dt + j * h, qp[0], qp[1], qv[0], qv[1])
             self._mujoco.mj_step(self.mjmodel, d)
+        self._k += 1
         # mj_step leaves qfrc_constraint of the state it started from: recompute at the end.
         self._mujoco.mj_forward(self.mjmodel, d)
         self.lam = self._read_lambda()
         return self.lam
 
     def get_state(self):
-        return self.data.qpos.copy(), self.data.qvel.copy(), float(self.data.time)
+        return self.data.qpos.copy(), self.data.qvel.copy(), float(self.data.time), self._k
 
     def set_state(self, state) -> None:
-        qpos, qvel, t = state
+        qpos, qvel, t, self._k = state
         self.data.qpos[:], self.data.qvel[:], self.data.time = qpos, qvel, t
         self._mujoco.mj_forward(self.mjmodel, self.data)
 

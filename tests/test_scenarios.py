@@ -1,0 +1,277 @@
+"""The scenario suite: each perturbation does what it claims, families, YAML, parallel runs."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import crobot_gym  # noqa: F401
+from crobot_gym import perturbations as P
+from crobot_gym.evaluation import evaluate
+from crobot_gym.model import ArmParams, Circle
+from crobot_gym.scenario_io import ScenarioFileError, load_scenario, save_scenario, scenario_from_dict
+from crobot_gym.scenarios import Scenario, expand_names, get_scenario, list_families
+from crobot_gym.suite import LEVELS, SINGLE_FACTOR, TEST_SEEDS, TRAIN_SEEDS
+
+PAPER = ArmParams.paper()
+
+
+def make(perts=(), **kw):
+    sc = Scenario(name="t", perturbations=tuple(perts), **kw.pop("scenario_kw", {}))
+    return gym.make("ConstrainedArm-v0", scenario=sc, **kw)
+
+
+def run(env, actions, seed=0):
+    obs, _ = env.reset(seed=seed)
+    out, infos = [obs], []
+    for a in actions:
+        obs, *_, info = env.step(a)
+        out.append(obs)
+        infos.append(info)
+    return np.array(out), infos
+
+
+ACTIONS = [np.array([3.0 * math.sin(0.01 * k), 12.0]) for k in range(300)]
+
+
+# ------------------------------------------------------- parametric: plant only
+@pytest.mark.parametrize(
+    "pert, expected",
+    [
+        (P.Payload(0.3), PAPER.replace(m2=0.8)),
+        (P.MassMismatch(m1_scale=1.5, m2_scale=0.5), PAPER.replace(m1=0.75, m2=0.25)),
+        (P.LengthMismatch(l1_scale=1.1), PAPER.replace(l1=1.1)),
+        (P.RotorInertia((0.2, 0.1)), PAPER.replace(rotor_inertia=(0.2, 0.1))),
+    ],
+)
+def test_parametric_perturbations_change_the_plant_not_the_nominal(pert, expected):
+    env = make([pert]).unwrapped
+    assert env.plant.params == expected
+    assert env.control_context.nominal.params == PAPER
+    assert env.plant.surface == Circle.paper()
+
+
+def test_radius_error_changes_the_true_surface_only():
+    env = make([P.RadiusError(0.02)]).unwrapped
+    assert env.plant.surface.radius == pytest.approx(Circle.paper().radius + 0.02)
+    assert env.control_context.nominal.surface == Circle.paper()
+    _, infos = run(env, ACTIONS[:20])
+    assert max(abs(i["constraint_residual"]) for i in infos) < 1e-12  # on the true circle
+
+
+# ------------------------------------------------------------ sensors
+def test_delay_shifts_the_sensor_signals_by_exactly_k_periods():
+    k = 3
+    ref, _ = run(make(), ACTIONS)
+    late, _ = run(make([P.Delay(k)]), ACTIONS)
+    assert np.array_equal(late[k:, :5], ref[:-k, :5])  # q, q', lambda: k periods late
+    assert np.array_equal(late[:k + 1, :5], np.repeat(ref[:1, :5], k + 1, axis=0))
+    assert np.array_equal(late[:, 5:], ref[:, 5:])  # references are not delayed
+
+
+def test_force_sensor_bias_noise_and_lowpass():
+    ref, _ = run(make(), ACTIONS)
+    biased, infos = run(make([P.ForceSensor(noise_std=0.0, bias=0.7)]), ACTIONS)
+    assert_allclose(biased[1:, 4], ref[1:, 4] + 0.7, atol=1e-12)
+    assert np.array_equal(biased[:, :4], ref[:, :4])
+    assert [i["lambda"] for i in infos] == list(ref[1:, 4])  # info keeps the true lambda
+    noisy, _ = run(make([P.ForceSensor(noise_std=0.5)]), ACTIONS)
+    assert np.std(noisy[1:, 4] - ref[1:, 4]) == pytest.approx(0.5, rel=0.15)
+    tau, dt = 0.01, 0.002
+    filt, _ = run(make([P.ForceSensor(noise_std=0.0, time_constant=tau)]), ACTIONS)
+    a = 1 - math.exp(-dt / tau)
+    y, expected = 0.0, []
+    for lam in ref[1:, 4]:
+        y += a * (lam - y)
+        expected.append(y)
+    assert_allclose(filt[1:, 4], expected, atol=1e-12)
+
+
+def test_encoder_noise_touches_only_the_encoders():
+    ref, _ = run(make(), ACTIONS)
+    noisy, _ = run(make([P.EncoderNoise(angle_std=1e-3, velocity_std=1e-2)]), ACTIONS)
+    assert np.std(noisy[:, 0] - ref[:, 0]) == pytest.approx(1e-3, rel=0.2)
+    assert np.std(noisy[:, 2] - ref[:, 2]) == pytest.approx(1e-2, rel=0.2)
+    assert np.array_equal(noisy[:, 4:], ref[:, 4:])
+
+
+# ------------------------------------------------------------ actuators
+def test_saturation_and_lag():
+    _, infos = run(make([P.Saturation(5.0)]), ACTIONS[:10])
+    assert all(np.abs(i["torque"]).max() <= 5.0 for i in infos)
+    assert infos[0]["torque_command"][1] == 12.0
+    tau, dt = 0.01, 0.002
+    _, infos = run(make([P.ActuatorLag(tau)]), [np.array([0.0, 10.0])] * 20)
+    a = 1 - math.exp(-dt / tau)
+    assert_allclose([i["torque"][1] for i in infos], [10 * (1 - (1 - a) ** (k + 1)) for k in range(20)], atol=1e-12)
+
+
+# ------------------------------------------------------- torques on the plant
+NO_G = ArmParams.paper().replace(g=0.0)
+
+
+def _free(perts, backend="analytic", n=500, qd0=1.0):
+    kw = {"scenario_kw": {"plant": NO_G, "nominal": NO_G, "initial_qd1": qd0}}
+    if backend != "analytic":
+        kw["backend"] = "mujoco"
+    obs, infos = run(make(perts, **kw), [np.zeros(2)] * n)
+    return obs, infos
+
+
+A = NO_G.replace().__class__  # noqa: F841  (keep import use explicit)
+D11 = (0.5 + 0.5) * 1.0 + 0.5 * 0.64 + 2 * 0.5 * 0.8 * math.cos(math.radians(80))  # L^T D L on the circle
+
+
+def test_viscous_friction_decays_the_speed_exponentially():
+    b = 0.3
+    obs, _ = _free([P.JointFriction(viscous=(b, 0.0), coulomb=0.0)])
+    t = np.arange(len(obs)) * 0.002
+    assert_allclose(obs[:, 2], np.exp(-b * t / D11), rtol=1e-7)
+
+
+def test_coulomb_friction_decelerates_at_its_level():
+    obs, _ = _free([P.JointFriction(viscous=0.0, coulomb=(0.5, 0.0))], n=200, qd0=2.0)
+    t = np.arange(len(obs)) * 0.002
+    assert_allclose(obs[:, 2], 2.0 - 0.5 / D11 * t, rtol=1e-6)  # tanh(qd/0.01) = 1 here
+
+
+def test_step_disturbance_and_same_on_both_backends():
+    pert = [P.StepDisturbance(torque=(2.0, 0.0), t_start=0.2)]
+    obs, _ = _free(pert, qd0=0.0)
+    t = np.arange(len(obs)) * 0.002
+    assert_allclose(obs[:, 2], np.where(t > 0.2, 2.0 / D11 * (t - 0.2), 0.0), atol=1e-9)
+    mj, _ = _free(pert, backend="mujoco", qd0=0.0)
+    assert_allclose(mj[:, :4], obs[:, :4], atol=1e-5)
+    fr = [P.JointFriction(viscous=0.3, coulomb=0.2)]
+    assert_allclose(_free(fr, backend="mujoco")[0][:, :4], _free(fr)[0][:, :4], atol=1e-5)
+
+
+def test_random_disturbances_follow_the_episode_seed():
+    env = make([P.NoiseDisturbance(std=(1.0, 0.0), bandwidth=5.0), P.ImpulseDisturbance(count=2)], scenario_kw={"plant": NO_G, "nominal": NO_G})
+    a, _ = run(env, [np.zeros(2)] * 300, seed=4)
+    b, _ = run(env, [np.zeros(2)] * 300, seed=4)
+    c, _ = run(env, [np.zeros(2)] * 300, seed=5)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    rt = P.NoiseDisturbance(std=(2.0, 0.0), bandwidth=5.0).start(np.random.default_rng(0), 0.002, 200.0)
+    x = np.array([rt.torque(k * 0.002, 0, 0, 0, 0)[0] for k in range(100_000)])
+    assert np.std(x) == pytest.approx(2.0, rel=0.1)
+    lag = round(1 / (2 * math.pi * 5.0) / 0.002)  # one time constant: correlation exp(-1)
+    assert np.corrcoef(x[:-lag], x[lag:])[0, 1] == pytest.approx(math.exp(-1), abs=0.05)
+
+
+def test_contact_properties_reach_mujoco_only():
+    pert = P.ContactProperties(stiffness=1234.0, damping=5.0, friction=0.3)
+    env = make([pert], backend="mujoco", surface_model="contact").unwrapped
+    assert 'solref="-1234 -5"' in env.backend.xml and 'friction="0.3 0 0"' in env.backend.xml
+    assert make([pert]).unwrapped.plant.params == PAPER
+
+
+# ------------------------------------------------------------ scenarios & families
+def test_suite_names_and_reproducibility():
+    assert set(LEVELS) == {"nominal", "easy", "medium", "hard"}
+    assert set(SINGLE_FACTOR) == {"payload", "friction", "disturbance", "sensor_noise", "delay", "saturation", "radius_error", "soft_contact"}
+    assert expand_names(["all"])[0] == "paper" and len(expand_names(["all"])) == 13
+    for name in ("hard", "test_medium"):
+        env = gym.make("ConstrainedArm-v0", scenario=name)
+        a, _ = run(env, ACTIONS[:100], seed=2)
+        b, _ = run(env, ACTIONS[:100], seed=2)
+        assert np.array_equal(a, b)
+
+
+def test_train_and_test_families_do_not_overlap():
+    fam = list_families()
+    assert set(fam["train"]).isdisjoint(fam["test"])
+    assert TRAIN_SEEDS[1] <= TEST_SEEDS[0]
+    for name in fam["train"]:
+        assert get_scenario(name).episode_seeds == TRAIN_SEEDS
+    for name in fam["test"]:
+        assert get_scenario(name).episode_seeds == TEST_SEEDS
+    env = gym.make("ConstrainedArm-v0", scenario="train")
+    seen = set()
+    env.reset(seed=0)
+    for _ in range(40):  # as SB3 resets: without a seed after the first
+        _, info = env.reset()
+        assert TRAIN_SEEDS[0] <= info["episode_seed"] < TRAIN_SEEDS[1]
+        seen.add(info["scenario"])
+    assert seen == set(fam["train"])
+    test_env = gym.make("ConstrainedArm-v0", scenario="test_nominal")
+    train_env = gym.make("ConstrainedArm-v0", scenario="train_nominal")
+    for seed in range(5):
+        o1, i1 = test_env.reset(seed=seed)
+        o2, i2 = train_env.reset(seed=seed)
+        assert i1["episode_seed"] == TEST_SEEDS[0] + seed and i2["episode_seed"] == seed
+        assert not np.array_equal(o1, o2)
+    with pytest.raises(ValueError, match=r"takes reset seeds in \[0, 1000000\)"):
+        test_env.reset(seed=TEST_SEEDS[1])
+
+
+def test_family_members_must_share_what_controllers_are_told():
+    from crobot_gym.scenarios import register_family, register_scenario
+
+    register_scenario("odd_nominal", lambda: Scenario(name="odd_nominal", nominal=PAPER.replace(m2=2.0)), overwrite=True)
+    register_family("odd_family", ("paper", "odd_nominal"), overwrite=True)
+    with pytest.raises(ValueError, match="must share nominal"):
+        gym.make("ConstrainedArm-v0", scenario="odd_family")
+
+
+# ------------------------------------------------------------ YAML
+@pytest.mark.parametrize("name", ["paper", "hard", "disturbance", "test_easy"])
+def test_yaml_round_trip(tmp_path, name):
+    sc = get_scenario(name)
+    back = load_scenario(save_scenario(sc, tmp_path / f"{name}.yaml"))
+    assert back == sc
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("name: x\nperturbations:\n  - {type: payload, mas: 1}\n", r"perturbations\[0\] \(payload\): unknown field\(s\) 'mas'"),
+        ("name: x\nperturbations:\n  - {type: nope}\n", r"perturbations\[0\]: unknown type 'nope'; known types: payload"),
+        ("name: x\nplant: {m1: -1}\n", r"plant: ArmParams.m1 must be a positive"),
+        ("name: x\nreference: nope\n", r"reference: unknown name 'nope'"),
+        ("name: x\ncolour: red\n", r"unknown key\(s\) 'colour'"),
+        ("plant: {}\n", r"missing key 'name'"),
+        ("name: [unclosed\n", r"not valid YAML"),
+        ("name: x\nduration: -1\n", r"duration must be a positive"),
+        ("name: x\nreference: {trajectory: {type: paper, omega: -1}}\n", r"reference.trajectory \(paper\): PaperTrajectory.omega must be > 0"),
+    ],
+)
+def test_bad_scenario_files_say_what_and_where(tmp_path, text, match):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioFileError, match=match) as err:
+        load_scenario(path)
+    assert str(path) in str(err.value)
+
+
+def test_yaml_scenario_in_the_cli(tmp_path, capsys):
+    from crobot_gym.cli import main
+
+    path = tmp_path / "mine.yaml"
+    path.write_text("name: mine\nduration: 0.1\nperturbations:\n  - {type: payload, mass: 0.2}\n")
+    assert scenario_from_dict({"name": "mine", "duration": 0.1}).duration == 0.1
+    assert main(["-c", "fixed_vsc", "-s", str(path), "--no-progress", "--no-figures", "--out", str(tmp_path / "o")]) == 0
+    assert "| mine | analytic | fixed_vsc |" in capsys.readouterr().out
+    assert main(["-s", str(tmp_path / "missing.yaml"), "--no-progress"]) == 2
+
+
+# ------------------------------------------------------------ parallel evaluation
+def _strip(records):
+    return [{k: v for k, v in r.items() if k != "compute_us_per_step"} for r in records]  # wall time differs
+
+
+def test_parallel_and_serial_give_identical_records():
+    kw = dict(scenarios=["hard", "test_easy"], seeds=[0, 1], env_kwargs={"duration": 0.3})
+    serial = evaluate(["fixed_vsc", "computed_torque"], **kw)
+    parallel = evaluate(["fixed_vsc", "computed_torque"], workers=2, **kw)
+    assert _strip(parallel.records) == _strip(serial.records)
+
+
+def test_ray_evaluation_matches_serial():
+    pytest.importorskip("ray")
+    kw = dict(scenarios=["medium"], seeds=[0, 1], env_kwargs={"duration": 0.2})
+    serial = evaluate(["fixed_vsc"], **kw)
+    on_ray = evaluate(["fixed_vsc"], ray_address="local", workers=2, **kw)  # starts and stops a local Ray
+    assert _strip(on_ray.records) == _strip(serial.records)
