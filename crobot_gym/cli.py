@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from crobot_gym.evaluation import (
-    BACKENDS, evaluate, format_table, get_policy_factory, leaderboard, list_policies, summarize,
+    BACKENDS, evaluate, format_table, get_policy_factory, leaderboard, list_policies, load_policy_path, summarize,
 )  # fmt: skip
 from crobot_gym.metrics import METRICS
 from crobot_gym.scenarios import expand_names, list_families, list_scenarios
@@ -33,6 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", "-c", action="append", metavar="NAME",
                    help="controller or policy to evaluate (repeatable); default: every baseline "
                    f"({', '.join(DEFAULT_CONTROLLERS)}). See --list.")
+    p.add_argument("--policy", "-p", action="append", metavar="PATH",
+                   help="a trained policy folder (made by crobot-train) or model zip, evaluated exactly like a "
+                   "controller (repeatable); shipped ones are also registered names for --controller")
     p.add_argument("--scenario", "-s", action="append", metavar="NAME",
                    help="scenario, family (all, train, test) or YAML scenario file (repeatable); "
                    "default: paper. See --list.")
@@ -84,13 +87,16 @@ def main(argv: list[str] | None = None) -> int:
         for fam, members in list_families().items():
             print(f"family {fam}:", ", ".join(members))
         return 0
-    controllers = args.controller or DEFAULT_CONTROLLERS
+    controllers = args.controller or ([] if args.policy else DEFAULT_CONTROLLERS)
     if args.seeds < 1 or args.workers < 1:
         print("crobot-eval: --seeds and --workers must be at least 1", file=sys.stderr)
         return 2
     try:
-        for name in controllers:
-            get_policy_factory(name)
+        policies = {name: get_policy_factory(name) for name in controllers}
+        for path in args.policy or []:
+            name, factory = load_policy_path(path)
+            policies[name] = factory
+        controllers = list(policies)
         scenarios = _resolve_scenarios(args.scenario or ["paper"])
     except (ValueError, OSError) as exc:
         print(f"crobot-eval: {exc}", file=sys.stderr)
@@ -117,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     try:
-        result = evaluate(controllers, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
+        result = evaluate(policies, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
                           keep_rollouts=False if args.no_figures else "first_seed", on_record=on_record,
                           workers=args.workers, ray_address=args.ray)  # fmt: skip
     except KeyboardInterrupt:
@@ -132,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     elapsed = time.perf_counter() - t0
     _write(out, result.records)
     rows = summarize(result.records, [*METRICS, "compute_us_per_step"])
-    (out / "leaderboard.md").write_text(leaderboard(rows))
+    (out / "leaderboard.md").write_text(leaderboard(rows) + f"\nMeasured with: crobot-eval {' '.join(argv if argv is not None else sys.argv[1:])}\n")
     print(format_table(rows, TABLE_METRICS))
     if args.seeds > 1:
         print("(mean ± 95% confidence interval over seeds)")

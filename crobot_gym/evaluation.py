@@ -39,6 +39,27 @@ def register_policy(name: str, factory: PolicyFactory, *, overwrite: bool = Fals
     _RUNTIME[name] = factory
 
 
+def load_policy_path(path: str) -> tuple[str, PolicyFactory]:
+    """``(name, factory)`` for a trained policy stored at ``path``, through the
+    ``crobot_gym.policy_loaders`` entry points (``agents`` provides the residual RL loader).
+    The name is the folder's (or file's) name."""
+    import os
+
+    loaders = list(entry_points(group="crobot_gym.policy_loaders"))
+    if not loaders:
+        raise ValueError(f"No policy loader is installed to read {path}: install the rl extra (pip install \"crobot-gym[rl]\").")
+    errors = []
+    for ep in loaders:
+        try:
+            factory = ep.load()(path)
+        except ValueError as exc:
+            errors.append(f"{ep.name}: {exc}")
+            continue
+        name = os.path.basename(os.path.normpath(path))
+        return (name[:-4] if name.endswith(".zip") else name), factory
+    raise ValueError(f"No loader could read {path}: " + "; ".join(errors))
+
+
 def _entry_points() -> dict:
     return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
@@ -274,9 +295,32 @@ def format_table(rows: list[dict], metrics: Sequence[str], spread: str = "ci95")
     for row in rows:
         cells = [row["scenario"], row["backend"], row["controller"], str(row["n"])]
         for m in metrics:
-            mean, std = row[m], row[f"{m}_{spread}"]
+            mean, std = row[m], _spread(row[m], row[f"{m}_{spread}"])
             cells.append(_fmt(mean) + ("" if row["n"] < 2 else f" ± {_fmt(std)}"))
         lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _spread(mean: float, spread: float) -> float:
+    """Spreads at rounding level (deterministic scenarios) print as 0."""
+    return 0.0 if abs(spread) <= 1e-9 * max(1.0, abs(mean)) else spread
+
+
+def pivot_table(rows: list[dict], metric: str, backend: str | None = None) -> str:
+    """Markdown: one row per scenario, one column per controller, ``mean ± 95% CI`` of ``metric``."""
+    rows = [r for r in rows if backend is None or r["backend"] == backend]
+    ctrls = list(dict.fromkeys(r["controller"] for r in rows))
+    keys = list(dict.fromkeys((r["scenario"], r["backend"]) for r in rows))
+    by = {(r["scenario"], r["backend"], r["controller"]): r for r in rows}
+    multi = len({b for _, b in keys}) > 1
+    lines = ["| scenario | " + " | ".join(ctrls) + " |", "|---|" + "---|" * len(ctrls)]
+    for sc, b in keys:
+        cells = []
+        for c in ctrls:
+            r = by.get((sc, b, c))
+            cells.append("" if r is None else f"{_fmt(r[metric])} ± {_fmt(_spread(r[metric], r[metric + '_ci95']))}"
+                         + ("" if not r["terminated"] else f" ({r['terminated']}/{r['n']} term.)"))
+        lines.append(f"| {sc + (f' ({b})' if multi else '')} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -293,7 +337,9 @@ def _fmt(x: float) -> str:
 def leaderboard(rows: list[dict]) -> str:
     """A Markdown leaderboard: per scenario and backend, controllers ranked by episode cost
     (``-return``, mean ± 95% CI), then the mean rank of each controller over them."""
-    out = ["# Leaderboard", "", "Episode cost = -return (lower is better); mean ± 95% CI over seeds.", ""]
+    out = ["# Leaderboard", "", "Episode cost = -return (lower is better); mean ± 95% CI over seeds.", "",
+           "## Episode cost", "", pivot_table(rows, "cost"), "", "## Tracking error RMS [deg]", "",
+           pivot_table(rows, "tracking_rms_deg"), "", "## Force error RMS [N/m]", "", pivot_table(rows, "force_rms"), ""]  # fmt: skip
     groups: dict[tuple[str, str], list[dict]] = {}
     for r in rows:
         groups.setdefault((r["scenario"], r["backend"]), []).append(r)
@@ -305,7 +351,7 @@ def leaderboard(rows: list[dict]) -> str:
                 "|---|---|---|" + "---|" * len(cols) + "---|"]  # fmt: skip
         for i, r in enumerate(rs, 1):
             ranks.setdefault(r["controller"], []).append(i)
-            cells = [f"{_fmt(r[c])} ± {_fmt(r[c + '_ci95'])}" for c in cols]
+            cells = [f"{_fmt(r[c])} ± {_fmt(_spread(r[c], r[c + '_ci95']))}" for c in cols]
             out.append(f"| {i} | {r['controller']} | {r['n']} | " + " | ".join(cells) + f" | {r['terminated']} |")
         out.append("")
     out += ["## Mean rank over all scenarios", "", "| controller | mean rank | wins | scenarios |", "|---|---|---|---|"]

@@ -63,7 +63,8 @@ SINGLE_FACTOR: dict[str, tuple] = {
     ),
     "sensor_noise": (ForceSensor(noise_std=1.0, bias=0.5), EncoderNoise(angle_std=5e-4, velocity_std=5e-3)),
     "delay": (Delay(2),),
-    "saturation": (Saturation(20.0),),
+    # Below the 15.8 N m joint 2 needs to hold lambda_d = 10 (|J2| lambda_d): the force target is out of reach.
+    "saturation": (Saturation(15.0),),
     "radius_error": (RadiusError(0.01),),
     # Only the MuJoCo contact surface has a stiffness: elsewhere this is the nominal plant.
     "soft_contact": (ContactProperties(stiffness=2e3, damping=50.0),),

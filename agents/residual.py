@@ -1,0 +1,202 @@
+"""Residual RL on top of a scripted controller.
+
+The applied torque is ``u = u_base(obs) + r`` where the residual ``r`` follows
+``scale * a`` (``a in [-1, 1]^2`` from the policy, clipped) through a first-order filter of time
+constant ``filter_time`` (0 disables it): ``r_k = r_{k-1} + alpha (scale a_k - r_{k-1})``, from 0.
+A convex combination of bounded targets, so ``|u - u_base| <= scale`` always holds. The filter
+keeps a policy that reacts to noisy measurements from chattering at the 500 Hz control rate; its
+state ``r`` is part of the policy's input, so the problem stays Markov. ``base=None`` gives plain
+RL (``u = r``) for reference. The policy sees :func:`residual_features`, a
+normalised vector of errors, references, state and the base torque, without absolute time, so it
+carries over to references it did not see in training.
+
+:class:`ResidualWrapper` is the training env (a Gymnasium wrapper, usable from SB3 and rl-zoo3);
+:class:`ResidualPolicy` is the same thing at evaluation time, behind the project's one
+:class:`~crobot_gym.policy.Policy` interface. Both call :func:`residual_features` and
+:func:`residual_torque`, so a trained model acts identically in both.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from crobot_gym.evaluation import get_policy_factory
+from crobot_gym.policy import ControlContext
+
+MAX_SCALE = 50.0  #: [N m] largest residual magnitude allowed (a third of the env's torque limit)
+FEATURE_CLIP = 10.0
+
+
+@dataclass(frozen=True)
+class FeatureScales:
+    """Normalising scales of the features (each feature is a signal divided by its scale).
+
+    Attributes:
+        angle_error: [rad] for ``e_m = q1 - q1d`` (0.05 rad ~ 3 deg).
+        velocity_error: [rad/s] for ``e_m'``.
+        force_error: [N/m] for ``lambda - lambda_d``.
+        velocity: [rad/s] for ``q1'`` and ``q1d'``.
+        acceleration: [rad/s^2] for ``q1d''``.
+        force: [N/m] for ``lambda_d``.
+        torque: [N m] for the base torque.
+    """
+
+    angle_error: float = 0.05
+    velocity_error: float = 0.5
+    force_error: float = 2.0
+    velocity: float = 1.0
+    acceleration: float = 3.0
+    force: float = 10.0
+    torque: float = 20.0
+
+
+FEATURE_NAMES = ("e_m", "e_m_dot", "e_lambda", "sin_q1", "cos_q1", "qd1", "qd1d", "qdd1d", "lambda_d",
+                 "u_base1", "u_base2", "residual1", "residual2")  # fmt: skip
+
+
+def residual_features(obs: np.ndarray, u_base: np.ndarray, residual: np.ndarray,
+                      scale: np.ndarray, scales: FeatureScales = FeatureScales()) -> np.ndarray:  # fmt: skip
+    """The policy's input, shape ``(13,)`` float32, each entry clipped to ``[-10, 10]``:
+    ``e_m, e_m', e_lambda`` (errors), ``sin q1, cos q1, q1'`` (state: the gravity direction and
+    speed), ``q1d', q1d'', lambda_d`` (references), the base torque and the current (filtered)
+    residual over its scale. No absolute time."""
+    q1, qd1, lam, q1d, qd1d, qdd1d, lam_d = obs[0], obs[2], obs[4], obs[5], obs[6], obs[7], obs[8]
+    s = scales
+    f = np.array([
+        (q1 - q1d) / s.angle_error, (qd1 - qd1d) / s.velocity_error, (lam - lam_d) / s.force_error,
+        math.sin(q1), math.cos(q1), qd1 / s.velocity, qd1d / s.velocity, qdd1d / s.acceleration,
+        lam_d / s.force, u_base[0] / s.torque, u_base[1] / s.torque,
+        residual[0] / scale[0], residual[1] / scale[1],
+    ], dtype=np.float32)  # fmt: skip
+    return np.clip(f, -FEATURE_CLIP, FEATURE_CLIP)
+
+
+class ResidualFilter:
+    """The residual torque's first-order filter (see the module docstring)."""
+
+    def __init__(self, scale: np.ndarray, filter_time: float, dt: float):
+        if not (math.isfinite(filter_time) and filter_time >= 0):
+            raise ValueError(f"filter_time must be >= 0 [s], got {filter_time!r}.")
+        self.scale = scale
+        self.alpha = 1.0 if filter_time == 0 else 1.0 - math.exp(-dt / filter_time)
+        self.r = np.zeros(2)
+
+    def reset(self) -> None:
+        self.r = np.zeros(2)
+
+    def __call__(self, action: np.ndarray) -> np.ndarray:
+        target = self.scale * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        self.r = self.r + self.alpha * (target - self.r)
+        return self.r
+
+
+def _check_scale(scale) -> np.ndarray:
+    s = np.broadcast_to(np.asarray(scale, dtype=np.float64), (2,)).copy()
+    if not (np.all(np.isfinite(s)) and np.all(s > 0) and np.all(s <= MAX_SCALE)):
+        raise ValueError(f"residual scale must be in (0, {MAX_SCALE}] N m per joint, got {scale!r}.")
+    return s
+
+
+class _ZeroBase:
+    """``base=None``: plain RL."""
+
+    def __call__(self, obs):
+        return np.zeros(2)
+
+    def reset(self):
+        pass
+
+
+def make_base(base: str | None, context: ControlContext):
+    """The base controller by name (any registered baseline), or zero torque for ``None``/``"none"``."""
+    if base is None or base == "none":
+        return _ZeroBase()
+    return get_policy_factory(base)(context)
+
+
+class ResidualWrapper(gym.Wrapper):
+    """Training env of a residual policy on ``ConstrainedArm-v0``.
+
+    Args:
+        env: a ``ConstrainedArm-v0`` env.
+        base: name of the base controller (``adaptive_vsc``, ``computed_torque``...) or ``None``.
+        scale: residual torque bound [N m], a number or one per joint, at most :data:`MAX_SCALE`.
+        feature_scales: :class:`FeatureScales` (a mapping of its fields from YAML).
+
+    ``info`` gains ``base_torque`` and ``residual_torque``; the reward is the env's.
+    """
+
+    def __init__(self, env: gym.Env, base: str | None = "adaptive_vsc", scale=20.0, feature_scales=None,
+                 filter_time: float = 0.02):  # fmt: skip
+        super().__init__(env)
+        self.base_name = base
+        self.scale = _check_scale(scale)
+        fs = feature_scales or FeatureScales()
+        self.feature_scales = fs if isinstance(fs, FeatureScales) else FeatureScales(**fs)
+        self.base = make_base(base, env.unwrapped.control_context)
+        self.filter_time = float(filter_time)
+        self.filter = ResidualFilter(self.scale, self.filter_time, env.unwrapped.control_context.control_period)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(len(FEATURE_NAMES),), dtype=np.float32)
+        self._u_base = np.zeros(2)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.base.reset()
+        self.filter.reset()
+        self._u_base = np.asarray(self.base(obs), dtype=np.float64)
+        return self._features(obs), info
+
+    def _features(self, obs):
+        return residual_features(obs, self._u_base, self.filter.r, self.scale, self.feature_scales)
+
+    def step(self, action):
+        r = self.filter(action)
+        obs, reward, terminated, truncated, info = self.env.step(self._u_base + r)
+        info["base_torque"], info["residual_torque"] = self._u_base, r.copy()
+        self._u_base = np.asarray(self.base(obs), dtype=np.float64)
+        return self._features(obs), reward, terminated, truncated, info
+
+    def config(self) -> dict:
+        return {"base": self.base_name, "scale": self.scale.tolist(), "filter_time": self.filter_time,
+                "feature_scales": asdict(self.feature_scales)}  # fmt: skip
+
+
+class ResidualPolicy:
+    """A trained residual policy behind the project's Policy interface (for ``crobot-eval``).
+
+    Args:
+        model: anything with SB3's ``predict(obs, deterministic=True)``.
+        context: the scenario's control context (the base is built from its nominal model).
+        base, scale, feature_scales: as the :class:`ResidualWrapper` it was trained in.
+
+    Signals: ``residual_torque`` and the base's own signals.
+    """
+
+    def __init__(self, model, context: ControlContext, base: str | None, scale, feature_scales=None,
+                 filter_time: float = 0.02):  # fmt: skip
+        self.model = model
+        self.base = make_base(base, context)
+        self.scale = _check_scale(scale)
+        fs = feature_scales or FeatureScales()
+        self.feature_scales = fs if isinstance(fs, FeatureScales) else FeatureScales(**fs)
+        self.filter = ResidualFilter(self.scale, float(filter_time), context.control_period)
+        self.signals: dict = {}
+
+    def reset(self) -> None:
+        self.base.reset()
+        self.filter.reset()
+        self.signals = {}
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        u_base = np.asarray(self.base(obs), dtype=np.float64)
+        feats = residual_features(obs, u_base, self.filter.r, self.scale, self.feature_scales)
+        action, _ = self.model.predict(feats, deterministic=True)
+        r = self.filter(action)
+        self.signals = {**getattr(self.base, "signals", {}), "residual_torque": r.copy()}
+        return u_base + r

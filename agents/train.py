@@ -1,0 +1,228 @@
+"""``crobot-train``: train a residual policy with Stable-Baselines3 (PPO, SAC, TD3).
+
+    crobot-train --algo ppo --base adaptive_vsc --scenario train --timesteps 1000000 --out runs/ppo_avsc
+
+Hyperparameters come from rl-zoo3-style YAML files keyed by env id (``agents/hyperparams/
+<algo>.yml``, or ``--conf-file``): the same files train with
+``python -m rl_zoo3.train --algo ppo --env ConstrainedArm-v0 --gym-packages crobot_gym
+--conf-file agents/hyperparams/ppo.yml``. The run folder keeps ``config.yml`` (everything
+resolved), ``command.txt``, TensorBoard logs (``tb/``), checkpoints, ``best_model.zip``
+(lowest validation cost, see :class:`~agents.callbacks.MetricsEvalCallback`),
+``final_model.zip`` and ``residual.yml`` (what ``crobot-eval --policy RUN`` needs). Ctrl-C saves
+the model (``interrupted.zip``) before exiting; ``--resume RUN`` continues a run where its
+newest model left off, keeping the step count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+ENV_ID = "ConstrainedArm-v0"
+HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+ALGOS = ("ppo", "sac", "td3")
+WRAPPER_PATH = "agents.residual.ResidualWrapper"
+# Keys of rl-zoo3 files that are not algorithm arguments.
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "env_wrapper", "normalize", "env_kwargs")
+VALIDATION_SEEDS = (0, 1)
+
+
+def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict:
+    """The block for ``env_id`` of an rl-zoo3 hyperparameter file."""
+    path = Path(path)
+    data = yaml.safe_load(path.read_text())
+    if not isinstance(data, dict) or env_id not in data:
+        raise ValueError(f"{path}: no hyperparameters for {env_id!r} (an rl-zoo3 file keyed by env id).")
+    return copy.deepcopy(data[env_id])
+
+
+def wrapper_kwargs(hp: dict) -> dict:
+    """The kwargs of the ResidualWrapper entry of ``env_wrapper``."""
+    wrappers = hp.get("env_wrapper") or []
+    wrappers = wrappers if isinstance(wrappers, list) else [wrappers]
+    for w in wrappers:
+        if isinstance(w, dict) and WRAPPER_PATH in w:
+            return dict(w[WRAPPER_PATH] or {})
+        if w == WRAPPER_PATH:
+            return {}
+    raise ValueError(f"The hyperparameters need env_wrapper: - {WRAPPER_PATH}: {{base: ..., scale: ...}}.")
+
+
+def _algo(name):
+    from stable_baselines3 import PPO, SAC, TD3
+
+    return {"ppo": PPO, "sac": SAC, "td3": TD3}[name]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="crobot-train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm (default: ppo)")
+    p.add_argument("--base", default=None, help="base controller (a baseline name, or 'none' for plain RL); default: the YAML's")
+    p.add_argument("--scale", type=float, default=None, help="residual torque bound [N m]; default: the YAML's")
+    p.add_argument("--scenario", default=None, help="training scenario or family (default: the YAML's, 'train')")
+    p.add_argument("--timesteps", type=int, default=None, help="total environment steps (default: the YAML's n_timesteps)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run (envs get seed, seed+1, ...)")
+    p.add_argument("--n-envs", type=int, default=None, help="vectorised training envs (default: the YAML's)")
+    p.add_argument("--conf-file", default=None, help="rl-zoo3 hyperparameter YAML (default: agents/hyperparams/<algo>.yml)")
+    p.add_argument("--out", default=None, help="run folder (default: runs/<algo>_<base>_<seed>)")
+    p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in folder RUN up to --timesteps")
+    p.add_argument("--eval-freq", type=int, default=50_000, help="environment steps between validation evaluations")
+    p.add_argument("--checkpoint-freq", type=int, default=100_000, help="environment steps between checkpoints")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--verbose", type=int, default=0)
+    return p
+
+
+def _resolve(args) -> dict:
+    """Everything the run needs, from the YAML and the command line, as plain data."""
+    if args.resume:
+        cfg = yaml.safe_load((Path(args.resume) / "config.yml").read_text())
+        if args.timesteps is not None:
+            cfg["timesteps"] = args.timesteps
+        return cfg
+    conf = args.conf_file or HYPERPARAMS_DIR / f"{args.algo}.yml"
+    hp = load_hyperparams(conf)
+    wk = wrapper_kwargs(hp)
+    if args.base is not None:
+        wk["base"] = None if args.base == "none" else args.base
+    if args.scale is not None:
+        wk["scale"] = args.scale
+    env_kwargs = dict(hp.get("env_kwargs") or {})
+    if args.scenario is not None:
+        env_kwargs["scenario"] = args.scenario
+    env_kwargs.setdefault("scenario", "train")
+    base = wk.get("base", "adaptive_vsc")
+    out = args.out or f"runs/{args.algo}_{base or 'none'}_{args.seed}"
+    algo_kwargs = {k: v for k, v in hp.items() if k not in ZOO_KEYS}
+    return {
+        "algo": args.algo, "conf_file": str(conf), "seed": args.seed, "out": out,
+        "timesteps": int(args.timesteps if args.timesteps is not None else hp["n_timesteps"]),
+        "n_envs": int(args.n_envs or hp.get("n_envs", 1)), "policy": hp.get("policy", "MlpPolicy"),
+        "env_kwargs": env_kwargs, "wrapper": {"base": base, "scale": wk.get("scale", 20.0), "feature_scales": wk.get("feature_scales"),
+                    "filter_time": wk.get("filter_time", 0.02)},
+        "normalize": hp.get("normalize", False), "algo_kwargs": algo_kwargs,
+        "eval_freq": args.eval_freq, "checkpoint_freq": args.checkpoint_freq,
+    }  # fmt: skip
+
+
+def make_env(cfg: dict, n_envs: int, seed: int):
+    import crobot_gym  # noqa: F401  (registers the env)
+    from agents.residual import ResidualWrapper
+    from stable_baselines3.common.env_util import make_vec_env
+
+    return make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=cfg["env_kwargs"],
+                        wrapper_class=ResidualWrapper, wrapper_kwargs=cfg["wrapper"])  # fmt: skip
+
+
+def _normalize(env, cfg, run: Path, resume: bool):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    norm = cfg["normalize"]
+    if not norm:
+        return env
+    kwargs = dict(norm) if isinstance(norm, dict) else {}
+    if "gamma" in cfg["algo_kwargs"]:
+        kwargs["gamma"] = cfg["algo_kwargs"]["gamma"]
+    stats = run / "vecnormalize.pkl"
+    if resume and stats.is_file():
+        return VecNormalize.load(str(stats), env)
+    return VecNormalize(env, **kwargs)
+
+
+def _newest_model(run: Path) -> Path | None:
+    cands = list((run / "checkpoints").glob("model_*_steps.zip")) + [run / "interrupted.zip", run / "final_model.zip"]
+    cands = [c for c in cands if c.is_file()]
+    return max(cands, key=lambda c: c.stat().st_mtime) if cands else None
+
+
+def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: int = 0, argv=None):
+    """Train (or resume) the run described by ``cfg``; return the model."""
+    import torch
+    from agents.callbacks import MetricsEvalCallback
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+
+    torch.set_num_threads(1)  # small MLPs: threads cost more than they give on 2 cores
+    run = Path(cfg["out"])
+    run.mkdir(parents=True, exist_ok=True)
+    (run / "config.yml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    cmd = "crobot-train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    with open(run / "command.txt", "a") as f:
+        f.write(cmd + "\n")
+    residual = {"algo": cfg["algo"], **cfg["wrapper"], "scenario": cfg["env_kwargs"]["scenario"]}
+    residual["scale"] = list(residual["scale"]) if isinstance(residual["scale"], (list, tuple)) else float(residual["scale"])
+    (run / "residual.yml").write_text(yaml.safe_dump(residual, sort_keys=False))
+
+    env = make_env(cfg, cfg["n_envs"], cfg["seed"])
+    env = _normalize(env, cfg, run, resume)
+    Algo = _algo(cfg["algo"])
+    if resume:
+        newest = _newest_model(run)
+        if newest is None:
+            raise SystemExit(f"crobot-train: nothing to resume in {run} (no checkpoint, interrupted.zip or final_model.zip).")
+        model = Algo.load(newest, env=env, device="cpu", tensorboard_log=str(run / "tb"))
+        buf = run / "checkpoints" / f"model_replay_buffer_{model.num_timesteps}_steps.pkl"
+        if hasattr(model, "load_replay_buffer") and buf.is_file():
+            model.load_replay_buffer(buf)
+        print(f"resuming {newest.name} at {model.num_timesteps} steps", file=sys.stderr)
+    else:
+        kwargs = dict(cfg["algo_kwargs"])
+        if "train_freq" in kwargs and isinstance(kwargs["train_freq"], list):
+            kwargs["train_freq"] = tuple(kwargs["train_freq"])
+        model = Algo(cfg["policy"], env, seed=cfg["seed"], device="cpu", verbose=verbose,
+                     tensorboard_log=str(run / "tb"), **kwargs)  # fmt: skip
+    remaining = cfg["timesteps"] - model.num_timesteps
+    if remaining <= 0:
+        print(f"crobot-train: {run} already has {model.num_timesteps} >= {cfg['timesteps']} steps", file=sys.stderr)
+        return model
+    from crobot_gym.scenarios import expand_names
+
+    val_scenarios = expand_names([cfg["env_kwargs"]["scenario"]])
+    n = cfg["n_envs"]
+    callbacks = CallbackList([
+        CheckpointCallback(max(cfg["checkpoint_freq"] // n, 1), str(run / "checkpoints"), name_prefix="model",
+                           save_replay_buffer=cfg["algo"] != "ppo", save_vecnormalize=bool(cfg["normalize"])),
+        MetricsEvalCallback(cfg["eval_freq"], val_scenarios, VALIDATION_SEEDS, cfg["wrapper"]["base"],
+                            cfg["wrapper"]["scale"], cfg["wrapper"]["feature_scales"], run, verbose=verbose,
+                            filter_time=cfg["wrapper"].get("filter_time", 0.02)),
+    ])  # fmt: skip
+    t0 = time.perf_counter()
+    try:
+        model.learn(remaining, callback=callbacks, progress_bar=progress, reset_num_timesteps=False, tb_log_name="run")
+    except KeyboardInterrupt:
+        model.save(run / "interrupted.zip")
+        if bool(cfg["normalize"]):
+            env.save(str(run / "vecnormalize.pkl"))
+        print(f"\ninterrupted at {model.num_timesteps} steps: saved {run / 'interrupted.zip'}; "
+              f"continue with crobot-train --resume {run}", file=sys.stderr)  # fmt: skip
+        raise SystemExit(130) from None
+    elapsed = time.perf_counter() - t0
+    model.save(run / "final_model.zip")
+    if bool(cfg["normalize"]):
+        env.save(str(run / "vecnormalize.pkl"))
+    if not (run / "best_model.zip").is_file():
+        model.save(run / "best_model.zip")
+    with open(run / "training_time.txt", "a") as f:
+        f.write(f"{remaining} steps in {elapsed:.1f} s wall ({model.num_timesteps} total)\n")
+    print(f"trained {remaining} steps in {elapsed:.0f} s; run folder {run}", file=sys.stderr)
+    return model
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = _resolve(args)
+    except (ValueError, OSError) as exc:
+        print(f"crobot-train: {exc}", file=sys.stderr)
+        return 2
+    train(cfg, resume=bool(args.resume), progress=not args.no_progress, verbose=args.verbose, argv=argv)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

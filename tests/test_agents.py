@@ -1,0 +1,181 @@
+"""Residual RL: the wrapper, tiny learn() runs, checkpoints and resume, shipped policies."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import crobot_gym  # noqa: F401
+from agents.residual import FEATURE_NAMES, MAX_SCALE, ResidualPolicy, ResidualWrapper, residual_features
+from baselines import CONTROLLERS
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class ZeroModel:
+    def predict(self, obs, deterministic=True):
+        return np.zeros(2, dtype=np.float32), None
+
+
+@pytest.mark.parametrize("base", ["adaptive_vsc", "computed_torque"])
+def test_zero_residual_reproduces_the_base_exactly(base):
+    ref_env = gym.make("ConstrainedArm-v0", scenario="medium")
+    ctrl = CONTROLLERS[base](ref_env.unwrapped.control_context)
+    obs, _ = ref_env.reset(seed=3)
+    ctrl.reset()
+    env = ResidualWrapper(gym.make("ConstrainedArm-v0", scenario="medium"), base=base, scale=20.0)
+    env.reset(seed=3)
+    for _ in range(300):
+        u = ctrl(obs)
+        obs, r, *_, info = ref_env.step(u)
+        _, r2, *_, info2 = env.step(np.zeros(2))
+        assert np.array_equal(info2["torque"], info["torque"]) and r2 == r
+    # ... and so does the evaluation-time policy
+    from crobot_gym.evaluation import evaluate
+
+    a = evaluate([base], ["medium"], [3], env_kwargs={"duration": 0.3}).records[0]
+    b = evaluate({base: lambda c: ResidualPolicy(ZeroModel(), c, base, 20.0)}, ["medium"], [3], env_kwargs={"duration": 0.3}).records[0]
+    for k in ("return", "tracking_rms_deg", "force_rms", "torque_rms"):
+        assert a[k] == b[k]
+
+
+def test_residual_scale_bound_holds():
+    env = ResidualWrapper(gym.make("ConstrainedArm-v0"), base="adaptive_vsc", scale=(7.0, 3.0))
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        _, _, te, tr, info = env.step(rng.uniform(-5, 5, 2))  # far outside [-1, 1]: clipped
+        assert np.all(np.abs(info["residual_torque"]) <= np.array([7.0, 3.0]) + 1e-12)
+        if te or tr:
+            break
+    with pytest.raises(ValueError, match="residual scale must be in"):
+        ResidualWrapper(gym.make("ConstrainedArm-v0"), scale=MAX_SCALE + 1)
+
+
+def test_features_are_normalised_and_time_free():
+    assert not any("t" == n or "time" in n for n in FEATURE_NAMES)
+    env = ResidualWrapper(gym.make("ConstrainedArm-v0", scenario="hard"), base="computed_torque")
+    from stable_baselines3.common.env_checker import check_env
+
+    check_env(env, warn=False)
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.float32 and obs.shape == (len(FEATURE_NAMES),)
+    f = residual_features(np.array([0.1, 1.4, 0, 0, 12.0, 0.0, 0, 0, 10.0]), np.array([1e3, 0.0]),
+                          np.array([5.0, 0.0]), np.array([20.0, 20.0]))  # fmt: skip
+    assert f[0] == pytest.approx(2.0) and f[2] == pytest.approx(1.0) and f[9] == 10.0  # clipped
+    assert f[11] == pytest.approx(0.25)
+
+
+def test_residual_filter_is_first_order():
+    env = ResidualWrapper(gym.make("ConstrainedArm-v0"), base="adaptive_vsc", scale=10.0, filter_time=0.01)
+    env.reset(seed=0)
+    a = 1 - np.exp(-0.002 / 0.01)
+    for k in range(10):
+        *_, info = env.step(np.array([1.0, -0.5]))
+        np.testing.assert_allclose(info["residual_torque"], np.array([10.0, -5.0]) * (1 - (1 - a) ** (k + 1)), atol=1e-12)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
+@pytest.mark.parametrize("base", ["adaptive_vsc", "computed_torque", "none"])
+def test_tiny_learn_each_algo_and_base(tmp_path, algo, base):
+    from agents.train import load_hyperparams, train
+
+    hp = load_hyperparams(ROOT / "agents" / "hyperparams" / f"{algo}.yml")
+    kw = {k: v for k, v in hp.items() if k not in ("n_envs", "n_timesteps", "policy", "env_wrapper", "normalize", "env_kwargs")}
+    kw.update({"n_steps": 64, "batch_size": 64, "n_epochs": 1} if algo == "ppo" else {"learning_starts": 50, "batch_size": 32})
+    cfg = {"algo": algo, "seed": 0, "out": str(tmp_path / "run"), "timesteps": 200 if algo != "ppo" else 256,
+           "n_envs": 2 if algo == "ppo" else 1, "policy": "MlpPolicy",
+           "env_kwargs": {"scenario": "train", "duration": 0.2},
+           "wrapper": {"base": None if base == "none" else base, "scale": 20.0, "feature_scales": None, "filter_time": 0.02},
+           "normalize": {"norm_obs": False, "norm_reward": True}, "algo_kwargs": kw,
+           "eval_freq": 10**9, "checkpoint_freq": 10**9}  # fmt: skip
+    model = train(cfg, progress=False, argv=[])
+    assert model.num_timesteps >= cfg["timesteps"]
+    assert (tmp_path / "run" / "final_model.zip").is_file() and (tmp_path / "run" / "config.yml").is_file()
+
+
+def _small_cfg(tmp_path, timesteps):
+    from agents.train import load_hyperparams
+
+    hp = load_hyperparams(ROOT / "agents" / "hyperparams" / "ppo.yml")
+    kw = {k: v for k, v in hp.items() if k not in ("n_envs", "n_timesteps", "policy", "env_wrapper", "normalize", "env_kwargs")}
+    kw.update(n_steps=64, batch_size=64, n_epochs=1)
+    return {"algo": "ppo", "seed": 1, "out": str(tmp_path / "run"), "timesteps": timesteps, "n_envs": 2,
+            "policy": "MlpPolicy", "env_kwargs": {"scenario": "train", "duration": 0.2},
+            "wrapper": {"base": "adaptive_vsc", "scale": 20.0, "feature_scales": None},
+            "normalize": {"norm_obs": False, "norm_reward": True}, "algo_kwargs": kw,
+            "eval_freq": 128, "checkpoint_freq": 128}  # fmt: skip
+
+
+def test_checkpoint_resume_and_evaluation_callback(tmp_path):
+    from agents.train import train
+
+    cfg = _small_cfg(tmp_path, 256)
+    train(cfg, progress=False, argv=[])
+    run = tmp_path / "run"
+    assert sorted(p.name for p in (run / "checkpoints").glob("model_*_steps.zip"))
+    lines = (run / "evaluations.csv").read_text().splitlines()
+    assert lines[0].startswith("timesteps,cost,tracking_rms_deg") and len(lines) >= 3
+    assert (run / "best_model.zip").is_file() and list((run / "tb").rglob("events.out.tfevents*"))
+    cfg["timesteps"] = 512
+    model = train(cfg, resume=True, progress=False, argv=["--resume", str(run)])
+    assert model.num_timesteps == 512  # continued from 256, not restarted
+    assert (run / "command.txt").read_text().count("crobot-train") == 2
+
+
+def test_ctrl_c_saves_the_model(tmp_path, monkeypatch):
+    from stable_baselines3 import PPO
+
+    from agents.train import train
+
+    def interrupt(self, *a, **k):
+        self.num_timesteps = 64
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(PPO, "learn", interrupt)
+    with pytest.raises(SystemExit) as exc:
+        train(_small_cfg(tmp_path, 256), progress=False, argv=[])
+    assert exc.value.code == 130 and (tmp_path / "run" / "interrupted.zip").is_file()
+
+
+def test_trained_run_evaluates_with_crobot_eval(tmp_path, capsys):
+    from agents.train import train
+    from crobot_gym.cli import main
+
+    train(_small_cfg(tmp_path, 128), progress=False, argv=[])
+    assert main(["--policy", str(tmp_path / "run"), "-c", "adaptive_vsc", "--duration", "0.2", "--no-progress",
+                 "--no-figures", "--out", str(tmp_path / "eval")]) == 0  # fmt: skip
+    assert "| paper | analytic | run |" in capsys.readouterr().out
+    assert main(["--policy", str(tmp_path / "nothing"), "--no-progress"]) == 2
+
+
+SHIPPED = ["residual_adaptive_vsc", "residual_computed_torque"]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_policy_loads_and_evaluates(name):
+    from crobot_gym.evaluation import evaluate
+
+    folder = ROOT / "agents" / "policies" / name
+    cfg = yaml.safe_load((folder / "residual.yml").read_text())
+    assert {"algo", "base", "scale", "command", "training_time"} <= set(cfg)
+    assert (folder / "model.zip").stat().st_size < 1_000_000
+    rec = evaluate([name], ["test_medium"], [0], env_kwargs={"duration": 0.5}).records[0]
+    assert rec["steps"] == 250 and np.isfinite(rec["return"])
+
+
+def test_rl_zoo3_trains_with_the_project_hyperparameter_file(tmp_path):
+    pytest.importorskip("rl_zoo3")
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "ConstrainedArm-v0",
+           "--gym-packages", "crobot_gym", "--conf-file", str(ROOT / "agents" / "hyperparams" / "ppo.yml"),
+           "-n", "512", "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0",
+           "--hyperparams", "n_envs:1", "n_steps:256", "batch_size:64", "n_epochs:1"]  # fmt: skip
+    env = {**os.environ, "CUDA_VISIBLE_DEVICES": ""}
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert list(tmp_path.rglob("ConstrainedArm-v0.zip"))
