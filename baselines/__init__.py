@@ -1,4 +1,5 @@
-"""Scripted baselines: the paper's adaptive VSC, its fixed-gain version, computed torque, PD+G.
+"""Scripted baselines: the paper's adaptive VSC, its fixed-gain version, computed torque, PD+G,
+and a regressor-based (Slotine-Li) adaptive law.
 
 Each is a factory ``f(context, gains=None) -> controller``; the controller maps an
 observation of ``ConstrainedArm-v0`` to joint torques and can be reset. They are registered with
@@ -7,6 +8,7 @@ the evaluation as the ``crobot_gym.policies`` entry points of this distribution,
 """
 
 from baselines.computed_torque import ComputedTorque, ComputedTorqueGains, PDGravity, PDGravityGains, computed_torque, pd_gravity
+from baselines.regressor_adaptive import RegressorAdaptive, RegressorGains, regressor_adaptive
 from baselines.vsc import VariableStructureController, VSCGains, adaptive_vsc, fixed_vsc, modulation
 
 #: The scripted baselines by name.
@@ -15,10 +17,11 @@ CONTROLLERS = {
     "fixed_vsc": fixed_vsc,
     "computed_torque": computed_torque,
     "pd_gravity": pd_gravity,
+    "regressor_adaptive": regressor_adaptive,
 }
 
 __all__ = [
     "CONTROLLERS", "ComputedTorque", "ComputedTorqueGains", "PDGravity", "PDGravityGains",
     "VSCGains", "VariableStructureController", "adaptive_vsc", "computed_torque", "fixed_vsc",
-    "modulation", "pd_gravity",
+    "modulation", "pd_gravity", "RegressorAdaptive", "RegressorGains", "regressor_adaptive",
 ]  # fmt: skip

@@ -19,7 +19,11 @@ __version__ = "0.1.0"
 
 if "ConstrainedArm-v0" not in registry:
     # No max_episode_steps: the env owns its time limit (the reference's duration).
-    register(id="ConstrainedArm-v0", entry_point="crobot_gym.envs.constrained_arm:ConstrainedArmEnv")
+    register(
+        id="ConstrainedArm-v0",
+        entry_point="crobot_gym.envs.constrained_arm:ConstrainedArmEnv",
+        vector_entry_point="crobot_gym.envs.vector:ConstrainedArmVectorEnv",
+    )
 
 __all__ = [
     "ArmParams", "Circle", "ConstrainedArmEnv", "ConstrainedModel", "ControlContext", "Policy",

@@ -62,7 +62,7 @@ def test_force_error_settles_where_24_predicts(paper_runs, name):
     # dzeta/(1+K)^2 per step; 0.02 N/m + 2% of the largest residual covers it.
     tol = 0.02 + 0.02 * np.abs(zeta[settled]).max()
     assert np.abs(actual - predicted).max() < tol
-    if name != "computed_torque":  # a model-free law leaves a real residual: the test has teeth
+    if name in ("adaptive_vsc", "fixed_vsc", "pd_gravity"):  # model-free laws leave a real residual: the test has teeth
         assert np.abs(predicted).max() > 0.2
 
 
@@ -143,3 +143,27 @@ def test_cli_end_to_end(tmp_path, capsys):
 def test_cli_rejects_unknown_controller(capsys):
     assert main(["--controller", "nope", "--no-progress"]) == 2
     assert "Known: adaptive_vsc" in capsys.readouterr().err
+
+
+def test_regressor_times_theta_is_the_model_torque():
+    from crobot_gym.model import TwoLinkArm
+
+    arm = TwoLinkArm(crobot_gym.ArmParams(l1=1.1, l2=0.7, m1=0.6, m2=0.9, g=9.81, rotor_inertia=(0.2, 0.05)))
+    rng = np.random.default_rng(0)
+    q, qd, v, a = (rng.uniform(-3, 3, (50, 2)) for _ in range(4))
+    Y = arm.regressor(q, qd, v, a)
+    expected = (arm.inertia_matrix(q) @ a[..., None] + arm.coriolis_matrix(q, qd) @ v[..., None])[..., 0] + arm.gravity_vector(q)
+    np.testing.assert_allclose(Y @ arm.theta(), expected, atol=1e-12)
+
+
+def test_regressor_adaptive_adapts_toward_a_heavier_plant():
+    from baselines import regressor_adaptive
+
+    env = gym.make("ConstrainedArm-v0", scenario="payload")
+    ctrl = regressor_adaptive(env.unwrapped.control_context)
+    assert ctrl.n_adapted == 7
+    r = run_episode(env, ctrl, seed=0)
+    theta = r.signals["theta_hat"]
+    assert theta[-1][4] > theta[0][4] + 1.0  # m2 l2 g grows with the 0.5 kg payload
+    exact = run_episode(gym.make("ConstrainedArm-v0"), regressor_adaptive(env.unwrapped.control_context), seed=0)
+    assert compute_metrics(exact)["tracking_max_deg"] < 0.05  # starts at the exact model: as computed torque

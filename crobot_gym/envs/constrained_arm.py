@@ -44,6 +44,9 @@ def make_backend(name: str, plant: ConstrainedModel, control_period: float, *, n
 class RewardWeights:
     """Weights of the per-step cost; the reward is ``-dt * cost`` so the return is ``-integral``.
 
+    The defaults weigh a 1 deg tracking error like a 1 N/m force error (the task is both), and
+    the torque lightly (a regulariser: 20 N m costs like 0.2 deg).
+
     Attributes:
         tracking: weight of ``e_m^2`` [1/(deg^2 s)] (``e_m = q1 - q1d`` in degrees).
         force: weight of ``e_lambda^2`` [1/((N/m)^2 s)] (``e_lambda = lambda - lambda_d``).
@@ -51,7 +54,7 @@ class RewardWeights:
     """
 
     tracking: float = 1.0
-    force: float = 0.01
+    force: float = 1.0
     torque: float = 1e-4
 
     def __post_init__(self) -> None:

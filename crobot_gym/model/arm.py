@@ -111,6 +111,32 @@ class TwoLinkArm:
         q = np.asarray(q, dtype=float)
         return _mat2(*self.ee_jacobian(q[..., 0], q[..., 1]))
 
+    # ---------------------------------------------------------- linear in parameters
+    #: Names of the base parameters ``theta`` the dynamics are linear in.
+    THETA_NAMES = ("(m1+m2) l1^2", "m2 l2^2", "m2 l1 l2", "(m1+m2) l1 g", "m2 l2 g", "J1", "J2")
+
+    def theta(self) -> np.ndarray:
+        """The arm's base parameters, shape ``(7,)``: ``D, B, G`` of (27) are linear in them."""
+        p = self.params
+        return np.array([(p.m1 + p.m2) * p.l1**2, p.m2 * p.l2**2, p.m2 * p.l1 * p.l2,
+                         (p.m1 + p.m2) * p.l1 * p.g, p.m2 * p.l2 * p.g, *p.rotor_inertia])  # fmt: skip
+
+    def regressor(self, q, qd, v, a) -> np.ndarray:
+        """``Y(q, q', v, a)``, shape ``(..., 2, 7)``, with ``Y theta = D(q) a + B(q, q') v + G(q)``.
+
+        The Slotine-Li regressor of (27): ``v``, ``a`` are the reference velocity and
+        acceleration (``q_r'``, ``q_r''``) of a regressor-based adaptive law.
+        """
+        q, qd, v, a = (np.asarray(x, dtype=float) for x in (q, qd, v, a))
+        c1, c2, s2 = np.cos(q[..., 0]), np.cos(q[..., 1]), np.sin(q[..., 1])
+        c12 = np.cos(q[..., 0] + q[..., 1])
+        a1, a2, v1, v2 = a[..., 0], a[..., 1], v[..., 0], v[..., 1]
+        qd1, qd2 = qd[..., 0], qd[..., 1]
+        z = np.zeros_like(c1)
+        row1 = [a1, a1 + a2, 2 * c2 * a1 + c2 * a2 - s2 * qd2 * v1 - s2 * (qd1 + qd2) * v2, -c1, -c12, a1, z]
+        row2 = [z, a1 + a2, c2 * a1 + s2 * qd1 * v1, z, -c12, z, a2]
+        return np.stack([np.stack(row1, axis=-1), np.stack(row2, axis=-1)], axis=-2)
+
     # -------------------------------------------------------------------- energy
     def kinetic_energy(self, q2, qd1, qd2):
         """``0.5 q'^T D q'`` [J]."""
