@@ -18,7 +18,13 @@ from crobot_gym.scenarios import expand_names, list_families, list_scenarios
 
 TABLE_METRICS = ["tracking_rms_deg", "tracking_final_deg", "force_rms", "force_max", "normal_force_rms_N",
                  "torque_rms", "chattering", "return", "compute_us_per_step"]  # fmt: skip
-DEFAULT_CONTROLLERS = ["adaptive_vsc", "fixed_vsc", "computed_torque", "pd_gravity"]
+BASELINE_ORDER = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
+
+
+def default_controllers() -> list[str]:
+    """Every registered controller and shipped policy, the paper's first."""
+    known = list_policies()
+    return [n for n in BASELINE_ORDER if n in known] + [n for n in known if n not in BASELINE_ORDER]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -26,13 +32,13 @@ def build_parser() -> argparse.ArgumentParser:
         prog="crobot-eval",
         description="Run controllers x scenarios x seeds x backends on ConstrainedArm-v0, print a "
         "table of the metrics (mean ± 95%% confidence interval over seeds) and write metrics.json, "
-        "metrics.csv, leaderboard.md and figures. With no options: every baseline on the paper "
-        "scenario, figures in results/paper.",
+        "metrics.csv, leaderboard.md and figures. With no options: every baseline and shipped "
+        "policy on the paper scenario, figures in results/paper.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--controller", "-c", action="append", metavar="NAME",
-                   help="controller or policy to evaluate (repeatable); default: every baseline "
-                   f"({', '.join(DEFAULT_CONTROLLERS)}). See --list.")
+                   help="controller or policy to evaluate (repeatable); default: every registered "
+                   "baseline and shipped policy. See --list.")
     p.add_argument("--policy", "-p", action="append", metavar="PATH",
                    help="a trained policy folder (made by crobot-train) or model zip, evaluated exactly like a "
                    "controller (repeatable); shipped ones are also registered names for --controller")
@@ -87,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         for fam, members in list_families().items():
             print(f"family {fam}:", ", ".join(members))
         return 0
-    controllers = args.controller or ([] if args.policy else DEFAULT_CONTROLLERS)
+    controllers = args.controller or ([] if args.policy else default_controllers())
     if args.seeds < 1 or args.workers < 1:
         print("crobot-eval: --seeds and --workers must be at least 1", file=sys.stderr)
         return 2

@@ -14,7 +14,7 @@ import numpy as np
 
 from crobot_gym.rollout import Rollout
 
-_STYLE = {"adaptive_vsc": "-", "fixed_vsc": "--", "computed_torque": ":", "pd_gravity": "-."}
+_STYLE = {"adaptive_vsc": "-", "fixed_vsc": "--", "computed_torque": ":", "pd_gravity": "-.", "regressor_adaptive": (0, (5, 1, 1, 1))}
 
 
 def _plt():

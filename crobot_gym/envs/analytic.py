@@ -16,6 +16,38 @@ import numpy as np
 from crobot_gym.model.constrained import ConstrainedModel
 
 
+def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int, torque_fn=None, t0: float = 0.0):
+    """One control period of the reduced model (6) under held torques, by ``n_substeps`` RK4 steps.
+
+    Works on floats (one arm) and on arrays (a batch). Returns ``(q1, q1', lambda)`` at the end
+    of the period. ``torque_fn(t, q1, q2, qd1, qd2)`` adds a state-dependent torque at every
+    stage; stage times come from ``t0`` and counters (no drift), and the last stage of a substep
+    is the left limit of its end, so a torque switching exactly there acts from the next one.
+    """
+    if torque_fn is None:
+        def f(t, q, v):
+            return model.forward(q, v, u1, u2)
+    else:
+        def f(t, q, v):
+            q2 = model.sigma(q)
+            J1, J2 = model.jacobian(q, q2)
+            a, b = torque_fn(t, q, q2, v, -J1 / J2 * v)
+            return model.forward(q, v, u1 + a, u2 + b)
+    h = dt / n_substeps
+    for j in range(n_substeps):
+        t = t0 + j * h
+        t_end = t0 + (j + 1) * h - 1e-9 * h
+        a1, _ = f(t, q, v)
+        a2, _ = f(t + 0.5 * h, q + 0.5 * h * v, v + 0.5 * h * a1)
+        v2 = v + 0.5 * h * a2
+        a3, _ = f(t + 0.5 * h, q + 0.5 * h * (v + 0.5 * h * a1), v2)
+        v3 = v + h * a3
+        a4, _ = f(t_end, q + h * v2, v3)
+        q, v = q + h * (v + h * (a1 + a2 + a3) / 6.0), v + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
+    # The sensor reads at the end of the period, under the torques of the period it ends.
+    return q, v, f(t0 + dt - 1e-9 * h, q, v)[1]
+
+
 class AnalyticBackend:
     """Integrates a :class:`ConstrainedModel` (the plant) over control periods.
 
@@ -55,35 +87,11 @@ class AnalyticBackend:
         ``torque_fn(t, q1, q2, qd1, qd2) -> (tau1, tau2)``, if given, adds a state-dependent
         torque (friction, disturbances) evaluated at every RK4 stage.
         """
-        model = self.model
-        if torque_fn is None:
-            def f(t, q, v):
-                return model.forward(q, v, u1, u2)
-        else:
-            def f(t, q, v):
-                q2 = model.sigma(q)
-                J1, J2 = model.jacobian(q, q2)
-                a, b = torque_fn(t, q, q2, v, -J1 / J2 * v)
-                return model.forward(q, v, u1 + a, u2 + b)
-        h = self.dt / self.n_substeps
-        q, v = self.q1, self.qd1
-        for j in range(self.n_substeps):
-            # Stage times from counters (no drift); the last stage is the left limit of the
-            # substep's end, so a torque that switches exactly there acts from the next one.
-            t = self.t + j * h
-            t_end = self.t + (j + 1) * h - 1e-9 * h
-            a1, _ = f(t, q, v)
-            a2, _ = f(t + 0.5 * h, q + 0.5 * h * v, v + 0.5 * h * a1)
-            v2 = v + 0.5 * h * a2
-            a3, _ = f(t + 0.5 * h, q + 0.5 * h * (v + 0.5 * h * a1), v2)
-            v3 = v + h * a3
-            a4, _ = f(t_end, q + h * v2, v3)
-            q, v = q + h * (v + h * (a1 + a2 + a3) / 6.0), v + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
+        q, v, lam = integrate(self.model, self.q1, self.qd1, u1, u2, self.dt, self.n_substeps, torque_fn, self.t)
         self.q1, self.qd1 = float(q), float(v)
         self._k += 1
         self.t = self._k * self.dt
-        # The sensor reads at the end of the period, under the torques of the period it ends.
-        return float(f(self.t - 1e-9 * h, self.q1, self.qd1)[1])
+        return float(lam)
 
     def get_state(self):
         return self.q1, self.qd1, self._k

@@ -26,6 +26,7 @@ import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector.utils import batch_space
 
+from crobot_gym.envs.analytic import integrate
 from crobot_gym.envs.constrained_arm import ConstrainedArmEnv
 from crobot_gym.perturbations import _PASS
 
@@ -128,19 +129,6 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         ref = self._refs[self._ref_index, self.k]
         return np.column_stack([self.q1, q2, self.qd1, -J1 / J2 * self.qd1, self.lam, ref])
 
-    def _integrate(self, q, v, u1, u2):
-        f = self.plant.forward
-        h = self.dt / self.n_substeps
-        for _ in range(self.n_substeps):
-            a1, _ = f(q, v, u1, u2)
-            a2, _ = f(q + 0.5 * h * v, v + 0.5 * h * a1, u1, u2)
-            v2 = v + 0.5 * h * a2
-            a3, _ = f(q + 0.5 * h * (v + 0.5 * h * a1), v2, u1, u2)
-            v3 = v + h * a3
-            a4, _ = f(q + h * v2, v3, u1, u2)
-            q, v = q + h * (v + h * (a1 + a2 + a3) / 6.0), v + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
-        return q, v, f(q, v, u1, u2)[1]
-
     def step(self, actions):
         u = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
         if not np.all(np.isfinite(u)):
@@ -151,7 +139,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         applied = np.clip(u, -tl, tl)
         resetting = self._autoreset.copy() if self.autoreset_mode == "next_step" else np.zeros(self.num_envs, bool)
         with np.errstate(all="ignore"):
-            q1, qd1, lam = self._integrate(self.q1, self.qd1, applied[:, 0], applied[:, 1])
+            q1, qd1, lam = integrate(self.plant, self.q1, self.qd1, applied[:, 0], applied[:, 1], self.dt, self.n_substeps)
         finite = np.isfinite(q1) & np.isfinite(qd1) & np.isfinite(lam) & np.isfinite(self.plant.sigma(q1))
         live = ~resetting
         upd = live & finite

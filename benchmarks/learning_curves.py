@@ -1,0 +1,62 @@
+"""Learning curves of residual runs: validation cost and errors against environment steps.
+
+    python benchmarks/learning_curves.py runs/residual_adaptive_vsc runs/residual_computed_torque \
+        --baseline adaptive_vsc --baseline computed_torque --out docs/figures/learning_curves.png
+
+Reads each run's ``evaluations.csv`` (written by crobot-train's metrics callback: the training
+family at the validation seeds) and draws, beside each run, its base controller's value on the
+same validation episodes, measured here through the same evaluation path.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("runs", nargs="+")
+    p.add_argument("--baseline", action="append", default=[], help="base controller of each run, in order")
+    p.add_argument("--out", default="learning_curves.png")
+    args = p.parse_args()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import yaml
+
+    from agents.train import VALIDATION_SEEDS
+    from crobot_gym.evaluation import evaluate
+    from crobot_gym.scenarios import expand_names
+
+    metrics = ("cost", "tracking_rms_deg", "force_rms")
+    fig, axes = plt.subplots(1, len(metrics), figsize=(13, 3.4))
+    for i, run in enumerate(args.runs):
+        rows = list(csv.DictReader(open(Path(run) / "evaluations.csv")))
+        steps = np.array([float(r["timesteps"]) for r in rows])
+        cfg = yaml.safe_load((Path(run) / "config.yml").read_text())
+        base = args.baseline[i] if i < len(args.baseline) else cfg["wrapper"]["base"]
+        recs = evaluate([base], expand_names([cfg["env_kwargs"]["scenario"]]), VALIDATION_SEEDS).records
+        base_vals = {"cost": np.mean([-r["return"] for r in recs])}
+        for m in metrics[1:]:
+            base_vals[m] = np.mean([r[m] for r in recs])
+        for ax, m in zip(axes, metrics):
+            ax.plot(steps, [float(r[m]) for r in rows], "-o", ms=3, color=f"C{i}", label=f"{Path(run).name}")
+            ax.axhline(base_vals[m], color=f"C{i}", ls="--", lw=1, label=f"{base} (base)")
+            print(f"{Path(run).name}: {m} base {base_vals[m]:.4g}, first {float(rows[0][m]):.4g}, last {float(rows[-1][m]):.4g}")
+    for ax, m in zip(axes, metrics):
+        ax.set(xlabel="environment steps", title=f"validation {m}")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=110)
+    print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    main()
