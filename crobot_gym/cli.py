@@ -31,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="crobot-eval",
         description="Run controllers x scenarios x seeds x backends on ConstrainedArm-v0, print a "
-        "table of the metrics (mean ± 95%% confidence interval over seeds) and write metrics.json, "
+        "table of the metrics (mean ± 95% confidence interval over seeds) and write metrics.json, "
         "metrics.csv, leaderboard.md and figures. With no options: every baseline and shipped "
         "policy on the paper scenario, figures in results/paper.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
