@@ -59,7 +59,7 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
         fig, ax = plt.subplots(figsize=(6, 3.2))
         for ctrl, r in rollouts.items():
             t, y = getter(r)
-            ax.plot(t, y, _STYLE.get(ctrl, "-"), label=ctrl, lw=1.2)
+            ax.plot(t, y, linestyle=_STYLE.get(ctrl, "-"), label=ctrl, lw=1.2)
         if ref is not None:
             t, y = ref(first)
             ax.plot(t, y, color="0.5", lw=0.8, label="reference")
@@ -82,7 +82,7 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
         for ctrl, r in adaptive.items():
             rho = r.signals["rho_hat"]
             for i in range(rho.shape[1]):
-                ax.plot(r.t, rho[:, i], _STYLE.get(ctrl, "-"), color=f"C{i}", label=f"{ctrl} rho{i + 1}")
+                ax.plot(r.t, rho[:, i], linestyle=_STYLE.get(ctrl, "-"), color=f"C{i}", label=f"{ctrl} rho{i + 1}")
         ax.set(xlabel="t [s]", ylabel="rho_hat", title="Fig. 8: adapted parameters")
         ax.legend(fontsize=7, ncol=2)
         ax.grid(alpha=0.3)

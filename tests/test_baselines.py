@@ -167,3 +167,15 @@ def test_regressor_adaptive_adapts_toward_a_heavier_plant():
     assert theta[-1][4] > theta[0][4] + 1.0  # m2 l2 g grows with the 0.5 kg payload
     exact = run_episode(gym.make("ConstrainedArm-v0"), regressor_adaptive(env.unwrapped.control_context), seed=0)
     assert compute_metrics(exact)["tracking_max_deg"] < 0.05  # starts at the exact model: as computed torque
+
+
+def test_default_job_runs_every_registered_policy_with_figures(tmp_path):
+    """The README's main job, shortened: every baseline and shipped policy, figures written."""
+    from crobot_gym.cli import default_controllers
+
+    names = default_controllers()
+    assert {"adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"} <= set(names)
+    assert main(["--duration", "0.1", "--out", str(tmp_path), "--no-progress"]) == 0
+    records = json.loads((tmp_path / "metrics.json").read_text())
+    assert {r["controller"] for r in records} == set(names)
+    assert (tmp_path / "paper_fig8_adapted_parameters.png").is_file()
