@@ -63,6 +63,10 @@ class Perturbation:
     def start(self, rng: np.random.Generator, dt: float, duration: float) -> Runtime:
         return _PASS
 
+    def is_static(self) -> bool:
+        """True if it only changes the plant at construction (no per-step runtime)."""
+        return self.start(np.random.default_rng(0), 0.002, 1.0) is _PASS
+
     def describe(self) -> str:
         vals = ", ".join(f"{f.name}={getattr(self, f.name)}" for f in fields(self))
         return f"{self.kind}({vals})"
@@ -322,7 +326,8 @@ class ActuatorLag(Perturbation):
         alpha = 1.0 - math.exp(-dt / self.time_constant)
 
         class _Lag(Runtime):
-            state = np.zeros(2)
+            def __init__(self):
+                self.state = np.zeros(2)
 
             def actuate(self, k, u):
                 self.state = self.state + alpha * (u - self.state)
@@ -351,7 +356,8 @@ class ForceSensor(Perturbation):
         cfg = self
 
         class _Force(Runtime):
-            filt = 0.0
+            def __init__(self):
+                self.filt = 0.0
 
             def sense(self, k, m):
                 self.filt += alpha * (m[4] - self.filt)
@@ -399,10 +405,11 @@ class Delay(Perturbation):
         n = self.steps
 
         class _Delay(Runtime):
-            buf: deque = deque()
+            def __init__(self):
+                self.buf: deque | None = None
 
             def sense(self, k, m):
-                if not self.buf:
+                if self.buf is None:  # the first (reset) measurement fills the line
                     self.buf = deque([m] * (n + 1), maxlen=n + 1)
                 else:
                     self.buf.append(m)

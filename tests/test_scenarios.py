@@ -120,7 +120,6 @@ def _free(perts, backend="analytic", n=500, qd0=1.0):
     return obs, infos
 
 
-A = NO_G.replace().__class__  # noqa: F841  (keep import use explicit)
 D11 = (0.5 + 0.5) * 1.0 + 0.5 * 0.64 + 2 * 0.5 * 0.8 * math.cos(math.radians(80))  # L^T D L on the circle
 
 

@@ -245,6 +245,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         self._pert = EpisodePerturbations()
         self._torque_fn = None
         self._renderer = None
+        self._mujoco_render_failed = False
         self._last_info: dict = {}
 
     # ------------------------------------------------------------------ gym API
@@ -371,7 +372,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
 
     def _mujoco_frame(self):
         """MuJoCo's renderer where an OpenGL context exists, else None (once warned)."""
-        if getattr(self, "_mujoco_render_failed", False):
+        if self._mujoco_render_failed:
             return None
         try:
             return self.backend.render()

@@ -28,7 +28,6 @@ from gymnasium.vector.utils import batch_space
 
 from crobot_gym.envs.analytic import integrate
 from crobot_gym.envs.constrained_arm import ConstrainedArmEnv
-from crobot_gym.perturbations import _PASS
 
 
 class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
@@ -58,8 +57,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         if len(t.members) != 1:
             raise ValueError("The batched env takes one scenario, not a family; use vectorization_mode='sync' for families.")
         sc = t.scenario
-        probe = [p.start(np.random.default_rng(0), t.dt, sc.duration) for p in sc.perturbations]
-        if any(r is not _PASS for r in probe):
+        if not all(p.is_static() for p in sc.perturbations):
             raise ValueError(
                 f"Scenario {sc.name!r} has per-step perturbations (friction, disturbances, sensors or "
                 "actuators) that the batched env does not vectorise; use vectorization_mode='sync'."
