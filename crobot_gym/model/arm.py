@@ -14,9 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from crobot_gym.model._scalar import cos, sin
 from crobot_gym.model.params import ArmParams
-
-cos, sin = np.cos, np.sin
 
 
 class TwoLinkArm:
@@ -42,45 +41,59 @@ class TwoLinkArm:
         return f"TwoLinkArm({self.params!r})"
 
     # ----------------------------------------------------------------- kinematics
-    def forward_kinematics(self, q1, q2):
-        """End-effector position ``(x, y)`` [m]."""
-        l1, l2 = self.params.l1, self.params.l2
+    def trig(self, q1, q2):
+        """``(cos q1, sin q1, cos q2, sin q2, cos(q1+q2), sin(q1+q2))``, computed once per state.
+
+        Every entry method below takes it as ``tr=`` so that one evaluation of the dynamics
+        computes six trigonometric functions, not one set per term.
+        """
         b = q1 + q2
-        return l1 * cos(q1) + l2 * cos(b), l1 * sin(q1) + l2 * sin(b)
+        return cos(q1), sin(q1), cos(q2), sin(q2), cos(b), sin(b)
+
+    def forward_kinematics(self, q1, q2, tr=None):
+        """End-effector position ``(x, y)`` [m]."""
+        c1, s1, _, _, c12, s12 = self.trig(q1, q2) if tr is None else tr
+        l1, l2 = self.params.l1, self.params.l2
+        return l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
 
     def elbow(self, q1):
         """Elbow (tip of link 1) position ``(x, y)`` [m]."""
         return self.params.l1 * cos(q1), self.params.l1 * sin(q1)
 
-    def ee_jacobian(self, q1, q2):
+    def ee_jacobian(self, q1, q2, tr=None):
         """Entries ``(x_1, x_2, y_1, y_2)`` of ``dp/dq`` (``x_i = dx/dq_i``)."""
+        c1, s1, _, _, c12, s12 = self.trig(q1, q2) if tr is None else tr
         l1, l2 = self.params.l1, self.params.l2
-        s12, c12 = sin(q1 + q2), cos(q1 + q2)
         x2, y2 = -l2 * s12, l2 * c12
-        return -l1 * sin(q1) + x2, x2, l1 * cos(q1) + y2, y2
+        return -l1 * s1 + x2, x2, l1 * c1 + y2, y2
 
-    def ee_jacobian_dot(self, q1, q2, qd1, qd2):
+    def ee_jacobian_dot(self, q1, q2, qd1, qd2, tr=None):
         """Entries of ``d/dt (dp/dq)`` along ``q'``, ordered as :meth:`ee_jacobian`."""
+        c1, s1, _, _, c12, s12 = self.trig(q1, q2) if tr is None else tr
         l1, l2 = self.params.l1, self.params.l2
-        b, bd = q1 + q2, qd1 + qd2
-        x2, y2 = -l2 * cos(b) * bd, -l2 * sin(b) * bd
-        return -l1 * cos(q1) * qd1 + x2, x2, -l1 * sin(q1) * qd1 + y2, y2
+        bd = qd1 + qd2
+        x2, y2 = -l2 * c12 * bd, -l2 * s12 * bd
+        return -l1 * c1 * qd1 + x2, x2, -l1 * s1 * qd1 + y2, y2
 
     # ------------------------------------------------------------------- dynamics
-    def inertia(self, q2):
+    def inertia(self, q2, tr=None):
         """Entries ``(D11, D12, D22)`` of the symmetric inertia matrix [kg m^2], rotors included."""
-        bc = self._b * cos(q2)
+        bc = self._b * (cos(q2) if tr is None else tr[2])
         j1, j2 = self.params.rotor_inertia
         return self._a + 2.0 * bc + j1, self._c + bc, self._c + j2
 
-    def coriolis_factor(self, q2):
+    def coriolis_factor(self, q2, tr=None):
         """``F12(q2) = m2 l1 l2 sin q2`` [kg m^2]; ``B = [[-F q2', -F (q1'+q2')], [F q1', 0]]``."""
-        return self._b * sin(q2)
+        return self._b * (sin(q2) if tr is None else tr[3])
 
-    def gravity(self, q1, q2):
+    def gravity(self, q1, q2, tr=None):
         """Gravity torque ``(G1, G2)`` [N m] as printed in (27): gravity along +y."""
-        g2 = -self._g2 * cos(q1 + q2)
-        return -self._g1 * cos(q1) + g2, g2
+        if tr is None:
+            c1, c12 = cos(q1), cos(q1 + q2)
+        else:
+            c1, c12 = tr[0], tr[4]
+        g2 = -self._g2 * c12
+        return -self._g1 * c1 + g2, g2
 
     # --------------------------------------------------------- matrix-form views
     def inertia_matrix(self, q) -> np.ndarray:

@@ -115,22 +115,23 @@ class ConstrainedModel:
     # ------------------------------------------------------------------ the core
     def _entries(self, q1, q2, qd1, qd2=None) -> tuple[_Entries, object]:
         arm, surf = self.arm, self.surface
-        x, y = arm.forward_kinematics(q1, q2)
+        tr = arm.trig(q1, q2)
+        x, y = arm.forward_kinematics(q1, q2, tr)
         gx, gy = surf.grad(x, y)
-        x1, x2, y1, y2 = arm.ee_jacobian(q1, q2)
+        x1, x2, y1, y2 = arm.ee_jacobian(q1, q2, tr)
         J1, J2 = gx * x1 + gy * y1, gx * x2 + gy * y2
         l2 = -J1 / J2
         if qd2 is None:
             qd2 = l2 * qd1  # on the manifold, q' = L q1'
         # J' = (H p')^T dp/dq + grad^T d/dt(dp/dq)
         hx, hy = surf.hess_times(x, y, x1 * qd1 + x2 * qd2, y1 * qd1 + y2 * qd2)
-        xd1, xd2, yd1, yd2 = arm.ee_jacobian_dot(q1, q2, qd1, qd2)
+        xd1, xd2, yd1, yd2 = arm.ee_jacobian_dot(q1, q2, qd1, qd2, tr)
         Jd1 = hx * x1 + hy * y1 + gx * xd1 + gy * yd1
         Jd2 = hx * x2 + hy * y2 + gx * xd2 + gy * yd2
         l2_dot = -(Jd1 + Jd2 * l2) / J2
-        d11, d12, d22 = arm.inertia(q2)
-        f = arm.coriolis_factor(q2)
-        g1, g2 = arm.gravity(q1, q2)
+        d11, d12, d22 = arm.inertia(q2, tr)
+        f = arm.coriolis_factor(q2, tr)
+        g1, g2 = arm.gravity(q1, q2, tr)
         # B = [[-f qd2, -f (qd1 + qd2)], [f qd1, 0]];  B1 = D L' + B L
         b1_1 = d12 * l2_dot - f * qd2 - f * (qd1 + qd2) * l2
         b1_2 = d22 * l2_dot + f * qd1

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from crobot_gym.model import _scalar as xp
 from crobot_gym.model.params import ArmParams
 
 
@@ -28,7 +29,7 @@ def wrap_angle(x):
 
 def _acos_or_nan(c):
     """``arccos`` that gives NaN (out of reach) outside [-1, 1] without a warning."""
-    if np.ndim(c) == 0:  # one arm: math is several times faster than a NumPy scalar op
+    if type(c) is float:  # one arm: math is several times faster than a NumPy scalar op
         return math.acos(c) if -1.0 <= c <= 1.0 else math.nan
     with np.errstate(invalid="ignore"):
         return np.arccos(c)
@@ -97,14 +98,14 @@ class Circle:
         The elbow lies at ``e(q1)``; the end-effector, on the circle of radius ``l2`` about it,
         meets this circle where ``(e - c) . u(q1 + q2) = k``, ``k = (r^2 - |e-c|^2 - l2^2) / (2 l2)``.
         """
-        dx = arm.l1 * np.cos(q1) - self.centre[0]
-        dy = arm.l1 * np.sin(q1) - self.centre[1]
+        dx = arm.l1 * xp.cos(q1) - self.centre[0]
+        dy = arm.l1 * xp.sin(q1) - self.centre[1]
         dist2 = dx * dx + dy * dy
-        cos_rel = (self.radius**2 - dist2 - arm.l2**2) / (2.0 * arm.l2 * np.sqrt(dist2))
+        cos_rel = (self.radius**2 - dist2 - arm.l2**2) / (2.0 * arm.l2 * xp.sqrt(dist2))
         rel = _acos_or_nan(cos_rel)
         if self.centre == (0.0, 0.0):
             return self.elbow * rel  # the centre direction is q1 itself
-        return wrap_angle(np.arctan2(dy, dx) - q1) + self.elbow * rel
+        return wrap_angle(xp.arctan2(dy, dx) - q1) + self.elbow * rel
 
     def check_reachable(self, arm: ArmParams) -> None:
         """Raise ``ValueError`` if the arm cannot hold its end-effector on this circle."""
