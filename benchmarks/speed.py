@@ -58,7 +58,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="fewer steps and repeats (a smoke run)")
     args = p.parse_args()
-    steps, repeats = (2000, 1) if args.quick else (10000, 3)
+    steps, repeats = (2000, 1) if args.quick else (10000, 5)
     print(f"machine: {platform.machine()}, Python {platform.python_version()}, NumPy {np.__version__}; "
           f"medians of {repeats} repeat(s)\n")  # fmt: skip
 
@@ -92,27 +92,35 @@ def main() -> None:
         print(f"   {n:6d} {b:12.0f} {s:14.0f} {b / s:8.1f}")
 
     print("\n3. baselines on the paper scenario (one 5 s episode, 2500 steps each)")
-    from crobot_gym.evaluation import evaluate
-    from crobot_gym.policy import ControlContext  # noqa: F401
     from crobot_gym.evaluation import get_policy_factory
+    from crobot_gym.rollout import run_episode
 
     env = gym.make("ConstrainedArm-v0")
     ctx = env.unwrapped.control_context
-    rows = []
-    for name in ("adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"):
-        ctrl = get_policy_factory(name)(ctx)
-        n_adapted = 3 if name == "adaptive_vsc" else getattr(ctrl, "n_adapted", 0)
-        walls, per_call = [], []
-        for _ in range(repeats):
+    names = ("adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity")
+    walls = {n: [] for n in names}
+    calls = {n: [] for n in names}
+    observations = {}
+    for _ in range(repeats):
+        for name in names:  # interleaved: episode wall time, then the controller alone
+            ctrl = get_policy_factory(name)(ctx)
             t0 = time.perf_counter()
-            rec = evaluate([name], ["paper"], [0]).records[0]
-            walls.append(time.perf_counter() - t0)
-            per_call.append(rec["compute_us_per_step"])
-        rows.append((name, statistics.median(walls), statistics.median(per_call), n_adapted, rec["tracking_rms_deg"]))
-    ref = dict((r[0], r[2]) for r in rows)["adaptive_vsc"]
+            r = run_episode(env, ctrl, seed=0)
+            walls[name].append(time.perf_counter() - t0)
+            observations[name] = np.vstack([r.obs0[None], r.obs[:-1]])  # what the controller saw
+            ctrl.reset()
+            obs = observations[name]
+            t0 = time.perf_counter()
+            for o in obs:
+                ctrl(o)
+            calls[name].append(1e6 * (time.perf_counter() - t0) / len(obs))
+    n_adapted = {"adaptive_vsc": 3, "regressor_adaptive": get_policy_factory("regressor_adaptive")(ctx).n_adapted}
+    ref = statistics.median(calls["adaptive_vsc"])
+    print("   controller time per call: the controller alone, replaying the observations of its own episode")
     print(f"   {'controller':20s} {'episode [s]':>12s} {'us/call':>9s} {'vs adaptive_vsc':>16s} {'adapted params':>15s}")
-    for name, wall, us, n_ad, _ in rows:
-        print(f"   {name:20s} {wall:12.2f} {us:9.1f} {us / ref:16.2f} {n_ad:15d}")
+    for name in names:
+        us = statistics.median(calls[name])
+        print(f"   {name:20s} {statistics.median(walls[name]):12.2f} {us:9.1f} {us / ref:16.2f} {n_adapted.get(name, 0):15d}")
 
 
 if __name__ == "__main__":
