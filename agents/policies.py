@@ -16,7 +16,7 @@ import yaml
 from agents.residual import ResidualPolicy
 from crobot_gym.policy import ControlContext
 
-SHIPPED_DIR = Path(__file__).parent / "policies"
+SHIPPED_DIR = Path(__file__).parent / "shipped"
 MODEL_NAMES = ("model.zip", "best_model.zip", "final_model.zip")
 
 
@@ -70,7 +70,7 @@ def load_policy_factory(path: str):
 
 
 def shipped(name: str):
-    """Factory of a policy shipped in ``agents/policies/<name>``."""
+    """Factory of a policy shipped in ``agents/shipped/<name>``."""
     return load_policy_factory(str(SHIPPED_DIR / name))
 
 

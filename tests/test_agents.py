@@ -161,7 +161,7 @@ SHIPPED = ["residual_adaptive_vsc", "residual_computed_torque"]
 def test_shipped_policy_loads_and_evaluates(name):
     from crobot_gym.evaluation import evaluate
 
-    folder = ROOT / "agents" / "policies" / name
+    folder = ROOT / "agents" / "shipped" / name
     cfg = yaml.safe_load((folder / "residual.yml").read_text())
     assert {"algo", "base", "scale", "command", "training_time"} <= set(cfg)
     assert (folder / "model.zip").stat().st_size < 1_000_000
