@@ -10,16 +10,6 @@ from stable_baselines3.common.callbacks import BaseCallback
 from agents.residual import ResidualPolicy
 
 
-class _Frozen:
-    """The model as it is now, for one evaluation (predict only)."""
-
-    def __init__(self, model):
-        self.model = model
-
-    def predict(self, obs, deterministic=True):
-        return self.model.predict(obs, deterministic=deterministic)
-
-
 class MetricsEvalCallback(BaseCallback):
     """Every ``eval_freq`` steps, evaluate the current policy through the project's evaluation
     path (same envs, metrics and seeds as ``crobot-eval``), log ``eval/<metric>`` (mean over
@@ -58,10 +48,8 @@ class MetricsEvalCallback(BaseCallback):
     def evaluate_now(self) -> dict:
         from crobot_gym.evaluation import evaluate
 
-        frozen = _Frozen(self.model)
-
         def factory(context):
-            return ResidualPolicy(frozen, context, self.base, self.scale, self.feature_scales, self.filter_time)
+            return ResidualPolicy(self.model, context, self.base, self.scale, self.feature_scales, self.filter_time)
 
         recs = evaluate({"policy": factory}, self.scenarios, self.seeds).records
         means = {"cost": float(np.mean([-r["return"] for r in recs]))}

@@ -118,11 +118,17 @@ def _scenario_name(s) -> str:
 
 
 def run_job(job: Job) -> tuple[dict, Rollout | None]:
-    """Run one job; envs are cached per process (they are reset with the job's seed)."""
-    key = (job.backend, job.scenario if isinstance(job.scenario, str) else id(job.scenario), job.env_kwargs)
-    if key not in _ENV_CACHE:
-        _ENV_CACHE[key] = make_env(job.scenario, job.backend, **dict(job.env_kwargs))
-    env = _ENV_CACHE[key]
+    """Run one job; envs are cached per process, keyed by value (a frozen Scenario hashes by
+    its fields), and reset with the job's seed. Unhashable scenarios get a fresh env."""
+    key = (job.backend, job.scenario, job.env_kwargs)
+    try:
+        env = _ENV_CACHE.get(key)
+    except TypeError:
+        key, env = None, None
+    if env is None:
+        env = make_env(job.scenario, job.backend, **dict(job.env_kwargs))
+        if key is not None:
+            _ENV_CACHE[key] = env
     factory = job.factory if job.factory is not None else get_policy_factory(job.policy)
     policy = factory(env.unwrapped.control_context)
     r = run_episode(env, policy, seed=job.seed)

@@ -12,6 +12,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle
 from crobot_gym.references import Reference, paper_reference, random_reference
@@ -102,8 +104,6 @@ class Scenario:
             seed = int(np_random.integers(0, hi - lo))
         if not 0 <= seed < hi - lo:
             raise ValueError(f"Scenario {self.name!r} takes reset seeds in [0, {hi - lo}), got {seed}.")
-        import numpy as np
-
         return np.random.default_rng(lo + seed), lo + seed
 
 

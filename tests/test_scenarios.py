@@ -268,6 +268,16 @@ def test_parallel_and_serial_give_identical_records():
     assert _strip(parallel.records) == _strip(serial.records)
 
 
+def test_env_cache_tells_scenario_objects_apart():
+    """The per-process env cache is keyed by value: different scenarios never share an env."""
+    a = Scenario(name="light", plant=PAPER, duration=0.1)
+    b = Scenario(name="heavy", plant=PAPER.replace(m2=1.5), duration=0.1)
+    recs = []
+    for sc in (a, b, a):
+        recs += evaluate(["fixed_vsc"], [sc], [0]).records
+    assert recs[0]["return"] == recs[2]["return"] != recs[1]["return"]
+
+
 def test_ray_evaluation_matches_serial():
     pytest.importorskip("ray")
     kw = dict(scenarios=["medium"], seeds=[0, 1], env_kwargs={"duration": 0.2})

@@ -31,6 +31,15 @@ def test_batched_matches_sync_vector_env_step_for_step(scenario):
     assert resets > 5 and terminations > 0  # autoreset and termination both exercised
 
 
+def test_deterministic_reference_is_tabulated_once_random_ones_per_env():
+    v = ConstrainedArmVectorEnv(16, duration=0.1)
+    v.reset(seed=0)
+    assert v._refs.shape[0] == 1  # the paper reference: one shared table
+    v = ConstrainedArmVectorEnv(4, scenario="random_reference", duration=0.1)
+    v.reset(seed=0)
+    assert v._refs.shape[0] == 5 and not np.array_equal(v._refs[1], v._refs[2])
+
+
 def test_same_step_autoreset_and_sb3_adapter():
     v = ConstrainedArmVectorEnv(3, autoreset_mode="same_step", duration=0.01)
     v.reset(seed=0)

@@ -89,28 +89,27 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         # The single env's reset, line for line: member choice (one), episode rng, reference.
         rng, _ = sc.episode_rng(seed, self._rngs[i])
         ref = sc.reference.sample(rng, sc.duration)
-        if ref is sc.reference or not hasattr(sc.reference, "trajectory"):
-            ref_key = id(ref)
-        else:
-            ref_key = None
-        if self._shared is not None and ref_key is not None and self._shared[0] == ref_key:
+        # A deterministic reference samples equal every time (its parts return themselves):
+        # all such sub-envs read table row 0; others get a row of their own.
+        if self._shared is None or ref == self._shared:
             row = 0
+            if self._shared is None:
+                self._shared = ref
+                self._refs[0] = self._tabulate(ref)
         else:
-            table = np.array([ref(k * self.dt) for k in range(self.n_steps + 1)])
-            if ref_key is not None and self._shared is None:
-                self._shared = (ref_key, table)
-                self._refs[0] = table
-                row = 0
-            else:
-                if self._refs.shape[0] == 1:
-                    self._refs = np.concatenate([self._refs, np.zeros((self.num_envs, self.n_steps + 1, 4))])
-                row = i + 1
-                self._refs[row] = table
+            if self._refs.shape[0] == 1:
+                self._refs = np.concatenate([self._refs, np.zeros((self.num_envs, self.n_steps + 1, 4))])
+            row = i + 1
+            self._refs[row] = self._tabulate(ref)
         self._ref_index[i] = row
         q1 = sc.initial_q1 if sc.initial_q1 is not None else self._refs[row, 0, 0]
         if not math.isfinite(float(self.plant.sigma(q1))):
             raise ValueError(f"The initial angle q1 = {math.degrees(q1):.2f} deg is out of reach of the surface.")
         self.q1[i], self.qd1[i], self.lam[i], self.k[i] = q1, sc.initial_qd1, 0.0, 0
+
+    def _tabulate(self, ref) -> np.ndarray:
+        """The reference on the control grid, as the single env evaluates it."""
+        return np.array([ref(k * self.dt) for k in range(self.n_steps + 1)])
 
     def reset(self, *, seed=None, options=None):
         seeds = [None] * self.num_envs if seed is None else (
