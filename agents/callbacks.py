@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from agents.actor import MlpActor
 from agents.residual import ResidualPolicy
 
 
@@ -23,17 +24,20 @@ class MetricsEvalCallback(BaseCallback):
             training family at fixed seeds, never the test family).
         base, scale, feature_scales: the residual configuration being trained.
         save_dir: where ``best_model.zip`` and ``evaluations.csv`` go.
+        env_kwargs: the training env's keywords other than the scenario (duration, torque
+            limit, reward weights...), so validation runs the task that is trained.
     """
 
     METRICS = ("cost", "tracking_rms_deg", "force_rms", "torque_rms", "chattering")
 
     def __init__(self, eval_freq: int, scenarios, seeds, base, scale, feature_scales, save_dir, verbose: int = 0,
-                 filter_time: float = 0.02):  # fmt: skip
+                 filter_time: float = 0.02, env_kwargs: dict | None = None):  # fmt: skip
         super().__init__(verbose)
         self.eval_freq = int(eval_freq)
         self.scenarios, self.seeds = list(scenarios), list(seeds)
         self.base, self.scale, self.feature_scales = base, scale, feature_scales
         self.filter_time = filter_time
+        self.env_kwargs = dict(env_kwargs or {})
         self.save_dir = Path(save_dir)
         self.best_cost = np.inf
         self._last = 0
@@ -48,10 +52,12 @@ class MetricsEvalCallback(BaseCallback):
     def evaluate_now(self) -> dict:
         from crobot_gym.evaluation import evaluate
 
-        def factory(context):
-            return ResidualPolicy(self.model, context, self.base, self.scale, self.feature_scales, self.filter_time)
+        actor = MlpActor.from_sb3(self.model)
 
-        recs = evaluate({"policy": factory}, self.scenarios, self.seeds).records
+        def factory(context):
+            return ResidualPolicy(actor, context, self.base, self.scale, self.feature_scales, self.filter_time)
+
+        recs = evaluate({"policy": factory}, self.scenarios, self.seeds, env_kwargs=self.env_kwargs).records
         means = {"cost": float(np.mean([-r["return"] for r in recs]))}
         for m in self.METRICS[1:]:
             means[m] = float(np.mean([r[m] for r in recs]))
@@ -67,6 +73,7 @@ class MetricsEvalCallback(BaseCallback):
         if means["cost"] < self.best_cost:
             self.best_cost = means["cost"]
             self.model.save(self.save_dir / "best_model.zip")
+            actor.save(self.save_dir / "best_actor.safetensors")
             if self.verbose:
                 print(f"new best eval cost {self.best_cost:.4g} at {self.num_timesteps} steps")
         return means

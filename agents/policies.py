@@ -1,9 +1,12 @@
 """Loading trained residual policies: run folders, shipped policies, ``crobot-eval --policy``.
 
-A policy folder holds the SB3 model (``model.zip``, or a run's ``best_model.zip`` /
-``final_model.zip``) and ``residual.yml``: the algorithm, the base controller, the residual scale
-and the feature scales it was trained with (plus, for shipped ones, the command that retrains
-it and its training time).
+A policy folder holds ``residual.yml`` (the algorithm, the base controller, the residual scale
+and the feature scales it was trained with; for shipped ones also the command that retrains it
+and its training time) and the actor: a weights-only ``*actor.safetensors`` (see
+:mod:`agents.actor`; ``crobot-train`` writes ``best_actor.safetensors`` and
+``final_actor.safetensors``, shipped policies have ``actor.safetensors``) or, failing that, an
+SB3 model zip (``model.zip``, ``best_model.zip``, ``final_model.zip``), from which the actor is
+read. Weights files come first: reading them runs no code.
 """
 
 from __future__ import annotations
@@ -13,11 +16,14 @@ from pathlib import Path
 
 import yaml
 
+from agents.actor import MlpActor
 from agents.residual import ResidualPolicy
 from crobot_gym.policy import ControlContext
 
 SHIPPED_DIR = Path(__file__).parent / "shipped"
-MODEL_NAMES = ("model.zip", "best_model.zip", "final_model.zip")
+#: What a policy folder may hold, in the order it is looked for.
+MODEL_NAMES = ("actor.safetensors", "best_actor.safetensors", "final_actor.safetensors",
+               "model.zip", "best_model.zip", "final_model.zip")  # fmt: skip
 
 
 def _algo(name: str):
@@ -30,30 +36,34 @@ def _algo(name: str):
 
 
 def locate(path: str | Path) -> tuple[Path, Path]:
-    """``(model_zip, residual_yml)`` for a policy folder, run folder, or model zip."""
+    """``(actor file, residual_yml)`` for a policy folder, run folder, actor or model file."""
     p = Path(path)
     if p.is_dir():
         cfg = p / "residual.yml"
-        zips = [p / n for n in MODEL_NAMES if (p / n).is_file()]
-        if not cfg.is_file() or not zips:
+        files = [p / n for n in MODEL_NAMES if (p / n).is_file()]
+        if not cfg.is_file() or not files:
             raise ValueError(
                 f"{p} is not a residual policy folder: it needs residual.yml and one of "
                 f"{', '.join(MODEL_NAMES)} (made by crobot-train)."
             )
-        return zips[0], cfg
-    if p.suffix == ".zip" and p.is_file():
+        return files[0], cfg
+    if p.suffix in (".zip", ".safetensors") and p.is_file():
         cfg = p.parent / "residual.yml"
         if not cfg.is_file():
             raise ValueError(f"{p}: residual.yml is missing beside the model; it records the base and scale.")
         return p, cfg
-    raise ValueError(f"No residual policy at {p}: give a folder made by crobot-train or a model .zip beside its residual.yml.")
+    raise ValueError(
+        f"No residual policy at {p}: give a folder made by crobot-train, or an actor .safetensors or model .zip "
+        "beside its residual.yml."
+    )
 
 
 @functools.lru_cache(maxsize=16)
-def _load(model_zip: str, cfg_path: str):
+def _load(model_file: str, cfg_path: str):
     cfg = yaml.safe_load(Path(cfg_path).read_text())
-    model = _algo(cfg["algo"]).load(model_zip, device="cpu")
-    return model, cfg
+    if model_file.endswith(".safetensors"):
+        return MlpActor.load(model_file), cfg
+    return MlpActor.from_sb3(_algo(cfg["algo"]).load(model_file, device="cpu")), cfg
 
 
 def build_policy(path: str, context: ControlContext) -> ResidualPolicy:
@@ -69,11 +79,6 @@ def load_policy_factory(path: str):
     return functools.partial(build_policy, str(Path(path).resolve()))
 
 
-def shipped(name: str):
-    """Factory of a policy shipped in ``agents/shipped/<name>``."""
-    return load_policy_factory(str(SHIPPED_DIR / name))
-
-
 def residual_adaptive_vsc(context: ControlContext) -> ResidualPolicy:
     """Shipped: residual PPO on ``adaptive_vsc``, trained on the ``train`` family."""
     return build_policy(str(SHIPPED_DIR / "residual_adaptive_vsc"), context)
@@ -82,3 +87,6 @@ def residual_adaptive_vsc(context: ControlContext) -> ResidualPolicy:
 def residual_computed_torque(context: ControlContext) -> ResidualPolicy:
     """Shipped: residual PPO on ``computed_torque``, trained on the ``train`` family."""
     return build_policy(str(SHIPPED_DIR / "residual_computed_torque"), context)
+
+
+residual_adaptive_vsc.rank, residual_computed_torque.rank = 10, 11  # after the baselines (5 of them)

@@ -19,7 +19,7 @@ carries over to references it did not see in training.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
@@ -61,23 +61,28 @@ FEATURE_NAMES = ("e_m", "e_m_dot", "e_lambda", "sin_q1", "cos_q1", "qd1", "qd1d"
 
 def residual_features(obs: np.ndarray, u_base: np.ndarray, residual: np.ndarray,
                       scale: np.ndarray, scales: FeatureScales = FeatureScales()) -> np.ndarray:  # fmt: skip
-    """The policy's input, shape ``(13,)`` float32, each entry clipped to ``[-10, 10]``:
-    ``e_m, e_m', e_lambda`` (errors), ``sin q1, cos q1, q1'`` (state: the gravity direction and
-    speed), ``q1d', q1d'', lambda_d`` (references), the base torque and the current (filtered)
-    residual over its scale. No absolute time."""
-    q1, qd1, lam, q1d, qd1d, qdd1d, lam_d = obs[0], obs[2], obs[4], obs[5], obs[6], obs[7], obs[8]
+    """The policy's input, shape ``(13,)`` float32 (``(N, 13)`` for a batch of ``(N, 9)``
+    observations), each entry clipped to ``[-10, 10]``: ``e_m, e_m', e_lambda`` (errors),
+    ``sin q1, cos q1, q1'`` (state: the gravity direction and speed), ``q1d', q1d'', lambda_d``
+    (references), the base torque and the current (filtered) residual over its scale. No
+    absolute time."""
+    obs = np.asarray(obs, float)
+    batch = obs.shape[:-1] + (2,)
+    u_base, residual = np.broadcast_to(np.asarray(u_base, float), batch), np.broadcast_to(np.asarray(residual, float), batch)
+    q1, qd1, lam, q1d, qd1d, qdd1d, lam_d = (obs[..., i] for i in (0, 2, 4, 5, 6, 7, 8))
     s = scales
-    f = np.array([
+    f = np.stack([
         (q1 - q1d) / s.angle_error, (qd1 - qd1d) / s.velocity_error, (lam - lam_d) / s.force_error,
-        math.sin(q1), math.cos(q1), qd1 / s.velocity, qd1d / s.velocity, qdd1d / s.acceleration,
-        lam_d / s.force, u_base[0] / s.torque, u_base[1] / s.torque,
-        residual[0] / scale[0], residual[1] / scale[1],
-    ], dtype=np.float32)  # fmt: skip
-    return np.clip(f, -FEATURE_CLIP, FEATURE_CLIP)
+        np.sin(q1), np.cos(q1), qd1 / s.velocity, qd1d / s.velocity, qdd1d / s.acceleration,
+        lam_d / s.force, u_base[..., 0] / s.torque, u_base[..., 1] / s.torque,
+        residual[..., 0] / scale[0], residual[..., 1] / scale[1],
+    ], axis=-1)  # fmt: skip
+    return np.clip(f, -FEATURE_CLIP, FEATURE_CLIP).astype(np.float32)
 
 
 class ResidualFilter:
-    """The residual torque's first-order filter (see the module docstring)."""
+    """The residual torque's first-order filter (see the module docstring), for one arm
+    (``r`` of shape ``(2,)``) or a batch (``(N, 2)``, set by the first call's actions)."""
 
     def __init__(self, scale: np.ndarray, filter_time: float, dt: float):
         if not (math.isfinite(filter_time) and filter_time >= 0):
@@ -86,11 +91,17 @@ class ResidualFilter:
         self.alpha = 1.0 if filter_time == 0 else 1.0 - math.exp(-dt / filter_time)
         self.r = np.zeros(2)
 
-    def reset(self) -> None:
-        self.r = np.zeros(2)
+    def reset(self, indices=None) -> None:
+        """Zero the residual of every arm (back to one arm's shape), or of the arms ``indices``."""
+        if indices is None:
+            self.r = np.zeros(2)
+        else:
+            self.r[indices] = 0.0
 
     def __call__(self, action: np.ndarray) -> np.ndarray:
         target = self.scale * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        if self.r.shape != target.shape:  # the first call of a batch: one residual per arm
+            self.r = np.broadcast_to(self.r, np.broadcast_shapes(self.r.shape, target.shape)).copy()
         self.r = self.r + self.alpha * (target - self.r)
         return self.r
 
@@ -105,10 +116,10 @@ def _check_scale(scale) -> np.ndarray:
 class _ZeroBase:
     """``base=None``: plain RL."""
 
-    def __call__(self, obs):
-        return np.zeros(2)
+    def __call__(self, obs, indices=None):
+        return np.zeros(np.shape(obs)[:-1] + (2,))
 
-    def reset(self):
+    def reset(self, indices=None):
         pass
 
 
@@ -162,13 +173,11 @@ class ResidualWrapper(gym.Wrapper):
         self._u_base = np.asarray(self.base(obs), dtype=np.float64)
         return self._features(obs), reward, terminated, truncated, info
 
-    def config(self) -> dict:
-        return {"base": self.base_name, "scale": self.scale.tolist(), "filter_time": self.filter_time,
-                "feature_scales": asdict(self.feature_scales)}  # fmt: skip
-
 
 class ResidualPolicy:
-    """A trained residual policy behind the project's Policy interface (for ``crobot-eval``).
+    """A trained residual policy behind the project's Policy interface (for ``crobot-eval``):
+    one arm, ``(9,) -> (2,)``, or a batch, ``(N, 9) -> (N, 2)`` (base, filter and network
+    batched).
 
     Args:
         model: anything with SB3's ``predict(obs, deterministic=True)``.
@@ -177,6 +186,8 @@ class ResidualPolicy:
 
     Signals: ``residual_torque`` and the base's own signals.
     """
+
+    batched = True
 
     def __init__(self, model, context: ControlContext, base: str | None, scale, feature_scales=None,
                  filter_time: float = 0.02):  # fmt: skip

@@ -27,6 +27,7 @@ import yaml
 ENV_ID = "ConstrainedArm-v0"
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 ALGOS = ("ppo", "sac", "td3")
+VEC_KINDS = ("batched", "dummy", "subproc")
 WRAPPER_PATH = "agents.residual.ResidualWrapper"
 # Keys of rl-zoo3 files that are not algorithm arguments.
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "env_wrapper", "normalize", "env_kwargs")
@@ -69,6 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timesteps", type=int, default=None, help="total environment steps (default: the YAML's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run (envs get seed, seed+1, ...)")
     p.add_argument("--n-envs", type=int, default=None, help="vectorised training envs (default: the YAML's)")
+    p.add_argument("--vec", choices=VEC_KINDS, default="batched",
+                   help="how the training envs are vectorised: batched (one batched NumPy env, the fast "
+                   "default), dummy (SB3 DummyVecEnv of single envs) or subproc (SubprocVecEnv: one process "
+                   "per env); the MuJoCo backend needs dummy or subproc")
     p.add_argument("--conf-file", default=None, help="rl-zoo3 hyperparameter YAML (default: agents/hyperparams/<algo>.yml)")
     p.add_argument("--out", default=None, help="run folder (default: runs/<algo>_<base>_<seed>)")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in folder RUN up to --timesteps")
@@ -107,17 +112,32 @@ def _resolve(args) -> dict:
         "env_kwargs": env_kwargs, "wrapper": {"base": base, "scale": wk.get("scale", 20.0), "feature_scales": wk.get("feature_scales"),
                     "filter_time": wk.get("filter_time", 0.02)},
         "normalize": hp.get("normalize", False), "algo_kwargs": algo_kwargs,
-        "eval_freq": args.eval_freq, "checkpoint_freq": args.checkpoint_freq,
+        "eval_freq": args.eval_freq, "checkpoint_freq": args.checkpoint_freq, "vec": args.vec,
     }  # fmt: skip
 
 
 def make_env(cfg: dict, n_envs: int, seed: int):
+    """The training ``VecEnv``: :class:`~agents.vec_env.ResidualVecEnv` (``vec: batched``) or
+    SB3's ``DummyVecEnv``/``SubprocVecEnv`` of :class:`~agents.residual.ResidualWrapper` envs,
+    with episode statistics (the same observations and rewards either way)."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
     import crobot_gym  # noqa: F401  (registers the env)
     from agents.residual import ResidualWrapper
-    from stable_baselines3.common.env_util import make_vec_env
 
+    vec = cfg.get("vec", "dummy")
+    if vec == "batched":
+        from agents.vec_env import ResidualVecEnv
+
+        if cfg["env_kwargs"].get("backend", "analytic") != "analytic":
+            raise ValueError("--vec batched runs the analytic backend only; use --vec dummy or --vec subproc for MuJoCo.")
+        return VecMonitor(ResidualVecEnv(n_envs, seed=seed, **cfg["wrapper"], **cfg["env_kwargs"]))
+    if vec not in VEC_KINDS:
+        raise ValueError(f"vec must be one of {', '.join(VEC_KINDS)}, got {vec!r}.")
     return make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=cfg["env_kwargs"],
-                        wrapper_class=ResidualWrapper, wrapper_kwargs=cfg["wrapper"])  # fmt: skip
+                        wrapper_class=ResidualWrapper, wrapper_kwargs=cfg["wrapper"],
+                        vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)  # fmt: skip
 
 
 def _normalize(env, cfg, run: Path, resume: bool):
@@ -144,8 +164,9 @@ def _newest_model(run: Path) -> Path | None:
 def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: int = 0, argv=None):
     """Train (or resume) the run described by ``cfg``; return the model."""
     import torch
-    from agents.callbacks import MetricsEvalCallback
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+
+    from agents.callbacks import MetricsEvalCallback
 
     torch.set_num_threads(1)  # small MLPs: threads cost more than they give on 2 cores
     run = Path(cfg["out"])
@@ -189,7 +210,8 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
                            save_replay_buffer=cfg["algo"] != "ppo", save_vecnormalize=bool(cfg["normalize"])),
         MetricsEvalCallback(cfg["eval_freq"], val_scenarios, VALIDATION_SEEDS, cfg["wrapper"]["base"],
                             cfg["wrapper"]["scale"], cfg["wrapper"]["feature_scales"], run, verbose=verbose,
-                            filter_time=cfg["wrapper"].get("filter_time", 0.02)),
+                            filter_time=cfg["wrapper"].get("filter_time", 0.02),
+                            env_kwargs={k: v for k, v in cfg["env_kwargs"].items() if k != "scenario"}),
     ])  # fmt: skip
     t0 = time.perf_counter()
     try:
@@ -203,10 +225,14 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
         raise SystemExit(130) from None
     elapsed = time.perf_counter() - t0
     model.save(run / "final_model.zip")
+    from agents.actor import MlpActor
+
+    MlpActor.from_sb3(model).save(run / "final_actor.safetensors")
     if bool(cfg["normalize"]):
         env.save(str(run / "vecnormalize.pkl"))
     if not (run / "best_model.zip").is_file():
         model.save(run / "best_model.zip")
+        MlpActor.from_sb3(model).save(run / "best_actor.safetensors")
     with open(run / "training_time.txt", "a") as f:
         f.write(f"{remaining} steps in {elapsed:.1f} s wall ({model.num_timesteps} total)\n")
     print(f"trained {remaining} steps in {elapsed:.0f} s; run folder {run}", file=sys.stderr)

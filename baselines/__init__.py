@@ -7,9 +7,20 @@ the evaluation as the ``crobot_gym.policies`` entry points of this distribution,
 :data:`CONTROLLERS`.
 """
 
-from baselines.computed_torque import ComputedTorque, ComputedTorqueGains, PDGravity, PDGravityGains, computed_torque, pd_gravity
+from baselines.computed_torque import (
+    ComputedTorque,
+    ComputedTorqueGains,
+    PDGravity,
+    PDGravityGains,
+    computed_torque,
+    pd_gravity,
+)
 from baselines.regressor_adaptive import RegressorAdaptive, RegressorGains, regressor_adaptive
 from baselines.vsc import VariableStructureController, VSCGains, adaptive_vsc, fixed_vsc, modulation
+
+# The order of tables and figures (crobot_gym.evaluation.default_policies): the paper's laws first.
+for _rank, _factory in enumerate((adaptive_vsc, fixed_vsc, computed_torque, regressor_adaptive, pd_gravity)):
+    _factory.rank = _rank
 
 #: The scripted baselines by name.
 CONTROLLERS = {

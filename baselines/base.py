@@ -1,4 +1,9 @@
-"""What every scripted controller shares: built from a control context, maps obs to torque."""
+"""What every scripted controller shares: built from a control context, maps obs to torque.
+
+Every controller runs on one arm or on a batch with the same code: ``controller(obs)`` takes an
+observation of shape ``(9,)`` and returns ``(2,)``, or takes ``(N, 9)`` (N arms, e.g. from the
+batched env) and returns ``(N, 2)``, with its state (adapted gains, ...) kept per arm.
+"""
 
 from __future__ import annotations
 
@@ -19,16 +24,31 @@ def as_matrix(value, size: int, name: str) -> np.ndarray:
     raise ValueError(f"gain {name} must be a scalar, a length-{size} diagonal or a {size}x{size} matrix; got shape {a.shape}.")
 
 
+def mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Matrix times vector over batch dimensions: ``(..., i, j), (..., j) -> (..., i)``."""
+    return (A @ x[..., None])[..., 0]
+
+
+def mtv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Transposed matrix times vector: ``(..., j, i), (..., j) -> (..., i)``."""
+    return (x[..., None, :] @ A)[..., 0, :]
+
+
 class Controller:
     """Base class of the scripted controllers.
 
     A controller is built from the nominal model, the control period and its gains (a
     ControlContext and a frozen dataclass); it never builds an env and never reads the plant's
-    true parameters. ``controller(obs)`` returns the joint torques [N m], ``reset()`` clears its
-    state, ``signals`` holds its internal signals after the last call.
+    true parameters. ``controller(obs)`` returns the joint torques [N m] (one arm or a batch,
+    see the module docstring), ``reset()`` clears its state (``reset(indices)`` only that of
+    those arms of a batch), ``signals`` holds its internal signals after the last call.
+
+    Subclasses with state list its initial value per arm in :meth:`initial_state` and keep it
+    in ``self.state`` (a dict of arrays with the batch shape first), created at the first call.
     """
 
     name = "controller"
+    batched = True  #: takes ``(N, 9)`` batches (the evaluation's batched engine relies on it)
 
     def __init__(self, context: ControlContext, gains):
         self.context = context
@@ -36,11 +56,45 @@ class Controller:
         self.dt = context.control_period
         self.gains = gains
         self.signals: dict[str, np.ndarray] = {}
+        self.state: dict[str, np.ndarray] | None = None
 
-    def reset(self) -> None:
+    def initial_state(self) -> dict[str, np.ndarray]:
+        """The state of one arm at reset (none by default)."""
+        return {}
+
+    def reset(self, indices=None) -> None:
+        """Clear the state of every arm, or of the arms ``indices`` (a batch's rows)."""
         self.signals = {}
+        if indices is None or self.state is None:
+            self.state = None
+            return
+        for k, v in self.initial_state().items():
+            self.state[k][indices] = v
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
+    def __call__(self, obs: np.ndarray, indices=None) -> np.ndarray:
+        """Torques for ``obs`` (``(9,)`` or ``(N, 9)``). ``indices``: the observations are those
+        of these arms of the batch the controller holds (``obs`` of shape ``(len(indices), 9)``),
+        and only their state advances."""
+        obs = np.asarray(obs, dtype=float)
+        if obs.shape[-1:] != (9,) or obs.ndim > 2:
+            raise ValueError(f"{type(self).__name__} takes an observation of shape (9,) or (N, 9), got {obs.shape}.")
+        if indices is not None:
+            if self.state is None:
+                raise ValueError(f"{type(self).__name__}: call it on the whole batch before calling it with indices.")
+            whole = self.state
+            self.state = {k: v[indices] for k, v in whole.items()}
+            try:
+                return self.control(split_observation(obs))
+            finally:
+                for k, v in self.state.items():
+                    whole[k][indices] = v
+                self.state = whole
+        batch = obs.shape[:-1]
+        if self.state is None:
+            self.state = {k: np.broadcast_to(v, batch + np.shape(v)).copy() for k, v in self.initial_state().items()}
+        elif any(v.shape[: len(batch)] != batch or v.ndim != len(batch) + 1 for v in self.state.values()):
+            shape = next(iter(self.state.values())).shape[:-1]
+            raise ValueError(f"{type(self).__name__} holds the state of arms of batch shape {shape}, called with {batch}; reset() first.")
         return self.control(split_observation(obs))
 
     def control(self, o: Observation) -> np.ndarray:  # pragma: no cover - abstract
@@ -48,7 +102,7 @@ class Controller:
 
     def force_command(self, o: Observation, K_lambda: np.ndarray) -> np.ndarray:
         """``lambda_c = lambda_d - K_lambda (lambda - lambda_d)`` (13)."""
-        return o.lam_d - K_lambda @ (o.lam - o.lam_d)
+        return o.lam_d - (o.lam - o.lam_d) @ K_lambda.T
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.gains!r})"

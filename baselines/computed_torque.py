@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.base import Controller, as_matrix
+from baselines.base import Controller, as_matrix, mtv, mv
 from crobot_gym.policy import ControlContext, Observation
 
 
@@ -54,11 +54,11 @@ class ComputedTorque(Controller):
     def control(self, o: Observation) -> np.ndarray:
         k = self.model.k
         t = self.model.terms_at(o.q, o.qd)
-        e, ed = o.q[:k] - o.q1d, o.qd[:k] - o.qd1d
-        qdd_cmd = o.qdd1d - self.K_v @ ed - self.K_p @ e
+        e, ed = o.q[..., :k] - o.q1d, o.qd[..., :k] - o.qd1d
+        qdd_cmd = o.qdd1d - ed @ self.K_v.T - e @ self.K_p.T
         lam_c = self.force_command(o, self.K_lambda)
-        u = t.D @ t.L @ qdd_cmd + t.B1 @ o.qd[:k] + t.G - t.J.T @ lam_c
-        self.signals = {"s1": ed + self.Lam @ e, "lambda_c": lam_c, "qdd_cmd": qdd_cmd}
+        u = mv(t.D @ t.L, qdd_cmd) + mv(t.B1, o.qd[..., :k]) + t.G - mtv(t.J, lam_c)
+        self.signals = {"s1": ed + e @ self.Lam.T, "lambda_c": lam_c, "qdd_cmd": qdd_cmd}
         return u
 
 
@@ -91,11 +91,11 @@ class PDGravity(Controller):
         m = self.model
         k = m.k
         J, L = m.constraint_matrices(o.q)
-        s1 = (o.qd[:k] - o.qd1d) + self.Lam @ (o.q[:k] - o.q1d)
+        s1 = (o.qd[..., :k] - o.qd1d) + (o.q[..., :k] - o.q1d) @ self.Lam.T
         lam_c = self.force_command(o, self.K_lambda)
         G = m.arm.gravity_vector(o.q)
         self.signals = {"s1": s1, "lambda_c": lam_c}
-        return -self.K_d @ (L @ s1) + G - J.T @ lam_c
+        return -mv(L, s1) @ self.K_d.T + G - mtv(J, lam_c)
 
 
 def computed_torque(context: ControlContext, gains: ComputedTorqueGains | None = None) -> ComputedTorque:

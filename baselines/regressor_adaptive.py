@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.base import Controller, as_matrix
+from baselines.base import Controller, as_matrix, mtv, mv
 from crobot_gym.policy import ControlContext, Observation
 
 
@@ -56,30 +56,35 @@ class RegressorAdaptive(Controller):
         self.K_lambda = as_matrix(g.K_lambda, m.m, "K_lambda")
         self.theta0 = m.arm.theta()
         self.Gamma = np.broadcast_to(np.asarray(g.Gamma, dtype=float), self.theta0.shape).copy()
-        self.theta_hat = self.theta0.copy()
 
     @property
     def n_adapted(self) -> int:
         return len(self.theta0)
 
-    def reset(self) -> None:
-        super().reset()
-        self.theta_hat = self.theta0.copy()
+    def initial_state(self) -> dict[str, np.ndarray]:
+        return {"theta_hat": self.theta0}
+
+    @property
+    def theta_hat(self) -> np.ndarray:
+        """The current estimate, ``(7,)`` or ``(N, 7)``."""
+        return self.theta0.copy() if self.state is None else self.state["theta_hat"]
 
     def control(self, o: Observation) -> np.ndarray:
         m = self.model
         k = m.k
         t = m.terms_at(o.q, o.qd)
         L, L_dot = t.L, t.L_dot
-        e, ed = o.q[:k] - o.q1d, o.qd[:k] - o.qd1d
-        s1 = ed + self.Lam @ e
-        qd_r1 = o.qd1d - self.Lam @ e
-        qdd_r1 = o.qdd1d - self.Lam @ ed
-        Y = m.arm.regressor(o.q, o.qd, L @ qd_r1, L @ qdd_r1 + L_dot @ qd_r1)
+        e, ed = o.q[..., :k] - o.q1d, o.qd[..., :k] - o.qd1d
+        s1 = ed + e @ self.Lam.T
+        qd_r1 = o.qd1d - e @ self.Lam.T
+        qdd_r1 = o.qdd1d - ed @ self.Lam.T
+        Y = m.arm.regressor(o.q, o.qd, mv(L, qd_r1), mv(L, qdd_r1) + mv(L_dot, qd_r1))
         lam_c = self.force_command(o, self.K_lambda)
-        u = Y @ self.theta_hat - self.K_d @ (L @ s1) - t.J.T @ lam_c
-        self.signals = {"s1": s1, "lambda_c": lam_c, "theta_hat": self.theta_hat.copy()}
-        self.theta_hat = self.theta_hat - self.dt * self.Gamma * (Y.T @ (L @ s1))
+        theta = self.state["theta_hat"]
+        Ls1 = mv(L, s1)
+        u = mv(Y, theta) - Ls1 @ self.K_d.T - mtv(t.J, lam_c)
+        self.signals = {"s1": s1, "lambda_c": lam_c, "theta_hat": theta.copy()}
+        self.state["theta_hat"] = theta - self.dt * self.Gamma * mtv(Y, Ls1)
         return u
 
 

@@ -16,12 +16,11 @@ measured ``q``; no regressor, no inertia, only the constraint's kinematics.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.base import Controller, as_matrix
+from baselines.base import Controller, as_matrix, mtv, mv
 from crobot_gym.policy import ControlContext, Observation
 
 
@@ -80,20 +79,18 @@ class VSCGains:
         return cls(rho0=(3.5, 3.5, 20.0), adapt=False)
 
 
-def modulation(x_norm: float, inner: float, outer: float) -> float:
-    """Continuous dead zone ``m(|x|)``: 0 up to ``inner``, 1 from ``outer``, linear between."""
-    if x_norm <= inner:
-        return 0.0
-    if x_norm >= outer:
-        return 1.0
-    return (x_norm - inner) / (outer - inner)
+def modulation(x_norm, inner: float, outer: float):
+    """Continuous dead zone ``m(|x|)``: 0 up to ``inner``, 1 from ``outer``, linear between
+    (a float or, elementwise, an array)."""
+    m = np.clip((np.asarray(x_norm, dtype=float) - inner) / (outer - inner), 0.0, 1.0)
+    return float(m) if np.ndim(m) == 0 else m
 
 
 class VariableStructureController(Controller):
     """The control law (11) with ``rho_hat`` adapted by (14)-(16) or held (Lemma 1).
 
     ``rho_hat`` is integrated with the control period (explicit Euler), after the torque of
-    the current period has been computed with the current estimate.
+    the current period has been computed with the current estimate; one per arm of a batch.
     Signals: ``s1``, ``rho_hat``, ``lambda_c``, ``modulation``, ``x_norm``.
     """
 
@@ -106,38 +103,41 @@ class VariableStructureController(Controller):
         self.Lam = as_matrix(gains.Lambda, m.k, "Lambda")
         self.K_lambda = as_matrix(gains.K_lambda, m.m, "K_lambda")
         self.eta = np.asarray(gains.eta, dtype=float)
-        self.rho_hat = np.asarray(gains.rho0, dtype=float).copy()
 
-    def reset(self) -> None:
-        super().reset()
-        self.rho_hat = np.asarray(self.gains.rho0, dtype=float).copy()
+    def initial_state(self) -> dict[str, np.ndarray]:
+        return {"rho_hat": np.asarray(self.gains.rho0, dtype=float)}
+
+    @property
+    def rho_hat(self) -> np.ndarray:
+        """The current estimate, ``(3,)`` or ``(N, 3)``."""
+        return self.initial_state()["rho_hat"] if self.state is None else self.state["rho_hat"]
 
     def control(self, o: Observation) -> np.ndarray:
         g, m = self.gains, self.model
         k = m.k
         J, L = m.constraint_matrices(o.q)
-        q1, qd1 = o.q[:k], o.qd[:k]
+        q1, qd1 = o.q[..., :k], o.qd[..., :k]
         e = q1 - o.q1d
         ed = qd1 - o.qd1d
-        s1 = ed + self.Lam @ e
-        qd_r = o.qd1d - self.Lam @ e
-        qdd_r = o.qdd1d - self.Lam @ ed
-        n_s, n_qdr, n_qddr, n_qd1 = (float(np.linalg.norm(v)) for v in (s1, qd_r, qdd_r, qd1))
-        factors = np.array([n_qddr, (1.0 + g.beta3) * n_qd1 * n_qdr, 1.0])
-        gain = float(self.rho_hat @ factors)
+        s1 = ed + e @ self.Lam.T
+        qd_r = o.qd1d - e @ self.Lam.T
+        qdd_r = o.qdd1d - ed @ self.Lam.T
+        n_s, n_qdr, n_qddr, n_qd1 = (np.sqrt((v * v).sum(-1)) for v in (s1, qd_r, qdd_r, qd1))
+        factors = np.empty(n_s.shape + (3,))
+        factors[..., 0], factors[..., 1], factors[..., 2] = n_qddr, (1.0 + g.beta3) * n_qd1 * n_qdr, 1.0
+        rho = self.state["rho_hat"]
+        gain = (rho * factors).sum(-1)
         lam_c = self.force_command(o, self.K_lambda)
-        sat = s1 / (n_s + g.delta)
-        u = -self.K_d @ (L @ s1) - (g.beta2 / g.beta1) * gain * (L @ sat) - J.T @ lam_c
+        sat = s1 / (n_s + g.delta)[..., None]
+        u = -mv(L, s1) @ self.K_d.T - (g.beta2 / g.beta1) * gain[..., None] * mv(L, sat) - mtv(J, lam_c)
 
-        x_norm = math.sqrt(float(e @ e + ed @ ed))
-        mod = modulation(x_norm, g.modulation_inner, g.modulation_outer)
-        self.signals = {
-            "s1": s1.copy(), "rho_hat": self.rho_hat.copy(), "lambda_c": lam_c,
-            "modulation": mod, "x_norm": x_norm,
-        }  # fmt: skip
-        if g.adapt and mod > 0.0:
+        x_norm = np.sqrt((e * e).sum(-1) + (ed * ed).sum(-1))
+        ramp = (x_norm - g.modulation_inner) / (g.modulation_outer - g.modulation_inner)
+        mod = np.minimum(np.maximum(ramp, 0.0), 1.0)
+        self.signals = {"s1": s1, "rho_hat": rho.copy(), "lambda_c": lam_c, "modulation": mod, "x_norm": x_norm}
+        if g.adapt:  # m = 0 in the dead zone: the update adds exactly 0 there
             w = g.beta2 * mod * n_s * n_s / (n_s + g.delta)
-            self.rho_hat = self.rho_hat + self.dt * self.eta * w * factors
+            self.state["rho_hat"] = rho + self.dt * self.eta * w[..., None] * factors
         return u
 
 

@@ -9,11 +9,11 @@ Importing the package registers ``ConstrainedArm-v0``::
 
 from gymnasium.envs.registration import register, registry
 
+from crobot_gym import suite as _suite  # noqa: F401  (registers the scenario suite)
 from crobot_gym.envs import ConstrainedArmEnv, RewardWeights
 from crobot_gym.model import ArmParams, Circle, ConstrainedModel
 from crobot_gym.policy import ControlContext, Policy, split_observation
 from crobot_gym.scenarios import Scenario, get_scenario, list_scenarios, register_scenario
-from crobot_gym import suite as _suite  # noqa: F401  (registers the scenario suite)
 
 __version__ = "0.1.0"
 

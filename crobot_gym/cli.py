@@ -11,20 +11,28 @@ import time
 from pathlib import Path
 
 from crobot_gym.evaluation import (
-    BACKENDS, evaluate, format_table, get_policy_factory, leaderboard, list_policies, load_policy_path, summarize,
+    BACKENDS,
+    ENGINES,
+    default_policies,
+    evaluate,
+    format_table,
+    get_policy_factory,
+    leaderboard,
+    list_policies,
+    load_policy_path,
+    summarize,
 )  # fmt: skip
 from crobot_gym.metrics import METRICS
 from crobot_gym.scenarios import expand_names, list_families, list_scenarios
 
 TABLE_METRICS = ["tracking_rms_deg", "tracking_final_deg", "force_rms", "force_max", "normal_force_rms_N",
                  "torque_rms", "chattering", "return", "compute_us_per_step"]  # fmt: skip
-BASELINE_ORDER = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
 
 
 def default_controllers() -> list[str]:
-    """Every registered controller and shipped policy, the paper's first."""
-    known = list_policies()
-    return [n for n in BASELINE_ORDER if n in known] + [n for n in known if n not in BASELINE_ORDER]
+    """Every registered controller and shipped policy, in the order their factories rank them
+    (the paper's first: see :func:`crobot_gym.evaluation.default_policies`)."""
+    return default_policies()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -52,7 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "model), mujoco (MuJoCo, bilateral equality), mujoco_contact (MuJoCo, drum contact); "
                    "default: analytic")
     p.add_argument("--duration", type=float, default=None, help="override the episode length [s]")
-    p.add_argument("--workers", "-j", type=int, default=1, help="local processes to run episodes in")
+    p.add_argument("--engine", choices=ENGINES, default="batched",
+                   help="how episodes run: batched (all seeds of a controller on a scenario in one batched "
+                   "rollout on the analytic backend; MuJoCo one episode at a time), serial (one episode at a "
+                   "time on the single env), ray (the batched jobs on a Ray cluster, see --ray)")
+    p.add_argument("--workers", "-j", type=int, default=1, help="local processes to run jobs in")
     p.add_argument("--ray", metavar="ADDRESS", default=None,
                    help="run episodes on a Ray cluster at ADDRESS ('auto', 'ray://host:port', or "
                    "'local' to start one here with --workers CPUs); needs the ray extra")
@@ -131,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = evaluate(policies, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
                           keep_rollouts=False if args.no_figures else "first_seed", on_record=on_record,
-                          workers=args.workers, ray_address=args.ray)  # fmt: skip
+                          engine=args.engine, workers=args.workers, ray_address=args.ray)  # fmt: skip
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()

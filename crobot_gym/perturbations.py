@@ -5,13 +5,18 @@ more of four hooks, all no-ops by default:
 
 - ``plant(params)`` / ``surface(circle)`` / ``mujoco(mj)``: change the *plant* at construction
   (never the nominal model the controllers are given);
-- ``start(rng, dt, duration)`` returns the episode's runtime (random draws come from ``rng``, a
-  generator derived from the episode seed), whose
-  - ``actuate(k, u)`` maps the commanded torque to the applied one (once per control period),
-  - ``torque(t, q, qd)`` adds a torque on the plant, evaluated inside the integrator (every
-    RK4 stage on the analytic backend, every physics step on MuJoCo: the same on both),
-  - ``sense(k, m)`` maps the true measurement ``m = [q1, q2, q1', q2', lambda]`` to what the
-    sensors report.
+- ``runtime(n, dt, duration)`` returns the per-episode state of ``n`` arms (``None`` for a
+  perturbation that only changes the plant). ``runtime.reset(i, rng)`` starts arm ``i``'s
+  episode (its random draws come from ``rng``, a generator derived from the episode seed); then
+  - ``actuate(idx, k, u)`` maps the commanded torque to the applied one (once per control period),
+  - ``torque(idx, t, q1, q2, qd1, qd2)`` adds a torque on the plant, evaluated inside the
+    integrator (every RK4 stage on the analytic backend, every physics step on MuJoCo),
+  - ``sense(idx, k, m)`` maps the true measurement ``m = [q1, q2, q1', q2', lambda]`` to what
+    the sensors report.
+
+``idx`` is one arm's index (an ``int``: values are scalars, ``u`` is ``(2,)``, ``m`` is
+``(5,)``) or an index array (values batched along the first axis): the single env and the
+batched env run the same code. ``k`` is the arm's step count (0 at reset), ``t`` its time.
 
 The env composes them in the order given. Metrics and rewards use the true signals.
 """
@@ -19,8 +24,7 @@ The env composes them in the order given. Metrics and rewards use the true signa
 from __future__ import annotations
 
 import math
-from collections import deque
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -29,21 +33,62 @@ from crobot_gym.model.surfaces import Circle
 
 
 class Runtime:
-    """Per-episode state of a perturbation; the default passes everything through."""
+    """Per-episode state of one perturbation for ``n`` arms; the default passes everything through.
 
-    has_torque = False
+    The ``has_*`` flags say which hooks do something, so the env can skip the others.
+    """
 
-    def actuate(self, k: int, u: np.ndarray) -> np.ndarray:
+    has_actuate = has_torque = has_sense = False
+
+    def __init__(self, n: int, dt: float, duration: float):
+        self.n, self.dt, self.duration = n, dt, duration
+
+    def reset(self, i: int, rng: np.random.Generator) -> None:
+        """Start arm ``i``'s episode."""
+
+    def actuate(self, idx, k, u):
         return u
 
-    def torque(self, t: float, q1: float, q2: float, qd1: float, qd2: float) -> tuple[float, float]:
+    def torque(self, idx, t, q1, q2, qd1, qd2):
         return 0.0, 0.0
 
-    def sense(self, k: int, m: np.ndarray) -> np.ndarray:
+    def sense(self, idx, k, m):
         return m
 
 
-_PASS = Runtime()
+class NormalStream:
+    """Per-arm streams of standard normals of shape ``(d,)``, drawn from each arm's generator
+    in chunks: the values are those of one ``rng.standard_normal(d)`` call per draw (numpy's
+    generators give the same numbers in chunks), without a Python call per arm and step."""
+
+    def __init__(self, n: int, d: int, chunk: int = 64):
+        self.d, self.chunk = d, chunk
+        self.rngs: list = [None] * n
+        self.buf = np.zeros((n, chunk, d))
+        self.pos = np.full(n, chunk, dtype=np.int64)
+
+    def reset(self, i: int, rng: np.random.Generator) -> None:
+        self.rngs[i] = rng
+        self.pos[i] = self.chunk
+
+    def _refill(self, i: int) -> None:
+        self.buf[i] = self.rngs[i].standard_normal((self.chunk, self.d))
+        self.pos[i] = 0
+
+    def draw(self, idx) -> np.ndarray:
+        """``(d,)`` for an int ``idx``, ``(len(idx), d)`` for an index array."""
+        if isinstance(idx, (int, np.integer)):
+            if self.pos[idx] >= self.chunk:
+                self._refill(idx)
+            p = self.pos[idx]
+            self.pos[idx] = p + 1
+            return self.buf[idx, p]
+        pos = self.pos[idx]
+        for i in idx[pos >= self.chunk]:
+            self._refill(i)
+        pos = self.pos[idx]
+        self.pos[idx] = pos + 1
+        return self.buf[idx, pos]
 
 
 class Perturbation:
@@ -60,12 +105,13 @@ class Perturbation:
     def mujoco(self, mj):
         return mj
 
-    def start(self, rng: np.random.Generator, dt: float, duration: float) -> Runtime:
-        return _PASS
+    def runtime(self, n: int, dt: float, duration: float) -> Runtime | None:
+        """The per-episode state of ``n`` arms, or ``None`` if it only changes the plant."""
+        return None
 
     def is_static(self) -> bool:
         """True if it only changes the plant at construction (no per-step runtime)."""
-        return self.start(np.random.default_rng(0), 0.002, 1.0) is _PASS
+        return self.runtime(1, 0.002, 1.0) is None
 
     def describe(self) -> str:
         vals = ", ".join(f"{f.name}={getattr(self, f.name)}" for f in fields(self))
@@ -169,11 +215,11 @@ class ContactProperties(Perturbation):
 
 
 # ======================================================= torques on the plant
-class _TorqueRuntime(Runtime):
-    has_torque = True
-
-    def __init__(self, fn):
-        self.torque = fn  # type: ignore[method-assign]
+def _where(cond, a, b):
+    """``a if cond else b`` for a bool or, elementwise, a bool array."""
+    if isinstance(cond, (bool, np.bool_)):
+        return a if cond else b
+    return np.where(cond, a, b)
 
 
 @dataclass(frozen=True)
@@ -198,14 +244,21 @@ class JointFriction(Perturbation):
         if not self.smoothing > 0:
             raise ValueError("JointFriction.smoothing must be > 0 [rad/s].")
 
-    def start(self, rng, dt, duration):
-        (b1, b2), (c1, c2) = _pair(self.viscous, "viscous"), _pair(self.coulomb, "coulomb")
-        v = self.smoothing
+    def runtime(self, n, dt, duration):
+        return _Friction(self, n, dt, duration)
 
-        def fn(t, q1, q2, qd1, qd2):
-            return -b1 * qd1 - c1 * math.tanh(qd1 / v), -b2 * qd2 - c2 * math.tanh(qd2 / v)
 
-        return _TorqueRuntime(fn)
+class _Friction(Runtime):
+    has_torque = True
+
+    def __init__(self, p: JointFriction, n, dt, duration):
+        super().__init__(n, dt, duration)
+        (self.b1, self.b2), (self.c1, self.c2) = _pair(p.viscous, "viscous"), _pair(p.coulomb, "coulomb")
+        self.v = p.smoothing
+
+    def torque(self, idx, t, q1, q2, qd1, qd2):
+        tanh = math.tanh if isinstance(qd1, float) else np.tanh
+        return -self.b1 * qd1 - self.c1 * tanh(qd1 / self.v), -self.b2 * qd2 - self.c2 * tanh(qd2 / self.v)
 
 
 @dataclass(frozen=True)
@@ -217,14 +270,21 @@ class StepDisturbance(Perturbation):
     t_end: float = math.inf
     kind = "step_disturbance"
 
-    def start(self, rng, dt, duration):
-        a, b = _pair(self.torque, "StepDisturbance.torque")
-        t0, t1 = self.t_start, self.t_end
+    def runtime(self, n, dt, duration):
+        return _Step(self, n, dt, duration)
 
-        def fn(t, q1, q2, qd1, qd2):
-            return (a, b) if t0 <= t < t1 else (0.0, 0.0)
 
-        return _TorqueRuntime(fn)
+class _Step(Runtime):
+    has_torque = True
+
+    def __init__(self, p: StepDisturbance, n, dt, duration):
+        super().__init__(n, dt, duration)
+        self.a, self.b = _pair(p.torque, "StepDisturbance.torque")
+        self.t0, self.t1 = p.t_start, p.t_end
+
+    def torque(self, idx, t, q1, q2, qd1, qd2):
+        on = (self.t0 <= t) & (t < self.t1)
+        return _where(on, self.a, 0.0), _where(on, self.b, 0.0)
 
 
 @dataclass(frozen=True)
@@ -232,7 +292,8 @@ class ImpulseDisturbance(Perturbation):
     """Short torque pulses of ``torque`` [N m] lasting ``width`` [s].
 
     ``times`` [s] fixes when; with ``times=None``, ``count`` pulses at times drawn from the
-    episode seed in ``[0.1, 0.9] duration``, each with a random sign.
+    episode seed in ``[0.1, 0.9] duration``, each with a random sign. Where pulses overlap, the
+    first one acts.
     """
 
     torque: tuple[float, float] = (10.0, 0.0)
@@ -241,22 +302,42 @@ class ImpulseDisturbance(Perturbation):
     count: int = 2
     kind = "impulse_disturbance"
 
-    def start(self, rng, dt, duration):
-        a, b = _pair(self.torque, "ImpulseDisturbance.torque")
-        if self.times is None:
-            times = np.sort(rng.uniform(0.1 * duration, 0.9 * duration, self.count))
-            signs = rng.choice([-1.0, 1.0], self.count)
-        else:
-            times, signs = np.asarray(self.times, float), np.ones(len(self.times))
-        pulses = [(float(t), float(t) + self.width, float(s)) for t, s in zip(times, signs)]
+    def runtime(self, n, dt, duration):
+        return _Impulse(self, n, dt, duration)
 
-        def fn(t, q1, q2, qd1, qd2):
-            for t0, t1, s in pulses:
-                if t0 <= t < t1:
-                    return s * a, s * b
+
+class _Impulse(Runtime):
+    has_torque = True
+
+    def __init__(self, p: ImpulseDisturbance, n, dt, duration):
+        super().__init__(n, dt, duration)
+        self.p = p
+        self.a, self.b = _pair(p.torque, "ImpulseDisturbance.torque")
+        m = p.count if p.times is None else len(p.times)
+        self.start = np.zeros((n, m))
+        self.sign = np.ones((n, m))
+        if p.times is not None:
+            self.start[:] = np.asarray(p.times, float)
+
+    def reset(self, i, rng):
+        p = self.p
+        if p.times is None:
+            self.start[i] = np.sort(rng.uniform(0.1 * self.duration, 0.9 * self.duration, p.count))
+            self.sign[i] = rng.choice([-1.0, 1.0], p.count)
+
+    def torque(self, idx, t, q1, q2, qd1, qd2):
+        t0, s = self.start[idx], self.sign[idx]
+        w = self.p.width
+        if isinstance(idx, (int, np.integer)):
+            for j in range(t0.shape[0]):
+                if t0[j] <= t < t0[j] + w:
+                    return s[j] * self.a, s[j] * self.b
             return 0.0, 0.0
-
-        return _TorqueRuntime(fn)
+        t = np.asarray(t)[..., None]
+        on = (t0 <= t) & (t < t0 + w)
+        first = np.argmax(on, axis=-1)
+        sgn = np.where(on.any(axis=-1), np.take_along_axis(s, first[..., None], -1)[..., 0], 0.0)
+        return sgn * self.a, sgn * self.b
 
 
 @dataclass(frozen=True)
@@ -269,23 +350,37 @@ class NoiseDisturbance(Perturbation):
     bandwidth: float = 5.0
     kind = "noise_disturbance"
 
-    def start(self, rng, dt, duration):
-        s = np.asarray(_pair(self.std, "NoiseDisturbance.std"))
-        n = int(math.ceil(duration / dt)) + 2
-        a = math.exp(-2 * math.pi * self.bandwidth * dt)
+    def runtime(self, n, dt, duration):
+        return _Noise(self, n, dt, duration)
+
+
+class _Noise(Runtime):
+    has_torque = True
+
+    def __init__(self, p: NoiseDisturbance, n, dt, duration):
+        super().__init__(n, dt, duration)
+        self.s = np.asarray(_pair(p.std, "NoiseDisturbance.std"))
+        self.len = int(math.ceil(duration / dt)) + 2
+        self.a = math.exp(-2 * math.pi * p.bandwidth * dt)
+        self.seq = np.zeros((n, self.len, 2))
+
+    def reset(self, i, rng):
+        n, a = self.len, self.a
         w = rng.standard_normal((n, 2)) * math.sqrt(1 - a * a)  # stationary unit variance
         x = np.empty((n, 2))
         x[0] = rng.standard_normal(2)
-        for i in range(1, n):
-            x[i] = a * x[i - 1] + w[i]
-        x *= s
-        seq = x.tolist()
+        for j in range(1, n):
+            x[j] = a * x[j - 1] + w[j]
+        self.seq[i] = x * self.s
 
-        def fn(t, q1, q2, qd1, qd2):
-            i = min(int(t / dt + 1e-9), n - 1)
-            return seq[i][0], seq[i][1]
-
-        return _TorqueRuntime(fn)
+    def torque(self, idx, t, q1, q2, qd1, qd2):
+        if isinstance(idx, (int, np.integer)):
+            j = min(int(t / self.dt + 1e-9), self.len - 1)
+            v = self.seq[idx, j]
+            return float(v[0]), float(v[1])
+        j = np.minimum((np.asarray(t) / self.dt + 1e-9).astype(np.int64), self.len - 1)
+        v = self.seq[idx, j]
+        return v[..., 0], v[..., 1]
 
 
 # =================================================================== actuators
@@ -300,14 +395,19 @@ class Saturation(Perturbation):
         if not self.limit > 0:
             raise ValueError("Saturation.limit must be > 0 [N m].")
 
-    def start(self, rng, dt, duration):
-        lim = self.limit
+    def runtime(self, n, dt, duration):
+        return _Saturation(self, n, dt, duration)
 
-        class _Sat(Runtime):
-            def actuate(self, k, u):
-                return np.clip(u, -lim, lim)
 
-        return _Sat()
+class _Saturation(Runtime):
+    has_actuate = True
+
+    def __init__(self, p: Saturation, n, dt, duration):
+        super().__init__(n, dt, duration)
+        self.lim = p.limit
+
+    def actuate(self, idx, k, u):
+        return np.clip(u, -self.lim, self.lim)
 
 
 @dataclass(frozen=True)
@@ -322,18 +422,26 @@ class ActuatorLag(Perturbation):
         if not self.time_constant > 0:
             raise ValueError("ActuatorLag.time_constant must be > 0 [s].")
 
-    def start(self, rng, dt, duration):
-        alpha = 1.0 - math.exp(-dt / self.time_constant)
+    def runtime(self, n, dt, duration):
+        return _Lag(self, n, dt, duration)
 
-        class _Lag(Runtime):
-            def __init__(self):
-                self.state = np.zeros(2)
 
-            def actuate(self, k, u):
-                self.state = self.state + alpha * (u - self.state)
-                return self.state
+class _Lag(Runtime):
+    has_actuate = True
 
-        return _Lag()
+    def __init__(self, p: ActuatorLag, n, dt, duration):
+        super().__init__(n, dt, duration)
+        self.alpha = 1.0 - math.exp(-dt / p.time_constant)
+        self.state = np.zeros((n, 2))
+
+    def reset(self, i, rng):
+        self.state[i] = 0.0
+
+    def actuate(self, idx, k, u):
+        s = self.state[idx]
+        s = s + self.alpha * (u - s)
+        self.state[idx] = s
+        return s
 
 
 # ===================================================================== sensors
@@ -351,21 +459,32 @@ class ForceSensor(Perturbation):
     def __post_init__(self):
         _nonneg("ForceSensor", noise_std=self.noise_std, time_constant=self.time_constant)
 
-    def start(self, rng, dt, duration):
-        alpha = 1.0 if self.time_constant == 0 else 1.0 - math.exp(-dt / self.time_constant)
-        cfg = self
+    def runtime(self, n, dt, duration):
+        return _Force(self, n, dt, duration)
 
-        class _Force(Runtime):
-            def __init__(self):
-                self.filt = 0.0
 
-            def sense(self, k, m):
-                self.filt += alpha * (m[4] - self.filt)
-                m = m.copy()
-                m[4] = self.filt + cfg.bias + (cfg.noise_std * rng.standard_normal() if cfg.noise_std else 0.0)
-                return m
+class _Force(Runtime):
+    has_sense = True
 
-        return _Force()
+    def __init__(self, p: ForceSensor, n, dt, duration):
+        super().__init__(n, dt, duration)
+        self.p = p
+        self.alpha = 1.0 if p.time_constant == 0 else 1.0 - math.exp(-dt / p.time_constant)
+        self.filt = np.zeros(n)
+        self.noise = NormalStream(n, 1) if p.noise_std else None
+
+    def reset(self, i, rng):
+        self.filt[i] = 0.0
+        if self.noise is not None:
+            self.noise.reset(i, rng)
+
+    def sense(self, idx, k, m):
+        f = self.filt[idx]
+        f = f + self.alpha * (m[..., 4] - f)
+        self.filt[idx] = f
+        m = m.copy()
+        m[..., 4] = f + self.p.bias + (self.p.noise_std * self.noise.draw(idx)[..., 0] if self.noise is not None else 0.0)
+        return m
 
 
 @dataclass(frozen=True)
@@ -379,14 +498,23 @@ class EncoderNoise(Perturbation):
     def __post_init__(self):
         _nonneg("EncoderNoise", angle_std=self.angle_std, velocity_std=self.velocity_std)
 
-    def start(self, rng, dt, duration):
-        std = np.array([self.angle_std, self.angle_std, self.velocity_std, self.velocity_std, 0.0])
+    def runtime(self, n, dt, duration):
+        return _Encoder(self, n, dt, duration)
 
-        class _Enc(Runtime):
-            def sense(self, k, m):
-                return m + std * rng.standard_normal(5)
 
-        return _Enc()
+class _Encoder(Runtime):
+    has_sense = True
+
+    def __init__(self, p: EncoderNoise, n, dt, duration):
+        super().__init__(n, dt, duration)
+        self.std = np.array([p.angle_std, p.angle_std, p.velocity_std, p.velocity_std, 0.0])
+        self.noise = NormalStream(n, 5)
+
+    def reset(self, i, rng):
+        self.noise.reset(i, rng)
+
+    def sense(self, idx, k, m):
+        return m + self.std * self.noise.draw(idx)
 
 
 @dataclass(frozen=True)
@@ -401,21 +529,25 @@ class Delay(Perturbation):
         if not (isinstance(self.steps, int) and self.steps >= 0):
             raise ValueError(f"Delay.steps must be an integer >= 0, got {self.steps!r}.")
 
-    def start(self, rng, dt, duration):
-        n = self.steps
+    def runtime(self, n, dt, duration):
+        return _Delay(self, n, dt, duration)
 
-        class _Delay(Runtime):
-            def __init__(self):
-                self.buf: deque | None = None
 
-            def sense(self, k, m):
-                if self.buf is None:  # the first (reset) measurement fills the line
-                    self.buf = deque([m] * (n + 1), maxlen=n + 1)
-                else:
-                    self.buf.append(m)
-                return self.buf[0]
+class _Delay(Runtime):
+    """A ring of ``steps + 1`` measurements per arm; slot ``k mod (steps + 1)`` is written at
+    step ``k`` and the one ``steps`` behind is read (slot 0, the reset measurement, until then)."""
 
-        return _Delay()
+    has_sense = True
+
+    def __init__(self, p: Delay, n, dt, duration):
+        super().__init__(n, dt, duration)
+        self.len = p.steps + 1
+        self.buf = np.zeros((n, self.len, 5))
+
+    def sense(self, idx, k, m):
+        n = self.len
+        self.buf[idx, k % n] = m
+        return self.buf[idx, np.where(k >= n - 1, (k - (n - 1)) % n, 0)].copy()
 
 
 #: Every perturbation type by its ``kind`` (the ``type`` in YAML files).
@@ -427,41 +559,58 @@ PERTURBATIONS: dict[str, type[Perturbation]] = {
 }
 
 
-@dataclass
 class EpisodePerturbations:
-    """The runtimes of one episode, composed in order."""
+    """The runtimes of a scenario's perturbations for ``n`` arms, composed in order.
 
-    runtimes: list[Runtime] = field(default_factory=list)
+    Args:
+        perturbations: the scenario's perturbations.
+        n: number of arms (1 for the single env).
+        dt: control period [s]; duration: episode length [s].
+    """
 
-    @classmethod
-    def start(cls, perturbations, rng: np.random.Generator, dt: float, duration: float) -> EpisodePerturbations:
-        children = rng.spawn(len(perturbations)) if perturbations else []
-        return cls([p.start(c, dt, duration) for p, c in zip(perturbations, children)])
+    def __init__(self, perturbations=(), n: int = 1, dt: float = 0.002, duration: float = 1.0):
+        self.count = len(perturbations)
+        runtimes = [p.runtime(n, dt, duration) for p in perturbations]
+        # Children are spawned for every perturbation (static ones included), so an episode's
+        # draws do not depend on which of them have a runtime.
+        self._slots = [(j, r) for j, r in enumerate(runtimes) if r is not None]
+        self.actuators = [r for _, r in self._slots if r.has_actuate]
+        self.torques = [r for _, r in self._slots if r.has_torque]
+        self.sensors = [r for _, r in self._slots if r.has_sense]
 
-    def actuate(self, k: int, u: np.ndarray) -> np.ndarray:
-        for r in self.runtimes:
-            u = r.actuate(k, u)
+    def reset(self, i: int, rng: np.random.Generator) -> None:
+        """Start arm ``i``'s episode: one child generator per perturbation, in order."""
+        if not self.count:
+            return
+        children = rng.spawn(self.count)
+        for j, r in self._slots:
+            r.reset(i, children[j])
+
+    def actuate(self, idx, k, u):
+        for r in self.actuators:
+            u = r.actuate(idx, k, u)
         return u
 
-    def sense(self, k: int, m: np.ndarray) -> np.ndarray:
-        for r in self.runtimes:
-            m = r.sense(k, m)
+    def sense(self, idx, k, m):
+        for r in self.sensors:
+            m = r.sense(idx, k, m)
         return m
 
-    def torque_fn(self):
-        """A function ``(t, q1, q2, qd1, qd2) -> (tau1, tau2)`` summing the plant torques, or None."""
-        fns = [r.torque for r in self.runtimes if r.has_torque]
-        if not fns:
+    def torque_fn(self, idx):
+        """``(t, q1, q2, qd1, qd2) -> (tau1, tau2)`` summing the plant torques on arms ``idx``, or None."""
+        rts = self.torques
+        if not rts:
             return None
-        if len(fns) == 1:
-            return fns[0]
+        if len(rts) == 1:
+            r = rts[0]
+            return lambda t, q1, q2, qd1, qd2: r.torque(idx, t, q1, q2, qd1, qd2)
 
         def total(t, q1, q2, qd1, qd2):
             a = b = 0.0
-            for f in fns:
-                x, y = f(t, q1, q2, qd1, qd2)
-                a += x
-                b += y
+            for r in rts:
+                x, y = r.torque(idx, t, q1, q2, qd1, qd2)
+                a = a + x
+                b = b + y
             return a, b
 
         return total

@@ -14,7 +14,13 @@ import numpy as np
 
 from crobot_gym.rollout import Rollout
 
-_STYLE = {"adaptive_vsc": "-", "fixed_vsc": "--", "computed_torque": ":", "pd_gravity": "-.", "regressor_adaptive": (0, (5, 1, 1, 1))}
+_LINES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1)), (0, (1, 1))]
+
+
+def _style(names) -> dict:
+    """A line style per controller, in the order given (the evaluation's default order puts
+    the paper's adaptive law first, solid, and its fixed-gain law second, dashed, as the paper)."""
+    return {n: _LINES[i % len(_LINES)] for i, n in enumerate(names)}
 
 
 def _plt():
@@ -40,6 +46,7 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
+    styles = _style(rollouts)
 
     def save(fig, name):
         p = out / f"{scenario}_{name}.png"
@@ -59,7 +66,7 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
         fig, ax = plt.subplots(figsize=(6, 3.2))
         for ctrl, r in rollouts.items():
             t, y = getter(r)
-            ax.plot(t, y, linestyle=_STYLE.get(ctrl, "-"), label=ctrl, lw=1.2)
+            ax.plot(t, y, linestyle=styles[ctrl], label=ctrl, lw=1.2)
         if ref is not None:
             t, y = ref(first)
             ax.plot(t, y, color="0.5", lw=0.8, label="reference")
@@ -82,7 +89,7 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
         for ctrl, r in adaptive.items():
             rho = r.signals["rho_hat"]
             for i in range(rho.shape[1]):
-                ax.plot(r.t, rho[:, i], linestyle=_STYLE.get(ctrl, "-"), color=f"C{i}", label=f"{ctrl} rho{i + 1}")
+                ax.plot(r.t, rho[:, i], linestyle=styles[ctrl], color=f"C{i}", label=f"{ctrl} rho{i + 1}")
         ax.set(xlabel="t [s]", ylabel="rho_hat", title="Fig. 8: adapted parameters")
         ax.legend(fontsize=7, ncol=2)
         ax.grid(alpha=0.3)

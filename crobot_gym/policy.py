@@ -32,9 +32,10 @@ class Observation(NamedTuple):
 
 
 def split_observation(obs: np.ndarray) -> Observation:
-    """Split a flat observation into its named parts."""
+    """Split an observation, ``(9,)`` or a batch ``(..., 9)``, into its named parts (each of
+    shape ``(..., size)``)."""
     o = np.asarray(obs, dtype=float)
-    return Observation(o[0:2], o[2:4], o[4:5], o[5:6], o[6:7], o[7:8], o[8:9])
+    return Observation(o[..., 0:2], o[..., 2:4], o[..., 4:5], o[..., 5:6], o[..., 6:7], o[..., 7:8], o[..., 8:9])
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,8 @@ class ControlContext:
 
 @runtime_checkable
 class Policy(Protocol):
-    """``policy(obs) -> torque [N m], shape (2,)``; ``policy.reset()`` before each episode."""
+    """``policy(obs) -> torque [N m]``: shape ``(9,) -> (2,)`` for one arm; a policy that also
+    takes a batch maps ``(N, 9) -> (N, 2)``. ``policy.reset()`` before each episode."""
 
     def __call__(self, obs: np.ndarray) -> np.ndarray: ...
 

@@ -68,6 +68,14 @@ class PaperTrajectory:
             return pos, 0.0, 0.0
         return pos, a * w * math.sin(w * t), a * w * w * math.cos(w * t)
 
+    def table(self, t: np.ndarray) -> np.ndarray:
+        """``(T, 3)``: position, velocity, acceleration at the times ``t``, as ``__call__`` gives them."""
+        ts = self._t_switch()
+        a, w = self.amplitude, self.omega
+        pos = self.start + a * (1.0 - np.cos(w * np.minimum(t, ts)))
+        on = t <= ts
+        return np.column_stack([pos, np.where(on, a * w * np.sin(w * t), 0.0), np.where(on, a * w * w * np.cos(w * t), 0.0)])
+
 
 @dataclass(frozen=True)
 class WaypointTrajectory:
@@ -108,6 +116,23 @@ class WaypointTrajectory:
         vel = d * 30.0 * s2 * (1.0 - s) ** 2 / T
         acc = d * 60.0 * s * (1.0 - 3.0 * s + 2.0 * s2) / (T * T)
         return pos, vel, acc
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        """``(T, 3)``: position, velocity, acceleration at the times ``t``, as ``__call__`` gives them."""
+        ts, ps = np.asarray(self.times), np.asarray(self.positions)
+        if len(ts) == 1:
+            return np.column_stack([np.full(len(t), ps[0]), np.zeros(len(t)), np.zeros(len(t))])
+        i = np.searchsorted(ts, t, side="right") - 1
+        hold = i >= len(ts) - 1
+        i = np.clip(i, 0, len(ts) - 2)
+        T = ts[i + 1] - ts[i]
+        s = np.clip((t - ts[i]) / T, 0.0, 1.0)
+        d = ps[i + 1] - ps[i]
+        s2, s3 = s * s, s * s * s
+        pos = ps[i] + d * s3 * (10.0 - 15.0 * s + 6.0 * s2)
+        vel = d * 30.0 * s2 * (1.0 - s) ** 2 / T
+        acc = d * 60.0 * s * (1.0 - 3.0 * s + 2.0 * s2) / (T * T)
+        return np.column_stack([np.where(hold, ps[-1], pos), np.where(hold, 0.0, vel), np.where(hold, 0.0, acc)])
 
 
 @dataclass(frozen=True)
@@ -176,6 +201,9 @@ class ConstantForce:
     def __call__(self, t: float) -> float:
         return self.value
 
+    def table(self, t: np.ndarray) -> np.ndarray:
+        return np.full(len(t), float(self.value))
+
 
 @dataclass(frozen=True)
 class StepForce:
@@ -198,6 +226,10 @@ class StepForce:
         i = bisect.bisect_right(self.times, t)
         return self.initial if i == 0 else self.values[i - 1]
 
+    def table(self, t: np.ndarray) -> np.ndarray:
+        levels = np.array([self.initial, *self.values], dtype=float)
+        return levels[np.searchsorted(np.asarray(self.times, float), t, side="right")]
+
 
 @dataclass(frozen=True)
 class RampForce:
@@ -219,6 +251,10 @@ class RampForce:
         s = min(max((t - self.t_start) / (self.t_end - self.t_start), 0.0), 1.0)
         return self.start_value + s * (self.end_value - self.start_value)
 
+    def table(self, t: np.ndarray) -> np.ndarray:
+        s = np.clip((t - self.t_start) / (self.t_end - self.t_start), 0.0, 1.0)
+        return self.start_value + s * (self.end_value - self.start_value)
+
 
 @dataclass(frozen=True)
 class SineForce:
@@ -234,6 +270,9 @@ class SineForce:
 
     def __call__(self, t: float) -> float:
         return self.mean + self.amplitude * math.sin(2.0 * math.pi * self.frequency * t + self.phase)
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        return self.mean + self.amplitude * np.sin(2.0 * math.pi * self.frequency * t + self.phase)
 
 
 @dataclass(frozen=True)
@@ -298,6 +337,11 @@ class _Sampled:
         pos, vel, acc = self.trajectory(t)
         return pos, vel, acc, self.force(t)
 
+    def table(self, t: np.ndarray) -> np.ndarray:
+        traj = self.trajectory.table(t) if hasattr(self.trajectory, "table") else np.array([self.trajectory(x) for x in t])
+        force = self.force.table(t) if hasattr(self.force, "table") else np.array([self.force(x) for x in t])
+        return np.column_stack([traj, force])
+
 
 @dataclass(frozen=True)
 class UserReference:
@@ -356,6 +400,18 @@ class ArrayReference:
 
     def __call__(self, t: float) -> RefSample:
         return tuple(float(np.interp(t, self.t, getattr(self, k))) for k in ("q1d", "qd1d", "qdd1d", "lambda_d"))  # type: ignore[return-value]
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        return np.column_stack([np.interp(t, self.t, getattr(self, k)) for k in ("q1d", "qd1d", "qdd1d", "lambda_d")])
+
+
+def reference_table(ref, times: np.ndarray) -> np.ndarray:
+    """``(T, 4)``: a sampled reference at the times ``times`` (vectorised where the reference
+    has a ``table`` method, else one call per time); row ``j`` equals ``ref(times[j])``."""
+    times = np.asarray(times, dtype=float)
+    if hasattr(ref, "table"):
+        return np.asarray(ref.table(times), dtype=float).reshape(len(times), 4)
+    return np.array([ref(x) for x in times], dtype=float).reshape(len(times), 4)
 
 
 def paper_reference() -> Reference:

@@ -98,3 +98,103 @@ def run_episode(env, policy: Policy, *, seed: int | None = None, options: dict |
         policy_seconds=spent,
         obs0=obs0,
     )
+
+
+class _Group:
+    """One policy acting on a consecutive block of arms: one batched policy for the block, or
+    one policy per arm where the policy does not take batches (``policy.batched`` false)."""
+
+    def __init__(self, make_policy, lo: int, hi: int):
+        first = make_policy()
+        self.block = slice(lo, hi)
+        self.batched = bool(getattr(first, "batched", False))
+        self.policies = [first] if self.batched else [first] + [make_policy() for _ in range(hi - lo - 1)]
+        self.seconds = 0.0
+        for p in self.policies:
+            if hasattr(p, "reset"):
+                p.reset()
+
+    def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, dict]:
+        t0 = time.perf_counter()
+        if self.batched:
+            p = self.policies[0]
+            action = np.asarray(p(obs), dtype=float)
+            signals = dict(getattr(p, "signals", None) or {})
+        else:
+            action = np.stack([np.asarray(p(o), dtype=float) for p, o in zip(self.policies, obs)])
+            names = getattr(self.policies[0], "signals", None) or {}
+            signals = {k: np.stack([np.asarray(p.signals[k], dtype=float) for p in self.policies]) for k in names}
+        self.seconds += time.perf_counter() - t0
+        return action, signals
+
+
+def run_batched_episodes(venv, policies, seeds, *, keep_signals: bool = True) -> list[Rollout]:
+    """Episodes on a batched env (``ConstrainedArmVectorEnv``), one per arm, all at once, and one
+    :class:`Rollout` per arm, equal to what :func:`run_episode` records for that arm's scenario
+    and seed on the single env (to rounding).
+
+    Args:
+        venv: the batched env; arm ``i`` is reset with ``seeds[i]``.
+        policies: ``make_policy`` (a callable building one policy: it acts on every arm) or a
+            list of ``(make_policy, n_arms)`` acting on consecutive blocks of arms. A policy
+            that takes ``(N, 9)`` batches (``policy.batched`` is true: the scripted baselines
+            and the residual policies) serves its whole block; otherwise one is built per arm.
+        seeds: one reset seed per arm.
+        keep_signals: record the policies' ``signals``.
+
+    Each arm is recorded until its episode ends; the batch runs until the last one has.
+    ``policy_seconds`` is its block's policy time, shared among the block's arms by steps.
+    """
+    seeds = [int(s) for s in seeds]
+    n = len(seeds)
+    if venv.num_envs != n:
+        raise ValueError(f"run_batched_episodes needs an env of {n} arms (one per seed), got {venv.num_envs}.")
+    spec = [(policies, n)] if callable(policies) else list(policies)
+    if sum(k for _, k in spec) != n:
+        raise ValueError(f"the policies' blocks cover {sum(k for _, k in spec)} arms; the env has {n}.")
+    obs, _ = venv.reset(seed=seeds)
+    groups, lo = [], 0
+    for make_policy, k in spec:
+        groups.append(_Group(make_policy, lo, lo + k))
+        lo += k
+    obs0 = np.array(obs, dtype=float)
+    length = np.zeros(n, dtype=np.int64)
+    live = np.ones(n, dtype=bool)
+    rows: dict[str, list] = {k: [] for k in ("t", "obs", "u", "reward", *_INFO_KEYS)}
+    signals: list[dict[str, list]] = [{} for _ in groups]
+    ends: list = [None] * n
+    action = np.zeros((n, 2))
+    while live.any():
+        for g, sig in zip(groups, signals):
+            a, values = g(obs[g.block])
+            action[g.block] = a
+            if keep_signals:
+                for name, value in values.items():
+                    sig.setdefault(name, []).append(np.array(value, dtype=float))
+        obs, reward, terminated, truncated, info = venv.step(action)
+        rows["t"].append(info["t"])
+        rows["obs"].append(obs)
+        rows["u"].append(np.array(info["torque"], dtype=float))
+        rows["reward"].append(reward)
+        for key in _INFO_KEYS:
+            rows[key].append(info[key])
+        length[live] += 1
+        done = live & (terminated | truncated)
+        for i in np.flatnonzero(done):
+            ends[i] = (bool(terminated[i]), bool(truncated[i]), info["termination"][i])
+        live &= ~done
+    arrays = {key: np.asarray(v, dtype=float) for key, v in rows.items()}
+    out = []
+    for g, sig in zip(groups, signals):
+        sigs = {k: np.asarray(v) for k, v in sig.items()}
+        steps = max(int(length[g.block].sum()), 1)
+        for j, i in enumerate(range(g.block.start, g.block.stop)):
+            T = length[i]
+            term, trunc, why = ends[i]
+            out.append(Rollout(
+                **{key: a[:T, i] for key, a in arrays.items()},
+                signals={k: v[:T, j] for k, v in sigs.items()},
+                terminated=term, truncated=trunc, termination=why,
+                policy_seconds=g.seconds * T / steps, obs0=obs0[i],
+            ))  # fmt: skip
+    return out

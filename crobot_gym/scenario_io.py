@@ -27,8 +27,16 @@ from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle
 from crobot_gym.perturbations import PERTURBATIONS
 from crobot_gym.references import (
-    REFERENCES, ConstantForce, PaperTrajectory, RampForce, RandomForce, RandomTrajectory, Reference, SineForce,
-    StepForce, WaypointTrajectory,
+    REFERENCES,
+    ConstantForce,
+    PaperTrajectory,
+    RampForce,
+    RandomForce,
+    RandomTrajectory,
+    Reference,
+    SineForce,
+    StepForce,
+    WaypointTrajectory,
 )  # fmt: skip
 from crobot_gym.scenarios import Scenario
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle
-from crobot_gym.references import Reference, paper_reference, random_reference
+from crobot_gym.references import paper_reference, random_reference
 
 
 @dataclass(frozen=True)

@@ -9,8 +9,19 @@ are generated from :data:`LEVELS` and :data:`SINGLE_FACTOR` by
 from __future__ import annotations
 
 from crobot_gym.perturbations import (
-    ActuatorLag, ContactProperties, Delay, EncoderNoise, ForceSensor, ImpulseDisturbance, JointFriction,
-    MassMismatch, NoiseDisturbance, Payload, RadiusError, Saturation, StepDisturbance,
+    ActuatorLag,
+    ContactProperties,
+    Delay,
+    EncoderNoise,
+    ForceSensor,
+    ImpulseDisturbance,
+    JointFriction,
+    MassMismatch,
+    NoiseDisturbance,
+    Payload,
+    RadiusError,
+    Saturation,
+    StepDisturbance,
 )  # fmt: skip
 from crobot_gym.references import REFERENCES
 from crobot_gym.scenarios import Scenario, register_family, register_scenario

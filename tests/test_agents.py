@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 class ZeroModel:
     def predict(self, obs, deterministic=True):
-        return np.zeros(2, dtype=np.float32), None
+        return np.zeros(np.shape(obs)[:-1] + (2,), dtype=np.float32), None
 
 
 @pytest.mark.parametrize("base", ["adaptive_vsc", "computed_torque"])
@@ -164,7 +164,7 @@ def test_shipped_policy_loads_and_evaluates(name):
     folder = ROOT / "agents" / "shipped" / name
     cfg = yaml.safe_load((folder / "residual.yml").read_text())
     assert {"algo", "base", "scale", "command", "training_time"} <= set(cfg)
-    assert (folder / "model.zip").stat().st_size < 1_000_000
+    assert (folder / "actor.safetensors").stat().st_size < 1_000_000 and not (folder / "model.zip").exists()
     rec = evaluate([name], ["test_medium"], [0], env_kwargs={"duration": 0.5}).records[0]
     assert rec["steps"] == 250 and np.isfinite(rec["return"])
 

@@ -153,8 +153,9 @@ def test_random_disturbances_follow_the_episode_seed():
     b, _ = run(env, [np.zeros(2)] * 300, seed=4)
     c, _ = run(env, [np.zeros(2)] * 300, seed=5)
     assert np.array_equal(a, b) and not np.array_equal(a, c)
-    rt = P.NoiseDisturbance(std=(2.0, 0.0), bandwidth=5.0).start(np.random.default_rng(0), 0.002, 200.0)
-    x = np.array([rt.torque(k * 0.002, 0, 0, 0, 0)[0] for k in range(100_000)])
+    rt = P.NoiseDisturbance(std=(2.0, 0.0), bandwidth=5.0).runtime(1, 0.002, 200.0)
+    rt.reset(0, np.random.default_rng(0))
+    x = rt.torque(np.zeros(100_000, dtype=int), np.arange(100_000) * 0.002, 0, 0, 0, 0)[0]
     assert np.std(x) == pytest.approx(2.0, rel=0.1)
     lag = round(1 / (2 * math.pi * 5.0) / 0.002)  # one time constant: correlation exp(-1)
     assert np.corrcoef(x[:-lag], x[lag:])[0, 1] == pytest.approx(math.exp(-1), abs=0.05)
@@ -261,11 +262,25 @@ def _strip(records):
     return [{k: v for k, v in r.items() if k != "compute_us_per_step"} for r in records]  # wall time differs
 
 
+def _assert_same_records(a, b, tol=1e-9):
+    """Same keys, labels and terminations; metrics equal to ``tol`` (another process may pick
+    another BLAS kernel for the controllers' small matrix products: last-bit differences)."""
+    a, b = _strip(a), _strip(b)
+    assert len(a) == len(b)
+    for r, s in zip(a, b):
+        assert r.keys() == s.keys()
+        for k, v in r.items():
+            if isinstance(v, float):
+                assert v == pytest.approx(s[k], rel=tol, abs=tol), k
+            else:
+                assert v == s[k], k
+
+
 def test_parallel_and_serial_give_identical_records():
     kw = dict(scenarios=["hard", "test_easy"], seeds=[0, 1], env_kwargs={"duration": 0.3})
     serial = evaluate(["fixed_vsc", "computed_torque"], **kw)
     parallel = evaluate(["fixed_vsc", "computed_torque"], workers=2, **kw)
-    assert _strip(parallel.records) == _strip(serial.records)
+    _assert_same_records(parallel.records, serial.records)
 
 
 def test_env_cache_tells_scenario_objects_apart():
@@ -283,4 +298,4 @@ def test_ray_evaluation_matches_serial():
     kw = dict(scenarios=["medium"], seeds=[0, 1], env_kwargs={"duration": 0.2})
     serial = evaluate(["fixed_vsc"], **kw)
     on_ray = evaluate(["fixed_vsc"], ray_address="local", workers=2, **kw)  # starts and stops a local Ray
-    assert _strip(on_ray.records) == _strip(serial.records)
+    _assert_same_records(on_ray.records, serial.records)

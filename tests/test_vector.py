@@ -1,34 +1,98 @@
-"""The batched env against N copies of the single env, and its SB3 adapter."""
+"""The batched env against N copies of the single env (SyncVectorEnv), on every scenario and
+family of the suite, and its misuse errors."""
+
+import subprocess
+import sys
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.error import ResetNeeded
 
 import crobot_gym  # noqa: F401
-from crobot_gym.envs.vector import ConstrainedArmVectorEnv, SB3VecEnv
+from crobot_gym.envs.vector import ConstrainedArmVectorEnv
+from crobot_gym.scenarios import expand_names
+
+SUITE = expand_names(["all", "train", "test"]) + ["train", "test"]  # every scenario, and the two families
+# Rounding: the batched arithmetic (addition formulas for the sum angle, array reductions) differs
+# from the single env's floats by an ulp or two; 1e-9 leaves four orders of magnitude above what
+# a full episode accumulates (2.8e-14 measured) and is far below any physical effect.
+TOL = 1e-9
 
 
-@pytest.mark.parametrize("scenario", ["paper", "random_reference", "payload"])
-def test_batched_matches_sync_vector_env_step_for_step(scenario):
-    """Same seeds and actions: observations, rewards, terminations, truncations and the
-    next-step autoresets agree to 1e-12 (floating-point rounding of the batched arithmetic)."""
-    kw = dict(scenario=scenario, duration=0.05, max_tracking_error=np.radians(0.3))
-    v = gym.make_vec("ConstrainedArm-v0", num_envs=5, **kw)
-    s = gym.make_vec("ConstrainedArm-v0", num_envs=5, vectorization_mode="sync", **kw)
-    assert isinstance(v, ConstrainedArmVectorEnv)
-    o1, _ = v.reset(seed=7)
-    o2, _ = s.reset(seed=7)
-    np.testing.assert_allclose(o1, o2, atol=1e-12)
+def _pair(scenario, n, mode="next_step", **kw):
+    kw = dict(scenario=scenario, **kw)
+    v = ConstrainedArmVectorEnv(n, autoreset_mode=mode, **kw)
+    sync_mode = gym.vector.AutoresetMode.SAME_STEP if mode == "same_step" else gym.vector.AutoresetMode.NEXT_STEP
+    s = gym.make_vec("ConstrainedArm-v0", num_envs=n, vectorization_mode="sync", vector_kwargs={"autoreset_mode": sync_mode}, **kw)
+    return v, s
+
+
+def _same_infos(a: dict, b: dict) -> None:
+    assert set(a) == set(b)
+    for key, y in b.items():
+        x = a[key]
+        if isinstance(y, dict):
+            _same_infos(x, y)
+        elif key.startswith("_"):
+            assert np.array_equal(x, y), key
+        elif y.dtype == object:
+            mask = b["_" + key]
+            for p, q in zip(x[mask], y[mask]):
+                assert (np.allclose(p, q, atol=TOL, rtol=0) if isinstance(q, np.ndarray) else p == q), key
+        else:
+            assert x.dtype == y.dtype, key
+            mask = b["_" + key]
+            np.testing.assert_allclose(x[mask].astype(float), y[mask].astype(float), atol=TOL, rtol=0, err_msg=key)
+
+
+def _run(v, s, steps, seed=3, low=-40, high=80):
+    o1, i1 = v.reset(seed=seed)
+    o2, i2 = s.reset(seed=seed)
+    np.testing.assert_allclose(o1, o2, atol=TOL, rtol=0)
+    _same_infos(i1, i2)
     rng = np.random.default_rng(1)
-    resets = terminations = 0
-    for _ in range(120):
-        a = rng.uniform(-40, 80, (5, 2))  # a push strong enough that some episodes terminate early
+    ends = terminations = 0
+    for _ in range(steps):
+        a = rng.uniform(low, high, (v.num_envs, 2))  # strong enough that some episodes terminate
         r1, r2 = v.step(a), s.step(a)
         for x, y in zip(r1[:4], r2[:4]):
-            np.testing.assert_allclose(np.asarray(x, float), np.asarray(y, float), atol=1e-12)
-        resets += int(np.sum(r1[3] | r1[2]))
+            np.testing.assert_allclose(np.asarray(x, float), np.asarray(y, float), atol=TOL, rtol=0)
+        _same_infos(r1[4], r2[4])
+        ends += int(np.sum(r1[2] | r1[3]))
         terminations += int(np.sum(r1[2]))
-    assert resets > 5 and terminations > 0  # autoreset and termination both exercised
+    return ends, terminations
+
+
+@pytest.mark.parametrize("scenario", SUITE)
+def test_batched_matches_sync_vector_env_on_every_scenario(scenario):
+    """Observations, rewards, terminations, truncations and infos (values, masks, dtypes) agree
+    step for step, through next-step autoresets, with terminations and truncations both exercised
+    (a 0.1 s episode, a 0.5 deg tracking bound and random torques)."""
+    v, s = _pair(scenario, 4, duration=0.1, max_tracking_error=np.radians(0.5))
+    ends, terminations = _run(v, s, 120)
+    assert ends > 8 and terminations > 0
+
+
+@pytest.mark.parametrize("scenario", ["paper", "hard", "test", "train_medium"])
+def test_same_step_autoreset_matches_sync(scenario):
+    """Same-step autoreset: final_obs, final_info and the reset observation as SyncVectorEnv gives them."""
+    v, s = _pair(scenario, 3, mode="same_step", duration=0.05, max_tracking_error=np.radians(0.5))
+    ends, _ = _run(v, s, 80)
+    assert ends > 5
+
+
+def test_family_arms_draw_their_own_members_and_fixed_members_equal_the_member_env():
+    v = ConstrainedArmVectorEnv(12, scenario="test", duration=0.02)
+    _, info = v.reset(seed=0)
+    assert len(set(info["scenario"])) > 1  # each arm drew its member
+    assert info["episode_seed"].dtype == np.int64 and len(set(info["episode_seed"])) == 12
+    fixed = ConstrainedArmVectorEnv(2, scenario=["test_nominal", "test_hard"], arm_members=[1, 0], duration=0.02)
+    obs, info = fixed.reset(seed=[5, 6])
+    assert list(info["scenario"]) == ["test_hard", "test_nominal"]
+    single = gym.make("ConstrainedArm-v0", scenario="test_hard", duration=0.02)
+    o, _ = single.reset(seed=5)
+    np.testing.assert_allclose(obs[0], o, atol=TOL, rtol=0)
 
 
 def test_deterministic_reference_is_tabulated_once_random_ones_per_env():
@@ -40,32 +104,15 @@ def test_deterministic_reference_is_tabulated_once_random_ones_per_env():
     assert v._refs.shape[0] == 5 and not np.array_equal(v._refs[1], v._refs[2])
 
 
-def test_same_step_autoreset_and_sb3_adapter():
-    v = ConstrainedArmVectorEnv(3, autoreset_mode="same_step", duration=0.01)
-    v.reset(seed=0)
-    for _ in range(5):  # 0.01 s at 2 ms: the fifth step ends the episode
-        obs, r, te, tr, info = v.step(np.zeros((3, 2)))
-    assert tr.all() and info["_final_obs"].all()
-    assert np.all(obs[:, 0] == np.radians(-90))  # already reset to the start
-    assert np.all(info["final_obs"][:, 0] != np.radians(-90))
-
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecEnv
-
-    venv = SB3VecEnv(8, seed=0, duration=0.1)
-    assert isinstance(venv, VecEnv)
-    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
-    model.learn(256)
-    assert model.num_timesteps >= 256
-
-
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"scenario": "friction"}, "per-step perturbations"),
-        ({"scenario": "train"}, "not a family"),
         ({"backend": "mujoco"}, "analytic backend only"),
         ({"num_envs": 0}, "num_envs must be"),
+        ({"num_envs": True}, "num_envs must be"),
+        ({"render_mode": "rgb_array"}, "does not render"),
+        ({"autoreset_mode": "never"}, "autoreset_mode"),
+        ({"arm_members": [0, 5]}, "arm_members"),
     ],
 )
 def test_unsupported_configurations_say_what_to_do(kwargs, match):
@@ -74,10 +121,39 @@ def test_unsupported_configurations_say_what_to_do(kwargs, match):
         ConstrainedArmVectorEnv(**kwargs)
 
 
-def test_non_finite_actions_name_the_sub_env():
-    v = ConstrainedArmVectorEnv(3)
+def test_misuse_raises_as_sync_vector_env_does():
+    v, s = _pair("paper", 3)
+    for env in (v, s):
+        with pytest.raises(ResetNeeded):
+            env.step(np.zeros((3, 2)))
+        with pytest.raises(ValueError, match="length must match num_envs=3"):
+            env.reset(seed=[0, 1])
     v.reset(seed=0)
+    for bad in (np.zeros((2, 2)), np.zeros(6), np.zeros((3, 2), dtype=complex), np.full((3, 2), "a")):
+        with pytest.raises(ValueError, match=r"shape \(3, 2\)"):
+            v.step(bad)
     a = np.zeros((3, 2))
     a[1, 0] = np.nan
     with pytest.raises(ValueError, match=r"sub-envs \[1\]"):
         v.step(a)
+
+
+def test_make_vec_imports_neither_torch_nor_sb3():
+    code = ("import sys, gymnasium as gym, crobot_gym; v = gym.make_vec('ConstrainedArm-v0', num_envs=4); v.reset(seed=0); "
+            "v.step(v.action_space.sample()); print(any(m in sys.modules for m in ('torch', 'stable_baselines3')))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+
+
+def test_sb3_adapter_trains():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecEnv
+
+    from agents.vec_env import SB3VecEnv
+
+    venv = SB3VecEnv(8, seed=0, duration=0.1)
+    assert isinstance(venv, VecEnv)
+    assert venv.get_attr("dt") == [0.002] * 8 and len(venv.env_method("close")) == 8
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(256)
+    assert model.num_timesteps >= 256

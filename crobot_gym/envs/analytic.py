@@ -11,41 +11,48 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from crobot_gym.model.constrained import ConstrainedModel
 
 
-def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int, torque_fn=None, t0: float = 0.0):
+def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int, torque_fn=None, t0: float = 0.0,
+              terms0=None):  # fmt: skip
     """One control period of the reduced model (6) under held torques, by ``n_substeps`` RK4 steps.
 
-    Works on floats (one arm) and on arrays (a batch). Returns ``(q1, q1', lambda)`` at the end
-    of the period. ``torque_fn(t, q1, q2, qd1, qd2)`` adds a state-dependent torque at every
-    stage; stage times come from ``t0`` and counters (no drift), and the last stage of a substep
-    is the left limit of its end, so a torque switching exactly there acts from the next one.
+    Works on floats (one arm) and on arrays (a batch). Returns ``(q1, q1', lambda, terms)`` at
+    the end of the period, ``terms`` being :meth:`ConstrainedModel.reduced_terms` there: passed
+    back as ``terms0`` for the next period, it saves the first stage's evaluation (the model is
+    linear in the torque). ``torque_fn(t, q1, q2, qd1, qd2)`` adds a state-dependent torque at
+    every stage; stage times come from ``t0`` and counters (no drift), and the last stage of a
+    substep is the left limit of its end, so a torque switching exactly there acts from the next one.
     """
+    terms_of, accelerate = model.reduced_terms, model.accelerate
     if torque_fn is None:
-        def f(t, q, v):
-            return model.forward(q, v, u1, u2)
+        def f(t, q, v, terms=None):
+            terms = terms_of(q, v) if terms is None else terms
+            return accelerate(terms, u1, u2), terms
     else:
-        def f(t, q, v):
-            q2 = model.sigma(q)
-            J1, J2 = model.jacobian(q, q2)
-            a, b = torque_fn(t, q, q2, v, -J1 / J2 * v)
-            return model.forward(q, v, u1 + a, u2 + b)
+        def f(t, q, v, terms=None):
+            terms = terms_of(q, v) if terms is None else terms
+            J1, J2 = terms[0], terms[1]
+            a, b = torque_fn(t, q, model.sigma(q), v, -J1 / J2 * v)
+            return accelerate(terms, u1 + a, u2 + b), terms
     h = dt / n_substeps
     for j in range(n_substeps):
         t = t0 + j * h
         t_end = t0 + (j + 1) * h - 1e-9 * h
-        a1, _ = f(t, q, v)
-        a2, _ = f(t + 0.5 * h, q + 0.5 * h * v, v + 0.5 * h * a1)
+        (a1, _), _ = f(t, q, v, terms0 if j == 0 else None)
+        (a2, _), _ = f(t + 0.5 * h, q + 0.5 * h * v, v + 0.5 * h * a1)
         v2 = v + 0.5 * h * a2
-        a3, _ = f(t + 0.5 * h, q + 0.5 * h * (v + 0.5 * h * a1), v2)
+        (a3, _), _ = f(t + 0.5 * h, q + 0.5 * h * (v + 0.5 * h * a1), v2)
         v3 = v + h * a3
-        a4, _ = f(t_end, q + h * v2, v3)
+        (a4, _), _ = f(t_end, q + h * v2, v3)
         q, v = q + h * (v + h * (a1 + a2 + a3) / 6.0), v + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
     # The sensor reads at the end of the period, under the torques of the period it ends.
-    return q, v, f(t0 + dt - 1e-9 * h, q, v)[1]
+    (_, lam), terms = f(t0 + dt - 1e-9 * h, q, v)
+    return q, v, lam, terms
+
+
+_EXTRA = {"penetration": 0.0, "in_contact": True}
 
 
 class AnalyticBackend:
@@ -69,6 +76,7 @@ class AnalyticBackend:
         self.qd1 = 0.0
         self.t = 0.0
         self._k = 0
+        self._terms = None  # reduced_terms at (q1, qd1), from the last step
 
     def reset(self, q1: float, qd1: float) -> None:
         """Put the arm at ``q1`` [rad] with velocity ``qd1`` [rad/s] on the surface."""
@@ -80,6 +88,7 @@ class AnalyticBackend:
         self.q1, self.qd1 = float(q1), float(qd1)
         self.t = 0.0
         self._k = 0
+        self._terms = None
 
     def step(self, u1: float, u2: float, torque_fn=None) -> float:
         """Advance one control period under the held torque; return lambda at its end [N/m].
@@ -87,7 +96,8 @@ class AnalyticBackend:
         ``torque_fn(t, q1, q2, qd1, qd2) -> (tau1, tau2)``, if given, adds a state-dependent
         torque (friction, disturbances) evaluated at every RK4 stage.
         """
-        q, v, lam = integrate(self.model, self.q1, self.qd1, u1, u2, self.dt, self.n_substeps, torque_fn, self.t)
+        q, v, lam, self._terms = integrate(self.model, self.q1, self.qd1, u1, u2, self.dt, self.n_substeps,
+                                           torque_fn, self.t, self._terms)  # fmt: skip
         self.q1, self.qd1 = float(q), float(v)
         self._k += 1
         self.t = self._k * self.dt
@@ -99,13 +109,21 @@ class AnalyticBackend:
     def set_state(self, state) -> None:
         self.q1, self.qd1, self._k = state
         self.t = self._k * self.dt
+        self._terms = None
 
     def extra_info(self) -> dict:
-        """The exact constraint never penetrates nor lifts off."""
-        return {"penetration": 0.0, "in_contact": True}
+        """The exact constraint never penetrates nor lifts off (a shared dict: read, do not change)."""
+        return _EXTRA
 
     def close(self) -> None:
         pass
+
+    def joint_state(self) -> tuple[float, float, float, float]:
+        """``(q1, q2, q1', q2')`` [rad, rad/s]."""
+        q1, v = self.q1, self.qd1
+        q2 = float(self.model.sigma(q1))
+        J1, J2 = self.model.jacobian(q1, q2)
+        return q1, q2, v, float(-J1 / J2 * v)
 
     @property
     def q(self) -> tuple[float, float]:

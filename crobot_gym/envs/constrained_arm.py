@@ -3,22 +3,19 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from crobot_gym.envs.analytic import AnalyticBackend
+from crobot_gym.envs.task import TERMINATIONS, RewardWeights, make_task, observation, reward_terms, termination_code
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle
-from crobot_gym.policy import OBS_NAMES, ControlContext
-from crobot_gym.references import as_reference_spec
 from crobot_gym.perturbations import EpisodePerturbations
-from crobot_gym.scenarios import Scenario, resolve_members
-
+from crobot_gym.policy import OBS_NAMES
+from crobot_gym.scenarios import Scenario
 
 BACKENDS = ("analytic", "mujoco")
 
@@ -38,30 +35,6 @@ def make_backend(name: str, plant: ConstrainedModel, control_period: float, *, n
 
         return MujocoBackend(plant, control_period, surface_model, mujoco_params, torque_limit)
     raise ValueError(f"Unknown backend {name!r}; known backends: {', '.join(BACKENDS)}.")
-
-
-@dataclass(frozen=True)
-class RewardWeights:
-    """Weights of the per-step cost; the reward is ``-dt * cost`` so the return is ``-integral``.
-
-    The defaults weigh a 1 deg tracking error like a 1 N/m force error (the task is both), and
-    the torque lightly (a regulariser: 20 N m costs like 0.2 deg).
-
-    Attributes:
-        tracking: weight of ``e_m^2`` [1/(deg^2 s)] (``e_m = q1 - q1d`` in degrees).
-        force: weight of ``e_lambda^2`` [1/((N/m)^2 s)] (``e_lambda = lambda - lambda_d``).
-        torque: weight of ``|u|^2`` [1/((N m)^2 s)].
-    """
-
-    tracking: float = 1.0
-    force: float = 1.0
-    torque: float = 1e-4
-
-    def __post_init__(self) -> None:
-        for k in ("tracking", "force", "torque"):
-            v = getattr(self, k)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"RewardWeights.{k} must be a finite number >= 0, got {v!r}.")
 
 
 class ConstrainedArmEnv(gym.Env, EzPickle):
@@ -184,65 +157,44 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             max_tracking_error=max_tracking_error, max_joint_speed=max_joint_speed,
             terminate_on_contact_loss=terminate_on_contact_loss, render_mode=render_mode,
         )  # fmt: skip
-        members = resolve_members(scenario)
-        overrides = {
-            "plant": params, "nominal": nominal_params, "surface": surface,
-            "reference": None if reference is None else as_reference_spec(reference),
-            "duration": duration, "control_period": control_period, "torque_limit": torque_limit,
-        }  # fmt: skip
-        overrides = {k: v for k, v in overrides.items() if v is not None}
-        members = [m.replace(**overrides) for m in members]
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}.")
-        for key, v in (("max_tracking_error", max_tracking_error), ("max_joint_speed", max_joint_speed)):
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{key} must be a positive finite number, got {v!r}.")
-        first = members[0]
-        for m in members[1:]:
-            for key in ("nominal", "nominal_surface", "surface", "control_period", "torque_limit", "duration"):
-                if getattr(m, key) != getattr(first, key):
-                    raise ValueError(
-                        f"Scenarios of one family must share {key} (what controllers are told and the "
-                        f"timing); {m.name!r} differs from {first.name!r}."
-                    )
-        self.members = members
-        self.scenario = first
-        self.reward_weights = reward_weights or RewardWeights()
-        self.max_tracking_error = float(max_tracking_error)
-        self.max_joint_speed = float(max_joint_speed)
-        self.terminate_on_contact_loss = bool(terminate_on_contact_loss)
+        self.task = task = make_task(
+            scenario, params=params, nominal_params=nominal_params, surface=surface, reference=reference,
+            duration=duration, control_period=control_period, torque_limit=torque_limit,
+            reward_weights=reward_weights, max_tracking_error=max_tracking_error, max_joint_speed=max_joint_speed,
+            terminate_on_contact_loss=terminate_on_contact_loss,
+        )  # fmt: skip
+        self.members = task.members
+        self.scenario = task.members[0]
+        self.reward_weights = task.reward_weights
+        self.max_tracking_error = task.max_tracking_error
+        self.max_joint_speed = task.max_joint_speed
+        self.terminate_on_contact_loss = task.terminate_on_contact_loss
         self.render_mode = render_mode
-        self.backend_name = backend
+        self.dt = task.dt
+        self.n_steps = task.n_steps
+        self.control_context = task.control_context
 
-        def world(sc: Scenario):
-            plant = ConstrainedModel(sc.true_plant(), sc.true_surface())
+        def world(sc: Scenario, plant: ConstrainedModel):
             mj = mujoco_params
             if backend == "mujoco":
                 for pert in sc.perturbations:
                     mj = pert.mujoco(mj)
-            return plant, make_backend(backend, plant, sc.control_period, n_substeps=n_substeps,
-                                       surface_model=surface_model, mujoco_params=mj,
-                                       torque_limit=sc.torque_limit)  # fmt: skip
+            be = make_backend(backend, plant, sc.control_period, n_substeps=n_substeps, surface_model=surface_model,
+                              mujoco_params=mj, torque_limit=sc.torque_limit)  # fmt: skip
+            return plant, be, EpisodePerturbations(sc.perturbations, 1, sc.control_period, sc.duration)
 
-        self._worlds = [world(m) for m in members]
-        self.plant, self.backend = self._worlds[0]
-        self.dt = first.control_period
-        self.n_steps = int(round(first.duration / self.dt))
-        self.control_context = ControlContext(
-            nominal=ConstrainedModel(first.nominal, first.nominal_surface or first.surface),
-            control_period=self.dt,
-            torque_limit=first.torque_limit,
-        )
-        tl = float(first.torque_limit)
-        self.action_space = spaces.Box(-tl, tl, shape=(2,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(OBS_NAMES),), dtype=np.float64)
+        self._worlds = [world(m, p) for m, p in zip(task.members, task.plants)]
+        self.plant, self.backend, self._pert = self._worlds[0]
+        self.action_space = task.action_space
+        self.observation_space = task.observation_space
 
         self._ref = None
         self._k = 0
         self._meas = np.zeros(5)
         self._lam_true = 0.0
         self._obs = np.zeros(len(OBS_NAMES))
-        self._pert = EpisodePerturbations()
         self._torque_fn = None
         self._renderer = None
         self._mujoco_render_failed = False
@@ -253,17 +205,17 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         super().reset(seed=seed)
         i = int(self.np_random.integers(len(self.members))) if len(self.members) > 1 else 0
         sc = self.scenario = self.members[i]
-        self.plant, self.backend = self._worlds[i]
+        self.plant, self.backend, self._pert = self._worlds[i]
         rng, episode_seed = sc.episode_rng(seed, self.np_random)
         self._ref = sc.reference.sample(rng, sc.duration)
-        self._pert = EpisodePerturbations.start(sc.perturbations, rng, self.dt, sc.duration)
-        self._torque_fn = self._pert.torque_fn()
+        self._pert.reset(0, rng)
+        self._torque_fn = self._pert.torque_fn(0)
         q1 = sc.initial_q1 if sc.initial_q1 is not None else self._ref(0.0)[0]
         self.backend.reset(q1, sc.initial_qd1)
         self._k = 0
         self._lam_true = 0.0  # "the initial constraint force is assumed as f2 = 0"
-        self._meas = self._pert.sense(0, self._true_measurement())
-        self._obs = self._observe(0.0)
+        self._meas = self._pert.sense(0, 0, self._true_measurement())
+        self._obs = observation(self._meas, self._ref(0.0))
         self._last_info = {"t": 0.0, "termination": None}
         if self.render_mode == "human":
             self.render()
@@ -272,62 +224,60 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     def step(self, action):
         if self._ref is None:
             raise RuntimeError("Call reset() before step().")
-        u = np.asarray(action, dtype=np.float64).reshape(-1)
-        if u.shape != (2,):
-            raise ValueError(f"action must be two joint torques [N m], got shape {np.shape(action)}.")
-        if not np.all(np.isfinite(u)):
-            raise ValueError(f"action must be finite joint torques [N m], got {u.tolist()}.")
-        tl = self.scenario.torque_limit
-        command = np.clip(u, -tl, tl)
-        saturated = bool(np.any(command != u))
-        applied = np.asarray(self._pert.actuate(self._k, command), dtype=np.float64)
+        u = np.asarray(action)
+        if u.shape != (2,) or u.dtype.kind not in "fiu":
+            raise ValueError(f"action must be two real joint torques [N m] of shape (2,), got {u.dtype} of shape {u.shape}.")
+        a1, a2 = float(u[0]), float(u[1])
+        if not (math.isfinite(a1) and math.isfinite(a2)):
+            raise ValueError(f"action must be finite joint torques [N m], got {[a1, a2]}.")
+        tl = self.task.torque_limit
+        c1, c2 = min(max(a1, -tl), tl), min(max(a2, -tl), tl)
+        command = np.array([c1, c2])
+        saturated = c1 != a1 or c2 != a2
+        pert = self._pert
+        applied = np.asarray(pert.actuate(0, self._k, command), dtype=np.float64) if pert.actuators else command
         u1, u2 = float(applied[0]), float(applied[1])
 
-        prev, prev_lam = self.backend.get_state(), self._lam_true
+        backend = self.backend
+        prev, prev_lam = backend.get_state(), self._lam_true
         with np.errstate(all="ignore"):
-            lam = self.backend.step(u1, u2, self._torque_fn)
+            lam = backend.step(u1, u2, self._torque_fn)
         self._k += 1
         t = self._k * self.dt
-        termination = None
-        if not (math.isfinite(lam) and all(map(math.isfinite, (*self.backend.q, *self.backend.qd)))):
-            termination = "non_finite"
-            self.backend.set_state(prev)
+        q1, q2, qd1, qd2 = backend.joint_state()
+        finite = math.isfinite(lam) and math.isfinite(q1) and math.isfinite(q2) and math.isfinite(qd1) and math.isfinite(qd2)
+        if not finite:
+            backend.set_state(prev)
             lam = prev_lam
+            q1, q2, qd1, qd2 = backend.joint_state()
         self._lam_true = lam
-        true = self._true_measurement()
-        self._meas = self._pert.sense(self._k, true)
-        obs = self._observe(t)
-        q1, q2, qd1, qd2 = true[0], true[1], true[2], true[3]
-        q1d, lam_d = obs[5], obs[8]
-        e_m = q1 - q1d
+        true = np.array([q1, q2, qd1, qd2, lam])
+        self._meas = pert.sense(0, self._k, true) if pert.sensors else true
+        ref = self._ref(t)
+        obs = observation(self._meas, ref)
+        lam_d = float(ref[3])
+        e_m = q1 - float(ref[0])
         e_lam = lam - lam_d
-        w = self.reward_weights
-        r_track = -self.dt * w.tracking * math.degrees(e_m) ** 2
-        r_force = -self.dt * w.force * e_lam**2
-        r_torque = -self.dt * w.torque * (u1 * u1 + u2 * u2)
-        if termination is None:
-            if abs(e_m) > self.max_tracking_error:
-                termination = "tracking_error"
-            elif max(abs(qd1), abs(qd2)) > self.max_joint_speed:
-                termination = "joint_speed"
-        extra = self.backend.extra_info()
-        if termination is None and self.terminate_on_contact_loss and not extra["in_contact"]:
-            termination = "contact_lost"
+        r_track, r_force, r_torque = reward_terms(self.task.reward_weights, self.dt, e_m, e_lam, u1, u2)
+        extra = backend.extra_info()
+        code = termination_code(finite, e_m, qd1, qd2, self.max_tracking_error, self.max_joint_speed,
+                                extra["in_contact"], self.terminate_on_contact_loss)  # fmt: skip
+        termination = TERMINATIONS[code]
         truncated = termination is None and self._k >= self.n_steps
-        scale = float(self.plant.normal_force(q1, q2, 1.0))
+        psi, scale = self.plant.residual_and_force_scale(q1, q2)
         info = {
             "t": t,
             "tracking_error": e_m,
             "tracking_error_deg": math.degrees(e_m),
             "force_error": e_lam,
             "lambda": lam,
-            "lambda_d": float(lam_d),
+            "lambda_d": lam_d,
             "normal_force": scale * lam,
-            "normal_force_d": scale * float(lam_d),
+            "normal_force_d": scale * lam_d,
             "torque": applied,
             "torque_command": command,
             "saturated": saturated,
-            "constraint_residual": float(self.plant.psi(q1, q2)),
+            "constraint_residual": psi,
             **extra,
             "reward_tracking": r_track,
             "reward_force": r_force,
@@ -341,15 +291,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         return obs.copy(), r_track + r_force + r_torque, termination is not None, truncated, info
 
     def _true_measurement(self) -> np.ndarray:
-        q1, q2 = self.backend.q
-        qd1, qd2 = self.backend.qd
-        return np.array([q1, q2, qd1, qd2, self._lam_true])
-
-    def _observe(self, t: float) -> np.ndarray:
-        """The measured signals (after the sensor perturbations) and the references at ``t``."""
-        q1d, qd1d, qdd1d, lam_d = self._ref(t)
-        m = self._meas
-        return np.array([m[0], m[1], m[2], m[3], m[4], q1d, qd1d, qdd1d, lam_d], dtype=np.float64)
+        return np.array([*self.backend.joint_state(), self._lam_true])
 
     # ---------------------------------------------------------------- rendering
     def render(self):

@@ -235,6 +235,11 @@ class MujocoBackend:
         self.data.qpos[:], self.data.qvel[:], self.data.time = qpos, qvel, t
         self._mujoco.mj_forward(self.mjmodel, self.data)
 
+    def joint_state(self) -> tuple[float, float, float, float]:
+        """``(q1, q2, q1', q2')`` [rad, rad/s]."""
+        p, v = self.data.qpos, self.data.qvel
+        return float(p[0]), float(p[1]), float(v[0]), float(v[1])
+
     @property
     def q(self) -> tuple[float, float]:
         return float(self.data.qpos[0]), float(self.data.qpos[1])

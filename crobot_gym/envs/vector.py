@@ -2,235 +2,333 @@
 
 ``gym.make_vec("ConstrainedArm-v0", num_envs=1024)`` returns :class:`ConstrainedArmVectorEnv`
 (the env's ``vector_entry_point``). It takes the single env's keyword arguments and gives the
-same observations, rewards, terminations, truncations and resets as ``SyncVectorEnv`` of N single
-envs (sub-env ``i`` seeded ``seed + i``; Gymnasium's next-step autoreset by default), to
-floating-point rounding (a test checks it). The same model code integrates the arms: the
-entry-wise formulas of :mod:`crobot_gym.model` run on ``(N,)`` arrays.
+same observations, rewards, terminations, truncations, infos and resets as ``SyncVectorEnv`` of
+N single envs (sub-env ``i`` seeded ``seed + i``; Gymnasium's next-step autoreset by default,
+or same-step), to floating-point rounding (a test checks every scenario and family of the
+suite). The same code computes both: the model's entry-wise formulas, the RK4 integrator, the
+perturbation runtimes (:mod:`crobot_gym.perturbations`) and the reward, termination and
+observation of :mod:`crobot_gym.envs.task` run on ``(N,)`` arrays here and on floats in the
+single env.
 
-Scope: the analytic backend, one scenario, and perturbations that only change the plant
-(payload, mass, length, rotor inertia, radius); per-step perturbations (friction,
-disturbances, sensor and actuator models) and families raise ``ValueError``: use
-``vectorization_mode="sync"`` for those. References are tabulated on the control grid at reset:
-once, shared, for a deterministic reference (the paper's); per sub-env for random ones.
+Every scenario runs batched: plant, actuator, torque and sensor perturbations, and families
+(each arm draws its own member at every reset, from its own ``np_random``, and its own episode
+seed). Only the analytic backend is batched; MuJoCo runs in ``vectorization_mode="sync"``.
 
-:class:`SB3VecEnv` adapts it to Stable-Baselines3's ``VecEnv`` (same-step autoreset with
-``terminal_observation`` in ``infos``) for training plain torque policies.
+Memory: a random reference is tabulated per arm on the control grid at reset
+(``8 (n_steps + 1) 4`` bytes, 80 kB for 5 s at 2 ms); a deterministic one (the paper's) once,
+shared. A :class:`~crobot_gym.perturbations.NoiseDisturbance` holds its sequence per arm (40 kB).
+
+Importing this module imports neither torch nor Stable-Baselines3; the SB3 adapter lives in
+:mod:`agents.vec_env`.
 """
 
 from __future__ import annotations
 
-import math
-
 import gymnasium as gym
 import numpy as np
+from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector.utils import batch_space
 
 from crobot_gym.envs.analytic import integrate
-from crobot_gym.envs.constrained_arm import ConstrainedArmEnv
+from crobot_gym.envs.task import TERMINATIONS, make_task, observation, reward_terms, termination_code
+from crobot_gym.perturbations import EpisodePerturbations
+from crobot_gym.references import reference_table
+
+_TERMINATION_NAMES = np.array(TERMINATIONS, dtype=object)
+
+
+def _put(infos: dict, key: str, values, mask: np.ndarray) -> None:
+    """Add ``values`` (one per arm) for the arms in ``mask`` the way ``SyncVectorEnv`` batches
+    the sub-envs' info dicts: the array under ``key``, the bool mask under ``_key``."""
+    values = np.asarray(values) if not isinstance(values, np.ndarray) else values
+    if key in infos:
+        infos[key][mask] = values[mask]
+        infos[f"_{key}"] = infos[f"_{key}"] | mask
+        return
+    arr = np.zeros_like(values) if values.dtype != object else np.full(values.shape, None, dtype=object)
+    arr[mask] = values[mask]
+    infos[key], infos[f"_{key}"] = arr, mask.copy()
 
 
 class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
-    """N copies of :class:`ConstrainedArmEnv` in arrays.
+    """N copies of :class:`~crobot_gym.envs.ConstrainedArmEnv` in arrays.
 
     Args:
         num_envs: number of arms N.
         autoreset_mode: ``"next_step"`` (Gymnasium's default: the step after an episode ends
-            resets that sub-env) or ``"same_step"`` (reset at once, the final observation in
-            ``info["final_obs"]``; what SB3 expects).
-        **kwargs: the single env's arguments (``scenario``, ``params``, ``duration``...).
+            resets that sub-env) or ``"same_step"`` (reset at once, the final observation and
+            info in ``info["final_obs"]`` and ``info["final_info"]``; what SB3 expects).
+        n_substeps: RK4 steps per control period, as in the single env.
+        arm_members: for a family (or a list of scenarios), the member each arm runs, fixed
+            (indices into the members, one per arm), instead of a draw at every reset: arm
+            ``i`` then equals the single env of that member scenario (the evaluation runs
+            every member and seed of a family in one batch this way).
+        **kwargs: the single env's other arguments (``scenario``, ``params``, ``duration``...).
     """
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int, autoreset_mode: str = "next_step", **kwargs):
-        if not (isinstance(num_envs, int) and num_envs >= 1):
+    def __init__(self, num_envs: int, autoreset_mode: str = "next_step", *, n_substeps: int = 2,
+                 backend: str = "analytic", render_mode: str | None = None, surface_model: str = "bilateral",
+                 mujoco_params=None, arm_members=None, **kwargs):  # fmt: skip
+        if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}.")
-        if kwargs.get("backend", "analytic") != "analytic":
-            raise ValueError("The batched env runs the analytic backend only; for MuJoCo use gym.make_vec(..., vectorization_mode='sync').")
-        if kwargs.get("render_mode") is not None:
+        if backend != "analytic" or surface_model != "bilateral" or mujoco_params is not None:
+            raise ValueError(
+                "The batched env runs the analytic backend only; for MuJoCo use "
+                "gym.make_vec(..., vectorization_mode='sync')."
+            )
+        if render_mode is not None:
             raise ValueError("The batched env does not render; render one ConstrainedArmEnv instead.")
         if autoreset_mode not in ("next_step", "same_step"):
             raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}.")
-        self.template = ConstrainedArmEnv(**kwargs)
-        t = self.template
-        if len(t.members) != 1:
-            raise ValueError("The batched env takes one scenario, not a family; use vectorization_mode='sync' for families.")
-        sc = t.scenario
-        if not all(p.is_static() for p in sc.perturbations):
-            raise ValueError(
-                f"Scenario {sc.name!r} has per-step perturbations (friction, disturbances, sensors or "
-                "actuators) that the batched env does not vectorise; use vectorization_mode='sync'."
-            )
-        self.num_envs = num_envs
+        if not (isinstance(n_substeps, int) and n_substeps >= 1):
+            raise ValueError(f"n_substeps must be an integer >= 1, got {n_substeps!r}.")
+        self.task = task = make_task(**kwargs)
+        n = self.num_envs = int(num_envs)
         self.autoreset_mode = autoreset_mode
-        self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP if autoreset_mode == "next_step" else gym.vector.AutoresetMode.SAME_STEP}
-        self.single_observation_space = t.observation_space
-        self.single_action_space = t.action_space
-        self.observation_space = batch_space(t.observation_space, num_envs)
-        self.action_space = batch_space(t.action_space, num_envs)
-        self.plant, self.control_context = t.plant, t.control_context
-        self.dt, self.n_steps, self.n_substeps = t.dt, t.n_steps, t.backend.n_substeps
-        n = num_envs
+        mode = gym.vector.AutoresetMode
+        self.metadata = {"autoreset_mode": mode.NEXT_STEP if autoreset_mode == "next_step" else mode.SAME_STEP}
+        self.single_observation_space = task.observation_space
+        self.single_action_space = task.action_space
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.control_context = task.control_context
+        self.members, self.plants = task.members, task.plants
+        self.plant = self.plants[0]
+        self.dt, self.n_steps, self.n_substeps = task.dt, task.n_steps, n_substeps
+        if arm_members is not None:
+            arm_members = np.asarray(arm_members)
+            if arm_members.shape != (n,) or arm_members.dtype.kind not in "iu" or not (
+                    0 <= arm_members.min() and arm_members.max() < len(self.members)):  # fmt: skip
+                raise ValueError(f"arm_members must be {n} member indices in [0, {len(self.members)}), got {arm_members!r}.")
+        self.arm_members = arm_members
+        self._perts = [EpisodePerturbations(sc.perturbations, n, sc.control_period, sc.duration) for sc in self.members]
+        self._grid = np.arange(self.n_steps + 1) * self.dt
         self.q1, self.qd1, self.lam = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.meas = np.zeros((n, 5))
         self.k = np.zeros(n, dtype=np.int64)
-        self._rngs = [None] * n
-        self._refs = np.zeros((1, self.n_steps + 1, 4))
-        self._ref_index = np.zeros(n, dtype=np.int64)  # which table row each env reads
-        self._shared = None
+        self.member = np.zeros(n, dtype=np.int64)
+        self.episode_seed = np.full(n, None, dtype=object)
+        self._np_randoms: list = [None] * n
+        self._shared: dict = {}  # member -> (reference, row) of its shared table row
+        self._refs = np.zeros((0, self.n_steps + 1, 4))
+        self._ref_index = np.zeros(n, dtype=np.int64)  # which table row each arm reads
+        self._own_offset: int | None = None  # first row of the per-arm block
         self._autoreset = np.zeros(n, dtype=bool)
+        self._needs_reset = True
 
     # ------------------------------------------------------------------ resets
-    def _reset_one(self, i: int, seed: int | None) -> None:
-        t = self.template
-        sc = t.scenario
-        if seed is not None or self._rngs[i] is None:
-            self._rngs[i], _ = seeding.np_random(seed)
-        # The single env's reset, line for line: member choice (one), episode rng, reference.
-        rng, _ = sc.episode_rng(seed, self._rngs[i])
-        ref = sc.reference.sample(rng, sc.duration)
-        # A deterministic reference samples equal every time (its parts return themselves):
-        # all such sub-envs read table row 0; others get a row of their own.
-        if self._shared is None or ref == self._shared:
-            row = 0
-            if self._shared is None:
-                self._shared = ref
-                self._refs[0] = self._tabulate(ref)
+    def _table_row(self, i: int, m: int, ref) -> int:
+        """The table row of arm ``i``'s reference. The first reference of each member gets a
+        shared row, which every arm whose reference equals it reads (a deterministic reference,
+        such as the paper's, samples equal every time: one table for all arms). A reference that
+        differs (a random one) gets arm ``i``'s own row."""
+        shared = self._shared.get(m)
+        if shared is not None and (shared[0] is ref or shared[0] == ref):
+            return shared[1]
+        if shared is None:
+            row = len(self._refs)
+            self._refs = np.concatenate([self._refs, np.zeros((1, self.n_steps + 1, 4))])
+            self._shared[m] = (ref, row)
         else:
-            if self._refs.shape[0] == 1:
+            if self._own_offset is None:
+                self._own_offset = len(self._refs)
                 self._refs = np.concatenate([self._refs, np.zeros((self.num_envs, self.n_steps + 1, 4))])
-            row = i + 1
-            self._refs[row] = self._tabulate(ref)
+            row = self._own_offset + i
+        self._refs[row] = reference_table(ref, self._grid)
+        return row
+
+    def _reset_arm(self, i: int, seed: int | None) -> None:
+        """The single env's ``reset`` for arm ``i``, line for line, up to the batched sensing."""
+        if seed is not None:
+            self._np_randoms[i], _ = seeding.np_random(seed)
+        elif self._np_randoms[i] is None:
+            self._np_randoms[i], _ = seeding.np_random()
+        np_random = self._np_randoms[i]
+        if self.arm_members is not None:
+            m = int(self.arm_members[i])
+        else:
+            m = int(np_random.integers(len(self.members))) if len(self.members) > 1 else 0
+        sc = self.members[m]
+        self.member[i] = m
+        rng, self.episode_seed[i] = sc.episode_rng(seed, np_random)
+        ref = sc.reference.sample(rng, sc.duration)
+        self._perts[m].reset(i, rng)
+        row = self._table_row(i, m, ref)
         self._ref_index[i] = row
         q1 = sc.initial_q1 if sc.initial_q1 is not None else self._refs[row, 0, 0]
-        if not math.isfinite(float(self.plant.sigma(q1))):
-            raise ValueError(f"The initial angle q1 = {math.degrees(q1):.2f} deg is out of reach of the surface.")
+        if not np.isfinite(self.plants[m].sigma(float(q1))):
+            raise ValueError(
+                f"The initial angle q1 = {np.degrees(q1):.2f} deg puts the end-effector out of reach of the "
+                "surface; start inside the reachable arc."
+            )
         self.q1[i], self.qd1[i], self.lam[i], self.k[i] = q1, sc.initial_qd1, 0.0, 0
 
-    def _tabulate(self, ref) -> np.ndarray:
-        """The reference on the control grid, as the single env evaluates it."""
-        return np.array([ref(k * self.dt) for k in range(self.n_steps + 1)])
+    def _reset_arms(self, ids: np.ndarray, seeds) -> None:
+        for i, s in zip(ids, seeds):
+            self._reset_arm(int(i), s)
+        for m, idx in self._groups(ids):
+            self.meas[idx] = self._perts[m].sense(idx, self.k[idx], self._true(idx, m))
+
+    def _reset_infos(self, infos: dict, mask: np.ndarray) -> None:
+        _put(infos, "t", np.zeros(self.num_envs), mask)
+        _put(infos, "scenario", np.array([sc.name for sc in self.members], dtype=object)[self.member], mask)
+        es = self.episode_seed
+        first = es[np.flatnonzero(mask)[0]] if mask.any() else None
+        _put(infos, "episode_seed", es if first is None else np.where(mask, es, 0).astype(np.int64), mask)
 
     def reset(self, *, seed=None, options=None):
-        seeds = [None] * self.num_envs if seed is None else (
-            [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed))  # fmt: skip
-        for i, s in enumerate(seeds):
-            self._reset_one(i, s)
-        self._autoreset[:] = False
-        return self._observe(), {}
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(
+                f"If seeds are passed as a list the length must match num_envs={self.num_envs} but got length={len(seeds)}."
+            )
+        mask = np.ones(self.num_envs, dtype=bool)
+        if options is not None and "reset_mask" in options:
+            options = dict(options)
+            mask = options.pop("reset_mask")
+            if not (isinstance(mask, np.ndarray) and mask.shape == (self.num_envs,) and mask.dtype == np.bool_ and mask.any()):
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},) with a True value.")
+        ids = np.flatnonzero(mask)
+        self._reset_arms(ids, [seeds[i] for i in ids])
+        self._autoreset[mask] = False
+        self._needs_reset = False
+        infos: dict = {}
+        self._reset_infos(infos, mask)
+        return self._observe(), infos
 
     # -------------------------------------------------------------------- step
+    def _groups(self, ids: np.ndarray):
+        """``(member, arm indices)`` for the members present among ``ids``."""
+        if len(self.members) == 1:
+            yield 0, ids
+            return
+        mem = self.member[ids]
+        for m in range(len(self.members)):
+            sel = ids[mem == m]
+            if len(sel):
+                yield m, sel
+
+    def _true(self, idx: np.ndarray, m: int) -> np.ndarray:
+        """The true measurement ``[q1, q2, q1', q2', lambda]`` of arms ``idx`` (member ``m``)."""
+        plant = self.plants[m]
+        q1, qd1 = self.q1[idx], self.qd1[idx]
+        q2 = plant.sigma(q1)
+        J1, J2 = plant.jacobian(q1, q2)
+        return np.column_stack([q1, q2, qd1, -J1 / J2 * qd1, self.lam[idx]])
+
     def _observe(self) -> np.ndarray:
-        q2 = self.plant.sigma(self.q1)
-        J1, J2 = self.plant.jacobian(self.q1, q2)
-        ref = self._refs[self._ref_index, self.k]
-        return np.column_stack([self.q1, q2, self.qd1, -J1 / J2 * self.qd1, self.lam, ref])
+        return observation(self.meas, self._refs[self._ref_index, self.k])
 
     def step(self, actions):
-        u = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
-        if not np.all(np.isfinite(u)):
-            bad = np.flatnonzero(~np.all(np.isfinite(u), axis=1)).tolist()
-            raise ValueError(f"actions must be finite joint torques [N m]; sub-envs {bad} are not.")
-        t = self.template
-        tl = t.scenario.torque_limit
-        applied = np.clip(u, -tl, tl)
-        resetting = self._autoreset.copy() if self.autoreset_mode == "next_step" else np.zeros(self.num_envs, bool)
-        with np.errstate(all="ignore"):
-            q1, qd1, lam = integrate(self.plant, self.q1, self.qd1, applied[:, 0], applied[:, 1], self.dt, self.n_substeps)
-        finite = np.isfinite(q1) & np.isfinite(qd1) & np.isfinite(lam) & np.isfinite(self.plant.sigma(q1))
-        live = ~resetting
-        upd = live & finite
-        self.q1[upd], self.qd1[upd], self.lam[upd] = q1[upd], qd1[upd], lam[upd]
-        self.k[live] += 1
+        if self._needs_reset:
+            raise ResetNeeded("Cannot call env.step() before calling env.reset()")
+        n = self.num_envs
+        u = np.asarray(actions)
+        if u.shape != (n, 2) or not (np.issubdtype(u.dtype, np.floating) or np.issubdtype(u.dtype, np.integer)):
+            raise ValueError(f"actions must be real joint torques [N m] of shape ({n}, 2), got {u.dtype} of shape {u.shape}.")
+        u = u.astype(np.float64)
+        resetting = self._autoreset.copy() if self.autoreset_mode == "next_step" else np.zeros(n, bool)
+        live = np.flatnonzero(~resetting)
+        bad = live[~np.all(np.isfinite(u[live]), axis=1)]
+        if len(bad):
+            raise ValueError(f"actions must be finite joint torques [N m]; sub-envs {bad.tolist()} are not.")
+        task, dt = self.task, self.dt
+        tl = task.torque_limit
+        command = np.clip(u, -tl, tl)
+        saturated = np.any(command != u, axis=1)
+        applied = command.copy()
+        n_live = len(live)
+        q1 = np.zeros(n_live)
+        q2, qd1, qd2, lam = q1.copy(), q1.copy(), q1.copy(), q1.copy()
+        finite = np.ones(n_live, dtype=bool)
+        scale, psi = q1.copy(), q1.copy()
+        pos = np.empty(n, dtype=np.int64)
+        pos[live] = np.arange(n_live)
+        for m, idx in self._groups(live):
+            plant, pert = self.plants[m], self._perts[m]
+            j = pos[idx]
+            k = self.k[idx]
+            a = np.asarray(pert.actuate(idx, k, command[idx]), dtype=np.float64)
+            applied[idx] = a
+            with np.errstate(all="ignore"):
+                q, v, lm, _ = integrate(plant, self.q1[idx], self.qd1[idx], a[:, 0], a[:, 1], dt, self.n_substeps,
+                                     pert.torque_fn(idx), k * dt)  # fmt: skip
+                s = plant.sigma(q)
+                J1, J2 = plant.jacobian(q, s)
+                vd2 = -J1 / J2 * v
+            ok = np.isfinite(q) & np.isfinite(s) & np.isfinite(v) & np.isfinite(vd2) & np.isfinite(lm)
+            if not ok.all():  # the single env rolls a non-finite step back to its last finite state
+                q, v, lm = np.where(ok, q, self.q1[idx]), np.where(ok, v, self.qd1[idx]), np.where(ok, lm, self.lam[idx])
+                s = plant.sigma(q)
+                J1, J2 = plant.jacobian(q, s)
+                vd2 = -J1 / J2 * v
+            self.q1[idx], self.qd1[idx], self.lam[idx] = q, v, lm
+            self.k[idx] = k + 1
+            true = np.column_stack([q, s, v, vd2, lm])
+            self.meas[idx] = pert.sense(idx, k + 1, true)
+            q1[j], q2[j], qd1[j], qd2[j], lam[j], finite[j] = q, s, v, vd2, lm, ok
+            scale[j] = plant.normal_force(q, s, 1.0)
+            psi[j] = plant.psi(q, s)
+        ref = self._refs[self._ref_index[live], self.k[live]]
+        e_m, e_lam = q1 - ref[:, 0], lam - ref[:, 3]
+        u1, u2 = applied[live, 0], applied[live, 1]
+        r_track, r_force, r_torque = reward_terms(task.reward_weights, dt, e_m, e_lam, u1, u2)
+        code = termination_code(finite, e_m, qd1, qd2, task.max_tracking_error, task.max_joint_speed)
+        rewards, terminated, truncated = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
+        rewards[live] = r_track + r_force + r_torque
+        terminated[live] = code != 0
+        truncated[live] = (code == 0) & (self.k[live] >= self.n_steps)
+
+        infos: dict = {}
+        step_mask = ~resetting
+        full = lambda x, dtype=float: self._scatter(live, x, dtype)  # noqa: E731
+        step_info = {
+            "t": full(self.k[live] * dt), "tracking_error": full(e_m), "tracking_error_deg": full(np.degrees(e_m)),
+            "force_error": full(e_lam), "lambda": full(lam), "lambda_d": full(ref[:, 3]),
+            "normal_force": full(scale * lam), "normal_force_d": full(scale * ref[:, 3]),
+            "torque": applied, "torque_command": command, "saturated": saturated, "constraint_residual": full(psi),
+            "penetration": np.zeros(n), "in_contact": np.ones(n, bool), "reward_tracking": full(r_track),
+            "reward_force": full(r_force), "reward_torque": full(r_torque),
+            "termination": full(_TERMINATION_NAMES[code], object),
+        }  # fmt: skip
         obs = self._observe()
-        e_m, e_lam = obs[:, 0] - obs[:, 5], obs[:, 4] - obs[:, 8]
-        w = t.reward_weights
-        r_track = -self.dt * w.tracking * np.degrees(e_m) ** 2
-        r_force = -self.dt * w.force * e_lam**2
-        r_torque = -self.dt * w.torque * np.sum(applied * applied, axis=1)
-        reward = r_track + r_force + r_torque
-        terminated = ~finite | (np.abs(e_m) > t.max_tracking_error) | (np.max(np.abs(obs[:, 2:4]), axis=1) > t.max_joint_speed)
-        truncated = ~terminated & (self.k >= self.n_steps)
-        infos = {"t": self.k * self.dt, "tracking_error": e_m, "force_error": e_lam, "lambda": obs[:, 4].copy(),
-                 "torque": applied, "reward_tracking": r_track, "reward_force": r_force, "reward_torque": r_torque}  # fmt: skip
-        # Sub-envs that ended last step are reset now (their action ignored), as SyncVectorEnv does.
-        for i in np.flatnonzero(resetting):
-            self._reset_one(i, None)
-        if resetting.any():
-            obs[resetting] = self._observe()[resetting]
-            reward[resetting], terminated[resetting], truncated[resetting] = 0.0, False, False
         done = terminated | truncated
         if self.autoreset_mode == "same_step" and done.any():
-            infos["final_obs"], infos["_final_obs"] = obs.copy(), done.copy()
+            infos["final_obs"] = np.full(n, None, dtype=object)
             for i in np.flatnonzero(done):
-                self._reset_one(i, None)
-            obs[done] = self._observe()[done]
-        self._autoreset = done
-        return obs, reward, terminated, truncated, infos
+                infos["final_obs"][i] = obs[i].copy()
+            infos["_final_obs"] = done.copy()
+            infos["final_info"] = {}
+            for key, val in step_info.items():
+                _put(infos["final_info"], key, val, done)
+            infos["_final_info"] = done.copy()
+            step_mask = ~done
+            resetting = done
+        for key, val in step_info.items():
+            if step_mask.any():
+                _put(infos, key, val, step_mask)
+        if resetting.any():
+            ids = np.flatnonzero(resetting)
+            self._reset_arms(ids, [None] * len(ids))
+            self._reset_infos(infos, resetting)
+            obs[resetting] = self._observe()[resetting]
+            if self.autoreset_mode == "next_step":
+                rewards[resetting], terminated[resetting], truncated[resetting] = 0.0, False, False
+        self._autoreset = terminated | truncated if self.autoreset_mode == "next_step" else np.zeros(n, bool)
+        return obs, rewards, terminated, truncated, infos
+
+    def _scatter(self, live: np.ndarray, x, dtype) -> np.ndarray:
+        out = np.zeros(self.num_envs, dtype=dtype) if dtype is not object else np.full(self.num_envs, None, dtype=object)
+        out[live] = x
+        return out
 
     def close_extras(self, **kwargs):
-        self.template.close()
-
-
-class SB3VecEnv:
-    """Stable-Baselines3 ``VecEnv`` over :class:`ConstrainedArmVectorEnv` (same-step autoreset)."""
-
-    def __init__(self, num_envs: int, seed: int | None = None, **env_kwargs):
-        from stable_baselines3.common.vec_env.base_vec_env import VecEnv
-
-        self.venv = ConstrainedArmVectorEnv(num_envs, autoreset_mode="same_step", **env_kwargs)
-        self._seed = seed
-        VecEnv.__init__(self, num_envs, self.venv.single_observation_space, self.venv.single_action_space)
-        self._actions = None
-
-    def reset(self):
-        obs, _ = self.venv.reset(seed=self._seed)
-        self._seed = None
-        return obs
-
-    def step_async(self, actions):
-        self._actions = actions
-
-    def step_wait(self):
-        obs, reward, terminated, truncated, infos = self.venv.step(self._actions)
-        done = terminated | truncated
-        out = [{} for _ in range(self.num_envs)]
-        for i in np.flatnonzero(done):
-            out[i] = {"terminal_observation": infos["final_obs"][i], "TimeLimit.truncated": bool(truncated[i] and not terminated[i])}
-        return obs, reward.astype(np.float32), done, out
-
-    def close(self):
-        self.venv.close()
-
-    def get_attr(self, attr_name, indices=None):
-        return [getattr(self.venv, attr_name)] * len(self._indices(indices))
-
-    def set_attr(self, attr_name, value, indices=None):
-        setattr(self.venv, attr_name, value)
-
-    def env_method(self, method_name, *args, indices=None, **kwargs):
-        return [getattr(self.venv, method_name)(*args, **kwargs)] * len(self._indices(indices))
-
-    def env_is_wrapped(self, wrapper_class, indices=None):
-        return [False] * len(self._indices(indices))
-
-    def _indices(self, indices):
-        if indices is None:
-            return range(self.num_envs)
-        return [indices] if isinstance(indices, int) else indices
-
-    def seed(self, seed=None):
-        self._seed = seed
-        return [None if seed is None else seed + i for i in range(self.num_envs)]
-
-
-def _as_vecenv_subclass():
-    """Make :class:`SB3VecEnv` a real subclass of SB3's VecEnv when SB3 is installed."""
-    try:
-        from stable_baselines3.common.vec_env.base_vec_env import VecEnv
-    except ImportError:  # pragma: no cover - the rl extra is optional
-        return SB3VecEnv
-    return type("SB3VecEnv", (SB3VecEnv, VecEnv), {"__doc__": SB3VecEnv.__doc__, "__module__": __name__})
-
-
-SB3VecEnv = _as_vecenv_subclass()  # noqa: F811
+        pass

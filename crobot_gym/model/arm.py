@@ -12,6 +12,8 @@ plant and the controllers' nominal model. The ``*_matrix`` methods stack the ent
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from crobot_gym.model._scalar import cos, sin
@@ -36,6 +38,8 @@ class TwoLinkArm:
         self._c = p.m2 * p.l2**2  # D22
         self._g1 = p.g * (p.m1 + p.m2) * p.l1
         self._g2 = p.g * p.m2 * p.l2
+        self._l1, self._l2 = p.l1, p.l2
+        self._j1, self._j2 = p.rotor_inertia
 
     def __repr__(self) -> str:
         return f"TwoLinkArm({self.params!r})"
@@ -47,13 +51,18 @@ class TwoLinkArm:
         Every entry method below takes it as ``tr=`` so that one evaluation of the dynamics
         computes six trigonometric functions, not one set per term.
         """
-        b = q1 + q2
-        return cos(q1), sin(q1), cos(q2), sin(q2), cos(b), sin(b)
+        if isinstance(q1, float) and isinstance(q2, float):
+            b = q1 + q2
+            return math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(b), math.sin(b)
+        # Arrays: the sum angle by the addition formulas (four trigonometric calls, not six: on a
+        # batch the trigonometric functions are most of the cost); equal to rounding.
+        c1, s1, c2, s2 = cos(q1), sin(q1), cos(q2), sin(q2)
+        return c1, s1, c2, s2, c1 * c2 - s1 * s2, s1 * c2 + c1 * s2
 
     def forward_kinematics(self, q1, q2, tr=None):
         """End-effector position ``(x, y)`` [m]."""
         c1, s1, _, _, c12, s12 = self.trig(q1, q2) if tr is None else tr
-        l1, l2 = self.params.l1, self.params.l2
+        l1, l2 = self._l1, self._l2
         return l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
 
     def elbow(self, q1):
@@ -63,14 +72,14 @@ class TwoLinkArm:
     def ee_jacobian(self, q1, q2, tr=None):
         """Entries ``(x_1, x_2, y_1, y_2)`` of ``dp/dq`` (``x_i = dx/dq_i``)."""
         c1, s1, _, _, c12, s12 = self.trig(q1, q2) if tr is None else tr
-        l1, l2 = self.params.l1, self.params.l2
+        l1, l2 = self._l1, self._l2
         x2, y2 = -l2 * s12, l2 * c12
         return -l1 * s1 + x2, x2, l1 * c1 + y2, y2
 
     def ee_jacobian_dot(self, q1, q2, qd1, qd2, tr=None):
         """Entries of ``d/dt (dp/dq)`` along ``q'``, ordered as :meth:`ee_jacobian`."""
         c1, s1, _, _, c12, s12 = self.trig(q1, q2) if tr is None else tr
-        l1, l2 = self.params.l1, self.params.l2
+        l1, l2 = self._l1, self._l2
         bd = qd1 + qd2
         x2, y2 = -l2 * c12 * bd, -l2 * s12 * bd
         return -l1 * c1 * qd1 + x2, x2, -l1 * s1 * qd1 + y2, y2
@@ -79,8 +88,7 @@ class TwoLinkArm:
     def inertia(self, q2, tr=None):
         """Entries ``(D11, D12, D22)`` of the symmetric inertia matrix [kg m^2], rotors included."""
         bc = self._b * (cos(q2) if tr is None else tr[2])
-        j1, j2 = self.params.rotor_inertia
-        return self._a + 2.0 * bc + j1, self._c + bc, self._c + j2
+        return self._a + 2.0 * bc + self._j1, self._c + bc, self._c + self._j2
 
     def coriolis_factor(self, q2, tr=None):
         """``F12(q2) = m2 l1 l2 sin q2`` [kg m^2]; ``B = [[-F q2', -F (q1'+q2')], [F q1', 0]]``."""

@@ -28,6 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from crobot_gym.model import _scalar as xp
 from crobot_gym.model.arm import TwoLinkArm, _mat2
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle
@@ -83,6 +84,8 @@ class ConstrainedModel:
         self.arm = TwoLinkArm(params)
         self.surface = surface if surface is not None else Circle.paper(params)
         self.surface.check_reachable(params)
+        # A circle centred on joint 1 fixes q2 (the paper's case): the dynamics skip sigma.
+        self._q2_fixed = float(self.sigma(0.0)) if getattr(self.surface, "centre", None) == (0.0, 0.0) else None
 
     def __repr__(self) -> str:
         return f"ConstrainedModel({self.params!r}, {self.surface!r})"
@@ -103,6 +106,13 @@ class ConstrainedModel:
         x1, x2, y1, y2 = self.arm.ee_jacobian(q1, q2)
         return gx * x1 + gy * y1, gx * x2 + gy * y2
 
+    def residual_and_force_scale(self, q1, q2):
+        """``(psi(q), |grad phi|)``: the constraint residual [m^2] and the normal force per unit
+        multiplier [N per N/m], from one forward-kinematics evaluation."""
+        x, y = self.arm.forward_kinematics(q1, q2)
+        gx, gy = self.surface.grad(x, y)
+        return self.surface.phi(x, y), xp.sqrt(gx * gx + gy * gy)
+
     def normal_force(self, q1, q2, lam):
         """Signed normal force [N] the surface exerts on the end-effector, ``lambda |grad phi|``.
 
@@ -113,7 +123,8 @@ class ConstrainedModel:
         return lam * np.sqrt(gx * gx + gy * gy)
 
     # ------------------------------------------------------------------ the core
-    def _entries(self, q1, q2, qd1, qd2=None) -> tuple[_Entries, object]:
+    def _entries(self, q1, q2, qd1, qd2=None) -> tuple[tuple, object]:
+        """The entries of (6) at a state, in the order of :class:`_Entries`, and ``q2'``."""
         arm, surf = self.arm, self.surface
         tr = arm.trig(q1, q2)
         x, y = arm.forward_kinematics(q1, q2, tr)
@@ -135,8 +146,24 @@ class ConstrainedModel:
         # B = [[-f qd2, -f (qd1 + qd2)], [f qd1, 0]];  B1 = D L' + B L
         b1_1 = d12 * l2_dot - f * qd2 - f * (qd1 + qd2) * l2
         b1_2 = d22 * l2_dot + f * qd1
-        e = _Entries(J1, J2, l2, l2_dot, d11, d12, d22, f, g1, g2, b1_1, b1_2)
-        return e, qd2
+        # A plain tuple in _Entries' order (this is the innermost loop of the single env).
+        return (J1, J2, l2, l2_dot, d11, d12, d22, f, g1, g2, b1_1, b1_2), qd2
+
+    def reduced_terms(self, q1, qd1):
+        """The state-dependent part of (6) on the manifold, ``(J1, J2, l2, (D L)_1, (D L)_2, c1, c2)``
+        with ``c = B1 q1' + G``: :meth:`accelerate` turns it and a torque into ``(q1'', lambda)``,
+        linear in the torque (so one state serves several torques)."""
+        q2 = self.sigma(q1) if self._q2_fixed is None else self._q2_fixed
+        (J1, J2, l2, _, d11, d12, d22, _, g1, g2, b1_1, b1_2), _ = self._entries(q1, q2, qd1)
+        return J1, J2, l2, d11 + d12 * l2, d12 + d22 * l2, b1_1 * qd1 + g1, b1_2 * qd1 + g2
+
+    @staticmethod
+    def accelerate(terms, u1, u2):
+        """``(q1'', lambda)`` from :meth:`reduced_terms` and the joint torques ``u`` [N m]:
+        ``q1'' = A^-1 L^T (u - c)``, ``lambda = (J J^T)^-1 J (D L q1'' + c - u)``."""
+        J1, J2, l2, dl1, dl2, c1, c2 = terms
+        qdd1 = (u1 - c1 + l2 * (u2 - c2)) / (dl1 + dl2 * l2)
+        return qdd1, (J1 * (dl1 * qdd1 + c1 - u1) + J2 * (dl2 * qdd1 + c2 - u2)) / (J1 * J1 + J2 * J2)
 
     def forward(self, q1, qd1, u1, u2):
         """Reduced forward dynamics of the plant on the manifold.
@@ -148,20 +175,7 @@ class ConstrainedModel:
         Returns:
             ``(q1'', lambda)``: acceleration [rad/s^2] and multiplier [N/m for the circle].
         """
-        q2 = self.sigma(q1)
-        e, _ = self._entries(q1, q2, qd1)
-        l2 = e.l2
-        a = e.d11 + 2.0 * e.d12 * l2 + e.d22 * l2 * l2
-        r1 = u1 - e.b1_1 * qd1 - e.g1
-        r2 = u2 - e.b1_2 * qd1 - e.g2
-        qdd1 = (r1 + l2 * r2) / a
-        return qdd1, self._multiplier(e, qd1, qdd1, u1, u2)
-
-    @staticmethod
-    def _multiplier(e: _Entries, qd1, qdd1, u1, u2):
-        res1 = (e.d11 + e.d12 * e.l2) * qdd1 + e.b1_1 * qd1 + e.g1 - u1
-        res2 = (e.d12 + e.d22 * e.l2) * qdd1 + e.b1_2 * qd1 + e.g2 - u2
-        return (e.J1 * res1 + e.J2 * res2) / (e.J1 * e.J1 + e.J2 * e.J2)
+        return self.accelerate(self.reduced_terms(q1, qd1), u1, u2)
 
     def multiplier(self, q1, qd1, u1, u2):
         """``lambda`` [N/m] that holds the arm on the surface under the torques ``u``."""
@@ -175,8 +189,10 @@ class ConstrainedModel:
         """
         q = np.asarray(q, dtype=float)
         J1, J2 = self.jacobian(q[..., 0], q[..., 1])
-        J = np.stack([J1, J2], axis=-1)[..., None, :]
-        L = np.stack([np.ones_like(J1), -J1 / J2], axis=-1)[..., None]
+        shape = np.shape(J1)
+        J, L = np.empty(shape + (1, 2)), np.empty(shape + (2, 1))
+        J[..., 0, 0], J[..., 0, 1] = J1, J2
+        L[..., 0, 0], L[..., 1, 0] = 1.0, -J1 / J2
         return J, L
 
     def terms_at(self, q, qd) -> ReducedTerms:
@@ -186,7 +202,7 @@ class ConstrainedModel:
         ``q'``. This is what a controller given the nominal model evaluates.
         """
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-        e, _ = self._entries(q[..., 0], q[..., 1], qd[..., 0], qd[..., 1])
+        e = _Entries(*self._entries(q[..., 0], q[..., 1], qd[..., 0], qd[..., 1])[0])
         one = np.ones_like(e.l2)
         f = e.f12
         return ReducedTerms(

@@ -29,7 +29,7 @@ def wrap_angle(x):
 
 def _acos_or_nan(c):
     """``arccos`` that gives NaN (out of reach) outside [-1, 1] without a warning."""
-    if type(c) is float:  # one arm: math is several times faster than a NumPy scalar op
+    if isinstance(c, float):  # one arm: math is several times faster than a NumPy scalar op
         return math.acos(c) if -1.0 <= c <= 1.0 else math.nan
     with np.errstate(invalid="ignore"):
         return np.arccos(c)
@@ -98,13 +98,15 @@ class Circle:
         The elbow lies at ``e(q1)``; the end-effector, on the circle of radius ``l2`` about it,
         meets this circle where ``(e - c) . u(q1 + q2) = k``, ``k = (r^2 - |e-c|^2 - l2^2) / (2 l2)``.
         """
+        if self.centre == (0.0, 0.0):  # the paper's case: the elbow is at distance l1, q2 is constant
+            c = (self.radius**2 - arm.l1**2 - arm.l2**2) / (2.0 * arm.l2 * arm.l1)
+            rel = self.elbow * _acos_or_nan(c)
+            return rel if isinstance(q1, float) else np.full(np.shape(q1), rel)
         dx = arm.l1 * xp.cos(q1) - self.centre[0]
         dy = arm.l1 * xp.sin(q1) - self.centre[1]
         dist2 = dx * dx + dy * dy
         cos_rel = (self.radius**2 - dist2 - arm.l2**2) / (2.0 * arm.l2 * xp.sqrt(dist2))
         rel = _acos_or_nan(cos_rel)
-        if self.centre == (0.0, 0.0):
-            return self.elbow * rel  # the centre direction is q1 itself
         return wrap_angle(xp.arctan2(dy, dx) - q1) + self.elbow * rel
 
     def check_reachable(self, arm: ArmParams) -> None:

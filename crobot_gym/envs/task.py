@@ -1,0 +1,157 @@
+"""What the single and the batched ``ConstrainedArm-v0`` share, written once.
+
+- :func:`make_task`: the keyword arguments of the env resolved into a :class:`Task` (the
+  scenario members, their plants, timing, spaces, what controllers are told);
+- :func:`reward_terms`, :func:`termination_code` and :func:`observation`: the per-step
+  reward, termination rule and observation. They run on floats (one arm) and on ``(N,)``
+  arrays (a batch), so both envs compute them with the same code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+from crobot_gym.model.constrained import ConstrainedModel
+from crobot_gym.policy import OBS_NAMES, ControlContext
+from crobot_gym.references import as_reference_spec
+from crobot_gym.scenarios import Scenario, resolve_members
+
+#: ``info["termination"]`` by code: 0 is a running episode.
+TERMINATIONS = (None, "non_finite", "tracking_error", "joint_speed", "contact_lost")
+_RAD2DEG = 180.0 / math.pi
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the per-step cost; the reward is ``-dt * cost`` so the return is ``-integral``.
+
+    The defaults weigh a 1 deg tracking error like a 1 N/m force error (the task is both), and
+    the torque lightly (a regulariser: 20 N m costs like 0.2 deg).
+
+    Attributes:
+        tracking: weight of ``e_m^2`` [1/(deg^2 s)] (``e_m = q1 - q1d`` in degrees).
+        force: weight of ``e_lambda^2`` [1/((N/m)^2 s)] (``e_lambda = lambda - lambda_d``).
+        torque: weight of ``|u|^2`` [1/((N m)^2 s)].
+    """
+
+    tracking: float = 1.0
+    force: float = 1.0
+    torque: float = 1e-4
+
+    def __post_init__(self) -> None:
+        for k in ("tracking", "force", "torque"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"RewardWeights.{k} must be a finite number >= 0, got {v!r}.")
+
+
+def reward_terms(w: RewardWeights, dt: float, e_m, e_lam, u1, u2):
+    """``(reward_tracking, reward_force, reward_torque)`` of one step: ``-dt`` times the weighted
+    squares of the tracking error [deg], the force error [N/m] and the applied torque [N m]."""
+    e_deg = e_m * _RAD2DEG
+    return -dt * w.tracking * (e_deg * e_deg), -dt * w.force * (e_lam * e_lam), -dt * w.torque * (u1 * u1 + u2 * u2)
+
+
+def termination_code(finite, e_m, qd1, qd2, max_tracking_error: float, max_joint_speed: float, in_contact=True,
+                     terminate_on_contact_loss: bool = False):  # fmt: skip
+    """Index into :data:`TERMINATIONS`: the first rule that fires, in its order (a non-finite
+    state, the tracking error past its bound, a joint speed past its bound, a lift-off if asked),
+    from the true signals. Floats give an ``int``, arrays an ``int`` array."""
+    track = abs(e_m) > max_tracking_error
+    speed = (abs(qd1) > max_joint_speed) | (abs(qd2) > max_joint_speed)
+    if isinstance(e_m, float) or np.ndim(e_m) == 0:
+        if not finite:
+            return 1
+        return 2 if track else 3 if speed else 4 if (terminate_on_contact_loss and not in_contact) else 0
+    lost = ~np.asarray(in_contact, dtype=bool) & terminate_on_contact_loss
+    return np.select([~finite, track, speed, lost], [1, 2, 3, 4], 0)
+
+
+def observation(meas, ref) -> np.ndarray:
+    """The observation: the measured ``q1, q2, q1', q2', lambda`` and the references
+    ``q1d, q1d', q1d'', lambda_d``; shapes ``(5,), (4,) -> (9,)`` or ``(N, 5), (N, 4) -> (N, 9)``."""
+    return np.concatenate([meas, ref], axis=-1).astype(np.float64, copy=False)
+
+
+@dataclass
+class Task:
+    """A resolved ``ConstrainedArm-v0`` configuration (what both envs are built from).
+
+    Attributes:
+        members: the scenarios an episode is drawn from (one unless a family).
+        plants: the true constrained model of each member.
+        reward_weights, max_tracking_error, max_joint_speed, terminate_on_contact_loss: the
+            episode rules.
+        dt: control period [s]; n_steps: steps of an episode; torque_limit [N m].
+        control_context: what controllers are told (shared by the members).
+    """
+
+    members: list
+    plants: list
+    reward_weights: RewardWeights
+    max_tracking_error: float
+    max_joint_speed: float
+    terminate_on_contact_loss: bool
+    dt: float
+    n_steps: int
+    torque_limit: float
+    control_context: ControlContext
+
+    @property
+    def action_space(self) -> spaces.Box:
+        tl = float(self.torque_limit)
+        return spaces.Box(-tl, tl, shape=(2,), dtype=np.float32)
+
+    @property
+    def observation_space(self) -> spaces.Box:
+        return spaces.Box(-np.inf, np.inf, shape=(len(OBS_NAMES),), dtype=np.float64)
+
+
+_SHARED = ("nominal", "nominal_surface", "surface", "control_period", "torque_limit", "duration")
+
+
+def make_task(scenario: str | Scenario = "paper", *, params=None, nominal_params=None, surface=None, reference=None,
+              duration=None, control_period=None, torque_limit=None, reward_weights=None,
+              max_tracking_error: float = math.radians(45.0), max_joint_speed: float = 50.0,
+              terminate_on_contact_loss: bool = False) -> Task:  # fmt: skip
+    """Resolve the env's keyword arguments (see :class:`~crobot_gym.envs.ConstrainedArmEnv`)."""
+    members = resolve_members(scenario)
+    overrides = {
+        "plant": params, "nominal": nominal_params, "surface": surface,
+        "reference": None if reference is None else as_reference_spec(reference),
+        "duration": duration, "control_period": control_period, "torque_limit": torque_limit,
+    }  # fmt: skip
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    members = [m.replace(**overrides) for m in members]
+    for key, v in (("max_tracking_error", max_tracking_error), ("max_joint_speed", max_joint_speed)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{key} must be a positive finite number, got {v!r}.")
+    first = members[0]
+    for m in members[1:]:
+        for key in _SHARED:
+            if getattr(m, key) != getattr(first, key):
+                raise ValueError(
+                    f"Scenarios of one family must share {key} (what controllers are told and the "
+                    f"timing); {m.name!r} differs from {first.name!r}."
+                )
+    dt = first.control_period
+    return Task(
+        members=members,
+        plants=[ConstrainedModel(m.true_plant(), m.true_surface()) for m in members],
+        reward_weights=reward_weights or RewardWeights(),
+        max_tracking_error=float(max_tracking_error),
+        max_joint_speed=float(max_joint_speed),
+        terminate_on_contact_loss=bool(terminate_on_contact_loss),
+        dt=dt,
+        n_steps=int(round(first.duration / dt)),
+        torque_limit=first.torque_limit,
+        control_context=ControlContext(
+            nominal=ConstrainedModel(first.nominal, first.nominal_surface or first.surface),
+            control_period=dt,
+            torque_limit=first.torque_limit,
+        ),
+    )

@@ -1,0 +1,173 @@
+"""One evaluation path for every controller and policy: policies x scenarios x seeds -> records.
+
+The package is split by concern, in the order data flows:
+
+- :mod:`~crobot_gym.evaluation.registry`: named policies (entry points, run-time, files);
+- :mod:`~crobot_gym.evaluation.jobs`: what to run and running it, one episode at a time on the
+  single env or all seeds at once on the batched env;
+- :mod:`~crobot_gym.evaluation.engines`: where jobs run (here, a process pool, Ray);
+- :mod:`~crobot_gym.evaluation.statistics` and :mod:`~crobot_gym.evaluation.tables`:
+  aggregates and Markdown.
+
+:func:`evaluate` ties them together; ``crobot-eval`` is a thin CLI over it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+
+from crobot_gym.evaluation.engines import ENGINES, run_local, run_pool, run_ray, runner
+from crobot_gym.evaluation.jobs import BACKENDS, BATCHED_BACKENDS, Job, make_env, run_batch, run_job
+from crobot_gym.evaluation.registry import (
+    ENTRY_POINT_GROUP,
+    PolicyFactory,
+    default_policies,
+    describe_policy,
+    get_policy_factory,
+    list_policies,
+    load_policy_path,
+    register_policy,
+)  # fmt: skip
+from crobot_gym.evaluation.statistics import confidence_halfwidth, summarize
+from crobot_gym.evaluation.tables import format_table, leaderboard, pivot_table
+from crobot_gym.rollout import Rollout
+
+
+@dataclass
+class EvaluationResult:
+    """Records (one dict per policy x scenario x seed x backend, in a fixed order) and, if
+    kept, the rollouts keyed by ``(policy, scenario, seed, backend)``."""
+
+    records: list[dict] = field(default_factory=list)
+    rollouts: dict[tuple[str, str, int, str], Rollout] = field(default_factory=dict)
+
+
+def evaluate(
+    policies: Sequence[str] | dict[str, PolicyFactory],
+    scenarios: Sequence = ("paper",),
+    seeds: Iterable[int] = (0,),
+    *,
+    backend: str | Sequence[str] = "analytic",
+    env_kwargs: dict | None = None,
+    keep_rollouts: bool | str = False,
+    on_record: Callable[[dict], None] | None = None,
+    engine: str = "batched",
+    workers: int = 1,
+    ray_address: str | None = None,
+) -> EvaluationResult:
+    """Evaluate every policy on every scenario, seed and backend, one episode each.
+
+    Args:
+        policies: names (resolved with :func:`get_policy_factory`) or ``{name: factory}``
+            (factories must pickle for ``workers > 1`` or Ray: module-level functions or
+            ``functools.partial`` of them).
+        scenarios: scenario names, family names (``train``, ``test``, ``all``: expanded to
+            their members), or :class:`~crobot_gym.scenarios.Scenario` objects.
+        seeds: episode seeds.
+        backend: evaluation backend name(s), see :data:`BACKENDS`.
+        env_kwargs: extra keywords for the env (for example ``duration``).
+        keep_rollouts: ``True`` keeps every :class:`Rollout`, ``"first_seed"`` those of the
+            first seed (for figures), ``False`` none.
+        on_record: called with each record as soon as it is made (progress, partial saves).
+        engine: ``"batched"`` (default): all seeds of a policy on a scenario in one batched
+            rollout on the analytic backend (other backends one episode at a time);
+            ``"serial"``: one episode at a time on the single env; ``"ray"``: the batched jobs
+            as Ray tasks on ``ray_address`` (default ``"local"``). The records are the same to
+            rounding (a test checks 1e-9) whatever the engine.
+        workers: local processes to run jobs in (1: in this process); with Ray, the CPUs of a
+            local cluster.
+        ray_address: a Ray cluster (``"local"`` starts one here; needs the ray extra); given
+            alone it implies ``engine="ray"``.
+
+    Returns:
+        An :class:`EvaluationResult`; records are in the same order however they were run:
+        backend, scenario, policy, seed. Each holds ``controller``, ``scenario``, ``seed``,
+        ``backend``, every metric of :data:`crobot_gym.metrics.METRICS`,
+        ``compute_us_per_step``, ``steps``, ``terminated`` and ``termination``.
+    """
+    from crobot_gym.scenarios import expand_names
+
+    if ray_address is not None and engine == "batched":
+        engine = "ray"
+    if engine not in ENGINES:
+        raise ValueError(f"Unknown engine {engine!r}; known engines: {', '.join(ENGINES)}.")
+    if isinstance(policies, dict):
+        factories = dict(policies)
+    else:
+        factories = {n: get_policy_factory(n) for n in policies}
+        factories = {n: None for n in factories}  # resolved by name where they run
+    flat: list = []
+    for s in scenarios:  # unknown names fail here, before anything runs
+        flat += [n for n in expand_names([s]) if n not in flat] if isinstance(s, str) else [s]
+    backends = [backend] if isinstance(backend, str) else list(backend)
+    for b in backends:
+        if b not in BACKENDS:
+            raise ValueError(f"Unknown backend {b!r}; known backends: {', '.join(BACKENDS)}.")
+    seeds = [int(s) for s in seeds]
+    kw = tuple(sorted((env_kwargs or {}).items()))
+    keep = tuple(keep_rollouts is True or (keep_rollouts == "first_seed" and s == seeds[0]) for s in seeds)
+    pol = tuple(factories.items())
+    jobs = []
+    for b in backends:
+        if engine == "serial":  # one job per episode: the finest grain for a process pool
+            jobs += [Job(((n, f),), (sc,), (s,), b, kw, (k,)) for sc in flat for n, f in pol for s, k in zip(seeds, keep)]
+        else:  # one batched rollout per group of scenarios that can share a batched env
+            jobs += [Job(pol, tuple(group), tuple(seeds), b, kw, keep) for group in _batchable_groups(flat, dict(kw))]
+    outputs: list = [None] * len(jobs)
+
+    def done(i, out):
+        outputs[i] = out
+        if on_record is not None:
+            for rec, _ in out:
+                on_record(rec)
+
+    run = runner(engine)
+    if engine == "ray":
+        run_ray(jobs, done, run, ray_address or "local", workers)
+    elif workers > 1:
+        run_pool(jobs, done, run, workers)
+    else:
+        run_local(jobs, done, run)
+    order = {(b, _name(sc), p, s): i for i, (b, sc, p, s) in enumerate(
+        (b, sc, p, s) for b in backends for sc in flat for p in factories for s in seeds)}  # fmt: skip
+    pairs = sorted(((rec, r) for out in outputs if out is not None for rec, r in out),
+                   key=lambda x: order[(x[0]["backend"], x[0]["scenario"], x[0]["controller"], x[0]["seed"])])  # fmt: skip
+    result = EvaluationResult()
+    for rec, rollout in pairs:  # jobs cut short by an interrupt are missing
+        result.records.append(rec)
+        if rollout is not None:
+            result.rollouts[(rec["controller"], rec["scenario"], rec["seed"], rec["backend"])] = rollout
+    return result
+
+
+def _name(scenario) -> str:
+    return scenario if isinstance(scenario, str) else scenario.name
+
+
+def _batchable_groups(scenarios: list, env_kwargs: dict) -> list[list]:
+    """The scenarios in groups that one batched env can hold (members must share what
+    controllers are told and the timing), in order of first appearance."""
+    from crobot_gym.envs.task import make_task
+
+    groups: dict = {}
+    for sc in scenarios:
+        try:
+            t = make_task(sc, **{k: v for k, v in env_kwargs.items() if k in _TASK_KEYS})
+            m = t.members[0]
+            key = (repr(m.nominal), repr(m.nominal_surface or m.surface), repr(m.surface), t.dt, t.torque_limit, m.duration)
+        except Exception:  # noqa: BLE001 - let the job itself report the problem
+            key = ("alone", id(sc))
+        groups.setdefault(key, []).append(sc)
+    return list(groups.values())
+
+
+_TASK_KEYS = ("params", "nominal_params", "surface", "reference", "duration", "control_period", "torque_limit")
+
+
+__all__ = [
+    "BACKENDS", "BATCHED_BACKENDS", "ENGINES", "ENTRY_POINT_GROUP", "EvaluationResult", "Job", "PolicyFactory",
+    "confidence_halfwidth", "default_policies", "describe_policy", "evaluate", "format_table", "get_policy_factory",
+    "leaderboard", "list_policies", "load_policy_path", "make_env", "pivot_table", "register_policy", "run_batch",
+    "run_job", "summarize",
+]  # fmt: skip

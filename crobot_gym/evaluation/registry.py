@@ -1,0 +1,90 @@
+"""Named policies: the ``crobot_gym.policies`` entry points, run-time registrations, policy files.
+
+Policies are named factories ``f(context) -> policy`` (see :mod:`crobot_gym.policy`). The
+scripted baselines and any plugin register theirs as ``crobot_gym.policies`` entry points;
+:func:`register_policy` adds more at run time; trained policies stored in files are read by the
+``crobot_gym.policy_loaders`` entry points. ``crobot_gym`` itself imports none of them.
+
+A factory may carry two optional attributes that tables and figures use: ``rank`` (a number:
+lower comes first in default listings; unranked ones follow, by name) and ``description`` (one
+line for ``crobot-eval --list``; the first line of its docstring otherwise).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from importlib.metadata import entry_points
+
+from crobot_gym.policy import ControlContext, Policy
+
+PolicyFactory = Callable[[ControlContext], Policy]
+ENTRY_POINT_GROUP = "crobot_gym.policies"
+LOADER_GROUP = "crobot_gym.policy_loaders"
+
+_RUNTIME: dict[str, PolicyFactory] = {}
+
+
+def register_policy(name: str, factory: PolicyFactory, *, overwrite: bool = False) -> None:
+    """Make ``name`` resolvable by :func:`get_policy_factory` and ``crobot-eval --controller``."""
+    if name in _RUNTIME and not overwrite:
+        raise ValueError(f"Policy {name!r} is already registered; pass overwrite=True to replace it.")
+    _RUNTIME[name] = factory
+
+
+def _entry_points() -> dict:
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def list_policies() -> list[str]:
+    """Names of every registered policy (entry points and run-time registrations), sorted."""
+    return sorted(set(_entry_points()) | set(_RUNTIME))
+
+
+def get_policy_factory(name: str) -> PolicyFactory:
+    """Resolve a policy name. Unknown names raise ``ValueError`` listing the known ones."""
+    if name in _RUNTIME:
+        return _RUNTIME[name]
+    eps = _entry_points()
+    if name not in eps:
+        known = ", ".join(list_policies()) or "(none: is the package installed with pip install -e .?)"
+        raise ValueError(f"Unknown controller/policy {name!r}. Known: {known}.")
+    return eps[name].load()
+
+
+def default_policies() -> list[str]:
+    """Every registered policy that loads, ordered by the factories' ``rank`` (then by name)."""
+    ranked = []
+    for name in list_policies():
+        try:
+            factory = get_policy_factory(name)
+        except Exception:  # noqa: BLE001 - an optional part (a policy's extra) is not installed
+            continue
+        ranked.append((getattr(factory, "rank", float("inf")), name))
+    return [name for _, name in sorted(ranked)]
+
+
+def describe_policy(name: str) -> str:
+    """One line on a policy: its factory's ``description`` or the first line of its docstring."""
+    factory = get_policy_factory(name)
+    text = getattr(factory, "description", None) or (factory.__doc__ or "").strip().split("\n")[0]
+    return text.strip()
+
+
+def load_policy_path(path: str) -> tuple[str, PolicyFactory]:
+    """``(name, factory)`` for a trained policy stored at ``path``, through the
+    ``crobot_gym.policy_loaders`` entry points (``agents`` provides the residual RL loader).
+    The name is the folder's (or file's) name."""
+    loaders = list(entry_points(group=LOADER_GROUP))
+    if not loaders:
+        raise ValueError(f"No policy loader is installed to read {path}: install the rl extra (pip install \"crobot-gym[rl]\").")
+    errors = []
+    for ep in loaders:
+        try:
+            factory = ep.load()(path)
+        except ValueError as exc:
+            errors.append(f"{ep.name}: {exc}")
+            continue
+        name = os.path.basename(os.path.normpath(path))
+        return (name[:-4] if name.endswith(".zip") else name), factory
+    raise ValueError(f"No loader could read {path}: " + "; ".join(errors))

@@ -1,0 +1,41 @@
+"""Aggregates of evaluation records: means, spreads and confidence intervals over seeds."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from crobot_gym.metrics import METRICS
+
+
+def confidence_halfwidth(values: np.ndarray, level: float = 0.95) -> float:
+    """Half-width of the Student-t confidence interval of the mean (0 for one value)."""
+    n = len(values)
+    if n < 2:
+        return 0.0
+    from scipy.stats import t
+
+    return float(t.ppf(0.5 + level / 2, n - 1) * np.std(values, ddof=1) / np.sqrt(n))
+
+
+def summarize(records: list[dict], metrics: Sequence[str] | None = None) -> list[dict]:
+    """Per (scenario, controller, backend): mean, sample standard deviation (``_std``) and
+    95% confidence half-width (``_ci95``, Student t) over seeds; ``cost = -return`` too."""
+    metrics = list(metrics or [*METRICS, "compute_us_per_step"])
+    groups: dict[tuple[str, str, str], list[dict]] = {}
+    for r in records:
+        groups.setdefault((r["scenario"], r["controller"], r["backend"]), []).append(r)
+    rows = []
+    for (scenario, controller, backend), recs in groups.items():
+        row = {"scenario": scenario, "controller": controller, "backend": backend, "n": len(recs),
+               "terminated": sum(bool(r["terminated"]) for r in recs)}  # fmt: skip
+        for m in metrics:
+            vals = np.array([r[m] for r in recs], dtype=float)
+            row[m] = float(np.mean(vals))
+            row[m + "_std"] = float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0
+            row[m + "_ci95"] = confidence_halfwidth(vals)
+        if "return" in metrics:
+            row["cost"], row["cost_std"], row["cost_ci95"] = -row["return"], row["return_std"], row["return_ci95"]
+        rows.append(row)
+    return rows

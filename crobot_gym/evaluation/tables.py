@@ -1,0 +1,80 @@
+"""Markdown tables of summarised rows: the CLI's table, per-metric pivots and the leaderboard."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def format_table(rows: list[dict], metrics: Sequence[str], spread: str = "ci95") -> str:
+    """A Markdown table of ``mean ± spread`` per metric (``spread``: ``ci95`` or ``std``)."""
+    head = ["scenario", "backend", "controller", "n"] + list(metrics)
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for row in rows:
+        cells = [row["scenario"], row["backend"], row["controller"], str(row["n"])]
+        for m in metrics:
+            mean, std = row[m], _spread(row[m], row[f"{m}_{spread}"])
+            cells.append(_fmt(mean) + ("" if row["n"] < 2 else f" ± {_fmt(std)}"))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _spread(mean: float, spread: float) -> float:
+    """Spreads at rounding level (deterministic scenarios) print as 0."""
+    return 0.0 if abs(spread) <= 1e-9 * max(1.0, abs(mean)) else spread
+
+
+def pivot_table(rows: list[dict], metric: str, backend: str | None = None) -> str:
+    """Markdown: one row per scenario, one column per controller, ``mean ± 95% CI`` of ``metric``."""
+    rows = [r for r in rows if backend is None or r["backend"] == backend]
+    ctrls = list(dict.fromkeys(r["controller"] for r in rows))
+    keys = list(dict.fromkeys((r["scenario"], r["backend"]) for r in rows))
+    by = {(r["scenario"], r["backend"], r["controller"]): r for r in rows}
+    multi = len({b for _, b in keys}) > 1
+    lines = ["| scenario | " + " | ".join(ctrls) + " |", "|---|" + "---|" * len(ctrls)]
+    for sc, b in keys:
+        cells = []
+        for c in ctrls:
+            r = by.get((sc, b, c))
+            cells.append("" if r is None else f"{_fmt(r[metric])} ± {_fmt(_spread(r[metric], r[metric + '_ci95']))}"
+                         + ("" if not r["terminated"] else f" ({r['terminated']}/{r['n']} term.)"))
+        lines.append(f"| {sc + (f' ({b})' if multi else '')} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _fmt(x: float) -> str:
+    if not math.isfinite(x):
+        return str(x)
+    if x == 0:
+        return "0"
+    if abs(x) >= 1000 or abs(x) < 0.01:
+        return f"{x:.3g}"
+    return f"{x:.3f}" if abs(x) < 10 else f"{x:.2f}"
+
+
+def leaderboard(rows: list[dict]) -> str:
+    """A Markdown leaderboard: per scenario and backend, controllers ranked by episode cost
+    (``-return``, mean ± 95% CI), then the mean rank of each controller over them."""
+    out = ["# Leaderboard", "", "Episode cost = -return (lower is better); mean ± 95% CI over seeds.", "",
+           "## Episode cost", "", pivot_table(rows, "cost"), "", "## Tracking error RMS [deg]", "",
+           pivot_table(rows, "tracking_rms_deg"), "", "## Force error RMS [N/m]", "", pivot_table(rows, "force_rms"), ""]  # fmt: skip
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["backend"]), []).append(r)
+    ranks: dict[str, list[int]] = {}
+    cols = ["cost", "tracking_rms_deg", "force_rms", "torque_rms", "chattering"]
+    for (scenario, backend), rs in groups.items():
+        rs = sorted(rs, key=lambda r: r["cost"])
+        out += [f"## {scenario} ({backend})", "", "| rank | controller | n | " + " | ".join(cols) + " | terminated |",
+                "|---|---|---|" + "---|" * len(cols) + "---|"]  # fmt: skip
+        for i, r in enumerate(rs, 1):
+            ranks.setdefault(r["controller"], []).append(i)
+            cells = [f"{_fmt(r[c])} ± {_fmt(_spread(r[c], r[c + '_ci95']))}" for c in cols]
+            out.append(f"| {i} | {r['controller']} | {r['n']} | " + " | ".join(cells) + f" | {r['terminated']} |")
+        out.append("")
+    out += ["## Mean rank over all scenarios", "", "| controller | mean rank | wins | scenarios |", "|---|---|---|---|"]
+    for name, rk in sorted(ranks.items(), key=lambda kv: np.mean(kv[1])):
+        out.append(f"| {name} | {np.mean(rk):.2f} | {sum(1 for x in rk if x == 1)} | {len(rk)} |")
+    return "\n".join(out) + "\n"
