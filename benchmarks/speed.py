@@ -1,14 +1,21 @@
-"""Speed, measured side by side in one run: single envs, batched vs SyncVectorEnv, baselines.
+"""Speed, measured side by side in one run: single envs, batched vs SyncVectorEnv, baselines,
+the evaluation engines and residual PPO training.
 
-    python benchmarks/speed.py [--quick]
+    python benchmarks/speed.py [--quick] [--sections 1,2,3,4,5]
 
 Prints medians over interleaved repeats and ratios; asserts nothing (shared, noisy machines:
 read the ratios). Sections:
 1. single-env steps/s: Pendulum-v1, ConstrainedArm-v0 analytic and MuJoCo (bilateral, contact);
-2. vector env steps/s at N = 1, 64, 1024, 8192: the batched env (gym.make_vec's default) against
+2. vector env steps/s at N = 1, 64, 1024, 8192 on the paper scenario, and at N = 1024 on the
+   test family: the batched env (gym.make_vec's default) against
    gym.make_vec(..., vectorization_mode="sync") of the single env;
 3. per baseline on the paper scenario: wall time of one episode, controller time per call
-   (compute_us_per_step) and the number of adapted parameters.
+   (compute_us_per_step) and the number of adapted parameters;
+4. the docs' test-family evaluation (every baseline and shipped policy, --scenario test
+   --seeds 10): wall time of the batched engine against the serial one, one process each;
+5. residual PPO (base adaptive_vsc, train family): env steps/s while collecting rollouts and
+   end to end (collection plus PPO's update), DummyVecEnv of 8 ResidualWrapper envs (the path
+   before the batched one) against ResidualVecEnv of 64 and 256 arms.
 """
 
 from __future__ import annotations
@@ -35,9 +42,9 @@ def single_rate(env_id: str, steps: int, action, **kw) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def vector_rate(n: int, mode: str | None, min_env_steps: int) -> float:
+def vector_rate(n: int, mode: str | None, min_env_steps: int, scenario: str = "paper") -> float:
     kw = {} if mode is None else {"vectorization_mode": mode}
-    env = gym.make_vec("ConstrainedArm-v0", num_envs=n, **kw)
+    env = gym.make_vec("ConstrainedArm-v0", num_envs=n, scenario=scenario, **kw)
     env.reset(seed=0)
     a = np.zeros((n, 2))
     env.step(a)  # warm-up
@@ -57,11 +64,26 @@ def median_of(fn, repeats):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="fewer steps and repeats (a smoke run)")
+    p.add_argument("--sections", default="1,2,3,4,5", help="comma-separated sections to run (default: all)")
     args = p.parse_args()
+    sections = {int(x) for x in args.sections.split(",")}
     steps, repeats = (2000, 1) if args.quick else (10000, 5)
     print(f"machine: {platform.machine()}, Python {platform.python_version()}, NumPy {np.__version__}; "
           f"medians of {repeats} repeat(s)\n")  # fmt: skip
 
+    if 1 in sections:
+        single_env_section(steps, repeats)
+    if 2 in sections:
+        vector_section(steps, repeats)
+    if 3 in sections:
+        baseline_section(repeats)
+    if 4 in sections:
+        evaluation_section(2 if args.quick else 10)
+    if 5 in sections:
+        training_section(1 if args.quick else 3)
+
+
+def single_env_section(steps: int, repeats: int) -> None:
     print("1. single env, steps/s (gym.make, constant action)")
     cases = {
         "Pendulum-v1": ("Pendulum-v1", np.zeros(1, np.float32), {}),
@@ -83,14 +105,20 @@ def main() -> None:
         m = statistics.median(r)
         print(f"   {name:38s} {m:10.0f}   ratio to Pendulum-v1 {m / pend:6.3f}")
 
-    print("\n2. vector env, env-steps/s (paper scenario, zero torque)")
-    print(f"   {'N':>6s} {'batched':>12s} {'SyncVectorEnv':>14s} {'ratio':>8s}")
-    for n in (1, 64, 1024, 8192):
-        budget = steps * (4 if n >= 1024 else 1)
-        b = median_of(lambda: vector_rate(n, None, budget), repeats)
-        s = median_of(lambda: vector_rate(n, "sync", max(budget // 4, 3 * n) if n < 8192 else 3 * n), 1 if n >= 1024 else repeats)
-        print(f"   {n:6d} {b:12.0f} {s:14.0f} {b / s:8.1f}")
 
+
+def vector_section(steps: int, repeats: int) -> None:
+    print("\n2. vector env, env-steps/s (zero torque)")
+    print(f"   {'scenario':10s} {'N':>6s} {'batched':>12s} {'SyncVectorEnv':>14s} {'ratio':>8s}")
+    for scenario, n in (("paper", 1), ("paper", 64), ("paper", 1024), ("paper", 8192), ("test", 1024)):
+        budget = steps * (4 if n >= 1024 else 1)
+        b = median_of(lambda: vector_rate(n, None, budget, scenario), repeats)
+        s = median_of(lambda: vector_rate(n, "sync", max(budget // 4, 3 * n) if n < 8192 else 3 * n, scenario),
+                      1 if n >= 1024 else repeats)  # fmt: skip
+        print(f"   {scenario:10s} {n:6d} {b:12.0f} {s:14.0f} {b / s:8.1f}")
+
+
+def baseline_section(repeats: int) -> None:
     print("\n3. baselines on the paper scenario (one 5 s episode, 2500 steps each)")
     from crobot_gym.evaluation import get_policy_factory
     from crobot_gym.rollout import run_episode
@@ -121,6 +149,69 @@ def main() -> None:
     for name in names:
         us = statistics.median(calls[name])
         print(f"   {name:20s} {statistics.median(walls[name]):12.2f} {us:9.1f} {us / ref:16.2f} {n_adapted.get(name, 0):15d}")
+
+
+
+def evaluation_section(seeds: int) -> None:
+    from crobot_gym.evaluation import default_policies, evaluate
+
+    names = default_policies()
+    print(f"\n4. evaluation: {len(names)} controllers and policies x test family (4 members) x {seeds} seeds, one process")
+    walls = {}
+    for engine in ("batched", "serial"):
+        t0 = time.perf_counter()
+        recs = evaluate(names, ["test"], range(seeds), engine=engine).records
+        walls[engine] = time.perf_counter() - t0
+        print(f"   {engine:8s} {len(recs)} episodes in {walls[engine]:7.1f} s")
+    print(f"   batched engine / serial engine speed-up: {walls['serial'] / walls['batched']:.1f}x")
+
+
+def training_section(rollouts: int) -> None:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from agents.residual import ResidualWrapper
+    from agents.vec_env import ResidualVecEnv
+
+    class _Nothing(BaseCallback):
+        def _on_step(self) -> bool:
+            return True
+
+    torch.set_num_threads(1)  # as crobot-train
+    wk = {"base": "adaptive_vsc", "scale": 20.0, "filter_time": 0.02}
+    print(f"\n5. residual PPO on adaptive_vsc, train family: {rollouts} rollouts of 4096 steps, then one PPO update "
+          "(10 epochs, minibatch 256)")  # fmt: skip
+    print(f"   {'path':34s} {'collect [steps/s]':>18s} {'update [s]':>11s} {'end to end [steps/s]':>21s}")
+    rates = {}
+    cases = {
+        "DummyVecEnv, 8 envs x 512 steps": (lambda: make_vec_env("ConstrainedArm-v0", n_envs=8, seed=0, env_kwargs={"scenario": "train"},
+                                                                 wrapper_class=ResidualWrapper, wrapper_kwargs=wk), 512),
+        "ResidualVecEnv, 64 arms x 64 steps": (lambda: VecMonitor(ResidualVecEnv(64, seed=0, scenario="train", **wk)), 64),
+        "ResidualVecEnv, 256 arms x 16 steps": (lambda: VecMonitor(ResidualVecEnv(256, seed=0, scenario="train", **wk)), 16),
+    }  # fmt: skip
+    for label, (make, n_steps) in cases.items():
+        env = VecNormalize(make(), norm_obs=False)
+        model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=256, n_epochs=10, gamma=0.995, seed=0, device="cpu",
+                    policy_kwargs={"net_arch": [64, 64], "log_std_init": -2.0})  # fmt: skip
+        model._setup_learn(10**9, callback=None)
+        cb = _Nothing()
+        cb.init_callback(model)
+        t0 = time.perf_counter()
+        for _ in range(rollouts):
+            model.collect_rollouts(model.env, cb, model.rollout_buffer, n_rollout_steps=n_steps)
+        collect = rollouts * 4096 / (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        model.train()
+        update = time.perf_counter() - t0
+        rates[label] = (collect, 4096 / (4096 / collect + update))
+        print(f"   {label:34s} {collect:18.0f} {update:11.2f} {rates[label][1]:21.0f}")
+        env.close()
+    base = rates["DummyVecEnv, 8 envs x 512 steps"]
+    for label, (c, e) in list(rates.items())[1:]:
+        print(f"   {label}: collection {c / base[0]:.1f}x, end to end {e / base[1]:.1f}x the DummyVecEnv path")
 
 
 if __name__ == "__main__":

@@ -179,3 +179,27 @@ def test_rl_zoo3_trains_with_the_project_hyperparameter_file(tmp_path):
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     assert list(tmp_path.rglob("ConstrainedArm-v0.zip"))
+
+
+def test_batched_and_dummy_training_paths_learn_the_same_policy(tmp_path):
+    """Same configuration, seed and steps: ResidualVecEnv and DummyVecEnv feed PPO the same
+    observations and rewards, so the trained actors agree (to float32 rounding of the features)."""
+    from agents.actor import MlpActor
+    from agents.train import train
+
+    actors = {}
+    for vec in ("batched", "dummy"):
+        cfg = {**_small_cfg(tmp_path / vec, 256), "vec": vec}
+        actors[vec] = MlpActor.from_sb3(train(cfg, progress=False, argv=[]))
+    x = np.random.default_rng(0).uniform(-2, 2, (50, len(FEATURE_NAMES)))
+    np.testing.assert_allclose(actors["batched"](x), actors["dummy"](x), atol=1e-5)
+    assert (tmp_path / "batched" / "run" / "final_actor.safetensors").is_file()
+
+
+def test_batched_training_refuses_mujoco(tmp_path):
+    from agents.train import make_env
+
+    cfg = {**_small_cfg(tmp_path, 64), "vec": "batched"}
+    cfg["env_kwargs"] = {**cfg["env_kwargs"], "backend": "mujoco"}
+    with pytest.raises(ValueError, match="--vec dummy"):
+        make_env(cfg, 2, 0)

@@ -3,8 +3,8 @@
 #   python -m rl_zoo3.train --algo ppo --env ConstrainedArm-v0 --gym-packages crobot_gym --conf-file agents/hyperparams/ppo.yml
 # Mappings only (no Python strings to eval).
 ConstrainedArm-v0:
-  n_envs: 8
-  n_timesteps: !!float 1e6
+  n_envs: 8                # crobot-train steps them as one batched env (--vec batched); see docs/speed.md on more envs
+  n_timesteps: !!float 1.2e6   # the shipped policies' budget
   policy: MlpPolicy
   env_kwargs:
     scenario: train          # the training family: random references, nominal..hard perturbations

@@ -32,6 +32,7 @@ from gymnasium.vector.utils import batch_space
 
 from crobot_gym.envs.analytic import integrate
 from crobot_gym.envs.task import TERMINATIONS, make_task, observation, reward_terms, termination_code
+from crobot_gym.model.constrained import StackedModel
 from crobot_gym.perturbations import EpisodePerturbations
 from crobot_gym.references import reference_table
 
@@ -42,6 +43,9 @@ def _put(infos: dict, key: str, values, mask: np.ndarray) -> None:
     """Add ``values`` (one per arm) for the arms in ``mask`` the way ``SyncVectorEnv`` batches
     the sub-envs' info dicts: the array under ``key``, the bool mask under ``_key``."""
     values = np.asarray(values) if not isinstance(values, np.ndarray) else values
+    if key not in infos and mask.all():  # every arm has the key: the values as they are (fresh arrays)
+        infos[key], infos[f"_{key}"] = values, mask.copy()
+        return
     if key in infos:
         infos[key][mask] = values[mask]
         infos[f"_{key}"] = infos[f"_{key}"] | mask
@@ -49,6 +53,21 @@ def _put(infos: dict, key: str, values, mask: np.ndarray) -> None:
     arr = np.zeros_like(values) if values.dtype != object else np.full(values.shape, None, dtype=object)
     arr[mask] = values[mask]
     infos[key], infos[f"_{key}"] = arr, mask.copy()
+
+
+def _scatter_torques(parts, n: int):
+    """A plant-torque function over a batch from ``(positions, torque_fn)`` parts, or None."""
+    if not parts:
+        return None
+
+    def total(t, q1, q2, qd1, qd2):
+        a, b = np.zeros(n), np.zeros(n)
+        for j, fn in parts:
+            x, y = fn(t[j], q1[j], q2[j], qd1[j], qd2[j])
+            a[j], b[j] = x, y
+        return a, b
+
+    return total
 
 
 class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
@@ -97,6 +116,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         self.control_context = task.control_context
         self.members, self.plants = task.members, task.plants
         self.plant = self.plants[0]
+        self._stackable = StackedModel.stackable(self.plants)
         self.dt, self.n_steps, self.n_substeps = task.dt, task.n_steps, n_substeps
         if arm_members is not None:
             arm_members = np.asarray(arm_members)
@@ -118,6 +138,8 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         self._own_offset: int | None = None  # first row of the per-arm block
         self._autoreset = np.zeros(n, dtype=bool)
         self._needs_reset = True
+        self._terms = tuple(np.zeros(n) for _ in range(7))  # ConstrainedModel.reduced_terms at (q1, qd1)
+        self._terms_ok = np.zeros(n, dtype=bool)
 
     # ------------------------------------------------------------------ resets
     def _table_row(self, i: int, m: int, ref) -> int:
@@ -165,6 +187,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
                 "surface; start inside the reachable arc."
             )
         self.q1[i], self.qd1[i], self.lam[i], self.k[i] = q1, sc.initial_qd1, 0.0, 0
+        self._terms_ok[i] = False
 
     def _reset_arms(self, ids: np.ndarray, seeds) -> None:
         for i, s in zip(ids, seeds):
@@ -252,31 +275,32 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         scale, psi = q1.copy(), q1.copy()
         pos = np.empty(n, dtype=np.int64)
         pos[live] = np.arange(n_live)
-        for m, idx in self._groups(live):
+        groups = list(self._groups(live))
+        for m, idx in groups:
+            applied[idx] = np.asarray(self._perts[m].actuate(idx, self.k[idx], command[idx]), dtype=np.float64)
+        ends = self._integrate(live, groups, applied)
+        for m, idx in groups:
             plant, pert = self.plants[m], self._perts[m]
             j = pos[idx]
-            k = self.k[idx]
-            a = np.asarray(pert.actuate(idx, k, command[idx]), dtype=np.float64)
-            applied[idx] = a
+            q, v, lm = ends[0][j], ends[1][j], ends[2][j]
             with np.errstate(all="ignore"):
-                q, v, lm, _ = integrate(plant, self.q1[idx], self.qd1[idx], a[:, 0], a[:, 1], dt, self.n_substeps,
-                                     pert.torque_fn(idx), k * dt)  # fmt: skip
                 s = plant.sigma(q)
                 J1, J2 = plant.jacobian(q, s)
                 vd2 = -J1 / J2 * v
             ok = np.isfinite(q) & np.isfinite(s) & np.isfinite(v) & np.isfinite(vd2) & np.isfinite(lm)
             if not ok.all():  # the single env rolls a non-finite step back to its last finite state
+                self._terms_ok[idx[~ok]] = False
                 q, v, lm = np.where(ok, q, self.q1[idx]), np.where(ok, v, self.qd1[idx]), np.where(ok, lm, self.lam[idx])
                 s = plant.sigma(q)
                 J1, J2 = plant.jacobian(q, s)
                 vd2 = -J1 / J2 * v
+            k = self.k[idx]
             self.q1[idx], self.qd1[idx], self.lam[idx] = q, v, lm
             self.k[idx] = k + 1
             true = np.column_stack([q, s, v, vd2, lm])
             self.meas[idx] = pert.sense(idx, k + 1, true)
             q1[j], q2[j], qd1[j], qd2[j], lam[j], finite[j] = q, s, v, vd2, lm, ok
-            scale[j] = plant.normal_force(q, s, 1.0)
-            psi[j] = plant.psi(q, s)
+            psi[j], scale[j] = plant.residual_and_force_scale(q, s)
         ref = self._refs[self._ref_index[live], self.k[live]]
         e_m, e_lam = q1 - ref[:, 0], lam - ref[:, 3]
         u1, u2 = applied[live, 0], applied[live, 1]
@@ -325,7 +349,45 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         self._autoreset = terminated | truncated if self.autoreset_mode == "next_step" else np.zeros(n, bool)
         return obs, rewards, terminated, truncated, infos
 
+    def _integrate(self, live: np.ndarray, groups: list, applied: np.ndarray):
+        """One control period of the live arms: ``(q1, q1', lambda)`` in the order of ``live``.
+        A family whose plants stack (circles centred on joint 1) is integrated in one call with
+        per-arm constants, each member's plant torques on its own arms; otherwise member by member."""
+        dt, n_sub = self.dt, self.n_substeps
+        u1, u2 = applied[live, 0], applied[live, 1]
+        k = self.k[live]
+        with np.errstate(all="ignore"):
+            if len(groups) == 1 or self._stackable:
+                if len(groups) == 1:
+                    m, idx = groups[0]
+                    model, torque_fn = self.plants[m], self._perts[m].torque_fn(idx)
+                else:
+                    pos = np.empty(self.num_envs, dtype=np.int64)
+                    pos[live] = np.arange(len(live))
+                    parts = [(pos[idx], fn) for m, idx in groups if (fn := self._perts[m].torque_fn(idx)) is not None]
+                    model, torque_fn = StackedModel(self.plants, self.member[live]), _scatter_torques(parts, len(live))
+                # The model's terms at the end of the last step serve this step's first RK4 stage
+                # (what the single env does too), for arms whose state has not changed since.
+                terms0 = tuple(t[live] for t in self._terms) if self._terms_ok[live].all() else None
+                q, v, lam, terms = integrate(model, self.q1[live], self.qd1[live], u1, u2, dt, n_sub, torque_fn, k * dt, terms0)
+                for t, x in zip(self._terms, terms):
+                    t[live] = x
+                self._terms_ok[live] = True
+                return q, v, lam
+            self._terms_ok[:] = False
+            out = [np.zeros(len(live)) for _ in range(3)]
+            at = {i: j for j, i in enumerate(live)}
+            for m, idx in groups:
+                j = np.array([at[i] for i in idx])
+                res = integrate(self.plants[m], self.q1[idx], self.qd1[idx], u1[j], u2[j], dt, n_sub,
+                                self._perts[m].torque_fn(idx), k[j] * dt)  # fmt: skip
+                for o, r in zip(out, res[:3]):
+                    o[j] = r
+            return out
+
     def _scatter(self, live: np.ndarray, x, dtype) -> np.ndarray:
+        if len(live) == self.num_envs:
+            return np.asarray(x, dtype=dtype)
         out = np.zeros(self.num_envs, dtype=dtype) if dtype is not object else np.full(self.num_envs, None, dtype=object)
         out[live] = x
         return out

@@ -216,3 +216,40 @@ class ConstrainedModel:
             L_dot=np.stack([0 * one, e.l2_dot], axis=-1)[..., None],
             B1=np.stack([e.b1_1, e.b1_2], axis=-1)[..., None],
         )
+
+
+class StackedModel:
+    """Several plants of one shape, each arm of a batch with its own: the reduced dynamics of
+    :class:`ConstrainedModel` with every constant gathered per arm (a family's members differ
+    in masses, payload, radius...). Only for circles centred on joint 1 (``q2`` fixed per
+    plant); elementwise the arithmetic is :class:`ConstrainedModel`'s, so each arm gets its own
+    plant's numbers exactly.
+
+    Args:
+        models: the plants.
+        index: the plant of each arm, shape ``(N,)``.
+    """
+
+    _ARM_CONSTANTS = ("_a", "_b", "_c", "_g1", "_g2", "_l1", "_l2", "_j1", "_j2")
+
+    def __init__(self, models, index: np.ndarray):
+        if not self.stackable(models):
+            raise ValueError("StackedModel needs plants on circles centred on joint 1, with the same centre.")
+        arm = TwoLinkArm.__new__(TwoLinkArm)
+        for k in self._ARM_CONSTANTS:
+            setattr(arm, k, np.array([getattr(m.arm, k) for m in models])[index])
+        arm.params = None
+        self.arm, self.surface = arm, models[0].surface  # grad and Hessian of a circle depend on its centre only
+        self._q2_fixed = np.array([m._q2_fixed for m in models])[index]
+
+    @staticmethod
+    def stackable(models) -> bool:
+        return all(m._q2_fixed is not None and m.surface.centre == models[0].surface.centre for m in models)
+
+    def sigma(self, q1):
+        return np.broadcast_to(self._q2_fixed, np.shape(q1))
+
+    jacobian = ConstrainedModel.jacobian
+    _entries = ConstrainedModel._entries
+    reduced_terms = ConstrainedModel.reduced_terms
+    accelerate = staticmethod(ConstrainedModel.accelerate)
