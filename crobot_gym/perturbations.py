@@ -39,6 +39,7 @@ class Runtime:
     """
 
     has_actuate = has_torque = has_sense = False
+    time_only = False  #: its torque depends on time alone (not on the state)
 
     def __init__(self, n: int, dt: float, duration: float):
         self.n, self.dt, self.duration = n, dt, duration
@@ -276,6 +277,7 @@ class StepDisturbance(Perturbation):
 
 class _Step(Runtime):
     has_torque = True
+    time_only = True
 
     def __init__(self, p: StepDisturbance, n, dt, duration):
         super().__init__(n, dt, duration)
@@ -308,6 +310,7 @@ class ImpulseDisturbance(Perturbation):
 
 class _Impulse(Runtime):
     has_torque = True
+    time_only = True
 
     def __init__(self, p: ImpulseDisturbance, n, dt, duration):
         super().__init__(n, dt, duration)
@@ -333,10 +336,10 @@ class _Impulse(Runtime):
                 if t0[j] <= t < t0[j] + w:
                     return s[j] * self.a, s[j] * self.b
             return 0.0, 0.0
-        t = np.asarray(t)[..., None]
-        on = (t0 <= t) & (t < t0 + w)
-        first = np.argmax(on, axis=-1)
-        sgn = np.where(on.any(axis=-1), np.take_along_axis(s, first[..., None], -1)[..., 0], 0.0)
+        sgn = np.zeros(np.shape(t))
+        for j in range(t0.shape[-1] - 1, -1, -1):  # backwards: where pulses overlap, the first one wins
+            start = t0[..., j]
+            sgn = np.where((start <= t) & (t < start + w), s[..., j], sgn)
         return sgn * self.a, sgn * self.b
 
 
@@ -356,6 +359,7 @@ class NoiseDisturbance(Perturbation):
 
 class _Noise(Runtime):
     has_torque = True
+    time_only = True
 
     def __init__(self, p: NoiseDisturbance, n, dt, duration):
         super().__init__(n, dt, duration)
@@ -366,11 +370,13 @@ class _Noise(Runtime):
 
     def reset(self, i, rng):
         n, a = self.len, self.a
+        from scipy.signal import lfilter
+
         w = rng.standard_normal((n, 2)) * math.sqrt(1 - a * a)  # stationary unit variance
         x = np.empty((n, 2))
         x[0] = rng.standard_normal(2)
-        for j in range(1, n):
-            x[j] = a * x[j - 1] + w[j]
+        # x[j] = a x[j-1] + w[j], as a first-order recursive filter from x[0] (the same sums)
+        x[1:] = lfilter([1.0], [1.0, -a], w[1:], axis=0, zi=(a * x[0])[None, :])[0]
         self.seq[i] = x * self.s
 
     def torque(self, idx, t, q1, q2, qd1, qd2):
@@ -597,17 +603,31 @@ class EpisodePerturbations:
         return m
 
     def torque_fn(self, idx):
-        """``(t, q1, q2, qd1, qd2) -> (tau1, tau2)`` summing the plant torques on arms ``idx``, or None."""
+        """``(t, q1, q2, qd1, qd2) -> (tau1, tau2)`` summing the plant torques on arms ``idx``, or None.
+
+        The torques that depend on time alone are computed once per stage time: the integrator
+        passes the same time object to the two midpoint stages of RK4.
+        """
         rts = self.torques
         if not rts:
             return None
         if len(rts) == 1:
             r = rts[0]
             return lambda t, q1, q2, qd1, qd2: r.torque(idx, t, q1, q2, qd1, qd2)
+        timed = [r for r in rts if r.time_only]
+        state = [r for r in rts if not r.time_only]
+        last: list = [None, (0.0, 0.0)]  # the last time object and the time-only torques there
 
         def total(t, q1, q2, qd1, qd2):
-            a = b = 0.0
-            for r in rts:
+            if last[0] is not t:
+                a = b = 0.0
+                for r in timed:
+                    x, y = r.torque(idx, t, q1, q2, qd1, qd2)
+                    a = a + x
+                    b = b + y
+                last[0], last[1] = t, (a, b)
+            a, b = last[1]
+            for r in state:
                 x, y = r.torque(idx, t, q1, q2, qd1, qd2)
                 a = a + x
                 b = b + y

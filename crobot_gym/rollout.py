@@ -57,6 +57,16 @@ class Rollout:
 _INFO_KEYS = ("tracking_error", "force_error", "normal_force", "normal_force_d", "constraint_residual")
 
 
+def _append(rows: dict[str, list], obs, reward, info: dict) -> None:
+    """Record one step (of one env, or of a batch: then each entry has the batch's rows)."""
+    rows["t"].append(info["t"])
+    rows["obs"].append(obs)
+    rows["u"].append(np.array(info["torque"], dtype=float))
+    rows["reward"].append(reward)
+    for key in _INFO_KEYS:
+        rows[key].append(info[key])
+
+
 def run_episode(env, policy: Policy, *, seed: int | None = None, options: dict | None = None,
                 max_steps: int | None = None) -> Rollout:
     """Run ``policy`` on ``env`` for one episode (or ``max_steps``) and return the :class:`Rollout`.
@@ -81,12 +91,7 @@ def run_episode(env, policy: Policy, *, seed: int | None = None, options: dict |
         for name, value in (getattr(policy, "signals", None) or {}).items():
             signals.setdefault(name, []).append(np.array(value, dtype=float))
         obs, reward, terminated, truncated, info = env.step(action)
-        rows["t"].append(info["t"])
-        rows["obs"].append(obs)
-        rows["u"].append(np.array(info["torque"], dtype=float))
-        rows["reward"].append(reward)
-        for key in _INFO_KEYS:
-            rows[key].append(info[key])
+        _append(rows, obs, reward, info)
         k += 1
     arrays = {key: np.asarray(v, dtype=float) for key, v in rows.items()}
     return Rollout(
@@ -172,12 +177,7 @@ def run_batched_episodes(venv, policies, seeds, *, keep_signals: bool = True) ->
                 for name, value in values.items():
                     sig.setdefault(name, []).append(np.array(value, dtype=float))
         obs, reward, terminated, truncated, info = venv.step(action)
-        rows["t"].append(info["t"])
-        rows["obs"].append(obs)
-        rows["u"].append(np.array(info["torque"], dtype=float))
-        rows["reward"].append(reward)
-        for key in _INFO_KEYS:
-            rows[key].append(info[key])
+        _append(rows, obs, reward, info)
         length[live] += 1
         done = live & (terminated | truncated)
         for i in np.flatnonzero(done):

@@ -40,10 +40,11 @@ def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int,
     for j in range(n_substeps):
         t = t0 + j * h
         t_end = t0 + (j + 1) * h - 1e-9 * h
+        t_mid = t + 0.5 * h  # one object for both midpoint stages (time-only torques are computed once)
         (a1, _), _ = f(t, q, v, terms0 if j == 0 else None)
-        (a2, _), _ = f(t + 0.5 * h, q + 0.5 * h * v, v + 0.5 * h * a1)
+        (a2, _), _ = f(t_mid, q + 0.5 * h * v, v + 0.5 * h * a1)
         v2 = v + 0.5 * h * a2
-        (a3, _), _ = f(t + 0.5 * h, q + 0.5 * h * (v + 0.5 * h * a1), v2)
+        (a3, _), _ = f(t_mid, q + 0.5 * h * (v + 0.5 * h * a1), v2)
         v3 = v + h * a3
         (a4, _), _ = f(t_end, q + h * v2, v3)
         q, v = q + h * (v + h * (a1 + a2 + a3) / 6.0), v + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0

@@ -60,10 +60,14 @@ def _scatter_torques(parts, n: int):
     if not parts:
         return None
 
+    last: list = [None, None]  # the last time object, and its slices (passed on as the same objects)
+
     def total(t, q1, q2, qd1, qd2):
+        if last[0] is not t:
+            last[0], last[1] = t, [t[j] for j, _ in parts]
         a, b = np.zeros(n), np.zeros(n)
-        for j, fn in parts:
-            x, y = fn(t[j], q1[j], q2[j], qd1[j], qd2[j])
+        for (j, fn), tj in zip(parts, last[1]):
+            x, y = fn(tj, q1[j], q2[j], qd1[j], qd2[j])
             a[j], b[j] = x, y
         return a, b
 

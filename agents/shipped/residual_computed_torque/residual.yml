@@ -5,9 +5,10 @@ filter_time: 0.02
 feature_scales: null
 scenario: train
 timesteps: 1200000
-selected: best validation cost 11.03 at 1200000 steps (train family, seeds 0-1)
-command: crobot-train --algo ppo --base computed_torque --scenario train --timesteps
-  1200000 --seed 0 --n-envs 8 --eval-freq 100000 --out runs/residual_computed_torque
-training_time: 953 s wall for 1200000 steps, on this 2-core machine, run concurrently
-  with the other shipped policy (one core each); PPO, 8 DummyVecEnv envs, torch 1
-  thread
+selected: 'best validation cost 12.06 at 1100000 steps (train family, seeds 0-1); the first release''s
+  (DummyVecEnv, older model arithmetic) had 11.03 at 1200000: 1.2M training steps amplify last-bit differences'
+command: crobot-train --algo ppo --base computed_torque --scenario train --timesteps 1200000 --seed 0
+  --eval-freq 100000 --out runs/residual_computed_torque
+training_time: 533 s wall for 1200000 steps on this 2-core machine, run concurrently with the other shipped
+  policy (one core each); PPO, 8 envs stepped as one batched env (--vec batched), torch 1 thread
+actor: 'actor.safetensors: the best validation model''s deterministic actor, weights only (agents/actor.py)'
