@@ -158,6 +158,8 @@ def evaluation_section(seeds: int) -> None:
     names = default_policies()
     print(f"\n4. evaluation: {len(names)} controllers and policies x test family (4 members) x {seeds} seeds, one process")
     walls = {}
+    for engine in ("batched", "serial"):  # warm-up: imports and first-call costs are not the engine's
+        evaluate(names, ["test"], range(2), engine=engine, env_kwargs={"duration": 0.01})
     for engine in ("batched", "serial"):
         t0 = time.perf_counter()
         recs = evaluate(names, ["test"], range(seeds), engine=engine).records

@@ -40,6 +40,7 @@ class TwoLinkArm:
         self._g2 = p.g * p.m2 * p.l2
         self._l1, self._l2 = p.l1, p.l2
         self._j1, self._j2 = p.rotor_inertia
+        self._fixed_q2_trig = None  # (q2, cos q2, sin q2) of a StackedModel's fixed q2 array
 
     def __repr__(self) -> str:
         return f"TwoLinkArm({self.params!r})"
@@ -55,8 +56,13 @@ class TwoLinkArm:
             b = q1 + q2
             return math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(b), math.sin(b)
         # Arrays: the sum angle by the addition formulas (four trigonometric calls, not six: on a
-        # batch the trigonometric functions are most of the cost); equal to rounding.
-        c1, s1, c2, s2 = cos(q1), sin(q1), cos(q2), sin(q2)
+        # batch the trigonometric functions are most of the cost); equal to rounding. A fixed
+        # q2 array (StackedModel) brings its cos and sin along.
+        fixed = self._fixed_q2_trig
+        if fixed is not None and q2 is fixed[0]:
+            c1, s1, c2, s2 = cos(q1), sin(q1), fixed[1], fixed[2]
+        else:
+            c1, s1, c2, s2 = cos(q1), sin(q1), cos(q2), sin(q2)
         return c1, s1, c2, s2, c1 * c2 - s1 * s2, s1 * c2 + c1 * s2
 
     def forward_kinematics(self, q1, q2, tr=None):

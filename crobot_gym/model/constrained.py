@@ -240,14 +240,16 @@ class StackedModel:
             setattr(arm, k, np.array([getattr(m.arm, k) for m in models])[index])
         arm.params = None
         self.arm, self.surface = arm, models[0].surface  # grad and Hessian of a circle depend on its centre only
-        self._q2_fixed = np.array([m._q2_fixed for m in models])[index]
+        self._q2_fixed = q2 = np.array([m._q2_fixed for m in models])[index]
+        arm._fixed_q2_trig = (q2, np.cos(q2), np.sin(q2))
 
     @staticmethod
     def stackable(models) -> bool:
         return all(m._q2_fixed is not None and m.surface.centre == models[0].surface.centre for m in models)
 
     def sigma(self, q1):
-        return np.broadcast_to(self._q2_fixed, np.shape(q1))
+        q2 = self._q2_fixed
+        return q2 if np.shape(q1) == q2.shape else np.broadcast_to(q2, np.shape(q1))
 
     jacobian = ConstrainedModel.jacobian
     _entries = ConstrainedModel._entries
