@@ -32,7 +32,7 @@ def _plt():
     except ImportError as exc:  # pragma: no cover - depends on the install
         from gymnasium.error import DependencyNotInstalled
 
-        raise DependencyNotInstalled('Figures need matplotlib: pip install "crobot-gym[plot]"') from exc
+        raise DependencyNotInstalled('Figures need matplotlib: pip install matplotlib (a dependency of crobot-gym: reinstall it with pip install -e .)') from exc
     return plt
 
 

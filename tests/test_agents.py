@@ -203,3 +203,19 @@ def test_batched_training_refuses_mujoco(tmp_path):
     cfg["env_kwargs"] = {**cfg["env_kwargs"], "backend": "mujoco"}
     with pytest.raises(ValueError, match="--vec dummy"):
         make_env(cfg, 2, 0)
+
+
+def test_validation_runs_the_trained_task(tmp_path):
+    """MetricsEvalCallback evaluates with the training env_kwargs (here a 0.2 s episode): the
+    validation episodes have the training episodes' length."""
+    from agents.train import train
+
+    train(_small_cfg(tmp_path, 128), progress=False, argv=[])
+    lines = (tmp_path / "run" / "evaluations.csv").read_text().splitlines()
+    from crobot_gym.evaluation import evaluate, load_policy_path
+
+    name, factory = load_policy_path(str(tmp_path / "run"))
+    rec = evaluate({name: factory}, ["train_nominal"], [0], env_kwargs={"duration": 0.2}).records[0]
+    assert rec["steps"] == 100 and len(lines) >= 2
+    cost = float(lines[1].split(",")[1])
+    assert cost < 50  # a 0.2 s episode's cost; the 5 s validation of the old callback cost hundreds

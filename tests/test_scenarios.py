@@ -299,3 +299,15 @@ def test_ray_evaluation_matches_serial():
     serial = evaluate(["fixed_vsc"], **kw)
     on_ray = evaluate(["fixed_vsc"], ray_address="local", workers=2, **kw)  # starts and stops a local Ray
     _assert_same_records(on_ray.records, serial.records)
+
+
+@pytest.mark.parametrize("engine", ["serial", "batched"])
+def test_a_re_registered_scenario_runs_its_new_plant(engine):
+    """Jobs resolve scenario names where they run: no env cached under a stale name."""
+    from crobot_gym.scenarios import register_scenario
+
+    register_scenario("tmp_heavy", lambda: Scenario(name="tmp_heavy", plant=PAPER, duration=0.2), overwrite=True)
+    light = evaluate(["fixed_vsc"], ["tmp_heavy"], [0], engine=engine).records[0]["return"]
+    register_scenario("tmp_heavy", lambda: Scenario(name="tmp_heavy", plant=PAPER.replace(m2=2.0), duration=0.2), overwrite=True)
+    heavy = evaluate(["fixed_vsc"], ["tmp_heavy"], [0], engine=engine).records[0]["return"]
+    assert light != heavy

@@ -73,7 +73,7 @@ class HumanWindow:
             from gymnasium.error import DependencyNotInstalled
 
             raise DependencyNotInstalled(
-                'render_mode="human" needs matplotlib: pip install "crobot-gym[plot]"'
+                'render_mode="human" needs matplotlib: pip install matplotlib (a dependency of crobot-gym: reinstall it with pip install -e .)'
             ) from exc
         self._plt = plt
         self._fig, self._ax = plt.subplots()

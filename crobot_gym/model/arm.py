@@ -133,15 +133,7 @@ class TwoLinkArm:
         q = np.asarray(q, dtype=float)
         return np.stack(self.gravity(q[..., 0], q[..., 1]), axis=-1)
 
-    def ee_jacobian_matrix(self, q) -> np.ndarray:
-        """``dp/dq``, shape ``(..., 2, 2)``."""
-        q = np.asarray(q, dtype=float)
-        return _mat2(*self.ee_jacobian(q[..., 0], q[..., 1]))
-
     # ---------------------------------------------------------- linear in parameters
-    #: Names of the base parameters ``theta`` the dynamics are linear in.
-    THETA_NAMES = ("(m1+m2) l1^2", "m2 l2^2", "m2 l1 l2", "(m1+m2) l1 g", "m2 l2 g", "J1", "J2")
-
     def theta(self) -> np.ndarray:
         """The arm's base parameters, shape ``(7,)``: ``D, B, G`` of (27) are linear in them."""
         p = self.params

@@ -1,7 +1,7 @@
 """Frozen parameter sets of the arm.
 
 Every number carries its unit in the field doc. The ``paper`` preset is the two-link arm of
-Su & Stepanenko, Section 4 (see ``../shared/paper/READING-NOTES.md``).
+Su & Stepanenko, Section 4, as read in ``docs/reproducing-the-paper.md`` (every interpretation listed there).
 """
 
 from __future__ import annotations
