@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="controller or policy to evaluate (repeatable); default: every registered "
                    "baseline and shipped policy. See --list.")
     p.add_argument("--policy", "-p", action="append", metavar="PATH",
-                   help="a trained policy folder (made by crobot-train) or model zip, evaluated exactly like a "
+                   help="a trained policy folder (made by crobot-train), actor .safetensors or model zip, evaluated exactly like a "
                    "controller (repeatable); shipped ones are also registered names for --controller")
     p.add_argument("--scenario", "-s", action="append", metavar="NAME",
                    help="scenario, family (all, train, test) or YAML scenario file (repeatable); "
@@ -61,9 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "default: analytic")
     p.add_argument("--duration", type=float, default=None, help="override the episode length [s]")
     p.add_argument("--engine", choices=ENGINES, default="batched",
-                   help="how episodes run: batched (all seeds of a controller on a scenario in one batched "
-                   "rollout on the analytic backend; MuJoCo one episode at a time), serial (one episode at a "
-                   "time on the single env), ray (the batched jobs on a Ray cluster, see --ray)")
+                   help="how episodes run: batched (every controller x scenario member x seed in one batched "
+                   "env on the analytic backend, each controller on its own arms; MuJoCo one episode at a "
+                   "time), serial (one episode at a time on the single env, in --workers processes), ray "
+                   "(the batched jobs on a Ray cluster, see --ray)")
     p.add_argument("--workers", "-j", type=int, default=1, help="local processes to run jobs in")
     p.add_argument("--ray", metavar="ADDRESS", default=None,
                    help="run episodes on a Ray cluster at ADDRESS ('auto', 'ray://host:port', or "
