@@ -157,3 +157,9 @@ def test_sb3_adapter_trains():
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
     model.learn(256)
     assert model.num_timesteps >= 256
+
+
+def test_a_family_mixing_seeded_and_unseeded_members_resets():
+    v = ConstrainedArmVectorEnv(6, scenario=["paper", "test_easy"], duration=0.02)
+    _, info = v.reset(seed=0)
+    assert info["episode_seed"].dtype == object and set(info["scenario"]) == {"paper", "test_easy"}

@@ -202,9 +202,12 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
     def _reset_infos(self, infos: dict, mask: np.ndarray) -> None:
         _put(infos, "t", np.zeros(self.num_envs), mask)
         _put(infos, "scenario", np.array([sc.name for sc in self.members], dtype=object)[self.member], mask)
+        # As SyncVectorEnv: the dtype of the first reset arm's value (int64 for a scenario with
+        # episode seeds, object for None); a mix of both (a user's family) stays object.
         es = self.episode_seed
-        first = es[np.flatnonzero(mask)[0]] if mask.any() else None
-        _put(infos, "episode_seed", es if first is None else np.where(mask, es, 0).astype(np.int64), mask)
+        shown = es[mask]
+        ints = len(shown) and all(x is not None for x in shown)
+        _put(infos, "episode_seed", np.where(mask, es, 0).astype(np.int64) if ints else es, mask)
 
     def reset(self, *, seed=None, options=None):
         if seed is None:
