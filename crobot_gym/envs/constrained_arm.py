@@ -49,8 +49,9 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
 
     ## Action Space
     ``Box(-torque_limit, torque_limit, (2,), float32)``: the joint torques ``(u1, u2)`` [N m],
-    held over one control period. Actions outside the box are clipped to it (the actuators
-    saturate; ``info["saturated"]`` says so). A non-finite action raises ``ValueError``.
+    held over one control period, an array of shape ``(2,)``. Actions outside the box are
+    clipped to it (the actuators saturate; ``info["saturated"]`` says so). Another shape, a
+    non-real dtype or a non-finite value raises ``ValueError``.
 
     ## Observation Space
     ``Box(-inf, inf, (9,), float64)``:
