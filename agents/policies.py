@@ -35,9 +35,25 @@ def _algo(name: str):
     return algos[name]
 
 
-def locate(path: str | Path) -> tuple[Path, Path]:
-    """``(actor file, residual_yml)`` for a policy folder, run folder, actor or model file."""
-    p = Path(path)
+PICKLE_WARNING = (
+    "is an SB3 model zip, which holds Python pickles: loading one can run any code it contains. "
+    "Load it only if you made it or trust its source, with --trust-pickle (crobot-eval) or "
+    "trust_pickle=True; crobot-train also writes best_actor.safetensors, weights only, which loads without it."
+)
+
+
+def locate(path: str | Path, trust_pickle: bool = False) -> tuple[Path, Path]:
+    """``(actor file, residual_yml)`` for a policy folder, run folder, actor or model file.
+
+    An SB3 ``.zip`` is refused (``ValueError``) unless ``trust_pickle``: it is unpickled when
+    loaded. ``.safetensors`` actors hold weights only."""
+    found, cfg = _locate(Path(path))
+    if found.suffix == ".zip" and not trust_pickle:
+        raise ValueError(f"{found} {PICKLE_WARNING}")
+    return found, cfg
+
+
+def _locate(p: Path) -> tuple[Path, Path]:
     if p.is_dir():
         cfg = p / "residual.yml"
         files = [p / n for n in MODEL_NAMES if (p / n).is_file()]
@@ -66,17 +82,17 @@ def _load(model_file: str, cfg_path: str):
     return MlpActor.from_sb3(_algo(cfg["algo"]).load(model_file, device="cpu")), cfg
 
 
-def build_policy(path: str, context: ControlContext) -> ResidualPolicy:
-    """The policy stored at ``path`` for a scenario's control context."""
-    model_zip, cfg_path = locate(path)
+def build_policy(path: str, context: ControlContext, trust_pickle: bool = False) -> ResidualPolicy:
+    """The policy stored at ``path`` for a scenario's control context (see :func:`locate`)."""
+    model_zip, cfg_path = locate(path, trust_pickle)
     model, cfg = _load(str(model_zip), str(cfg_path))
     return ResidualPolicy(model, context, cfg["base"], cfg["scale"], cfg.get("feature_scales"), cfg.get("filter_time", 0.02))
 
 
-def load_policy_factory(path: str):
+def load_policy_factory(path: str, trust_pickle: bool = False):
     """Entry point of ``crobot_gym.policy_loaders``: a picklable factory for ``path``."""
-    locate(path)  # fail now, with the reason, rather than in a worker
-    return functools.partial(build_policy, str(Path(path).resolve()))
+    locate(path, trust_pickle)  # fail now, with the reason, rather than in a worker
+    return functools.partial(build_policy, str(Path(path).resolve()), trust_pickle=trust_pickle)
 
 
 def residual_adaptive_vsc(context: ControlContext) -> ResidualPolicy:

@@ -76,7 +76,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "per env); the MuJoCo backend needs dummy or subproc")
     p.add_argument("--conf-file", default=None, help="rl-zoo3 hyperparameter YAML (default: agents/hyperparams/<algo>.yml)")
     p.add_argument("--out", default=None, help="run folder (default: runs/<algo>_<base>_<seed>)")
-    p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in folder RUN up to --timesteps")
+    p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in folder RUN up to --timesteps "
+                   "(needs --trust-pickle: a run's checkpoints are SB3 zips and pickles)")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="allow --resume to load RUN's SB3 zips, normaliser and replay buffer: they are Python "
+                   "pickles, which run code when loaded, so only for runs you made or trust")
     p.add_argument("--eval-freq", type=int, default=50_000, help="environment steps between validation evaluations")
     p.add_argument("--checkpoint-freq", type=int, default=100_000, help="environment steps between checkpoints")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -241,6 +245,10 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.resume and not args.trust_pickle:
+        print(f"crobot-train: --resume {args.resume} loads SB3 zips and pickles, which can run code; pass "
+              "--trust-pickle if you made this run or trust it.", file=sys.stderr)  # fmt: skip
+        return 2
     try:
         cfg = _resolve(args)
     except (ValueError, OSError) as exc:

@@ -50,6 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", "-p", action="append", metavar="PATH",
                    help="a trained policy folder (made by crobot-train), actor .safetensors or model zip, evaluated exactly like a "
                    "controller (repeatable); shipped ones are also registered names for --controller")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="allow --policy to load an SB3 model zip: it holds Python pickles, which run code when "
+                   "loaded, so only for files you made or trust (crobot-train's best_actor.safetensors, weights "
+                   "only, needs no such flag)")
     p.add_argument("--scenario", "-s", action="append", metavar="NAME",
                    help="scenario, family (all, train, test) or YAML scenario file (repeatable); "
                    "default: paper. See --list.")
@@ -113,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         policies = {name: get_policy_factory(name) for name in controllers}
         for path in args.policy or []:
-            name, factory = load_policy_path(path)
+            name, factory = load_policy_path(path, trust_pickle=args.trust_pickle)
             policies[name] = factory
         controllers = list(policies)
         scenarios = _resolve_scenarios(args.scenario or ["paper"])

@@ -219,3 +219,34 @@ def test_validation_runs_the_trained_task(tmp_path):
     assert rec["steps"] == 100 and len(lines) >= 2
     cost = float(lines[1].split(",")[1])
     assert cost < 50  # a 0.2 s episode's cost; the 5 s validation of the old callback cost hundreds
+
+
+class _Plant:
+    """Unpickling this writes a marker file: what a malicious model zip could do."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_a_planted_zip_runs_nothing_without_trust_pickle(tmp_path, capsys):
+    import pickle
+    import zipfile
+
+    from crobot_gym.cli import main
+
+    marker = tmp_path / "pwned"
+    run = tmp_path / "planted"
+    run.mkdir()
+    (run / "residual.yml").write_text("algo: ppo\nbase: adaptive_vsc\nscale: 20.0\n")
+    with zipfile.ZipFile(run / "model.zip", "w") as z:
+        z.writestr("data.pkl", pickle.dumps(_Plant(str(marker))))
+    assert main(["--policy", str(run), "--no-progress", "--no-figures", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "--trust-pickle" in err and "run any code" in err and not marker.exists()
+    from agents.train import main as train_main
+
+    assert train_main(["--resume", str(run)]) == 2 and not marker.exists()
+    assert "--trust-pickle" in capsys.readouterr().err

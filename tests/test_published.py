@@ -1,7 +1,6 @@
 """The numbers the README publishes, pinned: the paper table, re-measured and compared with the
 README's own cells, so the doc and this test cannot drift apart (change one, the other fails)."""
 
-import re
 from pathlib import Path
 
 import pytest

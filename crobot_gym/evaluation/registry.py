@@ -71,17 +71,18 @@ def describe_policy(name: str) -> str:
     return text.strip()
 
 
-def load_policy_path(path: str) -> tuple[str, PolicyFactory]:
+def load_policy_path(path: str, trust_pickle: bool = False) -> tuple[str, PolicyFactory]:
     """``(name, factory)`` for a trained policy stored at ``path``, through the
     ``crobot_gym.policy_loaders`` entry points (``agents`` provides the residual RL loader).
-    The name is the folder's (or file's) name."""
+    The name is the folder's (or file's) name. ``trust_pickle`` lets a loader read a file that
+    is unpickled when loaded (an SB3 zip), which can run code: only for trusted files."""
     loaders = list(entry_points(group=LOADER_GROUP))
     if not loaders:
         raise ValueError(f"No policy loader is installed to read {path}: install the rl extra (pip install \"crobot-gym[rl]\").")
     errors = []
     for ep in loaders:
         try:
-            factory = ep.load()(path)
+            factory = ep.load()(path, trust_pickle=True) if trust_pickle else ep.load()(path)
         except ValueError as exc:
             errors.append(f"{ep.name}: {exc}")
             continue
