@@ -218,6 +218,12 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
                             env_kwargs={k: v for k, v in cfg["env_kwargs"].items() if k != "scenario"}),
     ])  # fmt: skip
     t0 = time.perf_counter()
+    import signal
+
+    def _sigterm(signum, frame):  # a scheduler's or timeout's SIGTERM saves like Ctrl-C
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, _sigterm)
     try:
         model.learn(remaining, callback=callbacks, progress_bar=progress, reset_num_timesteps=False, tb_log_name="run")
     except KeyboardInterrupt:
@@ -227,6 +233,8 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
         print(f"\ninterrupted at {model.num_timesteps} steps: saved {run / 'interrupted.zip'}; "
               f"continue with crobot-train --resume {run}", file=sys.stderr)  # fmt: skip
         raise SystemExit(130) from None
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     elapsed = time.perf_counter() - t0
     model.save(run / "final_model.zip")
     from agents.actor import MlpActor

@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
+import math
 import os
+import re
+import signal
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -80,14 +85,59 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def safe_name(name) -> str:
+    """A file-name part from a scenario or controller name: no separators, no ``..``, nothing
+    outside ``[A-Za-z0-9_.-]``, so a path built from it stays in its folder."""
+    text = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(name)).strip("._")
+    return text or "unnamed"
+
+
+def _strict(value):
+    """JSON's ``null`` for undefined (non-finite) numbers: ``metrics.json`` stays strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename, so
+    an interrupted write never leaves a half-written file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
 def _write(out: Path, records: list[dict]) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps(records, indent=1))
-    if records:
-        with open(out / "metrics.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(records[0]))
-            w.writeheader()
-            w.writerows(records)
+    clean = [{k: _strict(v) for k, v in r.items()} for r in records]
+    _atomic_write(out / "metrics.json", json.dumps(clean, indent=1, allow_nan=False))
+    if clean:
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=list(clean[0]))
+        w.writeheader()
+        w.writerows(clean)
+        _atomic_write(out / "metrics.csv", buf.getvalue())
+
+
+def _check_out(out: Path) -> str | None:
+    """Why ``out`` cannot take the results, or None: checked before any episode runs."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".crobot-eval-check"):
+            pass
+    except OSError as exc:
+        return f"cannot write the results to --out {out} ({exc.strerror or exc}); choose a folder you can write to."
+    return None
+
+
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def _resolve_scenarios(values: list[str]) -> list:
@@ -127,7 +177,11 @@ def main(argv: list[str] | None = None) -> int:
     names = [s if isinstance(s, str) else s.name for s in scenarios]
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     backends = args.backend or ["analytic"]
-    out = Path(args.out or f"results/{(args.scenario or ['paper'])[0].replace(os.sep, '_')}")
+    out = Path(args.out or f"results/{safe_name((args.scenario or ['paper'])[0])}")
+    problem = _check_out(out)
+    if problem:
+        print(f"crobot-eval: {problem}", file=sys.stderr)
+        return 2
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
 
     total = len(controllers) * len(scenarios) * args.seeds * len(backends)
@@ -145,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
             bar.update(1)
 
     t0 = time.perf_counter()
+    # SIGTERM (a scheduler, timeout) ends the run like Ctrl-C: what is done is saved.
+    previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     try:
         result = evaluate(policies, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
                           keep_rollouts=False if args.no_figures else "first_seed", on_record=on_record,
@@ -156,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\ninterrupted: {len(done)} of {total} episodes saved to {out}/metrics.json", file=sys.stderr)
         return 130
     finally:
+        signal.signal(signal.SIGTERM, previous)
         if bar is not None:
             bar.close()
     elapsed = time.perf_counter() - t0
@@ -176,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
         for b in backends:
             for scenario in names:
                 rollouts = {c: result.rollouts[(c, scenario, seeds[0], b)] for c in controllers}
-                prefix = scenario if b == "analytic" else f"{scenario}_{b}"
+                prefix = safe_name(scenario if b == "analytic" else f"{scenario}_{b}")
                 written += paper_figures(rollouts, out, scenario=prefix)
         if len(names) > 1 or len(backends) > 1:
             written.append(summary_figure(rows, ["tracking_rms_deg", "force_rms", "cost"], out / "summary.png"))

@@ -1,0 +1,64 @@
+"""crobot-eval's files: strict JSON, nothing outside --out, --out checked first, SIGTERM saves."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import crobot_gym  # noqa: F401
+from crobot_gym.cli import main, safe_name
+
+
+def _reject_nan(text):
+    return json.loads(text, parse_constant=lambda c: pytest.fail(f"metrics.json holds {c}, which is not JSON"))
+
+
+def test_undefined_metrics_are_null_in_strict_json(tmp_path):
+    """A 0.1 s episode has no force samples after the 0.1 s settling time: force_rms is undefined."""
+    assert main(["-c", "fixed_vsc", "--duration", "0.1", "--no-progress", "--no-figures", "--out", str(tmp_path)]) == 0
+    recs = _reject_nan((tmp_path / "metrics.json").read_text())
+    assert recs[0]["force_rms"] is None and recs[0]["tracking_rms_deg"] is not None
+    assert not list(tmp_path.glob(".*.tmp"))  # the atomic writes left no temporary file
+
+
+@pytest.mark.parametrize("name", ["../../escape", "/tmp/absolute_escape", "a/b"])
+def test_scenario_names_never_write_outside_out(tmp_path, name):
+    from crobot_gym.scenario_io import save_scenario
+    from crobot_gym.scenarios import Scenario
+
+    yml = tmp_path / "sc.yaml"
+    save_scenario(Scenario(name=name, duration=0.05), yml)
+    out = tmp_path / "out"
+    assert main(["-c", "fixed_vsc", "--scenario", str(yml), "--no-progress", "--out", str(out)]) == 0
+    written = {p.resolve() for p in tmp_path.rglob("*") if p.is_file()} | {p.resolve() for p in Path("/tmp").glob("*escape*")}
+    assert all(out.resolve() in p.parents or p == yml.resolve() for p in written), written
+    assert safe_name(name) in {p.name.split("_fig")[0] for p in out.glob("*_fig*.png")}
+
+
+def test_unwritable_out_fails_before_any_episode(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    t0 = time.perf_counter()
+    assert main(["--scenario", "test", "--seeds", "10", "--no-progress", "--out", str(blocker / "sub")]) == 2
+    assert "cannot write the results to --out" in capsys.readouterr().err
+    assert time.perf_counter() - t0 < 5  # no episode ran (the job takes far longer)
+
+
+def test_sigterm_saves_what_is_done(tmp_path):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "crobot_gym.cli", "-c", "fixed_vsc", "--scenario", "test", "--seeds", "50",
+           "--engine", "serial", "--no-progress", "--no-figures", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not out.exists():
+        time.sleep(0.2)
+    time.sleep(3)  # some episodes finish (one takes about 0.4 s)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    recs = _reject_nan((out / "metrics.json").read_text())
+    assert 0 < len(recs) < 200 and "interrupted" in err
