@@ -39,8 +39,22 @@ class MetricsEvalCallback(BaseCallback):
         self.filter_time = filter_time
         self.env_kwargs = dict(env_kwargs or {})
         self.save_dir = Path(save_dir)
-        self.best_cost = np.inf
+        self.best_cost = self._recorded_best(self.save_dir / "evaluations.csv")
         self._last = 0
+
+    @staticmethod
+    def _recorded_best(csv: Path) -> float:
+        """The lowest validation cost a resumed run has recorded (``inf`` for a new run), so a
+        resume never replaces ``best_model.zip`` by a worse model."""
+        if not csv.is_file():
+            return np.inf
+        costs = []
+        for line in csv.read_text().splitlines()[1:]:
+            try:
+                costs.append(float(line.split(",")[1]))
+            except (IndexError, ValueError):
+                continue
+        return min(costs, default=np.inf)
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last < self.eval_freq:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import os
 import shlex
 import sys
 import time
@@ -78,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="run folder (default: runs/<algo>_<base>_<seed>)")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in folder RUN up to --timesteps "
                    "(needs --trust-pickle: a run's checkpoints are SB3 zips and pickles)")
+    p.add_argument("--force", action="store_true",
+                   help="start a new run in an --out folder that already holds one, deleting its models, "
+                   "checkpoints and validation records first (without it, such a folder is refused)")
     p.add_argument("--trust-pickle", action="store_true",
                    help="allow --resume to load RUN's SB3 zips, normaliser and replay buffer: they are Python "
                    "pickles, which run code when loaded, so only for runs you made or trust")
@@ -88,10 +92,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+_RESUME_KEEPS = ("resume", "timesteps", "trust_pickle", "no_progress", "verbose", "force")
+
+
+def _changed_flags(args) -> list[str]:
+    """The command-line options given with values other than their defaults (but those a resume may take)."""
+    defaults = build_parser().parse_args([])
+    return [f"--{k.replace('_', '-')}" for k, v in vars(args).items()
+            if k not in _RESUME_KEEPS and v != getattr(defaults, k)]  # fmt: skip
+
+
 def _resolve(args) -> dict:
     """Everything the run needs, from the YAML and the command line, as plain data."""
     if args.resume:
-        cfg = yaml.safe_load((Path(args.resume) / "config.yml").read_text())
+        run = Path(args.resume)
+        if not (run / "config.yml").is_file():
+            raise ValueError(f"{run} is not a run folder (no config.yml): --resume takes a folder made by crobot-train.")
+        changed = _changed_flags(args)
+        if changed:
+            raise ValueError(
+                f"--resume continues {run} with its own configuration (config.yml); these flags would change "
+                f"it: {', '.join(changed)}. Drop them (only --timesteps may change), or start a new run."
+            )
+        cfg = yaml.safe_load((run / "config.yml").read_text())
+        cfg["out"] = str(run)  # the folder given, not the one it was first trained in (a copy stays a copy)
         if args.timesteps is not None:
             cfg["timesteps"] = args.timesteps
         return cfg
@@ -159,10 +183,39 @@ def _normalize(env, cfg, run: Path, resume: bool):
     return VecNormalize(env, **kwargs)
 
 
-def _newest_model(run: Path) -> Path | None:
+#: What a run folder holds besides its configuration: cleared by ``--force`` before a new run.
+RUN_ARTEFACTS = ("best_model.zip", "best_actor.safetensors", "final_model.zip", "final_actor.safetensors",
+                 "interrupted.zip", "interrupted_replay_buffer.pkl", "vecnormalize.pkl", "evaluations.csv",
+                 "training_time.txt", "checkpoints")  # fmt: skip
+
+
+def _models_newest_first(run: Path) -> list[Path]:
     cands = list((run / "checkpoints").glob("model_*_steps.zip")) + [run / "interrupted.zip", run / "final_model.zip"]
-    cands = [c for c in cands if c.is_file()]
-    return max(cands, key=lambda c: c.stat().st_mtime) if cands else None
+    return sorted((c for c in cands if c.is_file()), key=lambda c: c.stat().st_mtime, reverse=True)
+
+
+def _load_newest(Algo, run: Path, env):
+    """The newest model of ``run`` that loads; a corrupt one is skipped with a warning."""
+    for path in _models_newest_first(run):
+        try:
+            return Algo.load(path, env=env, device="cpu", tensorboard_log=str(run / "tb")), path
+        except Exception as exc:  # noqa: BLE001 - a truncated or corrupt zip: fall back to the one before
+            print(f"crobot-train: warning: {path} does not load ({type(exc).__name__}: {exc}); trying the previous one",
+                  file=sys.stderr)  # fmt: skip
+    raise SystemExit(f"crobot-train: nothing to resume in {run} (no checkpoint, interrupted.zip or final_model.zip that loads).")
+
+
+def prepare_run_folder(run: Path, force: bool) -> None:
+    """Refuse a fresh run into a folder that holds one (unless ``force``: then clear it)."""
+    found = [n for n in RUN_ARTEFACTS if (run / n).exists()]
+    if not found:
+        return
+    if not force:
+        raise ValueError(f"{run} already holds a run ({', '.join(found)}); use another --out, --resume {run}, or --force to replace it.")
+    import shutil
+
+    for n in found:
+        (shutil.rmtree if (run / n).is_dir() else os.remove)(run / n)
 
 
 def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: int = 0, argv=None):
@@ -187,12 +240,12 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
     env = _normalize(env, cfg, run, resume)
     Algo = _algo(cfg["algo"])
     if resume:
-        newest = _newest_model(run)
-        if newest is None:
-            raise SystemExit(f"crobot-train: nothing to resume in {run} (no checkpoint, interrupted.zip or final_model.zip).")
-        model = Algo.load(newest, env=env, device="cpu", tensorboard_log=str(run / "tb"))
-        buf = run / "checkpoints" / f"model_replay_buffer_{model.num_timesteps}_steps.pkl"
-        if hasattr(model, "load_replay_buffer") and buf.is_file():
+        model, newest = _load_newest(Algo, run, env)
+        bufs = [run / "checkpoints" / f"model_replay_buffer_{model.num_timesteps}_steps.pkl"]
+        if newest.name == "interrupted.zip":
+            bufs.insert(0, run / "interrupted_replay_buffer.pkl")
+        buf = next((b for b in bufs if b.is_file()), None)
+        if hasattr(model, "load_replay_buffer") and buf is not None:
             model.load_replay_buffer(buf)
         print(f"resuming {newest.name} at {model.num_timesteps} steps", file=sys.stderr)
     else:
@@ -230,6 +283,8 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
         model.save(run / "interrupted.zip")
         if bool(cfg["normalize"]):
             env.save(str(run / "vecnormalize.pkl"))
+        if hasattr(model, "save_replay_buffer"):  # SAC/TD3: the buffer, or a resume starts from an empty one
+            model.save_replay_buffer(run / "interrupted_replay_buffer.pkl")
         print(f"\ninterrupted at {model.num_timesteps} steps: saved {run / 'interrupted.zip'}; "
               f"continue with crobot-train --resume {run}", file=sys.stderr)  # fmt: skip
         raise SystemExit(130) from None
@@ -262,6 +317,12 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as exc:
         print(f"crobot-train: {exc}", file=sys.stderr)
         return 2
+    if not args.resume:
+        try:
+            prepare_run_folder(Path(cfg["out"]), args.force)
+        except (ValueError, OSError) as exc:
+            print(f"crobot-train: {exc}", file=sys.stderr)
+            return 2
     train(cfg, resume=bool(args.resume), progress=not args.no_progress, verbose=args.verbose, argv=argv)
     return 0
 

@@ -250,3 +250,60 @@ def test_a_planted_zip_runs_nothing_without_trust_pickle(tmp_path, capsys):
 
     assert train_main(["--resume", str(run)]) == 2 and not marker.exists()
     assert "--trust-pickle" in capsys.readouterr().err
+
+
+def _trained_run(tmp_path, steps=256):
+    from agents.train import train
+
+    cfg = _small_cfg(tmp_path, steps)
+    train(cfg, progress=False, argv=[])
+    return Path(cfg["out"])
+
+
+def test_resume_continues_in_the_folder_given_and_keeps_the_best_model(tmp_path, capsys):
+    import shutil
+
+    from agents.train import main
+
+    run = _trained_run(tmp_path)
+    copy = tmp_path / "copy"
+    shutil.copytree(run, copy)
+    original = (run / "final_model.zip").read_bytes()
+    # the copy's record says its best cost was 0: no later validation may replace that model
+    csv = copy / "evaluations.csv"
+    lines = csv.read_text().splitlines()
+    csv.write_text("\n".join([lines[0], "1," + ",".join(["0"] * (lines[0].count(",")))] + lines[1:]) + "\n")
+    best = (copy / "best_model.zip").read_bytes()
+    assert main(["--resume", str(copy), "--timesteps", "512", "--trust-pickle", "--no-progress"]) == 0
+    assert (run / "final_model.zip").read_bytes() == original  # the original run is untouched
+    assert (copy / "best_model.zip").read_bytes() == best
+    assert "512 total" in (copy / "training_time.txt").read_text().splitlines()[-1]
+    assert main(["--resume", str(copy), "--base", "computed_torque", "--trust-pickle"]) == 2
+    assert "--base" in capsys.readouterr().err
+
+
+def test_resume_falls_back_from_a_corrupt_checkpoint(tmp_path, capsys):
+    import os as _os
+
+    from agents.train import main
+
+    run = _trained_run(tmp_path)
+    newest = run / "interrupted.zip"
+    newest.write_bytes(b"not a zip")  # the newest file of the run, and corrupt
+    _os.utime(newest)
+    assert main(["--resume", str(run), "--timesteps", "384", "--trust-pickle", "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "interrupted.zip does not load" in err and "resuming" in err
+
+
+def test_a_fresh_run_into_a_used_folder_needs_force(tmp_path, capsys):
+    from agents.train import main
+
+    run = _trained_run(tmp_path)
+    args = ["--algo", "ppo", "--timesteps", "64", "--n-envs", "2", "--out", str(run), "--no-progress",
+            "--eval-freq", "1000000", "--checkpoint-freq", "1000000"]  # fmt: skip
+    assert main(args) == 2 and "--force" in capsys.readouterr().err
+    assert (run / "best_model.zip").is_file()
+    (run / "best_model.zip").write_bytes(b"stale")
+    assert main([*args, "--force"]) == 0
+    assert (run / "best_model.zip").read_bytes() != b"stale"  # the old best model did not survive
