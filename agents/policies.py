@@ -74,12 +74,28 @@ def _locate(p: Path) -> tuple[Path, Path]:
     )
 
 
+REQUIRED_KEYS = ("algo", "base", "scale")
+
+
 @functools.lru_cache(maxsize=16)
 def _load(model_file: str, cfg_path: str):
-    cfg = yaml.safe_load(Path(cfg_path).read_text())
+    try:
+        cfg = yaml.safe_load(Path(cfg_path).read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{cfg_path} is not valid YAML ({exc}).") from exc
+    missing = [k for k in REQUIRED_KEYS if not isinstance(cfg, dict) or k not in cfg]
+    if missing:
+        raise ValueError(f"{cfg_path} lacks {', '.join(missing)}: residual.yml records the algorithm, the base "
+                         "controller (or none) and the residual scale it was trained with (crobot-train writes it).")  # fmt: skip
     if model_file.endswith(".safetensors"):
         return MlpActor.load(model_file), cfg
-    return MlpActor.from_sb3(_algo(cfg["algo"]).load(model_file, device="cpu")), cfg
+    try:
+        model = _algo(cfg["algo"]).load(model_file, device="cpu")
+    except ValueError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a truncated, empty or foreign zip
+        raise ValueError(f"{model_file} is not a readable SB3 model ({type(exc).__name__}: {exc}).") from exc
+    return MlpActor.from_sb3(model), cfg
 
 
 def build_policy(path: str, context: ControlContext, trust_pickle: bool = False) -> ResidualPolicy:
@@ -91,7 +107,8 @@ def build_policy(path: str, context: ControlContext, trust_pickle: bool = False)
 
 def load_policy_factory(path: str, trust_pickle: bool = False):
     """Entry point of ``crobot_gym.policy_loaders``: a picklable factory for ``path``."""
-    locate(path, trust_pickle)  # fail now, with the reason, rather than in a worker
+    found, cfg = locate(path, trust_pickle)  # fail now, with the reason, rather than in a worker
+    _load(str(found), str(cfg))
     return functools.partial(build_policy, str(Path(path).resolve()), trust_pickle=trust_pickle)
 
 

@@ -164,6 +164,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.seeds < 1 or args.workers < 1:
         print("crobot-eval: --seeds and --workers must be at least 1", file=sys.stderr)
         return 2
+    if args.seed_start < 0:
+        print(f"crobot-eval: --seed-start must be >= 0 (seeds are non-negative integers), got {args.seed_start}", file=sys.stderr)
+        return 2
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        print(f"crobot-eval: --duration must be a positive number of seconds, got {args.duration}", file=sys.stderr)
+        return 2
     try:
         policies = {name: get_policy_factory(name) for name in controllers}
         for path in args.policy or []:
@@ -171,6 +177,10 @@ def main(argv: list[str] | None = None) -> int:
             policies[name] = factory
         controllers = list(policies)
         scenarios = _resolve_scenarios(args.scenario or ["paper"])
+        from crobot_gym.envs.task import make_task
+
+        for sc in scenarios:  # every scenario builds with these options, before any episode runs
+            make_task(sc, **({} if args.duration is None else {"duration": args.duration}))
     except (ValueError, OSError) as exc:
         print(f"crobot-eval: {exc}", file=sys.stderr)
         return 2

@@ -9,6 +9,7 @@ with :func:`register_scenario`.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -64,8 +65,10 @@ class Scenario:
     def __post_init__(self) -> None:
         for key in ("duration", "control_period", "torque_limit"):
             v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            # Any real number (NumPy scalars too), but not a bool: True is no control period.
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) or not (math.isfinite(v) and v > 0):
                 raise ValueError(f"Scenario.{key} must be a positive finite number, got {v!r}.")
+            object.__setattr__(self, key, float(v))
         object.__setattr__(self, "perturbations", tuple(self.perturbations))
         if self.episode_seeds is not None:
             lo, hi = self.episode_seeds

@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import crobot_gym  # noqa: F401
@@ -62,3 +63,28 @@ def test_sigterm_saves_what_is_done(tmp_path):
     assert proc.returncode == 130, err
     recs = _reject_nan((out / "metrics.json").read_text())
     assert 0 < len(recs) < 200 and "interrupted" in err
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--duration", "0"], "--duration must be a positive"),
+    (["--seed-start", "-5"], "--seed-start must be >= 0"),
+    (["--duration", "1e-9"], "control_period"),
+])  # fmt: skip
+def test_bad_arguments_exit_2_with_a_message(tmp_path, capsys, args, match):
+    assert main([*args, "-c", "fixed_vsc", "--no-progress", "--out", str(tmp_path)]) == 2
+    assert match in capsys.readouterr().err
+
+
+def test_bad_policy_folders_exit_2_with_a_message(tmp_path, capsys):
+    from agents.actor import MlpActor
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "residual.yml").write_text("algo: ppo\nscale: 20.0\n")
+    MlpActor([np.zeros((2, 13))], [np.zeros(2)]).save(run / "actor.safetensors")
+    assert main(["--policy", str(run), "--no-progress", "--out", str(tmp_path / "o")]) == 2
+    assert "lacks base" in capsys.readouterr().err
+    (run / "residual.yml").write_text("algo: ppo\nbase: adaptive_vsc\nscale: 20.0\n")
+    (run / "actor.safetensors").write_bytes(b"")  # empty
+    assert main(["--policy", str(run), "--no-progress", "--out", str(tmp_path / "o")]) == 2
+    assert "not a readable actor file" in capsys.readouterr().err

@@ -213,3 +213,36 @@ def test_user_and_array_references():
         UserReference(lambda t: (0.0, float("nan"), 0.0, 1.0))(0.0)
     with pytest.raises(ValueError, match="strictly increase"):
         ArrayReference(t[::-1], t, t, t, t)
+
+
+def test_bad_actions_numbers_and_overflow_give_clear_outcomes():
+    """Masked actions raise; NumPy scalars are accepted as a control period and a bool is not;
+    stepping after the end warns; arithmetic that overflows ends the episode as non_finite."""
+    import copy
+    import warnings
+
+    import gymnasium as gym
+
+    from crobot_gym.model import ArmParams
+
+    env = gym.make("ConstrainedArm-v0", control_period=np.float32(0.002)).unwrapped
+    assert env.dt == pytest.approx(0.002)
+    with pytest.raises(ValueError, match="positive finite number"):
+        gym.make("ConstrainedArm-v0", control_period=True)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="masked"):
+        env.step(np.ma.masked_array([0.0, 0.0], mask=[True, False]))
+    clone = copy.deepcopy(env)  # a copy in the same state, not an unreset env
+    np.testing.assert_array_equal(clone.step(np.zeros(2))[0], env.step(np.zeros(2))[0])
+    short = gym.make("ConstrainedArm-v0", duration=0.004).unwrapped
+    short.reset(seed=0)
+    short.step(np.zeros(2))
+    assert short.step(np.zeros(2))[3]  # truncated
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        short.step(np.zeros(2))
+    assert any("after the episode ended" in str(w.message) for w in caught)
+    huge = gym.make("ConstrainedArm-v0", params=ArmParams.paper().replace(g=1e30), nominal_params=ArmParams.paper()).unwrapped
+    huge.reset(seed=0)
+    *_, terminated, _, info = huge.step(np.zeros(2))
+    assert terminated and info["termination"] == "non_finite" and np.all(np.isfinite(huge._obs))

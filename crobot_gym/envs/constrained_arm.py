@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import gymnasium as gym
@@ -193,6 +194,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
 
         self._ref = None
         self._k = 0
+        self._done = False
         self._meas = np.zeros(5)
         self._lam_true = 0.0
         self._obs = np.zeros(len(OBS_NAMES))
@@ -214,6 +216,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         q1 = sc.initial_q1 if sc.initial_q1 is not None else self._ref(0.0)[0]
         self.backend.reset(q1, sc.initial_qd1)
         self._k = 0
+        self._done = False
         self._lam_true = 0.0  # "the initial constraint force is assumed as f2 = 0"
         self._meas = self._pert.sense(0, 0, self._true_measurement())
         self._obs = observation(self._meas, self._ref(0.0))
@@ -225,6 +228,10 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     def step(self, action):
         if self._ref is None:
             raise RuntimeError("Call reset() before step().")
+        if isinstance(action, np.ma.MaskedArray):
+            raise ValueError("action must be a plain array of two joint torques [N m], not a masked array.")
+        if self._done:
+            gym.logger.warn("step() called after the episode ended (terminated or truncated); call reset() first.")
         u = np.asarray(action)
         if u.shape != (2,) or u.dtype.kind not in "fiu":
             raise ValueError(f"action must be two real joint torques [N m] of shape (2,), got {u.dtype} of shape {u.shape}.")
@@ -241,12 +248,17 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
 
         backend = self.backend
         prev, prev_lam = backend.get_state(), self._lam_true
-        with np.errstate(all="ignore"):
-            lam = backend.step(u1, u2, self._torque_fn)
+        try:
+            with np.errstate(all="ignore"):
+                lam = backend.step(u1, u2, self._torque_fn)
+            q1, q2, qd1, qd2 = backend.joint_state()
+            finite = math.isfinite(lam) and math.isfinite(q1) and math.isfinite(q2) and math.isfinite(qd1) and math.isfinite(qd2)
+        except (ZeroDivisionError, OverflowError, ValueError):
+            # Python floats raise where arrays give inf or nan (a division by zero, cos(inf)): the
+            # arithmetic overflowed, which ends the episode as a non-finite state does.
+            finite = False
         self._k += 1
         t = self._k * self.dt
-        q1, q2, qd1, qd2 = backend.joint_state()
-        finite = math.isfinite(lam) and math.isfinite(q1) and math.isfinite(q2) and math.isfinite(qd1) and math.isfinite(qd2)
         if not finite:
             backend.set_state(prev)
             lam = prev_lam
@@ -287,9 +299,18 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         }
         self._obs = obs
         self._last_info = info
+        self._done = termination is not None or truncated
         if self.render_mode == "human":
             self.render()
         return obs.copy(), r_track + r_force + r_torque, termination is not None, truncated, info
+
+    def __deepcopy__(self, memo):
+        """A copy in the same state (EzPickle's pickling would rebuild it unreset)."""
+        new = type(self).__new__(type(self))
+        memo[id(self)] = new
+        for k, v in self.__dict__.items():
+            setattr(new, k, copy.deepcopy(v, memo))
+        return new
 
     def _true_measurement(self) -> np.ndarray:
         return np.array([*self.backend.joint_state(), self._lam_true])
