@@ -38,8 +38,11 @@ VALIDATION_SEEDS = (0, 1)
 def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict:
     """The block for ``env_id`` of an rl-zoo3 hyperparameter file."""
     path = Path(path)
-    data = yaml.safe_load(path.read_text())
-    if not isinstance(data, dict) or env_id not in data:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML ({exc}).") from exc
+    if not isinstance(data, dict) or env_id not in data or not isinstance(data[env_id], dict):
         raise ValueError(f"{path}: no hyperparameters for {env_id!r} (an rl-zoo3 file keyed by env id).")
     return copy.deepcopy(data[env_id])
 
@@ -252,8 +255,25 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
         kwargs = dict(cfg["algo_kwargs"])
         if "train_freq" in kwargs and isinstance(kwargs["train_freq"], list):
             kwargs["train_freq"] = tuple(kwargs["train_freq"])
-        model = Algo(cfg["policy"], env, seed=cfg["seed"], device="cpu", verbose=verbose,
-                     tensorboard_log=str(run / "tb"), **kwargs)  # fmt: skip
+        import inspect
+
+        known = set(inspect.signature(Algo.__init__).parameters) - {"self", "policy", "env"}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise ValueError(f"{cfg.get('conf_file', 'the hyperparameters')}: unknown {cfg['algo'].upper()} argument(s) "
+                             f"{', '.join(unknown)}; {Algo.__name__} takes {', '.join(sorted(known))}.")  # fmt: skip
+        params = inspect.signature(Algo.__init__).parameters
+        for k, v in kwargs.items():  # a number where SB3's default is one (SB3 would fail only in learn())
+            default = params[k].default
+            if isinstance(default, (int, float)) and not isinstance(default, bool):
+                if isinstance(v, bool) or not isinstance(v, (int, float)):
+                    raise ValueError(f"{cfg.get('conf_file', 'the hyperparameters')}: {k} must be a number, got {v!r}.")
+        try:
+            model = Algo(cfg["policy"], env, seed=cfg["seed"], device="cpu", verbose=verbose,
+                         tensorboard_log=str(run / "tb"), **kwargs)  # fmt: skip
+        except (TypeError, ValueError, AssertionError) as exc:
+            raise ValueError(f"{cfg.get('conf_file', 'the hyperparameters')}: {Algo.__name__} refuses them: "
+                             f"{type(exc).__name__}: {exc}") from exc  # fmt: skip
     remaining = cfg["timesteps"] - model.num_timesteps
     if remaining <= 0:
         print(f"crobot-train: {run} already has {model.num_timesteps} >= {cfg['timesteps']} steps", file=sys.stderr)
@@ -323,7 +343,11 @@ def main(argv: list[str] | None = None) -> int:
         except (ValueError, OSError) as exc:
             print(f"crobot-train: {exc}", file=sys.stderr)
             return 2
-    train(cfg, resume=bool(args.resume), progress=not args.no_progress, verbose=args.verbose, argv=argv)
+    try:
+        train(cfg, resume=bool(args.resume), progress=not args.no_progress, verbose=args.verbose, argv=argv)
+    except ValueError as exc:
+        print(f"crobot-train: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -19,6 +19,10 @@ from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle
 from crobot_gym.references import paper_reference, random_reference
 
+#: Longest episode a scenario may have [s]: an hour (1.8 M steps of 2 ms). A reference is
+#: sampled for the whole episode at reset, so an unbounded duration would never finish it.
+MAX_DURATION = 3600.0
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -63,6 +67,17 @@ class Scenario:
     description: str = ""
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and self.name):
+            raise ValueError(f"Scenario.name must be a non-empty string, got {self.name!r}.")
+        if not isinstance(self.description, str):
+            raise ValueError(f"Scenario.description must be a string, got {self.description!r}.")
+        for key in ("initial_q1", "initial_qd1"):
+            v = getattr(self, key)
+            if v is None and key == "initial_q1":
+                continue
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+                raise ValueError(f"Scenario.{key} must be a finite number [rad, rad/s]" + (" or None" if key == "initial_q1" else "") + f", got {v!r}.")
+            object.__setattr__(self, key, float(v))
         for key in ("duration", "control_period", "torque_limit"):
             v = getattr(self, key)
             # Any real number (NumPy scalars too), but not a bool: True is no control period.
@@ -70,6 +85,8 @@ class Scenario:
                 raise ValueError(f"Scenario.{key} must be a positive finite number, got {v!r}.")
             object.__setattr__(self, key, float(v))
         object.__setattr__(self, "perturbations", tuple(self.perturbations))
+        if self.duration > MAX_DURATION:
+            raise ValueError(f"Scenario.duration must be at most {MAX_DURATION:g} s (an hour of 2 ms steps), got {self.duration!r}.")
         if self.episode_seeds is not None:
             lo, hi = self.episode_seeds
             if not (isinstance(lo, int) and isinstance(hi, int) and 0 <= lo < hi):

@@ -307,3 +307,32 @@ def test_a_fresh_run_into_a_used_folder_needs_force(tmp_path, capsys):
     (run / "best_model.zip").write_bytes(b"stale")
     assert main([*args, "--force"]) == 0
     assert (run / "best_model.zip").read_bytes() != b"stale"  # the old best model did not survive
+
+
+@pytest.mark.parametrize("extra, match", [("learning_rat: 0.001", "unknown PPO argument"), ("n_epochs: many", "n_epochs must be a number")])
+def test_bad_hyperparameter_files_exit_2(tmp_path, capsys, extra, match):
+    from agents.train import main
+
+    conf = tmp_path / "ppo.yml"
+    conf.write_text((ROOT / "agents" / "hyperparams" / "ppo.yml").read_text() + f"  {extra}\n")
+    args = ["--conf-file", str(conf), "--timesteps", "64", "--n-envs", "2", "--out", str(tmp_path / "run"), "--no-progress"]
+    assert main(args) == 2
+    assert match in capsys.readouterr().err
+
+
+def test_sigterm_saves_the_model_like_ctrl_c(tmp_path):
+    import signal
+    import time as _time
+
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "agents.train", "--algo", "ppo", "--timesteps", "10000000", "--n-envs", "2",
+           "--out", str(run), "--no-progress", "--eval-freq", "100000000", "--checkpoint-freq", "100000000"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    deadline = _time.time() + 60
+    while _time.time() < deadline and not (run / "tb").exists():
+        _time.sleep(0.2)
+    _time.sleep(2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-2000:]
+    assert (run / "interrupted.zip").is_file() and (run / "vecnormalize.pkl").is_file()

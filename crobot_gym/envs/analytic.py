@@ -53,6 +53,9 @@ def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int,
     return q, v, lam, terms
 
 
+#: Most RK4 substeps per control period (two are accurate to 1e-9 of the metrics already).
+MAX_SUBSTEPS = 100
+
 _EXTRA = {"penetration": 0.0, "in_contact": True}
 
 
@@ -68,8 +71,8 @@ class AnalyticBackend:
     name = "analytic"
 
     def __init__(self, model: ConstrainedModel, control_period: float, n_substeps: int = 2):
-        if not (isinstance(n_substeps, int) and n_substeps >= 1):
-            raise ValueError(f"n_substeps must be an integer >= 1, got {n_substeps!r}.")
+        if not (isinstance(n_substeps, int) and not isinstance(n_substeps, bool) and 1 <= n_substeps <= MAX_SUBSTEPS):
+            raise ValueError(f"n_substeps must be an integer from 1 to {MAX_SUBSTEPS}, got {n_substeps!r}.")
         self.model = model
         self.dt = float(control_period)
         self.n_substeps = n_substeps

@@ -9,13 +9,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from gymnasium import spaces
 
 from crobot_gym.model.constrained import ConstrainedModel
+from crobot_gym.model.params import ArmParams
+from crobot_gym.model.surfaces import Circle
 from crobot_gym.policy import OBS_NAMES, ControlContext
 from crobot_gym.references import as_reference_spec
 from crobot_gym.scenarios import Scenario, resolve_members
@@ -111,6 +115,19 @@ class Task:
         return spaces.Box(-np.inf, np.inf, shape=(len(OBS_NAMES),), dtype=np.float64)
 
 
+def _as(cls, value, name: str):
+    """``value`` as a ``cls`` (a ``cls``, a mapping of its fields, or None)."""
+    if value is None or isinstance(value, cls):
+        return value
+    if isinstance(value, Mapping):
+        try:
+            return cls(**value)
+        except TypeError as exc:
+            fields = ", ".join(f.name for f in dataclasses.fields(cls))
+            raise ValueError(f"{name}: {exc}; {cls.__name__}'s fields are {fields}.") from exc
+    raise ValueError(f"{name} must be a {cls.__name__} (or a mapping of its fields), got {type(value).__name__} {value!r}.")
+
+
 _SHARED = ("nominal", "nominal_surface", "surface", "control_period", "torque_limit", "duration")
 
 
@@ -118,7 +135,12 @@ def make_task(scenario: str | Scenario = "paper", *, params=None, nominal_params
               duration=None, control_period=None, torque_limit=None, reward_weights=None,
               max_tracking_error: float = math.radians(45.0), max_joint_speed: float = 50.0,
               terminate_on_contact_loss: bool = False) -> Task:  # fmt: skip
-    """Resolve the env's keyword arguments (see :class:`~crobot_gym.envs.ConstrainedArmEnv`)."""
+    """Resolve the env's keyword arguments (see :class:`~crobot_gym.envs.ConstrainedArmEnv`).
+
+    ``params``, ``nominal_params``, ``surface`` and ``reward_weights`` take their dataclass or a
+    mapping of its fields; anything else raises ``ValueError`` naming what is expected."""
+    params, nominal_params = _as(ArmParams, params, "params"), _as(ArmParams, nominal_params, "nominal_params")
+    surface, reward_weights = _as(Circle, surface, "surface"), _as(RewardWeights, reward_weights, "reward_weights")
     members = resolve_members(scenario)
     overrides = {
         "plant": params, "nominal": nominal_params, "surface": surface,

@@ -30,13 +30,15 @@ from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector.utils import batch_space
 
-from crobot_gym.envs.analytic import integrate
+from crobot_gym.envs.analytic import MAX_SUBSTEPS, integrate
 from crobot_gym.envs.task import TERMINATIONS, make_task, observation, reward_terms, termination_code
 from crobot_gym.model.constrained import StackedModel
 from crobot_gym.perturbations import EpisodePerturbations
 from crobot_gym.references import reference_table
 
 _TERMINATION_NAMES = np.array(TERMINATIONS, dtype=object)
+#: Largest per-arm reference table the batched env allocates [bytes] (8 bytes x 4 references x steps x arms).
+MAX_TABLE_BYTES = 2**30
 
 
 def _put(infos: dict, key: str, values, mask: np.ndarray) -> None:
@@ -106,8 +108,8 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             raise ValueError("The batched env does not render; render one ConstrainedArmEnv instead.")
         if autoreset_mode not in ("next_step", "same_step"):
             raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}.")
-        if not (isinstance(n_substeps, int) and n_substeps >= 1):
-            raise ValueError(f"n_substeps must be an integer >= 1, got {n_substeps!r}.")
+        if not (isinstance(n_substeps, int) and not isinstance(n_substeps, bool) and 1 <= n_substeps <= MAX_SUBSTEPS):
+            raise ValueError(f"n_substeps must be an integer from 1 to {MAX_SUBSTEPS}, got {n_substeps!r}.")
         self.task = task = make_task(**kwargs)
         n = self.num_envs = int(num_envs)
         self.autoreset_mode = autoreset_mode
@@ -160,6 +162,13 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             self._shared[m] = (ref, row)
         else:
             if self._own_offset is None:
+                size = self.num_envs * (self.n_steps + 1) * 4 * 8
+                if size > MAX_TABLE_BYTES:
+                    raise ValueError(
+                        f"{self.num_envs} arms with random references need {size / 2**30:.1f} GiB of reference tables "
+                        f"(one per arm, {self.n_steps + 1} steps); the limit is {MAX_TABLE_BYTES / 2**30:.0f} GiB. "
+                        "Use fewer arms or shorter episodes."
+                    )
                 self._own_offset = len(self._refs)
                 self._refs = np.concatenate([self._refs, np.zeros((self.num_envs, self.n_steps + 1, 4))])
             row = self._own_offset + i
