@@ -212,3 +212,18 @@ def test_mjcf_printer(capsys):
     main(["--surface-model", "contact"])
     xml = capsys.readouterr().out
     assert mujoco.MjModel.from_xml_string(xml).ngeom >= 4
+
+
+def test_mujoco_warnings_end_the_episode_and_write_no_log_file(tmp_path, monkeypatch):
+    """A torque past MuJoCo's limit makes it zero the control (mjWARN_BADCTRL): the episode ends
+    with a reason instead of running on, and MUJOCO_LOG.TXT is not written in the working directory."""
+    import warnings
+
+    monkeypatch.chdir(tmp_path)
+    env = gym.make("ConstrainedArm-v0", backend="mujoco", torque_limit=1e30).unwrapped
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        *_, terminated, _, info = env.step(np.array([1e20, 0.0]))
+    assert terminated and info["termination"] == "simulator_warning" and info["simulator_warning"] == "mjWARN_BADCTRL"
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

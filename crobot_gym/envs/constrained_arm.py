@@ -88,7 +88,9 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     time limit). Termination, with ``info["termination"]`` saying why, when the tracking error
     exceeds ``max_tracking_error`` (``"tracking_error"``), a joint speed exceeds
     ``max_joint_speed`` (``"joint_speed"``), or the state stops being finite
-    (``"non_finite"``: the last finite observation is returned), or, with
+    (``"non_finite"``: the last finite observation is returned; also where the arithmetic
+    overflows), MuJoCo raises a warning (bad control, bad acceleration and the state reset it
+    then makes, bad state: ``"simulator_warning"``, named in ``info["simulator_warning"]``), or, with
     ``terminate_on_contact_loss=True`` on the ``contact`` surface, when the end-effector lifts
     off the drum (``"contact_lost"``). Otherwise ``info["termination"]`` is ``None``; by
     default a lift-off does not end the episode: the force sensor reads ``lambda = 0``,
@@ -275,6 +277,8 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         extra = backend.extra_info()
         code = termination_code(finite, e_m, qd1, qd2, self.max_tracking_error, self.max_joint_speed,
                                 extra["in_contact"], self.terminate_on_contact_loss)  # fmt: skip
+        if code == 0 and getattr(backend, "warning", None):  # MuJoCo zeroed the control or reset the state
+            code = TERMINATIONS.index("simulator_warning")
         termination = TERMINATIONS[code]
         truncated = termination is None and self._k >= self.n_steps
         psi, scale = self.plant.residual_and_force_scale(q1, q2)
@@ -297,6 +301,8 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             "reward_torque": r_torque,
             "termination": termination,
         }
+        if getattr(backend, "warning", None):
+            info["simulator_warning"] = backend.warning
         self._obs = obs
         self._last_info = info
         self._done = termination is not None or truncated

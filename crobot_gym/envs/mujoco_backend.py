@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import gymnasium as gym
 import numpy as np
 
 from crobot_gym.model.constrained import ConstrainedModel
@@ -40,7 +41,15 @@ def _import_mujoco():
             'The MuJoCo backend needs the mujoco package: pip install "crobot-gym[mujoco]" '
             '(the analytic backend, backend="analytic", works without it).'
         ) from exc
+    if mujoco.get_mju_user_warning() is None:
+        # MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working directory;
+        # route its warnings to Gymnasium's logger instead (the env also ends the episode on them).
+        mujoco.set_mju_user_warning(lambda msg: gym.logger.warn(f"MuJoCo: {msg}"))
     return mujoco
+
+
+#: MuJoCo's data warnings that end an episode (the simulation is no longer the arm's).
+_FATAL_WARNINGS = ("mjWARN_BADCTRL", "mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
 
 
 @dataclass(frozen=True)
@@ -210,10 +219,15 @@ class MujocoBackend:
         mujoco.mj_forward(self.mjmodel, self.data)
         self.lam = 0.0
         self._k = 0
+        self.warning = None
 
     def step(self, u1: float, u2: float, torque_fn=None) -> float:
-        """One control period; ``torque_fn(t, q1, q2, qd1, qd2)`` is applied every physics step."""
+        """One control period; ``torque_fn(t, q1, q2, qd1, qd2)`` is applied every physics step.
+
+        ``self.warning`` names the MuJoCo warning raised in the period (bad control, bad
+        acceleration and the state reset MuJoCo then makes, bad position or velocity), or is None."""
         d = self.data
+        before = [d.warning[int(getattr(self._mujoco.mjtWarning, w))].number for w in _FATAL_WARNINGS]
         d.ctrl[:] = (u1, u2)
         h = self.mj.timestep
         for j in range(self.n_substeps):
@@ -222,6 +236,8 @@ class MujocoBackend:
                 d.qfrc_applied[:] = torque_fn(self._k * self._dt + j * h, qp[0], qp[1], qv[0], qv[1])
             self._mujoco.mj_step(self.mjmodel, d)
         self._k += 1
+        after = [d.warning[int(getattr(self._mujoco.mjtWarning, w))].number for w in _FATAL_WARNINGS]
+        self.warning = next((w for w, a, b in zip(_FATAL_WARNINGS, after, before) if a > b), None)
         # mj_step leaves qfrc_constraint of the state it started from: recompute at the end.
         self._mujoco.mj_forward(self.mjmodel, d)
         self.lam = self._read_lambda()

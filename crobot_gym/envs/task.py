@@ -25,7 +25,7 @@ from crobot_gym.references import as_reference_spec
 from crobot_gym.scenarios import Scenario, resolve_members
 
 #: ``info["termination"]`` by code: 0 is a running episode.
-TERMINATIONS = (None, "non_finite", "tracking_error", "joint_speed", "contact_lost")
+TERMINATIONS = (None, "non_finite", "tracking_error", "joint_speed", "contact_lost", "simulator_warning")
 _RAD2DEG = 180.0 / math.pi
 
 
