@@ -22,6 +22,8 @@ from crobot_gym.references import paper_reference, random_reference
 #: Longest episode a scenario may have [s]: an hour (1.8 M steps of 2 ms). A reference is
 #: sampled for the whole episode at reset, so an unbounded duration would never finish it.
 MAX_DURATION = 3600.0
+#: Most control periods an episode may have (ten million: 5.6 hours of 2 ms steps).
+MAX_STEPS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -85,6 +87,12 @@ class Scenario:
                 raise ValueError(f"Scenario.{key} must be a positive finite number, got {v!r}.")
             object.__setattr__(self, key, float(v))
         object.__setattr__(self, "perturbations", tuple(self.perturbations))
+        steps = self.duration / self.control_period
+        if not (math.isfinite(steps) and steps <= MAX_STEPS):
+            raise ValueError(
+                f"Scenario: {self.duration!r} s at a control period of {self.control_period!r} s is {steps:.3g} steps; "
+                f"an episode may have at most {MAX_STEPS:.0e}. Use a longer control period or a shorter episode."
+            )
         if self.duration > MAX_DURATION:
             raise ValueError(f"Scenario.duration must be at most {MAX_DURATION:g} s (an hour of 2 ms steps), got {self.duration!r}.")
         if self.episode_seeds is not None:
@@ -122,8 +130,11 @@ class Scenario:
         lo, hi = self.episode_seeds
         if seed is None:
             seed = int(np_random.integers(0, hi - lo))
-        if not 0 <= seed < hi - lo:
-            raise ValueError(f"Scenario {self.name!r} takes reset seeds in [0, {hi - lo}), got {seed}.")
+        seed = int(seed)
+        if seed < 0:
+            raise ValueError(f"Scenario {self.name!r}: reset seeds are integers >= 0, got {seed}.")
+        if seed >= hi - lo:  # any seed works: a larger one is hashed into the range (still disjoint)
+            seed = int(np.random.SeedSequence(seed).generate_state(1, np.uint64)[0] % (hi - lo))
         return np.random.default_rng(lo + seed), lo + seed
 
 

@@ -203,8 +203,12 @@ def test_train_and_test_families_do_not_overlap():
         o2, i2 = train_env.reset(seed=seed)
         assert i1["episode_seed"] == TEST_SEEDS[0] + seed and i2["episode_seed"] == seed
         assert not np.array_equal(o1, o2)
-    with pytest.raises(ValueError, match=r"takes reset seeds in \[0, 1000000\)"):
-        test_env.reset(seed=TEST_SEEDS[1])
+    # Any seed works (what rl-zoo3 and make_vec_env pass): a large one is hashed into the range,
+    # so the families stay disjoint, and the same seed gives the same episode.
+    for big in (TEST_SEEDS[1], 2694063769, 2**63):
+        _, info = test_env.reset(seed=big)
+        assert TEST_SEEDS[0] <= info["episode_seed"] < TEST_SEEDS[1]
+        assert test_env.reset(seed=big)[1]["episode_seed"] == info["episode_seed"]
 
 
 def test_family_members_must_share_what_controllers_are_told():
