@@ -328,6 +328,16 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    for name in ("timesteps", "n_envs", "eval_freq", "checkpoint_freq"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            print(f"crobot-train: --{name.replace('_', '-')} must be at least 1, got {v}", file=sys.stderr)
+            return 2
+    from agents.residual import MAX_SCALE
+
+    if args.scale is not None and not (0 < args.scale <= MAX_SCALE):
+        print(f"crobot-train: --scale must be in (0, {MAX_SCALE:g}] N m, got {args.scale}", file=sys.stderr)
+        return 2
     if args.resume and not args.trust_pickle:
         print(f"crobot-train: --resume {args.resume} loads SB3 zips and pickles, which can run code; pass "
               "--trust-pickle if you made this run or trust it.", file=sys.stderr)  # fmt: skip

@@ -15,6 +15,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from gymnasium.error import DependencyNotInstalled
+
 from crobot_gym.evaluation import (
     BACKENDS,
     ENGINES,
@@ -215,6 +217,9 @@ def main(argv: list[str] | None = None) -> int:
         result = evaluate(policies, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
                           keep_rollouts=False if args.no_figures else "first_seed", on_record=on_record,
                           engine=args.engine, workers=args.workers, ray_address=args.ray)  # fmt: skip
+    except DependencyNotInstalled as exc:  # --ray without Ray, MuJoCo without mujoco
+        print(f"crobot-eval: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()

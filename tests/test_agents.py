@@ -143,6 +143,29 @@ def test_ctrl_c_saves_the_model(tmp_path, monkeypatch):
     assert exc.value.code == 130 and (tmp_path / "run" / "interrupted.zip").is_file()
 
 
+def test_an_interrupted_sac_run_keeps_its_replay_buffer_and_resumes_with_it(tmp_path, monkeypatch):
+    from stable_baselines3 import SAC
+
+    from agents.train import train
+
+    cfg = {**_small_cfg(tmp_path, 256), "algo": "sac",
+           "algo_kwargs": {"learning_starts": 16, "batch_size": 16, "buffer_size": 1000, "train_freq": 1}}  # fmt: skip
+    real_learn = SAC.learn
+
+    def interrupt(self, total_timesteps, *a, **k):
+        real_learn(self, 64, *a, **k)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(SAC, "learn", interrupt)
+    with pytest.raises(SystemExit):
+        train(cfg, progress=False, argv=[])
+    buf = tmp_path / "run" / "interrupted_replay_buffer.pkl"
+    assert buf.is_file()
+    monkeypatch.setattr(SAC, "learn", real_learn)
+    model = train(cfg, resume=True, progress=False, argv=[])
+    assert model.replay_buffer.size() >= 64  # the interrupted run's transitions came back
+
+
 def test_trained_run_evaluates_with_crobot_eval(tmp_path, capsys):
     from agents.train import train
     from crobot_gym.cli import main
@@ -336,3 +359,11 @@ def test_sigterm_saves_the_model_like_ctrl_c(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err[-2000:]
     assert (run / "interrupted.zip").is_file() and (run / "vecnormalize.pkl").is_file()
+
+
+@pytest.mark.parametrize("args", [["--timesteps", "0"], ["--n-envs", "0"], ["--scale", "500"], ["--eval-freq", "-1"]])
+def test_bad_training_arguments_exit_2(tmp_path, capsys, args):
+    from agents.train import main
+
+    assert main([*args, "--out", str(tmp_path / "run")]) == 2
+    assert "crobot-train:" in capsys.readouterr().err and not (tmp_path / "run").exists()

@@ -246,3 +246,13 @@ def test_bad_actions_numbers_and_overflow_give_clear_outcomes():
     huge.reset(seed=0)
     *_, terminated, _, info = huge.step(np.zeros(2))
     assert terminated and info["termination"] == "non_finite" and np.all(np.isfinite(huge._obs))
+
+
+@pytest.mark.parametrize("action", [np.zeros((1, 2)), np.zeros((2, 1)), np.zeros(3), np.array([1 + 1j, 0]), np.array(["a", "b"])])
+def test_actions_of_the_wrong_shape_or_type_raise(action):
+    import gymnasium as gym
+
+    env = gym.make("ConstrainedArm-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape \\(2,\\)"):
+        env.step(action)
