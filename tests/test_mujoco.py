@@ -227,3 +227,36 @@ def test_mujoco_warnings_end_the_episode_and_write_no_log_file(tmp_path, monkeyp
         *_, terminated, _, info = env.step(np.array([1e20, 0.0]))
     assert terminated and info["termination"] == "simulator_warning" and info["simulator_warning"] == "mjWARN_BADCTRL"
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_contact_multiplier_with_friction_reads_the_whole_pyramid():
+    """With friction (condim 3, pyramidal cone) the drum's normal force is the sum of the
+    pyramid's edge forces: lambda = F_n / |grad phi| and the contact flag follow it even when the
+    first edge carries nothing (the old reading gave lambda = 0 and no contact there). Without
+    friction lambda still equals the joint-space projection of qfrc_constraint."""
+    env = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact",
+                   mujoco_params=MujocoParams(friction=0.5)).unwrapped  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    ctrl = CONTROLLERS["fixed_vsc"](env.control_context)
+    r = env.plant.surface.radius
+    first_edge_empty = 0
+    for _ in range(60):
+        obs, *_, info = env.step(ctrl(obs))
+        d = env.backend.data
+        edges = [d.efc_force[c.efc_address:c.efc_address + 2 * (c.dim - 1)] for c in (d.contact[i] for i in range(d.ncon))]
+        normal = float(sum(e.sum() for e in edges))
+        assert info["in_contact"] == (normal > 0)
+        # |grad phi| at the end-effector is 2 |p - c|, which the soft contact's penetration
+        # (below 1e-3 r here) keeps just under 2 r: hence the relative 1e-3.
+        assert info["lambda"] == pytest.approx(normal / (2 * r), rel=1e-3, abs=1e-9)
+        first_edge_empty += int(normal > 0 and edges[0][0] == 0.0)
+    assert first_edge_empty > 0  # the case the old reading got wrong occurred
+    free = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact").unwrapped
+    obs, _ = free.reset(seed=0)
+    ctrl = CONTROLLERS["fixed_vsc"](free.control_context)
+    for _ in range(50):
+        obs, *_, info = free.step(ctrl(obs))
+        b = free.backend
+        J1, J2 = b.model.jacobian(*b.q)
+        f = b.data.qfrc_constraint
+        assert info["lambda"] == pytest.approx((J1 * f[0] + J2 * f[1]) / (J1 * J1 + J2 * J2), rel=1e-9, abs=1e-9)

@@ -200,6 +200,7 @@ class MujocoBackend:
         self.data = mujoco.MjData(self.mjmodel)
         self._ee_site = mujoco.mj_name2id(self.mjmodel, mujoco.mjtObj.mjOBJ_SITE, "ee")
         self._drum = mujoco.mj_name2id(self.mjmodel, mujoco.mjtObj.mjOBJ_GEOM, "drum")
+        self._force6 = np.zeros(6)
         self.lam = 0.0
         self.in_contact = surface_model == "bilateral"
 
@@ -275,12 +276,22 @@ class MujocoBackend:
     def _read_lambda(self) -> float:
         d = self.data
         if self.surface_model == "contact":
-            self.in_contact = any(
-                self._drum in (d.contact[i].geom1, d.contact[i].geom2) and d.efc_force[d.contact[i].efc_address] != 0.0
-                for i in range(d.ncon)
-            )
+            # The drum's normal force from MuJoCo's contact force in the contact frame (normal
+            # first), whatever the cone: with friction (condim 3) a pyramid of several efc rows
+            # carries it, and its first row alone can be 0 while the arm presses.
+            normal = 0.0
+            for i in range(d.ncon):
+                c = d.contact[i]
+                if self._drum in (c.geom1, c.geom2):
+                    self._mujoco.mj_contactForce(self.mjmodel, d, i, self._force6)
+                    normal += self._force6[0]
+            self.in_contact = normal > 0.0
             if not self.in_contact:
                 return 0.0
+            # lambda grad(phi) is the force on the end-effector: lambda = F_n / |grad phi| (the
+            # joint-space projection of qfrc_constraint would mix in the friction's torque).
+            gx, gy = self.model.surface.grad(*self.model.arm.forward_kinematics(*self.q))
+            return float(normal / math.hypot(gx, gy))
         q1, q2 = self.q
         J1, J2 = self.model.jacobian(q1, q2)
         f = d.qfrc_constraint
