@@ -111,7 +111,8 @@ def test_bad_gains():
 def test_unknown_names_list_the_known_ones():
     with pytest.raises(ValueError, match="Known: adaptive_vsc, computed_torque, fixed_vsc, pd_gravity"):
         get_policy_factory("nope")
-    with pytest.raises(ValueError, match="Known scenarios: delay, .*paper.* Families: all, test, train"):
+    # Other tests register scenarios of their own: match the suite's names wherever they sort.
+    with pytest.raises(ValueError, match="Known scenarios: .*delay, .*paper.* Families: all, test, train"):
         evaluate(["fixed_vsc"], scenarios=["nope"])
 
 
