@@ -331,11 +331,6 @@ class _Impulse(Runtime):
     def torque(self, idx, t, q1, q2, qd1, qd2):
         t0, s = self.start[idx], self.sign[idx]
         w = self.p.width
-        if isinstance(idx, (int, np.integer)):
-            for j in range(t0.shape[0]):
-                if t0[j] <= t < t0[j] + w:
-                    return s[j] * self.a, s[j] * self.b
-            return 0.0, 0.0
         sgn = np.zeros(np.shape(t))
         for j in range(t0.shape[-1] - 1, -1, -1):  # backwards: where pulses overlap, the first one wins
             start = t0[..., j]

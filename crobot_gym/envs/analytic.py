@@ -124,10 +124,8 @@ class AnalyticBackend:
 
     def joint_state(self) -> tuple[float, float, float, float]:
         """``(q1, q2, q1', q2')`` [rad, rad/s]."""
-        q1, v = self.q1, self.qd1
-        q2 = float(self.model.sigma(q1))
-        J1, J2 = self.model.jacobian(q1, q2)
-        return q1, q2, v, float(-J1 / J2 * v)
+        q2, qd2 = self.model.dependent_state(self.q1, self.qd1)
+        return self.q1, float(q2), self.qd1, float(qd2)
 
     @property
     def q(self) -> tuple[float, float]:
@@ -137,6 +135,4 @@ class AnalyticBackend:
     @property
     def qd(self) -> tuple[float, float]:
         """Joint velocities [rad/s]."""
-        q1, q2 = self.q
-        J1, J2 = self.model.jacobian(q1, q2)
-        return self.qd1, float(-J1 / J2 * self.qd1)
+        return self.qd1, float(self.model.dependent_state(self.q1, self.qd1)[1])

@@ -212,11 +212,11 @@ class MujocoBackend:
                 f"The initial angle q1 = {math.degrees(q1):.2f} deg puts the end-effector out of "
                 "reach of the surface; start inside the reachable arc."
             )
-        J1, J2 = self.model.jacobian(q1, q2)
+        qd2 = self.model.dependent_state(q1, qd1)[1]
         mujoco = self._mujoco
         mujoco.mj_resetData(self.mjmodel, self.data)
         self.data.qpos[:] = (q1, q2)
-        self.data.qvel[:] = (qd1, -J1 / J2 * qd1)
+        self.data.qvel[:] = (qd1, qd2)
         mujoco.mj_forward(self.mjmodel, self.data)
         self.lam = 0.0
         self._k = 0

@@ -257,11 +257,9 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
 
     def _true(self, idx: np.ndarray, m: int) -> np.ndarray:
         """The true measurement ``[q1, q2, q1', q2', lambda]`` of arms ``idx`` (member ``m``)."""
-        plant = self.plants[m]
         q1, qd1 = self.q1[idx], self.qd1[idx]
-        q2 = plant.sigma(q1)
-        J1, J2 = plant.jacobian(q1, q2)
-        return np.column_stack([q1, q2, qd1, -J1 / J2 * qd1, self.lam[idx]])
+        q2, qd2 = self.plants[m].dependent_state(q1, qd1)
+        return np.column_stack([q1, q2, qd1, qd2, self.lam[idx]])
 
     def _observe(self) -> np.ndarray:
         return observation(self.meas, self._refs[self._ref_index, self.k])
@@ -300,16 +298,12 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             j = pos[idx]
             q, v, lm = ends[0][j], ends[1][j], ends[2][j]
             with np.errstate(all="ignore"):
-                s = plant.sigma(q)
-                J1, J2 = plant.jacobian(q, s)
-                vd2 = -J1 / J2 * v
+                s, vd2 = plant.dependent_state(q, v)
             ok = np.isfinite(q) & np.isfinite(s) & np.isfinite(v) & np.isfinite(vd2) & np.isfinite(lm)
             if not ok.all():  # the single env rolls a non-finite step back to its last finite state
                 self._terms_ok[idx[~ok]] = False
                 q, v, lm = np.where(ok, q, self.q1[idx]), np.where(ok, v, self.qd1[idx]), np.where(ok, lm, self.lam[idx])
-                s = plant.sigma(q)
-                J1, J2 = plant.jacobian(q, s)
-                vd2 = -J1 / J2 * v
+                s, vd2 = plant.dependent_state(q, v)
             k = self.k[idx]
             self.q1[idx], self.qd1[idx], self.lam[idx] = q, v, lm
             self.k[idx] = k + 1
@@ -392,9 +386,10 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
                 return q, v, lam
             self._terms_ok[:] = False
             out = [np.zeros(len(live)) for _ in range(3)]
-            at = {i: j for j, i in enumerate(live)}
+            pos = np.empty(self.num_envs, dtype=np.int64)
+            pos[live] = np.arange(len(live))
             for m, idx in groups:
-                j = np.array([at[i] for i in idx])
+                j = pos[idx]
                 res = integrate(self.plants[m], self.q1[idx], self.qd1[idx], u1[j], u2[j], dt, n_sub,
                                 self._perts[m].torque_fn(idx), k[j] * dt)  # fmt: skip
                 for o, r in zip(out, res[:3]):

@@ -95,6 +95,12 @@ class ConstrainedModel:
         """``q2 = sigma(q1)`` (4) [rad]."""
         return self.surface.sigma(self.params, q1)
 
+    def dependent_state(self, q1, qd1):
+        """``(q2, q2')`` on the manifold: ``q2 = sigma(q1)`` and ``q2' = -(J1/J2) q1'`` (``q' = L q1'``)."""
+        q2 = self.sigma(q1)
+        J1, J2 = self.jacobian(q1, q2)
+        return q2, -J1 / J2 * qd1
+
     def psi(self, q1, q2):
         """Constraint residual ``psi(q) = phi(p(q))`` (2) [m^2]."""
         return self.surface.phi(*self.arm.forward_kinematics(q1, q2))
@@ -252,6 +258,7 @@ class StackedModel:
         return q2 if np.shape(q1) == q2.shape else np.broadcast_to(q2, np.shape(q1))
 
     jacobian = ConstrainedModel.jacobian
+    dependent_state = ConstrainedModel.dependent_state
     _entries = ConstrainedModel._entries
     reduced_terms = ConstrainedModel.reduced_terms
     accelerate = staticmethod(ConstrainedModel.accelerate)
