@@ -33,12 +33,15 @@ class MlpActor:
         weights, biases: the layers, ``(out, in)`` and ``(out,)`` float64 each.
         activation: between hidden layers (``tanh``, ``relu``, ``identity``).
         squash: ``tanh`` on the output (SAC, TD3) or not (PPO).
+        steps: the environment steps the policy was trained for, when known (it names the
+            policy's row in tables: see :func:`agents.policies.load_policy_factory`).
     """
 
     weights: list
     biases: list
     activation: str = "tanh"
     squash: bool = False
+    steps: int | None = None
 
     def __post_init__(self) -> None:
         if self.activation not in _ACTIVATIONS:
@@ -106,7 +109,8 @@ class MlpActor:
                 raise ValueError(f"Cannot read a {type(m).__name__} layer of the actor.")
         if len(acts) > 1:
             raise ValueError(f"The actor mixes activations {sorted(acts)}; one is supported.")
-        return cls(weights, biases, acts.pop() if acts else "identity", squash)
+        steps = getattr(model, "num_timesteps", None)
+        return cls(weights, biases, acts.pop() if acts else "identity", squash, int(steps) if steps is not None else None)
 
     # ----------------------------------------------------------- safetensors
     def save(self, path: str | Path) -> None:
@@ -117,12 +121,19 @@ class MlpActor:
         tensors.update({f"layer{i}.bias": b for i, b in enumerate(self.biases)})
         meta = {"format": "crobot-gym MlpActor", "activation": self.activation, "squash": json.dumps(self.squash),
                 "layers": str(len(self.weights))}  # fmt: skip
+        if self.steps is not None:
+            meta["steps"] = str(int(self.steps))
         save_file(tensors, str(path), metadata=meta)
 
     @classmethod
     def load(cls, path: str | Path) -> MlpActor:
         """Read an actor written by :meth:`save`; a file that is not one raises ``ValueError``."""
-        from safetensors import SafetensorError, safe_open
+        try:
+            from safetensors import SafetensorError, safe_open
+        except ImportError as exc:
+            from gymnasium.error import DependencyNotInstalled
+
+            raise DependencyNotInstalled(f'Reading the actor {path} needs safetensors: pip install -e ".[policies]" in the crobot-gym folder (or the rl extra).') from exc
 
         try:
             with safe_open(str(path), framework="numpy") as f:
@@ -132,6 +143,9 @@ class MlpActor:
                 n = int(meta["layers"])
                 weights = [f.get_tensor(f"layer{i}.weight") for i in range(n)]
                 biases = [f.get_tensor(f"layer{i}.bias") for i in range(n)]
-                return cls(weights, biases, meta["activation"], json.loads(meta["squash"]))
-        except (SafetensorError, OSError, KeyError, json.JSONDecodeError) as exc:
+                steps = int(meta["steps"]) if "steps" in meta else None
+                return cls(weights, biases, meta["activation"], json.loads(meta["squash"]), steps)
+        except (SafetensorError, OSError, KeyError, ValueError, json.JSONDecodeError) as exc:
+            if isinstance(exc, ValueError) and str(exc).startswith(str(path)):
+                raise
             raise ValueError(f"{path} is not a readable actor file ({type(exc).__name__}: {exc}).") from exc

@@ -1,7 +1,9 @@
-"""SB3 callbacks that speak the project's metrics."""
+"""SB3 callbacks that speak the project's metrics, and progress a log file can read."""
 
 from __future__ import annotations
 
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -31,8 +33,9 @@ class MetricsEvalCallback(BaseCallback):
     METRICS = ("cost", "tracking_rms_deg", "force_rms", "torque_rms", "chattering")
 
     def __init__(self, eval_freq: int, scenarios, seeds, base, scale, feature_scales, save_dir, verbose: int = 0,
-                 filter_time: float = 0.02, env_kwargs: dict | None = None):  # fmt: skip
+                 filter_time: float = 0.02, env_kwargs: dict | None = None, log=None):  # fmt: skip
         super().__init__(verbose)
+        self.log = log or (lambda line: print(line, file=sys.stderr, flush=True))
         self.eval_freq = int(eval_freq)
         self.scenarios, self.seeds = list(scenarios), list(seeds)
         self.base, self.scale, self.feature_scales = base, scale, feature_scales
@@ -84,10 +87,74 @@ class MetricsEvalCallback(BaseCallback):
             csv.write_text("timesteps," + ",".join(self.METRICS) + "\n")
         with open(csv, "a") as f:
             f.write(f"{self.num_timesteps}," + ",".join(f"{means[m]:.6g}" for m in self.METRICS) + "\n")
-        if means["cost"] < self.best_cost:
+        best = means["cost"] < self.best_cost
+        if best:
             self.best_cost = means["cost"]
             self.model.save(self.save_dir / "best_model.zip")
             actor.save(self.save_dir / "best_actor.safetensors")
-            if self.verbose:
-                print(f"new best eval cost {self.best_cost:.4g} at {self.num_timesteps} steps")
+        n_term = sum(bool(r["terminated"]) for r in recs)
+        self.log(f"validation at {self.num_timesteps} steps: cost {means['cost']:.4g}"
+                 f"{' (new best)' if best else f' (best {self.best_cost:.4g})'}, tracking {means['tracking_rms_deg']:.3g} deg, "
+                 f"force {means['force_rms']:.3g} N/m, torque {means['torque_rms']:.3g} N m, "
+                 f"chattering {means['chattering']:.3g} N m/s, {n_term} of {len(recs)} terminated")  # fmt: skip
         return means
+
+
+class ProgressCallback(BaseCallback):
+    """Training progress from the run's current step to its target, counted in total steps (a
+    resumed run starts at the step it resumes from, not at 0). On a terminal, a tqdm bar; else
+    (a log file, a scheduler) a plain line every ``every`` seconds and at the end:
+    ``step 150008 / 1900000 (7.9%), 2310 steps/s, 12.6 min left``. :meth:`write` prints a line
+    without breaking the bar (the validation results go through it)."""
+
+    def __init__(self, target: int, tty: bool | None = None, every: float = 30.0, file=None):
+        super().__init__(0)
+        self.target, self.every = int(target), float(every)
+        self.file = file or sys.stderr
+        self.tty = self.file.isatty() if tty is None else tty
+        self.bar = None
+
+    def write(self, line: str) -> None:
+        if self.bar is not None:
+            self.bar.write(line, file=self.file)
+        else:
+            print(line, file=self.file, flush=True)
+
+    def _on_training_start(self) -> None:
+        self._start, self._t0 = self.model.num_timesteps, time.perf_counter()
+        self._next = self._t0 + self.every
+        if self.tty:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.target, initial=self._start, unit="step", unit_scale=True, file=self.file,
+                            desc="training", dynamic_ncols=True)  # fmt: skip
+        else:
+            self.write(f"training from step {self._start} to {self.target}")
+
+    def _line(self) -> str:
+        n = self.model.num_timesteps
+        dt = max(time.perf_counter() - self._t0, 1e-9)
+        rate = (n - self._start) / dt
+        left = (self.target - n) / rate / 60 if rate > 0 else float("nan")
+        return f"step {n} / {self.target} ({100 * n / self.target:.1f}%), {rate:.0f} steps/s, {max(left, 0):.1f} min left"
+
+    def _on_step(self) -> bool:
+        now = time.perf_counter()
+        if now < self._next:
+            return True
+        if self.bar is not None:  # the bar redraws at most twice a second
+            self.bar.n = min(self.model.num_timesteps, self.target)
+            self.bar.refresh()
+            self._next = now + 0.5
+        else:
+            self.write(self._line())
+            self._next = now + self.every
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.bar is not None:
+            self.bar.n = min(self.model.num_timesteps, self.target)
+            self.bar.close()
+            self.bar = None
+        else:
+            self.write(self._line())

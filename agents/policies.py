@@ -12,6 +12,7 @@ read. Weights files come first: reading them runs no code.
 from __future__ import annotations
 
 import functools
+import os
 from pathlib import Path
 
 import yaml
@@ -77,8 +78,19 @@ def _locate(p: Path) -> tuple[Path, Path]:
 REQUIRED_KEYS = ("algo", "base", "scale")
 
 
-@functools.lru_cache(maxsize=16)
+def _stamp(path: str) -> tuple:
+    st = os.stat(path)
+    return st.st_mtime_ns, st.st_size
+
+
 def _load(model_file: str, cfg_path: str):
+    """The actor and configuration in these files, cached until either file changes (a run
+    that trains on writes new weights under the same name)."""
+    return _load_cached(model_file, cfg_path, _stamp(model_file), _stamp(cfg_path))
+
+
+@functools.lru_cache(maxsize=16)
+def _load_cached(model_file: str, cfg_path: str, *stamps):
     try:
         cfg = yaml.safe_load(Path(cfg_path).read_text())
     except yaml.YAMLError as exc:
@@ -105,11 +117,30 @@ def build_policy(path: str, context: ControlContext, trust_pickle: bool = False)
     return ResidualPolicy(model, context, cfg["base"], cfg["scale"], cfg.get("feature_scales"), cfg.get("filter_time", 0.02))
 
 
+def _format_steps(steps: int) -> str:
+    return f"{steps // 1000}k" if steps >= 1000 and steps % 1000 == 0 else str(steps)
+
+
+def policy_name(found: Path, steps: int | None) -> str:
+    """The row name of the policy in ``found``: a shipped policy's file gives its registered
+    name; any other file gives ``<folder>/<file>@<steps>`` (``my_run/best_actor@900k``), so a
+    run folder named like a shipped policy, or a half-trained run, never takes its name."""
+    found = found.resolve()
+    for shipped in SHIPPED_DIR.iterdir() if SHIPPED_DIR.is_dir() else ():
+        if found == (shipped / MODEL_NAMES[0]).resolve():
+            return shipped.name
+    name = f"{found.parent.name}/{found.name.split('.')[0]}"
+    return name if steps is None else f"{name}@{_format_steps(steps)}"
+
+
 def load_policy_factory(path: str, trust_pickle: bool = False):
-    """Entry point of ``crobot_gym.policy_loaders``: a picklable factory for ``path``."""
+    """Entry point of ``crobot_gym.policy_loaders``: a picklable factory for ``path``, with the
+    policy's row name as its ``name`` attribute (see :func:`policy_name`)."""
     found, cfg = locate(path, trust_pickle)  # fail now, with the reason, rather than in a worker
-    _load(str(found), str(cfg))
-    return functools.partial(build_policy, str(Path(path).resolve()), trust_pickle=trust_pickle)
+    actor, _ = _load(str(found), str(cfg))
+    factory = functools.partial(build_policy, str(Path(path).resolve()), trust_pickle=trust_pickle)
+    factory.name = policy_name(found, actor.steps)
+    return factory
 
 
 def residual_adaptive_vsc(context: ControlContext) -> ResidualPolicy:
@@ -123,3 +154,6 @@ def residual_computed_torque(context: ControlContext) -> ResidualPolicy:
 
 
 residual_adaptive_vsc.rank, residual_computed_torque.rank = 10, 11  # after the baselines (5 of them)
+#: What a shipped policy needs beyond the core install: safetensors to read its weights (no torch).
+SHIPPED_REQUIRES = {"safetensors": 'pip install -e ".[policies]" in the crobot-gym folder'}
+residual_adaptive_vsc.requires = residual_computed_torque.requires = SHIPPED_REQUIRES

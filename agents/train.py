@@ -1,16 +1,6 @@
 """``crobot-train``: train a residual policy with Stable-Baselines3 (PPO, SAC, TD3).
 
-    crobot-train --algo ppo --base adaptive_vsc --scenario train --timesteps 1000000 --out runs/ppo_avsc
-
-Hyperparameters come from rl-zoo3-style YAML files keyed by env id (``agents/hyperparams/
-<algo>.yml``, or ``--conf-file``): the same files train with
-``python -m rl_zoo3.train --algo ppo --env ConstrainedArm-v0 --gym-packages crobot_gym
---conf-file agents/hyperparams/ppo.yml``. The run folder keeps ``config.yml`` (everything
-resolved), ``command.txt``, TensorBoard logs (``tb/``), checkpoints, ``best_model.zip``
-(lowest validation cost, see :class:`~agents.callbacks.MetricsEvalCallback`),
-``final_model.zip`` and ``residual.yml`` (what ``crobot-eval --policy RUN`` needs). Ctrl-C saves
-the model (``interrupted.zip``) before exiting; ``--resume RUN`` continues a run where its
-newest model left off, keeping the step count.
+See :data:`DESCRIPTION` (the ``--help`` text) and ``docs/residual-rl.md``.
 """
 
 from __future__ import annotations
@@ -33,6 +23,30 @@ WRAPPER_PATH = "agents.residual.ResidualWrapper"
 # Keys of rl-zoo3 files that are not algorithm arguments.
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "env_wrapper", "normalize", "env_kwargs")
 VALIDATION_SEEDS = (0, 1)
+
+DESCRIPTION = """\
+Train a residual policy (a learned, bounded torque added to a scripted controller) with
+Stable-Baselines3 PPO, SAC or TD3 on ConstrainedArm-v0.
+
+Hyperparameters come from rl-zoo3 files keyed by env id (agents/hyperparams/<algo>.yml, or
+--conf-file); the same files train with rl-zoo3:
+  python -m rl_zoo3.train --algo ppo --env ConstrainedArm-v0 --gym-packages crobot_gym \\
+      --conf-file agents/hyperparams/ppo.yml
+
+The run folder (--out) keeps config.yml (everything resolved), command.txt, residual.yml,
+TensorBoard logs (tb/), checkpoints, best_model.zip and best_actor.safetensors (lowest
+validation cost), final_model.zip, final_actor.safetensors and evaluations.csv. Progress and
+every validation result are printed (plain lines when stderr is not a terminal). Ctrl-C or
+SIGTERM saves interrupted.zip; --resume RUN --trust-pickle continues from the newest model,
+keeping the step count."""
+
+EPILOG = """\
+examples:
+  crobot-train --algo ppo --base adaptive_vsc --timesteps 1200000 --out runs/ppo_avsc
+  crobot-train --algo sac --base computed_torque --timesteps 300000 --seed 1 --out runs/sac_ct_1
+  crobot-train --algo ppo --base none --out runs/plain_ppo            (plain RL: torques directly)
+  crobot-train --resume runs/ppo_avsc --timesteps 2000000 --trust-pickle
+  crobot-eval --policy runs/ppo_avsc --scenario test --seeds 10      (evaluate the run)"""
 
 
 def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict:
@@ -66,18 +80,20 @@ def _algo(name):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="crobot-train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="crobot-train", description=DESCRIPTION, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm (default: ppo)")
     p.add_argument("--base", default=None, help="base controller (a baseline name, or 'none' for plain RL); default: the YAML's")
     p.add_argument("--scale", type=float, default=None, help="residual torque bound [N m]; default: the YAML's")
     p.add_argument("--scenario", default=None, help="training scenario or family (default: the YAML's, 'train')")
     p.add_argument("--timesteps", type=int, default=None, help="total environment steps (default: the YAML's n_timesteps)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the run (envs get seed, seed+1, ...)")
-    p.add_argument("--n-envs", type=int, default=None, help="vectorised training envs (default: the YAML's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run: the networks' initialisation and the training "
+                   "envs' episodes (envs get seed, seed+1, ...) (default: 0)")
+    p.add_argument("--n-envs", type=int, default=None, help="training envs stepped together (default: the YAML's n_envs)")
     p.add_argument("--vec", choices=VEC_KINDS, default="batched",
                    help="how the training envs are vectorised: batched (one batched NumPy env, the fast "
                    "default), dummy (SB3 DummyVecEnv of single envs) or subproc (SubprocVecEnv: one process "
-                   "per env); the MuJoCo backend needs dummy or subproc")
+                   "per env); the MuJoCo backend needs dummy or subproc (default: batched)")
     p.add_argument("--conf-file", default=None, help="rl-zoo3 hyperparameter YAML (default: agents/hyperparams/<algo>.yml)")
     p.add_argument("--out", default=None, help="run folder (default: runs/<algo>_<base>_<seed>)")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in folder RUN up to --timesteps "
@@ -88,10 +104,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trust-pickle", action="store_true",
                    help="allow --resume to load RUN's SB3 zips, normaliser and replay buffer: they are Python "
                    "pickles, which run code when loaded, so only for runs you made or trust")
-    p.add_argument("--eval-freq", type=int, default=50_000, help="environment steps between validation evaluations")
-    p.add_argument("--checkpoint-freq", type=int, default=100_000, help="environment steps between checkpoints")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--verbose", type=int, default=0)
+    p.add_argument("--eval-freq", type=int, default=50_000,
+                   help="environment steps between validation evaluations (default: 50000)")
+    p.add_argument("--checkpoint-freq", type=int, default=100_000,
+                   help="environment steps between checkpoints (default: 100000)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar or progress lines (validation results are still printed)")
+    p.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2),
+                   help="SB3's own output: 0 none, 1 its training statistics after each rollout, 2 also debug messages (default: 0)")
     return p
 
 
@@ -166,7 +186,9 @@ def make_env(cfg: dict, n_envs: int, seed: int):
         return VecMonitor(ResidualVecEnv(n_envs, seed=seed, **cfg["wrapper"], **cfg["env_kwargs"]))
     if vec not in VEC_KINDS:
         raise ValueError(f"vec must be one of {', '.join(VEC_KINDS)}, got {vec!r}.")
-    return make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=cfg["env_kwargs"],
+    # No TimeLimit (max_episode_steps=-1): the env truncates at the end of its reference itself,
+    # whatever duration the configuration gives it.
+    return make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs={**cfg["env_kwargs"], "max_episode_steps": -1},
                         wrapper_class=ResidualWrapper, wrapper_kwargs=cfg["wrapper"],
                         vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)  # fmt: skip
 
@@ -226,7 +248,7 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
-    from agents.callbacks import MetricsEvalCallback
+    from agents.callbacks import MetricsEvalCallback, ProgressCallback
 
     torch.set_num_threads(1)  # small MLPs: threads cost more than they give on 2 cores
     run = Path(cfg["out"])
@@ -282,13 +304,15 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
 
     val_scenarios = expand_names([cfg["env_kwargs"]["scenario"]])
     n = cfg["n_envs"]
-    callbacks = CallbackList([
+    bar = ProgressCallback(cfg["timesteps"]) if progress else None
+    log = bar.write if bar is not None else None
+    callbacks = CallbackList([*([bar] if bar is not None else []),
         CheckpointCallback(max(cfg["checkpoint_freq"] // n, 1), str(run / "checkpoints"), name_prefix="model",
                            save_replay_buffer=cfg["algo"] != "ppo", save_vecnormalize=bool(cfg["normalize"])),
         MetricsEvalCallback(cfg["eval_freq"], val_scenarios, VALIDATION_SEEDS, cfg["wrapper"]["base"],
                             cfg["wrapper"]["scale"], cfg["wrapper"]["feature_scales"], run, verbose=verbose,
                             filter_time=cfg["wrapper"].get("filter_time", 0.02),
-                            env_kwargs={k: v for k, v in cfg["env_kwargs"].items() if k != "scenario"}),
+                            env_kwargs={k: v for k, v in cfg["env_kwargs"].items() if k != "scenario"}, log=log),
     ])  # fmt: skip
     t0 = time.perf_counter()
     import signal
@@ -298,7 +322,7 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
 
     previous = signal.signal(signal.SIGTERM, _sigterm)
     try:
-        model.learn(remaining, callback=callbacks, progress_bar=progress, reset_num_timesteps=False, tb_log_name="run")
+        model.learn(remaining, callback=callbacks, reset_num_timesteps=False, tb_log_name="run")
     except KeyboardInterrupt:
         model.save(run / "interrupted.zip")
         if bool(cfg["normalize"]):

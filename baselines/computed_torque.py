@@ -99,8 +99,10 @@ class PDGravity(Controller):
 
 
 def computed_torque(context: ControlContext, gains: ComputedTorqueGains | None = None) -> ComputedTorque:
+    """McClamroch & Wang's modified computed torque on the nominal model, K_v = 2 Lambda, K_p = Lambda^2."""
     return ComputedTorque(context, gains)
 
 
 def pd_gravity(context: ControlContext, gains: PDGravityGains | None = None) -> PDGravity:
+    """PD on the sliding variable s1 with gravity compensation only, and the same force term."""
     return PDGravity(context, gains)

@@ -89,4 +89,5 @@ class RegressorAdaptive(Controller):
 
 
 def regressor_adaptive(context: ControlContext, gains: RegressorGains | None = None) -> RegressorAdaptive:
+    """A Slotine-Li adaptive law with the arm's regressor, adapting 7 parameters."""
     return RegressorAdaptive(context, gains)

@@ -9,7 +9,7 @@
     r3'  = eta3 b2 m(|x|) |s1|^2/(|s1|+delta)                            (16)
 
 with ``x = [e_m, e_m']`` and ``m`` the continuous dead zone of Brogliato & Trofino-Neto
-(reading notes: 0 below ``modulation_inner``, linear, 1 above ``modulation_outer``). Written for
+(docs/reproducing-the-paper.md: 0 below ``modulation_inner``, linear, 1 above ``modulation_outer``). Written for
 the general reduced-order model: ``L(q1)`` and ``J(q)`` come from the nominal model at the
 measured ``q``; no regressor, no inertia, only the constraint's kinematics.
 """
@@ -35,8 +35,8 @@ class VSCGains:
             sampled force sensor the force loop is stable for ``K_lambda < 1``.
         eta: adaptation rates ``(eta1, eta2, eta3)`` (paper: ``4.5`` each).
         delta: boundary layer of ``s1/(|s1|+delta)`` [rad/s] (paper: ``0.2``).
-        modulation_inner: ``|x|`` below which adaptation is off [-] (reading notes: ``eps = 0.2``).
-        modulation_outer: ``|x|`` above which adaptation is full (reading notes: ``2 eps = 0.4``).
+        modulation_inner: ``|x|`` below which adaptation is off [-] (the paper's dead zone ``eps = 0.2``).
+        modulation_outer: ``|x|`` above which adaptation is full (``2 eps = 0.4``, docs/reproducing-the-paper.md).
         beta1, beta2, beta3: bounds of Assumptions A.2, A.3 (paper: ``1, 1, 0``).
         rho0: initial ``rho_hat`` (paper: ``(2, 1, 1)``); for the fixed-gain law the held
             ``rho_d`` (paper: ``(3.5, 3.5, 20)``).

@@ -31,10 +31,14 @@ def main() -> None:
 
     from agents.train import VALIDATION_SEEDS
     from crobot_gym.evaluation import evaluate
+    from crobot_gym.plotting import controller_styles
     from crobot_gym.scenarios import expand_names
 
     metrics = ("cost", "tracking_rms_deg", "force_rms")
-    fig, axes = plt.subplots(1, len(metrics), figsize=(13, 3.4))
+    names = [Path(r).name for r in args.runs]
+    bases = [args.baseline[i] if i < len(args.baseline) else None for i in range(len(names))]
+    styles = controller_styles(names + [b for b in bases if b])  # each policy and base in its colour of every figure
+    fig, axes = plt.subplots(1, len(metrics), figsize=(12, 3.6), layout="constrained")
     for i, run in enumerate(args.runs):
         rows = list(csv.DictReader(open(Path(run) / "evaluations.csv")))
         steps = np.array([float(r["timesteps"]) for r in rows])
@@ -44,17 +48,18 @@ def main() -> None:
         base_vals = {"cost": np.mean([-r["return"] for r in recs])}
         for m in metrics[1:]:
             base_vals[m] = np.mean([r[m] for r in recs])
+        color = styles[names[i]]["color"]
         for ax, m in zip(axes, metrics):
-            ax.plot(steps, [float(r[m]) for r in rows], "-o", ms=3, color=f"C{i}", label=f"{Path(run).name}")
-            ax.axhline(base_vals[m], color=f"C{i}", ls="--", lw=1, label=f"{base} (base)")
+            ax.plot(steps, [float(r[m]) for r in rows], "-o", ms=3, color=color, label=names[i])
+            ax.axhline(base_vals[m], color=styles.get(base, {"color": color})["color"], ls="--", lw=1.2, label=f"{base} (base)")
             print(f"{Path(run).name}: {m} base {base_vals[m]:.4g}, first {float(rows[0][m]):.4g}, last {float(rows[-1][m]):.4g}")
     for ax, m in zip(axes, metrics):
         ax.set(xlabel="environment steps", title=f"validation {m}")
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(args.out, dpi=110)
+    fig.suptitle(f"validation on the training family, seeds {', '.join(map(str, VALIDATION_SEEDS))} (analytic backend)")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=4, frameon=False)
+    fig.savefig(args.out, dpi=100)
     print("wrote", args.out)
 
 

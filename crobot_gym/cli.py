@@ -21,16 +21,19 @@ from crobot_gym.evaluation import (
     BACKENDS,
     ENGINES,
     default_policies,
+    describe_policy,
     evaluate,
     format_table,
     get_policy_factory,
     leaderboard,
     list_policies,
     load_policy_path,
+    missing_requirements,
     summarize,
 )  # fmt: skip
+from crobot_gym.evaluation.jobs import BACKEND_DESCRIPTIONS
 from crobot_gym.metrics import METRICS
-from crobot_gym.scenarios import expand_names, list_families, list_scenarios
+from crobot_gym.scenarios import expand_names, get_scenario, list_families, list_scenarios
 
 TABLE_METRICS = ["tracking_rms_deg", "tracking_final_deg", "force_rms", "force_max", "normal_force_rms_N",
                  "torque_rms", "chattering", "return", "compute_us_per_step"]  # fmt: skip
@@ -42,14 +45,31 @@ def default_controllers() -> list[str]:
     return default_policies()
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Help in plain text, with an option's default printed once: appended only when the help
+    does not already state it and there is a default to state."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or action.default is None or action.default is False or action.default == argparse.SUPPRESS:
+            return text
+        return f"{text} (default: {action.default})"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="crobot-eval",
-        description="Run controllers x scenarios x seeds x backends on ConstrainedArm-v0, print a "
-        "table of the metrics (mean ± 95% confidence interval over seeds) and write metrics.json, "
-        "metrics.csv, leaderboard.md and figures. With no options: every baseline and shipped "
-        "policy on the paper scenario, figures in results/paper.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="Run controllers x scenarios x seeds x backends on ConstrainedArm-v0, print a\n"
+        "table of the metrics (mean ± 95% confidence interval over seeds) and write metrics.json,\n"
+        "metrics.csv, leaderboard.md and figures. With no options: every baseline and shipped\n"
+        "policy on the paper scenario, written to a new folder results/paper-<date>-<time>.",
+        formatter_class=HelpFormatter,
+        epilog="examples:\n"
+        "  crobot-eval                                   every baseline and shipped policy, paper scenario\n"
+        "  crobot-eval --list                            what can be evaluated, with one line each\n"
+        "  crobot-eval -s test --seeds 10                the held-out test family, 10 seeds per member\n"
+        "  crobot-eval -c adaptive_vsc -b analytic -b mujoco   one controller on two backends\n"
+        "  crobot-eval --policy runs/my_run -s test      a policy trained with crobot-train",
     )
     p.add_argument("--controller", "-c", action="append", metavar="NAME",
                    help="controller or policy to evaluate (repeatable); default: every registered "
@@ -80,10 +100,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ray", metavar="ADDRESS", default=None,
                    help="run episodes on a Ray cluster at ADDRESS ('auto', 'ray://host:port', or "
                    "'local' to start one here with --workers CPUs); needs the ray extra")
-    p.add_argument("--out", default=None, help="output folder (default: results/<first scenario>)")
+    p.add_argument("--out", default=None,
+                   help="output folder; default: a new results/<first scenario>-<date>-<time> folder, so no run "
+                   "overwrites another. A folder that already holds results is refused unless --force is given")
+    p.add_argument("--force", action="store_true", help="write into an --out folder that already holds results, replacing them")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--list", action="store_true", help="list the known controllers, scenarios and families, and exit")
+    p.add_argument("--list", action="store_true",
+                   help="list the controllers and policies, scenarios, families, backends and engines, one line each, and exit")
     return p
 
 
@@ -127,8 +151,27 @@ def _write(out: Path, records: list[dict]) -> None:
         _atomic_write(out / "metrics.csv", buf.getvalue())
 
 
-def _check_out(out: Path) -> str | None:
+RESULT_FILES = ("metrics.json", "metrics.csv", "leaderboard.md")
+
+
+def default_out(scenario: str, root: str | Path = "results", now: float | None = None) -> Path:
+    """A results folder that no earlier run uses: ``<root>/<scenario>-<YYYYmmdd-HHMMSS>``, with
+    ``-2``, ``-3``... appended when that name is taken (two runs in the same second)."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(now))
+    base = Path(root) / f"{safe_name(scenario)}-{stamp}"
+    out, k = base, 1
+    while out.exists():
+        k += 1
+        out = base.with_name(f"{base.name}-{k}")
+    return out
+
+
+def _check_out(out: Path, force: bool = False) -> str | None:
     """Why ``out`` cannot take the results, or None: checked before any episode runs."""
+    used = [f for f in RESULT_FILES if (out / f).exists()]
+    if used and not force:
+        return (f"--out {out} already holds results ({', '.join(used)}); pass --force to replace them, "
+                "or leave out --out for a new folder.")  # fmt: skip
     try:
         out.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=out, prefix=".crobot-eval-check"):
@@ -136,6 +179,41 @@ def _check_out(out: Path) -> str | None:
     except OSError as exc:
         return f"cannot write the results to --out {out} ({exc.strerror or exc}); choose a folder you can write to."
     return None
+
+
+def _short(text: str, width: int = 100) -> str:
+    """One line of at most ``width`` characters; a long perturbation listing keeps only the
+    perturbations' names (their arguments are in ``docs/scenarios.md``)."""
+    text = " ".join(str(text).replace("``", "").split())
+    if len(text) > width:
+        while re.search(r"\([^()]*\)", text):
+            text = re.sub(r"\([^()]*\)", "", text)
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def print_list(file=None) -> None:
+    """``crobot-eval --list``: every name the options take, with one line on each."""
+    file = file or sys.stdout
+    print("controllers and policies (--controller NAME):", file=file)
+    for name in list_policies():
+        try:
+            factory = get_policy_factory(name)
+            line, missing = describe_policy(name), missing_requirements(factory)
+        except Exception as exc:  # noqa: BLE001 - a plugin that does not load is listed, not fatal
+            line, missing = f"does not load: {type(exc).__name__}: {exc}", {}
+        if missing:
+            line += f" [not installed: needs {', '.join(missing)}; {'; '.join(dict.fromkeys(missing.values()))}]"
+        print(f"  {name:26s} {_short(line)}", file=file)
+    print("\nscenarios (--scenario NAME, or a YAML file; docs/scenarios.md):", file=file)
+    for name in list_scenarios():
+        print(f"  {name:26s} {_short(get_scenario(name).description)}", file=file)
+    print("\nfamilies (--scenario NAME runs every member):", file=file)
+    for fam, members in list_families().items():
+        print(f"  {fam:26s} {_short(', '.join(members))}", file=file)
+    print("\nbackends (--backend NAME):", file=file)
+    for name in BACKENDS:
+        print(f"  {name:26s} {BACKEND_DESCRIPTIONS.get(name, '')}", file=file)
+    print("\nengines (--engine NAME): " + ", ".join(ENGINES) + " (see --help)", file=file)
 
 
 def _raise_keyboard_interrupt(signum, frame):
@@ -157,12 +235,12 @@ def _resolve_scenarios(values: list[str]) -> list:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.list:
-        print("controllers/policies:", ", ".join(list_policies()))
-        print("scenarios:", ", ".join(list_scenarios()))
-        for fam, members in list_families().items():
-            print(f"family {fam}:", ", ".join(members))
+        print_list()
         return 0
-    controllers = args.controller or ([] if args.policy else default_controllers())
+    skipped: dict[str, str] = {}
+    controllers = args.controller or ([] if args.policy else default_policies(skipped))
+    for name, why in skipped.items():
+        print(f"crobot-eval: {name} left out: it {why}", file=sys.stderr)
     if args.seeds < 1 or args.workers < 1:
         print("crobot-eval: --seeds and --workers must be at least 1", file=sys.stderr)
         return 2
@@ -174,8 +252,17 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         policies = {name: get_policy_factory(name) for name in controllers}
+        for name, factory in policies.items():
+            missing = missing_requirements(factory)
+            if missing:
+                raise DependencyNotInstalled(f"{name} needs {', '.join(missing)}, which is not installed: "
+                                             + "; ".join(dict.fromkeys(missing.values())))  # fmt: skip
         for path in args.policy or []:
             name, factory = load_policy_path(path, trust_pickle=args.trust_pickle)
+            base, k = name, 1
+            while name in policies:  # two files named alike get two rows, never one
+                k += 1
+                name = f"{base}#{k}"
             policies[name] = factory
         controllers = list(policies)
         scenarios = _resolve_scenarios(args.scenario or ["paper"])
@@ -183,17 +270,21 @@ def main(argv: list[str] | None = None) -> int:
 
         for sc in scenarios:  # every scenario builds with these options, before any episode runs
             make_task(sc, **({} if args.duration is None else {"duration": args.duration}))
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, DependencyNotInstalled) as exc:
         print(f"crobot-eval: {exc}", file=sys.stderr)
         return 2
     names = [s if isinstance(s, str) else s.name for s in scenarios]
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     backends = args.backend or ["analytic"]
-    out = Path(args.out or f"results/{safe_name((args.scenario or ['paper'])[0])}")
-    problem = _check_out(out)
+    first = (args.scenario or ["paper"])[0]
+    out = Path(args.out) if args.out else default_out(names[0] if first.endswith((".yaml", ".yml")) or os.sep in first else first)
+    problem = _check_out(out, args.force)
     if problem:
         print(f"crobot-eval: {problem}", file=sys.stderr)
         return 2
+    if args.force:  # no figure or table of the replaced run stays beside the new ones
+        for old in [*(out / f for f in RESULT_FILES), *out.glob("*_fig[0-9]_*.png"), out / "summary.png"]:
+            old.unlink(missing_ok=True)
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
 
     total = len(controllers) * len(scenarios) * args.seeds * len(backends)
@@ -249,11 +340,13 @@ def main(argv: list[str] | None = None) -> int:
             for scenario in names:
                 rollouts = {c: result.rollouts[(c, scenario, seeds[0], b)] for c in controllers}
                 prefix = safe_name(scenario if b == "analytic" else f"{scenario}_{b}")
-                written += paper_figures(rollouts, out, scenario=prefix)
+                written += paper_figures(rollouts, out, scenario=scenario, seed=seeds[0], backend=b, prefix=prefix)
         if len(names) > 1 or len(backends) > 1:
-            written.append(summary_figure(rows, ["tracking_rms_deg", "force_rms", "cost"], out / "summary.png"))
-    shown = written if len(written) <= 8 else [*written[:3], f"... ({len(written)} files)"]
-    print(f"\n{total} episodes in {elapsed:.1f} s; wrote " + ", ".join(str(p) for p in shown))
+            label = f"{', '.join(args.scenario or ['paper'])}, {', '.join(backends)} backend"
+            written.append(summary_figure(rows, ["tracking_rms_deg", "force_rms", "cost"], out / "summary.png", title=label))
+    files = [p.name for p in written]
+    shown = files if len(files) <= 8 else [*files[:3], f"... {len(files) - 3} more"]
+    print(f"\n{total} episodes in {elapsed:.1f} s; wrote to {out}/: " + ", ".join(shown))
     return 0
 
 

@@ -14,13 +14,50 @@ import numpy as np
 
 from crobot_gym.rollout import Rollout
 
-_LINES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1)), (0, (1, 1))]
+#: Okabe & Ito's colour-blind-safe palette (their yellow left out: too light on white).
+PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
+LINE_STYLES = ("-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1)), (0, (1, 1)))
+MARKERS = ("o", "s", "^", "D", "v", "P", "X")
+
+
+def _registered_order() -> list[str]:
+    """Every registered policy by its factory's ``rank`` (the evaluation's default order),
+    installed or not, so a controller's style does not depend on what else is installed."""
+    from crobot_gym.evaluation.registry import get_policy_factory, list_policies
+
+    ranked = []
+    for name in list_policies():
+        try:
+            ranked.append((getattr(get_policy_factory(name), "rank", float("inf")), name))
+        except Exception:  # noqa: BLE001 - a plugin that does not load still keeps its place
+            ranked.append((float("inf"), name))
+    return [n for _, n in sorted(ranked)]
+
+
+def controller_styles(names) -> dict[str, dict]:
+    """``{name: {"color", "linestyle", "marker"}}``, the same for a controller in every figure:
+    registered controllers and policies take their place in the default order (the paper's
+    adaptive law first, solid blue; its fixed-gain law second, dashed vermillion), others
+    (policy files) follow in the order given. Seven colours and seven line styles: past
+    seven, a colour comes back with another line style."""
+    order = _registered_order()
+    order += [n for n in names if n not in order]
+    out = {}
+    for n in names:
+        i = order.index(n)
+        out[n] = {"color": PALETTE[i % len(PALETTE)], "linestyle": LINE_STYLES[(i + i // len(PALETTE)) % len(LINE_STYLES)],
+                  "marker": MARKERS[i % len(MARKERS)]}  # fmt: skip
+    return out
 
 
 def _style(names) -> dict:
-    """A line style per controller, in the order given (the evaluation's default order puts
-    the paper's adaptive law first, solid, and its fixed-gain law second, dashed, as the paper)."""
-    return {n: _LINES[i % len(_LINES)] for i, n in enumerate(names)}
+    """Line styles only (kept for callers of the first release)."""
+    return {n: st["linestyle"] for n, st in controller_styles(list(names)).items()}
+
+
+def _legend_outside(ax, **kw) -> None:
+    """The legend to the right of the axes, off the data."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False, fontsize=9, **kw)
 
 
 def _plt():
@@ -40,38 +77,53 @@ def _with_t0(r: Rollout, values: np.ndarray, initial) -> tuple[np.ndarray, np.nd
     return np.concatenate([[0.0], r.t]), np.concatenate([[initial], values])
 
 
-def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: str = "paper") -> list[Path]:
-    """Write the Section 4 figures for ``{controller: rollout}``; return the file paths."""
+def _context(scenario: str, seed, backend: str | None) -> str:
+    parts = [f"scenario {scenario}"]
+    if seed is not None:
+        parts.append(f"seed {seed}")
+    if backend:
+        parts.append(f"{backend} backend")
+    return ", ".join(parts)
+
+
+def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: str = "paper", *,
+                  seed: int | None = None, backend: str | None = None, prefix: str | None = None) -> list[Path]:
+    """Write the Section 4 figures for ``{controller: rollout}`` of one scenario, seed and
+    backend (named in each title); return the file paths, ``<prefix>_fig<k>_<what>.png``
+    (``prefix`` defaults to the scenario)."""
     plt = _plt()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
-    styles = _style(rollouts)
+    styles = controller_styles(list(rollouts))
+    context = _context(scenario, seed, backend)
+    prefix = prefix or scenario
 
     def save(fig, name):
-        p = out / f"{scenario}_{name}.png"
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
+        p = out / f"{prefix}_{name}.png"
+        fig.savefig(p, dpi=100, bbox_inches="tight")
         plt.close(fig)
         paths.append(p)
 
     first = next(iter(rollouts.values()))
-    fig, ax = plt.subplots(figsize=(6, 3.2))
+    fig, ax = plt.subplots(figsize=(7.0, 3.2), layout="constrained")
     t, q1d = _with_t0(first, first.obs[:, 5], first.obs0[5])
     ax.plot(t, np.degrees(q1d), "k")
-    ax.set(xlabel="t [s]", ylabel="q1d [deg]", title="Fig. 3: desired trajectory")
+    ax.set(xlabel="t [s]", ylabel="q1d [deg]", title=f"Fig. 3: desired trajectory\n{context}")
+    ax.grid(alpha=0.3)
     save(fig, "fig3_desired_trajectory")
 
     def per_controller(name, title, ylabel, getter, ref=None):
-        fig, ax = plt.subplots(figsize=(6, 3.2))
+        fig, ax = plt.subplots(figsize=(8.5, 3.4), layout="constrained")
         for ctrl, r in rollouts.items():
             t, y = getter(r)
-            ax.plot(t, y, linestyle=styles[ctrl], label=ctrl, lw=1.2)
+            st = styles[ctrl]
+            ax.plot(t, y, color=st["color"], linestyle=st["linestyle"], label=ctrl, lw=1.4)
         if ref is not None:
             t, y = ref(first)
-            ax.plot(t, y, color="0.5", lw=0.8, label="reference")
-        ax.set(xlabel="t [s]", ylabel=ylabel, title=title)
-        ax.legend(fontsize=8)
+            ax.plot(t, y, color="0.55", lw=2.5, alpha=0.6, label="reference", zorder=0)
+        ax.set(xlabel="t [s]", ylabel=ylabel, title=f"{title}\n{context}")
+        _legend_outside(ax)
         ax.grid(alpha=0.3)
         save(fig, name)
 
@@ -85,48 +137,64 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
 
     adaptive = {c: r for c, r in rollouts.items() if "rho_hat" in r.signals}
     if adaptive:
-        fig, ax = plt.subplots(figsize=(6, 3.2))
-        for ctrl, r in adaptive.items():
+        k = max(r.signals["rho_hat"].shape[1] for r in adaptive.values())
+        fig, axes = plt.subplots(k, 1, figsize=(8.5, 1.9 * k + 0.8), sharex=True, layout="constrained")
+        axes = np.atleast_1d(axes)
+        for ctrl, r in adaptive.items():  # one panel per adapted gain, one colour and line per controller
             rho = r.signals["rho_hat"]
+            st = styles[ctrl]
             for i in range(rho.shape[1]):
-                ax.plot(r.t, rho[:, i], linestyle=styles[ctrl], color=f"C{i}", label=f"{ctrl} rho{i + 1}")
-        ax.set(xlabel="t [s]", ylabel="rho_hat", title="Fig. 8: adapted parameters")
-        ax.legend(fontsize=7, ncol=2)
-        ax.grid(alpha=0.3)
+                axes[i].plot(r.t, rho[:, i], color=st["color"], linestyle=st["linestyle"], lw=1.4, label=ctrl)
+        for i, ax in enumerate(axes):
+            ax.set_ylabel(f"rho_hat{i + 1}")
+            ax.grid(alpha=0.3)
+        axes[0].set_title(f"Fig. 8: adapted parameters\n{context}")
+        axes[-1].set_xlabel("t [s]")
+        _legend_outside(axes[0])
         save(fig, "fig8_adapted_parameters")
     return paths
 
 
-def summary_figure(rows: list[dict], metrics: list[str], path: str | Path) -> Path:
-    """One panel per metric: scenarios (and backends) on the x axis, controllers as grouped
-    bars, 95% confidence intervals as error bars; a log scale where values span decades."""
+def summary_figure(rows: list[dict], metrics: list[str], path: str | Path, title: str | None = None) -> Path:
+    """Aggregates as interval plots (as rliable draws them): one panel per metric, one band
+    per scenario (and backend), each controller a marker at its mean across seeds with its 95%
+    confidence interval as a bar; a log axis where values span more than two decades."""
     plt = _plt()
     keys = list(dict.fromkeys((r["scenario"], r["backend"]) for r in rows))
     ctrls = list(dict.fromkeys(r["controller"] for r in rows))
     by = {(r["scenario"], r["backend"], r["controller"]): r for r in rows}
-    fig, axes = plt.subplots(len(metrics), 1, figsize=(max(6.0, 0.55 * len(keys) * len(ctrls) / 2 + 2), 2.6 * len(metrics)))
+    styles = controller_styles(ctrls)
+    height = max(3.0, 0.22 * len(keys) * max(len(ctrls), 3) * 0.55 + 1.6)
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.6 * len(metrics) + 0.8, height), sharey=True, layout="constrained")
     axes = np.atleast_1d(axes)
-    width = 0.8 / len(ctrls)
+    band = 0.8 / max(len(ctrls), 1)
     for ax, m in zip(axes, metrics):
         for j, c in enumerate(ctrls):
-            xs, ys, es = [], [], []
+            ys, xs, es = [], [], []
             for i, k in enumerate(keys):
                 r = by.get((*k, c))
                 if r is not None:
-                    xs.append(i + (j - (len(ctrls) - 1) / 2) * width)
-                    ys.append(r[m])
-                    es.append(r.get(m + "_ci95", 0.0))
-            ax.bar(xs, ys, width, yerr=es, label=c, color=f"C{j}", capsize=2)
-        vals = [abs(r[m]) for r in rows if r[m] != 0]
-        if vals and min(vals) > 0 and max(vals) / min(vals) > 100 and all(r[m] > 0 for r in rows):
-            ax.set_yscale("log")
-        labels = [s if b == "analytic" else f"{s}\n{b}" for s, b in keys]
-        ax.set_xticks(range(len(keys)), labels, rotation=45, ha="right", fontsize=7)
-        ax.set_ylabel(m, fontsize=8)
-        ax.grid(alpha=0.3, axis="y")
-    axes[0].legend(fontsize=7, ncol=len(ctrls))
-    fig.tight_layout()
+                    ys.append(i + (j - (len(ctrls) - 1) / 2) * band)
+                    xs.append(r[m])
+                    es.append(r.get(m + "_ci95", 0.0) if r["n"] > 1 else 0.0)
+            st = styles[c]
+            ax.errorbar(xs, ys, xerr=es, fmt=st["marker"], color=st["color"], ms=4.5, elinewidth=1.4, capsize=0,
+                        label=c)  # fmt: skip
+        vals = [r[m] for r in rows]
+        if vals and min(vals) > 0 and max(vals) / min(vals) > 100:
+            ax.set_xscale("log")
+        for i in range(1, len(keys)):
+            ax.axhline(i - 0.5, color="0.85", lw=0.8)
+        ax.set_xlabel(m)
+        ax.grid(alpha=0.3, axis="x")
+    labels = [s if b == "analytic" else f"{s} ({b})" for s, b in keys]
+    axes[0].set_yticks(range(len(keys)), labels)
+    axes[0].set_ylim(len(keys) - 0.5, -0.5)
+    n = rows[0]["n"] if rows and all(r["n"] == rows[0]["n"] for r in rows) else None
+    sub = f"mean and 95% CI over {n} seeds" if n and n > 1 else ("one seed: no interval" if n == 1 else "mean and 95% CI over seeds")
+    fig.suptitle(f"{title + ': ' if title else ''}{sub}")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=min(len(ctrls), 4), frameon=False)
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path

@@ -30,7 +30,7 @@ def _finite(owner: str, **values) -> None:
 # =============================================================== joint trajectories
 @dataclass(frozen=True)
 class PaperTrajectory:
-    """The paper's (34), read as in the reading notes (Slotine & Sastry's two-link example).
+    """The paper's (34), read as in docs/reproducing-the-paper.md (Slotine & Sastry's two-link example).
 
     ``q1d(t) = start + amplitude (1 - cos(omega t))`` for ``t <= switch_time``, then held at its
     final value (``-90 + 105 = 15 deg``). ``switch_time=None`` means ``pi / omega`` (about

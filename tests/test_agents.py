@@ -1,6 +1,7 @@
 """Residual RL: the wrapper, tiny learn() runs, checkpoints and resume, shipped policies."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -173,8 +174,42 @@ def test_trained_run_evaluates_with_crobot_eval(tmp_path, capsys):
     train(_small_cfg(tmp_path, 128), progress=False, argv=[])
     assert main(["--policy", str(tmp_path / "run"), "-c", "adaptive_vsc", "--duration", "0.2", "--no-progress",
                  "--no-figures", "--out", str(tmp_path / "eval")]) == 0  # fmt: skip
-    assert "| paper | analytic | run |" in capsys.readouterr().out
+    # the row says which file and how many steps (the validation's best, or the final model's)
+    out = capsys.readouterr().out
+    assert "| paper | analytic | run/best_actor@" in out, out
     assert main(["--policy", str(tmp_path / "nothing"), "--no-progress"]) == 2
+
+
+def test_a_policy_row_never_takes_a_shipped_name_unless_it_is_the_shipped_file(tmp_path):
+    """A half-trained run in a folder named like a shipped policy is named by folder, file and
+    steps; the shipped folder itself keeps its registered name; two alike get two rows."""
+    import shutil
+
+    from agents.actor import MlpActor
+    from agents.policies import SHIPPED_DIR
+    from crobot_gym.evaluation import load_policy_path
+
+    run = tmp_path / "residual_adaptive_vsc"
+    run.mkdir()
+    shutil.copy(SHIPPED_DIR / "residual_adaptive_vsc" / "residual.yml", run)
+    actor = MlpActor.load(SHIPPED_DIR / "residual_adaptive_vsc" / "actor.safetensors")
+    actor.steps = 150_000
+    actor.save(run / "best_actor.safetensors")
+    assert load_policy_path(str(run))[0] == "residual_adaptive_vsc/best_actor@150k"
+    assert MlpActor.load(run / "best_actor.safetensors").steps == 150_000
+    actor.steps = None  # a file without the step count (the first release's)
+    actor.save(run / "best_actor.safetensors")
+    assert load_policy_path(str(run))[0] == "residual_adaptive_vsc/best_actor"
+    assert load_policy_path(str(SHIPPED_DIR / "residual_adaptive_vsc"))[0] == "residual_adaptive_vsc"
+
+    from crobot_gym.cli import main
+
+    assert main(["--policy", str(run), "--policy", str(run), "--duration", "0.05", "--no-progress", "--no-figures",
+                 "--out", str(tmp_path / "o")]) == 0  # fmt: skip
+    import json
+
+    names = {r["controller"] for r in json.loads((tmp_path / "o" / "metrics.json").read_text())}
+    assert names == {"residual_adaptive_vsc/best_actor", "residual_adaptive_vsc/best_actor#2"}
 
 
 SHIPPED = ["residual_adaptive_vsc", "residual_computed_torque"]
@@ -193,11 +228,19 @@ def test_shipped_policy_loads_and_evaluates(name):
 
 
 def test_rl_zoo3_trains_with_the_project_hyperparameter_file(tmp_path):
+    """The documented command (docs/residual-rl.md) as written, plus a small budget. No --seed:
+    rl-zoo3 then draws one up to 2**32, which every scenario and family must take."""
     pytest.importorskip("rl_zoo3")
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "ConstrainedArm-v0",
-           "--gym-packages", "crobot_gym", "--conf-file", str(ROOT / "agents" / "hyperparams" / "ppo.yml"),
-           "-n", "512", "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0",
+    import shlex
+
+    doc = (ROOT / "docs" / "residual-rl.md").read_text()
+    documented = " ".join(re.search(r"`(python -m rl_zoo3\.train[^`]*)`", doc).group(1).split())
+    assert documented == ("python -m rl_zoo3.train --algo ppo --env ConstrainedArm-v0 --gym-packages crobot_gym "
+                          "--conf-file agents/hyperparams/ppo.yml")  # fmt: skip
+    cmd = [sys.executable, *shlex.split(documented)[1:],
+           "-n", "512", "-f", str(tmp_path), "--eval-freq", "-1",
            "--hyperparams", "n_envs:1", "n_steps:256", "batch_size:64", "n_epochs:1"]  # fmt: skip
+    cmd[cmd.index("agents/hyperparams/ppo.yml")] = str(ROOT / "agents" / "hyperparams" / "ppo.yml")
     env = {**os.environ, "CUDA_VISIBLE_DEVICES": ""}
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]

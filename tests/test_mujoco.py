@@ -174,7 +174,7 @@ def test_missing_mujoco_gives_install_hint(monkeypatch):
 
     monkeypatch.delitem(sys.modules, "mujoco", raising=False)
     monkeypatch.setattr(builtins, "__import__", fake_import)
-    with pytest.raises(DependencyNotInstalled, match=r'pip install "crobot-gym\[mujoco\]"'):
+    with pytest.raises(DependencyNotInstalled, match=r'pip install -e "\.\[mujoco\]"'):
         gym.make("ConstrainedArm-v0", backend="mujoco")
     env = gym.make("ConstrainedArm-v0")  # the analytic backend does not need it
     env.reset(seed=0)

@@ -4,7 +4,7 @@ The state is the free coordinate ``(q1, q1')``; ``q2 = sigma(q1)`` and ``q2' = L
 so the end-effector never drifts off the surface (``psi(q) = 0`` to rounding). The torque is held
 over the control period and integrated with ``n_substeps`` classical RK4 steps; lambda, which is
 algebraic in the state and the torque, is evaluated at the end of the period: that is the force
-sensor's reading (reading notes, "Sampled-data semantics").
+sensor's reading (docs/reproducing-the-paper.md, "Every interpretation": sampled data).
 """
 
 from __future__ import annotations

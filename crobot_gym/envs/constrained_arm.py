@@ -10,7 +10,16 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from crobot_gym.envs.analytic import AnalyticBackend
-from crobot_gym.envs.task import TERMINATIONS, RewardWeights, make_task, observation, reward_terms, termination_code
+from crobot_gym.envs.task import (
+    MAX_EPISODE_STEPS,
+    TERMINATIONS,
+    TIME_LIMIT_WARNING,
+    RewardWeights,
+    make_task,
+    observation,
+    reward_terms,
+    termination_code,
+)
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle
@@ -84,8 +93,8 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     paper scenario ``q = (-90, 80) deg``. Random references are drawn from ``np_random``.
 
     ## Episode End
-    Truncation when the reference ends (``duration`` seconds, the env is the only owner of the
-    time limit). Termination, with ``info["termination"]`` saying why, when the tracking error
+    Truncation when the reference ends (``duration`` seconds; see "Episode length" for the
+    registered ``TimeLimit``, which agrees with it by default). Termination, with ``info["termination"]`` saying why, when the tracking error
     exceeds ``max_tracking_error`` (``"tracking_error"``), a joint speed exceeds
     ``max_joint_speed`` (``"joint_speed"``), or the state stops being finite
     (``"non_finite"``: the last finite observation is returned; also where the arithmetic
@@ -99,7 +108,10 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     ## Info
     ``t`` [s], ``tracking_error`` [rad], ``tracking_error_deg``, ``force_error`` [N/m],
     ``lambda``, ``lambda_d`` [N/m], ``normal_force``, ``normal_force_d`` [N],
-    ``torque`` (applied, after clipping) [N m], ``saturated``, ``constraint_residual`` [m^2],
+    ``torque`` (what reaches the joints: after clipping and any actuator perturbation, such as
+    lag or a lower saturation) [N m], ``torque_command`` (the action clipped to the action
+    space, before the actuator perturbations) [N m], ``saturated`` (the action was clipped),
+    ``constraint_residual`` [m^2],
     ``penetration`` [m] (depth of the end-effector inside the circle; 0 on the analytic
     backend), ``in_contact`` (always ``True`` for a bilateral constraint),
     ``reward_tracking``, ``reward_force``, ``reward_torque``, ``termination``.
@@ -117,7 +129,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     ``control_period`` [s], ``torque_limit`` [N m], ``reward_weights`` a
     :class:`RewardWeights`; ``n_substeps`` RK4 steps per control period (analytic backend).
     ``backend="analytic"`` integrates the exact constrained model; ``backend="mujoco"`` simulates
-    the same arm in MuJoCo (``pip install "crobot-gym[mujoco]"``) with
+    the same arm in MuJoCo (``pip install -e ".[mujoco]" in the crobot-gym folder``) with
     ``surface_model="bilateral"`` (a MuJoCo equality holding the circle) or ``"contact"`` (the
     end-effector pressing on a rigid drum through MuJoCo's soft contact, which it can leave);
     ``mujoco_params`` a :class:`~crobot_gym.envs.mujoco_backend.MujocoParams` (time step,
@@ -125,6 +137,13 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     Render modes: ``"rgb_array"`` and ``"human"``: a 2-D drawing of the arm, circle and force,
     or MuJoCo's renderer on the MuJoCo backend where an OpenGL context exists (set
     ``MUJOCO_GL=egl`` or ``osmesa``; without one, a warning and the 2-D drawing).
+
+    ## Episode length
+    The registered spec has ``max_episode_steps = 2500`` (:data:`MAX_EPISODE_STEPS`, the paper
+    episode), so ``gym.make`` wraps the env in that ``TimeLimit``. The env itself truncates at
+    the end of its reference (``duration / control_period`` steps). For a longer episode pass
+    both: ``gym.make("ConstrainedArm-v0", duration=10, max_episode_steps=5000)``; the env warns
+    when its episode is longer than the registered limit.
 
     ## Version History
     * v0: initial version (analytic and MuJoCo backends).
@@ -179,6 +198,12 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         self.dt = task.dt
         self.n_steps = task.n_steps
         self.control_context = task.control_context
+        if self.n_steps > MAX_EPISODE_STEPS:
+            gym.logger.warn(
+                f"ConstrainedArm-v0: this episode has {self.n_steps} steps, more than the {MAX_EPISODE_STEPS} of the "
+                f"registered TimeLimit ({TIME_LIMIT_WARNING}); gym.make truncates it there unless given "
+                f"max_episode_steps={self.n_steps} (or -1: the env truncates at the end of its reference itself)."
+            )
 
         def world(sc: Scenario, plant: ConstrainedModel):
             mj = mujoco_params

@@ -38,7 +38,7 @@ def _import_mujoco():
         from gymnasium.error import DependencyNotInstalled
 
         raise DependencyNotInstalled(
-            'The MuJoCo backend needs the mujoco package: pip install "crobot-gym[mujoco]" '
+            'The MuJoCo backend needs the mujoco package: pip install -e ".[mujoco]" in the crobot-gym folder '
             '(the analytic backend, backend="analytic", works without it).'
         ) from exc
     if mujoco.get_mju_user_warning() is None:
@@ -285,7 +285,7 @@ class MujocoBackend:
                 if self._drum in (c.geom1, c.geom2):
                     self._mujoco.mj_contactForce(self.mjmodel, d, i, self._force6)
                     normal += self._force6[0]
-            self.in_contact = normal > 0.0
+            self.in_contact = bool(normal > 0.0)
             if not self.in_contact:
                 return 0.0
             # lambda grad(phi) is the force on the end-effector: lambda = F_n / |grad phi| (the

@@ -25,6 +25,15 @@ from crobot_gym.references import as_reference_spec
 from crobot_gym.scenarios import Scenario, resolve_members
 
 #: ``info["termination"]`` by code: 0 is a running episode.
+#: The registered spec's ``max_episode_steps``: the paper scenario's episode, 5 s at 2 ms (every
+#: scenario of the suite has it). ``gym.make`` applies it as a ``TimeLimit``; the env also
+#: truncates at the end of its own reference, so the two agree unless ``duration`` or
+#: ``control_period`` make the episode longer.
+MAX_EPISODE_STEPS = 2500
+#: Words of the warnings that an episode is longer than that limit (to filter them where no
+#: TimeLimit applies).
+TIME_LIMIT_WARNING = "spec.max_episode_steps"
+
 TERMINATIONS = (None, "non_finite", "tracking_error", "joint_speed", "contact_lost", "simulator_warning")
 _RAD2DEG = 180.0 / math.pi
 

@@ -31,7 +31,14 @@ from gymnasium.utils import seeding
 from gymnasium.vector.utils import batch_space
 
 from crobot_gym.envs.analytic import MAX_SUBSTEPS, integrate
-from crobot_gym.envs.task import TERMINATIONS, make_task, observation, reward_terms, termination_code
+from crobot_gym.envs.task import (
+    TERMINATIONS,
+    TIME_LIMIT_WARNING,
+    make_task,
+    observation,
+    reward_terms,
+    termination_code,
+)
 from crobot_gym.model.constrained import StackedModel
 from crobot_gym.perturbations import EpisodePerturbations
 from crobot_gym.references import reference_table
@@ -96,7 +103,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
 
     def __init__(self, num_envs: int, autoreset_mode: str = "next_step", *, n_substeps: int = 2,
                  backend: str = "analytic", render_mode: str | None = None, surface_model: str = "bilateral",
-                 mujoco_params=None, arm_members=None, **kwargs):  # fmt: skip
+                 mujoco_params=None, arm_members=None, max_episode_steps: int | None = None, **kwargs):  # fmt: skip
         if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}.")
         if backend != "analytic" or surface_model != "bilateral" or mujoco_params is not None:
@@ -124,6 +131,18 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         self.plant = self.plants[0]
         self._stackable = StackedModel.stackable(self.plants)
         self.dt, self.n_steps, self.n_substeps = task.dt, task.n_steps, n_substeps
+        # gym.make_vec passes the spec's max_episode_steps: each arm is truncated there as a
+        # TimeLimit truncates each env of SyncVectorEnv (-1 or None: at the end of the reference only).
+        if max_episode_steps is not None and not (isinstance(max_episode_steps, (int, np.integer))
+                                                  and not isinstance(max_episode_steps, bool)):
+            raise ValueError(f"max_episode_steps must be an integer (or -1 or None for no limit), got {max_episode_steps!r}.")
+        self.max_episode_steps = None if max_episode_steps is None or max_episode_steps < 0 else int(max_episode_steps)
+        if self.max_episode_steps is not None and self.n_steps > self.max_episode_steps:
+            gym.logger.warn(
+                f"ConstrainedArm-v0: this episode has {self.n_steps} steps, more than max_episode_steps="
+                f"{self.max_episode_steps} ({TIME_LIMIT_WARNING}); the arms are truncated there unless gym.make_vec is "
+                f"given max_episode_steps={self.n_steps} (or -1)."
+            )
         if arm_members is not None:
             arm_members = np.asarray(arm_members)
             if arm_members.shape != (n,) or arm_members.dtype.kind not in "iu" or not (
@@ -320,6 +339,8 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         rewards[live] = r_track + r_force + r_torque
         terminated[live] = code != 0
         truncated[live] = (code == 0) & (self.k[live] >= self.n_steps)
+        if self.max_episode_steps is not None:  # as TimeLimit: truncated at the limit, terminated or not
+            truncated[live] |= self.k[live] >= self.max_episode_steps
 
         infos: dict = {}
         step_mask = ~resetting

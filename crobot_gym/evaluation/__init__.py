@@ -27,6 +27,7 @@ from crobot_gym.evaluation.registry import (
     get_policy_factory,
     list_policies,
     load_policy_path,
+    missing_requirements,
     register_policy,
 )  # fmt: skip
 from crobot_gym.evaluation.statistics import confidence_halfwidth, summarize
@@ -168,6 +169,6 @@ _TASK_KEYS = ("params", "nominal_params", "surface", "reference", "duration", "c
 __all__ = [
     "BACKENDS", "BATCHED_BACKENDS", "ENGINES", "ENTRY_POINT_GROUP", "EvaluationResult", "Job", "PolicyFactory",
     "confidence_halfwidth", "default_policies", "describe_policy", "evaluate", "format_table", "get_policy_factory",
-    "leaderboard", "list_policies", "load_policy_path", "make_env", "pivot_table", "register_policy", "run_batch",
+    "leaderboard", "list_policies", "load_policy_path", "make_env", "missing_requirements", "pivot_table", "register_policy", "run_batch",
     "run_job", "summarize",
 ]  # fmt: skip

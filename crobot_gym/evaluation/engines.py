@@ -41,7 +41,7 @@ def run_ray(jobs: list[Job], done: Callable[[int, list], None], run: Callable[[J
     except ImportError as exc:
         from gymnasium.error import DependencyNotInstalled
 
-        raise DependencyNotInstalled('--ray needs Ray: pip install "crobot-gym[ray]"') from exc
+        raise DependencyNotInstalled('--ray needs Ray: pip install -e ".[ray]" in the crobot-gym folder') from exc
     started = False
     if not ray.is_initialized():
         if address == "local":

@@ -3,10 +3,12 @@ seed of one policy on one scenario at once on the batched env (:func:`run_batch`
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import gymnasium as gym
 
+from crobot_gym.envs.task import TIME_LIMIT_WARNING
 from crobot_gym.evaluation.registry import get_policy_factory
 from crobot_gym.metrics import compute_metrics
 from crobot_gym.rollout import Rollout, run_batched_episodes, run_episode
@@ -17,6 +19,12 @@ BACKENDS = {
     "mujoco": {"backend": "mujoco", "surface_model": "bilateral"},
     "mujoco_contact": {"backend": "mujoco", "surface_model": "contact"},
 }
+#: One line per backend, for ``crobot-eval --list``.
+BACKEND_DESCRIPTIONS = {
+    "analytic": "the exact reduced-order model, RK4 on the constraint manifold (batched by default)",
+    "mujoco": "MuJoCo, the surface as a bilateral equality constraint (needs the mujoco extra)",
+    "mujoco_contact": "MuJoCo, the surface as a rigid drum with soft contact the arm can leave (mujoco extra)",
+}
 #: Backends the batched engine runs batched; the others run one episode at a time.
 BATCHED_BACKENDS = ("analytic",)
 
@@ -26,7 +34,9 @@ def make_env(scenario, backend: str = "analytic", **env_kwargs) -> gym.Env:
     backend name: ``analytic``, ``mujoco`` (bilateral equality), ``mujoco_contact`` (drum)."""
     if backend not in BACKENDS:
         raise ValueError(f"Unknown backend {backend!r}; known backends: {', '.join(BACKENDS)}.")
-    return gym.make("ConstrainedArm-v0", scenario=scenario, **BACKENDS[backend], **env_kwargs)
+    with warnings.catch_warnings():  # no TimeLimit here: the env truncates at the end of its reference
+        warnings.filterwarnings("ignore", message=f".*{TIME_LIMIT_WARNING}")
+        return gym.make("ConstrainedArm-v0", max_episode_steps=-1, scenario=scenario, **BACKENDS[backend], **env_kwargs)
 
 
 @dataclass(frozen=True)

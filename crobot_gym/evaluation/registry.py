@@ -7,11 +7,15 @@ scripted baselines and any plugin register theirs as ``crobot_gym.policies`` ent
 
 A factory may carry two optional attributes that tables and figures use: ``rank`` (a number:
 lower comes first in default listings; unranked ones follow, by name) and ``description`` (one
-line for ``crobot-eval --list``; the first line of its docstring otherwise).
+line for ``crobot-eval --list``; the first line of its docstring otherwise). A third,
+``requires``, maps the modules the policy needs beyond the core install to how to install them
+(``{"safetensors": 'pip install -e ".[policies]" in the crobot-gym folder'}``): a policy whose modules are missing
+is left out of :func:`default_policies`, and :func:`missing_requirements` says what to install.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from collections.abc import Callable
 from importlib.metadata import entry_points
@@ -52,13 +56,29 @@ def get_policy_factory(name: str) -> PolicyFactory:
     return eps[name].load()
 
 
-def default_policies() -> list[str]:
-    """Every registered policy that loads, ordered by the factories' ``rank`` (then by name)."""
+def missing_requirements(factory: PolicyFactory) -> dict[str, str]:
+    """``{module: how to install it}`` for the modules in the factory's ``requires`` that are
+    not installed (empty when the policy can run)."""
+    needs = getattr(factory, "requires", None) or {}
+    return {mod: hint for mod, hint in needs.items() if importlib.util.find_spec(mod) is None}
+
+
+def default_policies(skipped: dict[str, str] | None = None) -> list[str]:
+    """Every registered policy that can run here, ordered by the factories' ``rank`` (then by
+    name). Policies that do not load, or whose ``requires`` are missing, are left out; pass a
+    dict as ``skipped`` to receive ``{name: why}`` for them."""
     ranked = []
     for name in list_policies():
         try:
             factory = get_policy_factory(name)
-        except Exception:  # noqa: BLE001 - an optional part (a policy's extra) is not installed
+        except Exception as exc:  # noqa: BLE001 - an optional part (a policy's extra) is not installed
+            if skipped is not None:
+                skipped[name] = f"does not load ({type(exc).__name__}: {exc})"
+            continue
+        missing = missing_requirements(factory)
+        if missing:
+            if skipped is not None:
+                skipped[name] = f"needs {', '.join(missing)} ({'; '.join(dict.fromkeys(missing.values()))})"
             continue
         ranked.append((getattr(factory, "rank", float("inf")), name))
     return [name for _, name in sorted(ranked)]
@@ -74,11 +94,12 @@ def describe_policy(name: str) -> str:
 def load_policy_path(path: str, trust_pickle: bool = False) -> tuple[str, PolicyFactory]:
     """``(name, factory)`` for a trained policy stored at ``path``, through the
     ``crobot_gym.policy_loaders`` entry points (``agents`` provides the residual RL loader).
-    The name is the folder's (or file's) name. ``trust_pickle`` lets a loader read a file that
+    The name is the factory's ``name`` attribute if the loader sets one (the residual loader
+    names a run's policy by folder, file and step count), else the folder's (or file's) name. ``trust_pickle`` lets a loader read a file that
     is unpickled when loaded (an SB3 zip), which can run code: only for trusted files."""
     loaders = list(entry_points(group=LOADER_GROUP))
     if not loaders:
-        raise ValueError(f"No policy loader is installed to read {path}: install the rl extra (pip install \"crobot-gym[rl]\").")
+        raise ValueError(f"No policy loader is installed to read {path}: install the rl extra (pip install -e \".[rl]\" in the crobot-gym folder).")
     errors = []
     for ep in loaders:
         try:
@@ -86,6 +107,6 @@ def load_policy_path(path: str, trust_pickle: bool = False) -> tuple[str, Policy
         except ValueError as exc:
             errors.append(f"{ep.name}: {exc}")
             continue
-        name = os.path.basename(os.path.normpath(path))
-        return (name[:-4] if name.endswith(".zip") else name), factory
+        name = getattr(factory, "name", None) or os.path.basename(os.path.normpath(path)).removesuffix(".zip")
+        return name, factory
     raise ValueError(f"No loader could read {path}: " + "; ".join(errors))

@@ -21,6 +21,13 @@ def format_table(rows: list[dict], metrics: Sequence[str], spread: str = "ci95")
     return "\n".join(lines)
 
 
+def _cell(r: dict, metric: str) -> str:
+    """``mean ± 95% CI``; one episode has no interval, so it prints its value alone."""
+    if r["n"] < 2:
+        return _fmt(r[metric])
+    return f"{_fmt(r[metric])} ± {_fmt(_spread(r[metric], r[metric + '_ci95']))}"
+
+
 def _spread(mean: float, spread: float) -> float:
     """Spreads at rounding level (deterministic scenarios) print as 0."""
     return 0.0 if abs(spread) <= 1e-9 * max(1.0, abs(mean)) else spread
@@ -38,7 +45,7 @@ def pivot_table(rows: list[dict], metric: str, backend: str | None = None) -> st
         cells = []
         for c in ctrls:
             r = by.get((sc, b, c))
-            cells.append("" if r is None else f"{_fmt(r[metric])} ± {_fmt(_spread(r[metric], r[metric + '_ci95']))}"
+            cells.append("" if r is None else _cell(r, metric)
                          + ("" if not r["terminated"] else f" ({r['terminated']}/{r['n']} term.)"))
         lines.append(f"| {sc + (f' ({b})' if multi else '')} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -57,7 +64,9 @@ def _fmt(x: float) -> str:
 def leaderboard(rows: list[dict]) -> str:
     """A Markdown leaderboard: per scenario and backend, controllers ranked by episode cost
     (``-return``, mean ± 95% CI), then the mean rank of each controller over them."""
-    out = ["# Leaderboard", "", "Episode cost = -return (lower is better); mean ± 95% CI over seeds.", "",
+    one = all(r["n"] < 2 for r in rows)
+    spread = "one seed each, so no interval" if one else "mean ± 95% CI over seeds"
+    out = ["# Leaderboard", "", f"Episode cost = -return (lower is better); {spread}.", "",
            "## Episode cost", "", pivot_table(rows, "cost"), "", "## Tracking error RMS [deg]", "",
            pivot_table(rows, "tracking_rms_deg"), "", "## Force error RMS [N/m]", "", pivot_table(rows, "force_rms"), ""]  # fmt: skip
     groups: dict[tuple[str, str], list[dict]] = {}
@@ -71,7 +80,7 @@ def leaderboard(rows: list[dict]) -> str:
                 "|---|---|---|" + "---|" * len(cols) + "---|"]  # fmt: skip
         for i, r in enumerate(rs, 1):
             ranks.setdefault(r["controller"], []).append(i)
-            cells = [f"{_fmt(r[c])} ± {_fmt(_spread(r[c], r[c + '_ci95']))}" for c in cols]
+            cells = [_cell(r, c) for c in cols]
             out.append(f"| {i} | {r['controller']} | {r['n']} | " + " | ".join(cells) + f" | {r['terminated']} |")
         out.append("")
     out += ["## Mean rank over all scenarios", "", "| controller | mean rank | wins | scenarios |", "|---|---|---|---|"]

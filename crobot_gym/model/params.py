@@ -29,7 +29,7 @@ class ArmParams:
         m1: point mass at the tip of link 1 (the elbow) [kg].
         m2: point mass at the tip of link 2 (the end-effector) [kg].
         g: gravitational acceleration [m/s^2]. It acts along **+y of the model frame**, as the
-            paper's G(q) is printed (reading notes, "Model of the paper preset").
+            paper's G(q) is printed (docs/reproducing-the-paper.md, "Every interpretation").
         rotor_inertia: optional rotor inertias (J1, J2) [kg m^2] added to the diagonal of D.
             The paper lists "J1 = J2 = 5" but uses them in no equation, so the paper preset
             leaves them out (0, 0).

@@ -1,0 +1,218 @@
+"""The newcomer's path: results folders, policy names, optional parts, help, progress, the spec."""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import crobot_gym  # noqa: F401
+from crobot_gym.cli import build_parser, default_out, main
+
+
+# --------------------------------------------------------------------------- results folders
+def test_default_results_folders_never_collide(tmp_path):
+    a = default_out("paper", root=tmp_path, now=0.0)
+    a.mkdir(parents=True)
+    b = default_out("paper", root=tmp_path, now=0.0)  # the same second: a suffix, not the same folder
+    assert a != b and b.name == a.name + "-2" and a.parent == tmp_path
+    assert default_out("../x", root=tmp_path).parent == tmp_path  # the scenario part is a safe file name
+
+
+def test_default_run_writes_a_new_folder_and_a_used_out_needs_force(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    args = ["-c", "fixed_vsc", "--duration", "0.05", "--no-progress"]
+    assert main(args) == 0 and main(args) == 0
+    folders = sorted(p.name for p in (tmp_path / "results").iterdir())
+    assert len(folders) == 2 and all(re.fullmatch(r"paper-\d{8}-\d{6}(-\d+)?", f) for f in folders), folders
+
+    out = tmp_path / "mine"
+    assert main([*args, "--out", str(out)]) == 0
+    first = json.loads((out / "metrics.json").read_text())
+    capsys.readouterr()
+    assert main([*args, "-c", "pd_gravity", "--out", str(out)]) == 2  # refused: the results stay
+    assert "--force" in capsys.readouterr().err
+    assert json.loads((out / "metrics.json").read_text()) == first
+    assert main(["-c", "pd_gravity", "--duration", "0.05", "--no-progress", "--out", str(out), "--force"]) == 0
+    assert {r["controller"] for r in json.loads((out / "metrics.json").read_text())} == {"pd_gravity"}
+    figs = {p.name for p in out.glob("*.png")}
+    assert "paper_fig8_adapted_parameters.png" not in figs  # the replaced run's figure is gone with it
+    assert "paper_fig4_tracking_error.png" in figs
+
+
+# --------------------------------------------------------------------------- optional parts
+def test_a_policy_whose_requirements_are_missing_is_left_out_with_one_line(capsys):
+    from crobot_gym.evaluation import default_policies, missing_requirements, register_policy
+    from crobot_gym.evaluation.registry import _RUNTIME
+
+    def needs_nothing_installed(context):
+        """A plugin policy that needs a module that is not installed."""
+        raise AssertionError("never built")
+
+    needs_nothing_installed.requires = {"no_such_module_xyz": 'pip install "no-such-extra"'}
+    register_policy("needs_missing", needs_nothing_installed, overwrite=True)
+    try:
+        assert missing_requirements(needs_nothing_installed) == {"no_such_module_xyz": 'pip install "no-such-extra"'}
+        skipped: dict = {}
+        assert "needs_missing" not in default_policies(skipped)
+        assert "no_such_module_xyz" in skipped["needs_missing"] and "no-such-extra" in skipped["needs_missing"]
+        assert main(["-c", "needs_missing", "--no-progress", "--no-figures"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "no_such_module_xyz" in err and 'pip install "no-such-extra"' in err
+    finally:
+        _RUNTIME.pop("needs_missing")
+
+
+def test_shipped_policies_need_only_safetensors(monkeypatch):
+    """They run on the core install plus safetensors (the policies extra), never torch or SB3."""
+    from agents.policies import residual_adaptive_vsc, residual_computed_torque
+
+    for f in (residual_adaptive_vsc, residual_computed_torque):
+        assert set(f.requires) == {"safetensors"} and 'pip install -e ".[policies]"' in f.requires["safetensors"]
+    import subprocess
+
+    code = ("import sys; from crobot_gym.evaluation import evaluate; "
+            "evaluate(['residual_adaptive_vsc'], ['paper'], [0], env_kwargs={'duration': 0.02}); "
+            "print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))")  # fmt: skip
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert res.stdout.strip() == "[]"
+
+
+def test_reading_an_actor_without_safetensors_says_what_to_install(monkeypatch, tmp_path):
+    from gymnasium.error import DependencyNotInstalled
+
+    from agents.actor import MlpActor
+
+    monkeypatch.setitem(sys.modules, "safetensors", None)  # import fails as if not installed
+    with pytest.raises(DependencyNotInstalled, match=r"pip install -e \"\.\[policies\]\""):
+        MlpActor.load(tmp_path / "actor.safetensors")
+
+
+# --------------------------------------------------------------------------- help and --list
+def test_eval_help_states_each_default_once_in_plain_text():
+    text = build_parser().format_help()
+    assert "(default: None)" not in text and "``" not in text
+    from crobot_gym.cli import HelpFormatter
+
+    for action in build_parser()._actions:
+        assert action.help, action.dest
+        assert HelpFormatter("crobot-eval")._get_help_string(action).count("default") <= 1, action.dest
+    assert text.count("(default: 1)") == 2  # --seeds and --workers, once each
+    assert "(default: 0)" in text  # --seed-start: a default of 0 is printed too
+
+
+def test_train_help_is_plain_text_and_documents_every_option():
+    from agents.train import build_parser as train_parser
+
+    parser = train_parser()
+    text = parser.format_help()
+    assert "``" not in text and ":class:" not in text and ":mod:" not in text
+    assert "1200000" in text and "1e6" not in text and "1000000" not in text  # the README's budget
+    for action in parser._actions:
+        assert action.help, f"--{action.dest} has no help"
+    assert "--verbose {0,1,2}" in text
+
+
+def test_list_gives_one_line_on_every_name(capsys):
+    from crobot_gym.evaluation import BACKENDS, list_policies
+    from crobot_gym.scenarios import list_families, list_scenarios
+
+    assert main(["--list"]) == 0
+    out = capsys.readouterr().out
+    lines = {ln.split()[0]: ln for ln in out.splitlines() if ln.startswith("  ")}
+    for name in [*list_policies(), *list_scenarios(), *list_families(), *BACKENDS]:
+        assert name in lines, name
+        assert len(lines[name].split(None, 1)) == 2, f"{name} has no description"
+        assert len(lines[name]) <= 140 and "``" not in lines[name]
+    assert "random_reference" in lines and "engines" in out
+
+
+# --------------------------------------------------------------------------- the spec and info
+def test_the_registered_spec_states_the_paper_episode_length():
+    from crobot_gym.envs.task import make_task
+
+    spec = gym.spec("ConstrainedArm-v0")
+    assert spec.max_episode_steps == make_task("paper").n_steps == 2500
+    env = gym.make("ConstrainedArm-v0")
+    assert env.spec.max_episode_steps == 2500
+
+
+def test_a_longer_episode_warns_about_the_time_limit_and_runs_with_its_own():
+    with pytest.warns(UserWarning, match="2510 steps, more than the 2500 .* max_episode_steps=2510"):
+        env = gym.make("ConstrainedArm-v0", duration=5.02, max_episode_steps=2510)
+    from baselines import computed_torque
+
+    ctrl = computed_torque(env.unwrapped.control_context)
+    obs, _ = env.reset(seed=0)
+    steps, truncated = 0, False
+    while not truncated:
+        obs, _, terminated, truncated, _ = env.step(ctrl(obs))
+        steps += 1
+        assert not terminated
+    assert steps == 2510
+
+
+def test_make_vec_truncates_at_the_spec_limit_as_sync_does():
+    kw = {"duration": 0.05}  # 25 steps
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        vec = gym.make_vec("ConstrainedArm-v0", num_envs=2, max_episode_steps=10, **kw)
+        sync = gym.make_vec("ConstrainedArm-v0", num_envs=2, vectorization_mode="sync", max_episode_steps=10, **kw)
+    for v in (vec, sync):
+        v.reset(seed=0)
+        truncs = [v.step(np.zeros((2, 2)))[3].copy() for _ in range(12)]
+        assert [bool(t.all()) for t in truncs].index(True) == 9, type(v).__name__
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        gym.make_vec("ConstrainedArm-v0", num_envs=2, max_episode_steps=2.5)
+
+
+@pytest.mark.parametrize("kw", [{}, {"scenario": "hard"}, {"backend": "mujoco"}, {"backend": "mujoco", "surface_model": "contact"}])
+def test_info_values_have_one_type_each(kw):
+    if kw.get("backend") == "mujoco":
+        pytest.importorskip("mujoco")
+    env = gym.make("ConstrainedArm-v0", **kw)
+    _, info0 = env.reset(seed=0)
+    assert isinstance(info0["t"], float) and type(info0["t"]) is float
+    for _ in range(3):
+        _, reward, _, _, info = env.step(env.action_space.sample())
+        assert type(reward) is float
+        for k, v in info.items():
+            assert type(v) in (float, bool, str, type(None), np.ndarray), (k, type(v))
+            if type(v) is np.ndarray:
+                assert v.dtype == np.float64, k
+
+
+# --------------------------------------------------------------------------- tables
+def test_one_seed_prints_no_interval():
+    from crobot_gym.evaluation import evaluate, leaderboard, summarize
+    from crobot_gym.evaluation.tables import format_table
+
+    rows = summarize(evaluate(["fixed_vsc", "pd_gravity"], ["paper"], [0], env_kwargs={"duration": 0.05}).records)
+    board = leaderboard(rows)
+    assert "±" not in board.split("## Mean rank")[0] and "no interval" in board
+    assert "±" not in format_table(rows, ["cost"])
+    rows2 = summarize(evaluate(["fixed_vsc"], ["test_easy"], [0, 1], env_kwargs={"duration": 0.05}).records)
+    assert "±" in leaderboard(rows2)
+
+
+# --------------------------------------------------------------------------- training feedback
+def test_training_logs_plain_lines_off_a_terminal_and_counts_from_the_resumed_step(tmp_path, capsys):
+    from test_agents import _small_cfg
+
+    from agents.train import train
+
+    cfg = _small_cfg(tmp_path, 128)
+    train(cfg, progress=True, argv=[])
+    err = capsys.readouterr().err
+    assert "training from step 0 to 128" in err and re.search(r"step 128 / 128 \(100\.0%\)", err), err
+    assert re.search(r"validation at 128 steps: cost [\d.]+ \(new best\), tracking", err), err
+    assert "\r" not in err  # no bar redraws in a log file
+    cfg["timesteps"] = 256
+    train(cfg, resume=True, progress=True, argv=[])
+    err = capsys.readouterr().err
+    assert "training from step 128 to 256" in err and "step 256 / 256" in err, err
