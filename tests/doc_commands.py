@@ -1,0 +1,227 @@
+"""Every shell command and Python block of the README and ``docs/``, extracted and run.
+
+    python tests/doc_commands.py              # list every documented command with its class
+    python tests/doc_commands.py --run slow   # run the slow ones (training, long evaluations)
+    python tests/doc_commands.py --run setup  # the README's install one-liners, in a fresh clone
+
+``tests/test_docs.py`` runs the ``fast`` ones on every test run, so a documented line that stops
+working fails the suite. Each command is classified by the first rule of :data:`RULES` that
+matches it; a command no rule knows is ``fast``. Fast and slow commands of one page run in order in
+one scratch folder (so a page's ``results/test`` is there for the page's next command), which
+holds links to the repository's ``agents``, ``benchmarks`` and ``tests`` folders, the page's
+``file=NAME`` blocks (```` ```yaml file=my_scenario.yaml ````) as files, and nothing else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = ("README.md", *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "docs").glob("*.md")))
+
+#: ``(kind, pattern, why)``: the first pattern found in a command gives its kind.
+#: ``setup``: installs (run in a fresh clone by ``--run setup``; CI runs the test one-liner);
+#: ``install``: a step of an install named in prose (not run alone: it would install outside a venv);
+#: ``never``: not runnable unattended (a server, a GUI); ``slow``: minutes (``--run slow``);
+#: ``fast``: runs in the tests.
+RULES: tuple[tuple[str, str, str], ...] = (
+    ("setup", r"^python3 -m venv", "installs: the README's one-liners, run in a fresh clone"),
+    ("install", r"^pip install", "one step of an install (the README's one-liners install everything)"),
+    ("never", r"^tensorboard ", "a server that runs until stopped"),
+    ("never", r"^python -m mujoco\.viewer", "an interactive viewer: needs a display"),
+    ("slow", r"^crobot-train (?!--help)", "trains for minutes"),
+    ("slow", r"^python -m rl_zoo3\.train", "trains the YAML's 1.2M steps (a fast variant runs in test_agents)"),
+    ("slow", r"--policy runs/", "needs a policy trained by a slow command"),
+    ("slow", r"benchmarks/learning_curves\.py", "needs the runs of the slow training commands"),
+    ("slow", r"benchmarks/speed\.py", "about 7 minutes of timing"),
+    ("slow", r"benchmarks/adaptive_sensitivity\.py", "about 25 s of episodes"),
+    ("slow", r"tests/fuzz\.py --episodes 10000", "about 70 s of fuzzing"),
+    ("slow", r"--engine serial", "one episode at a time: the slow engine, for comparison"),
+    ("slow", r"--scenario test --seeds 10", "280 episodes and 24 figures: about 15 s"),
+    ("slow", r"benchmarks/paired\.py results/test", "needs results/test from the 15 s test-family command"),
+    ("slow", r"--ray ", "starts a Ray cluster"),
+    ("slow", r"--scenario all", "the whole suite: 10-20 s"),
+    ("slow", r"-b mujoco", "MuJoCo episodes: about 15 s"),
+)
+
+
+@dataclass(frozen=True)
+class Command:
+    page: str
+    line: int
+    kind: str  # "shell" or "python"
+    text: str
+
+    @property
+    def id(self) -> str:
+        return f"{self.page}:{self.line}"
+
+    @property
+    def speed(self) -> str:
+        if self.kind == "python":
+            return "fast"
+        for kind, pattern, _ in RULES:
+            if re.search(pattern, self.text):
+                return kind
+        return "fast"
+
+    @property
+    def why(self) -> str:
+        for kind, pattern, why in RULES:
+            if self.kind == "shell" and re.search(pattern, self.text):
+                return why
+        return ""
+
+
+_FENCE = re.compile(r"^```(\w*)([^\n]*)\n(.*?)^```", re.S | re.M)
+_INLINE = re.compile(r"(?<!`)`((?:crobot-eval|crobot-train|python3? |tensorboard |pip install)[^`]*)`")
+_PROGRAMS = ("crobot-eval", "crobot-train", "python", "python3", "pip", "tensorboard")
+
+
+def _is_fragment(cmd: str) -> bool:
+    """A mention, not a command: a bare program name or flag (``crobot-eval --policy``), a
+    placeholder (``RUN``, ``FOLDER``, ``<...>``) or a ``python -c`` without its code."""
+    words = cmd.split()
+    if len(words) < 2 or re.search(r"\b(RUN|FOLDER|PATH|NAME)\b|<[^>]+>", cmd):
+        return True
+    if words[-1].startswith("-") and len(words) == 2:
+        return True
+    return words[:2] == ["python", "-c"] and len(words) == 2
+
+
+def _shell_lines(block: str) -> list[tuple[int, str]]:
+    out, pending, start = [], "", 0
+    for i, raw in enumerate(block.splitlines()):
+        line = raw.rstrip()
+        if not pending:
+            start = i
+        if line.endswith("\\"):
+            pending += line[:-1] + " "
+            continue
+        line = pending + line
+        pending = ""
+        if line.strip() and not line.lstrip().startswith("#"):
+            out.append((start, line.strip()))
+    return out
+
+
+def extract(pages=PAGES) -> tuple[list[Command], dict[str, dict[str, str]]]:
+    """Every command of the pages, in page order, and each page's ``file=NAME`` blocks."""
+    commands: list[Command] = []
+    files: dict[str, dict[str, str]] = {}
+    for page in pages:
+        text = (ROOT / page).read_text()
+        fenced = []
+        for m in _FENCE.finditer(text):
+            lang, info, body = m.group(1), m.group(2), m.group(3)
+            first = text.count("\n", 0, m.start()) + 2
+            fenced.append((m.start(), m.end()))
+            name = re.search(r"file=(\S+)", info)
+            if name:
+                files.setdefault(page, {})[name.group(1)] = body
+            elif lang == "bash":
+                commands += [Command(page, first + i, "shell", c) for i, c in _shell_lines(body)]
+            elif lang == "python":
+                commands.append(Command(page, first, "python", body))
+        for m in _INLINE.finditer(text):
+            if any(a <= m.start() < b for a, b in fenced):
+                continue
+            cmd = " ".join(m.group(1).split())
+            if cmd.split()[0] in _PROGRAMS and not _is_fragment(cmd):
+                commands.append(Command(page, text.count("\n", 0, m.start()) + 1, "shell", cmd))
+    commands.sort(key=lambda c: (PAGES.index(c.page) if c.page in PAGES else len(PAGES), c.line))
+    return commands, files
+
+
+def _key(c: Command) -> str:
+    return c.text if c.kind == "python" else re.sub(r"\s+#.*$", "", c.text).strip()
+
+
+def unique(commands: list[Command]) -> list[Command]:
+    """The first of each command that several pages document (the same line runs once)."""
+    seen: set[str] = set()
+    out = []
+    for c in commands:
+        if _key(c) not in seen:
+            seen.add(_key(c))
+            out.append(c)
+    return out
+
+
+def scratch(page: str, files: dict[str, dict[str, str]], where: Path) -> Path:
+    """A working folder for one page's commands."""
+    where.mkdir(parents=True, exist_ok=True)
+    for name in ("agents", "benchmarks", "tests"):
+        if not (where / name).exists():
+            (where / name).symlink_to(ROOT / name)
+    for name, body in files.get(page, {}).items():
+        (where / name).write_text(body)
+    return where
+
+
+def run(cmd: Command, cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess:
+    """Run one command in ``cwd`` with this interpreter's environment (its ``bin`` first on the
+    path, so ``crobot-eval`` and ``python`` are this install's). A Python block runs as a file."""
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+           "MPLBACKEND": "Agg", "CUDA_VISIBLE_DEVICES": ""}  # fmt: skip
+    if cmd.kind == "python":
+        script = cwd / f"_block_{cmd.line}.py"
+        script.write_text(cmd.text)
+        args = [sys.executable, str(script)]
+    else:
+        args = ["bash", "-c", f"set -eo pipefail; {cmd.text}"]
+    return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def _run_setup(commands: list[Command]) -> int:
+    """The install one-liners, each in a fresh clone of the repository's committed state."""
+    failed = 0
+    for c in commands:
+        with tempfile.TemporaryDirectory() as d:
+            subprocess.run(["git", "clone", "-q", str(ROOT), d], check=True)
+            print(f"{c.id}: {c.text}", flush=True)
+            res = subprocess.run(["bash", "-c", f"set -eo pipefail; {c.text}"], cwd=d, capture_output=True, text=True,
+                                 env={k: v for k, v in os.environ.items() if k != "VIRTUAL_ENV"})  # fmt: skip
+            print(f"  exit {res.returncode}\n" + res.stdout[-1500:] + res.stderr[-1500:], flush=True)
+            failed += res.returncode != 0
+    return failed
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", choices=("fast", "slow", "setup"), help="run the commands of this class")
+    p.add_argument("--page", action="append", help="only these pages (repeatable)")
+    args = p.parse_args()
+    commands, files = extract(tuple(args.page) if args.page else PAGES)
+    commands = unique(commands)
+    if not args.run:
+        for c in commands:
+            print(f"{c.speed:5s} {c.id:32s} {c.text.splitlines()[0][:90]}" + (f"   [{c.why}]" if c.why else ""))
+        return 0
+    chosen = [c for c in commands if c.speed == args.run]
+    if args.run == "setup":
+        return 1 if _run_setup(chosen) else 0
+    failed = 0
+    with tempfile.TemporaryDirectory() as d:
+        for c in commands:  # every fast command of a page runs before its slow ones need their outputs
+            if c.speed not in ("fast", args.run):
+                continue
+            cwd = scratch(c.page, files, Path(d) / Path(c.page).stem)
+            print(f"{c.speed} {c.id}: {c.text.splitlines()[0][:100]}", flush=True)
+            res = run(c, cwd, timeout=3600)
+            if res.returncode != 0:
+                failed += 1
+                print(f"  FAILED (exit {res.returncode}):\n{res.stderr[-2000:]}", flush=True)
+    print(f"{failed} failed")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,38 @@
+"""Every fast command and Python block of the README and docs/ runs as written (see
+``tests/doc_commands.py``; the slow ones run with ``python tests/doc_commands.py --run slow``)."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from doc_commands import RULES, extract, run, scratch, unique
+
+COMMANDS, FILES = extract()
+FAST = [c for c in unique(COMMANDS) if c.speed == "fast"]
+
+
+@pytest.fixture(scope="module")
+def workdirs(tmp_path_factory):
+    return {}
+
+
+@pytest.mark.parametrize("cmd", FAST, ids=[c.id for c in FAST])
+def test_documented_command_runs(cmd, workdirs, tmp_path_factory):
+    if cmd.page not in workdirs:  # one scratch folder per page: its commands run in page order
+        workdirs[cmd.page] = scratch(cmd.page, FILES, tmp_path_factory.mktemp(re.sub(r"\W", "_", cmd.page)))
+    if "mujoco" in cmd.text:
+        pytest.importorskip("mujoco")
+    res = run(cmd, workdirs[cmd.page], timeout=120)
+    assert res.returncode == 0, f"{cmd.id} failed:\n{cmd.text}\n--- stderr ---\n{res.stderr[-3000:]}"
+
+
+def test_the_extraction_finds_what_the_pages_document():
+    ids = {c.id.split(":")[0] for c in COMMANDS}
+    assert {"README.md", "docs/residual-rl.md", "docs/scenarios.md", "docs/mujoco.md"} <= ids
+    texts = [c.text for c in COMMANDS]
+    assert any(t.startswith("crobot-eval --list") for t in texts) and any(c.kind == "python" for c in COMMANDS)
+    assert "my_scenario.yaml" in FILES["docs/scenarios.md"]
+    assert len(FAST) >= 10
+    for kind, pattern, _ in RULES:  # no rule left behind by an edit of the docs
+        assert any(re.search(pattern, t) for t in texts), f"rule {pattern!r} ({kind}) matches no documented command"
