@@ -2,6 +2,7 @@
 
     python tests/doc_commands.py              # list every documented command with its class
     python tests/doc_commands.py --run slow   # run the slow ones (training, long evaluations)
+    python tests/doc_commands.py --run slow --timesteps-cap 20000   # the same, training 20k steps a run
     python tests/doc_commands.py --run setup  # the README's install one-liners, in a fresh clone
 
 ``tests/test_docs.py`` runs the ``fast`` ones on every test run, so a documented line that stops
@@ -180,6 +181,15 @@ def run(cmd: Command, cwd: Path, timeout: float = 600) -> subprocess.CompletedPr
     return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
 
 
+def capped(c: Command, cap: int) -> Command:
+    """``c`` with its training budget cut to ``cap`` steps (``2 cap`` for a resume)."""
+    limit = 2 * cap if "--resume" in c.text else cap
+    text = re.sub(r"--timesteps (\d+)", lambda m: f"--timesteps {min(int(m.group(1)), limit)}", c.text)
+    if text.startswith("python -m rl_zoo3.train") and " -n " not in text:
+        text += f" -n {limit}"
+    return Command(c.page, c.line, c.kind, text)
+
+
 def _run_setup(commands: list[Command]) -> int:
     """The install one-liners, each in a fresh clone of the repository's committed state."""
     failed = 0
@@ -198,6 +208,9 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", choices=("fast", "slow", "setup"), help="run the commands of this class")
     p.add_argument("--page", action="append", help="only these pages (repeatable)")
+    p.add_argument("--timesteps-cap", type=int, default=None,
+                   help="train at most this many steps per training command (twice as many for --resume), "
+                   "to check that the training lines run without their full budget")
     args = p.parse_args()
     commands, files = extract(tuple(args.page) if args.page else PAGES)
     commands = unique(commands)
@@ -214,6 +227,8 @@ def main() -> int:
             if c.speed not in ("fast", args.run):
                 continue
             cwd = scratch(c.page, files, Path(d) / Path(c.page).stem)
+            if args.timesteps_cap and c.kind == "shell":
+                c = capped(c, args.timesteps_cap)
             print(f"{c.speed} {c.id}: {c.text.splitlines()[0][:100]}", flush=True)
             res = run(c, cwd, timeout=3600)
             if res.returncode != 0:
