@@ -352,6 +352,13 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    import importlib.util
+
+    missing = [m for m in ("torch", "stable_baselines3") if importlib.util.find_spec(m) is None]
+    if missing:
+        print(f"crobot-train: training needs {' and '.join(missing)}, which the rl extra installs: "
+              'pip install torch==2.13.0 && pip install -e ".[rl]" in the crobot-gym folder', file=sys.stderr)  # fmt: skip
+        return 2
     for name in ("timesteps", "n_envs", "eval_freq", "checkpoint_freq"):
         v = getattr(args, name)
         if v is not None and v < 1:

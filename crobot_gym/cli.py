@@ -239,8 +239,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     skipped: dict[str, str] = {}
     controllers = args.controller or ([] if args.policy else default_policies(skipped))
-    for name, why in skipped.items():
-        print(f"crobot-eval: {name} left out: it {why}", file=sys.stderr)
+    by_reason: dict[str, list[str]] = {}
+    for name, why in skipped.items():  # one line per reason: "the shipped policies need safetensors (...)"
+        by_reason.setdefault(why, []).append(name)
+    for why, names_ in by_reason.items():
+        print(f"crobot-eval: left out {', '.join(names_)} (each {why})", file=sys.stderr)
     if args.seeds < 1 or args.workers < 1:
         print("crobot-eval: --seeds and --workers must be at least 1", file=sys.stderr)
         return 2

@@ -68,6 +68,30 @@ def test_a_policy_whose_requirements_are_missing_is_left_out_with_one_line(capsy
         _RUNTIME.pop("needs_missing")
 
 
+def test_without_safetensors_the_default_job_runs_the_baselines_and_says_so_in_one_line(monkeypatch, capsys, tmp_path):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "safetensors" else real(name, *a))
+    assert main(["--duration", "0.05", "--no-progress", "--no-figures", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "residual_adaptive_vsc, residual_computed_torque" in err[0] and ".[policies]" in err[0], err
+    names = {r["controller"] for r in json.loads((tmp_path / "metrics.json").read_text())}
+    assert names == {"adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"}
+
+
+def test_crobot_train_without_the_rl_extra_says_so_in_one_line(monkeypatch, capsys):
+    import importlib.util
+
+    from agents.train import main as train_main
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "torch" else real(name, *a))
+    assert train_main(["--timesteps", "10"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and '.[rl]' in err[0]
+
+
 def test_shipped_policies_need_only_safetensors(monkeypatch):
     """They run on the core install plus safetensors (the policies extra), never torch or SB3."""
     from agents.policies import residual_adaptive_vsc, residual_computed_torque
