@@ -21,6 +21,8 @@ from crobot_gym.references import paper_reference, random_reference
 
 #: Longest episode a scenario may have [s]: an hour (1.8 M steps of 2 ms). A reference is
 #: sampled for the whole episode at reset, so an unbounded duration would never finish it.
+#: Largest ``|initial_q1|`` [rad]: two turns.
+MAX_INITIAL_ANGLE = 4 * math.pi
 MAX_DURATION = 3600.0
 #: Most control periods an episode may have (ten million: 5.6 hours of 2 ms steps).
 MAX_STEPS = 10_000_000
@@ -80,6 +82,10 @@ class Scenario:
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) or not math.isfinite(v):
                 raise ValueError(f"Scenario.{key} must be a finite number [rad, rad/s]" + (" or None" if key == "initial_q1" else "") + f", got {v!r}.")
             object.__setattr__(self, key, float(v))
+        if self.initial_q1 is not None and abs(self.initial_q1) > MAX_INITIAL_ANGLE:
+            # an angle, not a count of turns: past a few turns the trigonometry loses its digits
+            raise ValueError(f"Scenario.initial_q1 must be an angle within +-{MAX_INITIAL_ANGLE:g} rad (two turns), "
+                             f"got {self.initial_q1!r}.")  # fmt: skip
         for key in ("duration", "control_period", "torque_limit"):
             v = getattr(self, key)
             # Any real number (NumPy scalars too), but not a bool: True is no control period.

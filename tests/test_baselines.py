@@ -21,15 +21,29 @@ def paper_runs():
     return env, {name: run_episode(env, f(ctx), seed=0) for name, f in CONTROLLERS.items()}
 
 
+#: Peak tracking error [deg] over the paper episode, per controller: the measured peak (17.7,
+#: 2.16, 0.020, 0.008, 6.1) with about 15% margin. The paper's Fig. 4 has both VSC laws settle;
+#: our adaptive law peaks at 17.7 deg (docs/reproducing-the-paper.md explains why).
+PEAK_TRACKING_DEG = {"adaptive_vsc": 20.0, "fixed_vsc": 2.5, "computed_torque": 0.025, "regressor_adaptive": 0.01,
+                     "pd_gravity": 7.0}  # fmt: skip
+
+
 @pytest.mark.parametrize("name", list(CONTROLLERS))
-def test_state_stays_bounded(paper_runs, name):
+def test_state_stays_within_what_the_paper_shows(paper_runs, name):
+    """Bounds from the paper's results: after the first 0.1 s the force stays within its 1.5 N/m
+    of lambda_d = 10 (the paper's "final maximum error"); the joints move no faster than 1.5 rad/s
+    (the reference peaks at 0.92 x 1.26 = 1.15 rad/s); after 0.1 s the torques stay within 15 and
+    20 N m (holding the arm and lambda_d takes 12.1 and 16.1 N m at the peaks); the tracking error
+    stays under the per-controller bound above."""
     r = paper_runs[1][name]
     assert r.truncated and not r.terminated and r.steps == 2500
     assert np.all(np.isfinite(r.obs))
-    assert np.abs(r.obs[:, 2:4]).max() < 5.0  # joint speed [rad/s]
-    assert np.abs(r.obs[:, 4]).max() < 25.0  # lambda [N/m]
-    assert np.abs(r.u).max() < 60.0  # torque [N m], well inside the 150 N m limit
-    assert np.abs(r.tracking_error).max() < np.radians(25)
+    settled = r.t > 0.1
+    assert np.abs(r.obs[:, 2:4]).max() < 1.5  # joint speed [rad/s]
+    assert np.abs(r.force_error[settled]).max() < 1.5  # lambda - lambda_d [N/m]
+    peak_u = np.abs(r.u[settled]).max(axis=0)
+    assert peak_u[0] < 15.0 and peak_u[1] < 20.0  # [N m]
+    assert np.degrees(np.abs(r.tracking_error)).max() < PEAK_TRACKING_DEG[name]
 
 
 def test_computed_torque_exact_model_tracks(paper_runs):

@@ -44,3 +44,78 @@ def test_readme_paper_table_reproduces():
         for col, cell in zip(COLUMNS, cells):
             value = float(cell)
             assert rec[col] == pytest.approx(value, abs=_half_unit(cell) * 1.0001, rel=1e-9), (name, col, rec[col], cell)
+
+
+# --------------------------------------------------------------------------- tables of docs/
+def _table_after(path: Path, marker: str) -> tuple[list[str], list[list[str]]]:
+    """The Markdown table that follows ``marker`` in ``path``: its header and its rows' cells."""
+    text = path.read_text()
+    lines = text[text.index(marker):].splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.startswith("|"))
+    header = [c.strip() for c in lines[start].strip("|").split("|")]
+    rows = []
+    for ln in lines[start + 2:]:
+        if not ln.startswith("|"):
+            break
+        rows.append([c.strip() for c in ln.strip("|").split("|")])
+    return header, rows
+
+
+def _mean_ci(cell: str) -> tuple[str, str | None]:
+    """``"20.48 ± 3.615 (9/10 term.)"`` -> ``("20.48", "3.615")``."""
+    cell = cell.split(" (")[0]
+    mean, _, ci = cell.partition(" ± ")
+    return mean.strip(), (ci.strip() or None)
+
+
+def _close(value: float, cell: str) -> bool:
+    return value == pytest.approx(float(cell), abs=_half_unit(cell) * 1.0001, rel=1e-9)
+
+
+SHIPPED = ("residual_adaptive_vsc", "residual_computed_torque")
+
+
+def test_residual_rl_test_family_tables_reproduce_for_the_shipped_policies():
+    """The shipped policies' columns of docs/residual-rl.md's test-family tables (cost, tracking,
+    force: mean and 95% CI over the 10 seeds of each member), re-measured. Tolerance: half a unit
+    of the printed digit, as for the paper table. A flipped residual sign or swapped sin/cos
+    features moves the costs by orders of magnitude."""
+    from crobot_gym.evaluation import summarize
+
+    doc = ROOT / "docs" / "residual-rl.md"
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(list(SHIPPED), ["test"], range(10)).records)}
+    checked = 0
+    for marker, metric in (("### Episode cost", "cost"), ("### Tracking error RMS", "tracking_rms_deg"),
+                           ("### Force error RMS", "force_rms")):  # fmt: skip
+        header, table = _table_after(doc, marker)
+        for cells in table:
+            for name in SHIPPED:
+                mean, ci = _mean_ci(cells[header.index(name)])
+                row = rows[(cells[0], name)]
+                assert _close(row[metric], mean), (marker, cells[0], name, row[metric], mean)
+                assert ci is not None and _close(row[metric + "_ci95"], ci), (marker, cells[0], name, row[metric + "_ci95"], ci)
+                checked += 1
+    assert checked == 3 * 4 * 2
+
+
+MUJOCO_COLUMNS = {"tracking_rms_deg": "tracking_rms_deg", "tracking_final_deg": "tracking_final_deg",
+                  "force_rms [N/m]": "force_rms", "force_max [N/m]": "force_max",
+                  "normal_force_rms_N": "normal_force_rms_N", "torque_rms [N m]": "torque_rms",
+                  "chattering [N m/s]": "chattering", "return": "return"}  # fmt: skip
+
+
+def test_mujoco_three_backend_table_reproduces():
+    """docs/mujoco.md's paper scenario on the three backends: every MuJoCo row (bilateral and
+    contact), re-measured, to the printed digits (half a unit; MuJoCo is deterministic for a given
+    build, and a MuJoCo release that moves a printed digit must update the doc). The analytic rows
+    are the paper table's, pinned above; the agreement of the backends is what this pins."""
+    pytest.importorskip("mujoco")
+    header, table = _table_after(ROOT / "docs" / "mujoco.md", "## Paper scenario on the three backends")
+    rows = [dict(zip(header, cells)) for cells in table if cells[0] != "analytic"]
+    names = list(dict.fromkeys(r["controller"] for r in rows))
+    assert len(rows) == 2 * len(names) and len(names) == 7
+    recs = {(r["backend"], r["controller"]): r for r in evaluate(names, ["paper"], [0], backend=["mujoco", "mujoco_contact"]).records}
+    for row in rows:
+        rec = recs[(row["backend"], row["controller"])]
+        for col, key in MUJOCO_COLUMNS.items():
+            assert _close(rec[key], row[col]), (row["backend"], row["controller"], col, rec[key], row[col])

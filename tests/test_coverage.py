@@ -1,0 +1,147 @@
+"""What no other test touched: the non-finite rollback, the joint-speed termination, reward
+weights, the nominal surface, the force profiles' values, human rendering, SB3VecEnv's
+get_attr / env_method."""
+
+import math
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import crobot_gym  # noqa: F401
+from crobot_gym.envs.task import RewardWeights
+from crobot_gym.model import ArmParams, Circle
+from crobot_gym.references import RampForce, RandomForce, SineForce, StepForce
+
+
+def test_a_non_finite_step_rolls_back_to_the_last_finite_state():
+    """g = 1e30 overflows in the first step: the env ends it as non_finite, puts the plant back
+    where it was before the step and returns that (finite) observation with a finite reward."""
+    env = gym.make("ConstrainedArm-v0", params=ArmParams.paper().replace(g=1e30), nominal_params=ArmParams.paper()).unwrapped
+    obs0, _ = env.reset(seed=0)
+    before = env.backend.get_state()
+    obs, reward, terminated, truncated, info = env.step(np.zeros(2))
+    assert terminated and not truncated and info["termination"] == "non_finite"
+    assert env.backend.get_state()[:2] == before[:2]  # the joint state came back
+    np.testing.assert_array_equal(obs[:4], obs0[:4])
+    assert math.isfinite(reward) and np.all(np.isfinite(obs))
+
+
+def test_joint_speed_past_the_limit_terminates_with_its_reason():
+    env = gym.make("ConstrainedArm-v0", max_joint_speed=0.5, max_tracking_error=math.radians(170)).unwrapped
+    env.reset(seed=0)
+    for k in range(500):
+        obs, _, terminated, _, info = env.step(np.array([150.0, 150.0]))
+        if terminated:
+            break
+    assert terminated and info["termination"] == "joint_speed"
+    assert max(abs(obs[2]), abs(obs[3])) > 0.5 and k > 0  # it ran until the speed passed the limit
+
+
+def test_reward_weights_scale_each_term_and_bad_weights_raise():
+    w = RewardWeights(tracking=2.0, force=0.5, torque=0.0)
+    base = gym.make("ConstrainedArm-v0").unwrapped
+    weighted = gym.make("ConstrainedArm-v0", reward_weights=w).unwrapped
+    base.reset(seed=0)
+    weighted.reset(seed=0)
+    a = np.array([10.0, 20.0])
+    for _ in range(20):
+        _, r0, *_, i0 = base.step(a)
+        _, r1, *_, i1 = weighted.step(a)
+    assert i1["reward_tracking"] == pytest.approx(2.0 * i0["reward_tracking"], rel=1e-12)
+    assert i1["reward_force"] == pytest.approx(0.5 * i0["reward_force"], rel=1e-12)
+    assert i1["reward_torque"] == 0.0 and i0["reward_torque"] < 0
+    assert r1 == pytest.approx(2.0 * i0["reward_tracking"] + 0.5 * i0["reward_force"], rel=1e-12)
+    dict_w = gym.make("ConstrainedArm-v0", reward_weights={"tracking": 2.0, "force": 0.5, "torque": 0.0}).unwrapped
+    assert dict_w.reward_weights == w
+    for bad in ({"tracking": -1.0}, {"force": float("nan")}, {"torque": float("inf")}):
+        with pytest.raises(ValueError, match="RewardWeights"):
+            RewardWeights(**bad)
+
+
+def test_nominal_surface_is_what_controllers_are_told_and_the_plant_keeps_its_own():
+    from crobot_gym.scenarios import get_scenario
+
+    told = Circle(radius=1.40, centre=(0.05, 0.0))  # off joint 1: L(q1) differs from the true [1 0]
+    sc = replace(get_scenario("paper"), name="told_other_circle", nominal_surface=told)
+    env = gym.make("ConstrainedArm-v0", scenario=sc).unwrapped
+    assert env.control_context.nominal.surface == told
+    assert env.plant.surface.radius == pytest.approx(math.sqrt(1.9178), abs=1e-4)
+    paper = gym.make("ConstrainedArm-v0").unwrapped
+    assert paper.control_context.nominal.surface == paper.plant.surface  # None: the true surface
+    from baselines import computed_torque
+
+    def cost(e):
+        obs, _ = e.reset(seed=0)
+        ctrl, total = computed_torque(e.control_context), 0.0
+        for _ in range(300):
+            obs, r, *_ = e.step(ctrl(obs))
+            total -= r
+        return total
+
+    assert cost(env) > 2 * cost(paper)  # a controller told the wrong circle pays for it (2.9x measured)
+
+
+def test_force_profiles_give_their_documented_values():
+    s = StepForce(initial=10.0, times=(1.0, 2.0), values=(15.0, 5.0))
+    assert [s(t) for t in (0.0, 0.999, 1.0, 1.5, 2.0, 9.0)] == [10.0, 10.0, 15.0, 15.0, 5.0, 5.0]
+    np.testing.assert_array_equal(s.table(np.array([0.0, 1.0, 2.5])), [10.0, 15.0, 5.0])
+    r = RampForce(start_value=5.0, end_value=15.0, t_start=1.0, t_end=3.0)
+    assert [r(t) for t in (0.0, 1.0, 2.0, 3.0, 4.0)] == [5.0, 5.0, 10.0, 15.0, 15.0]
+    np.testing.assert_allclose(r.table(np.array([0.5, 1.5, 3.5])), [5.0, 7.5, 15.0])
+    w = SineForce(mean=10.0, amplitude=3.0, frequency=0.5, phase=0.0)
+    assert w(0.0) == 10.0 and w(0.5) == pytest.approx(13.0) and w(1.5) == pytest.approx(7.0)
+    np.testing.assert_allclose(w.table(np.array([0.5, 1.0])), [13.0, 10.0], atol=1e-12)
+    rf = RandomForce()
+    kinds, t = set(), np.linspace(0, 5, 501)
+    for seed in range(40):
+        prof = rf.sample(np.random.default_rng(seed), 5.0)
+        kinds.add(type(prof).__name__)
+        values = prof.table(t)
+        assert values.min() >= 5.0 - 1e-12 and values.max() <= 15.0 + 1e-12  # inside value_range
+        np.testing.assert_allclose(values, [prof(x) for x in t], atol=1e-12)  # table == scalar call
+    assert kinds == {"ConstantForce", "StepForce", "RampForce", "SineForce"}
+    assert rf.sample(np.random.default_rng(3), 5.0) == rf.sample(np.random.default_rng(3), 5.0)
+    for bad in ({"kinds": ("zigzag",)}, {"kinds": ()}, {"value_range": (5.0, 5.0)}):
+        with pytest.raises(ValueError, match="RandomForce"):
+            RandomForce(**bad)
+
+
+def test_human_rendering_runs_headless(monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")  # no display: the window is drawn off screen
+    shown = []
+    import matplotlib.pyplot as plt
+
+    monkeypatch.setattr(plt, "pause", lambda s: shown.append(s))
+    env = gym.make("ConstrainedArm-v0", render_mode="human")
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.zeros(2))
+    assert len(shown) >= 3  # one frame per step (and at reset) went to the window
+    env.close()
+
+
+def test_sb3_vecenv_get_attr_and_env_method_address_every_index():
+    pytest.importorskip("stable_baselines3")
+    from agents.vec_env import SB3VecEnv
+
+    venv = SB3VecEnv(4, seed=0, duration=0.02)
+    calls = []
+    venv.venv.probe = lambda *a, **k: calls.append((a, k)) or len(calls)
+    assert venv.env_method("probe", 1, x=2) == [1, 2, 3, 4] and calls == [((1,), {"x": 2})] * 4
+    calls.clear()
+    assert venv.env_method("probe", indices=[1, 3]) == [1, 2] and len(calls) == 2
+    assert venv.get_attr("dt") == [0.002] * 4 and venv.get_attr("num_envs", indices=[0, 2]) == [4, 4]
+
+
+def test_an_initial_angle_of_many_turns_is_refused():
+    """Found by tests/fuzz.py: initial_q1 = -5.6e16 rad reached a division by zero at reset (the
+    trigonometry of such an angle has no digits left). Angles beyond two turns are refused."""
+    from crobot_gym.scenarios import Scenario
+
+    with pytest.raises(ValueError, match="initial_q1 must be an angle"):
+        Scenario(name="x", initial_q1=-5.5620263342842936e16)
+    assert Scenario(name="x", initial_q1=-4 * math.pi + 1e-9).initial_q1 < -12
