@@ -20,7 +20,6 @@ Every error names the file and the place in it that is wrong.
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 
 from crobot_gym.model.params import ArmParams
@@ -58,10 +57,9 @@ def _tuples(x):
 
 
 def _plain(x):
+    """Tuples as lists, for YAML (which writes inf as .inf itself)."""
     if isinstance(x, tuple | list):
         return [_plain(v) for v in x]
-    if isinstance(x, float) and math.isinf(x):
-        return x
     return x
 
 
