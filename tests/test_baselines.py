@@ -126,7 +126,7 @@ def test_unknown_names_list_the_known_ones():
     with pytest.raises(ValueError, match="Known: adaptive_vsc, computed_torque, fixed_vsc, pd_gravity"):
         get_policy_factory("nope")
     # Other tests register scenarios of their own: match the suite's names wherever they sort.
-    with pytest.raises(ValueError, match="Known scenarios: .*delay, .*paper.* Families: all, test, train"):
+    with pytest.raises(ValueError, match="Known scenarios: .*delay, .*paper.* Families: .*all, .*test, .*train"):
         evaluate(["fixed_vsc"], scenarios=["nope"])
 
 

@@ -18,6 +18,7 @@ from crobot_gym.envs.task import (
     make_task,
     observation,
     reward_terms,
+    termination_charge,
     termination_code,
 )
 from crobot_gym.model.constrained import ConstrainedModel
@@ -25,6 +26,7 @@ from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle
 from crobot_gym.perturbations import EpisodePerturbations
 from crobot_gym.policy import OBS_NAMES
+from crobot_gym.references import reference_table
 from crobot_gym.scenarios import Scenario
 
 BACKENDS = ("analytic", "mujoco")
@@ -82,11 +84,16 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     reading at the end of the last control period (``0`` at reset, as the paper assumes).
 
     ## Rewards
-    ``reward = reward_tracking + reward_force + reward_torque`` with
+    ``reward = reward_tracking + reward_force + reward_torque + reward_termination`` with
     ``reward_tracking = -dt w_tracking e_m^2`` (``e_m`` in degrees),
     ``reward_force = -dt w_force (lambda - lambda_d)^2`` and ``reward_torque = -dt w_torque |u|^2``
     (``u`` the applied torque), all evaluated at the end of the step; the return is the negative
-    time integral of the weighted cost. Each term is in ``info``.
+    time integral of the weighted cost. ``reward_termination`` is 0 except at a termination
+    (``charge_termination=True``, the default): there the episode pays for every step it will not
+    live at the cost rate of the termination bound, ``-dt sum_j (w_tracking (45 deg)^2 +
+    w_force lambda_d(t_j)^2 + 2 w_torque tau_max^2)`` over the remaining steps ``j`` (see
+    :func:`crobot_gym.envs.task.termination_charge`), so falling over never pays. Each term is in
+    ``info``.
 
     ## Starting State
     ``q1 = q1d(0)`` (or the scenario's ``initial_q1``), ``q1' = 0``, ``q2 = sigma(q1)``; for the
@@ -114,14 +121,15 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     ``constraint_residual`` [m^2],
     ``penetration`` [m] (depth of the end-effector inside the circle; 0 on the analytic
     backend), ``in_contact`` (always ``True`` for a bilateral constraint),
-    ``reward_tracking``, ``reward_force``, ``reward_torque``, ``termination``.
+    ``reward_tracking``, ``reward_force``, ``reward_torque``, ``reward_termination`` (the charge for
+    the steps a terminated episode will not live, 0 otherwise), ``termination``.
 
     ## Arguments
     ``gym.make("ConstrainedArm-v0", scenario="paper", params=None, nominal_params=None,
     surface=None, reference=None, duration=None, control_period=None, torque_limit=None,
     reward_weights=None, n_substeps=2, backend="analytic", surface_model="bilateral",
     mujoco_params=None, max_tracking_error=math.radians(45), max_joint_speed=50,
-    terminate_on_contact_loss=False, render_mode=None)``. ``scenario`` (a registered name or a
+    terminate_on_contact_loss=False, charge_termination=True, render_mode=None)``. ``scenario`` (a registered name or a
     :class:`~crobot_gym.scenarios.Scenario`) gives every default; the other keywords override
     its parts: ``params`` the plant's :class:`ArmParams`, ``nominal_params`` those given to
     controllers, ``surface`` a :class:`Circle`, ``reference`` a reference spec, a callable
@@ -170,6 +178,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         max_tracking_error: float = math.radians(45.0),
         max_joint_speed: float = 50.0,
         terminate_on_contact_loss: bool = False,
+        charge_termination: bool = True,
         render_mode: str | None = None,
     ):
         EzPickle.__init__(
@@ -178,7 +187,8 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             torque_limit=torque_limit, reward_weights=reward_weights, n_substeps=n_substeps,
             backend=backend, surface_model=surface_model, mujoco_params=mujoco_params,
             max_tracking_error=max_tracking_error, max_joint_speed=max_joint_speed,
-            terminate_on_contact_loss=terminate_on_contact_loss, render_mode=render_mode,
+            terminate_on_contact_loss=terminate_on_contact_loss, charge_termination=charge_termination,
+            render_mode=render_mode,
         )  # fmt: skip
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}.")
@@ -186,7 +196,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             scenario, params=params, nominal_params=nominal_params, surface=surface, reference=reference,
             duration=duration, control_period=control_period, torque_limit=torque_limit,
             reward_weights=reward_weights, max_tracking_error=max_tracking_error, max_joint_speed=max_joint_speed,
-            terminate_on_contact_loss=terminate_on_contact_loss,
+            terminate_on_contact_loss=terminate_on_contact_loss, charge_termination=charge_termination,
         )  # fmt: skip
         self.members = task.members
         self.scenario = task.members[0]
@@ -306,6 +316,10 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             code = TERMINATIONS.index("simulator_warning")
         termination = TERMINATIONS[code]
         truncated = termination is None and self._k >= self.n_steps
+        r_term = 0.0
+        if termination is not None and self.task.charge_termination and self._k < self.n_steps:
+            lam_d_rest = reference_table(self._ref, np.arange(self._k + 1, self.n_steps + 1) * self.dt)[:, 3]
+            r_term = termination_charge(self.task, self._k, float(lam_d_rest @ lam_d_rest))
         psi, scale = self.plant.residual_and_force_scale(q1, q2)
         info = {
             "t": t,
@@ -324,6 +338,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             "reward_tracking": r_track,
             "reward_force": r_force,
             "reward_torque": r_torque,
+            "reward_termination": r_term,
             "termination": termination,
         }
         if getattr(backend, "warning", None):
@@ -333,7 +348,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         self._done = termination is not None or truncated
         if self.render_mode == "human":
             self.render()
-        return obs.copy(), r_track + r_force + r_torque, termination is not None, truncated, info
+        return obs.copy(), r_track + r_force + r_torque + r_term, termination is not None, truncated, info
 
     def __deepcopy__(self, memo):
         """A copy in the same state (EzPickle's pickling would rebuild it unreset)."""

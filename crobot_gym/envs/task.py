@@ -69,6 +69,29 @@ def reward_terms(w: RewardWeights, dt: float, e_m, e_lam, u1, u2):
     return -dt * w.tracking * (e_deg * e_deg), -dt * w.force * (e_lam * e_lam), -dt * w.torque * (u1 * u1 + u2 * u2)
 
 
+def termination_rate(task: "Task") -> float:
+    """The cost rate [1/s] charged for every second an episode does not live (see
+    :func:`termination_charge`), without its force part: the tracking error at its termination
+    bound and both joint torques at the limit, ``w_t (max_tracking_error [deg])^2 + 2 w_u tau_max^2``."""
+    w = task.reward_weights
+    return w.tracking * (task.max_tracking_error * _RAD2DEG) ** 2 + 2.0 * w.torque * task.torque_limit**2
+
+
+def termination_charge(task: "Task", k, lam_d_sq_tail):
+    """The reward charged at a termination after step ``k``: an episode that ends early pays for
+    the rest of its horizon, steps ``k+1 .. n_steps``, at the cost rate of sitting on the
+    termination bound: the tracking error at ``max_tracking_error``, no contact force at all
+    (``e_lambda = -lambda_d``, the reference's own ``lambda_d`` over those steps) and both torques
+    at the limit. So ending an episode never costs less than living it out at the bound, and a
+    policy that falls over ranks below any that stays up with errors inside the bounds.
+
+    ``lam_d_sq_tail`` is the sum of ``lambda_d(t_j)^2`` over the remaining steps. Returns
+    ``-dt (remaining rate + w_force lam_d_sq_tail)``, 0 when no step remains; floats or arrays."""
+    remaining = np.maximum(task.n_steps - np.asarray(k), 0)
+    charge = -task.dt * (remaining * termination_rate(task) + task.reward_weights.force * np.asarray(lam_d_sq_tail))
+    return float(charge) if np.ndim(charge) == 0 else charge
+
+
 def termination_code(finite, e_m, qd1, qd2, max_tracking_error: float, max_joint_speed: float, in_contact=True,
                      terminate_on_contact_loss: bool = False):  # fmt: skip
     """Index into :data:`TERMINATIONS`: the first rule that fires, in its order (a non-finite
@@ -97,8 +120,8 @@ class Task:
     Attributes:
         members: the scenarios an episode is drawn from (one unless a family).
         plants: the true constrained model of each member.
-        reward_weights, max_tracking_error, max_joint_speed, terminate_on_contact_loss: the
-            episode rules.
+        reward_weights, max_tracking_error, max_joint_speed, terminate_on_contact_loss,
+            charge_termination: the episode rules (see :func:`termination_charge`).
         dt: control period [s]; n_steps: steps of an episode; torque_limit [N m].
         control_context: what controllers are told (shared by the members).
     """
@@ -109,6 +132,7 @@ class Task:
     max_tracking_error: float
     max_joint_speed: float
     terminate_on_contact_loss: bool
+    charge_termination: bool
     dt: float
     n_steps: int
     torque_limit: float
@@ -143,7 +167,7 @@ _SHARED = ("nominal", "nominal_surface", "surface", "control_period", "torque_li
 def make_task(scenario: str | Scenario = "paper", *, params=None, nominal_params=None, surface=None, reference=None,
               duration=None, control_period=None, torque_limit=None, reward_weights=None,
               max_tracking_error: float = math.radians(45.0), max_joint_speed: float = 50.0,
-              terminate_on_contact_loss: bool = False) -> Task:  # fmt: skip
+              terminate_on_contact_loss: bool = False, charge_termination: bool = True) -> Task:  # fmt: skip
     """Resolve the env's keyword arguments (see :class:`~crobot_gym.envs.ConstrainedArmEnv`).
 
     ``params``, ``nominal_params``, ``surface`` and ``reward_weights`` take their dataclass or a
@@ -177,6 +201,7 @@ def make_task(scenario: str | Scenario = "paper", *, params=None, nominal_params
         max_tracking_error=float(max_tracking_error),
         max_joint_speed=float(max_joint_speed),
         terminate_on_contact_loss=bool(terminate_on_contact_loss),
+        charge_termination=bool(charge_termination),
         dt=dt,
         n_steps=int(round(first.duration / dt)),
         torque_limit=first.torque_limit,

@@ -37,6 +37,7 @@ from crobot_gym.envs.task import (
     make_task,
     observation,
     reward_terms,
+    termination_charge,
     termination_code,
 )
 from crobot_gym.model.constrained import StackedModel
@@ -337,6 +338,13 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         code = termination_code(finite, e_m, qd1, qd2, task.max_tracking_error, task.max_joint_speed)
         rewards, terminated, truncated = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
         rewards[live] = r_track + r_force + r_torque
+        r_term = np.zeros(n_live)
+        ending = np.flatnonzero((code != 0) & (self.k[live] < self.n_steps)) if task.charge_termination else ()
+        for j in ending:  # few arms end at once: the rest of each one's reference table
+            i = live[j]
+            lam_d_rest = self._refs[self._ref_index[i], self.k[i] + 1:, 3]
+            r_term[j] = termination_charge(task, int(self.k[i]), float(lam_d_rest @ lam_d_rest))
+        rewards[live] += r_term
         terminated[live] = code != 0
         truncated[live] = (code == 0) & (self.k[live] >= self.n_steps)
         if self.max_episode_steps is not None:  # as TimeLimit: truncated at the limit, terminated or not
@@ -351,7 +359,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             "normal_force": full(scale * lam), "normal_force_d": full(scale * ref[:, 3]),
             "torque": applied, "torque_command": command, "saturated": saturated, "constraint_residual": full(psi),
             "penetration": np.zeros(n), "in_contact": np.ones(n, bool), "reward_tracking": full(r_track),
-            "reward_force": full(r_force), "reward_torque": full(r_torque),
+            "reward_force": full(r_force), "reward_torque": full(r_torque), "reward_termination": full(r_term),
             "termination": full(_TERMINATION_NAMES[code], object),
         }  # fmt: skip
         obs = self._observe()

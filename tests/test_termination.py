@@ -1,0 +1,116 @@
+"""Termination is charged: an episode that ends early pays for the rest of its horizon at the
+cost rate of the termination bound (crobot_gym.envs.task.termination_charge), in the env's
+reward by default and so in every episode cost of the leaderboard."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import crobot_gym  # noqa: F401
+from crobot_gym.envs.task import make_task, termination_rate
+from crobot_gym.evaluation import evaluate, summarize
+from crobot_gym.scenarios import expand_names
+
+
+class Zero:
+    """No torque at all: the arm falls. Takes one arm or a batch, as the baselines do."""
+
+    batched = True
+
+    def __call__(self, obs, indices=None):
+        return np.zeros(np.shape(obs)[:-1] + (2,))
+
+    def reset(self, indices=None):
+        pass
+
+
+class Constant(Zero):
+    """150 N m on both joints, whatever happens."""
+
+    def __call__(self, obs, indices=None):
+        return np.full(np.shape(obs)[:-1] + (2,), 150.0)
+
+
+class Random(Zero):
+    """Uniform torques in the action space."""
+
+    def __init__(self):
+        self.rng = np.random.default_rng(0)
+
+    def __call__(self, obs, indices=None):
+        return self.rng.uniform(-150.0, 150.0, np.shape(obs)[:-1] + (2,))
+
+
+TRIVIAL = {"zero_torque": lambda ctx: Zero(), "constant_torque": lambda ctx: Constant(), "random_torque": lambda ctx: Random()}
+SCRIPTED = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
+
+
+def test_the_charge_is_the_documented_rule():
+    """Zero torque on the paper scenario ends at 0.814 s (tracking error past 45 deg): the
+    reward of that step holds, on top of its own cost, -dt times the remaining steps times
+    (45^2 + lambda_d^2 + 2e-4 150^2) = 2129.5 per second of the 4.186 s left."""
+    task = make_task("paper")
+    assert termination_rate(task) == pytest.approx(45.0**2 + 2 * 1e-4 * 150.0**2)
+    env = gym.make("ConstrainedArm-v0")
+    env.reset(seed=0)
+    total = 0.0
+    while True:
+        _, r, terminated, truncated, info = env.step(np.zeros(2))
+        total += r
+        if terminated or truncated:
+            break
+    assert terminated and info["termination"] == "tracking_error"
+    left = task.n_steps - round(info["t"] / task.dt)
+    expected = -task.dt * left * (45.0**2 + 10.0**2 + 2 * 1e-4 * 150.0**2)
+    assert info["reward_termination"] == pytest.approx(expected, rel=1e-12)
+    assert r == pytest.approx(info["reward_tracking"] + info["reward_force"] + info["reward_torque"] + expected)
+    assert -total > 8000  # 331.9 without the charge: it ranked above adaptive_vsc (549.6)
+
+    off = gym.make("ConstrainedArm-v0", charge_termination=False)
+    off.reset(seed=0)
+    total_off = 0.0
+    while True:
+        _, r, terminated, truncated, info = off.step(np.zeros(2))
+        total_off += r
+        if terminated or truncated:
+            break
+    assert info["reward_termination"] == 0.0 and -total_off == pytest.approx(-total + expected, rel=1e-9)
+
+
+def test_trivial_policies_rank_below_every_scripted_baseline_on_every_scenario():
+    """Zero torque, a constant 150 N m and uniform random torques, on every scenario of the
+    suite and every member of the test family: each costs more than every scripted baseline."""
+    scenarios = expand_names(["all", "test"])
+    rows = summarize(evaluate(_policies(), scenarios, [0]).records)
+    by = {(r["scenario"], r["controller"]): r["cost"] for r in rows}
+    for sc in scenarios:
+        worst_scripted = max(by[(sc, c)] for c in SCRIPTED)
+        for t in TRIVIAL:
+            assert by[(sc, t)] > worst_scripted, (sc, t, by[(sc, t)], worst_scripted)
+
+
+def _policies():
+    from crobot_gym.evaluation import get_policy_factory
+
+    return {**{n: get_policy_factory(n) for n in SCRIPTED}, **TRIVIAL}
+
+
+def test_batched_env_charges_as_the_single_env():
+    venv = gym.make_vec("ConstrainedArm-v0", num_envs=3, duration=1.0)
+    venv.reset(seed=[0, 1, 2])
+    totals, done = np.zeros(3), np.zeros(3, bool)
+    while not done.all():
+        _, r, te, tr, info = venv.step(np.zeros((3, 2)))
+        totals += np.where(done, 0.0, r)
+        done |= te | tr
+    env = gym.make("ConstrainedArm-v0", duration=1.0)
+    env.reset(seed=0)
+    total = 0.0
+    while True:
+        _, r, te, tr, _ = env.step(np.zeros(2))
+        total += r
+        if te or tr:
+            break
+    assert totals[0] == pytest.approx(total, rel=1e-12) and math.isfinite(total)
