@@ -107,14 +107,15 @@ class ProgressCallback(BaseCallback):
     ``step 150008 / 1900000 (7.9%), 2310 steps/s, 12.6 min left``. :meth:`write` prints a line
     without breaking the bar (the validation results go through it)."""
 
-    def __init__(self, target: int, tty: bool | None = None, every: float = 30.0, file=None):
+    def __init__(self, target: int, tty: bool | None = None, every: float = 30.0, file=None, label: str = ""):
         super().__init__(0)
-        self.target, self.every = int(target), float(every)
+        self.target, self.every, self.label = int(target), float(every), label
         self.file = file or sys.stderr
         self.tty = self.file.isatty() if tty is None else tty
         self.bar = None
 
     def write(self, line: str) -> None:
+        line = f"{self.label}: {line}" if self.label else line
         if self.bar is not None:
             self.bar.write(line, file=self.file)
         else:
@@ -127,7 +128,7 @@ class ProgressCallback(BaseCallback):
             from tqdm import tqdm
 
             self.bar = tqdm(total=self.target, initial=self._start, unit="step", unit_scale=True, file=self.file,
-                            desc="training", dynamic_ncols=True)  # fmt: skip
+                            desc=self.label or "training", dynamic_ncols=True)  # fmt: skip
         else:
             self.write(f"training from step {self._start} to {self.target}")
 

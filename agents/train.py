@@ -89,6 +89,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timesteps", type=int, default=None, help="total environment steps (default: the YAML's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run: the networks' initialisation and the training "
                    "envs' episodes (envs get seed, seed+1, ...) (default: 0)")
+    p.add_argument("--seeds", metavar="SPEC", default=None,
+                   help="train one run per seed, '0-4' or '0,3,7', into OUT/seed_<s>/ (OUT default: runs/<algo>_<base>); "
+                   "a seed whose run is finished is skipped, so the same command continues a sweep")
+    p.add_argument("--workers", type=int, default=1, help="with --seeds: runs trained at once, one process each (default: 1)")
+    p.add_argument("--ray", metavar="ADDRESS", default=None,
+                   help="with --seeds: train each seed as a Ray task at ADDRESS ('auto', 'ray://host:port', or 'local' "
+                   "to start one here with --workers CPUs); needs the ray extra")
     p.add_argument("--n-envs", type=int, default=None, help="training envs stepped together (default: the YAML's n_envs)")
     p.add_argument("--vec", choices=VEC_KINDS, default="batched",
                    help="how the training envs are vectorised: batched (one batched NumPy env, the fast "
@@ -115,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-_RESUME_KEEPS = ("resume", "timesteps", "trust_pickle", "no_progress", "verbose", "force")
+_RESUME_KEEPS = ("resume", "timesteps", "trust_pickle", "no_progress", "verbose", "force", "workers", "ray")
 
 
 def _changed_flags(args) -> list[str]:
@@ -154,7 +161,7 @@ def _resolve(args) -> dict:
         env_kwargs["scenario"] = args.scenario
     env_kwargs.setdefault("scenario", "train")
     base = wk.get("base", "adaptive_vsc")
-    out = args.out or f"runs/{args.algo}_{base or 'none'}_{args.seed}"
+    out = args.out or (f"runs/{args.algo}_{base or 'none'}" if args.seeds else f"runs/{args.algo}_{base or 'none'}_{args.seed}")
     algo_kwargs = {k: v for k, v in hp.items() if k not in ZOO_KEYS}
     return {
         "algo": args.algo, "conf_file": str(conf), "seed": args.seed, "out": out,
@@ -243,8 +250,9 @@ def prepare_run_folder(run: Path, force: bool) -> None:
         (shutil.rmtree if (run / n).is_dir() else os.remove)(run / n)
 
 
-def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: int = 0, argv=None):
-    """Train (or resume) the run described by ``cfg``; return the model."""
+def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: int = 0, argv=None, label: str = ""):
+    """Train (or resume) the run described by ``cfg``; return the model. ``label`` prefixes the
+    progress and validation lines (a sweep's seed)."""
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
@@ -304,8 +312,8 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
 
     val_scenarios = expand_names([cfg["env_kwargs"]["scenario"]])
     n = cfg["n_envs"]
-    bar = ProgressCallback(cfg["timesteps"]) if progress else None
-    log = bar.write if bar is not None else None
+    bar = ProgressCallback(cfg["timesteps"], label=label) if progress else None
+    log = bar.write if bar is not None else (lambda line: print(f"{label}: {line}" if label else line, file=sys.stderr, flush=True))
     callbacks = CallbackList([*([bar] if bar is not None else []),
         CheckpointCallback(max(cfg["checkpoint_freq"] // n, 1), str(run / "checkpoints"), name_prefix="model",
                            save_replay_buffer=cfg["algo"] != "ppo", save_vecnormalize=bool(cfg["normalize"])),
@@ -350,6 +358,92 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
     return model
 
 
+def parse_seeds(spec: str) -> list[int]:
+    """``"0-4"`` -> ``[0, 1, 2, 3, 4]``; ``"0,3,7"`` -> ``[0, 3, 7]``; ranges and lists mix
+    (``"0-2,9"``). Seeds are non-negative and distinct."""
+    seeds: list[int] = []
+    try:
+        for part in str(spec).split(","):
+            lo, sep, hi = part.strip().partition("-")
+            seeds += list(range(int(lo), int(hi) + 1)) if sep else [int(lo)]
+    except ValueError:
+        raise ValueError(f"--seeds takes seeds like 0-4 or 0,3,7, got {spec!r}.") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds needs distinct non-negative seeds, got {spec!r} -> {seeds}.")
+    return seeds
+
+
+def seed_configs(cfg: dict, seeds: list[int]) -> list[dict]:
+    """One run configuration per seed: ``cfg`` with its ``seed`` and ``out = <out>/seed_<s>``."""
+    return [{**copy.deepcopy(cfg), "seed": s, "out": str(Path(cfg["out"]) / f"seed_{s}")} for s in seeds]
+
+
+def _run_state(run: Path) -> str:
+    """``"new"``, ``"done"`` (a finished run: final_actor.safetensors) or ``"partial"``."""
+    if (run / "final_actor.safetensors").is_file():
+        return "done"
+    return "partial" if any((run / n).exists() for n in RUN_ARTEFACTS) else "new"
+
+
+def _train_one(cfg: dict, resume: bool, progress: bool, verbose: int, argv) -> str:
+    """One seed of a sweep (in this process, a worker process or a Ray task): the run folder."""
+    train(cfg, resume=resume, progress=progress, verbose=verbose, argv=argv, label=f"seed {cfg['seed']}")
+    return cfg["out"]
+
+
+def train_seeds(cfg: dict, seeds: list[int], *, workers: int = 1, ray_address: str | None = None, force: bool = False,
+                trust_pickle: bool = False, progress: bool = True, verbose: int = 0, argv=None) -> list[str]:
+    """Train one run per seed into ``<out>/seed_<s>/``; return the run folders. A finished seed
+    is skipped; a partial one is resumed when ``trust_pickle`` (it loads the run's pickles) and
+    refused otherwise, unless ``force`` starts it over. Runs go one at a time, in ``workers``
+    processes, or as Ray tasks at ``ray_address``."""
+    todo = []
+    for c in seed_configs(cfg, seeds):
+        run, state = Path(c["out"]), _run_state(Path(c["out"]))
+        if state == "done" and not force:
+            print(f"seed {c['seed']}: {run} is finished, skipped", file=sys.stderr)
+            continue
+        if state == "partial" and not force and not trust_pickle:
+            raise ValueError(f"{run} holds an unfinished run: pass --trust-pickle to resume it (its checkpoints are "
+                             "pickles), or --force to start it over.")  # fmt: skip
+        resume = state == "partial" and not force
+        if not resume:
+            prepare_run_folder(run, force)
+        todo.append((c, resume))
+    runs = [c["out"] for c in seed_configs(cfg, seeds)]
+    if ray_address:
+        try:
+            import ray
+        except ImportError:
+            raise ValueError('--ray needs Ray: pip install -e ".[ray]" in the crobot-gym folder') from None
+        started = not ray.is_initialized()
+        if started:
+            if ray_address == "local":
+                ray.init(num_cpus=max(workers, 1), include_dashboard=False)
+            else:
+                ray.init(address=ray_address)
+        try:
+            remote = ray.remote(num_cpus=1)(_train_one)
+            refs = [remote.remote(c, r, False, verbose, argv) for c, r in todo]
+            for ref in refs:
+                print(f"finished {ray.get(ref)}", file=sys.stderr)
+        finally:
+            if started:
+                ray.shutdown()
+    elif workers > 1 and len(todo) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            futs = [pool.submit(_train_one, c, r, False, verbose, argv) for c, r in todo]
+            for f in futs:
+                print(f"finished {f.result()}", file=sys.stderr)
+    else:
+        for c, r in todo:
+            _train_one(c, r, progress, verbose, argv)
+    return runs
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     import importlib.util
@@ -373,11 +467,29 @@ def main(argv: list[str] | None = None) -> int:
         print(f"crobot-train: --resume {args.resume} loads SB3 zips and pickles, which can run code; pass "
               "--trust-pickle if you made this run or trust it.", file=sys.stderr)  # fmt: skip
         return 2
+    if args.workers < 1:
+        print(f"crobot-train: --workers must be at least 1, got {args.workers}", file=sys.stderr)
+        return 2
+    if (args.workers > 1 or args.ray) and not args.seeds:
+        print("crobot-train: --workers and --ray train several seeds at once: give --seeds too", file=sys.stderr)
+        return 2
     try:
+        if args.seeds and (args.resume or args.seed != 0):
+            raise ValueError("--seeds trains several runs: it replaces --seed, and a sweep resumes itself (run the same "
+                             "command again, with --trust-pickle), so it does not take --resume.")  # fmt: skip
+        seeds = parse_seeds(args.seeds) if args.seeds else None
         cfg = _resolve(args)
     except (ValueError, OSError) as exc:
         print(f"crobot-train: {exc}", file=sys.stderr)
         return 2
+    if seeds is not None:
+        try:
+            train_seeds(cfg, seeds, workers=args.workers, ray_address=args.ray, force=args.force,
+                        trust_pickle=args.trust_pickle, progress=not args.no_progress, verbose=args.verbose, argv=argv)
+        except ValueError as exc:
+            print(f"crobot-train: {exc}", file=sys.stderr)
+            return 2
+        return 0
     if not args.resume:
         try:
             prepare_run_folder(Path(cfg["out"]), args.force)

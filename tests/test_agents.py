@@ -410,3 +410,51 @@ def test_bad_training_arguments_exit_2(tmp_path, capsys, args):
 
     assert main([*args, "--out", str(tmp_path / "run")]) == 2
     assert "crobot-train:" in capsys.readouterr().err and not (tmp_path / "run").exists()
+
+
+def test_parse_seeds_takes_ranges_and_lists_and_refuses_the_rest():
+    from agents.train import parse_seeds
+
+    assert parse_seeds("0-4") == [0, 1, 2, 3, 4] and parse_seeds("0,3,7") == [0, 3, 7] and parse_seeds("0-1,9") == [0, 1, 9]
+    for bad in ("", "a", "3-1", "1,1", "-2"):
+        with pytest.raises(ValueError, match="--seeds"):
+            parse_seeds(bad)
+
+
+def test_a_seed_sweep_trains_each_seed_and_continues_where_it_stopped(tmp_path, capsys):
+    """Two seeds into OUT/seed_<s>/ with their own seeds; the same sweep again skips them; a
+    partial seed needs --trust-pickle to resume (or --force to start over)."""
+    from agents.actor import MlpActor
+    from agents.train import train_seeds
+
+    cfg = {**_small_cfg(tmp_path, 64), "out": str(tmp_path / "sweep"), "eval_freq": 10**9, "checkpoint_freq": 10**9}
+    runs = train_seeds(cfg, [0, 1], progress=False)
+    assert [Path(r).name for r in runs] == ["seed_0", "seed_1"]
+    seeds = [yaml.safe_load((Path(r) / "config.yml").read_text())["seed"] for r in runs]
+    assert seeds == [0, 1]
+    a0, a1 = (MlpActor.load(Path(r) / "final_actor.safetensors") for r in runs)
+    assert not np.allclose(a0.weights[0], a1.weights[0])  # different seeds, different networks
+    capsys.readouterr()
+    train_seeds(cfg, [0, 1], progress=False)
+    assert capsys.readouterr().err.count("is finished, skipped") == 2
+    partial = tmp_path / "sweep" / "seed_2"
+    partial.mkdir()
+    (partial / "interrupted.zip").write_bytes(b"not a model")
+    with pytest.raises(ValueError, match="--trust-pickle"):
+        train_seeds(cfg, [2], progress=False)
+
+
+def test_crobot_train_seeds_refuses_flags_it_replaces(capsys):
+    from agents.train import main
+
+    assert main(["--seeds", "0-1", "--seed", "3"]) == 2 and "replaces --seed" in capsys.readouterr().err
+    assert main(["--workers", "2"]) == 2 and "give --seeds" in capsys.readouterr().err
+
+
+def test_a_seed_sweep_runs_on_ray(tmp_path):
+    pytest.importorskip("ray")
+    from agents.train import train_seeds
+
+    cfg = {**_small_cfg(tmp_path, 64), "out": str(tmp_path / "sweep"), "eval_freq": 10**9, "checkpoint_freq": 10**9}
+    runs = train_seeds(cfg, [3, 4], ray_address="local", workers=2, progress=False)
+    assert all((Path(r) / "final_actor.safetensors").is_file() for r in runs)
