@@ -203,10 +203,10 @@ def print_list(file=None) -> None:
             line, missing = f"does not load: {type(exc).__name__}: {exc}", {}
         if missing:
             line += f" [not installed: needs {', '.join(missing)}; {'; '.join(dict.fromkeys(missing.values()))}]"
-        print(f"  {name:26s} {_short(line)}", file=file)
+        print(f"  {name:26s} {_short(line) or '(no description)'}", file=file)
     print("\nscenarios (--scenario NAME, or a YAML file; docs/scenarios.md):", file=file)
     for name in list_scenarios():
-        print(f"  {name:26s} {_short(get_scenario(name).description)}", file=file)
+        print(f"  {name:26s} {_short(get_scenario(name).description) or '(no description)'}", file=file)
     print("\nfamilies (--scenario NAME runs every member):", file=file)
     for fam, members in list_families().items():
         print(f"  {fam:26s} {_short(', '.join(members))}", file=file)
