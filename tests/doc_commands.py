@@ -42,6 +42,7 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("slow", r"--policy runs/", "needs a policy trained by a slow command"),
     ("slow", r"benchmarks/learning_curves\.py", "needs the runs of the slow training commands"),
     ("slow", r"benchmarks/speed\.py", "about 7 minutes of timing"),
+    ("never", r"benchmarks/rl_study\.py --train", "the study itself: hours of training (tests/test_aggregate.py runs a tiny one)"),
     ("slow", r"benchmarks/adaptive_sensitivity\.py", "about 25 s of episodes"),
     ("slow", r"tests/fuzz\.py --episodes 10000", "about 70 s of fuzzing"),
     ("slow", r"--engine serial", "one episode at a time: the slow engine, for comparison"),

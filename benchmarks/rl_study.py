@@ -1,0 +1,246 @@
+"""The RL study: every learned method over its training seeds, beside every scripted baseline,
+judged on held-out tasks with IQM, mean and stratified bootstrap intervals (docs/rl-study.md).
+
+    python benchmarks/rl_study.py --train                 # train what is missing, then evaluate
+    python benchmarks/rl_study.py                         # evaluate the runs that exist
+    python benchmarks/rl_study.py --config my_study.yml --out /tmp/study
+
+The configuration (``benchmarks/rl_study.yml``) lists the methods as ``crobot-train``
+arguments, the training seeds, the tasks and the episodes per task. ``--train`` runs
+``crobot-train ... --seeds S --out <runs>/<method>`` for each method (a finished seed is skipped,
+so an interrupted study continues where it stopped). The evaluation scores every seed's best
+validation actor (``best_actor.safetensors``) and every baseline on the same episodes, and
+writes into ``--out`` (default ``docs/``): ``rl-study.md`` (the tables, the training wall time of
+each method, the command) and ``figures/rl_*.png`` (interval estimates, probabilities of
+improvement against each base, performance profiles, learning curves with their band over seeds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_config(path: Path) -> dict:
+    cfg = yaml.safe_load(Path(path).read_text())
+    missing = [k for k in ("seeds", "episodes", "tasks", "runs", "baselines", "methods") if k not in (cfg or {})]
+    if missing:
+        raise SystemExit(f"{path}: missing {', '.join(missing)} (see benchmarks/rl_study.yml)")
+    return cfg
+
+
+def train_missing(cfg: dict) -> None:
+    for method, args in cfg["methods"].items():
+        cmd = ["crobot-train", *shlex.split(args), "--seeds", str(cfg["seeds"]), "--out", f"{cfg['runs']}/{method}",
+               "--no-progress", "--trust-pickle"]  # fmt: skip
+        print("$", " ".join(cmd), flush=True)
+        subprocess.run(cmd, check=True)
+
+
+def seed_runs(cfg: dict, method: str) -> list[Path]:
+    from agents.train import parse_seeds
+
+    folder = Path(cfg["runs"]) / method
+    return [folder / f"seed_{s}" for s in parse_seeds(str(cfg["seeds"])) if (folder / f"seed_{s}" / "best_actor.safetensors").is_file()]
+
+
+def wall_time(run: Path) -> float:
+    """Seconds of training recorded in a run's training_time.txt (summed over resumes)."""
+    f = run / "training_time.txt"
+    if not f.is_file():
+        return float("nan")
+    return sum(float(line.split(" s wall")[0].split(" in ")[-1]) for line in f.read_text().splitlines() if " s wall" in line)
+
+
+def base_of(args: str) -> str | None:
+    words = shlex.split(args)
+    b = words[words.index("--base") + 1] if "--base" in words else "adaptive_vsc"
+    return None if b == "none" else b
+
+
+def evaluate_all(cfg: dict, methods: dict[str, list[Path]]):
+    from crobot_gym.evaluation import evaluate, get_policy_factory, load_policy_path
+    from crobot_gym.scenarios import expand_names
+
+    policies, groups = {}, {}
+    for b in cfg["baselines"]:
+        policies[b] = get_policy_factory(b)
+        groups[b] = [b]
+    for method, runs in methods.items():
+        groups[method] = []
+        for run in runs:
+            _, factory = load_policy_path(str(run / "best_actor.safetensors"))
+            name = f"{method}/{run.name}"
+            policies[name] = factory
+            groups[method].append(name)
+    tasks = expand_names(cfg["tasks"])
+    t0 = time.perf_counter()
+    records = evaluate(policies, tasks, range(int(cfg["episodes"]))).records
+    print(f"evaluated {len(records)} episodes in {time.perf_counter() - t0:.1f} s", flush=True)
+    return records, groups, tasks
+
+
+def learning_curves(runs: list[Path]) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The validation cost of each seed on the steps all seeds share."""
+    tables = []
+    for run in runs:
+        rows = list(csv.DictReader(open(run / "evaluations.csv")))
+        tables.append({int(float(r["timesteps"])): float(r["cost"]) for r in rows})
+    steps = sorted(set.intersection(*(set(t) for t in tables))) if tables else []
+    return np.array(steps), [np.array([t[s] for s in steps]) for t in tables]
+
+
+def figures(out: Path, mats, est, probs, methods, cfg) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
+
+    from crobot_gym.evaluation.aggregate import learning_band, performance_profiles
+    from crobot_gym.plotting import controller_styles
+
+    fig_dir = out / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    names = sorted(est, key=lambda m: est[m]["iqm"][0])
+    colors = {m: st["color"] for m, st in controller_styles(names).items()}  # a baseline keeps its colour of every figure
+    paths = []
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 0.42 * len(names) + 1.4), sharey=True, layout="constrained")
+    for ax, key in zip(axes, ("iqm", "mean")):
+        for i, m in enumerate(names):
+            p, lo, hi = est[m][key]
+            ax.plot([lo, hi], [i, i], color=colors[m], lw=6, alpha=0.6, solid_capstyle="butt")
+            ax.plot([p], [i], "|", color="k", ms=12)
+        ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_xlabel(f"{key.upper() if key == 'iqm' else 'mean'} episode cost (lower is better)")
+        ax.grid(alpha=0.3, axis="x")
+    axes[0].set_yticks(range(len(names)), names)
+    axes[0].invert_yaxis()
+    fig.suptitle(f"test family: 95% stratified bootstrap intervals over training seeds x {cfg['episodes']} episodes per member")
+    paths.append(fig_dir / "rl_intervals.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    if probs:
+        pairs = list(probs)
+        fig, ax = plt.subplots(figsize=(8, 0.42 * len(pairs) + 1.4), layout="constrained")
+        for i, (x, y) in enumerate(pairs):
+            p, lo, hi = probs[(x, y)]
+            ax.plot([lo, hi], [i, i], color=colors.get(x, "0.3"), lw=6, alpha=0.6, solid_capstyle="butt")
+            ax.plot([p], [i], "|", color="k", ms=12)
+        ax.axvline(0.5, color="0.5", ls="--", lw=1)
+        ax.set_yticks(range(len(pairs)), [f"{x} < {y}" for x, y in pairs])
+        ax.invert_yaxis()
+        ax.set_xlim(0, 1)
+        ax.set_xlabel("P(an episode of X costs less than one of Y), 95% CI")
+        ax.set_title("probability of improvement over each base, test family")
+        paths.append(fig_dir / "rl_improvement.png")
+        fig.savefig(paths[-1], dpi=100)
+        plt.close(fig)
+
+    allc = np.concatenate([m.ravel() for m in mats.values()])
+    taus = np.logspace(np.log10(max(allc.min(), 1e-3)), np.log10(allc.max()), 60)
+    prof, ci = performance_profiles(mats, taus)
+    fig, ax = plt.subplots(figsize=(9, 4), layout="constrained")
+    for m in names:
+        ax.plot(taus, prof[m], color=colors[m], label=m, lw=1.6)
+        ax.fill_between(taus, ci[m][0], ci[m][1], color=colors[m], alpha=0.15)
+    ax.set_xscale("log")
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set(xlabel="episode cost tau", ylabel="fraction of episodes with cost < tau", title="performance profiles, test family")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize=8)
+    ax.grid(alpha=0.3)
+    paths.append(fig_dir / "rl_profiles.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(9, 4), layout="constrained")
+    for m, runs in methods.items():
+        steps, curves = learning_curves(runs)
+        if len(steps):
+            mean, lo, hi = learning_band(curves)
+            ax.plot(steps, mean, color=colors.get(m, "0.3"), label=f"{m} ({len(curves)} seeds)", lw=1.6)
+            ax.fill_between(steps, lo, hi, color=colors.get(m, "0.3"), alpha=0.2)
+    ax.set_yscale("log")
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set(xlabel="environment steps", ylabel="validation cost", title="learning curves: mean over seeds, 95% bootstrap band")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize=8)
+    ax.grid(alpha=0.3)
+    paths.append(fig_dir / "rl_learning_curves.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    return paths
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", default=str(ROOT / "benchmarks" / "rl_study.yml"), help="the study (default: benchmarks/rl_study.yml)")
+    p.add_argument("--train", action="store_true", help="train the methods' missing seeds first")
+    p.add_argument("--out", default=str(ROOT / "docs"), help="where rl-study.md and figures/rl_*.png go (default: docs/)")
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples (default: 2000)")
+    args = p.parse_args(argv)
+    cfg = load_config(Path(args.config))
+    if args.train:
+        train_missing(cfg)
+    from crobot_gym.evaluation.aggregate import (
+        estimates_table,
+        improvement_table,
+        interval_estimates,
+        probability_of_improvement,
+        score_matrices,
+    )  # fmt: skip
+
+    methods = {m: seed_runs(cfg, m) for m in cfg["methods"]}
+    absent = [m for m, runs in methods.items() if not runs]
+    methods = {m: r for m, r in methods.items() if r}
+    if absent:
+        print(f"not trained yet (left out): {', '.join(absent)}; --train trains them", file=sys.stderr)
+    records, groups, tasks = evaluate_all(cfg, methods)
+    out = Path(args.out)
+    sections = [f"# RL study\n\nMade by `python benchmarks/rl_study.py{' --config ' + args.config if args.config != p.get_default('config') else ''}` "
+                f"on {time.strftime('%Y-%m-%d')}; methods trained with `crobot-train ... --seeds {cfg['seeds']}` "
+                f"(arguments in `{Path(args.config).name}`).\n"]  # fmt: skip
+    paths = []
+    for label, task_names in (("test family", [t for t in tasks if t.startswith("test_")]), ("paper scenario", ["paper"])):
+        task_names = [t for t in task_names if t in tasks]
+        if not task_names:
+            continue
+        mats = score_matrices(records, groups, task_names)
+        est = interval_estimates(mats, reps=args.reps)
+        counts = {m: (len(groups[m]) if m in methods else "scripted", mats[m].size) for m in mats}
+        sections.append(f"## {label}: episode cost ({', '.join(task_names)})\n\n{estimates_table(est, counts)}\n")
+        pairs = [(m, base_of(cfg["methods"][m])) for m in methods if base_of(cfg["methods"][m]) in mats]
+        pairs += [(m, b) for m in methods for b in cfg["baselines"] if (m, b) not in pairs and b in mats]
+        probs = probability_of_improvement(mats, pairs, reps=args.reps) if pairs else {}
+        if probs:
+            sections.append(f"### Probability of improvement ({label})\n\n{improvement_table(probs)}\n")
+        if label == "test family":
+            paths = figures(out, mats, est, {k: v for k, v in probs.items() if k[1] == base_of(cfg["methods"].get(k[0], ""))}, methods, cfg)
+    times = [f"| {m} | {len(r)} | {np.median([wall_time(x) for x in r]):.0f} | " + ", ".join(f"{wall_time(x):.0f}" for x in r) + " |"
+             for m, r in methods.items()]  # fmt: skip
+    if times:
+        sections.append("## Training wall time\n\n| method | seeds | median [s] | each seed [s] |\n|---|---|---|---|\n"
+                        + "\n".join(times) + "\n")  # fmt: skip
+    if absent:
+        sections.append(f"Not trained yet: {', '.join(absent)}.\n")
+    sections += [f"![{pth.stem}](figures/{pth.name})\n" for pth in paths]
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "rl-study.md").write_text("\n".join(sections))
+    print(f"wrote {out / 'rl-study.md'} and {len(paths)} figures", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,17 @@
+# The RL study (docs/rl-study.md): every method of the table, how it is trained, what it is
+# judged on. `python benchmarks/rl_study.py --train` trains what is missing (crobot-train
+# --seeds: a finished seed is skipped), then evaluates and writes the tables and figures.
+seeds: 0-4                    # training seeds of every learned method
+episodes: 10                  # test episodes per task and policy (episode seeds 0..9 of each task)
+tasks: [test, paper]          # the held-out test family (its four members) and the paper scenario
+runs: runs/study              # where the sweeps live: <runs>/<method>/seed_<s>/
+baselines: [adaptive_vsc, fixed_vsc, computed_torque, regressor_adaptive, pd_gravity]
+methods:                      # method: crobot-train arguments (the sweep adds --seeds and --out)
+  ppo: --algo ppo --base none --scale 50     # plain RL: torques directly, up to the residual bound of 50 N m
+  sac: --algo sac --base none --scale 50
+  residual_ppo_adaptive_vsc: --algo ppo --base adaptive_vsc
+  residual_ppo_computed_torque: --algo ppo --base computed_torque
+  residual_ppo_regressor_adaptive: --algo ppo --base regressor_adaptive
+  residual_sac_adaptive_vsc: --algo sac --base adaptive_vsc
+  residual_sac_computed_torque: --algo sac --base computed_torque
+  residual_sac_regressor_adaptive: --algo sac --base regressor_adaptive

@@ -1,0 +1,99 @@
+"""The RL aggregates (crobot_gym.evaluation.aggregate) on data whose answer is known."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rliable")
+
+from crobot_gym.evaluation.aggregate import (  # noqa: E402
+    estimates_table,
+    improvement_table,
+    interval_estimates,
+    learning_band,
+    performance_profiles,
+    probability_of_improvement,
+    score_matrices,
+)
+
+
+def _records(controller, scenario, seeds, costs):
+    return [{"controller": controller, "scenario": scenario, "seed": s, "backend": "analytic", "return": -c}
+            for s, c in zip(seeds, costs)]  # fmt: skip
+
+
+def test_score_matrices_stack_seeds_and_episodes_per_task():
+    recs = (_records("a/seed_0", "t1", [0, 1], [1, 2]) + _records("a/seed_1", "t1", [0, 1], [3, 4])
+            + _records("a/seed_0", "t2", [0, 1], [5, 6]) + _records("a/seed_1", "t2", [0, 1], [7, 8]))  # fmt: skip
+    mats = score_matrices(recs, {"a": ["a/seed_0", "a/seed_1"]})
+    np.testing.assert_array_equal(mats["a"], [[1, 5], [2, 6], [3, 7], [4, 8]])
+    with pytest.raises(ValueError, match="lacks records"):
+        score_matrices(recs[:-1], {"a": ["a/seed_0", "a/seed_1"]})
+
+
+def test_iqm_mean_and_intervals_against_direct_computation():
+    from scipy.stats import trim_mean
+
+    rng = np.random.default_rng(0)
+    x = rng.lognormal(1.0, 1.0, (50, 4))
+    est = interval_estimates({"x": x}, reps=500)["x"]
+    assert est["iqm"][0] == pytest.approx(trim_mean(x.ravel(), 0.25))
+    assert est["mean"][0] == pytest.approx(x.mean())
+    for lo_hi in (est["iqm"], est["mean"]):
+        assert lo_hi[1] < lo_hi[0] < lo_hi[2]
+    assert est["iqm"][0] < est["mean"][0]  # the IQM is robust to the heavy right tail
+    assert "IQM cost" in estimates_table({"x": est}) and "| x |" in estimates_table({"x": est})
+
+
+def test_probability_of_improvement_is_about_costs():
+    rng = np.random.default_rng(1)
+    low, high = rng.normal(1.0, 0.1, (40, 3)), rng.normal(2.0, 0.1, (40, 3))
+    probs = probability_of_improvement({"low": low, "high": high}, [("low", "high"), ("high", "low")], reps=300)
+    assert probs[("low", "high")][0] == pytest.approx(1.0) and probs[("high", "low")][0] == pytest.approx(0.0)
+    same = probability_of_improvement({"a": low, "b": low.copy()}, [("a", "b")], reps=300)[("a", "b")]
+    assert same[0] == pytest.approx(0.5) and same[1] <= 0.5 <= same[2]
+    assert "P(X costs less than Y)" in improvement_table(probs)
+
+
+def test_performance_profile_is_the_fraction_below_each_tau():
+    x = np.array([[1.0, 10.0], [2.0, 20.0], [3.0, 30.0], [4.0, 40.0]])
+    prof, ci = performance_profiles({"x": x}, np.array([0.5, 2.5, 25.0, 100.0]), reps=200)
+    np.testing.assert_allclose(prof["x"], [0.0, 0.25, 0.75, 1.0])  # cost < tau: 0, 2, 6 and 8 of 8 runs
+    assert ci["x"].shape == (2, 4)
+
+
+def test_learning_band_contains_the_mean_and_narrows_with_agreeing_seeds():
+    rng = np.random.default_rng(2)
+    curves = [np.linspace(10, 1, 8) + rng.normal(0, s, 8) for s in (1, 1, 1, 1, 1)]
+    mean, lo, hi = learning_band(curves, reps=500)
+    assert np.all(lo <= mean) and np.all(mean <= hi)
+    tight = learning_band([np.linspace(10, 1, 8)] * 3, reps=200)
+    np.testing.assert_allclose(tight[1], tight[2])
+
+
+def test_the_study_script_writes_its_tables_and_figures(tmp_path):
+    """benchmarks/rl_study.py end to end on a tiny study: two seeds of a residual PPO trained for a
+    few steps, one baseline, two tasks, two episodes each."""
+    import sys
+
+    import yaml
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1] / "benchmarks"))
+    import rl_study
+    from test_agents import _small_cfg
+
+    from agents.train import train_seeds
+
+    cfg = {**_small_cfg(tmp_path, 128), "out": str(tmp_path / "runs" / "residual_ppo_adaptive_vsc"), "eval_freq": 64}
+    train_seeds(cfg, [0, 1], progress=False)
+    study = {"seeds": "0-1", "episodes": 2, "tasks": ["test_nominal", "paper"], "runs": str(tmp_path / "runs"),
+             "baselines": ["adaptive_vsc", "fixed_vsc"],
+             "methods": {"residual_ppo_adaptive_vsc": "--algo ppo --base adaptive_vsc", "ppo": "--algo ppo --base none"}}  # fmt: skip
+    conf = tmp_path / "study.yml"
+    conf.write_text(yaml.safe_dump(study))
+    assert rl_study.main(["--config", str(conf), "--out", str(tmp_path / "out"), "--reps", "200"]) == 0
+    text = (tmp_path / "out" / "rl-study.md").read_text()
+    assert "| residual_ppo_adaptive_vsc |" in text and "| fixed_vsc |" in text and "IQM cost" in text
+    assert "residual_ppo_adaptive_vsc | adaptive_vsc |" in text  # P(improvement) against its base
+    assert "Not trained yet: ppo" in text and "## Training wall time" in text and "| scripted |" in text
+    figs = sorted(p.name for p in (tmp_path / "out" / "figures").glob("rl_*.png"))
+    assert figs == ["rl_improvement.png", "rl_intervals.png", "rl_learning_curves.png", "rl_profiles.png"]
