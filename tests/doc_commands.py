@@ -186,6 +186,7 @@ def capped(c: Command, cap: int) -> Command:
     """``c`` with its training budget cut to ``cap`` steps (``2 cap`` for a resume)."""
     limit = 2 * cap if "--resume" in c.text else cap
     text = re.sub(r"--timesteps (\d+)", lambda m: f"--timesteps {min(int(m.group(1)), limit)}", c.text)
+    text = re.sub(r"--eval-freq (\d+)", lambda m: f"--eval-freq {min(int(m.group(1)), cap // 4)}", text)  # curves need points
     if text.startswith("python -m rl_zoo3.train") and " -n " not in text:
         text += f" -n {limit}"
     return Command(c.page, c.line, c.kind, text)
