@@ -145,3 +145,56 @@ def test_an_initial_angle_of_many_turns_is_refused():
     with pytest.raises(ValueError, match="initial_q1 must be an angle"):
         Scenario(name="x", initial_q1=-5.5620263342842936e16)
     assert Scenario(name="x", initial_q1=-4 * math.pi + 1e-9).initial_q1 < -12
+
+
+def test_normal_force_is_lambda_times_the_gradient_norm():
+    """2 r lambda on the paper's circle; on an off-centre circle, |grad phi| = 2 |p - c|: the
+    same as the env's info["normal_force"] (computed another way, from residual_and_force_scale)."""
+    from crobot_gym.model import ConstrainedModel
+
+    paper = ConstrainedModel(ArmParams.paper())
+    q1 = -1.0
+    q2 = paper.sigma(q1)
+    assert paper.normal_force(q1, q2, 3.0) == pytest.approx(2 * paper.surface.radius * 3.0, rel=1e-12)
+    off = ConstrainedModel(ArmParams.paper(), Circle(radius=0.9, centre=(0.6, 0.3)))
+    q2 = off.sigma(0.3)
+    x, y = off.arm.forward_kinematics(0.3, q2)
+    assert off.normal_force(0.3, q2, -2.0) == pytest.approx(-2.0 * 2 * math.hypot(x - 0.6, y - 0.3), rel=1e-12)
+    env = gym.make("ConstrainedArm-v0").unwrapped
+    env.reset(seed=0)
+    obs, *_, info = env.step(np.array([10.0, 20.0]))
+    assert info["normal_force"] == pytest.approx(env.plant.normal_force(obs[0], obs[1], info["lambda"]), rel=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["analytic", "mujoco"])
+def test_backend_state_round_trips_and_a_deep_copy_continues_identically(backend):
+    """set_state(get_state()) puts the plant back exactly (joints, time, step count), so the same
+    torques replay the same motion; a deep copy of a running env steps exactly as the original
+    and independently of it."""
+    import copy
+
+    if backend == "mujoco":
+        pytest.importorskip("mujoco")
+    env = gym.make("ConstrainedArm-v0", backend=backend, scenario="easy").unwrapped
+    env.reset(seed=1)
+    for _ in range(5):
+        env.step(np.array([5.0, 10.0]))
+    be = env.backend
+    saved, joints = be.get_state(), be.joint_state()
+    first = []
+    for _ in range(3):
+        be.step(4.0, 9.0)
+        first.append(be.joint_state())
+    assert be.joint_state() != joints
+    be.set_state(saved)
+    assert be.joint_state() == joints and be.get_state()[-1] == saved[-1]
+    again = []
+    for _ in range(3):
+        be.step(4.0, 9.0)
+        again.append(be.joint_state())
+    assert again == first
+    be.set_state(saved)
+    twin = copy.deepcopy(env)
+    np.testing.assert_array_equal(env.step(np.array([1.0, 2.0]))[0], twin.step(np.array([1.0, 2.0]))[0])
+    twin.step(np.array([50.0, 50.0]))  # the copy moves on alone
+    assert twin.backend.joint_state() != env.backend.joint_state()

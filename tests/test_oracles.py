@@ -31,6 +31,7 @@ def test_skew_symmetry_with_D_dot_by_finite_differences():
     q, qd = rng.uniform(-np.pi, np.pi, (200, 2)), rng.uniform(-5, 5, (200, 2))
     h = 1e-5
     D_dot = (arm.inertia_matrix(q + h * qd) - arm.inertia_matrix(q - h * qd)) / (2 * h)
+    assert_allclose(arm.inertia_dot_matrix(q, qd), D_dot, atol=1e-6)  # the model's own D' agrees
     N = D_dot - 2 * arm.coriolis_matrix(q, qd)
     assert_allclose(N + np.swapaxes(N, -1, -2), 0.0, atol=1e-6)
     x = rng.normal(size=(200, 2))

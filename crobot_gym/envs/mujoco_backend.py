@@ -245,12 +245,16 @@ class MujocoBackend:
         return self.lam
 
     def get_state(self):
-        return self.data.qpos.copy(), self.data.qvel.copy(), float(self.data.time), self._k
+        """Everything the next step depends on: positions, velocities, time, the step count and
+        the constraint solver's warm start (without it a replay differs in the last bits)."""
+        d = self.data
+        return d.qpos.copy(), d.qvel.copy(), float(d.time), d.qacc_warmstart.copy(), self._k
 
     def set_state(self, state) -> None:
-        qpos, qvel, t, self._k = state
+        qpos, qvel, t, warm, self._k = state
         self.data.qpos[:], self.data.qvel[:], self.data.time = qpos, qvel, t
         self._mujoco.mj_forward(self.mjmodel, self.data)
+        self.data.qacc_warmstart[:] = warm
 
     def joint_state(self) -> tuple[float, float, float, float]:
         """``(q1, q2, q1', q2')`` [rad, rad/s]."""
@@ -309,6 +313,22 @@ class MujocoBackend:
             self._camera = cam
         self._renderer.update_scene(self.data, camera=self._camera)
         return self._renderer.render()
+
+    def __deepcopy__(self, memo):
+        """A copy in the same state, with its own MjModel and MjData (the module is shared and
+        the renderer, which holds a GL context, is not copied: the copy makes its own)."""
+        import copy
+
+        new = type(self).__new__(type(self))
+        memo[id(self)] = new
+        for k, v in self.__dict__.items():
+            if k == "_mujoco":
+                new._mujoco = v
+            elif k in ("_renderer", "_camera"):
+                setattr(new, k, None)
+            else:
+                setattr(new, k, copy.deepcopy(v, memo))
+        return new
 
     def close(self) -> None:
         r = getattr(self, "_renderer", None)
