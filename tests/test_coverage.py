@@ -119,9 +119,18 @@ def test_human_rendering_runs_headless(monkeypatch):
     env = gym.make("ConstrainedArm-v0", render_mode="human")
     env.reset(seed=0)
     for _ in range(3):
-        env.step(np.zeros(2))
-    assert len(shown) >= 3  # one frame per step (and at reset) went to the window
+        env.step(np.array([30.0, 0.0]))
+    assert len(shown) == 4 and shown[0] == pytest.approx(1 / 50)  # reset and 3 steps, at render_fps
+    window = env.unwrapped._renderer
+    from crobot_gym.envs.rendering import draw_arm
+
+    u = env.unwrapped
+    expected = draw_arm(u.plant, u._obs, u._last_info)
+    np.testing.assert_array_equal(window._im.get_array(), expected)  # the window shows the latest frame
+    assert not window._ax.axison  # a picture, not a plot
+    number = window._fig.number
     env.close()
+    assert not plt.fignum_exists(number) and u._renderer is None
 
 
 def test_sb3_vecenv_get_attr_and_env_method_address_every_index():
@@ -198,3 +207,41 @@ def test_backend_state_round_trips_and_a_deep_copy_continues_identically(backend
     np.testing.assert_array_equal(env.step(np.array([1.0, 2.0]))[0], twin.step(np.array([1.0, 2.0]))[0])
     twin.step(np.array([50.0, 50.0]))  # the copy moves on alone
     assert twin.backend.joint_state() != env.backend.joint_state()
+
+
+def test_the_drawing_puts_each_part_where_the_model_says():
+    """The 2-D frame, checked by geometry: the joints, the links, the circle, the desired
+    end-effector, the force arrow and the background, each at the pixel of its world position."""
+    from crobot_gym.envs import rendering as R
+    from crobot_gym.model import ConstrainedModel
+
+    model = ConstrainedModel(ArmParams.paper())
+    q1, q1d, lam = -1.2, -0.7, 20.0
+    q2, q2d = model.sigma(q1), model.sigma(q1d)
+    obs = np.array([q1, q2, 0.0, 0.0, lam, q1d, 0.0, 0.0, 10.0])
+    size = 300
+    img = R.draw_arm(model, obs, {}, size=size)
+    assert img.shape == (size, size, 3) and img.dtype == np.uint8
+    p = model.params
+    extent = 1.15 * max(p.l1 + p.l2, model.surface.radius)
+    scale = size / (2 * extent)
+
+    def at(x, y):
+        return tuple(int(v) for v in img[int((y + extent) * scale), int((x + extent) * scale)])
+
+    elbow = model.arm.elbow(q1)
+    ee = model.arm.forward_kinematics(q1, q2)
+    gx, gy = model.surface.grad(*ee)
+    n = math.hypot(gx, gy)
+    side = 4.0 / scale  # 4 px across the force arrow (2.5 px wide), inside the joint's dot (6 px)
+    assert at(0.0, 0.0) == R._JOINT and at(*elbow) == R._JOINT
+    assert at(ee[0] - side * gy / n, ee[1] + side * gx / n) == R._JOINT
+    assert at(0.5 * elbow[0], 0.5 * elbow[1]) == R._LINK
+    assert at(0.5 * (elbow[0] + ee[0]), 0.5 * (elbow[1] + ee[1])) == R._LINK
+    assert at(*model.arm.forward_kinematics(q1d, q2d)) == R._DES
+    a = 2.5  # a point of the circle far from the arm
+    assert at(model.surface.radius * math.cos(a), model.surface.radius * math.sin(a)) == R._SURF
+    tip = 0.02 * lam * 0.7  # along the arrow, past the end-effector's dot
+    assert at(ee[0] + tip * gx / n, ee[1] + tip * gy / n) == R._FORCE
+    assert at(-0.95 * extent, -0.95 * extent) == R._BG and at(0.95 * extent, 0.95 * extent) == R._BG
+    assert R.draw_arm(model, obs, {}).shape == (R.SIZE, R.SIZE, 3)
