@@ -229,8 +229,8 @@ def test_the_drawing_puts_each_part_where_the_model_says():
     def at(x, y):
         return tuple(int(v) for v in img[int((y + extent) * scale), int((x + extent) * scale)])
 
-    elbow = model.arm.elbow(q1)
-    ee = model.arm.forward_kinematics(q1, q2)
+    elbow = (p.l1 * math.cos(q1), p.l1 * math.sin(q1))  # by hand, not through the model
+    ee = (elbow[0] + p.l2 * math.cos(q1 + q2), elbow[1] + p.l2 * math.sin(q1 + q2))
     gx, gy = model.surface.grad(*ee)
     n = math.hypot(gx, gy)
     side = 4.0 / scale  # 4 px across the force arrow (2.5 px wide), inside the joint's dot (6 px)
@@ -245,3 +245,25 @@ def test_the_drawing_puts_each_part_where_the_model_says():
     assert at(ee[0] + tip * gx / n, ee[1] + tip * gy / n) == R._FORCE
     assert at(-0.95 * extent, -0.95 * extent) == R._BG and at(0.95 * extent, 0.95 * extent) == R._BG
     assert R.draw_arm(model, obs, {}).shape == (R.SIZE, R.SIZE, 3)
+
+
+def test_small_model_helpers_give_their_documented_values():
+    from baselines.vsc import modulation
+    from crobot_gym.model import wrap_angle
+    from crobot_gym.model.arm import TwoLinkArm
+
+    x = np.array([-np.pi, -3 * np.pi / 2, 0.0, np.pi, 3 * np.pi / 2, 7.0])
+    np.testing.assert_allclose(wrap_angle(x), [-np.pi, np.pi / 2, 0.0, -np.pi, -np.pi / 2, 7.0 - 2 * np.pi], atol=1e-15)
+    assert np.all((wrap_angle(np.linspace(-20, 20, 101)) >= -np.pi) & (wrap_angle(np.linspace(-20, 20, 101)) < np.pi))
+    arm = TwoLinkArm(ArmParams.paper())
+    assert arm.elbow(-1.2) == pytest.approx((1.0 * math.cos(-1.2), 1.0 * math.sin(-1.2)), rel=1e-15)
+    # at q2 = 0 (stretched arm) the Coriolis factor is 0 and every matrix stays finite
+    q, qd = np.array([0.3, 0.0]), np.array([1.0, -2.0])
+    for m in (arm.inertia_matrix(q), arm.coriolis_matrix(q, qd), arm.inertia_dot_matrix(q, qd)):
+        assert np.all(np.isfinite(m))
+    np.testing.assert_array_equal(arm.coriolis_matrix(q, qd), 0.0)
+    # modulation: 0 up to inner, linear, 1 from outer; a float for a float, an array for an array
+    assert [modulation(v, 0.2, 0.4) for v in (0.0, 0.2, 0.3, 0.4, 9.0)] == pytest.approx([0.0, 0.0, 0.5, 1.0, 1.0])
+    assert isinstance(modulation(0.3, 0.2, 0.4), float)
+    out = modulation(np.array([0.1, 0.3, 0.5]), 0.2, 0.4)
+    assert isinstance(out, np.ndarray) and out == pytest.approx([0.0, 0.5, 1.0])
