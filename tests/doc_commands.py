@@ -48,6 +48,7 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("slow", r"--engine serial", "one episode at a time: the slow engine, for comparison"),
     ("slow", r"--scenario test --seeds 10", "280 episodes and 24 figures: about 15 s"),
     ("slow", r"benchmarks/paired\.py results/test", "needs results/test from the 15 s test-family command"),
+    ("never", r"--ray auto", "needs a running Ray cluster to join"),
     ("slow", r"--ray ", "starts a Ray cluster"),
     ("slow", r"--scenario all", "the whole suite: 10-20 s"),
     ("slow", r"-b mujoco", "MuJoCo episodes: about 15 s"),
