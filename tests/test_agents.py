@@ -458,3 +458,39 @@ def test_a_seed_sweep_runs_on_ray(tmp_path):
     cfg = {**_small_cfg(tmp_path, 64), "out": str(tmp_path / "sweep"), "eval_freq": 10**9, "checkpoint_freq": 10**9}
     runs = train_seeds(cfg, [3, 4], ray_address="local", workers=2, progress=False)
     assert all((Path(r) / "final_actor.safetensors").is_file() for r in runs)
+
+
+def test_the_residual_wrapper_applies_base_plus_the_filtered_residual():
+    """A constant action a: the torque that reaches the arm is the base's plus
+    r_k = r_{k-1} + alpha (scale a - r_{k-1}), alpha = 1 - exp(-dt / 20 ms), and the wrapper's
+    spaces, features and info say so (the wrapper itself, not compared with another wrapper)."""
+    import math
+
+    import gymnasium as gym
+
+    from agents.residual import FEATURE_CLIP, FEATURE_NAMES, FeatureScales, ResidualWrapper, residual_features
+    from baselines import adaptive_vsc
+
+    env = ResidualWrapper(gym.make("ConstrainedArm-v0", scenario="easy"), base="adaptive_vsc", scale=(10.0, 5.0),
+                          feature_scales={"torque": 50.0})  # fmt: skip
+    assert env.base_name == "adaptive_vsc" and env.filter_time == 0.02
+    assert env.feature_scales == FeatureScales(torque=50.0)
+    assert env.action_space.shape == (2,) and env.action_space.dtype == np.float32
+    assert np.all(env.action_space.low == -1.0) and np.all(env.action_space.high == 1.0)
+    assert env.observation_space.shape == (len(FEATURE_NAMES),) and env.observation_space.dtype == np.float32
+    assert np.all(env.observation_space.high == FEATURE_CLIP)
+    feats, _ = env.reset(seed=3, options=None)
+    raw = env.unwrapped._obs
+    base = adaptive_vsc(env.unwrapped.control_context)
+    base.reset()
+    np.testing.assert_allclose(feats, residual_features(raw, base(raw), np.zeros(2), env.scale, env.feature_scales))
+    alpha = 1.0 - math.exp(-0.002 / 0.02)
+    a = np.array([1.0, -0.5], dtype=np.float32)
+    r = np.zeros(2)
+    for _ in range(5):
+        u_base = base(env.unwrapped._obs)
+        _, _, _, _, info = env.step(a)
+        r = r + alpha * (np.array([10.0, -2.5]) - r)
+        np.testing.assert_allclose(info["residual_torque"], r, rtol=1e-12)
+        np.testing.assert_allclose(info["base_torque"], u_base, rtol=1e-12)
+        np.testing.assert_allclose(info["torque_command"], u_base + r, rtol=1e-12)  # base plus residual, not minus
