@@ -1,0 +1,145 @@
+"""Each scripted law recomputed by hand from its documented equations, at states drawn at random,
+with gains away from the paper's (so a factor that is 1 or 0 there cannot hide), one arm and a
+batch; and the names, signals and error messages the laws expose."""
+
+import math
+
+import numpy as np
+import pytest
+
+from baselines import (
+    ComputedTorqueGains,
+    PDGravityGains,
+    VSCGains,
+    adaptive_vsc,
+    computed_torque,
+    fixed_vsc,
+    pd_gravity,
+)
+from crobot_gym.model import ArmParams, Circle, ConstrainedModel
+from crobot_gym.policy import ControlContext
+
+# An off-centre circle: L(q1) is not [1 0]^T, so L and J^T enter the laws for real.
+MODEL = ConstrainedModel(ArmParams.paper(), Circle(radius=0.9, centre=(0.6, 0.3)))
+CTX = ControlContext(nominal=MODEL, control_period=0.002, torque_limit=150.0)
+
+
+def _states(n, seed=0):
+    rng = np.random.default_rng(seed)
+    q1 = rng.uniform(0.1, 0.5, n)
+    q2 = MODEL.sigma(q1)
+    qd1 = rng.uniform(-1.5, 1.5, n)
+    _, L = MODEL.constraint_matrices(np.stack([q1, q2], -1))
+    qd2 = L[:, 1, 0] * qd1
+    lam = rng.uniform(5, 15, n)
+    ref = rng.uniform([-0.2, -1, -3, 5], [0.8, 1, 3, 15], (n, 4))
+    return np.column_stack([q1, q2, qd1, qd2, lam, ref])
+
+
+def _JL(o):
+    J, L = MODEL.constraint_matrices(o[:2][None])
+    return J[0, 0], L[0, :, 0]
+
+
+VSC = VSCGains(K_d=3.0, Lambda=2.5, K_lambda=0.5, eta=(1.0, 2.0, 3.0), delta=0.3, modulation_inner=0.05,
+               modulation_outer=0.3, beta1=2.0, beta2=1.5, beta3=0.4, rho0=(1.0, 2.0, 0.5))  # fmt: skip
+
+
+def _vsc_by_hand(o, g, rho):
+    q1, qd1, lam, q1d, qd1d, qdd1d, lam_d = o[0], o[2], o[4], o[5], o[6], o[7], o[8]
+    J, L = _JL(o)
+    e, ed = q1 - q1d, qd1 - qd1d
+    s1 = ed + g.Lambda * e
+    qd_r, qdd_r = qd1d - g.Lambda * e, qdd1d - g.Lambda * ed
+    factors = np.array([abs(qdd_r), (1 + g.beta3) * abs(qd1) * abs(qd_r), 1.0])
+    gain = rho @ factors
+    lam_c = lam_d - g.K_lambda * (lam - lam_d)
+    u = -g.K_d * L * s1 - (g.beta2 / g.beta1) * gain * L * s1 / (abs(s1) + g.delta) - J * lam_c
+    x = math.hypot(e, ed)
+    m = min(max((x - g.modulation_inner) / (g.modulation_outer - g.modulation_inner), 0.0), 1.0)
+    rho_next = rho + 0.002 * np.array(g.eta) * g.beta2 * m * s1 * s1 / (abs(s1) + g.delta) * factors
+    return u, s1, lam_c, rho_next, x, m
+
+
+def test_adaptive_vsc_is_11_to_16():
+    obs = _states(6)
+    c = adaptive_vsc(CTX, VSC)
+    assert c.name == "adaptive_vsc" and np.array_equal(c.rho_hat, [1.0, 2.0, 0.5])
+    c.reset()
+    rho = np.array(VSC.rho0)
+    for o in obs:  # one arm, six steps: the estimate carries over
+        u, s1, lam_c, rho_next, x, m = _vsc_by_hand(o, VSC, rho)
+        np.testing.assert_allclose(c(o), u, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(c.signals["s1"], [s1], rtol=1e-12)
+        np.testing.assert_allclose(c.signals["lambda_c"], [lam_c], rtol=1e-12)
+        np.testing.assert_allclose(c.signals["rho_hat"], rho, rtol=1e-12)  # the estimate the torque used
+        assert c.signals["x_norm"] == pytest.approx(x) and c.signals["modulation"] == pytest.approx(m)
+        np.testing.assert_allclose(c.rho_hat, rho_next, rtol=1e-12)
+        rho = rho_next
+    assert np.any(rho != np.array(VSC.rho0))
+    batch = adaptive_vsc(CTX, VSC)  # a batch: each arm its own state, as one arm alone
+    batch.reset()
+    np.testing.assert_allclose(batch(obs), np.array([_vsc_by_hand(o, VSC, np.array(VSC.rho0))[0] for o in obs]), rtol=1e-12)
+
+
+def test_fixed_vsc_holds_its_gains():
+    g = VSCGains(**{**VSC.__dict__, "adapt": False})
+    c = fixed_vsc(CTX, g)
+    assert c.name == "fixed_vsc"
+    c.reset()
+    for o in _states(3, seed=1):
+        np.testing.assert_allclose(c(o), _vsc_by_hand(o, g, np.array(g.rho0))[0], rtol=1e-12)
+    np.testing.assert_array_equal(c.rho_hat, g.rho0)
+    assert VSCGains.paper_fixed().rho0 == (3.5, 3.5, 20.0) and not VSCGains.paper_fixed().adapt
+    with pytest.raises(ValueError, match="fixed_vsc holds rho_hat: pass gains with adapt=False"):
+        fixed_vsc(CTX, VSC)
+
+
+def test_computed_torque_is_mcclamroch_and_wang():
+    g = ComputedTorqueGains(Lambda=3.0, K_lambda=0.6)
+    c = computed_torque(CTX, g)
+    c.reset()
+    for o in _states(4, seed=2):
+        q, qd = o[:2], o[2:4]
+        t = MODEL.terms_at(q, qd)
+        e, ed = o[0] - o[5], o[2] - o[6]
+        qdd_cmd = o[7] - 2 * 3.0 * ed - 9.0 * e  # K_v = 2 Lambda, K_p = Lambda^2
+        lam_c = o[8] - 0.6 * (o[4] - o[8])
+        u = (t.D @ t.L)[:, 0] * qdd_cmd + t.B1[:, 0] * o[2] + t.G - t.J[0] * lam_c
+        np.testing.assert_allclose(c(o), u, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(c.signals["s1"], [ed + 3.0 * e], rtol=1e-12)
+        np.testing.assert_allclose(c.signals["lambda_c"], [lam_c], rtol=1e-12)
+        np.testing.assert_allclose(c.signals["qdd_cmd"], [qdd_cmd], rtol=1e-12)
+
+
+def test_pd_gravity_is_pd_on_s1_plus_gravity():
+    g = PDGravityGains(K_d=2.0, Lambda=1.5, K_lambda=0.3)
+    c = pd_gravity(CTX, g)
+    c.reset()
+    for o in _states(4, seed=3):
+        J, L = _JL(o)
+        s1 = (o[2] - o[6]) + 1.5 * (o[0] - o[5])
+        lam_c = o[8] - 0.3 * (o[4] - o[8])
+        u = -2.0 * L * s1 + MODEL.arm.gravity_vector(o[:2]) - J * lam_c
+        np.testing.assert_allclose(c(o), u, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(c.signals["s1"], [s1], rtol=1e-12)
+        np.testing.assert_allclose(c.signals["lambda_c"], [lam_c], rtol=1e-12)
+
+
+@pytest.mark.parametrize("factory, gains, field", [
+    (computed_torque, ComputedTorqueGains(Lambda=(1.0, 2.0)), "Lambda"),
+    (computed_torque, ComputedTorqueGains(K_lambda=(1.0, 2.0)), "K_lambda"),
+    (pd_gravity, PDGravityGains(K_d=(1.0, 2.0, 3.0)), "K_d"),
+    (pd_gravity, PDGravityGains(Lambda=(1.0, 2.0)), "Lambda"),
+    (pd_gravity, PDGravityGains(K_lambda=(1.0, 2.0)), "K_lambda"),
+    (adaptive_vsc, VSCGains(K_d=(1.0, 2.0, 3.0)), "K_d"),
+])  # fmt: skip
+def test_a_gain_of_the_wrong_shape_is_named(factory, gains, field):
+    with pytest.raises(ValueError, match=f"gain {field} must be a scalar"):
+        factory(CTX, gains)
+
+
+def test_controllers_describe_themselves():
+    for factory, gains in ((adaptive_vsc, VSC), (computed_torque, ComputedTorqueGains()), (pd_gravity, PDGravityGains())):
+        c = factory(CTX, gains)
+        assert repr(c) == f"{type(c).__name__}({gains!r})"
