@@ -112,6 +112,14 @@ def figures(out: Path, mats, est, probs, methods, cfg) -> list[Path]:
 
     fig_dir = out / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
+
+    def finish(fig, ax, name):  # legend beside the data, grid, write, close
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize=8)
+        ax.grid(alpha=0.3)
+        fig.savefig(fig_dir / name, dpi=100)
+        plt.close(fig)
+        return fig_dir / name
+
     names = sorted(est, key=lambda m: est[m]["iqm"][0])
     colors = {m: st["color"] for m, st in controller_styles(names).items()}  # a baseline keeps its colour of every figure
     paths = []
@@ -160,11 +168,7 @@ def figures(out: Path, mats, est, probs, methods, cfg) -> list[Path]:
     ax.set_xscale("log")
     ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set(xlabel="episode cost tau", ylabel="fraction of episodes with cost < tau", title="performance profiles, test family")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize=8)
-    ax.grid(alpha=0.3)
-    paths.append(fig_dir / "rl_profiles.png")
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+    paths.append(finish(fig, ax, "rl_profiles.png"))
 
     fig, ax = plt.subplots(figsize=(9, 4), layout="constrained")
     for m, runs in methods.items():
@@ -176,11 +180,7 @@ def figures(out: Path, mats, est, probs, methods, cfg) -> list[Path]:
     ax.set_yscale("log")
     ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set(xlabel="environment steps", ylabel="validation cost", title="learning curves: mean over seeds, 95% bootstrap band")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize=8)
-    ax.grid(alpha=0.3)
-    paths.append(fig_dir / "rl_learning_curves.png")
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+    paths.append(finish(fig, ax, "rl_learning_curves.png"))
     return paths
 
 

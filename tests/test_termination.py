@@ -47,20 +47,25 @@ TRIVIAL = {"zero_torque": lambda ctx: Zero(), "constant_torque": lambda ctx: Con
 SCRIPTED = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
 
 
-def test_the_charge_is_the_documented_rule():
-    """Zero torque on the paper scenario ends at 0.814 s (tracking error past 45 deg): the
-    reward of that step holds, on top of its own cost, -dt times the remaining steps times
-    (45^2 + lambda_d^2 + 2e-4 150^2) = 2129.5 per second of the 4.186 s left."""
-    task = make_task("paper")
-    assert termination_rate(task) == pytest.approx(45.0**2 + 2 * 1e-4 * 150.0**2)
-    env = gym.make("ConstrainedArm-v0")
+def _zero_torque_episode(**kwargs):
+    """(return, last reward, terminated, last info) of zero torque on the paper scenario."""
+    env = gym.make("ConstrainedArm-v0", **kwargs)
     env.reset(seed=0)
     total = 0.0
     while True:
         _, r, terminated, truncated, info = env.step(np.zeros(2))
         total += r
         if terminated or truncated:
-            break
+            return total, r, terminated, info
+
+
+def test_the_charge_is_the_documented_rule():
+    """Zero torque on the paper scenario ends at 0.814 s (tracking error past 45 deg): the
+    reward of that step holds, on top of its own cost, -dt times the remaining steps times
+    (45^2 + lambda_d^2 + 2e-4 150^2) = 2129.5 per second of the 4.186 s left."""
+    task = make_task("paper")
+    assert termination_rate(task) == pytest.approx(45.0**2 + 2 * 1e-4 * 150.0**2)
+    total, r, terminated, info = _zero_torque_episode()
     assert terminated and info["termination"] == "tracking_error"
     left = task.n_steps - round(info["t"] / task.dt)
     expected = -task.dt * left * (45.0**2 + 10.0**2 + 2 * 1e-4 * 150.0**2)
@@ -68,14 +73,7 @@ def test_the_charge_is_the_documented_rule():
     assert r == pytest.approx(info["reward_tracking"] + info["reward_force"] + info["reward_torque"] + expected)
     assert -total > 8000  # 331.9 without the charge: it ranked above adaptive_vsc (549.6)
 
-    off = gym.make("ConstrainedArm-v0", charge_termination=False)
-    off.reset(seed=0)
-    total_off = 0.0
-    while True:
-        _, r, terminated, truncated, info = off.step(np.zeros(2))
-        total_off += r
-        if terminated or truncated:
-            break
+    total_off, _, _, info = _zero_torque_episode(charge_termination=False)
     assert info["reward_termination"] == 0.0 and -total_off == pytest.approx(-total + expected, rel=1e-9)
 
 
