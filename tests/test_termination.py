@@ -103,12 +103,5 @@ def test_batched_env_charges_as_the_single_env():
         _, r, te, tr, info = venv.step(np.zeros((3, 2)))
         totals += np.where(done, 0.0, r)
         done |= te | tr
-    env = gym.make("ConstrainedArm-v0", duration=1.0)
-    env.reset(seed=0)
-    total = 0.0
-    while True:
-        _, r, te, tr, _ = env.step(np.zeros(2))
-        total += r
-        if te or tr:
-            break
+    total = _zero_torque_episode(duration=1.0)[0]
     assert totals[0] == pytest.approx(total, rel=1e-12) and math.isfinite(total)
