@@ -143,3 +143,60 @@ def test_controllers_describe_themselves():
     for factory, gains in ((adaptive_vsc, VSC), (computed_torque, ComputedTorqueGains()), (pd_gravity, PDGravityGains())):
         c = factory(CTX, gains)
         assert repr(c) == f"{type(c).__name__}({gains!r})"
+
+
+def test_regressor_adaptive_is_slotine_li_on_the_reduced_model():
+    """u = D a + C v + G - K_d L s1 - J^T lambda_c with v = L q_r1', a = L q_r1'' + L' q_r1'
+    (Y theta is the model torque, and theta starts at the nominal parameters); L' by a central
+    difference of L along q1, so the L' term is checked where it is not zero (off-centre circle).
+    Then theta moves by -dt Gamma Y^T L s1."""
+    from baselines import RegressorGains, regressor_adaptive
+
+    g = RegressorGains(K_d=3.0, Lambda=2.0, K_lambda=0.4, Gamma=2.5)
+    c = regressor_adaptive(CTX, g)
+    c.reset()
+    arm = MODEL.arm
+    for o in _states(3, seed=4):
+        q, qd = o[:2], o[2:4]
+        J, L = _JL(o)
+        h = 1e-6
+        Lp = MODEL.constraint_matrices(np.array([[o[0] + h, MODEL.sigma(o[0] + h)]]))[1][0, :, 0]
+        Lm = MODEL.constraint_matrices(np.array([[o[0] - h, MODEL.sigma(o[0] - h)]]))[1][0, :, 0]
+        L_dot = (Lp - Lm) / (2 * h) * o[2]
+        e, ed = o[0] - o[5], o[2] - o[6]
+        s1, qd_r, qdd_r = ed + 2.0 * e, o[6] - 2.0 * e, o[7] - 2.0 * ed
+        v, a = L * qd_r, L * qdd_r + L_dot * qd_r
+        lam_c = o[8] - 0.4 * (o[4] - o[8])
+        theta = c.theta_hat.copy()
+        Y = arm.regressor(q, qd, v, a)
+        model_torque = arm.inertia_matrix(q) @ a + arm.coriolis_matrix(q, qd) @ v + arm.gravity_vector(q)
+        np.testing.assert_allclose(Y @ arm.theta(), model_torque, rtol=1e-9, atol=1e-9)  # Y theta_nominal = D a + C v + G
+        u = Y @ theta - 3.0 * L * s1 - J * lam_c
+        np.testing.assert_allclose(c(o), u, rtol=1e-6, atol=1e-6)  # L' by differences: ~1e-9
+        np.testing.assert_allclose(c.signals["s1"], [s1], rtol=1e-12)
+        np.testing.assert_allclose(c.signals["lambda_c"], [lam_c], rtol=1e-12)
+        np.testing.assert_allclose(c.signals["theta_hat"], theta, rtol=1e-12)
+        np.testing.assert_allclose(c.theta_hat, theta - 0.002 * 2.5 * (Y.T @ (L * s1)), rtol=1e-6, atol=1e-9)
+    assert abs(L_dot).max() > 0.01  # the L' term was there to check
+
+
+def test_vsc_gains_refuse_what_the_assumptions_exclude():
+    VSCGains(beta3=0.0, modulation_inner=0.0)  # the boundaries themselves are allowed
+    for bad, match in (({"delta": 0.0}, "delta must be > 0"), ({"modulation_inner": 0.4}, "modulation_inner < modulation_outer"),
+                       ({"modulation_inner": -0.1}, "0 <= modulation_inner"), ({"beta1": 0.0}, "beta1 > 0"),
+                       ({"beta2": 0.0}, "beta2 > 0"), ({"beta3": -0.1}, "beta3 >= 0"), ({"eta": (1.0, 2.0)}, "eta and rho0"),
+                       ({"eta": (1.0, -2.0, 1.0)}, "eta and rho0"), ({"rho0": (1.0, 1.0)}, "eta and rho0"),
+                       ({"rho0": (1.0, 1.0, -1.0)}, "eta and rho0")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            VSCGains(**bad)
+
+
+@pytest.mark.parametrize("field", ["Lambda", "K_lambda"])
+def test_vsc_and_regressor_gains_of_the_wrong_shape_are_named(field):
+    from baselines import RegressorGains, regressor_adaptive
+
+    for factory, gains in ((adaptive_vsc, VSCGains(**{field: (1.0, 2.0)})), (regressor_adaptive, RegressorGains(**{field: (1.0, 2.0)}))):
+        with pytest.raises(ValueError, match=f"gain {field} must be a scalar"):
+            factory(CTX, gains)
+    with pytest.raises(ValueError, match="gain K_d must be a scalar"):
+        regressor_adaptive(CTX, RegressorGains(K_d=(1.0, 2.0, 3.0)))
