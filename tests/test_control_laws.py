@@ -200,3 +200,44 @@ def test_vsc_and_regressor_gains_of_the_wrong_shape_are_named(field):
             factory(CTX, gains)
     with pytest.raises(ValueError, match="gain K_d must be a scalar"):
         regressor_adaptive(CTX, RegressorGains(K_d=(1.0, 2.0, 3.0)))
+
+
+def test_residual_features_filter_and_scale_by_hand():
+    """The residual policy's input and filter, entry by entry, with scales that differ per
+    feature and per joint (a swapped or inverted scale changes a value)."""
+    import math as _m
+
+    from agents.residual import FEATURE_CLIP, MAX_SCALE, FeatureScales, ResidualFilter, _check_scale, residual_features
+
+    s = FeatureScales(angle_error=0.1, velocity_error=0.2, force_error=3.0, velocity=4.0, acceleration=5.0, force=6.0, torque=7.0)
+    o = np.array([0.3, 1.1, 0.8, -0.2, 12.0, 0.25, 0.4, -1.5, 9.0])
+    f = residual_features(o, np.array([14.0, -21.0]), np.array([2.0, -3.0]), np.array([10.0, 5.0]), s)
+    expected = [(0.3 - 0.25) / 0.1, (0.8 - 0.4) / 0.2, (12.0 - 9.0) / 3.0, _m.sin(0.3), _m.cos(0.3), 0.8 / 4.0, 0.4 / 4.0,
+                -1.5 / 5.0, 9.0 / 6.0, 14.0 / 7.0, -21.0 / 7.0, 2.0 / 10.0, -3.0 / 5.0]  # fmt: skip
+    np.testing.assert_allclose(f, expected, rtol=1e-6)
+    assert f.dtype == np.float32
+    far = residual_features(o * [100, 1, 1, 1, 100, 1, 1, 1, 1], np.array([1e4, -1e4]), np.zeros(2), np.array([10.0, 5.0]), s)
+    assert far.max() == FEATURE_CLIP and far.min() == -FEATURE_CLIP
+    batch = residual_features(np.stack([o, o]), np.array([14.0, -21.0]), np.array([2.0, -3.0]), np.array([10.0, 5.0]), s)
+    np.testing.assert_allclose(batch, [f, f])
+
+    scale = _check_scale((10.0, 5.0))
+    filt = ResidualFilter(scale, 0.02, 0.002)
+    alpha = 1.0 - _m.exp(-0.1)
+    assert filt.alpha == pytest.approx(alpha) and np.array_equal(filt.r, [0.0, 0.0])
+    np.testing.assert_allclose(filt(np.array([3.0, -2.0])), alpha * np.array([10.0, -5.0]))  # the action is clipped to [-1, 1]
+    assert ResidualFilter(scale, 0.0, 0.002)(np.array([0.5, -0.5])) == pytest.approx([5.0, -2.5])  # no filter: at once
+    filt.reset()
+    np.testing.assert_array_equal(filt.r, [0.0, 0.0])
+    out = filt(np.array([[1.0, 1.0], [-1.0, -1.0], [0.5, 0.0]]))  # a batch: one residual per arm
+    assert out.shape == (3, 2)
+    filt.reset(indices=np.array([1]))
+    np.testing.assert_array_equal(filt.r[1], [0.0, 0.0])
+    assert np.all(filt.r[0] > 0)
+    for bad in (0.0, -1.0, MAX_SCALE + 1e-9, float("nan"), (1.0, 0.0)):
+        with pytest.raises(ValueError, match="residual scale must be in"):
+            _check_scale(bad)
+    assert np.array_equal(_check_scale(MAX_SCALE), [MAX_SCALE, MAX_SCALE]) and np.array_equal(_check_scale(0.5), [0.5, 0.5])
+    for bad in (-0.01, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="filter_time must be >= 0"):
+            ResidualFilter(scale, bad, 0.002)
