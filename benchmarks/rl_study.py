@@ -100,7 +100,7 @@ def learning_curves(runs: list[Path]) -> tuple[np.ndarray, list[np.ndarray]]:
     return np.array(steps), [np.array([t[s] for s in steps]) for t in tables]
 
 
-def figures(out: Path, mats, est, probs, methods, cfg) -> list[Path]:
+def figures(out: Path, mats, est, probs, methods, cfg, reps: int = 2000) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -160,7 +160,7 @@ def figures(out: Path, mats, est, probs, methods, cfg) -> list[Path]:
 
     allc = np.concatenate([m.ravel() for m in mats.values()])
     taus = np.logspace(np.log10(max(allc.min(), 1e-3)), np.log10(allc.max()), 60)
-    prof, ci = performance_profiles(mats, taus)
+    prof, ci = performance_profiles(mats, taus, reps=reps)
     fig, ax = plt.subplots(figsize=(9, 4), layout="constrained")
     for m in names:
         ax.plot(taus, prof[m], color=colors[m], label=m, lw=1.6)
@@ -174,7 +174,7 @@ def figures(out: Path, mats, est, probs, methods, cfg) -> list[Path]:
     for m, runs in methods.items():
         steps, curves = learning_curves(runs)
         if len(steps):
-            mean, lo, hi = learning_band(curves)
+            mean, lo, hi = learning_band(curves, reps=reps)
             ax.plot(steps, mean, color=colors.get(m, "0.3"), label=f"{m} ({len(curves)} seeds)", lw=1.6)
             ax.fill_between(steps, lo, hi, color=colors.get(m, "0.3"), alpha=0.2)
     ax.set_yscale("log")
@@ -227,7 +227,7 @@ def main(argv=None) -> int:
         if probs:
             sections.append(f"### Probability of improvement ({label})\n\n{improvement_table(probs)}\n")
         if label == "test family":
-            paths = figures(out, mats, est, {k: v for k, v in probs.items() if k[1] == base_of(cfg["methods"].get(k[0], ""))}, methods, cfg)
+            paths = figures(out, mats, est, {k: v for k, v in probs.items() if k[1] == base_of(cfg["methods"].get(k[0], ""))}, methods, cfg, args.reps)
     times = [f"| {m} | {len(r)} | {np.median([wall_time(x) for x in r]):.0f} | " + ", ".join(f"{wall_time(x):.0f}" for x in r) + " |"
              for m, r in methods.items()]  # fmt: skip
     if times:

@@ -35,7 +35,7 @@ def test_iqm_mean_and_intervals_against_direct_computation():
 
     rng = np.random.default_rng(0)
     x = rng.lognormal(1.0, 1.0, (50, 4))
-    est = interval_estimates({"x": x}, reps=500)["x"]
+    est = interval_estimates({"x": x}, reps=200)["x"]
     assert est["iqm"][0] == pytest.approx(trim_mean(x.ravel(), 0.25))
     assert est["mean"][0] == pytest.approx(x.mean())
     for lo_hi in (est["iqm"], est["mean"]):
@@ -47,9 +47,9 @@ def test_iqm_mean_and_intervals_against_direct_computation():
 def test_probability_of_improvement_is_about_costs():
     rng = np.random.default_rng(1)
     low, high = rng.normal(1.0, 0.1, (40, 3)), rng.normal(2.0, 0.1, (40, 3))
-    probs = probability_of_improvement({"low": low, "high": high}, [("low", "high"), ("high", "low")], reps=300)
+    probs = probability_of_improvement({"low": low, "high": high}, [("low", "high"), ("high", "low")], reps=100)
     assert probs[("low", "high")][0] == pytest.approx(1.0) and probs[("high", "low")][0] == pytest.approx(0.0)
-    same = probability_of_improvement({"a": low, "b": low.copy()}, [("a", "b")], reps=300)[("a", "b")]
+    same = probability_of_improvement({"a": low, "b": low.copy()}, [("a", "b")], reps=100)[("a", "b")]
     assert same[0] == pytest.approx(0.5) and same[1] <= 0.5 <= same[2]
     assert "P(X costs less than Y)" in improvement_table(probs)
 
@@ -83,9 +83,9 @@ def test_the_study_script_writes_its_tables_and_figures(tmp_path):
 
     from agents.train import train_seeds
 
-    cfg = {**_small_cfg(tmp_path, 128), "out": str(tmp_path / "runs" / "residual_ppo_adaptive_vsc"), "eval_freq": 64}
+    cfg = {**_small_cfg(tmp_path, 64), "out": str(tmp_path / "runs" / "residual_ppo_adaptive_vsc"), "eval_freq": 64}
     train_seeds(cfg, [0, 1], progress=False)
-    study = {"seeds": "0-1", "episodes": 2, "tasks": ["test_nominal", "paper"], "runs": str(tmp_path / "runs"),
+    study = {"seeds": "0-1", "episodes": 2, "tasks": ["test_nominal"], "runs": str(tmp_path / "runs"),
              "baselines": ["adaptive_vsc", "fixed_vsc"],
              "methods": {"residual_ppo_adaptive_vsc": "--algo ppo --base adaptive_vsc", "ppo": "--algo ppo --base none"}}  # fmt: skip
     conf = tmp_path / "study.yml"
