@@ -412,24 +412,18 @@ def train_seeds(cfg: dict, seeds: list[int], *, workers: int = 1, ray_address: s
         todo.append((c, resume))
     runs = [c["out"] for c in seed_configs(cfg, seeds)]
     if ray_address:
+        from gymnasium.error import DependencyNotInstalled
+
+        from crobot_gym.evaluation.engines import ray_session
+
         try:
-            import ray
-        except ImportError:
-            raise ValueError('--ray needs Ray: pip install -e ".[ray]" in the crobot-gym folder') from None
-        started = not ray.is_initialized()
-        if started:
-            if ray_address == "local":
-                ray.init(num_cpus=max(workers, 1), include_dashboard=False)
-            else:
-                ray.init(address=ray_address)
-        try:
-            remote = ray.remote(num_cpus=1)(_train_one)
-            refs = [remote.remote(c, r, False, verbose, argv) for c, r in todo]
-            for ref in refs:
-                print(f"finished {ray.get(ref)}", file=sys.stderr)
-        finally:
-            if started:
-                ray.shutdown()
+            with ray_session(ray_address, workers, log_to_driver=True) as ray:  # the seeds' validation lines
+                remote = ray.remote(num_cpus=1)(_train_one)
+                refs = [remote.remote(c, r, False, verbose, argv) for c, r in todo]
+                for ref in refs:
+                    print(f"finished {ray.get(ref)}", file=sys.stderr)
+        except DependencyNotInstalled as exc:
+            raise ValueError(str(exc)) from None
     elif workers > 1 and len(todo) > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor

@@ -39,12 +39,6 @@ TABLE_METRICS = ["tracking_rms_deg", "tracking_final_deg", "force_rms", "force_m
                  "torque_rms", "chattering", "return", "compute_us_per_step"]  # fmt: skip
 
 
-def default_controllers() -> list[str]:
-    """Every registered controller and shipped policy, in the order their factories rank them
-    (the paper's first: see :func:`crobot_gym.evaluation.default_policies`)."""
-    return default_policies()
-
-
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """Help in plain text, with an option's default printed once: appended only when the help
     does not already state it and there is a default to state."""

@@ -50,11 +50,6 @@ def controller_styles(names) -> dict[str, dict]:
     return out
 
 
-def _style(names) -> dict:
-    """Line styles only (kept for callers of the first release)."""
-    return {n: st["linestyle"] for n, st in controller_styles(list(names)).items()}
-
-
 def _legend_outside(ax, **kw) -> None:
     """The legend to the right of the axes, off the data."""
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False, fontsize=9, **kw)

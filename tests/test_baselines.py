@@ -186,9 +186,9 @@ def test_regressor_adaptive_adapts_toward_a_heavier_plant():
 
 def test_default_job_runs_every_registered_policy_with_figures(tmp_path):
     """The README's main job, shortened: every baseline and shipped policy, figures written."""
-    from crobot_gym.cli import default_controllers
+    from crobot_gym.evaluation import default_policies
 
-    names = default_controllers()
+    names = default_policies()
     assert {"adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"} <= set(names)
     assert main(["--duration", "0.1", "--out", str(tmp_path), "--no-progress"]) == 0
     records = json.loads((tmp_path / "metrics.json").read_text())

@@ -19,6 +19,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from crobot_gym.evaluation.tables import _fmt
+
 
 def _rliable():
     import warnings
@@ -96,10 +98,6 @@ def performance_profiles(mats: Mapping[str, np.ndarray], taus: np.ndarray, reps:
     library, _ = _rliable()
     neg = {m: -x for m, x in mats.items()}
     return library.create_performance_profile(neg, -np.asarray(taus, dtype=float), reps=reps)
-
-
-def _fmt(x: float) -> str:
-    return f"{x:.3g}" if abs(x) >= 1000 or abs(x) < 0.01 else (f"{x:.3f}" if abs(x) < 10 else f"{x:.2f}")
 
 
 def estimates_table(est: dict[str, dict], runs: Mapping[str, tuple[int, int]] | None = None) -> str:

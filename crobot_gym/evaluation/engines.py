@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import contextmanager
 
 from crobot_gym.evaluation.jobs import Job, run_batch, run_job
 
@@ -35,7 +36,11 @@ def run_pool(jobs: list[Job], done: Callable[[int, list], None], run: Callable[[
             raise
 
 
-def run_ray(jobs: list[Job], done: Callable[[int, list], None], run: Callable[[Job], list], address: str, workers: int) -> None:
+@contextmanager
+def ray_session(address: str, workers: int = 1, log_to_driver: bool = False):
+    """Ray, connected to ``address`` (``"local"`` starts a cluster here with ``workers`` CPUs),
+    shut down afterwards if this call started it; ``log_to_driver`` shows the tasks' output here.
+    Without Ray: ``DependencyNotInstalled``."""
     try:
         import ray
     except ImportError as exc:
@@ -45,11 +50,19 @@ def run_ray(jobs: list[Job], done: Callable[[int, list], None], run: Callable[[J
     started = False
     if not ray.is_initialized():
         if address == "local":
-            ray.init(num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=False)
+            ray.init(num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=log_to_driver)
         else:
-            ray.init(address=address, log_to_driver=False)
+            ray.init(address=address, log_to_driver=log_to_driver)
         started = True
     try:
+        yield ray
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def run_ray(jobs: list[Job], done: Callable[[int, list], None], run: Callable[[Job], list], address: str, workers: int) -> None:
+    with ray_session(address, workers) as ray:
         remote = ray.remote(run)
         refs = {remote.remote(job): i for i, job in enumerate(jobs)}
         pending = list(refs)
@@ -57,6 +70,3 @@ def run_ray(jobs: list[Job], done: Callable[[int, list], None], run: Callable[[J
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
                 done(refs[ref], ray.get(ref))
-    finally:
-        if started:
-            ray.shutdown()
