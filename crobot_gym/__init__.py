@@ -1,6 +1,7 @@
 """crobot-gym: a benchmark of hybrid force/motion control of a constrained two-link arm.
 
-Importing the package registers ``ConstrainedArm-v0``::
+Importing the package registers ``ConstrainedArm-v0`` (the paper's task) and the other tasks'
+ids (``ConstrainedArmWall-v0``, ``ConstrainedArmOffsetCircle-v0``; :mod:`crobot_gym.tasks`)::
 
     import gymnasium as gym
     import crobot_gym  # noqa: F401
@@ -12,24 +13,32 @@ from gymnasium.envs.registration import register, registry
 from crobot_gym import suite as _suite  # noqa: F401  (registers the scenario suite)
 from crobot_gym.envs import ConstrainedArmEnv, RewardWeights
 from crobot_gym.envs.task import MAX_EPISODE_STEPS
-from crobot_gym.model import ArmParams, Circle, ConstrainedModel
+from crobot_gym.model import ArmParams, Circle, ConstrainedModel, Ellipse, UserSurface, Wall
 from crobot_gym.policy import ControlContext, Policy, split_observation
 from crobot_gym.scenarios import Scenario, get_scenario, list_scenarios, register_scenario
 
 __version__ = "0.1.0"
 
-if "ConstrainedArm-v0" not in registry:
-    # max_episode_steps is the paper episode's length (2500 steps), for tools that read the
-    # horizon from the spec; the env also truncates at the end of its reference itself.
-    register(
-        id="ConstrainedArm-v0",
-        entry_point="crobot_gym.envs.constrained_arm:ConstrainedArmEnv",
-        vector_entry_point="crobot_gym.envs.vector:ConstrainedArmVectorEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
-    )
+#: The registered ids: the paper's task and the other tasks of crobot_gym.tasks.
+ENV_IDS = {
+    "ConstrainedArm-v0": ("ConstrainedArmEnv", None),
+    "ConstrainedArmOffsetCircle-v0": ("ConstrainedArmOffsetCircleEnv", "offset_circle"),
+    "ConstrainedArmWall-v0": ("ConstrainedArmWallEnv", "wall"),
+}
+for _id, (_cls, _task) in ENV_IDS.items():
+    if _id not in registry:
+        # max_episode_steps is the paper episode's length (2500 steps), for tools that read the
+        # horizon from the spec; the env also truncates at the end of its reference itself.
+        register(
+            id=_id,
+            entry_point=f"crobot_gym.envs.constrained_arm:{_cls}",
+            vector_entry_point="crobot_gym.envs.vector:ConstrainedArmVectorEnv",
+            max_episode_steps=MAX_EPISODE_STEPS,
+            kwargs={} if _task is None else {"task": _task},
+        )
 
 __all__ = [
-    "ArmParams", "Circle", "ConstrainedArmEnv", "ConstrainedModel", "ControlContext", "Policy",
-    "RewardWeights", "Scenario", "get_scenario", "list_scenarios", "register_scenario",
-    "split_observation",
+    "ArmParams", "Circle", "ConstrainedArmEnv", "ConstrainedModel", "ControlContext", "ENV_IDS", "Ellipse",
+    "Policy", "RewardWeights", "Scenario", "UserSurface", "Wall", "get_scenario", "list_scenarios",
+    "register_scenario", "split_observation",
 ]  # fmt: skip

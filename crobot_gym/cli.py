@@ -62,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
         "  crobot-eval                                   every baseline and shipped policy, paper scenario\n"
         "  crobot-eval --list                            what can be evaluated, with one line each\n"
         "  crobot-eval -s test --seeds 10                the held-out test family, 10 seeds per member\n"
+        "  crobot-eval -t wall -t offset_circle          every baseline on the other tasks' paper scenario\n"
         "  crobot-eval -c adaptive_vsc -b analytic -b mujoco   one controller on two backends\n"
         "  crobot-eval --policy runs/my_run -s test      a policy trained with crobot-train",
     )
@@ -78,6 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", "-s", action="append", metavar="NAME",
                    help="scenario, family (all, train, test) or YAML scenario file (repeatable); "
                    "default: paper. See --list.")
+    p.add_argument("--task", "-t", action="append", metavar="NAME",
+                   help="task (repeatable): the arm, surface and references the scenarios run on; circle (the "
+                   "paper's, ConstrainedArm-v0), offset_circle, wall; default: circle. --task wall -s test is "
+                   "the same as -s wall:test. See --list.")
     p.add_argument("--seeds", type=int, default=1, help="number of seeds per pair: seeds START..START+N-1")
     p.add_argument("--seed-start", type=int, default=0, help="first seed (START)")
     p.add_argument("--backend", "-b", action="append", choices=list(BACKENDS),
@@ -204,6 +209,12 @@ def print_list(file=None) -> None:
     print("\nfamilies (--scenario NAME runs every member):", file=file)
     for fam, members in list_families().items():
         print(f"  {fam:26s} {_short(', '.join(members))}", file=file)
+    from crobot_gym.tasks import get_task, list_tasks
+
+    print("\ntasks (--task NAME, or a scenario name NAME:SCENARIO; docs/tasks.md):", file=file)
+    for name in list_tasks():
+        t = get_task(name)
+        print(f"  {name:26s} {_short(f'{t.env_id}: {t.description}')}", file=file)
     print("\nbackends (--backend NAME):", file=file)
     for name in BACKENDS:
         print(f"  {name:26s} {BACKEND_DESCRIPTIONS.get(name, '')}", file=file)
@@ -214,15 +225,21 @@ def _raise_keyboard_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def _resolve_scenarios(values: list[str]) -> list:
+def _resolve_scenarios(values: list[str], tasks: list[str] | None = None) -> list:
+    """Scenario names (families expanded) and scenarios loaded from files, on each task."""
     from crobot_gym.scenario_io import load_scenario
+    from crobot_gym.tasks import CIRCLE, get_task, on_task
 
     out: list = []
-    for v in values:
-        if v.endswith((".yaml", ".yml")) or os.sep in v:
-            out.append(load_scenario(v))
-        else:
-            out += [n for n in expand_names([v]) if n not in out]
+    for task in tasks or [CIRCLE]:
+        get_task(task)
+        for v in values:
+            if v.endswith((".yaml", ".yml")) or os.sep in v:
+                sc = load_scenario(v)
+                out.append(sc if task == CIRCLE else on_task(sc, task))
+            else:
+                name = v if task == CIRCLE else f"{task}:{v}"
+                out += [n for n in expand_names([name]) if n not in out]
     return out
 
 
@@ -262,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
                 name = f"{base}#{k}"
             policies[name] = factory
         controllers = list(policies)
-        scenarios = _resolve_scenarios(args.scenario or ["paper"])
+        scenarios = _resolve_scenarios(args.scenario or ["paper"], args.task)
         from crobot_gym.envs.task import make_task
 
         for sc in scenarios:  # every scenario builds with these options, before any episode runs
@@ -274,6 +291,8 @@ def main(argv: list[str] | None = None) -> int:
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     backends = args.backend or ["analytic"]
     first = (args.scenario or ["paper"])[0]
+    if args.task and args.task[0] != "circle" and not (first.endswith((".yaml", ".yml")) or os.sep in first):
+        first = f"{args.task[0]}-{first}"
     out = Path(args.out) if args.out else default_out(names[0] if first.endswith((".yaml", ".yml")) or os.sep in first else first)
     problem = _check_out(out, args.force)
     if problem:

@@ -1,7 +1,9 @@
 """Metrics: pure functions over a recorded :class:`~crobot_gym.rollout.Rollout`.
 
 Every comparison in the project (CLI tables, docs, RL evaluation callbacks) uses these, so the
-same numbers come out for every policy. Units are in the names or below.
+same numbers come out for every policy. Units are in the names or below; the force errors are
+in the unit of ``lambda`` on the surface (N/m on a circle, N on a wall: ``Surface.force_unit``),
+``normal_force_rms_N`` in newtons on every surface.
 
 | name                      | meaning                                                    | unit    |
 |---------------------------|------------------------------------------------------------|---------|

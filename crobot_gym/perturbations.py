@@ -29,7 +29,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.surfaces import Circle
+from crobot_gym.model.surfaces import Surface
 
 
 class Runtime:
@@ -100,8 +100,8 @@ class Perturbation:
     def plant(self, params: ArmParams) -> ArmParams:
         return params
 
-    def surface(self, circle: Circle) -> Circle:
-        return circle
+    def surface(self, surface: Surface) -> Surface:
+        return surface
 
     def mujoco(self, mj):
         return mj
@@ -185,13 +185,15 @@ class RotorInertia(Perturbation):
 
 @dataclass(frozen=True)
 class RadiusError(Perturbation):
-    """The true circle's radius is ``delta`` [m] larger than the nominal one."""
+    """The true surface lies ``delta`` [m] further out along its normal than the nominal one
+    (a circle's radius is ``delta`` larger, a wall ``delta`` further from its material):
+    :meth:`~crobot_gym.model.surfaces.Surface.moved`."""
 
     delta: float = 0.01
     kind = "radius_error"
 
-    def surface(self, circle):
-        return replace(circle, radius=circle.radius + self.delta)
+    def surface(self, surface):
+        return surface.moved(self.delta)
 
 
 @dataclass(frozen=True)

@@ -124,7 +124,13 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
 
     per_controller("fig4_tracking_error", "Fig. 4: tracking error", "e_m = q1 - q1d [deg]",
                    lambda r: _with_t0(r, np.degrees(r.tracking_error), 0.0))
-    per_controller("fig5_contact_force", "Fig. 5: contact force", "lambda [N/m]",
+    try:  # the unit of lambda on the scenario's surface (N on a wall)
+        from crobot_gym.scenarios import get_scenario
+
+        unit = get_scenario(scenario).surface.force_unit
+    except ValueError:  # a scenario built in code and not registered
+        unit = "N/m"
+    per_controller("fig5_contact_force", "Fig. 5: contact force", f"lambda [{unit}]",
                    lambda r: _with_t0(r, r.obs[:, 4], r.obs0[4]),
                    ref=lambda r: _with_t0(r, r.obs[:, 8], r.obs0[8]))
     per_controller("fig6_torque_joint1", "Fig. 6: torque at joint 1", "u1 [N m]", lambda r: (r.t, r.u[:, 0]))

@@ -5,7 +5,8 @@ A file holds one scenario::
     name: heavy_payload
     plant: {m2: 1.0}                 # ArmParams fields; omitted ones keep the paper's values
     nominal: {}                      # what controllers are told (default: the paper's arm)
-    surface: {radius: 1.3849}        # Circle fields (default: the paper's circle)
+    surface: {radius: 1.3849}        # Circle fields (default: the paper's circle); or
+                                     # {kind: wall, normal: [0, -1], offset: -1.2}, {kind: ellipse, ...}
     reference:                       # a name of crobot_gym.references.REFERENCES, or:
       trajectory: {type: paper}
       force: {type: steps, initial: 10, times: [2.0], values: [15]}
@@ -23,7 +24,7 @@ import dataclasses
 from pathlib import Path
 
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.surfaces import Circle
+from crobot_gym.model.surfaces import SURFACES, Circle
 from crobot_gym.perturbations import PERTURBATIONS
 from crobot_gym.references import (
     REFERENCES,
@@ -104,7 +105,12 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
             kw[key] = _build(ArmParams, data[key] or {}, key, source)
     for key in ("surface", "nominal_surface"):
         if data.get(key) is not None:
-            kw[key] = _build(Circle, data[key], key, source)
+            spec = data[key]
+            kind = spec.get("kind", "circle") if isinstance(spec, dict) else "circle"
+            if kind not in SURFACES:
+                raise ScenarioFileError(f"{source}: {key}: unknown kind {kind!r}; known kinds: {', '.join(SURFACES)}.")
+            fields = {k: v for k, v in spec.items() if k != "kind"} if isinstance(spec, dict) else spec
+            kw[key] = _build(SURFACES[kind], fields, key, source)
     if "surface" not in kw:
         kw["surface"] = Circle.paper(kw.get("plant", ArmParams.paper()))
     ref = data.get("reference", "paper")
@@ -135,6 +141,14 @@ def _fields(obj) -> dict:
     return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
 
 
+def _surface_fields(surface) -> dict:
+    kinds = {v: k for k, v in SURFACES.items()}
+    if type(surface) not in kinds:
+        raise ValueError(f"{surface!r} cannot be saved to a scenario file; only {', '.join(SURFACES)} surfaces can.")
+    kind = kinds[type(surface)]
+    return {**({} if kind == "circle" else {"kind": kind}), **_fields(surface)}
+
+
 def scenario_to_dict(sc: Scenario) -> dict:
     """Plain data for :func:`scenario_from_dict` (round-trips)."""
     ref = sc.reference
@@ -149,8 +163,8 @@ def scenario_to_dict(sc: Scenario) -> dict:
         "description": sc.description,
         "plant": _fields(sc.plant),
         "nominal": _fields(sc.nominal),
-        "surface": _fields(sc.surface),
-        "nominal_surface": None if sc.nominal_surface is None else _fields(sc.nominal_surface),
+        "surface": _surface_fields(sc.surface),
+        "nominal_surface": None if sc.nominal_surface is None else _surface_fields(sc.nominal_surface),
         "reference": {
             "trajectory": {"type": inv_t[type(ref.trajectory)], **_fields(ref.trajectory)},
             "force": {"type": inv_f[type(ref.force)], **_fields(ref.force)},

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.surfaces import Circle
+from crobot_gym.model.surfaces import Circle, Surface
 from crobot_gym.references import paper_reference, random_reference
 
 #: Longest episode a scenario may have [s]: an hour (1.8 M steps of 2 ms). A reference is
@@ -58,8 +58,8 @@ class Scenario:
     name: str
     plant: ArmParams = field(default_factory=ArmParams.paper)
     nominal: ArmParams = field(default_factory=ArmParams.paper)
-    surface: Circle = field(default_factory=Circle.paper)
-    nominal_surface: Circle | None = None
+    surface: Surface = field(default_factory=Circle.paper)
+    nominal_surface: Surface | None = None
     reference: object = field(default_factory=paper_reference)
     initial_q1: float | None = None
     initial_qd1: float = 0.0
@@ -122,7 +122,7 @@ class Scenario:
             params = p.plant(params)
         return params
 
-    def true_surface(self) -> Circle:
+    def true_surface(self) -> Surface:
         """The true surface after the perturbations."""
         surface = self.surface
         for p in self.perturbations:
@@ -174,13 +174,30 @@ def list_families() -> dict[str, tuple[str, ...]]:
     return dict(_FAMILIES)
 
 
+def _split(name):
+    from crobot_gym.tasks import get_task, split_name
+
+    task, rest = split_name(name)
+    if task is not None:
+        get_task(task)  # an unknown task raises, naming the known ones
+    return task, rest
+
+
+def _join(task, name: str) -> str:
+    from crobot_gym.tasks import SEPARATOR
+
+    return name if task is None else f"{task}{SEPARATOR}{name}"
+
+
 def expand_names(names) -> list[str]:
     """Scenario names with families (``all``, ``train``, ``test``...) expanded to their
-    members, duplicates dropped, order kept. Unknown names raise ``ValueError``."""
+    members, duplicates dropped, order kept. A task prefix carries over to the members
+    (``"wall:test"`` -> ``"wall:test_nominal"``, ...). Unknown names raise ``ValueError``."""
     out: list[str] = []
     for n in names:
-        if n in _FAMILIES:
-            members = list(_FAMILIES[n])
+        task, rest = _split(n)
+        if rest in _FAMILIES:
+            members = [_join(task, m) for m in _FAMILIES[rest]]
         else:
             get_scenario(n)
             members = [n]
@@ -195,21 +212,29 @@ def resolve_members(name) -> list[Scenario]:
     """
     if isinstance(name, Scenario):
         return [name]
-    if isinstance(name, str) and name in _FAMILIES:
-        return [get_scenario(m) for m in _FAMILIES[name]]
     if isinstance(name, (list, tuple)):
         return [s for n in name for s in resolve_members(n)]
+    if isinstance(name, str):
+        task, rest = _split(name)
+        if rest in _FAMILIES:
+            return [get_scenario(_join(task, m)) for m in _FAMILIES[rest]]
     return [get_scenario(name)]
 
 
 def get_scenario(name: str | Scenario) -> Scenario:
-    """Resolve a scenario name (a :class:`Scenario` passes through).
+    """Resolve a scenario name (a :class:`Scenario` passes through). ``"<task>:<name>"`` is the
+    scenario on a task of :mod:`crobot_gym.tasks` (``"wall:test_hard"``).
 
     Raises:
         ValueError: for an unknown name, listing the known ones.
     """
     if isinstance(name, Scenario):
         return name
+    task, rest = _split(name) if isinstance(name, str) else (None, name)
+    if task is not None:
+        from crobot_gym.tasks import on_task
+
+        return on_task(get_scenario(rest), task)
     if name not in _REGISTRY:
         fam = f" Families: {', '.join(sorted(_FAMILIES))}." if _FAMILIES else ""
         raise ValueError(f"Unknown scenario {name!r}. Known scenarios: {', '.join(list_scenarios())}.{fam}")

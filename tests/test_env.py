@@ -29,23 +29,26 @@ def _check_no_unexpected(caught):
     assert not unexpected, unexpected
 
 
-@pytest.mark.parametrize("scenario", ["paper", "random_reference"])
-def test_gymnasium_check_env(scenario):
+@pytest.mark.parametrize("env_id, scenario", [("ConstrainedArm-v0", "paper"), ("ConstrainedArm-v0", "random_reference"),
+                                              ("ConstrainedArmWall-v0", "paper"), ("ConstrainedArmWall-v0", "train"),
+                                              ("ConstrainedArmOffsetCircle-v0", "paper"), ("ConstrainedArmOffsetCircle-v0", "test")])
+def test_gymnasium_check_env(env_id, scenario):
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make("ConstrainedArm-v0", scenario=scenario, render_mode="rgb_array")
+    env = gym.make(env_id, scenario=scenario, render_mode="rgb_array")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped)
     _check_no_unexpected(caught)
 
 
-def test_sb3_check_env():
+@pytest.mark.parametrize("env_id", ["ConstrainedArm-v0", "ConstrainedArmWall-v0", "ConstrainedArmOffsetCircle-v0"])
+def test_sb3_check_env(env_id):
     from stable_baselines3.common.env_checker import check_env
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        check_env(ConstrainedArmEnv(), warn=True)
+        check_env(gym.make(env_id).unwrapped, warn=True)
     _check_no_unexpected(caught)
 
 

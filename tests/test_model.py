@@ -7,12 +7,35 @@ import pytest
 from numpy.testing import assert_allclose
 
 from crobot_gym.envs.analytic import AnalyticBackend
-from crobot_gym.model import ArmParams, Circle, ConstrainedModel
+from crobot_gym.model import ArmParams, Circle, ConstrainedModel, wrap_angle
+from crobot_gym.model.surfaces import Ellipse, UserSurface, Wall
 
 PAPER = ConstrainedModel(ArmParams.paper())
 # An off-centre circle makes q2 = sigma(q1) vary and L != [1 0]^T: the general machinery.
 OFFSET = ConstrainedModel(ArmParams.paper(), Circle(radius=0.9, centre=(0.6, 0.3)))
-MODELS = {"paper": PAPER, "offset_circle": OFFSET}
+
+
+# A parabola y = 1.1 - 0.4 x^2 given by its functions only (numeric sigma): a user surface.
+def _parabola_phi(x, y):
+    return 1.1 - 0.4 * x * x - y
+
+
+def _parabola_grad(x, y):
+    return -0.8 * x, -1.0 + 0.0 * y
+
+
+def _parabola_hess(x, y, vx, vy):
+    return -0.8 * vx, 0.0 * vy
+
+
+MODELS = {
+    "paper": PAPER,
+    "offset_circle": OFFSET,
+    "table": ConstrainedModel(ArmParams.paper(), Wall.table(1.2)),
+    "oblique_wall": ConstrainedModel(ArmParams.paper(), Wall(normal=(-1.0, -0.5), offset=-1.1, elbow=-1)),
+    "ellipse": ConstrainedModel(ArmParams.paper(), Ellipse(axes=(1.5, 1.1), centre=(0.2, 0.1), angle=0.4)),
+    "parabola": ConstrainedModel(ArmParams.paper(), UserSurface(_parabola_phi, _parabola_grad, _parabola_hess, name="parabola")),
+}
 
 
 def reachable_q1(model, rng, size):
@@ -51,16 +74,50 @@ def test_property_3_and_sigma_on_the_circle(name):
     D = PAPER.arm.inertia_matrix(q)
     A = np.swapaxes(L, -1, -2) @ D @ L
     assert np.all(np.linalg.eigvalsh(A) > 0)  # Property 3
-    # sigma puts the end-effector on the circle, measured in Cartesian space (not through psi);
+    # sigma puts the end-effector on the surface, measured in Cartesian space (not through psi);
     # Property 5 (J L = 0) is checked where it can fail: tests/test_oracles.py, reduced model vs DAE
     x, y = model.arm.forward_kinematics(q1, model.sigma(q1))
-    assert_allclose(np.hypot(x - model.surface.centre[0], y - model.surface.centre[1]), model.surface.radius, atol=1e-12)
+    assert_allclose(model.surface.phi(x, y), 0.0, atol=1e-12)
+    if isinstance(model.surface, Circle):
+        assert_allclose(np.hypot(x - model.surface.centre[0], y - model.surface.centre[1]), model.surface.radius, atol=1e-12)
 
 
-def test_offset_circle_has_nontrivial_L():
-    q1 = np.array([0.2, 0.5])
-    _, L = OFFSET.constraint_matrices(np.stack([q1, OFFSET.sigma(q1)], -1))
-    assert np.all(np.abs(L[:, 1, 0]) > 1e-2)
+@pytest.mark.parametrize("surface", [Circle(radius=0.9, centre=(0.6, 0.3)), Circle(1.2, (0.3, -0.4), elbow=-1),
+                                     Wall.table(1.2), Wall((-1.0, -0.5), -1.1, elbow=-1)])
+def test_explicit_sigma_equals_the_numeric_solve(surface):
+    """The closed-form sigma of circles and walls and the bracketed Newton solve of the other
+    surfaces agree (both branches), to 1e-12 rad where the surface is in reach."""
+    arm = ArmParams.paper()
+    q1 = np.linspace(-np.pi, np.pi, 2001)
+    explicit, numeric = surface.sigma(arm, q1), surface.solve_sigma(arm, q1)
+    ok = np.isfinite(explicit)
+    assert ok.sum() > 200
+    # at the rim of the reachable arc the two crossings merge: the grid may miss them there
+    inner = ok & np.roll(ok, 3) & np.roll(ok, -3)
+    assert_allclose(wrap_angle(numeric[inner] - explicit[inner]), 0.0, atol=1e-12)
+    assert np.all(np.isnan(numeric[~ok]))
+
+
+def test_ellipse_with_equal_axes_is_the_circle():
+    arm, circle = ArmParams.paper(), Circle(0.9, (0.6, 0.3))
+    ellipse = Ellipse(axes=(0.9, 0.9), centre=(0.6, 0.3), angle=0.7)
+    q1 = np.linspace(-1.0, 1.0, 50)
+    a, b = ConstrainedModel(arm, circle), ConstrainedModel(arm, ellipse)
+    assert_allclose(b.sigma(q1), a.sigma(q1), atol=1e-12)
+    q2 = a.sigma(q1)
+    assert_allclose(b.forward(q1, 0.7, 3.0, -2.0), a.forward(q1, 0.7, 3.0, -2.0), rtol=1e-10, atol=1e-10)
+    assert_allclose(b.jacobian(q1, q2), a.jacobian(q1, q2), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", [k for k in MODELS if k != "paper"])
+def test_other_surfaces_have_nontrivial_L(name):
+    """Off the paper's special case L varies: its lower entry is not constant (and L' != 0)."""
+    model = MODELS[name]
+    q1 = reachable_q1(model, np.random.default_rng(6), 20)
+    _, L = model.constraint_matrices(np.stack([q1, model.sigma(q1)], -1))
+    assert np.ptp(L[:, 1, 0]) > 1e-2
+    (_, _, _, l2_dot, *_), _ = model._entries(q1, model.sigma(q1), np.ones_like(q1))
+    assert np.all(np.abs(l2_dot) > 1e-6)
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -106,9 +163,14 @@ def test_energy_conserved_with_zero_torque(gravity, name):
     is conserved. Tolerance 1e-6 relative over 2 s: RK4 at h = 1 ms has a local error ~h^5."""
     base = MODELS[name]
     model = ConstrainedModel(ArmParams.paper().replace(g=gravity), base.surface)
-    q1 = reachable_q1(model, np.random.default_rng(5), 1)[0]
+    # Off the circles the reachable arc ends (where sigma stops existing, J2 = 0): start at the
+    # bottom of the potential along it (the middle without gravity), slowly enough to stay inside.
+    lo, hi = model.surface.reachable_range(model.params)
+    grid = np.linspace(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo), 401)
+    q1 = (lo + hi) / 2 if gravity == 0 else float(grid[np.argmin(model.arm.potential_energy(grid, model.sigma(grid)))])
+    qd1 = 1.5 if isinstance(model.surface, Circle) else 0.3
     backend = AnalyticBackend(model, control_period=0.002, n_substeps=2)
-    backend.reset(q1, 1.5)
+    backend.reset(q1, qd1)
 
     def energy():
         (a, b), (c, d) = backend.q, backend.qd

@@ -260,3 +260,63 @@ def test_contact_multiplier_with_friction_reads_the_whole_pyramid():
         J1, J2 = b.model.jacobian(*b.q)
         f = b.data.qfrc_constraint
         assert info["lambda"] == pytest.approx((J1 * f[0] + J2 * f[1]) / (J1 * J1 + J2 * J2), rel=1e-9, abs=1e-9)
+
+
+# ----------------------------------------------------------------------- the wall task
+WALL_TOL = {"mujoco": (5e-2, 2e-3), "mujoco_contact": (5e-2, 2e-3)}
+
+
+@pytest.fixture(scope="module")
+def wall_analytic_runs():
+    from crobot_gym.evaluation import make_env
+
+    env = make_env("wall:paper")
+    ctx = env.unwrapped.control_context
+    return {name: run_episode(env, f(ctx), seed=0) for name, f in CONTROLLERS.items()}
+
+
+@pytest.mark.parametrize("backend", list(WALL_TOL))
+@pytest.mark.parametrize("name", [n for n in CONTROLLERS if n != "fixed_vsc"])
+def test_baselines_give_the_same_metrics_on_the_mujoco_wall(wall_analytic_runs, backend, name):
+    """The table as MuJoCo's slider-and-connect equality (bilateral) or a box pressed on (contact),
+    closed loop, every baseline: 5% + 2e-3 absolute (deg, N). The bilateral slider (1e-3 kg, see
+    MujocoParams.slider_mass) is the largest error: measured at most 4.4% of computed torque's
+    0.03 deg largest tracking error and 6.7% of its 0.002 N force error (1.3e-4 N); 0.01% elsewhere. fixed_vsc is left out: with the paper's
+    fixed gains it chatters on the table (force error RMS 19.8 N against lambda_d = 20 N), and a
+    chattering switch amplifies the last bits (its metrics differ by 5-60% between backends)."""
+    from crobot_gym.evaluation import make_env
+
+    env = make_env("wall:paper", backend)
+    r = run_episode(env, CONTROLLERS[name](env.unwrapped.control_context), seed=0)
+    assert r.truncated and not r.terminated
+    a, b = compute_metrics(wall_analytic_runs[name]), compute_metrics(r)
+    rel, abs_ = WALL_TOL[backend]
+    for k in KEYS:
+        assert abs(a[k] - b[k]) <= rel * abs(a[k]) + abs_, (k, a[k], b[k])
+
+
+@pytest.mark.parametrize("surface_model", ["bilateral", "contact"])
+def test_wall_mjcf_has_the_slider_or_the_table(surface_model):
+    env = gym.make("ConstrainedArmWall-v0", backend="mujoco", surface_model=surface_model)
+    env.reset(seed=0)
+    b = env.unwrapped.backend
+    m = b.mjmodel
+    if surface_model == "bilateral":
+        assert m.nv == 3 and m.neq == 1  # the slider's joint and the connect equality
+        assert b.data.qpos[2] == pytest.approx(b.data.site_xpos[b._ee_site][0])  # the slider starts at the end-effector
+    else:
+        assert m.nv == 2 and m.neq == 0
+        box = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "drum")
+        assert m.geom_type[box] == mujoco.mjtGeom.mjGEOM_BOX
+    for _ in range(100):  # no torque: gravity (+y) lays the arm on the table
+        _, _, term, _, info = env.step(np.zeros(2))
+        assert not term
+    assert abs(info["constraint_residual"]) < 1e-3 and info["in_contact"] and info["lambda"] > 0
+    assert _no_warnings(b.data)
+
+
+def test_other_surfaces_are_refused_by_mujoco_with_a_clear_error():
+    from crobot_gym.model.surfaces import Ellipse
+
+    with pytest.raises(ValueError, match="circles and walls"):
+        gym.make("ConstrainedArm-v0", backend="mujoco", surface=Ellipse(axes=(1.5, 1.2)))

@@ -16,10 +16,16 @@ from numpy.testing import assert_allclose
 import crobot_gym  # noqa: F401
 from crobot_gym.envs.analytic import AnalyticBackend
 from crobot_gym.model import ArmParams, Circle, ConstrainedModel
+from crobot_gym.model.surfaces import Ellipse, Wall
 
 PAPER = ConstrainedModel(ArmParams.paper())
 OFFSET = ConstrainedModel(ArmParams.paper(), Circle(radius=0.9, centre=(0.6, 0.3)))
-MODELS = {"paper": PAPER, "offset_circle": OFFSET}
+MODELS = {
+    "paper": PAPER,
+    "offset_circle": OFFSET,
+    "oblique_wall": ConstrainedModel(ArmParams.paper(), Wall(normal=(-1.0, -0.5), offset=-1.1)),
+    "ellipse": ConstrainedModel(ArmParams.paper(), Ellipse(axes=(1.5, 1.1), centre=(0.2, 0.1), angle=0.4)),
+}
 
 
 def test_skew_symmetry_with_D_dot_by_finite_differences():
@@ -62,10 +68,12 @@ def _dae_rhs(model, q, qd, u, alpha=50.0):
 def test_reduced_model_follows_the_full_dae(name):
     """The reduced model on the manifold (the analytic backend) against the full two-joint DAE
     integrated in joint space (RK4 at 0.1 ms), under the same torques held over 2 ms periods, for
-    0.3 s. On the off-centre circle L(q1) varies, so a wrong L', sigma or Hessian term moves q1 by
-    far more than the tolerances (1e-6 rad, 1e-5 rad/s, 1e-4 N/m); the measured gap is ~1e-9."""
+    0.3 s. Off the paper's circle L(q1) varies, so a wrong L', sigma or Hessian term (the ellipse
+    and the off-centre circle have one; the wall's is zero) moves q1 by far more than the
+    tolerances (1e-6 rad, 1e-5 rad/s, 1e-4 N/m); the measured gap is ~1e-9."""
     model = MODELS[name]
-    q1_0 = -1.2 if name == "paper" else 0.3
+    lo, hi = model.surface.reachable_range(model.params)
+    q1_0 = {"paper": -1.2, "offset_circle": 0.3}.get(name, (lo + hi) / 2)
     assert math.isfinite(model.sigma(q1_0))
     qd1_0 = 0.8
     backend = AnalyticBackend(model, control_period=0.002, n_substeps=20)
@@ -92,7 +100,7 @@ def test_reduced_model_follows_the_full_dae(name):
         assert lam_reduced == pytest.approx(lam_dae, abs=1e-4)
         worst = max(worst, abs(backend.q[0] - q[0]))
     assert abs(q[0] - q1_0) > 0.05  # the arm moved along the surface
-    if name == "offset_circle":
+    if name != "paper":
         _, L = model.constraint_matrices(q[None])
         assert abs(L[0, 1, 0]) > 0.1  # L is not [1 0]^T: the general machinery was exercised
 

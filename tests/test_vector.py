@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from gymnasium.error import ResetNeeded
 
-import crobot_gym  # noqa: F401
+import crobot_gym
+import crobot_gym.tasks
 from crobot_gym.envs.vector import ConstrainedArmVectorEnv
 from crobot_gym.scenarios import expand_names
 
@@ -72,6 +73,35 @@ def test_batched_matches_sync_vector_env_on_every_scenario(scenario):
     v, s = _pair(scenario, 4, duration=0.1, max_tracking_error=np.radians(0.5))
     ends, terminations = _run(v, s, 120)
     assert ends > 8 and terminations > 0
+
+
+# The other tasks (crobot_gym.tasks): a wall and an off-centre circle, where L(q1) varies and the
+# plants of a family do not stack (each member integrates on its own).
+TASK_SUITE = [f"{t}:{s}" for t in ("wall", "offset_circle") for s in ("paper", "hard", "radius_error", "disturbance", "test", "train")]
+
+
+@pytest.mark.parametrize("scenario", TASK_SUITE)
+def test_batched_matches_sync_vector_env_on_the_other_tasks(scenario):
+    v, s = _pair(scenario, 4, duration=0.1, max_tracking_error=np.radians(0.5))
+    ends, terminations = _run(v, s, 120)
+    assert ends > 8 and terminations > 0
+
+
+@pytest.mark.parametrize("env_id", ["ConstrainedArmWall-v0", "ConstrainedArmOffsetCircle-v0"])
+def test_the_task_ids_make_their_task_in_both_envs(env_id):
+    """gym.make and gym.make_vec of a task's id run that task (its surface), batched or not."""
+    single = gym.make(env_id)
+    batched = gym.make_vec(env_id, num_envs=2)
+    sync = gym.make_vec(env_id, num_envs=2, vectorization_mode="sync")
+    surface = crobot_gym.tasks.get_task(single.unwrapped.task_name).surface
+    assert single.unwrapped.plant.surface == surface and batched.plants[0].surface == surface
+    o1, _ = batched.reset(seed=0)
+    o2, _ = sync.reset(seed=0)
+    o3, _ = single.reset(seed=0)
+    np.testing.assert_allclose(o1, o2, atol=TOL, rtol=0)
+    np.testing.assert_allclose(o1[0], o3, atol=TOL, rtol=0)
+    a = np.array([[5.0, -3.0], [20.0, 10.0]])
+    np.testing.assert_allclose(batched.step(a)[0], sync.step(a)[0], atol=TOL, rtol=0)
 
 
 @pytest.mark.parametrize("scenario", ["paper", "hard", "test", "train_medium"])

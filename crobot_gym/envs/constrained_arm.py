@@ -23,7 +23,7 @@ from crobot_gym.envs.task import (
 )
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.surfaces import Circle
+from crobot_gym.model.surfaces import Surface
 from crobot_gym.perturbations import EpisodePerturbations
 from crobot_gym.policy import OBS_NAMES
 from crobot_gym.references import reference_table
@@ -125,14 +125,17 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     the steps a terminated episode will not live, 0 otherwise), ``termination``.
 
     ## Arguments
-    ``gym.make("ConstrainedArm-v0", scenario="paper", params=None, nominal_params=None,
+    ``gym.make("ConstrainedArm-v0", scenario="paper", task=None, params=None, nominal_params=None,
     surface=None, reference=None, duration=None, control_period=None, torque_limit=None,
     reward_weights=None, n_substeps=2, backend="analytic", surface_model="bilateral",
     mujoco_params=None, max_tracking_error=math.radians(45), max_joint_speed=50,
     terminate_on_contact_loss=False, charge_termination=True, render_mode=None)``. ``scenario`` (a registered name or a
-    :class:`~crobot_gym.scenarios.Scenario`) gives every default; the other keywords override
+    :class:`~crobot_gym.scenarios.Scenario`) gives every default; ``task`` (a name of
+    :mod:`crobot_gym.tasks`: ``"wall"``, ``"offset_circle"``; what the other ids set) puts it on
+    another surface, as does the name ``"wall:paper"``; the other keywords override
     its parts: ``params`` the plant's :class:`ArmParams`, ``nominal_params`` those given to
-    controllers, ``surface`` a :class:`Circle`, ``reference`` a reference spec, a callable
+    controllers, ``surface`` a :class:`~crobot_gym.model.surfaces.Surface` (``Circle``, ``Wall``,
+    ``Ellipse``, ``UserSurface``), ``reference`` a reference spec, a callable
     ``t -> (q1d, q1d', q1d'', lambda_d)`` or ``"paper"``/``"random"``, ``duration`` [s],
     ``control_period`` [s], ``torque_limit`` [N m], ``reward_weights`` a
     :class:`RewardWeights`; ``n_substeps`` RK4 steps per control period (analytic backend).
@@ -163,9 +166,10 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         self,
         scenario: str | Scenario = "paper",
         *,
+        task: str | None = None,
         params: ArmParams | None = None,
         nominal_params: ArmParams | None = None,
-        surface: Circle | None = None,
+        surface: Surface | None = None,
         reference=None,
         duration: float | None = None,
         control_period: float | None = None,
@@ -182,7 +186,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         render_mode: str | None = None,
     ):
         EzPickle.__init__(
-            self, scenario, params=params, nominal_params=nominal_params, surface=surface,
+            self, scenario, task=task, params=params, nominal_params=nominal_params, surface=surface,
             reference=reference, duration=duration, control_period=control_period,
             torque_limit=torque_limit, reward_weights=reward_weights, n_substeps=n_substeps,
             backend=backend, surface_model=surface_model, mujoco_params=mujoco_params,
@@ -192,8 +196,9 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         )  # fmt: skip
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}.")
+        self.task_name = task
         self.task = task = make_task(
-            scenario, params=params, nominal_params=nominal_params, surface=surface, reference=reference,
+            scenario, task=task, params=params, nominal_params=nominal_params, surface=surface, reference=reference,
             duration=duration, control_period=control_period, torque_limit=torque_limit,
             reward_weights=reward_weights, max_tracking_error=max_tracking_error, max_joint_speed=max_joint_speed,
             terminate_on_contact_loss=terminate_on_contact_loss, charge_termination=charge_termination,
@@ -399,3 +404,62 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             self._renderer.close()
             self._renderer = None
         self.backend.close()
+
+
+class ConstrainedArmWallEnv(ConstrainedArmEnv):
+    """``ConstrainedArmWall-v0``: the two-link arm pressing down on a table while sliding along it.
+
+    ``ConstrainedArm-v0`` on the ``wall`` task of :mod:`crobot_gym.tasks` (``task="wall"``):
+    the surface is the straight line ``y = 1.2 m`` below joint 1 (gravity acts along +y),
+    :class:`~crobot_gym.model.surfaces.Wall` with ``phi = n . p - offset``, ``n = (0, -1)``. What
+    differs from ``ConstrainedArm-v0``:
+
+    - **The reduced model is general**: ``q2 = sigma(q1)`` varies along the table and
+      ``L(q1) = [1, -J1/J2]^T`` with it (its lower entry from -2.12 to -0.78 over the reference;
+      ``q2`` from -7.0 to -84.4 deg).
+    - **Force in newtons**: ``|grad phi| = 1``, so ``lambda`` and ``lambda_d`` are the normal
+      force [N] (observation entries 4 and 8, ``info["force_error"]``); ``lambda > 0`` presses.
+    - **References**: ``q1d(t) = 45 + 27.5 (1 - cos 1.26 t)`` deg (45 -> 100 deg, held from
+      2.49 s) and ``lambda_d = 20 N``; the ``train``/``test`` families draw trajectories in
+      ``[50, 110]`` deg and forces in ``[10, 30]`` N. The reachable arc is ``(23.6, 156.4)`` deg:
+      at its ends link 2 stands normal to the table and ``J2 = 0``; an arm driven past one
+      terminates with ``"non_finite"``.
+    - **Starting state**: ``q = (45, -7.0) deg`` (``elbow = +1``: link 2 points to the table
+      ahead of the elbow).
+
+    Action space, observation layout, reward, termination rules, infos and arguments are
+    ``ConstrainedArm-v0``'s (see :class:`ConstrainedArmEnv`); ``scenario`` names a scenario of the
+    suite, which runs on the table (``"test"``: the test family on it). MuJoCo: the table as a
+    bilateral equality (``surface_model="bilateral"``) or a rigid box it presses on (``"contact"``).
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    def __init__(self, scenario: str | Scenario = "paper", **kwargs):
+        kwargs.setdefault("task", "wall")
+        super().__init__(scenario, **kwargs)
+
+
+class ConstrainedArmOffsetCircleEnv(ConstrainedArmEnv):
+    """``ConstrainedArmOffsetCircle-v0``: the two-link arm on a circle that is not centred on joint 1.
+
+    ``ConstrainedArm-v0`` on the ``offset_circle`` task of :mod:`crobot_gym.tasks`
+    (``task="offset_circle"``): the circle of radius 0.9 m about ``(0.6, 0.3)`` m,
+    ``phi = |p - c|^2 - r^2``. Joint 1 lies inside it, so every ``q1`` is reachable and the
+    paper's references apply unchanged (``q1d`` of (34), ``lambda_d = 10 N/m``, normal force
+    ``2 r lambda = 1.8 lambda`` N). What differs from the paper's task is the geometry: ``q2 =
+    sigma(q1)`` goes from 120.4 to 58.9 deg over the reference and ``L(q1) = [1, l2]^T`` has
+    ``l2`` from -0.86 to +1.01, so ``L'``, the Hessian term and the coupling of motion and force all
+    act (on the paper's circle ``L = [1 0]^T`` and the reduced model is a pendulum). Starting
+    state ``q = (-90, 120.4) deg``.
+
+    Everything else is ``ConstrainedArm-v0``'s (see :class:`ConstrainedArmEnv`).
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    def __init__(self, scenario: str | Scenario = "paper", **kwargs):
+        kwargs.setdefault("task", "offset_circle")
+        super().__init__(scenario, **kwargs)

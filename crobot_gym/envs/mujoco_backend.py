@@ -27,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 
 from crobot_gym.model.constrained import ConstrainedModel
+from crobot_gym.model.surfaces import Circle, Wall
 
 SURFACE_MODELS = ("bilateral", "contact")
 
@@ -70,6 +71,10 @@ class MujocoParams:
         contact_solimp: impedance of the contact.
         friction: sliding friction coefficient; 0 is frictionless (``condim=1``).
         ee_radius: radius of the end-effector sphere [m].
+        slider_mass: mass [kg] of the slider that holds the end-effector on a wall (bilateral
+            wall only): it moves with the end-effector along the wall, so its inertia is an
+            error of the model (1e-3 kg against the arm's 0.5 kg masses: lighter ones make the
+            constraint ill-conditioned, 1e-5 kg moves lambda by 5 N at the first step).
     """
 
     timestep: float = 0.00025
@@ -81,6 +86,7 @@ class MujocoParams:
     contact_solimp: tuple[float, float, float] = (0.99, 0.99, 0.001)
     friction: float = 0.0
     ee_radius: float = 0.02
+    slider_mass: float = 1e-3
 
     def __post_init__(self) -> None:
         if not (self.timestep > 0 and math.isfinite(self.timestep)):
@@ -89,18 +95,70 @@ class MujocoParams:
             raise ValueError(f"MujocoParams.integrator must be RK4, implicitfast, implicit or Euler, got {self.integrator!r}.")
         if self.contact_stiffness <= 0 or self.contact_damping < 0 or self.friction < 0 or self.ee_radius <= 0:
             raise ValueError("MujocoParams needs contact_stiffness > 0, contact_damping >= 0, friction >= 0, ee_radius > 0.")
+        if not (self.slider_mass > 0 and math.isfinite(self.slider_mass)):
+            raise ValueError(f"MujocoParams.slider_mass must be a positive number [kg], got {self.slider_mass!r}.")
+
+
+def _ee_geom(mj: MujocoParams) -> str:
+    condim = 1 if mj.friction == 0 else 3
+    return f"""
+          <geom name="ee" type="sphere" size="{mj.ee_radius:g}" mass="0" contype="1" conaffinity="1"
+                condim="{condim}" friction="{mj.friction:g} 0 0" rgba="0.9 0.3 0.2 1"/>"""
+
+
+def _wall_mjcf(w: Wall, surface_model: str, mj: MujocoParams, tiny: float) -> tuple[str, str, str, str]:
+    """``(equality, world geom, end-effector geom, slider body)`` of a wall ``n . p = offset``.
+
+    Bilateral: a slider body on a slide joint along the wall's tangent, of mass
+    ``mj.slider_mass``, whose site the end-effector's site is connected to (a ``connect``
+    equality between the two sites: they coincide, whatever the configuration at qpos0).
+    Contact: a box of material on the far side of the line, its face ``ee_radius`` short of it."""
+    (nx, ny), (px, py) = w.normal, w.focus
+    tx, ty = -ny, nx
+    if surface_model == "bilateral":
+        slider = f"""
+    <!-- the wall's bilateral constraint: a light slider on the line n . p = {w.offset:g}, the end-effector's site held on its site -->
+    <body name="slider" pos="{px:.12g} {py:.12g} 0">
+      <joint name="slide" type="slide" axis="{tx:.12g} {ty:.12g} 0"/>
+      <inertial pos="0 0 0" mass="{mj.slider_mass:g}" diaginertia="{tiny:g} {tiny:g} {tiny:g}"/>
+      <site name="wall" size="0.01"/>
+    </body>"""
+        equality = f"""
+  <equality>
+    <connect name="wall" site1="ee" site2="wall"
+             solref="{mj.equality_solref[0]:g} {mj.equality_solref[1]:g}"
+             solimp="{' '.join(f'{v:g}' for v in mj.equality_solimp)}"/>
+  </equality>"""
+        return equality, "", "", slider
+    condim = 1 if mj.friction == 0 else 3
+    h = 0.05  # half thickness of the table top
+    c = w.offset - mj.ee_radius - h  # the box's centre along n: its face at offset - ee_radius
+    drum = f"""
+    <!-- the table: a box on the material side of n . p = {w.offset:g}, its face ee_radius short of the line -->
+    <geom name="drum" type="box" pos="{nx * c:.12g} {ny * c:.12g} 0" size="3 {h:g} 0.05"
+          xyaxes="{tx:.12g} {ty:.12g} 0 {nx:.12g} {ny:.12g} 0" contype="1" conaffinity="1"
+          condim="{condim}" friction="{mj.friction:g} 0 0" rgba="0.6 0.6 0.6 0.35"
+          solref="{-mj.contact_stiffness:g} {-mj.contact_damping:g}"
+          solimp="{' '.join(f'{v:g}' for v in mj.contact_solimp)}"/>"""
+    return "", drum, _ee_geom(mj), ""
 
 
 def build_mjcf(model: ConstrainedModel, surface_model: str, mj: MujocoParams, torque_limit: float) -> str:
-    """The MJCF text of the arm and surface, every number from the parameter dataclasses."""
+    """The MJCF text of the arm and surface, every number from the parameter dataclasses.
+    Circles (a tendon equality, or a drum) and walls (a slider, or a box); other surfaces raise."""
     if surface_model not in SURFACE_MODELS:
         raise ValueError(f"surface_model must be one of {SURFACE_MODELS}, got {surface_model!r}.")
     p, s = model.params, model.surface
-    cx, cy = s.centre
+    if not isinstance(s, (Circle, Wall)):
+        raise ValueError(f"The MuJoCo backend models circles and walls; {s!r} runs on the analytic backend only.")
     j1, j2 = p.rotor_inertia
     tiny = 1e-9  # point masses (the paper's model): negligible rotational inertia about the mass
-    length0 = math.hypot(p.l1 + p.l2 - cx, -cy)  # spatial tendon length at qpos0 = (0, 0)
-    if surface_model == "bilateral":
+    cx, cy = s.focus
+    slider = ""
+    if isinstance(s, Wall):
+        surface, drum, ee_geom, slider = _wall_mjcf(s, surface_model, mj, tiny)
+    elif surface_model == "bilateral":
+        length0 = math.hypot(p.l1 + p.l2 - cx, -cy)  # spatial tendon length at qpos0 = (0, 0)
         surface = f"""
   <tendon>
     <!-- |p - c|: the paper's psi(q) = |p - c|^2 - r^2 = 0 holds it at r -->
@@ -124,9 +182,7 @@ def build_mjcf(model: ConstrainedModel, surface_model: str, mj: MujocoParams, to
           condim="{condim}" friction="{mj.friction:g} 0 0" rgba="0.6 0.6 0.6 0.35"
           solref="{-mj.contact_stiffness:g} {-mj.contact_damping:g}"
           solimp="{' '.join(f'{v:g}' for v in mj.contact_solimp)}"/>"""
-        ee_geom = f"""
-          <geom name="ee" type="sphere" size="{mj.ee_radius:g}" mass="0" contype="1" conaffinity="1"
-                condim="{condim}" friction="{mj.friction:g} 0 0" rgba="0.9 0.3 0.2 1"/>"""
+        ee_geom = _ee_geom(mj)
     return f"""<mujoco model="constrained_two_link_arm">
   <!-- Generated by crobot_gym.envs.mujoco_backend.build_mjcf from ArmParams / Circle:
        Su & Stepanenko, Sec. 4 (l1 = {p.l1:g} m, l2 = {p.l2:g} m, m1 = {p.m1:g} kg, m2 = {p.m2:g} kg). -->
@@ -156,7 +212,7 @@ def build_mjcf(model: ConstrainedModel, surface_model: str, mj: MujocoParams, to
           <site name="ee" size="0.01"/>{ee_geom}
         </body>
       </body>
-    </body>
+    </body>{slider}
   </worldbody>{surface}
   <actuator>
     <motor name="joint1" joint="joint1" gear="1" ctrllimited="true" ctrlrange="{-torque_limit:g} {torque_limit:g}"/>
@@ -215,8 +271,10 @@ class MujocoBackend:
         qd2 = self.model.dependent_state(q1, qd1)[1]
         mujoco = self._mujoco
         mujoco.mj_resetData(self.mjmodel, self.data)
-        self.data.qpos[:] = (q1, q2)
-        self.data.qvel[:] = (qd1, qd2)
+        self.data.qpos[:2] = (q1, q2)
+        self.data.qvel[:2] = (qd1, qd2)
+        if self.mjmodel.nq > 2:  # the wall's slider, at the end-effector
+            self._place_slider()
         mujoco.mj_forward(self.mjmodel, self.data)
         self.lam = 0.0
         self._k = 0
@@ -234,7 +292,7 @@ class MujocoBackend:
         for j in range(self.n_substeps):
             if torque_fn is not None:  # held over the physics step, taken at its start
                 qp, qv = d.qpos, d.qvel
-                d.qfrc_applied[:] = torque_fn(self._k * self._dt + j * h, qp[0], qp[1], qv[0], qv[1])
+                d.qfrc_applied[:2] = torque_fn(self._k * self._dt + j * h, qp[0], qp[1], qv[0], qv[1])
             self._mujoco.mj_step(self.mjmodel, d)
         self._k += 1
         after = [d.warning[int(getattr(self._mujoco.mjtWarning, w))].number for w in _FATAL_WARNINGS]
@@ -272,9 +330,18 @@ class MujocoBackend:
     def extra_info(self) -> dict:
         """``penetration`` [m] (depth inside the circle, 0 when outside), ``in_contact``."""
         x, y = self.data.site_xpos[self._ee_site][:2]
-        cx, cy = self.model.surface.centre
-        depth = self.model.surface.radius - math.hypot(x - cx, y - cy)
+        depth = -float(self.model.surface.distance(float(x), float(y)))
         return {"penetration": max(depth, 0.0), "in_contact": self.in_contact}
+
+    def _place_slider(self) -> None:
+        """Put the wall's slider where the end-effector is, moving with it (qpos[2], qvel[2])."""
+        s, arm = self.model.surface, self.model.arm
+        q1, q2, qd1, qd2 = (float(v) for v in (*self.data.qpos[:2], *self.data.qvel[:2]))
+        (nx, ny), (px, py) = s.normal, s.focus
+        x, y = arm.forward_kinematics(q1, q2)
+        x1, x2, y1, y2 = arm.ee_jacobian(q1, q2)
+        self.data.qpos[2] = -ny * (x - px) + nx * (y - py)
+        self.data.qvel[2] = -ny * (x1 * qd1 + x2 * qd2) + nx * (y1 * qd1 + y2 * qd2)
 
     # ---------------------------------------------------------------- helpers
     def _read_lambda(self) -> float:
@@ -307,7 +374,7 @@ class MujocoBackend:
         if getattr(self, "_renderer", None) is None:
             self._renderer = mujoco.Renderer(self.mjmodel, height, width)
             cam = mujoco.MjvCamera()
-            cam.lookat[:] = (*self.model.surface.centre, 0.0)
+            cam.lookat[:] = (*self.model.surface.focus, 0.0)
             cam.distance = 2.6 * (self.model.params.l1 + self.model.params.l2)
             cam.elevation, cam.azimuth = 90.0, 90.0  # from -z: +y (gravity) points down, as in the 2-D drawing
             self._camera = cam

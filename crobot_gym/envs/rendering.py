@@ -1,4 +1,4 @@
-"""A light 2-D drawing of the arm, the circle and the contact force (NumPy only).
+"""A light 2-D drawing of the arm, the surface and the contact force (NumPy only).
 
 The picture puts the model frame's +y (the direction of gravity in the paper's model) downward,
 so the arm is drawn the way gravity pulls it.
@@ -20,8 +20,8 @@ def draw_arm(model: ConstrainedModel, obs: np.ndarray, info: dict, size: int = S
     """Return an ``(size, size, 3)`` uint8 frame for observation ``obs``."""
     p = model.params
     reach = p.l1 + p.l2
-    cx, cy = model.surface.centre
-    extent = 1.15 * max(reach, abs(cx) + abs(cy) + model.surface.radius)
+    cx, cy = model.surface.focus
+    extent = 1.15 * max(reach, abs(cx) + abs(cy) + model.surface.size)
     scale = size / (2 * extent)
     yy, xx = np.mgrid[0:size, 0:size]
     wx = (xx + 0.5) / scale - extent  # world x of each pixel
@@ -30,8 +30,8 @@ def draw_arm(model: ConstrainedModel, obs: np.ndarray, info: dict, size: int = S
     img[:] = _BG
     px = 1.0 / scale  # one pixel in metres
 
-    r = np.hypot(wx - cx, wy - cy)
-    img[np.abs(r - model.surface.radius) < 1.5 * px] = _SURF
+    with np.errstate(invalid="ignore", divide="ignore"):  # the curve phi = 0, any surface
+        img[np.abs(model.surface.distance(wx, wy)) < 1.5 * px] = _SURF
 
     def segment(a, b, width, colour):
         a, b = np.asarray(a), np.asarray(b)

@@ -19,7 +19,7 @@ from gymnasium import spaces
 
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.surfaces import Circle
+from crobot_gym.model.surfaces import SURFACES, Surface
 from crobot_gym.policy import OBS_NAMES, ControlContext
 from crobot_gym.references import as_reference_spec
 from crobot_gym.scenarios import Scenario, resolve_members
@@ -161,20 +161,41 @@ def _as(cls, value, name: str):
     raise ValueError(f"{name} must be a {cls.__name__} (or a mapping of its fields), got {type(value).__name__} {value!r}.")
 
 
+def as_surface(value, name: str = "surface"):
+    """``value`` as a :class:`~crobot_gym.model.surfaces.Surface`: a surface, None, or a mapping of
+    its fields with an optional ``kind`` (``circle`` by default, ``wall``, ``ellipse``)."""
+    if value is None or isinstance(value, Surface):
+        return value
+    if isinstance(value, Mapping):
+        fields = dict(value)
+        kind = fields.pop("kind", "circle")
+        if kind not in SURFACES:
+            raise ValueError(f"{name}: unknown kind {kind!r}; known kinds: {', '.join(SURFACES)}.")
+        return _as(SURFACES[kind], fields, name)
+    raise ValueError(f"{name} must be a Surface (Circle, Wall, Ellipse, UserSurface) or a mapping of its fields, "
+                     f"got {type(value).__name__} {value!r}.")  # fmt: skip
+
+
 _SHARED = ("nominal", "nominal_surface", "surface", "control_period", "torque_limit", "duration")
 
 
-def make_task(scenario: str | Scenario = "paper", *, params=None, nominal_params=None, surface=None, reference=None,
+def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nominal_params=None, surface=None, reference=None,
               duration=None, control_period=None, torque_limit=None, reward_weights=None,
               max_tracking_error: float = math.radians(45.0), max_joint_speed: float = 50.0,
               terminate_on_contact_loss: bool = False, charge_termination: bool = True) -> Task:  # fmt: skip
     """Resolve the env's keyword arguments (see :class:`~crobot_gym.envs.ConstrainedArmEnv`).
 
     ``params``, ``nominal_params``, ``surface`` and ``reward_weights`` take their dataclass or a
-    mapping of its fields; anything else raises ``ValueError`` naming what is expected."""
+    mapping of its fields; anything else raises ``ValueError`` naming what is expected. ``task``
+    (a name of :mod:`crobot_gym.tasks`) puts every member scenario on that task first."""
     params, nominal_params = _as(ArmParams, params, "params"), _as(ArmParams, nominal_params, "nominal_params")
-    surface, reward_weights = _as(Circle, surface, "surface"), _as(RewardWeights, reward_weights, "reward_weights")
+    surface, reward_weights = as_surface(surface, "surface"), _as(RewardWeights, reward_weights, "reward_weights")
     members = resolve_members(scenario)
+    if task is not None:  # the task's arm, surface and references (crobot_gym.tasks)
+        from crobot_gym.tasks import get_task
+
+        arm_task = get_task(task)
+        members = [arm_task.apply(m) for m in members]
     overrides = {
         "plant": params, "nominal": nominal_params, "surface": surface,
         "reference": None if reference is None else as_reference_spec(reference),

@@ -61,6 +61,20 @@ def _fmt(x: float) -> str:
     return f"{x:.3f}" if abs(x) < 10 else f"{x:.2f}"
 
 
+def force_units(rows: list[dict]) -> str:
+    """The unit of the force errors of these rows: ``lambda``'s on their scenarios' surfaces
+    (``N/m`` on circles, ``N`` on walls, both named when the rows mix them)."""
+    from crobot_gym.scenarios import get_scenario
+
+    units: dict[str, None] = {}
+    for r in rows:
+        try:
+            units[get_scenario(r["scenario"]).surface.force_unit] = None
+        except ValueError:  # a scenario from a file, not registered: the circle's unit by default
+            units["N/m"] = None
+    return "; ".join(units) or "N/m"
+
+
 def leaderboard(rows: list[dict]) -> str:
     """A Markdown leaderboard: per scenario and backend, controllers ranked by episode cost
     (``-return``, mean ± 95% CI), then the mean rank of each controller over them."""
@@ -68,7 +82,7 @@ def leaderboard(rows: list[dict]) -> str:
     spread = "one seed each, so no interval" if one else "mean ± 95% CI over seeds"
     out = ["# Leaderboard", "", f"Episode cost = -return (lower is better); {spread}.", "",
            "## Episode cost", "", pivot_table(rows, "cost"), "", "## Tracking error RMS [deg]", "",
-           pivot_table(rows, "tracking_rms_deg"), "", "## Force error RMS [N/m]", "", pivot_table(rows, "force_rms"), ""]  # fmt: skip
+           pivot_table(rows, "tracking_rms_deg"), "", f"## Force error RMS [{force_units(rows)}]", "", pivot_table(rows, "force_rms"), ""]  # fmt: skip
     groups: dict[tuple[str, str], list[dict]] = {}
     for r in rows:
         groups.setdefault((r["scenario"], r["backend"]), []).append(r)

@@ -3,6 +3,9 @@
 from crobot_gym.model.arm import TwoLinkArm
 from crobot_gym.model.constrained import ConstrainedModel, ReducedTerms
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.surfaces import Circle, wrap_angle
+from crobot_gym.model.surfaces import Circle, Ellipse, Surface, UserSurface, Wall, wrap_angle
 
-__all__ = ["ArmParams", "Circle", "ConstrainedModel", "ReducedTerms", "TwoLinkArm", "wrap_angle"]
+__all__ = [
+    "ArmParams", "Circle", "ConstrainedModel", "Ellipse", "ReducedTerms", "Surface", "TwoLinkArm", "UserSurface",
+    "Wall", "wrap_angle",
+]  # fmt: skip

@@ -31,7 +31,7 @@ import numpy as np
 from crobot_gym.model import _scalar as xp
 from crobot_gym.model.arm import TwoLinkArm, _mat2
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.surfaces import Circle
+from crobot_gym.model.surfaces import Circle, Surface
 
 
 class _Entries(NamedTuple):
@@ -79,13 +79,14 @@ class ConstrainedModel:
 
     n, m, k = 2, 1, 1
 
-    def __init__(self, params: ArmParams, surface: Circle | None = None):
+    def __init__(self, params: ArmParams, surface: Surface | None = None):
         self.params = params
         self.arm = TwoLinkArm(params)
         self.surface = surface if surface is not None else Circle.paper(params)
         self.surface.check_reachable(params)
         # A circle centred on joint 1 fixes q2 (the paper's case): the dynamics skip sigma.
-        self._q2_fixed = float(self.sigma(0.0)) if getattr(self.surface, "centre", None) == (0.0, 0.0) else None
+        centred = isinstance(self.surface, Circle) and self.surface.centre == (0.0, 0.0)
+        self._q2_fixed = float(self.sigma(0.0)) if centred else None
 
     def __repr__(self) -> str:
         return f"ConstrainedModel({self.params!r}, {self.surface!r})"

@@ -4,16 +4,30 @@ A surface is a smooth curve ``phi(x, y) = 0`` in the plane of the arm (``p = (x,
 end-effector position, metres). The joint-space constraint of the paper is ``psi(q) = phi(p(q))``;
 its Jacobian ``J = grad(phi)^T dp/dq`` and all of the reduced-order model follow generically in
 :class:`~crobot_gym.model.constrained.ConstrainedModel` from four things a surface provides:
-``phi``, its gradient, its Hessian, and the explicit solution ``q2 = sigma(q1)`` of (4), which
-depends on the arm's geometry. Like the arm, every method works on floats or arrays.
+``phi``, its gradient, its Hessian, and the solution ``q2 = sigma(q1)`` of (4), which depends on
+the arm's geometry. Like the arm, every method works on floats or arrays.
 
-The force the surface exerts on the end-effector is ``lambda grad(phi)``: for ``lambda > 0`` it
-points along ``grad(phi)``, i.e. out of the circle for :class:`Circle`.
+The force the surface exerts on the end-effector is ``lambda grad(phi)``. Every surface here
+orients ``grad(phi)`` towards the side the arm is on (out of a circle or an ellipse, away from a
+wall's material), so ``lambda > 0`` means the arm presses on the surface.
+
+Surfaces: :class:`Circle` (the paper's, centred anywhere), :class:`Wall` (a straight line, any
+normal and offset), :class:`Ellipse`, and :class:`UserSurface` (given by its functions). Circle and
+wall have an explicit ``sigma``; the ellipse and a user surface without one use
+:meth:`Surface.solve_sigma`, a bracketed Newton solve on the circle the end-effector can reach
+about the elbow.
+
+**The branch** (``elbow``). For a given ``q1`` the end-effector can reach a point of the curve
+in two ways (the circle of radius ``l2`` about the elbow crosses the curve twice). With
+``g(beta) = phi(elbow + l2 (cos beta, sin beta))`` and ``beta = q1 + q2`` the direction of link 2,
+``elbow = +1`` takes the crossing where ``g`` decreases with ``beta`` and ``-1`` the one where it
+increases. For the paper's circle centred on joint 1 this is ``q2 > 0`` (``q2* = 80 deg``).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,8 +49,140 @@ def _acos_or_nan(c):
         return np.arccos(c)
 
 
+def _check_elbow(owner: str, elbow) -> None:
+    if elbow not in (1, -1) or isinstance(elbow, bool):
+        raise ValueError(f"{owner}.elbow must be +1 or -1 (which of the two arm configurations), got {elbow!r}.")
+
+
+def _finite_pair(owner: str, name: str, value) -> tuple[float, float]:
+    try:
+        c = tuple(float(v) for v in value)
+    except TypeError:
+        c = ()
+    if len(c) != 2 or not all(math.isfinite(v) for v in c):
+        raise ValueError(f"{owner}.{name} must be two finite numbers [m], got {value!r}.")
+    return c
+
+
+#: Grid of link-2 directions on which :meth:`Surface.solve_sigma` brackets the crossing.
+SIGMA_GRID = 96
+#: Newton steps after the bracket (quadratic convergence: machine precision from a 4 deg bracket).
+SIGMA_NEWTON_STEPS = 8
+
+
+class Surface:
+    """What a constraint surface provides (the base of every surface here).
+
+    Subclasses give ``phi``, ``grad`` and ``hess_times``; ``sigma`` defaults to the numeric
+    :meth:`solve_sigma`, and :meth:`check_reachable` to a scan of ``q1``. A surface is a frozen
+    dataclass: equal surfaces compare equal, and scenarios holding them can be compared.
+    """
+
+    m = 1  #: number of scalar constraints
+    elbow: int = 1
+    force_unit = "N/m"  #: the unit of lambda: newtons per unit of |grad phi| (phi in m^2 here)
+
+    def phi(self, x, y):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def grad(self, x, y):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def hess_times(self, x, y, vx, vy):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def sigma(self, arm: ArmParams, q1):
+        """``q2 = sigma(q1)`` [rad]; NaN where the surface is out of reach."""
+        return self.solve_sigma(arm, q1)
+
+    def solve_sigma(self, arm: ArmParams, q1):
+        """``sigma`` by a numeric solve: the crossing of ``g(beta)`` (module docstring) of the
+        branch's sign is bracketed on a grid of :data:`SIGMA_GRID` directions, then refined by
+        :data:`SIGMA_NEWTON_STEPS` safeguarded Newton steps. Where the branch crosses the curve
+        more than once (a non-convex curve), the first crossing from ``beta = -pi`` is taken."""
+        scalar = isinstance(q1, float)
+        q1a = np.asarray(q1, dtype=float)
+        ex, ey = arm.l1 * np.cos(q1a)[..., None], arm.l1 * np.sin(q1a)[..., None]
+        l2 = arm.l2
+        beta = np.linspace(-np.pi, np.pi, SIGMA_GRID + 1)
+        g = np.asarray(self.phi(ex + l2 * np.cos(beta), ey + l2 * np.sin(beta)), dtype=float)
+        g = np.broadcast_to(g, q1a.shape + beta.shape)
+        if self.elbow == 1:
+            cross = (g[..., :-1] > 0) & (g[..., 1:] <= 0)
+        else:
+            cross = (g[..., :-1] < 0) & (g[..., 1:] >= 0)
+        found = cross.any(-1)
+        j = np.argmax(cross, axis=-1)
+        lo, hi = beta[j], beta[j + 1]
+        glo = np.take_along_axis(g, j[..., None], -1)[..., 0]
+        ghi = np.take_along_axis(g, (j + 1)[..., None], -1)[..., 0]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            b = np.where(glo != ghi, lo + (hi - lo) * glo / (glo - ghi), 0.5 * (lo + hi))
+            ex, ey = ex[..., 0], ey[..., 0]
+            for _ in range(SIGMA_NEWTON_STEPS):
+                cb, sb = np.cos(b), np.sin(b)
+                px, py = ex + l2 * cb, ey + l2 * sb
+                val = self.phi(px, py)
+                gx, gy = self.grad(px, py)
+                slope = l2 * (gy * cb - gx * sb)
+                step = np.where(slope != 0, val / slope, 0.0)
+                nb = b - step
+                # keep the bracket: a Newton step out of it falls back to bisection
+                inside = (nb >= lo) & (nb <= hi)
+                b = np.where(inside, nb, 0.5 * (lo + hi))
+                side = np.sign(self.phi(ex + l2 * np.cos(b), ey + l2 * np.sin(b))) == np.sign(glo)
+                lo, hi = np.where(side, b, lo), np.where(side, hi, b)
+        q2 = np.where(found, wrap_angle(b - q1a), np.nan)
+        return float(q2) if scalar else q2
+
+    def check_reachable(self, arm: ArmParams) -> None:
+        """Raise ``ValueError`` if no configuration puts the end-effector on the surface."""
+        q1 = np.linspace(-np.pi, np.pi, 721)
+        if not np.any(np.isfinite(self.sigma(arm, q1))):
+            raise ValueError(
+                f"No configuration of the arm (l1={arm.l1}, l2={arm.l2}) puts the end-effector on {self!r}; "
+                "move the surface within reach."
+            )
+
+    def reachable_range(self, arm: ArmParams, points: int = 3601) -> tuple[float, float] | None:
+        """The widest interval of ``q1`` [rad] in ``[-pi, pi]`` where ``sigma`` exists (on a grid
+        of ``points``), or None: what a reference for this surface must stay in."""
+        q1 = np.linspace(-np.pi, np.pi, points)
+        ok = np.isfinite(self.sigma(arm, q1))
+        best, start = None, None
+        for i, good in enumerate(np.append(ok, False)):
+            if good and start is None:
+                start = i
+            elif not good and start is not None:
+                if best is None or i - start > best[1] - best[0]:
+                    best = (start, i)
+                start = None
+        return None if best is None else (float(q1[best[0]]), float(q1[best[1] - 1]))
+
+    def distance(self, x, y):
+        """Signed distance [m] from the surface, positive on the arm's side, negative inside the
+        material (first order, ``phi / |grad phi|``, unless a surface knows it exactly)."""
+        gx, gy = self.grad(x, y)
+        return self.phi(x, y) / xp.sqrt(gx * gx + gy * gy)
+
+    @property
+    def focus(self) -> tuple[float, float]:
+        """A point [m] to centre a picture of the surface on."""
+        return getattr(self, "centre", (0.0, 0.0))
+
+    @property
+    def size(self) -> float:
+        """How far [m] the surface extends from :attr:`focus` within a picture (0: unbounded)."""
+        return 0.0
+
+    def moved(self, delta: float) -> Surface:  # pragma: no cover - abstract
+        """The surface moved ``delta`` [m] along its normal, away from the material (a circle's
+        radius grows by ``delta``): what :class:`~crobot_gym.perturbations.RadiusError` does."""
+        raise NotImplementedError(f"{type(self).__name__} cannot be moved; give it a moved(delta) method.")
+
+
 @dataclass(frozen=True)
-class Circle:
+class Circle(Surface):
     """A circle of radius ``radius`` [m] centred at ``centre`` [m]: ``phi = |p - c|^2 - r^2`` [m^2].
 
     With the centre on joint 1 (the default) this is the paper's constraint (28),
@@ -54,18 +200,12 @@ class Circle:
     centre: tuple[float, float] = field(default=(0.0, 0.0))
     elbow: int = 1
 
-    m = 1  #: number of scalar constraints
-
     def __post_init__(self) -> None:
         r = self.radius
         if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
             raise ValueError(f"Circle.radius must be a positive finite number [m], got {r!r}.")
-        c = tuple(float(v) for v in self.centre)
-        if len(c) != 2 or not all(math.isfinite(v) for v in c):
-            raise ValueError(f"Circle.centre must be two finite numbers [m], got {self.centre!r}.")
-        object.__setattr__(self, "centre", c)
-        if self.elbow not in (1, -1):
-            raise ValueError(f"Circle.elbow must be +1 or -1, got {self.elbow!r}.")
+        object.__setattr__(self, "centre", _finite_pair("Circle", "centre", self.centre))
+        _check_elbow("Circle", self.elbow)
 
     @classmethod
     def through_elbow_angle(cls, arm: ArmParams, q2: float) -> Circle:
@@ -109,6 +249,16 @@ class Circle:
         rel = _acos_or_nan(cos_rel)
         return wrap_angle(xp.arctan2(dy, dx) - q1) + self.elbow * rel
 
+    def moved(self, delta: float) -> Circle:
+        return Circle(self.radius + delta, self.centre, self.elbow)
+
+    def distance(self, x, y):
+        return xp.sqrt((x - self.centre[0]) ** 2 + (y - self.centre[1]) ** 2) - self.radius
+
+    @property
+    def size(self) -> float:
+        return self.radius
+
     def check_reachable(self, arm: ArmParams) -> None:
         """Raise ``ValueError`` if the arm cannot hold its end-effector on this circle."""
         lo, hi = abs(arm.l1 - arm.l2), arm.l1 + arm.l2
@@ -125,3 +275,190 @@ class Circle:
                 f"No configuration of the arm (l1={arm.l1}, l2={arm.l2}) puts the end-effector "
                 f"on the circle r={self.radius}, centre={self.centre}; move the circle within reach."
             )
+
+
+@dataclass(frozen=True)
+class Wall(Surface):
+    """A straight wall: the line ``normal . p = offset``, ``phi = normal . p - offset`` [m].
+
+    ``lambda`` is then the normal force itself [N] (``|grad phi| = 1``). The normal points away
+    from the wall's material, to the side the arm is on.
+
+    Attributes:
+        normal: direction ``(nx, ny)``, normalised here (any non-zero length).
+        offset: signed distance of the line from joint 1 along ``normal`` [m].
+        elbow: the branch (module docstring).
+    """
+
+    normal: tuple[float, float] = (0.0, -1.0)
+    offset: float = -1.2
+    elbow: int = 1
+    force_unit = "N"  #: ``|grad phi| = 1``: lambda is the normal force
+
+    def __post_init__(self) -> None:
+        nx, ny = _finite_pair("Wall", "normal", self.normal)
+        length = math.hypot(nx, ny)
+        if not length > 0:
+            raise ValueError(f"Wall.normal must be a non-zero vector, got {self.normal!r}.")
+        if abs(length - 1.0) > 1e-12:  # a unit normal is kept bit for bit (a saved wall loads equal)
+            nx, ny = nx / length, ny / length
+        object.__setattr__(self, "normal", (nx, ny))
+        if isinstance(self.offset, bool) or not isinstance(self.offset, (int, float)) or not math.isfinite(self.offset):
+            raise ValueError(f"Wall.offset must be a finite number [m], got {self.offset!r}.")
+        object.__setattr__(self, "offset", float(self.offset))
+        _check_elbow("Wall", self.elbow)
+
+    @classmethod
+    def table(cls, depth: float = 1.2) -> Wall:
+        """A horizontal table ``depth`` [m] below joint 1 (gravity acts along +y of the model
+        frame, so below is ``y = +depth``); the arm presses down on it."""
+        return cls(normal=(0.0, -1.0), offset=-depth)
+
+    def phi(self, x, y):
+        """Signed distance from the line [m], positive on the arm's side."""
+        return self.normal[0] * x + self.normal[1] * y - self.offset
+
+    def grad(self, x, y):
+        nx, ny = self.normal
+        if isinstance(x, float):
+            return nx, ny
+        z = np.zeros(np.shape(x))
+        return z + nx, z + ny
+
+    def hess_times(self, x, y, vx, vy):
+        return 0.0 * vx, 0.0 * vy
+
+    def sigma(self, arm: ArmParams, q1):
+        """``n . (e + l2 u(beta)) = offset``: ``beta = alpha + elbow acos((offset - n . e) / l2)``,
+        ``alpha`` the normal's direction, ``e`` the elbow."""
+        nx, ny = self.normal
+        k = (self.offset - arm.l1 * (nx * xp.cos(q1) + ny * xp.sin(q1))) / arm.l2
+        beta = math.atan2(ny, nx) + self.elbow * _acos_or_nan(k)
+        return wrap_angle(beta - q1)
+
+    def moved(self, delta: float) -> Wall:
+        return Wall(self.normal, self.offset + delta, self.elbow)
+
+    def distance(self, x, y):
+        return self.phi(x, y)
+
+    @property
+    def focus(self) -> tuple[float, float]:
+        """The point of the line nearest joint 1."""
+        return self.normal[0] * self.offset, self.normal[1] * self.offset
+
+
+@dataclass(frozen=True)
+class Ellipse(Surface):
+    """An ellipse of semi-axes ``axes = (a, b)`` [m] about ``centre``, its ``a`` axis at
+    ``angle`` [rad] from x: ``phi = a b ((u/a)^2 + (v/b)^2 - 1)`` [m^2] in its own frame
+    ``(u, v)``, scaled so that ``a = b = r`` is :class:`Circle`'s ``phi`` (the same ``lambda``
+    units, N/m). ``sigma`` is numeric (:meth:`Surface.solve_sigma`).
+    """
+
+    axes: tuple[float, float] = (1.6, 1.2)
+    centre: tuple[float, float] = (0.0, 0.0)
+    angle: float = 0.0
+    elbow: int = 1
+
+    def __post_init__(self) -> None:
+        a, b = _finite_pair("Ellipse", "axes", self.axes)
+        if not (a > 0 and b > 0):
+            raise ValueError(f"Ellipse.axes must be two positive numbers [m], got {self.axes!r}.")
+        object.__setattr__(self, "axes", (a, b))
+        object.__setattr__(self, "centre", _finite_pair("Ellipse", "centre", self.centre))
+        if isinstance(self.angle, bool) or not isinstance(self.angle, (int, float)) or not math.isfinite(self.angle):
+            raise ValueError(f"Ellipse.angle must be a finite number [rad], got {self.angle!r}.")
+        object.__setattr__(self, "angle", float(self.angle))
+        _check_elbow("Ellipse", self.elbow)
+
+    def _frame(self, x, y):
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        dx, dy = x - self.centre[0], y - self.centre[1]
+        return c * dx + s * dy, -s * dx + c * dy, c, s
+
+    def phi(self, x, y):
+        a, b = self.axes
+        u, v, _, _ = self._frame(x, y)
+        return (b / a) * u * u + (a / b) * v * v - a * b
+
+    def grad(self, x, y):
+        a, b = self.axes
+        u, v, c, s = self._frame(x, y)
+        gu, gv = 2.0 * (b / a) * u, 2.0 * (a / b) * v
+        return c * gu - s * gv, s * gu + c * gv
+
+    def hess_times(self, x, y, vx, vy):
+        a, b = self.axes
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        wu, wv = 2.0 * (b / a) * (c * vx + s * vy), 2.0 * (a / b) * (-s * vx + c * vy)
+        return c * wu - s * wv, s * wu + c * wv
+
+    @property
+    def size(self) -> float:
+        return max(self.axes)
+
+    def moved(self, delta: float) -> Ellipse:
+        return Ellipse((self.axes[0] + delta, self.axes[1] + delta), self.centre, self.angle, self.elbow)
+
+
+@dataclass(frozen=True, eq=False)
+class UserSurface(Surface):
+    """A surface given by its functions, each on floats or arrays like the surfaces above.
+
+    Attributes:
+        phi_fn: ``(x, y) -> phi``.
+        grad_fn: ``(x, y) -> (d phi/dx, d phi/dy)``.
+        hess_fn: ``(x, y, vx, vy) -> H (vx, vy)``, ``H`` the Hessian of ``phi``.
+        sigma_fn: ``(arm, q1) -> q2``, or None for the numeric solve (:meth:`Surface.solve_sigma`).
+        moved_fn: ``delta -> UserSurface`` for :class:`~crobot_gym.perturbations.RadiusError`, or None.
+        elbow: the branch of the numeric solve (module docstring).
+        name: a label for tables and errors.
+        force_unit: the unit of lambda, for figures (newtons per unit of ``|grad phi|``).
+
+    Module-level functions (not lambdas) keep it picklable, which the process and Ray
+    engines need. Two user surfaces are equal only if they are the same object.
+    """
+
+    phi_fn: Callable
+    grad_fn: Callable
+    hess_fn: Callable
+    sigma_fn: Callable | None = None
+    moved_fn: Callable | None = None
+    elbow: int = 1
+    name: str = "user surface"
+    force_unit: str = "N per unit of |grad phi|"
+
+    def __post_init__(self) -> None:
+        for key in ("phi_fn", "grad_fn", "hess_fn"):
+            if not callable(getattr(self, key)):
+                raise ValueError(f"UserSurface.{key} must be a function, got {getattr(self, key)!r}.")
+        for key in ("sigma_fn", "moved_fn"):
+            if getattr(self, key) is not None and not callable(getattr(self, key)):
+                raise ValueError(f"UserSurface.{key} must be a function or None, got {getattr(self, key)!r}.")
+        _check_elbow("UserSurface", self.elbow)
+
+    def phi(self, x, y):
+        return self.phi_fn(x, y)
+
+    def grad(self, x, y):
+        return self.grad_fn(x, y)
+
+    def hess_times(self, x, y, vx, vy):
+        return self.hess_fn(x, y, vx, vy)
+
+    def sigma(self, arm: ArmParams, q1):
+        return self.solve_sigma(arm, q1) if self.sigma_fn is None else self.sigma_fn(arm, q1)
+
+    def moved(self, delta: float) -> Surface:
+        if self.moved_fn is None:
+            raise NotImplementedError(f"{self!r} has no moved_fn: RadiusError cannot move it.")
+        return self.moved_fn(delta)
+
+    def __repr__(self) -> str:
+        return f"UserSurface({self.name!r})"
+
+
+#: Surface types by the ``kind`` a scenario file names them with.
+SURFACES: dict[str, type] = {"circle": Circle, "wall": Wall, "ellipse": Ellipse}
+

@@ -1,0 +1,173 @@
+"""The task family: one arm, one surface, the references that suit them.
+
+A *task* is what dm_control calls a domain and a task together: the arm, the surface its
+end-effector is held on, the joint trajectory and the force it must track there. A *scenario*
+(:mod:`crobot_gym.scenarios`) is what is perturbed: the plant's errors, friction, disturbances,
+sensors and actuators. Every scenario of the suite runs on every task: ``"wall:test_hard"`` is the
+``test_hard`` scenario with the wall task's surface and references (:func:`on_task`), and
+``"wall:test"`` the whole test family on the wall. A plain name (``"test_hard"``) is the paper's
+circle, as it always was.
+
+=================  ==================================  ===============================================
+task               env id                              surface, references
+=================  ==================================  ===============================================
+``circle``         ``ConstrainedArm-v0``               the paper's circle centred on joint 1 (q2 fixed)
+``offset_circle``  ``ConstrainedArmOffsetCircle-v0``   a circle off joint 1: L(q1) varies; the paper's
+                                                       references
+``wall``           ``ConstrainedArmWall-v0``           a table 1.2 m below joint 1; its own references,
+                                                       force in newtons
+=================  ==================================  ===============================================
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from crobot_gym.model.params import ArmParams
+from crobot_gym.model.surfaces import Circle, Surface, Wall
+from crobot_gym.references import (
+    ConstantForce,
+    PaperTrajectory,
+    RandomForce,
+    RandomTrajectory,
+    Reference,
+    paper_reference,
+    random_reference,
+)
+
+#: Separates the task from the scenario in a name: ``"wall:test_hard"``.
+SEPARATOR = ":"
+
+
+@dataclass(frozen=True)
+class ArmTask:
+    """One task of the family.
+
+    Attributes:
+        name: registry name (the prefix of ``"<task>:<scenario>"`` names).
+        env_id: the Gymnasium id that makes it (``gym.make(env_id)`` runs the ``paper`` scenario on it).
+        surface: the constraint surface (true and nominal: a scenario's ``RadiusError`` moves the true one).
+        reference: what replaces the paper's reference (the ``paper`` scenario and the graded levels).
+        random_reference: what replaces the seeded random reference (the ``train`` and ``test`` families).
+        plant: the arm (what the suite's plant perturbations start from, and the nominal model).
+        description: one line for tables and ``--list``.
+    """
+
+    name: str
+    env_id: str
+    surface: Surface
+    reference: object = field(default_factory=paper_reference)
+    random_reference: object = field(default_factory=random_reference)
+    plant: ArmParams = field(default_factory=ArmParams.paper)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and self.name and SEPARATOR not in self.name):
+            raise ValueError(f"ArmTask.name must be a non-empty string without {SEPARATOR!r}, got {self.name!r}.")
+        if not isinstance(self.surface, Surface):
+            raise ValueError(f"ArmTask.surface must be a Surface (Circle, Wall, Ellipse, UserSurface), got {self.surface!r}.")
+        self.surface.check_reachable(self.plant)
+
+    def apply(self, scenario):
+        """The scenario on this task: its perturbations and timing, this task's arm, surface and
+        references. The paper's reference becomes :attr:`reference`, the seeded random one
+        :attr:`random_reference`; a scenario with a reference of its own, or a surface or arm of
+        its own, is refused (there is no telling what it means on another surface)."""
+        from crobot_gym.scenarios import Scenario
+
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"ArmTask.apply takes a Scenario, got {type(scenario).__name__}.")
+        if self.name == CIRCLE:
+            return scenario
+        done, _ = split_name(scenario.name)
+        if done is not None:
+            raise ValueError(f"Scenario {scenario.name!r} is on the {done!r} task already; name the plain scenario "
+                             f"({scenario.name.split(SEPARATOR, 1)[1]!r}) to put it on {self.name!r}.")  # fmt: skip
+        if scenario.surface != Circle.paper() or scenario.nominal_surface is not None:
+            raise ValueError(f"Scenario {scenario.name!r} has a surface of its own; only scenarios on the paper's "
+                             f"circle run on the {self.name!r} task.")  # fmt: skip
+        if scenario.plant != ArmParams.paper() or scenario.nominal != ArmParams.paper():
+            raise ValueError(f"Scenario {scenario.name!r} has an arm of its own; the {self.name!r} task sets the arm.")
+        if scenario.reference == paper_reference():
+            ref = self.reference
+        elif scenario.reference == random_reference():
+            ref = self.random_reference
+        else:
+            raise ValueError(
+                f"Scenario {scenario.name!r} has a reference of its own, made for the paper's circle; on the "
+                f"{self.name!r} task give the env reference=... (or use a scenario with the paper's or the random reference)."
+            )
+        return scenario.replace(name=f"{self.name}{SEPARATOR}{scenario.name}", plant=self.plant, nominal=self.plant,
+                                surface=self.surface, reference=ref,
+                                description=f"{self.name} task: {scenario.description}")  # fmt: skip
+
+
+CIRCLE = "circle"
+
+#: The wall task's table depth below joint 1 [m] and its references: the free joint sweeps
+#: 45 -> 100 deg (the reachable arc is 23.6 -> 156.4 deg, where link 2 stands normal to the table),
+#: pressing with 20 N.
+WALL_DEPTH = 1.2
+WALL_TRAJECTORY = PaperTrajectory(start=math.radians(45.0), amplitude=math.radians(27.5))
+WALL_FORCE = 20.0
+WALL_RANDOM_RANGE = (math.radians(50.0), math.radians(110.0))
+WALL_RANDOM_FORCE = (10.0, 30.0)
+#: The off-centre circle: radius 0.9 m about (0.6, 0.3) m. Joint 1 is inside it, so every q1 is
+#: reachable and the paper's references apply unchanged; along them L(q1) = [1, l2]^T has
+#: l2 from -0.86 to +1.01.
+OFFSET_CIRCLE = Circle(radius=0.9, centre=(0.6, 0.3))
+
+_TASKS: dict[str, Callable[[], ArmTask]] = {}
+
+
+def register_task(name: str, factory: Callable[[], ArmTask], *, overwrite: bool = False) -> None:
+    """Register a task factory under ``name`` (its env id is registered by :func:`register_env`)."""
+    if name in _TASKS and not overwrite:
+        raise ValueError(f"Task {name!r} is already registered; pass overwrite=True to replace it.")
+    _TASKS[name] = factory
+
+
+def list_tasks() -> list[str]:
+    """Names of the registered tasks, the paper's first."""
+    return sorted(_TASKS, key=lambda n: (n != CIRCLE, n))
+
+
+def get_task(name: str | ArmTask) -> ArmTask:
+    """Resolve a task name (an :class:`ArmTask` passes through); an unknown one raises ``ValueError``."""
+    if isinstance(name, ArmTask):
+        return name
+    if name not in _TASKS:
+        raise ValueError(f"Unknown task {name!r}. Known tasks: {', '.join(list_tasks())}.")
+    return _TASKS[name]()
+
+
+def split_name(name: str) -> tuple[str | None, str]:
+    """``"wall:test_hard" -> ("wall", "test_hard")``; a plain name has no task (``None``)."""
+    if isinstance(name, str) and SEPARATOR in name:
+        task, rest = name.split(SEPARATOR, 1)
+        return task, rest
+    return None, name
+
+
+def on_task(scenario, task):
+    """``scenario`` (a :class:`~crobot_gym.scenarios.Scenario` or a name) on ``task`` (a name or
+    an :class:`ArmTask`; ``None`` leaves it as it is)."""
+    from crobot_gym.scenarios import get_scenario
+
+    sc = get_scenario(scenario)
+    return sc if task is None else get_task(task).apply(sc)
+
+
+register_task(CIRCLE, lambda: ArmTask(
+    CIRCLE, "ConstrainedArm-v0", Circle.paper(),
+    description="the paper's Sec. 4: a circle centred on joint 1 (q2 constant, L = [1 0]^T)"))  # fmt: skip
+register_task("offset_circle", lambda: ArmTask(
+    "offset_circle", "ConstrainedArmOffsetCircle-v0", OFFSET_CIRCLE,
+    description="a circle of radius 0.9 m about (0.6, 0.3) m: q2 = sigma(q1) and L(q1) vary; the paper's references"))  # fmt: skip
+register_task("wall", lambda: ArmTask(
+    "wall", "ConstrainedArmWall-v0", Wall.table(WALL_DEPTH),
+    reference=Reference(WALL_TRAJECTORY, ConstantForce(WALL_FORCE)),
+    random_reference=Reference(RandomTrajectory(q1_range=WALL_RANDOM_RANGE), RandomForce(value_range=WALL_RANDOM_FORCE)),
+    description=f"a table {WALL_DEPTH} m below joint 1 (a straight wall): q1d 45 -> 100 deg, lambda_d = {WALL_FORCE:g} N"))  # fmt: skip
