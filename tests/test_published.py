@@ -119,3 +119,33 @@ def test_mujoco_three_backend_table_reproduces():
         rec = recs[(row["backend"], row["controller"])]
         for col, key in MUJOCO_COLUMNS.items():
             assert _close(rec[key], row[col]), (row["backend"], row["controller"], col, rec[key], row[col])
+
+
+def test_task_family_tables_reproduce():
+    """docs/tasks.md's tables (cost, tracking, force; mean and 95% CI over 10 seeds): every
+    controller's cell on the other tasks' paper scenarios, and the wall's test_hard row of the
+    scripted baselines, re-measured to the printed digits."""
+    from crobot_gym.evaluation import summarize
+
+    doc = ROOT / "docs" / "tasks.md"
+    header, _ = _table_after(doc, "### Episode cost")
+    names = header[1:]
+    assert len(names) == 7
+    baselines = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
+    recs = evaluate(names, ["wall:paper", "offset_circle:paper"], range(10)).records
+    recs += evaluate(baselines, ["wall:test_hard"], range(10)).records
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(recs)}
+    checked = 0
+    for marker, metric in (("### Episode cost", "cost"), ("### Tracking error RMS", "tracking_rms_deg"),
+                           ("### Force error RMS", "force_rms")):  # fmt: skip
+        header, table = _table_after(doc, marker)
+        for cells in table:
+            for name in names:
+                row = rows.get((cells[0], name))
+                if row is None:
+                    continue
+                mean, ci = _mean_ci(cells[header.index(name)])
+                assert _close(row[metric], mean), (marker, cells[0], name, row[metric], mean)
+                assert ci is not None and _close(row[metric + "_ci95"], ci), (marker, cells[0], name, row[metric + "_ci95"], ci)
+                checked += 1
+    assert checked == 3 * (2 * 7 + 5)
