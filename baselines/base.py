@@ -3,13 +3,19 @@
 Every controller runs on one arm or on a batch with the same code: ``controller(obs)`` takes an
 observation of shape ``(9,)`` and returns ``(2,)``, or takes ``(N, 9)`` (N arms, e.g. from the
 batched env) and returns ``(N, 2)``, with its state (adapted gains, ...) kept per arm.
+
+They are written for ``n`` joints and ``m`` constraints as the paper states them, in matrix form
+on the nominal model's ``J``, ``L``, ``L'``, ``D``, ``B``, ``G``: the two-link arm (``n = 2``,
+``k = m = 1``, observations of 9) is one instance; an arm of ``n`` joints
+(:class:`~crobot_gym.model.planar.PlanarConstrainedModel`) takes observations of
+:func:`~crobot_gym.policy.observation_size` ``(n, m)`` and returns ``n`` torques.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from crobot_gym.policy import ControlContext, Observation, split_observation
+from crobot_gym.policy import ControlContext, Observation, observation_size, split_observation
 
 
 def as_matrix(value, size: int, name: str) -> np.ndarray:
@@ -57,6 +63,7 @@ class Controller:
         self.gains = gains
         self.signals: dict[str, np.ndarray] = {}
         self.state: dict[str, np.ndarray] | None = None
+        self._obs_size = observation_size(self.model.n, self.model.m)
 
     def initial_state(self) -> dict[str, np.ndarray]:
         """The state of one arm at reset (none by default)."""
@@ -76,15 +83,16 @@ class Controller:
         of these arms of the batch the controller holds (``obs`` of shape ``(len(indices), 9)``),
         and only their state advances."""
         obs = np.asarray(obs, dtype=float)
-        if obs.shape[-1:] != (9,) or obs.ndim > 2:
-            raise ValueError(f"{type(self).__name__} takes an observation of shape (9,) or (N, 9), got {obs.shape}.")
+        size = self._obs_size
+        if obs.shape[-1:] != (size,) or obs.ndim > 2:
+            raise ValueError(f"{type(self).__name__} takes an observation of shape ({size},) or (N, {size}), got {obs.shape}.")
         if indices is not None:
             if self.state is None:
                 raise ValueError(f"{type(self).__name__}: call it on the whole batch before calling it with indices.")
             whole = self.state
             self.state = {k: v[indices] for k, v in whole.items()}
             try:
-                return self.control(split_observation(obs))
+                return self.control(split_observation(obs, self.model.n, self.model.m))
             finally:
                 for k, v in self.state.items():
                     whole[k][indices] = v
@@ -95,7 +103,7 @@ class Controller:
         elif any(v.shape[: len(batch)] != batch or v.ndim != len(batch) + 1 for v in self.state.values()):
             shape = next(iter(self.state.values())).shape[:-1]
             raise ValueError(f"{type(self).__name__} holds the state of arms of batch shape {shape}, called with {batch}; reset() first.")
-        return self.control(split_observation(obs))
+        return self.control(split_observation(obs, self.model.n, self.model.m))
 
     def control(self, o: Observation) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError

@@ -31,11 +31,21 @@ class Observation(NamedTuple):
     lam_d: np.ndarray  #: (m,) desired multiplier [N/m]
 
 
-def split_observation(obs: np.ndarray) -> Observation:
-    """Split an observation, ``(9,)`` or a batch ``(..., 9)``, into its named parts (each of
-    shape ``(..., size)``)."""
+def observation_size(n: int = 2, m: int = 1) -> int:
+    """Length of the observation of an arm of ``n`` joints and ``m`` constraints (``k = n - m``
+    free joints): ``q, q'`` (``2n``), ``lambda`` (``m``), ``q1d, q1d', q1d''`` (``3k``), ``lambda_d``
+    (``m``). 9 for the paper's arm."""
+    return 2 * n + 2 * m + 3 * (n - m)
+
+
+def split_observation(obs: np.ndarray, n: int = 2, m: int = 1) -> Observation:
+    """Split an observation, ``(size,)`` or a batch ``(..., size)`` (``size`` =
+    :func:`observation_size`, 9 for the paper's arm), into its named parts (each of shape
+    ``(..., part)``), in the order of :class:`Observation`."""
     o = np.asarray(obs, dtype=float)
-    return Observation(o[..., 0:2], o[..., 2:4], o[..., 4:5], o[..., 5:6], o[..., 6:7], o[..., 7:8], o[..., 8:9])
+    k = n - m
+    cuts = np.cumsum([0, n, n, m, k, k, k, m])
+    return Observation(*(o[..., a:b] for a, b in zip(cuts[:-1], cuts[1:])))
 
 
 @dataclass(frozen=True)

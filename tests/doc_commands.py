@@ -47,6 +47,7 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("slow", r"benchmarks/speed\.py", "about 7 minutes of timing"),
     ("never", r"benchmarks/rl_study\.py --train", "the study itself: hours of training (tests/test_aggregate.py runs a tiny one)"),
     ("slow", r"benchmarks/adaptive_sensitivity\.py", "about 25 s of episodes"),
+    ("slow", r"benchmarks/three_link\.py", "about 18 s of the general-form model"),
     ("slow", r"tests/fuzz\.py --episodes 10000", "about 70 s of fuzzing"),
     ("slow", r"--engine serial", "one episode at a time: the slow engine, for comparison"),
     ("slow", r"--scenario test --seeds 10", "280 episodes and 24 figures: about 15 s"),

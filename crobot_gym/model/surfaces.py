@@ -96,17 +96,31 @@ class Surface:
         return self.solve_sigma(arm, q1)
 
     def solve_sigma(self, arm: ArmParams, q1):
-        """``sigma`` by a numeric solve: the crossing of ``g(beta)`` (module docstring) of the
-        branch's sign is bracketed on a grid of :data:`SIGMA_GRID` directions, then refined by
-        :data:`SIGMA_NEWTON_STEPS` safeguarded Newton steps. Where the branch crosses the curve
-        more than once (a non-convex curve), the first crossing from ``beta = -pi`` is taken."""
+        """``sigma`` by a numeric solve: :meth:`solve_last_link_angle` from the elbow."""
         scalar = isinstance(q1, float)
         q1a = np.asarray(q1, dtype=float)
-        ex, ey = arm.l1 * np.cos(q1a)[..., None], arm.l1 * np.sin(q1a)[..., None]
-        l2 = arm.l2
+        beta = self.solve_last_link_angle(arm.l1 * np.cos(q1a), arm.l1 * np.sin(q1a), arm.l2)
+        q2 = wrap_angle(beta - q1a)
+        return float(q2) if scalar else q2
+
+    def last_link_angle(self, ex, ey, length):
+        """The absolute angle ``beta`` [rad] of a last link of ``length`` [m] starting at
+        ``(ex, ey)`` whose tip is on the surface, on the branch ``elbow`` (NaN out of reach): what
+        an arm of any number of links needs (:mod:`crobot_gym.model.planar`). Numeric by default
+        (:meth:`solve_last_link_angle`)."""
+        return self.solve_last_link_angle(ex, ey, length)
+
+    def solve_last_link_angle(self, ex, ey, length):
+        """:meth:`last_link_angle` by a numeric solve: the crossing of
+        ``g(beta) = phi(e + length u(beta))`` of the branch's sign is bracketed on a grid of
+        :data:`SIGMA_GRID` directions, then refined by :data:`SIGMA_NEWTON_STEPS` safeguarded
+        Newton steps. Where the branch crosses the curve more than once (a non-convex curve), the
+        first crossing from ``beta = -pi`` is taken."""
+        ex, ey = np.asarray(ex, dtype=float), np.asarray(ey, dtype=float)
+        l2 = float(length)
         beta = np.linspace(-np.pi, np.pi, SIGMA_GRID + 1)
-        g = np.asarray(self.phi(ex + l2 * np.cos(beta), ey + l2 * np.sin(beta)), dtype=float)
-        g = np.broadcast_to(g, q1a.shape + beta.shape)
+        g = np.asarray(self.phi(ex[..., None] + l2 * np.cos(beta), ey[..., None] + l2 * np.sin(beta)), dtype=float)
+        g = np.broadcast_to(g, ex.shape + beta.shape)
         if self.elbow == 1:
             cross = (g[..., :-1] > 0) & (g[..., 1:] <= 0)
         else:
@@ -118,7 +132,6 @@ class Surface:
         ghi = np.take_along_axis(g, (j + 1)[..., None], -1)[..., 0]
         with np.errstate(invalid="ignore", divide="ignore"):
             b = np.where(glo != ghi, lo + (hi - lo) * glo / (glo - ghi), 0.5 * (lo + hi))
-            ex, ey = ex[..., 0], ey[..., 0]
             for _ in range(SIGMA_NEWTON_STEPS):
                 cb, sb = np.cos(b), np.sin(b)
                 px, py = ex + l2 * cb, ey + l2 * sb
@@ -132,8 +145,7 @@ class Surface:
                 b = np.where(inside, nb, 0.5 * (lo + hi))
                 side = np.sign(self.phi(ex + l2 * np.cos(b), ey + l2 * np.sin(b))) == np.sign(glo)
                 lo, hi = np.where(side, b, lo), np.where(side, hi, b)
-        q2 = np.where(found, wrap_angle(b - q1a), np.nan)
-        return float(q2) if scalar else q2
+        return np.where(found, b, np.nan)
 
     def check_reachable(self, arm: ArmParams) -> None:
         """Raise ``ValueError`` if no configuration puts the end-effector on the surface."""
@@ -252,6 +264,13 @@ class Circle(Surface):
     def moved(self, delta: float) -> Circle:
         return Circle(self.radius + delta, self.centre, self.elbow)
 
+    def last_link_angle(self, ex, ey, length):
+        """Explicit: ``beta = atan2(e - c) + elbow acos((r^2 - |e - c|^2 - length^2) / (2 length |e - c|))``."""
+        dx, dy = ex - self.centre[0], ey - self.centre[1]
+        dist2 = dx * dx + dy * dy
+        cos_rel = (self.radius**2 - dist2 - length**2) / (2.0 * length * np.sqrt(dist2))
+        return np.arctan2(dy, dx) + self.elbow * _acos_or_nan(np.asarray(cos_rel, dtype=float))
+
     def distance(self, x, y):
         return xp.sqrt((x - self.centre[0]) ** 2 + (y - self.centre[1]) ** 2) - self.radius
 
@@ -338,6 +357,11 @@ class Wall(Surface):
 
     def moved(self, delta: float) -> Wall:
         return Wall(self.normal, self.offset + delta, self.elbow)
+
+    def last_link_angle(self, ex, ey, length):
+        nx, ny = self.normal
+        k = (self.offset - (nx * ex + ny * ey)) / length
+        return math.atan2(ny, nx) + self.elbow * _acos_or_nan(np.asarray(k, dtype=float))
 
     def distance(self, x, y):
         return self.phi(x, y)

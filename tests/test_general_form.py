@@ -1,0 +1,177 @@
+"""The paper's model and controllers for n joints (crobot_gym.model.planar): the two-link arm as an
+instance of the general form (to 1e-12), the three-link arm's physics, and every controller on a
+three-link arm pressing on a wall (two free joints), in the general form the paper states."""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import crobot_gym  # noqa: F401
+from baselines import CONTROLLERS
+from crobot_gym.model import ArmParams, Circle, ConstrainedModel, Ellipse, Wall, wrap_angle
+from crobot_gym.model.planar import PlanarArm, PlanarArmParams, PlanarConstrainedModel
+from crobot_gym.policy import ControlContext, observation_size
+
+SURFACES = {"paper": Circle.paper(), "offset_circle": Circle(0.9, (0.6, 0.3)), "table": Wall.table(1.2),
+            "ellipse": Ellipse((1.5, 1.1), (0.2, 0.1), 0.4)}  # fmt: skip
+THREE = PlanarArmParams.three_link()
+TABLE3 = Wall.table(1.5)
+
+
+def _free_states(surface, rng, size, arm=ArmParams.paper()):
+    lo, hi = surface.reachable_range(arm)
+    if hi - lo > 6:
+        return rng.uniform(-3, 3, size)
+    return rng.uniform(lo + 0.2, hi - 0.2, size)
+
+
+@pytest.mark.parametrize("name", SURFACES)
+def test_the_two_link_arm_is_an_instance_of_the_general_form(name):
+    """D, G, J, L, L', B q', B1 q1', sigma and the forward dynamics of the general form equal the
+    paper's entry-by-entry two-link model to 1e-12 (B itself is another factorisation of the
+    Coriolis torque: only B q' must agree, and it does)."""
+    surface, arm = SURFACES[name], ArmParams.paper()
+    a, b = ConstrainedModel(arm, surface), PlanarConstrainedModel(arm, surface)
+    assert (b.n, b.k, b.m) == (2, 1, 1)
+    rng = np.random.default_rng(0)
+    q1 = _free_states(surface, rng, 60)
+    q2 = a.sigma(q1)
+    assert_allclose(wrap_angle(b.sigma(q1[:, None]) - q2), 0.0, atol=1e-12)
+    q, qd = np.stack([q1, q2], -1), rng.normal(size=(60, 2))
+    ta, tb = a.terms_at(q, qd), b.terms_at(q, qd)
+    for key in ("D", "G", "J", "L", "L_dot"):
+        assert_allclose(getattr(tb, key), getattr(ta, key), atol=1e-12, err_msg=key)
+    assert_allclose(np.einsum("nij,nj->ni", tb.B, qd), np.einsum("nij,nj->ni", ta.B, qd), atol=1e-12)
+    assert_allclose(tb.B1[..., 0] * qd[:, :1], ta.B1[..., 0] * qd[:, :1], atol=1e-12)
+    u = rng.normal(size=(60, 2)) * 10
+    qdd_a, lam_a = a.forward(q1, qd[:, 0], u[:, 0], u[:, 1])
+    qdd_b, lam_b = b.forward(q1[:, None], qd[:, :1], u)
+    assert_allclose(qdd_b[:, 0], qdd_a, rtol=1e-12, atol=1e-11)
+    assert_allclose(lam_b, lam_a, rtol=1e-12, atol=1e-11)
+
+
+@pytest.mark.parametrize("params", [PlanarArmParams.from_two_link(ArmParams.paper()), THREE], ids=["n2", "n3"])
+def test_regressor_is_linear_in_the_masses_and_rotors(params):
+    arm = PlanarArm(params.__class__(params.lengths, params.masses, params.g, tuple(0.1 * (i + 1) for i in range(params.n))))
+    rng = np.random.default_rng(1)
+    q, qd, v, a = (rng.normal(size=(40, arm.n)) for _ in range(4))
+    lhs = np.einsum("nij,j->ni", arm.regressor(q, qd, v, a), arm.theta())
+    rhs = np.einsum("nij,nj->ni", arm.inertia_matrix(q), a) + np.einsum("nij,nj->ni", arm.coriolis_matrix(q, qd), v) + arm.gravity_vector(q)
+    assert_allclose(lhs, rhs, atol=1e-12)
+
+
+def test_three_link_skew_symmetry_and_gravity_from_the_potential():
+    """D' - 2B skew with D' by central differences; G the gradient of the potential (1e-6)."""
+    arm = PlanarArm(THREE)
+    rng = np.random.default_rng(2)
+    q, qd = rng.uniform(-np.pi, np.pi, (50, 3)), rng.uniform(-3, 3, (50, 3))
+    h = 1e-5
+    D_dot = (arm.inertia_matrix(q + h * qd) - arm.inertia_matrix(q - h * qd)) / (2 * h)
+    N = D_dot - 2 * arm.coriolis_matrix(q, qd)
+    assert_allclose(N + np.swapaxes(N, -1, -2), 0.0, atol=1e-6)
+    assert np.abs(N).max() > 0.1
+    G_fd = np.stack([(arm.potential_energy(q + h * e) - arm.potential_energy(q - h * e)) / (2 * h) for e in np.eye(3)], -1)
+    assert_allclose(arm.gravity_vector(q), G_fd, atol=1e-6)
+    assert np.all(np.linalg.eigvalsh(arm.inertia_matrix(q)) > 0)
+
+
+def test_three_link_reduced_model_against_the_full_dae():
+    """On the table, with two free joints: J L = 0, L = d sigma/d q1 (finite differences), and
+    the reduced q1'' and lambda equal the KKT solution of the full DAE with J' by central
+    differences of J along q' (1e-6)."""
+    model = PlanarConstrainedModel(THREE, TABLE3)
+    rng = np.random.default_rng(3)
+    q1 = np.stack([np.radians(rng.uniform(55, 80, 30)), np.radians(rng.uniform(-35, -25, 30))], -1)
+    q = model.full(q1)
+    assert np.all(np.isfinite(q))
+    J, L = model.constraint_matrices(q)
+    assert_allclose(J @ L, 0.0, atol=1e-12)
+    h = 1e-6
+    for c in range(2):
+        e = np.zeros(2)
+        e[c] = h
+        dsig = (model.sigma(q1 + e) - model.sigma(q1 - e)) / (2 * h)
+        assert_allclose(L[:, 2, c], dsig, atol=1e-6)
+    qd1, u = rng.normal(size=(30, 2)), rng.normal(size=(30, 3)) * 10
+    qdd1, lam = model.forward(q1, qd1, u)
+    for i in range(30):
+        qd = L[i] @ qd1[i]
+        t = model.terms_at(q[i], qd)
+        Jp, _ = model.constraint_matrices(q[i] + 1e-6 * qd)
+        Jm, _ = model.constraint_matrices(q[i] - 1e-6 * qd)
+        Jd = (Jp - Jm) / 2e-6
+        kkt = np.block([[t.D, -J[i].T], [J[i], np.zeros((1, 1))]])
+        sol = np.linalg.solve(kkt, np.concatenate([u[i] - t.B @ qd - t.G, -Jd @ qd]))
+        assert_allclose(sol[:2], qdd1[i], rtol=1e-6, atol=1e-6)
+        assert sol[3] == pytest.approx(lam[i], rel=1e-6, abs=1e-6)
+        assert_allclose(sol[2], (t.L @ qdd1[i] + t.L_dot @ qd1[i])[2], atol=1e-5)  # q3'' = L q1'' + L' q1'
+
+
+def _simulate(model, policy, ref, duration=2.0, dt=0.002):
+    """Closed loop on the reduced model (benchmarks/three_link.py runs the same)."""
+    from benchmarks.three_link import simulate
+
+    return simulate(model, policy, ref, duration, dt)
+
+
+def _reference(t):
+    from benchmarks.three_link import reference
+
+    return reference(t)
+
+
+# Tracking (deg) and force (N) RMS bounds from 0.5 s to 2 s, about 3x the measured values
+# (one RK4 step per 2 ms period): computed torque 0.032 deg and 0.0024 N, the regressor law
+# 7e-5 deg and 0.0023 N, adaptive VSC 2.0 deg and 3.4 N, PD + gravity 0.33 deg and 0.15 N. The
+# paper's fixed gains, held at rho_d = (3.5, 3.5, 20), chatter on the three-link wall as on the
+# two-link one, worse: the torque saturates at 150 N m and the force error is 223 N RMS (tracking
+# 7.8 deg). Its bound only says it stays on the table without blowing up.
+BOUNDS = {"computed_torque": (0.1, 0.008), "regressor_adaptive": (2e-4, 0.008), "adaptive_vsc": (6.0, 10.0),
+          "fixed_vsc": (24.0, 700.0), "pd_gravity": (1.0, 0.5)}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_every_controller_in_general_form_on_a_three_link_arm_on_a_wall(name):
+    """The baselines, unchanged, on a three-link arm (n = 3, k = 2): observations of 14, three
+    torques, gains as k x k and n x n matrices. Each holds the arm on the table and tracks the
+    two-joint reference within its bound; computed torque and the regressor law (exact nominal
+    model) track it tightly."""
+    model = PlanarConstrainedModel(THREE, TABLE3)
+    assert observation_size(3, 1) == 14
+    ctrl = CONTROLLERS[name](ControlContext(nominal=model, control_period=0.002, torque_limit=150.0))
+    errs, ferr, torques = _simulate(model, ctrl, _reference)
+    assert torques.shape[1] == 3 and np.all(np.isfinite(errs))
+    settle = 250
+    track = math.degrees(np.sqrt(np.mean(errs[settle:] ** 2)))
+    force = float(np.sqrt(np.mean(ferr[settle:] ** 2)))
+    tb, fb = BOUNDS[name]
+    assert track < tb and force < fb, (name, track, force)
+
+
+def test_controllers_refuse_an_observation_of_the_wrong_arm():
+    model = PlanarConstrainedModel(THREE, TABLE3)
+    ctrl = CONTROLLERS["adaptive_vsc"](ControlContext(nominal=model, control_period=0.002, torque_limit=150.0))
+    with pytest.raises(ValueError, match=r"shape \(14,\)"):
+        ctrl(np.zeros(9))
+
+
+@pytest.mark.parametrize("name", ["adaptive_vsc", "fixed_vsc", "computed_torque", "pd_gravity"])
+def test_the_paper_numbers_are_unchanged_when_the_controllers_get_the_general_model(name):
+    """The paper scenario, each law given the general-form nominal model instead of the two-link
+    one: every metric equal to 1e-9 (relative). regressor_adaptive is left out: the general
+    regressor adapts the masses and rotors (4 parameters for two links), the two-link one its 7
+    base parameters (length products included), so the two adapt differently by design."""
+    import gymnasium as gym
+
+    from crobot_gym.metrics import compute_metrics
+    from crobot_gym.rollout import run_episode
+
+    env = gym.make("ConstrainedArm-v0")
+    ctx = env.unwrapped.control_context
+    general = ControlContext(PlanarConstrainedModel(ctx.nominal.params, ctx.nominal.surface), ctx.control_period, ctx.torque_limit)
+    a = compute_metrics(run_episode(env, CONTROLLERS[name](ctx), seed=0))
+    b = compute_metrics(run_episode(env, CONTROLLERS[name](general), seed=0))
+    for key in ("tracking_rms_deg", "tracking_max_deg", "force_rms", "force_max", "torque_rms", "chattering", "return"):
+        assert b[key] == pytest.approx(a[key], rel=1e-9, abs=1e-12), key
