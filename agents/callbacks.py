@@ -33,13 +33,14 @@ class MetricsEvalCallback(BaseCallback):
     METRICS = ("cost", "tracking_rms_deg", "force_rms", "torque_rms", "chattering")
 
     def __init__(self, eval_freq: int, scenarios, seeds, base, scale, feature_scales, save_dir, verbose: int = 0,
-                 filter_time: float = 0.02, env_kwargs: dict | None = None, log=None):  # fmt: skip
+                 filter_time: float = 0.02, env_kwargs: dict | None = None, log=None, gate=None):  # fmt: skip
         super().__init__(verbose)
         self.log = log or (lambda line: print(line, file=sys.stderr, flush=True))
         self.eval_freq = int(eval_freq)
         self.scenarios, self.seeds = list(scenarios), list(seeds)
         self.base, self.scale, self.feature_scales = base, scale, feature_scales
         self.filter_time = filter_time
+        self.gate = gate
         self.env_kwargs = dict(env_kwargs or {})
         self.save_dir = Path(save_dir)
         self.best_cost = self._recorded_best(self.save_dir / "evaluations.csv")
@@ -72,7 +73,7 @@ class MetricsEvalCallback(BaseCallback):
         actor = MlpActor.from_sb3(self.model)
 
         def factory(context):
-            return ResidualPolicy(actor, context, self.base, self.scale, self.feature_scales, self.filter_time)
+            return ResidualPolicy(actor, context, self.base, self.scale, self.feature_scales, self.filter_time, self.gate)
 
         recs = evaluate({"policy": factory}, self.scenarios, self.seeds, env_kwargs=self.env_kwargs).records
         means = {"cost": float(np.mean([-r["return"] for r in recs]))}
@@ -93,9 +94,11 @@ class MetricsEvalCallback(BaseCallback):
             self.model.save(self.save_dir / "best_model.zip")
             actor.save(self.save_dir / "best_actor.safetensors")
         n_term = sum(bool(r["terminated"]) for r in recs)
+        from crobot_gym.evaluation.tables import force_units
+
         self.log(f"validation at {self.num_timesteps} steps: cost {means['cost']:.4g}"
                  f"{' (new best)' if best else f' (best {self.best_cost:.4g})'}, tracking {means['tracking_rms_deg']:.3g} deg, "
-                 f"force {means['force_rms']:.3g} N/m, torque {means['torque_rms']:.3g} N m, "
+                 f"force {means['force_rms']:.3g} {force_units(recs)}, torque {means['torque_rms']:.3g} N m, "
                  f"chattering {means['chattering']:.3g} N m/s, {n_term} of {len(recs)} terminated")  # fmt: skip
         return means
 

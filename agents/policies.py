@@ -114,7 +114,8 @@ def build_policy(path: str, context: ControlContext, trust_pickle: bool = False)
     """The policy stored at ``path`` for a scenario's control context (see :func:`locate`)."""
     model_zip, cfg_path = locate(path, trust_pickle)
     model, cfg = _load(str(model_zip), str(cfg_path))
-    return ResidualPolicy(model, context, cfg["base"], cfg["scale"], cfg.get("feature_scales"), cfg.get("filter_time", 0.02))
+    return ResidualPolicy(model, context, cfg["base"], cfg["scale"], cfg.get("feature_scales"), cfg.get("filter_time", 0.02),
+                          cfg.get("gate"))
 
 
 def _format_steps(steps: int) -> str:

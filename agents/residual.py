@@ -80,6 +80,55 @@ def residual_features(obs: np.ndarray, u_base: np.ndarray, residual: np.ndarray,
     return np.clip(f, -FEATURE_CLIP, FEATURE_CLIP).astype(np.float32)
 
 
+@dataclass(frozen=True)
+class ResidualGate:
+    """Gating the residual by what the base already gets right ("do no harm"): the filtered
+    residual ``r`` is applied as ``g r`` with
+
+        g = min(1, max(|e_m| / angle, |lambda - lambda_d| / force))
+
+    from the current observation. Where the base tracks within ``angle`` and holds the force
+    within ``force``, the residual shrinks in proportion (to nothing on a perfect base); where
+    either error is past its threshold, it acts in full. ``g`` is a function of the observation
+    (whose errors are among the policy's features) and acts after the filter, so the problem
+    stays Markov and ``|u - u_base| <= scale`` still holds.
+
+    Attributes:
+        angle_deg: tracking error [deg] from which the residual acts in full.
+        force: force error [unit of lambda: N/m, N on a wall] from which it acts in full.
+    """
+
+    angle_deg: float = 0.5
+    force: float = 0.5
+
+    def __post_init__(self) -> None:
+        for k in ("angle_deg", "force"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"ResidualGate.{k} must be a positive number, got {v!r}.")
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """``g`` per arm: shape ``(1,)`` for one observation, ``(N, 1)`` for a batch."""
+        obs = np.asarray(obs, float)
+        e_m = np.abs(obs[..., 0] - obs[..., 5]) / math.radians(self.angle_deg)
+        e_f = np.abs(obs[..., 4] - obs[..., 8]) / self.force
+        return np.minimum(1.0, np.maximum(e_m, e_f))[..., None]
+
+
+def as_gate(gate) -> ResidualGate | None:
+    """``None``, a :class:`ResidualGate`, or a mapping of its fields (from YAML)."""
+    if gate is None or isinstance(gate, ResidualGate):
+        return gate
+    if isinstance(gate, dict):
+        return ResidualGate(**gate)
+    raise ValueError(f"gate must be a mapping {{angle_deg: ..., force: ...}} or None, got {gate!r}.")
+
+
+def gated(gate: ResidualGate | None, obs, r: np.ndarray) -> np.ndarray:
+    """The residual torque applied: ``r``, or ``g r`` with a gate."""
+    return r if gate is None else gate(obs) * r
+
+
 class ResidualFilter:
     """The residual torque's first-order filter (see the module docstring), for one arm
     (``r`` of shape ``(2,)``) or a batch (``(N, 2)``, set by the first call's actions)."""
@@ -138,13 +187,16 @@ class ResidualWrapper(gym.Wrapper):
         base: name of the base controller (``adaptive_vsc``, ``computed_torque``...) or ``None``.
         scale: residual torque bound [N m], a number or one per joint, at most :data:`MAX_SCALE`.
         feature_scales: :class:`FeatureScales` (a mapping of its fields from YAML).
+        gate: :class:`ResidualGate` (or a mapping of its fields), or None: the residual always in full.
 
-    ``info`` gains ``base_torque`` and ``residual_torque``; the reward is the env's.
+    ``info`` gains ``base_torque`` and ``residual_torque`` (what is applied, after the gate); the
+    reward is the env's.
     """
 
     def __init__(self, env: gym.Env, base: str | None = "adaptive_vsc", scale=20.0, feature_scales=None,
-                 filter_time: float = 0.02):  # fmt: skip
+                 filter_time: float = 0.02, gate=None):  # fmt: skip
         super().__init__(env)
+        self.gate = as_gate(gate)
         self.base_name = base
         self.scale = _check_scale(scale)
         fs = feature_scales or FeatureScales()
@@ -155,22 +207,25 @@ class ResidualWrapper(gym.Wrapper):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(len(FEATURE_NAMES),), dtype=np.float32)
         self._u_base = np.zeros(2)
+        self._obs = None
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
         self.base.reset()
         self.filter.reset()
         self._u_base = np.asarray(self.base(obs), dtype=np.float64)
+        self._obs = obs
         return self._features(obs), info
 
     def _features(self, obs):
         return residual_features(obs, self._u_base, self.filter.r, self.scale, self.feature_scales)
 
     def step(self, action):
-        r = self.filter(action)
+        r = gated(self.gate, self._obs, self.filter(action))
         obs, reward, terminated, truncated, info = self.env.step(self._u_base + r)
         info["base_torque"], info["residual_torque"] = self._u_base, r.copy()
         self._u_base = np.asarray(self.base(obs), dtype=np.float64)
+        self._obs = obs
         return self._features(obs), reward, terminated, truncated, info
 
 
@@ -182,7 +237,7 @@ class ResidualPolicy:
     Args:
         model: anything with SB3's ``predict(obs, deterministic=True)``.
         context: the scenario's control context (the base is built from its nominal model).
-        base, scale, feature_scales: as the :class:`ResidualWrapper` it was trained in.
+        base, scale, feature_scales, filter_time, gate: as the :class:`ResidualWrapper` it was trained in.
 
     Signals: ``residual_torque`` and the base's own signals.
     """
@@ -190,8 +245,9 @@ class ResidualPolicy:
     batched = True
 
     def __init__(self, model, context: ControlContext, base: str | None, scale, feature_scales=None,
-                 filter_time: float = 0.02):  # fmt: skip
+                 filter_time: float = 0.02, gate=None):  # fmt: skip
         self.model = model
+        self.gate = as_gate(gate)
         self.base = make_base(base, context)
         self.scale = _check_scale(scale)
         fs = feature_scales or FeatureScales()
@@ -208,6 +264,6 @@ class ResidualPolicy:
         u_base = np.asarray(self.base(obs), dtype=np.float64)
         feats = residual_features(obs, u_base, self.filter.r, self.scale, self.feature_scales)
         action, _ = self.model.predict(feats, deterministic=True)
-        r = self.filter(action)
+        r = gated(self.gate, obs, self.filter(action))
         self.signals = {**getattr(self.base, "signals", {}), "residual_torque": r.copy()}
         return u_base + r

@@ -61,6 +61,20 @@ def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict:
     return copy.deepcopy(data[env_id])
 
 
+def parse_gate(text: str) -> dict | None:
+    """``"0.5,0.5"`` -> ``{"angle_deg": 0.5, "force": 0.5}`` (``"none"`` -> None); bad input raises ``ValueError``."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        angle, force = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"--gate takes DEG,FORCE (two positive numbers, e.g. 0.5,0.5) or none, got {text!r}.") from None
+    from agents.residual import ResidualGate
+
+    ResidualGate(angle, force)  # validates
+    return {"angle_deg": angle, "force": force}
+
+
 def wrapper_kwargs(hp: dict) -> dict:
     """The kwargs of the ResidualWrapper entry of ``env_wrapper``."""
     wrappers = hp.get("env_wrapper") or []
@@ -85,6 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm (default: ppo)")
     p.add_argument("--base", default=None, help="base controller (a baseline name, or 'none' for plain RL); default: the YAML's")
     p.add_argument("--scale", type=float, default=None, help="residual torque bound [N m]; default: the YAML's")
+    p.add_argument("--gate", metavar="DEG,FORCE", default=None,
+                   help="gate the residual by the base's errors (agents.residual.ResidualGate): in full from a "
+                   "tracking error of DEG degrees or a force error of FORCE, shrunk in proportion below; "
+                   "'none' for no gate; default: the YAML's (none)")
     p.add_argument("--scenario", default=None, help="training scenario or family (default: the YAML's, 'train')")
     p.add_argument("--timesteps", type=int, default=None, help="total environment steps (default: the YAML's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run: the networks' initialisation and the training "
@@ -156,6 +174,8 @@ def _resolve(args) -> dict:
         wk["base"] = None if args.base == "none" else args.base
     if args.scale is not None:
         wk["scale"] = args.scale
+    if args.gate is not None:
+        wk["gate"] = parse_gate(args.gate)
     env_kwargs = dict(hp.get("env_kwargs") or {})
     if args.scenario is not None:
         env_kwargs["scenario"] = args.scenario
@@ -168,7 +188,7 @@ def _resolve(args) -> dict:
         "timesteps": int(args.timesteps if args.timesteps is not None else hp["n_timesteps"]),
         "n_envs": int(args.n_envs or hp.get("n_envs", 1)), "policy": hp.get("policy", "MlpPolicy"),
         "env_kwargs": env_kwargs, "wrapper": {"base": base, "scale": wk.get("scale", 20.0), "feature_scales": wk.get("feature_scales"),
-                    "filter_time": wk.get("filter_time", 0.02)},
+                    "filter_time": wk.get("filter_time", 0.02), "gate": wk.get("gate")},
         "normalize": hp.get("normalize", False), "algo_kwargs": algo_kwargs,
         "eval_freq": args.eval_freq, "checkpoint_freq": args.checkpoint_freq, "vec": args.vec,
     }  # fmt: skip
@@ -319,7 +339,7 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
                            save_replay_buffer=cfg["algo"] != "ppo", save_vecnormalize=bool(cfg["normalize"])),
         MetricsEvalCallback(cfg["eval_freq"], val_scenarios, VALIDATION_SEEDS, cfg["wrapper"]["base"],
                             cfg["wrapper"]["scale"], cfg["wrapper"]["feature_scales"], run, verbose=verbose,
-                            filter_time=cfg["wrapper"].get("filter_time", 0.02),
+                            filter_time=cfg["wrapper"].get("filter_time", 0.02), gate=cfg["wrapper"].get("gate"),
                             env_kwargs={k: v for k, v in cfg["env_kwargs"].items() if k != "scenario"}, log=log),
     ])  # fmt: skip
     t0 = time.perf_counter()

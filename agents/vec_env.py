@@ -24,6 +24,8 @@ from agents.residual import (
     FeatureScales,
     ResidualFilter,
     _check_scale,
+    as_gate,
+    gated,
     make_base,
     residual_features,
 )
@@ -113,12 +115,12 @@ class ResidualVecEnv(_BatchedVecEnv):
     Args:
         num_envs: number of arms.
         seed: seed of the first reset (sub-env ``i`` gets ``seed + i``).
-        base, scale, feature_scales, filter_time: as :class:`~agents.residual.ResidualWrapper`.
+        base, scale, feature_scales, filter_time, gate: as :class:`~agents.residual.ResidualWrapper`.
         **env_kwargs: the env's keyword arguments (``scenario``, ``duration``...).
     """
 
     def __init__(self, num_envs: int, seed: int | None = None, base: str | None = "adaptive_vsc", scale=20.0,
-                 feature_scales=None, filter_time: float = 0.02, **env_kwargs):  # fmt: skip
+                 feature_scales=None, filter_time: float = 0.02, gate=None, **env_kwargs):  # fmt: skip
         obs_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(len(FEATURE_NAMES),), dtype=np.float32)
         act_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         super().__init__(num_envs, seed, env_kwargs, obs_space, act_space)
@@ -129,7 +131,9 @@ class ResidualVecEnv(_BatchedVecEnv):
         ctx = self.venv.control_context
         self.base = make_base(base, ctx)
         self.filter = ResidualFilter(self.scale, float(filter_time), ctx.control_period)
+        self.gate = as_gate(gate)
         self._u_base = np.zeros((num_envs, 2))
+        self._obs = None
 
     def _features(self, obs, u_base):
         return residual_features(obs, u_base, self.filter.r, self.scale, self.feature_scales)
@@ -140,11 +144,13 @@ class ResidualVecEnv(_BatchedVecEnv):
         self.filter.reset()
         self.filter.r = np.zeros((self.num_envs, 2))
         self._u_base = np.asarray(self.base(obs), dtype=np.float64)
+        self._obs = obs
         return self._features(obs, self._u_base)
 
     def step_wait(self):
-        r = self.filter(self._actions.reshape(self.num_envs, 2))
+        r = gated(self.gate, self._obs, self.filter(self._actions.reshape(self.num_envs, 2)))
         obs, reward, terminated, truncated, infos = self.venv.step(self._u_base + r)
+        self._obs = obs
         done = terminated | truncated
         if not done.any():
             self._u_base = np.asarray(self.base(obs), dtype=np.float64)

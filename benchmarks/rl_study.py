@@ -51,7 +51,10 @@ def seed_runs(cfg: dict, method: str) -> list[Path]:
     from agents.train import parse_seeds
 
     folder = Path(cfg["runs"]) / method
-    return [folder / f"seed_{s}" for s in parse_seeds(str(cfg["seeds"])) if (folder / f"seed_{s}" / "best_actor.safetensors").is_file()]
+    # finished seeds only (final_actor is written when training ends): a seed still training has
+    # a best_actor already, from a validation halfway
+    return [folder / f"seed_{s}" for s in parse_seeds(str(cfg["seeds"]))
+            if (folder / f"seed_{s}" / "best_actor.safetensors").is_file() and (folder / f"seed_{s}" / "final_actor.safetensors").is_file()]
 
 
 def wall_time(run: Path) -> float:

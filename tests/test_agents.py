@@ -494,3 +494,54 @@ def test_the_residual_wrapper_applies_base_plus_the_filtered_residual():
         np.testing.assert_allclose(info["residual_torque"], r, rtol=1e-12)
         np.testing.assert_allclose(info["base_torque"], u_base, rtol=1e-12)
         np.testing.assert_allclose(info["torque_command"], u_base + r, rtol=1e-12)  # base plus residual, not minus
+
+
+def test_the_gate_shrinks_the_residual_where_the_base_is_right():
+    """ResidualGate: g = min(1, max(|e_m| / angle, |e_lambda| / force)); zero errors apply no
+    residual at all (the base's torque exactly), errors past a threshold the residual in full,
+    and the bound |u - u_base| <= scale holds through the gate."""
+    from agents.residual import ResidualGate, ResidualPolicy
+
+    gate = ResidualGate(angle_deg=0.5, force=0.5)
+    obs = np.zeros((4, 9))
+    obs[:, 8] = 10.0
+    obs[:, 4] = [10.0, 10.0, 10.25, 12.0]  # force errors 0, 0, 0.25, 2
+    obs[:, 0] = [0.0, np.radians(0.25), 0.0, 0.0]  # tracking errors 0, 0.25 deg, 0, 0
+    assert gate(obs)[:, 0].tolist() == pytest.approx([0.0, 0.5, 0.5, 1.0])
+    for bad in ({"angle_deg": 0.0}, {"force": -1.0}, {"angle_deg": float("nan")}, {"force": True}):
+        with pytest.raises(ValueError, match="ResidualGate"):
+            ResidualGate(**bad)
+
+    class Full:  # a policy that always asks for the full residual
+        def predict(self, feats, deterministic=True):
+            return np.ones(np.shape(feats)[:-1] + (2,)), None
+
+    env = gym.make("ConstrainedArm-v0")
+    ctx = env.unwrapped.control_context
+    o, _ = env.reset(seed=0)
+    pol = ResidualPolicy(Full(), ctx, "computed_torque", 20.0, filter_time=0.0, gate={"angle_deg": 0.5, "force": 0.5})
+    base = CONTROLLERS["computed_torque"](ctx)
+    on_ref = o.copy()
+    on_ref[4] = on_ref[8]  # no force error, no tracking error: the base alone
+    np.testing.assert_array_equal(pol(on_ref), base(on_ref))
+    far = o.copy()
+    far[0] += np.radians(5.0)
+    base.reset()
+    assert np.abs(pol(far) - base(far)).max() == pytest.approx(20.0)
+
+
+def test_crobot_train_records_the_gate_and_evaluation_applies_it(tmp_path, capsys):
+    from agents.train import main as train_main
+
+    assert train_main(["--gate", "0.5", "--out", str(tmp_path / "x")]) == 2
+    assert "--gate takes DEG,FORCE" in capsys.readouterr().err
+    run = tmp_path / "g"
+    assert train_main(["--algo", "ppo", "--timesteps", "1024", "--n-envs", "2", "--gate", "0.5,0.5", "--eval-freq", "100000",
+                       "--out", str(run), "--no-progress", "--scenario", "paper"]) == 0  # fmt: skip
+    import yaml
+
+    assert yaml.safe_load((run / "residual.yml").read_text())["gate"] == {"angle_deg": 0.5, "force": 0.5}
+    from agents.policies import build_policy
+
+    env = gym.make("ConstrainedArm-v0")
+    assert build_policy(str(run), env.unwrapped.control_context).gate.angle_deg == 0.5

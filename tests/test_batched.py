@@ -39,17 +39,18 @@ def test_batched_controller_equals_one_controller_per_arm(name):
             batched(obs[:3])
 
 
-@pytest.mark.parametrize("scenario, base, bound", [
-    ("train", "adaptive_vsc", 0.3), ("train", "regressor_adaptive", 0.3), ("train", None, 0.3),
-    ("paper", "adaptive_vsc", 0.3), ("paper", "computed_torque", 0.03),  # computed torque tracks to 0.01 deg
+@pytest.mark.parametrize("scenario, base, bound, gate", [
+    ("train", "adaptive_vsc", 0.3, None), ("train", "regressor_adaptive", 0.3, None), ("train", None, 0.3, None),
+    ("paper", "adaptive_vsc", 0.3, None), ("paper", "computed_torque", 0.03, None),  # computed torque tracks to 0.01 deg
+    ("train", "regressor_adaptive", 0.3, {"angle_deg": 0.05, "force": 0.5}),  # the gate shrinks the residual, as in the wrapper
 ])  # fmt: skip
-def test_residual_vec_env_equals_dummy_vec_env_of_wrappers(scenario, base, bound):
+def test_residual_vec_env_equals_dummy_vec_env_of_wrappers(scenario, base, bound, gate):
     """Features, rewards, dones, terminal observations and TimeLimit flags step for step, through
     terminations (a tight tracking bound, full random residuals on half the arms) and truncations
     (0.06 s episodes, small residuals on the other half)."""
     n = 8
     kw = dict(scenario=scenario, duration=0.06, max_tracking_error=np.radians(bound))
-    wk = dict(base=base, scale=20.0, filter_time=0.02)
+    wk = dict(base=base, scale=20.0, filter_time=0.02, gate=gate)
     d = make_vec_env("ConstrainedArm-v0", n_envs=n, seed=3, env_kwargs=kw, wrapper_class=ResidualWrapper, wrapper_kwargs=wk)
     b = ResidualVecEnv(n, seed=3, **wk, **kw)
     np.testing.assert_allclose(b.reset(), d.reset(), atol=1e-6, rtol=0)  # float32 features: 1e-6 is their rounding
