@@ -11,7 +11,7 @@ import pytest
 import crobot_gym  # noqa: F401
 from baselines import CONTROLLERS
 from crobot_gym.metrics import compute_metrics
-from crobot_gym.model import ArmParams, Circle, ConstrainedModel
+from crobot_gym.model import ArmParams, Circle, ConstrainedModel, Wall
 from crobot_gym.rollout import run_episode
 
 mujoco = pytest.importorskip("mujoco")
@@ -320,3 +320,42 @@ def test_other_surfaces_are_refused_by_mujoco_with_a_clear_error():
 
     with pytest.raises(ValueError, match="circles and walls"):
         gym.make("ConstrainedArm-v0", backend="mujoco", surface=Ellipse(axes=(1.5, 1.2)))
+
+
+@pytest.mark.parametrize("surface_model", ["bilateral", "contact"])
+def test_three_link_mjcf_is_the_general_model(surface_model):
+    """build_planar_mjcf for the three-link arm on the table: MuJoCo's mass matrix is the general
+    model's D (1e-8: the point masses' 1e-9 inertia), its bias force is B q' + G (1e-9), and, on
+    the bilateral wall, its constrained accelerations and lambda are the reduced model's within 2%
+    and 5% (measured 1.4% and 3.2%: the 1e-3 kg slider and the soft constraint, the errors the
+    two-link wall has too, see test_baselines_give_the_same_metrics_on_the_mujoco_wall)."""
+    from crobot_gym.envs.mujoco_backend import build_planar_mjcf
+    from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
+
+    model = PlanarConstrainedModel(PlanarArmParams.three_link(), Wall.table(1.5))
+    m = mujoco.MjModel.from_xml_string(build_planar_mjcf(model, surface_model, MujocoParams(), 150.0))
+    d = mujoco.MjData(m)
+    q1, qd1, u = np.radians([60.0, -28.0]), np.array([0.3, -0.2]), np.array([5.0, -3.0, 2.0])
+    q = model.full(q1)
+    J, L = model.constraint_matrices(q)
+    qd = L @ qd1
+    d.qpos[:3], d.qvel[:3], d.ctrl[:] = q, qd, u
+    if surface_model == "bilateral":  # the slider where the end-effector is, moving with it
+        assert m.nv == 4
+        d.qpos[3] = model.arm.forward_kinematics(q)[0]
+        d.qvel[3] = (model.arm.ee_jacobian(q) @ qd)[0]
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    t = model.terms_at(q, qd)
+    np.testing.assert_allclose(M[:3, :3], t.D, atol=1e-8)
+    np.testing.assert_allclose(d.qfrc_bias[:3], t.B @ qd + t.G, atol=1e-9)
+    if surface_model == "bilateral":
+        qdd1, lam = model.forward(q1, qd1, u)
+        qdd = t.L @ qdd1 + t.L_dot @ qd1
+        assert np.abs(d.qacc[:3] - qdd).max() <= 0.02 * np.abs(qdd).max()
+        Jv = J.ravel()
+        assert Jv @ d.qfrc_constraint[:3] / (Jv @ Jv) == pytest.approx(lam, rel=0.05)
+    for _ in range(200):
+        mujoco.mj_step(m, d)
+    assert _no_warnings(d)
