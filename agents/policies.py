@@ -154,7 +154,16 @@ def residual_computed_torque(context: ControlContext) -> ResidualPolicy:
     return build_policy(str(SHIPPED_DIR / "residual_computed_torque"), context)
 
 
+def residual_wall_adaptive_vsc(context: ControlContext) -> ResidualPolicy:
+    """Shipped: residual PPO on ``adaptive_vsc``, trained on the wall task's ``train`` family."""
+    return build_policy(str(SHIPPED_DIR / "residual_wall_adaptive_vsc"), context)
+
+
 residual_adaptive_vsc.rank, residual_computed_torque.rank = 10, 11  # after the baselines (5 of them)
+residual_wall_adaptive_vsc.rank = 12
+# the tasks each was trained for: crobot-eval's default rows of a task are the policies made for it
+residual_adaptive_vsc.tasks = residual_computed_torque.tasks = ("circle",)
+residual_wall_adaptive_vsc.tasks = ("wall",)
 #: What a shipped policy needs beyond the core install: safetensors to read its weights (no torch).
 SHIPPED_REQUIRES = {"safetensors": 'pip install -e ".[policies]" in the crobot-gym folder'}
-residual_adaptive_vsc.requires = residual_computed_torque.requires = SHIPPED_REQUIRES
+residual_adaptive_vsc.requires = residual_computed_torque.requires = residual_wall_adaptive_vsc.requires = SHIPPED_REQUIRES

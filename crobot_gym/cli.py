@@ -249,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
         print_list()
         return 0
     skipped: dict[str, str] = {}
-    controllers = args.controller or ([] if args.policy else default_policies(skipped))
+    controllers = args.controller or ([] if args.policy else default_policies(skipped, args.task))
     by_reason: dict[str, list[str]] = {}
     for name, why in skipped.items():  # one line per reason: "the shipped policies need safetensors (...)"
         by_reason.setdefault(why, []).append(name)

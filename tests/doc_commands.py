@@ -55,7 +55,7 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("never", r"--ray auto", "needs a running Ray cluster to join"),
     ("slow", r"--ray ", "starts a Ray cluster"),
     ("slow", r"--scenario all", "the whole suite: 10-20 s"),
-    ("slow", r"-t circle -t offset_circle -t wall", "1 050 episodes: about 40 s"),
+    ("slow", r"-t circle -t offset_circle -t wall", "1 200 episodes: about 45 s"),
     ("slow", r"-b mujoco", "MuJoCo episodes: about 15 s"),
 )
 

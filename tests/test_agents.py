@@ -212,7 +212,7 @@ def test_a_policy_row_never_takes_a_shipped_name_unless_it_is_the_shipped_file(t
     assert names == {"residual_adaptive_vsc/best_actor", "residual_adaptive_vsc/best_actor#2"}
 
 
-SHIPPED = ["residual_adaptive_vsc", "residual_computed_torque"]
+SHIPPED = ["residual_adaptive_vsc", "residual_computed_torque", "residual_wall_adaptive_vsc"]
 
 
 @pytest.mark.parametrize("name", SHIPPED)

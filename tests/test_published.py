@@ -130,7 +130,7 @@ def test_task_family_tables_reproduce():
     doc = ROOT / "docs" / "tasks.md"
     header, _ = _table_after(doc, "### Episode cost")
     names = header[1:]
-    assert len(names) == 7
+    assert len(names) == 8
     baselines = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
     recs = evaluate(names, ["wall:paper", "offset_circle:paper"], range(10)).records
     recs += evaluate(baselines, ["wall:test_hard"], range(10)).records
@@ -148,4 +148,4 @@ def test_task_family_tables_reproduce():
                 assert _close(row[metric], mean), (marker, cells[0], name, row[metric], mean)
                 assert ci is not None and _close(row[metric + "_ci95"], ci), (marker, cells[0], name, row[metric + "_ci95"], ci)
                 checked += 1
-    assert checked == 3 * (2 * 7 + 5)
+    assert checked == 3 * (2 * 8 + 5)

@@ -134,3 +134,14 @@ def test_crobot_eval_runs_the_tasks(tmp_path, capsys):
     main(["--list"])
     listed = capsys.readouterr().out
     assert "ConstrainedArmWall-v0" in listed and "tasks (--task NAME" in listed
+
+
+def test_default_rows_of_a_task_are_the_baselines_and_the_policies_made_for_it():
+    from crobot_gym.evaluation import default_policies
+
+    circle, wall = default_policies(), default_policies(tasks=["wall"])
+    baselines = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
+    assert circle == baselines + ["residual_adaptive_vsc", "residual_computed_torque"]
+    assert wall == baselines + ["residual_wall_adaptive_vsc"]
+    assert default_policies(tasks=["offset_circle"]) == baselines
+    assert default_policies(tasks=["circle", "wall"]) == circle + ["residual_wall_adaptive_vsc"]

@@ -11,6 +11,10 @@ line for ``crobot-eval --list``; the first line of its docstring otherwise). A t
 ``requires``, maps the modules the policy needs beyond the core install to how to install them
 (``{"safetensors": 'pip install -e ".[policies]" in the crobot-gym folder'}``): a policy whose modules are missing
 is left out of :func:`default_policies`, and :func:`missing_requirements` says what to install.
+A fourth, ``tasks``, names the tasks of :mod:`crobot_gym.tasks` a trained policy was made for
+(``("wall",)``): :func:`default_policies` of other tasks leave it out (it is still evaluated when
+named). Without it a policy belongs to every task (the scripted baselines) or, for the shipped
+residual policies trained before the task family, to the paper's circle.
 """
 
 from __future__ import annotations
@@ -63,10 +67,13 @@ def missing_requirements(factory: PolicyFactory) -> dict[str, str]:
     return {mod: hint for mod, hint in needs.items() if importlib.util.find_spec(mod) is None}
 
 
-def default_policies(skipped: dict[str, str] | None = None) -> list[str]:
+def default_policies(skipped: dict[str, str] | None = None, tasks=None) -> list[str]:
     """Every registered policy that can run here, ordered by the factories' ``rank`` (then by
     name). Policies that do not load, or whose ``requires`` are missing, are left out; pass a
-    dict as ``skipped`` to receive ``{name: why}`` for them."""
+    dict as ``skipped`` to receive ``{name: why}`` for them. ``tasks`` (names of
+    :mod:`crobot_gym.tasks`, default the paper's circle): policies made for other tasks only
+    (their factory's ``tasks``) are left out too."""
+    wanted = set(tasks or ["circle"])
     ranked = []
     for name in list_policies():
         try:
@@ -75,6 +82,9 @@ def default_policies(skipped: dict[str, str] | None = None) -> list[str]:
             if skipped is not None:
                 skipped[name] = f"does not load ({type(exc).__name__}: {exc})"
             continue
+        made_for = getattr(factory, "tasks", None)
+        if made_for is not None and not wanted & set(made_for):
+            continue  # made for other tasks: not a default row here (nor worth a "left out" line)
         missing = missing_requirements(factory)
         if missing:
             if skipped is not None:
