@@ -175,9 +175,11 @@ _cli_args = st.lists(
 ).map(lambda pairs: [x for p in pairs for x in p] + (["--duration", "0.02"] if not any(p[0] == "--duration" for p in pairs) else []))
 
 
-def make_tests(max_examples: int):
-    """The three fuzz tests, with ``max_examples`` cases each (env cases count as episodes)."""
-    common = settings(max_examples=max_examples, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+def make_tests(max_examples: int, derandomize: bool = False):
+    """The three fuzz tests, with ``max_examples`` cases each (env cases count as episodes).
+    ``derandomize``: the same cases every run (the test suite's subset), else new ones each run."""
+    common = settings(max_examples=max_examples, deadline=None, suppress_health_check=list(HealthCheck), database=None,
+                      derandomize=derandomize)
 
     @common
     @given(_env_kwargs, st.lists(_action, min_size=1, max_size=6), st.integers(0, 2**31))
@@ -189,7 +191,8 @@ def make_tests(max_examples: int):
     def fuzz_yaml(changes):
         run_yaml_case(changes)
 
-    @settings(max_examples=max(1, max_examples // 20), deadline=None, suppress_health_check=list(HealthCheck), database=None)
+    @settings(max_examples=max(1, max_examples // 20), deadline=None, suppress_health_check=list(HealthCheck), database=None,
+              derandomize=derandomize)
     @given(_cli_args)
     def fuzz_cli(args):
         run_cli_case(args)
