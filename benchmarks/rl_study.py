@@ -93,6 +93,44 @@ def evaluate_all(cfg: dict, methods: dict[str, list[Path]]):
     return records, groups, tasks
 
 
+def harm_table(records: list[dict], groups: dict, cfg: dict, tasks: list[str]) -> str:
+    """The "do no harm" check of each residual method against its own base, task by task
+    (every test member and the paper scenario): the mean episode cost of both, the paired
+    difference (method - base, the same episode seeds, every training seed) with its 95%
+    Student-t interval, whether the method is worse (the whole interval above 0), the best
+    scripted baseline there (mean ± 95% CI over its episodes) and whether the method is within
+    that interval or below it, and the force error RMS of method and base."""
+    from crobot_gym.evaluation import confidence_halfwidth
+
+    cost = {(r["controller"], r["scenario"], r["seed"]): -r["return"] for r in records}
+    force = {(r["controller"], r["scenario"], r["seed"]): r["force_rms"] for r in records}
+    rows = ["| method | task | base | method cost | base cost | method - base [95% CI] | worse? | best scripted (cost ± CI) "
+            "| vs best | force RMS, method / base |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for method, args in cfg["methods"].items():
+        base = base_of(args)
+        if base is None or not groups.get(method):
+            continue
+        for task in tasks:
+            pairs = [(name, seed) for name in groups[method] for (c, sc, seed) in cost if c == name and sc == task and (base, task, seed) in cost]
+            if not pairs:
+                continue
+            m = np.array([cost[(n, task, e)] for n, e in pairs])
+            b = np.array([cost[(base, task, e)] for _, e in pairs])
+            d = m - b
+            hw = confidence_halfwidth(d)
+            best_name, best_mean, best_hw = None, np.inf, 0.0
+            for bl in cfg["baselines"]:
+                vals = np.array([v for (c, sc, _), v in cost.items() if c == bl and sc == task])
+                if len(vals) and vals.mean() < best_mean:
+                    best_name, best_mean, best_hw = bl, vals.mean(), confidence_halfwidth(vals)
+            verdict = "better" if m.mean() < best_mean - best_hw else "within" if m.mean() <= best_mean + best_hw else "worse"
+            fm = np.mean([force[(n, task, e)] for n, e in pairs])
+            fb = np.mean([force[(base, task, e)] for _, e in pairs])
+            rows.append(f"| {method} | {task} | {base} | {m.mean():.4g} | {b.mean():.4g} | {d.mean():+.3g} [{d.mean() - hw:+.3g}, {d.mean() + hw:+.3g}] "
+                        f"| {'**yes**' if d.mean() - hw > 0 else 'no'} | {best_name} {best_mean:.4g} ± {best_hw:.3g} | {verdict} | {fm:.3g} / {fb:.3g} |")  # fmt: skip
+    return "\n".join(rows)
+
+
 def learning_curves(runs: list[Path]) -> tuple[np.ndarray, list[np.ndarray]]:
     """The validation cost of each seed on the steps all seeds share."""
     tables = []
@@ -231,11 +269,17 @@ def main(argv=None) -> int:
             sections.append(f"### Probability of improvement ({label})\n\n{improvement_table(probs)}\n")
         if label == "test family":
             paths = figures(out, mats, est, {k: v for k, v in probs.items() if k[1] == base_of(cfg["methods"].get(k[0], ""))}, methods, cfg, args.reps)
+    harm = harm_table(records, groups, cfg, [t for t in tasks if t.startswith("test_")] + [t for t in tasks if t == "paper"])
+    if harm.count("\n") > 1:
+        sections.append("## Do no harm: each residual against its own base, task by task\n\n" + harm + "\n\n"
+                        "*worse?*: the paired interval of method - base lies above 0. *vs best*: the method's mean "
+                        "below the best scripted baseline's interval (better), inside it (within) or above it (worse).\n")  # fmt: skip
     times = [f"| {m} | {len(r)} | {np.median([wall_time(x) for x in r]):.0f} | " + ", ".join(f"{wall_time(x):.0f}" for x in r) + " |"
              for m, r in methods.items()]  # fmt: skip
     if times:
         sections.append("## Training wall time\n\n| method | seeds | median [s] | each seed [s] |\n|---|---|---|---|\n"
-                        + "\n".join(times) + "\n")  # fmt: skip
+                        + "\n".join(times) + "\n\nEach seed's run on this 2-core machine, beside the other seeds of its sweep "
+                        "(two at a time) and whatever else ran: the times follow the machine's load more than the method.\n")  # fmt: skip
     if absent:
         sections.append(f"Not trained yet: {', '.join(absent)}.\n")
     sections += [f"![{pth.stem}](figures/{pth.name})\n" for pth in paths]

@@ -33,6 +33,7 @@ PAGES = ("README.md", *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "docs").
 #: ``never``: not runnable unattended (a server, a GUI); ``slow``: minutes (``--run slow``);
 #: ``fast``: runs in the tests.
 RULES: tuple[tuple[str, str, str], ...] = (
+    ("never", r"crobot-train \.\.\.", "a template (the arguments are in benchmarks/rl_study.yml), not a command"),
     ("setup", r"^python3 -m venv", "installs: the README's one-liners, run in a fresh clone"),
     ("install", r"^pip install", "one step of an install (the README's one-liners install everything)"),
     ("never", r"^tensorboard ", "a server that runs until stopped"),
@@ -46,6 +47,7 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("slow", r"benchmarks/learning_curves\.py", "needs the runs of the slow training commands"),
     ("slow", r"benchmarks/speed\.py", "about 7 minutes of timing"),
     ("never", r"benchmarks/rl_study\.py --train", "the study itself: hours of training (tests/test_aggregate.py runs a tiny one)"),
+    ("never", r"benchmarks/rl_study\.py$", "evaluates the study's trained runs (runs/study, not in the repository) and rewrites docs/rl-study.md"),
     ("slow", r"benchmarks/adaptive_sensitivity\.py", "about 25 s of episodes"),
     ("slow", r"benchmarks/three_link\.py", "about 18 s of the general-form model"),
     ("slow", r"tests/fuzz\.py --episodes 10000", "about 70 s of fuzzing"),
