@@ -84,18 +84,27 @@ def test_residual_rl_test_family_tables_reproduce_for_the_shipped_policies():
 
     doc = ROOT / "docs" / "residual-rl.md"
     rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(list(SHIPPED), ["test"], range(10)).records)}
+    assert _check_mean_ci_tables(doc, rows, SHIPPED) == 3 * 4 * 2
+
+
+def _check_mean_ci_tables(doc: Path, rows: dict, names) -> int:
+    """Every ``mean ± CI`` cell of ``names`` in the doc's cost, tracking and force tables that
+    ``rows`` (summaries by scenario and controller) re-measured, compared to its printed digits;
+    returns how many were checked."""
     checked = 0
     for marker, metric in (("### Episode cost", "cost"), ("### Tracking error RMS", "tracking_rms_deg"),
                            ("### Force error RMS", "force_rms")):  # fmt: skip
         header, table = _table_after(doc, marker)
         for cells in table:
-            for name in SHIPPED:
+            for name in names:
+                row = rows.get((cells[0], name))
+                if row is None:
+                    continue
                 mean, ci = _mean_ci(cells[header.index(name)])
-                row = rows[(cells[0], name)]
                 assert _close(row[metric], mean), (marker, cells[0], name, row[metric], mean)
                 assert ci is not None and _close(row[metric + "_ci95"], ci), (marker, cells[0], name, row[metric + "_ci95"], ci)
                 checked += 1
-    assert checked == 3 * 4 * 2
+    return checked
 
 
 MUJOCO_COLUMNS = {"tracking_rms_deg": "tracking_rms_deg", "tracking_final_deg": "tracking_final_deg",
@@ -135,17 +144,4 @@ def test_task_family_tables_reproduce():
     recs = evaluate(names, ["wall:paper", "offset_circle:paper"], range(10)).records
     recs += evaluate(baselines, ["wall:test_hard"], range(10)).records
     rows = {(r["scenario"], r["controller"]): r for r in summarize(recs)}
-    checked = 0
-    for marker, metric in (("### Episode cost", "cost"), ("### Tracking error RMS", "tracking_rms_deg"),
-                           ("### Force error RMS", "force_rms")):  # fmt: skip
-        header, table = _table_after(doc, marker)
-        for cells in table:
-            for name in names:
-                row = rows.get((cells[0], name))
-                if row is None:
-                    continue
-                mean, ci = _mean_ci(cells[header.index(name)])
-                assert _close(row[metric], mean), (marker, cells[0], name, row[metric], mean)
-                assert ci is not None and _close(row[metric + "_ci95"], ci), (marker, cells[0], name, row[metric + "_ci95"], ci)
-                checked += 1
-    assert checked == 3 * (2 * 8 + 5)
+    assert _check_mean_ci_tables(doc, rows, names) == 3 * (2 * 8 + 5)
