@@ -8,6 +8,7 @@ internal signals after the last call (for logging and figures).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol, runtime_checkable
 
@@ -43,9 +44,16 @@ def split_observation(obs: np.ndarray, n: int = 2, m: int = 1) -> Observation:
     :func:`observation_size`, 9 for the paper's arm), into its named parts (each of shape
     ``(..., part)``), in the order of :class:`Observation`."""
     o = np.asarray(obs, dtype=float)
+    return Observation(*(o[..., s] for s in _parts(n, m)))
+
+
+@functools.lru_cache(maxsize=None)
+def _parts(n: int, m: int) -> tuple[slice, ...]:
+    """The slices of :class:`Observation`'s parts (computed once per arm shape: a controller
+    splits an observation at every call)."""
     k = n - m
-    cuts = np.cumsum([0, n, n, m, k, k, k, m])
-    return Observation(*(o[..., a:b] for a, b in zip(cuts[:-1], cuts[1:])))
+    ends = np.cumsum([0, n, n, m, k, k, k, m]).tolist()
+    return tuple(slice(a, b) for a, b in zip(ends[:-1], ends[1:]))
 
 
 @dataclass(frozen=True)

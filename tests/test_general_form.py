@@ -10,6 +10,7 @@ from numpy.testing import assert_allclose
 
 import crobot_gym  # noqa: F401
 from baselines import CONTROLLERS
+from benchmarks.three_link import reference, simulate
 from crobot_gym.model import ArmParams, Circle, ConstrainedModel, Ellipse, Wall, wrap_angle
 from crobot_gym.model.planar import PlanarArm, PlanarArmParams, PlanarConstrainedModel
 from crobot_gym.policy import ControlContext, observation_size
@@ -109,19 +110,6 @@ def test_three_link_reduced_model_against_the_full_dae():
         assert_allclose(sol[2], (t.L @ qdd1[i] + t.L_dot @ qd1[i])[2], atol=1e-5)  # q3'' = L q1'' + L' q1'
 
 
-def _simulate(model, policy, ref, duration=2.0, dt=0.002):
-    """Closed loop on the reduced model (benchmarks/three_link.py runs the same)."""
-    from benchmarks.three_link import simulate
-
-    return simulate(model, policy, ref, duration, dt)
-
-
-def _reference(t):
-    from benchmarks.three_link import reference
-
-    return reference(t)
-
-
 # Tracking (deg) and force (N) RMS bounds from 0.5 s to 2 s, about 3x the measured values
 # (one RK4 step per 2 ms period): computed torque 0.032 deg and 0.0024 N, the regressor law
 # 7e-5 deg and 0.0023 N, adaptive VSC 2.0 deg and 3.4 N, PD + gravity 0.33 deg and 0.15 N. The
@@ -141,7 +129,7 @@ def test_every_controller_in_general_form_on_a_three_link_arm_on_a_wall(name):
     model = PlanarConstrainedModel(THREE, TABLE3)
     assert observation_size(3, 1) == 14
     ctrl = CONTROLLERS[name](ControlContext(nominal=model, control_period=0.002, torque_limit=150.0))
-    errs, ferr, torques = _simulate(model, ctrl, _reference)
+    errs, ferr, torques = simulate(model, ctrl, reference)  # 2 s, the closed loop of benchmarks/three_link.py
     assert torques.shape[1] == 3 and np.all(np.isfinite(errs))
     settle = 250
     track = math.degrees(np.sqrt(np.mean(errs[settle:] ** 2)))

@@ -110,6 +110,24 @@ _DEFAULTS = """  <default>
 """
 
 
+def _circle_tendon_mjcf(s: Circle, reach: float, mj: MujocoParams) -> str:
+    """The circle's bilateral constraint: a tendon equality holding ``|p - c|`` at ``r``
+    (``reach``: the arm's length, where the end-effector is at qpos0 = 0)."""
+    cx, cy = s.centre
+    length0 = math.hypot(reach - cx, -cy)  # spatial tendon length at qpos0 = (0, ..., 0)
+    return f"""
+  <tendon>
+    <!-- |p - c|: the paper's psi(q) = |p - c|^2 - r^2 = 0 holds it at r -->
+    <spatial name="radius"><site site="centre"/><site site="ee"/></spatial>
+  </tendon>
+  <equality>
+    <!-- polycoef[0] is relative to the tendon length at qpos0 ({length0:.6g} m) -->
+    <tendon name="circle" tendon1="radius" polycoef="{s.radius - length0:.12g} 0 0 0 0"
+            solref="{mj.equality_solref[0]:g} {mj.equality_solref[1]:g}"
+            solimp="{' '.join(f'{v:g}' for v in mj.equality_solimp)}"/>
+  </equality>"""
+
+
 def _drum_mjcf(s: Circle, mj: MujocoParams) -> str:
     condim = 1 if mj.friction == 0 else 3
     return f"""
@@ -180,18 +198,7 @@ def build_mjcf(model: ConstrainedModel, surface_model: str, mj: MujocoParams, to
     if isinstance(s, Wall):
         surface, drum, ee_geom, slider = _wall_mjcf(s, surface_model, mj, tiny)
     elif surface_model == "bilateral":
-        length0 = math.hypot(p.l1 + p.l2 - cx, -cy)  # spatial tendon length at qpos0 = (0, 0)
-        surface = f"""
-  <tendon>
-    <!-- |p - c|: the paper's psi(q) = |p - c|^2 - r^2 = 0 holds it at r -->
-    <spatial name="radius"><site site="centre"/><site site="ee"/></spatial>
-  </tendon>
-  <equality>
-    <!-- polycoef[0] is relative to the tendon length at qpos0 ({length0:.6g} m) -->
-    <tendon name="circle" tendon1="radius" polycoef="{s.radius - length0:.12g} 0 0 0 0"
-            solref="{mj.equality_solref[0]:g} {mj.equality_solref[1]:g}"
-            solimp="{' '.join(f'{v:g}' for v in mj.equality_solimp)}"/>
-  </equality>"""
+        surface = _circle_tendon_mjcf(s, p.l1 + p.l2, mj)
         drum = ""
         ee_geom = ""
     else:
@@ -246,16 +253,7 @@ def build_planar_mjcf(model, surface_model: str, mj: MujocoParams, torque_limit:
     if isinstance(s, Wall):
         surface, drum, ee_geom, slider = _wall_mjcf(s, surface_model, mj, tiny)
     elif surface_model == "bilateral":
-        length0 = math.hypot(sum(p.lengths) - cx, -cy)
-        surface = f"""
-  <tendon>
-    <spatial name="radius"><site site="centre"/><site site="ee"/></spatial>
-  </tendon>
-  <equality>
-    <tendon name="circle" tendon1="radius" polycoef="{s.radius - length0:.12g} 0 0 0 0"
-            solref="{mj.equality_solref[0]:g} {mj.equality_solref[1]:g}"
-            solimp="{' '.join(f'{v:g}' for v in mj.equality_solimp)}"/>
-  </equality>"""
+        surface = _circle_tendon_mjcf(s, sum(p.lengths), mj)
     else:
         drum = _drum_mjcf(s, mj)
         ee_geom = _ee_geom(mj)

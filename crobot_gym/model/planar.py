@@ -120,26 +120,23 @@ class PlanarArm:
         """``J_i = dp_i/dq`` for every tip, shape ``(..., n_points, 2, n)``: column ``j`` of
         ``J_i`` is ``sum_{a=j..i} l_a (-sin th_a, cos th_a)`` (zero for ``j > i``)."""
         _, c, s = self._link_directions(q)
-        n = self.n
-        lx, ly = -self._l * s, self._l * c  # (..., n): each link's contribution
-        tri = np.tril(np.ones((n, n)))  # tri[i, a] = 1 for a <= i: links up to tip i
-        out = np.zeros(np.shape(q)[:-1] + (n, 2, n))
-        for j in range(n):
-            mask = tri * (np.arange(n) >= j)  # links a with j <= a <= i
-            out[..., :, 0, j] = lx @ mask.T
-            out[..., :, 1, j] = ly @ mask.T
-        return out
+        return self._tip_sums(-self._l * s, self._l * c)
 
     def point_jacobians_dot(self, q, qd) -> np.ndarray:
-        """``d/dt J_i`` along ``qd``, shape as :meth:`point_jacobians`."""
+        """``d/dt J_i`` along ``qd``, shape as :meth:`point_jacobians` (each link's term times its
+        absolute angular velocity ``w_a``, the derivative of ``(-sin, cos)`` being ``-(cos, sin)``)."""
         _, c, s = self._link_directions(q)
         w = np.cumsum(np.asarray(qd, dtype=float), -1)  # absolute link angular velocities
+        return self._tip_sums(-self._l * c * w, -self._l * s * w)
+
+    def _tip_sums(self, lx, ly) -> np.ndarray:
+        """``out[..., i, :, j] = sum_{a=j..i} (lx_a, ly_a)``: each link's contribution summed over
+        the links between joint ``j`` and tip ``i``."""
         n = self.n
-        lx, ly = -self._l * c * w, -self._l * s * w
-        tri = np.tril(np.ones((n, n)))
-        out = np.zeros(np.shape(q)[:-1] + (n, 2, n))
+        tri = np.tril(np.ones((n, n)))  # tri[i, a] = 1 for a <= i: links up to tip i
+        out = np.zeros(lx.shape[:-1] + (n, 2, n))
         for j in range(n):
-            mask = tri * (np.arange(n) >= j)
+            mask = tri * (np.arange(n) >= j)  # links a with j <= a <= i
             out[..., :, 0, j] = lx @ mask.T
             out[..., :, 1, j] = ly @ mask.T
         return out
@@ -211,18 +208,13 @@ class PlanarConstrainedModel:
         self.surface = surface
         self.n = params.n
         self.k = self.n - 1
-        lo, hi = self.reachable_check()
-        if not hi:
+        q1 = np.zeros((721, self.k))  # joint 1 around, the other free joints straight
+        q1[:, 0] = np.linspace(-np.pi, np.pi, 721)
+        if not np.isfinite(self.sigma(q1)).any():
             raise ValueError(f"No configuration of {params!r} puts the end-effector on {surface!r}; move it within reach.")
 
     def __repr__(self) -> str:
         return f"PlanarConstrainedModel({self.params!r}, {self.surface!r})"
-
-    def reachable_check(self):
-        q = np.zeros((721, self.k))
-        q[:, 0] = np.linspace(-np.pi, np.pi, 721)
-        ok = np.isfinite(self.sigma(q))
-        return int(ok.sum()), bool(ok.any())
 
     # ---------------------------------------------------------------- constraint
     def sigma(self, q1):
