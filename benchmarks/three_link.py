@@ -1,69 +1,85 @@
-"""Every baseline, in the general form the paper states, on a three-link arm pressing on a table
-(n = 3, two free joints): the reduced model integrated under held torques
-(:func:`crobot_gym.model.planar.integrate_reduced`), the controllers given the exact nominal
-model, 2 s of the two-joint reference below. Prints tracking and force error RMS from 0.5 s on.
+"""Every baseline, in the general form the paper states, on the three-link arm pressing on a table
+(``ConstrainedArm3Wall-v0``: n = 3, two free joints), the paper scenario for 2 s, each controller
+given the exact nominal model. Prints tracking (the norm of the two free joints' errors) and force
+error RMS from 0.5 s on, and the largest torque.
 
     python benchmarks/three_link.py
-
-The three-link arm is not yet an env (docs/tasks.md, "What is not there yet"): this loop is the
-analytic backend's rule (RK4, the sensor read at the end of each 2 ms period) without the env's
-perturbations and bookkeeping.
+    python benchmarks/three_link.py --margin   # test_medium's force loop, one perturbation removed at a time
 """
 
 from __future__ import annotations
 
 import math
 
+import gymnasium as gym
 import numpy as np
 
-from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel, integrate_reduced
-from crobot_gym.model.surfaces import Wall
+import crobot_gym  # noqa: F401  (registers the ids)
 
-THREE = PlanarArmParams.three_link()
-TABLE = Wall.table(1.5)  # 1.5 m below joint 1: the three links reach 2.4 m
+SETTLE = 0.5  #: [s] start of the error window
 
 
-def reference(t: float):
-    """``(q1d, q1d', q1d'', lambda_d)`` for the two free joints: q1d from 55 to 80 deg and q2d from
-    -30 to -20 deg along the paper's cosine (held after pi/omega), lambda_d = 20 N."""
-    w = 1.26
-    moving = t < math.pi / w
-    tt = min(t, math.pi / w)
-    amp, start = np.radians([12.5, 5.0]), np.radians([55.0, -30.0])
-    return (start + amp * (1 - math.cos(w * tt)), amp * w * math.sin(w * tt) * moving,
-            amp * w * w * math.cos(w * tt) * moving, 20.0)  # fmt: skip
+def closed_loop(name: str, scenario: str = "paper", duration: float = 2.0, seed: int = 0):
+    """``(tracking RMS [deg], force RMS [N], max |torque| [N m])`` of baseline ``name`` on the
+    three-link table, errors from :data:`SETTLE` on."""
+    from baselines import CONTROLLERS
+
+    env = gym.make("ConstrainedArm3Wall-v0", scenario=scenario, duration=duration)
+    ctrl = CONTROLLERS[name](env.unwrapped.control_context)
+    obs, _ = env.reset(seed=seed)
+    ctrl.reset()
+    errs, ferr, umax = [], [], 0.0
+    while True:
+        obs, _, terminated, truncated, info = env.step(ctrl(obs))
+        umax = max(umax, float(np.abs(info["torque"]).max()))
+        if info["t"] > SETTLE + 1e-9:
+            errs.append(info["tracking_error"])
+            ferr.append(info["force_error"])
+        if terminated or truncated:
+            break
+    return math.degrees(float(np.sqrt(np.mean(np.square(errs))))), float(np.sqrt(np.mean(np.square(ferr)))), umax
 
 
-def simulate(model, policy, ref, duration: float = 2.0, dt: float = 0.002, torque_limit: float = 150.0):
-    """Closed loop: returns the free joints' tracking errors [rad], the force errors [N] and the
-    torques [N m], one row per control period."""
-    q1, qd1 = np.array(ref(0.0)[0]), np.zeros(model.k)
-    lam, errs, ferr, torques = 0.0, [], [], []
-    for k in range(int(round(duration / dt))):
-        qd, qdot1, qddot1, lam_d = ref(k * dt)
-        q = model.full(q1)
-        _, L = model.constraint_matrices(q)
-        obs = np.concatenate([q, L @ qd1, [lam], qd, qdot1, qddot1, [lam_d]])
-        u = np.clip(policy(obs), -torque_limit, torque_limit)
-        q1, qd1, lam = integrate_reduced(model, q1, qd1, u, dt)
-        nxt = ref((k + 1) * dt)
-        errs.append(q1 - np.asarray(nxt[0]))
-        ferr.append(float(lam) - nxt[3])
-        torques.append(u)
-    return np.array(errs), np.array(ferr), np.array(torques)
+def force_margin(controller: str = "regressor_adaptive", seed: int = 1) -> None:
+    """``test_medium``'s perturbations on the three-link table (its random reference, episode
+    seed ``seed``), all of them and each one removed: how long the episode lives, why it ends, the
+    force error RMS."""
+    from baselines import CONTROLLERS
+    from crobot_gym.references import random_reference
+    from crobot_gym.scenarios import Scenario
+    from crobot_gym.suite import LEVELS, TEST_SEEDS
+
+    perts = LEVELS["medium"]
+    print(f"| test_medium, seed {seed}, {controller} | lives [s] | termination | force RMS [N] |\n|---|---|---|---|")
+    for drop in (None, *(p.kind for p in perts)):
+        sc = Scenario("margin", reference=random_reference(), perturbations=tuple(p for p in perts if p.kind != drop),
+                      episode_seeds=TEST_SEEDS)  # fmt: skip
+        env = gym.make("ConstrainedArm3Wall-v0", scenario=sc)
+        ctrl = CONTROLLERS[controller](env.unwrapped.control_context)
+        obs, _ = env.reset(seed=seed)
+        ctrl.reset()
+        ferr = []
+        while True:
+            obs, _, terminated, truncated, info = env.step(ctrl(obs))
+            ferr.append(info["force_error"])
+            if terminated or truncated:
+                break
+        label = "all" if drop is None else f"all but {drop}"
+        print(f"| {label} | {info['t']:.3f} | {info['termination']} | {np.sqrt(np.mean(np.square(ferr))):.3g} |")
 
 
 def main() -> None:
-    from baselines import CONTROLLERS
-    from crobot_gym.policy import ControlContext
+    import sys
 
-    model = PlanarConstrainedModel(THREE, TABLE)
+    from baselines import CONTROLLERS
+
+    if "--margin" in sys.argv[1:]:
+        force_margin()
+        return
     print("| controller | tracking RMS [deg] | force RMS [N] | max torque [N m] |\n|---|---|---|---|")
-    for name, factory in CONTROLLERS.items():
-        ctrl = factory(ControlContext(nominal=model, control_period=0.002, torque_limit=150.0))
-        errs, ferr, torques = simulate(model, ctrl, reference)
-        track, force = math.degrees(np.sqrt(np.mean(errs[250:] ** 2))), float(np.sqrt(np.mean(ferr[250:] ** 2)))
-        print(f"| {name} | {track:.3g} | {force:.3g} | {np.abs(torques).max():.4g} |")
+    for name in CONTROLLERS:
+        track, force, umax = closed_loop(name)
+        print(f"| {name} | {track:.3g} | {force:.3g} | {umax:.4g} |")
 
 
 if __name__ == "__main__":

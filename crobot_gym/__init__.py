@@ -1,7 +1,8 @@
 """crobot-gym: a benchmark of hybrid force/motion control of a constrained two-link arm.
 
 Importing the package registers ``ConstrainedArm-v0`` (the paper's task) and the other tasks'
-ids (``ConstrainedArmWall-v0``, ``ConstrainedArmOffsetCircle-v0``; :mod:`crobot_gym.tasks`)::
+ids (``ConstrainedArmWall-v0``, ``ConstrainedArmOffsetCircle-v0``, the three-link
+``ConstrainedArm3Wall-v0``; :mod:`crobot_gym.tasks`)::
 
     import gymnasium as gym
     import crobot_gym  # noqa: F401
@@ -19,20 +20,24 @@ from crobot_gym.scenarios import Scenario, get_scenario, list_scenarios, registe
 
 __version__ = "0.1.0"
 
-#: The registered ids: the paper's task and the other tasks of crobot_gym.tasks.
+_TWO_LINK = ("crobot_gym.envs.constrained_arm", "crobot_gym.envs.vector:ConstrainedArmVectorEnv")
+_PLANAR = ("crobot_gym.envs.planar_arm", "crobot_gym.envs.planar_arm:ConstrainedArm3WallVectorEnv")
+#: The registered ids: the paper's task and the other tasks of crobot_gym.tasks (id -> env class,
+#: its task, and the modules of the single and the batched env).
 ENV_IDS = {
-    "ConstrainedArm-v0": ("ConstrainedArmEnv", None),
-    "ConstrainedArmOffsetCircle-v0": ("ConstrainedArmOffsetCircleEnv", "offset_circle"),
-    "ConstrainedArmWall-v0": ("ConstrainedArmWallEnv", "wall"),
+    "ConstrainedArm-v0": ("ConstrainedArmEnv", None, _TWO_LINK),
+    "ConstrainedArmOffsetCircle-v0": ("ConstrainedArmOffsetCircleEnv", "offset_circle", _TWO_LINK),
+    "ConstrainedArmWall-v0": ("ConstrainedArmWallEnv", "wall", _TWO_LINK),
+    "ConstrainedArm3Wall-v0": ("ConstrainedArm3WallEnv", "wall3", _PLANAR),
 }
-for _id, (_cls, _task) in ENV_IDS.items():
+for _id, (_cls, _task, (_module, _vector)) in ENV_IDS.items():
     if _id not in registry:
         # max_episode_steps is the paper episode's length (2500 steps), for tools that read the
         # horizon from the spec; the env also truncates at the end of its reference itself.
         register(
             id=_id,
-            entry_point=f"crobot_gym.envs.constrained_arm:{_cls}",
-            vector_entry_point="crobot_gym.envs.vector:ConstrainedArmVectorEnv",
+            entry_point=f"{_module}:{_cls}",
+            vector_entry_point=_vector,
             max_episode_steps=MAX_EPISODE_STEPS,
             kwargs={} if _task is None else {"task": _task},
         )

@@ -5,18 +5,28 @@ more of four hooks, all no-ops by default:
 
 - ``plant(params)`` / ``surface(circle)`` / ``mujoco(mj)``: change the *plant* at construction
   (never the nominal model the controllers are given);
-- ``runtime(n, dt, duration)`` returns the per-episode state of ``n`` arms (``None`` for a
-  perturbation that only changes the plant). ``runtime.reset(i, rng)`` starts arm ``i``'s
-  episode (its random draws come from ``rng``, a generator derived from the episode seed); then
+- ``runtime(n, dt, duration, joints=2)`` returns the per-episode state of ``n`` arms of
+  ``joints`` joints (``None`` for a perturbation that only changes the plant).
+  ``runtime.reset(i, rng)`` starts arm ``i``'s episode (its random draws come from ``rng``, a
+  generator derived from the episode seed); then
   - ``actuate(idx, k, u)`` maps the commanded torque to the applied one (once per control period),
-  - ``torque(idx, t, q1, q2, qd1, qd2)`` adds a torque on the plant, evaluated inside the
-    integrator (every RK4 stage on the analytic backend, every physics step on MuJoCo),
-  - ``sense(idx, k, m)`` maps the true measurement ``m = [q1, q2, q1', q2', lambda]`` to what
-    the sensors report.
+  - ``torque(idx, t, q, qd)`` adds a torque on the plant, evaluated inside the integrator (every
+    RK4 stage on the analytic backend, every physics step on MuJoCo): ``q`` and ``qd`` are
+    sequences of one value per joint, the result a tuple of one torque per joint,
+  - ``sense(idx, k, m)`` maps the true measurement ``m = [q, q', lambda]`` (``[q1, q2, q1', q2',
+    lambda]`` on the two-link arm) to what the sensors report.
 
-``idx`` is one arm's index (an ``int``: values are scalars, ``u`` is ``(2,)``, ``m`` is
-``(5,)``) or an index array (values batched along the first axis): the single env and the
-batched env run the same code. ``k`` is the arm's step count (0 at reset), ``t`` its time.
+``idx`` is one arm's index (an ``int``: values are scalars, ``u`` is ``(joints,)``, ``m`` is
+``(2 joints + 1,)``) or an index array (values batched along the first axis): the single env and
+the batched env run the same code. ``k`` is the arm's step count (0 at reset), ``t`` its time.
+
+**Per-joint values on longer arms.** Values given per joint (friction, disturbance torques,
+rotor inertias, mass and length scales) are written for the paper's two joints; on an arm with
+more joints the last value holds for every further joint (``(5.0, 1.0)`` is ``(5.0, 1.0, 1.0)``
+on three links), and a single number holds for all of them. On a
+:class:`~crobot_gym.model.planar.PlanarArmParams` arm, :class:`MassMismatch`'s ``m2_scale`` (and
+:class:`LengthMismatch`'s ``l2_scale``) scales every link after the first, and the
+:class:`Payload` adds to the last tip's mass, the end-effector's.
 
 The env composes them in the order given. Metrics and rewards use the true signals.
 """
@@ -29,6 +39,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from crobot_gym.model.params import ArmParams
+from crobot_gym.model.planar import PlanarArmParams
 from crobot_gym.model.surfaces import Surface
 
 
@@ -41,8 +52,8 @@ class Runtime:
     has_actuate = has_torque = has_sense = False
     time_only = False  #: its torque depends on time alone (not on the state)
 
-    def __init__(self, n: int, dt: float, duration: float):
-        self.n, self.dt, self.duration = n, dt, duration
+    def __init__(self, n: int, dt: float, duration: float, joints: int = 2):
+        self.n, self.dt, self.duration, self.joints = n, dt, duration, joints
 
     def reset(self, i: int, rng: np.random.Generator) -> None:
         """Start arm ``i``'s episode."""
@@ -50,8 +61,8 @@ class Runtime:
     def actuate(self, idx, k, u):
         return u
 
-    def torque(self, idx, t, q1, q2, qd1, qd2):
-        return 0.0, 0.0
+    def torque(self, idx, t, q, qd):
+        return (0.0,) * self.joints
 
     def sense(self, idx, k, m):
         return m
@@ -106,8 +117,8 @@ class Perturbation:
     def mujoco(self, mj):
         return mj
 
-    def runtime(self, n: int, dt: float, duration: float) -> Runtime | None:
-        """The per-episode state of ``n`` arms, or ``None`` if it only changes the plant."""
+    def runtime(self, n: int, dt: float, duration: float, joints: int = 2) -> Runtime | None:
+        """The per-episode state of ``n`` arms of ``joints`` joints, or ``None`` if it only changes the plant."""
         return None
 
     def is_static(self) -> bool:
@@ -119,11 +130,36 @@ class Perturbation:
         return f"{self.kind}({vals})"
 
 
-def _pair(value, name: str) -> tuple[float, float]:
-    v = (float(value), float(value)) if np.ndim(value) == 0 else tuple(float(x) for x in value)
-    if len(v) != 2 or not all(math.isfinite(x) for x in v):
-        raise ValueError(f"{name} must be a number or two finite numbers (joint 1, joint 2), got {value!r}.")
-    return v
+def _per_joint(value, name: str, joints: int = 2) -> tuple[float, ...]:
+    """One value per joint: a number for every joint, or values for the first joints, the last
+    one holding for the joints after it (see the module docstring)."""
+    v = (float(value),) if np.ndim(value) == 0 else tuple(float(x) for x in value)
+    if not (1 <= len(v) <= joints) or not all(math.isfinite(x) for x in v):
+        raise ValueError(f"{name} must be a number or up to {joints} finite numbers (one per joint), got {value!r}.")
+    return v + (v[-1],) * (joints - len(v))
+
+
+def _planar(params, masses=None, lengths=None, rotor=None):
+    """``params`` (two-link or planar) with its masses, lengths or rotor inertias replaced."""
+    if isinstance(params, ArmParams):
+        ch = {}
+        if masses is not None:
+            ch.update(m1=masses[0], m2=masses[1])
+        if lengths is not None:
+            ch.update(l1=lengths[0], l2=lengths[1])
+        if rotor is not None:
+            ch.update(rotor_inertia=tuple(rotor))
+        return params.replace(**ch)
+    return PlanarArmParams(tuple(lengths or params.lengths), tuple(masses or params.masses), params.g,
+                           tuple(rotor or params.rotor_inertia))  # fmt: skip
+
+
+def _masses(params) -> tuple[float, ...]:
+    return (params.m1, params.m2) if isinstance(params, ArmParams) else params.masses
+
+
+def _lengths(params) -> tuple[float, ...]:
+    return (params.l1, params.l2) if isinstance(params, ArmParams) else params.lengths
 
 
 def _nonneg(owner: str, **values) -> None:
@@ -135,7 +171,7 @@ def _nonneg(owner: str, **values) -> None:
 # ============================================================ parametric mismatch
 @dataclass(frozen=True)
 class Payload(Perturbation):
-    """A point mass ``mass`` [kg] held at the end-effector: the plant's ``m2`` grows by it."""
+    """A point mass ``mass`` [kg] held at the end-effector: the plant's ``m2`` (the last tip mass) grows by it."""
 
     mass: float = 0.25
     kind = "payload"
@@ -144,7 +180,8 @@ class Payload(Perturbation):
         _nonneg("Payload", mass=self.mass)
 
     def plant(self, params):
-        return params.replace(m2=params.m2 + self.mass)
+        m = _masses(params)
+        return _planar(params, masses=m[:-1] + (m[-1] + self.mass,))
 
 
 @dataclass(frozen=True)
@@ -156,7 +193,9 @@ class MassMismatch(Perturbation):
     kind = "mass_mismatch"
 
     def plant(self, params):
-        return params.replace(m1=params.m1 * self.m1_scale, m2=params.m2 * self.m2_scale)
+        m = _masses(params)
+        scale = _per_joint((self.m1_scale, self.m2_scale), "MassMismatch scales", len(m))
+        return _planar(params, masses=tuple(a * b for a, b in zip(m, scale)))
 
 
 @dataclass(frozen=True)
@@ -168,7 +207,9 @@ class LengthMismatch(Perturbation):
     kind = "length_mismatch"
 
     def plant(self, params):
-        return params.replace(l1=params.l1 * self.l1_scale, l2=params.l2 * self.l2_scale)
+        ls = _lengths(params)
+        scale = _per_joint((self.l1_scale, self.l2_scale), "LengthMismatch scales", len(ls))
+        return _planar(params, lengths=tuple(a * b for a, b in zip(ls, scale)))
 
 
 @dataclass(frozen=True)
@@ -179,8 +220,9 @@ class RotorInertia(Perturbation):
     kind = "rotor_inertia"
 
     def plant(self, params):
-        j = _pair(self.inertia, "RotorInertia.inertia")
-        return params.replace(rotor_inertia=(params.rotor_inertia[0] + j[0], params.rotor_inertia[1] + j[1]))
+        r = tuple(params.rotor_inertia)
+        j = _per_joint(self.inertia, "RotorInertia.inertia", len(r))
+        return _planar(params, rotor=tuple(a + b for a, b in zip(r, j)))
 
 
 @dataclass(frozen=True)
@@ -242,26 +284,29 @@ class JointFriction(Perturbation):
     kind = "friction"
 
     def __post_init__(self):
-        b, c = _pair(self.viscous, "JointFriction.viscous"), _pair(self.coulomb, "JointFriction.coulomb")
-        _nonneg("JointFriction", viscous1=b[0], viscous2=b[1], coulomb1=c[0], coulomb2=c[1])
+        b, c = _per_joint(self.viscous, "JointFriction.viscous", 32), _per_joint(self.coulomb, "JointFriction.coulomb", 32)
+        _nonneg("JointFriction", **{f"viscous{i + 1}": v for i, v in enumerate(b) if i < np.size(self.viscous)},
+                **{f"coulomb{i + 1}": v for i, v in enumerate(c) if i < np.size(self.coulomb)})  # fmt: skip
         if not self.smoothing > 0:
             raise ValueError("JointFriction.smoothing must be > 0 [rad/s].")
 
-    def runtime(self, n, dt, duration):
-        return _Friction(self, n, dt, duration)
+    def runtime(self, n, dt, duration, joints=2):
+        return _Friction(self, n, dt, duration, joints)
 
 
 class _Friction(Runtime):
     has_torque = True
 
-    def __init__(self, p: JointFriction, n, dt, duration):
-        super().__init__(n, dt, duration)
-        (self.b1, self.b2), (self.c1, self.c2) = _pair(p.viscous, "viscous"), _pair(p.coulomb, "coulomb")
+    def __init__(self, p: JointFriction, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.bc = tuple(zip(_per_joint(p.viscous, "JointFriction.viscous", joints),
+                            _per_joint(p.coulomb, "JointFriction.coulomb", joints)))  # fmt: skip
         self.v = p.smoothing
 
-    def torque(self, idx, t, q1, q2, qd1, qd2):
-        tanh = math.tanh if isinstance(qd1, float) else np.tanh
-        return -self.b1 * qd1 - self.c1 * tanh(qd1 / self.v), -self.b2 * qd2 - self.c2 * tanh(qd2 / self.v)
+    def torque(self, idx, t, q, qd):
+        tanh = math.tanh if isinstance(qd[0], float) else np.tanh
+        v = self.v
+        return tuple(-b * w - c * tanh(w / v) for (b, c), w in zip(self.bc, qd))
 
 
 @dataclass(frozen=True)
@@ -273,22 +318,22 @@ class StepDisturbance(Perturbation):
     t_end: float = math.inf
     kind = "step_disturbance"
 
-    def runtime(self, n, dt, duration):
-        return _Step(self, n, dt, duration)
+    def runtime(self, n, dt, duration, joints=2):
+        return _Step(self, n, dt, duration, joints)
 
 
 class _Step(Runtime):
     has_torque = True
     time_only = True
 
-    def __init__(self, p: StepDisturbance, n, dt, duration):
-        super().__init__(n, dt, duration)
-        self.a, self.b = _pair(p.torque, "StepDisturbance.torque")
+    def __init__(self, p: StepDisturbance, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.a = _per_joint(p.torque, "StepDisturbance.torque", joints)
         self.t0, self.t1 = p.t_start, p.t_end
 
-    def torque(self, idx, t, q1, q2, qd1, qd2):
+    def torque(self, idx, t, q, qd):
         on = (self.t0 <= t) & (t < self.t1)
-        return _where(on, self.a, 0.0), _where(on, self.b, 0.0)
+        return tuple(_where(on, a, 0.0) for a in self.a)
 
 
 @dataclass(frozen=True)
@@ -306,18 +351,18 @@ class ImpulseDisturbance(Perturbation):
     count: int = 2
     kind = "impulse_disturbance"
 
-    def runtime(self, n, dt, duration):
-        return _Impulse(self, n, dt, duration)
+    def runtime(self, n, dt, duration, joints=2):
+        return _Impulse(self, n, dt, duration, joints)
 
 
 class _Impulse(Runtime):
     has_torque = True
     time_only = True
 
-    def __init__(self, p: ImpulseDisturbance, n, dt, duration):
-        super().__init__(n, dt, duration)
+    def __init__(self, p: ImpulseDisturbance, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
         self.p = p
-        self.a, self.b = _pair(p.torque, "ImpulseDisturbance.torque")
+        self.a = _per_joint(p.torque, "ImpulseDisturbance.torque", joints)
         m = p.count if p.times is None else len(p.times)
         self.start = np.zeros((n, m))
         self.sign = np.ones((n, m))
@@ -330,14 +375,14 @@ class _Impulse(Runtime):
             self.start[i] = np.sort(rng.uniform(0.1 * self.duration, 0.9 * self.duration, p.count))
             self.sign[i] = rng.choice([-1.0, 1.0], p.count)
 
-    def torque(self, idx, t, q1, q2, qd1, qd2):
+    def torque(self, idx, t, q, qd):
         t0, s = self.start[idx], self.sign[idx]
         w = self.p.width
         sgn = np.zeros(np.shape(t))
         for j in range(t0.shape[-1] - 1, -1, -1):  # backwards: where pulses overlap, the first one wins
             start = t0[..., j]
             sgn = np.where((start <= t) & (t < start + w), s[..., j], sgn)
-        return sgn * self.a, sgn * self.b
+        return tuple(sgn * a for a in self.a)
 
 
 @dataclass(frozen=True)
@@ -350,40 +395,39 @@ class NoiseDisturbance(Perturbation):
     bandwidth: float = 5.0
     kind = "noise_disturbance"
 
-    def runtime(self, n, dt, duration):
-        return _Noise(self, n, dt, duration)
+    def runtime(self, n, dt, duration, joints=2):
+        return _Noise(self, n, dt, duration, joints)
 
 
 class _Noise(Runtime):
     has_torque = True
     time_only = True
 
-    def __init__(self, p: NoiseDisturbance, n, dt, duration):
-        super().__init__(n, dt, duration)
-        self.s = np.asarray(_pair(p.std, "NoiseDisturbance.std"))
+    def __init__(self, p: NoiseDisturbance, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.s = np.asarray(_per_joint(p.std, "NoiseDisturbance.std", joints))
         self.len = int(math.ceil(duration / dt)) + 2
         self.a = math.exp(-2 * math.pi * p.bandwidth * dt)
-        self.seq = np.zeros((n, self.len, 2))
+        self.seq = np.zeros((n, self.len, joints))
 
     def reset(self, i, rng):
-        n, a = self.len, self.a
+        n, a, d = self.len, self.a, self.joints
         from scipy.signal import lfilter
 
-        w = rng.standard_normal((n, 2)) * math.sqrt(1 - a * a)  # stationary unit variance
-        x = np.empty((n, 2))
-        x[0] = rng.standard_normal(2)
+        w = rng.standard_normal((n, d)) * math.sqrt(1 - a * a)  # stationary unit variance
+        x = np.empty((n, d))
+        x[0] = rng.standard_normal(d)
         # x[j] = a x[j-1] + w[j], as a first-order recursive filter from x[0] (the same sums)
         x[1:] = lfilter([1.0], [1.0, -a], w[1:], axis=0, zi=(a * x[0])[None, :])[0]
         self.seq[i] = x * self.s
 
-    def torque(self, idx, t, q1, q2, qd1, qd2):
+    def torque(self, idx, t, q, qd):
         if isinstance(idx, (int, np.integer)):
             j = min(int(t / self.dt + 1e-9), self.len - 1)
-            v = self.seq[idx, j]
-            return float(v[0]), float(v[1])
+            return tuple(self.seq[idx, j].tolist())
         j = np.minimum((np.asarray(t) / self.dt + 1e-9).astype(np.int64), self.len - 1)
         v = self.seq[idx, j]
-        return v[..., 0], v[..., 1]
+        return tuple(v[..., d] for d in range(self.joints))
 
 
 # =================================================================== actuators
@@ -398,15 +442,15 @@ class Saturation(Perturbation):
         if not self.limit > 0:
             raise ValueError("Saturation.limit must be > 0 [N m].")
 
-    def runtime(self, n, dt, duration):
-        return _Saturation(self, n, dt, duration)
+    def runtime(self, n, dt, duration, joints=2):
+        return _Saturation(self, n, dt, duration, joints)
 
 
 class _Saturation(Runtime):
     has_actuate = True
 
-    def __init__(self, p: Saturation, n, dt, duration):
-        super().__init__(n, dt, duration)
+    def __init__(self, p: Saturation, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
         self.lim = p.limit
 
     def actuate(self, idx, k, u):
@@ -425,17 +469,17 @@ class ActuatorLag(Perturbation):
         if not self.time_constant > 0:
             raise ValueError("ActuatorLag.time_constant must be > 0 [s].")
 
-    def runtime(self, n, dt, duration):
-        return _Lag(self, n, dt, duration)
+    def runtime(self, n, dt, duration, joints=2):
+        return _Lag(self, n, dt, duration, joints)
 
 
 class _Lag(Runtime):
     has_actuate = True
 
-    def __init__(self, p: ActuatorLag, n, dt, duration):
-        super().__init__(n, dt, duration)
+    def __init__(self, p: ActuatorLag, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
         self.alpha = 1.0 - math.exp(-dt / p.time_constant)
-        self.state = np.zeros((n, 2))
+        self.state = np.zeros((n, joints))
 
     def reset(self, i, rng):
         self.state[i] = 0.0
@@ -462,15 +506,15 @@ class ForceSensor(Perturbation):
     def __post_init__(self):
         _nonneg("ForceSensor", noise_std=self.noise_std, time_constant=self.time_constant)
 
-    def runtime(self, n, dt, duration):
-        return _Force(self, n, dt, duration)
+    def runtime(self, n, dt, duration, joints=2):
+        return _Force(self, n, dt, duration, joints)
 
 
 class _Force(Runtime):
     has_sense = True
 
-    def __init__(self, p: ForceSensor, n, dt, duration):
-        super().__init__(n, dt, duration)
+    def __init__(self, p: ForceSensor, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
         self.p = p
         self.alpha = 1.0 if p.time_constant == 0 else 1.0 - math.exp(-dt / p.time_constant)
         self.filt = np.zeros(n)
@@ -483,10 +527,10 @@ class _Force(Runtime):
 
     def sense(self, idx, k, m):
         f = self.filt[idx]
-        f = f + self.alpha * (m[..., 4] - f)
+        f = f + self.alpha * (m[..., -1] - f)  # lambda, the last entry
         self.filt[idx] = f
         m = m.copy()
-        m[..., 4] = f + self.p.bias + (self.p.noise_std * self.noise.draw(idx)[..., 0] if self.noise is not None else 0.0)
+        m[..., -1] = f + self.p.bias + (self.p.noise_std * self.noise.draw(idx)[..., 0] if self.noise is not None else 0.0)
         return m
 
 
@@ -501,17 +545,17 @@ class EncoderNoise(Perturbation):
     def __post_init__(self):
         _nonneg("EncoderNoise", angle_std=self.angle_std, velocity_std=self.velocity_std)
 
-    def runtime(self, n, dt, duration):
-        return _Encoder(self, n, dt, duration)
+    def runtime(self, n, dt, duration, joints=2):
+        return _Encoder(self, n, dt, duration, joints)
 
 
 class _Encoder(Runtime):
     has_sense = True
 
-    def __init__(self, p: EncoderNoise, n, dt, duration):
-        super().__init__(n, dt, duration)
-        self.std = np.array([p.angle_std, p.angle_std, p.velocity_std, p.velocity_std, 0.0])
-        self.noise = NormalStream(n, 5)
+    def __init__(self, p: EncoderNoise, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.std = np.array([p.angle_std] * joints + [p.velocity_std] * joints + [0.0])
+        self.noise = NormalStream(n, 2 * joints + 1)
 
     def reset(self, i, rng):
         self.noise.reset(i, rng)
@@ -532,8 +576,8 @@ class Delay(Perturbation):
         if not (isinstance(self.steps, int) and self.steps >= 0):
             raise ValueError(f"Delay.steps must be an integer >= 0, got {self.steps!r}.")
 
-    def runtime(self, n, dt, duration):
-        return _Delay(self, n, dt, duration)
+    def runtime(self, n, dt, duration, joints=2):
+        return _Delay(self, n, dt, duration, joints)
 
 
 class _Delay(Runtime):
@@ -542,10 +586,10 @@ class _Delay(Runtime):
 
     has_sense = True
 
-    def __init__(self, p: Delay, n, dt, duration):
-        super().__init__(n, dt, duration)
+    def __init__(self, p: Delay, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
         self.len = p.steps + 1
-        self.buf = np.zeros((n, self.len, 5))
+        self.buf = np.zeros((n, self.len, 2 * joints + 1))
 
     def sense(self, idx, k, m):
         n = self.len
@@ -569,11 +613,12 @@ class EpisodePerturbations:
         perturbations: the scenario's perturbations.
         n: number of arms (1 for the single env).
         dt: control period [s]; duration: episode length [s].
+        joints: joints of the arm (2: the paper's).
     """
 
-    def __init__(self, perturbations=(), n: int = 1, dt: float = 0.002, duration: float = 1.0):
-        self.count = len(perturbations)
-        runtimes = [p.runtime(n, dt, duration) for p in perturbations]
+    def __init__(self, perturbations=(), n: int = 1, dt: float = 0.002, duration: float = 1.0, joints: int = 2):
+        self.count, self.joints = len(perturbations), joints
+        runtimes = [p.runtime(n, dt, duration, joints) for p in perturbations]
         # Children are spawned for every perturbation (static ones included), so an episode's
         # draws do not depend on which of them have a runtime.
         self._slots = [(j, r) for j, r in enumerate(runtimes) if r is not None]
@@ -600,7 +645,8 @@ class EpisodePerturbations:
         return m
 
     def torque_fn(self, idx):
-        """``(t, q1, q2, qd1, qd2) -> (tau1, tau2)`` summing the plant torques on arms ``idx``, or None.
+        """``(t, q, qd) -> torques`` summing the plant torques on arms ``idx`` (``q``, ``qd`` and the
+        result one value per joint), or None.
 
         The torques that depend on time alone are computed once per stage time: the integrator
         passes the same time object to the two midpoint stages of RK4.
@@ -610,24 +656,21 @@ class EpisodePerturbations:
             return None
         if len(rts) == 1:
             r = rts[0]
-            return lambda t, q1, q2, qd1, qd2: r.torque(idx, t, q1, q2, qd1, qd2)
+            return lambda t, q, qd: r.torque(idx, t, q, qd)
         timed = [r for r in rts if r.time_only]
         state = [r for r in rts if not r.time_only]
-        last: list = [None, (0.0, 0.0)]  # the last time object and the time-only torques there
+        zero = (0.0,) * self.joints
+        last: list = [None, zero]  # the last time object and the time-only torques there
 
-        def total(t, q1, q2, qd1, qd2):
+        def total(t, q, qd):
             if last[0] is not t:
-                a = b = 0.0
+                acc = zero
                 for r in timed:
-                    x, y = r.torque(idx, t, q1, q2, qd1, qd2)
-                    a = a + x
-                    b = b + y
-                last[0], last[1] = t, (a, b)
-            a, b = last[1]
+                    acc = tuple(a + x for a, x in zip(acc, r.torque(idx, t, q, qd)))
+                last[0], last[1] = t, acc
+            acc = last[1]
             for r in state:
-                x, y = r.torque(idx, t, q1, q2, qd1, qd2)
-                a = a + x
-                b = b + y
-            return a, b
+                acc = tuple(a + x for a, x in zip(acc, r.torque(idx, t, q, qd)))
+            return acc
 
         return total

@@ -344,6 +344,48 @@ class _Sampled:
 
 
 @dataclass(frozen=True)
+class JointReference:
+    """A reference for ``k`` free joints (an arm of more than two links): one trajectory spec per
+    free joint (any of :class:`PaperTrajectory`, :class:`RandomTrajectory`,
+    :class:`WaypointTrajectory`), sampled in that order, and one force spec.
+
+    Sampled, it gives ``(q1d_1..k, q1d'_1..k, q1d''_1..k, lambda_d)`` (``3k + 1`` values, the
+    reference part of the observation); with ``k = 1`` that is :class:`Reference`'s four.
+    """
+
+    trajectories: tuple
+    force: object = field(default_factory=ConstantForce)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.trajectories, tuple) and self.trajectories
+                and all(hasattr(t, "sample") for t in self.trajectories)):  # fmt: skip
+            raise ValueError(f"JointReference.trajectories must be a non-empty tuple of trajectory specs (one per free "
+                             f"joint), got {self.trajectories!r}.")  # fmt: skip
+
+    @property
+    def k(self) -> int:
+        return len(self.trajectories)
+
+    def sample(self, rng: np.random.Generator, duration: float) -> _SampledJoints:
+        return _SampledJoints(tuple(t.sample(rng, duration) for t in self.trajectories), self.force.sample(rng, duration))
+
+
+@dataclass(frozen=True)
+class _SampledJoints:
+    trajectories: tuple
+    force: Callable[[float], float]
+
+    def __call__(self, t: float) -> tuple[float, ...]:
+        rows = [tr(t) for tr in self.trajectories]
+        return (*(r[0] for r in rows), *(r[1] for r in rows), *(r[2] for r in rows), self.force(t))
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        trajs = [_Sampled(tr, self.force).table(t) for tr in self.trajectories]  # (T, 4) each
+        return np.column_stack([*(x[:, 0] for x in trajs), *(x[:, 1] for x in trajs), *(x[:, 2] for x in trajs),
+                                trajs[0][:, 3]])  # fmt: skip
+
+
+@dataclass(frozen=True)
 class UserReference:
     """A user callable ``t -> (q1d, q1d', q1d'', lambda_d)`` in rad, rad/s, rad/s^2, N/m.
 
@@ -406,12 +448,13 @@ class ArrayReference:
 
 
 def reference_table(ref, times: np.ndarray) -> np.ndarray:
-    """``(T, 4)``: a sampled reference at the times ``times`` (vectorised where the reference
-    has a ``table`` method, else one call per time); row ``j`` equals ``ref(times[j])``."""
+    """``(T, 4)`` (``(T, 3k + 1)`` for a :class:`JointReference`): a sampled reference at the
+    times ``times`` (vectorised where the reference has a ``table`` method, else one call per
+    time); row ``j`` equals ``ref(times[j])``."""
     times = np.asarray(times, dtype=float)
     if hasattr(ref, "table"):
-        return np.asarray(ref.table(times), dtype=float).reshape(len(times), 4)
-    return np.array([ref(x) for x in times], dtype=float).reshape(len(times), 4)
+        return np.asarray(ref.table(times), dtype=float).reshape(len(times), -1)
+    return np.array([ref(x) for x in times], dtype=float).reshape(len(times), -1)
 
 
 def paper_reference() -> Reference:

@@ -16,10 +16,11 @@ class Rollout:
 
     Attributes:
         t: time [s], shape ``(T,)``.
-        obs: observations after each step, ``(T, 9)`` (layout of ``ConstrainedArm-v0``).
-        u: applied torques [N m] (after clipping), ``(T, 2)``.
+        obs: observations after each step, ``(T, 9)`` (layout of ``ConstrainedArm-v0``; ``(T, 14)``
+            on the three-link arm).
+        u: applied torques [N m] (after clipping), ``(T, 2)`` (``(T, n)`` for ``n`` joints).
         reward: rewards, ``(T,)``.
-        tracking_error: ``q1 - q1d`` [rad]; force_error: ``lambda - lambda_d`` [N/m].
+        tracking_error: ``q1 - q1d`` [rad] (with several free joints, the norm of their errors); force_error: ``lambda - lambda_d`` [N/m].
         normal_force, normal_force_d: actual and desired normal force [N].
         constraint_residual: ``psi(q)`` [m^2].
         signals: the policy's internal signals per step (``policy.signals``), ``(T, ...)`` each.
@@ -168,7 +169,7 @@ def run_batched_episodes(venv, policies, seeds, *, keep_signals: bool = True) ->
     rows: dict[str, list] = {k: [] for k in ("t", "obs", "u", "reward", *_INFO_KEYS)}
     signals: list[dict[str, list]] = [{} for _ in groups]
     ends: list = [None] * n
-    action = np.zeros((n, 2))
+    action = np.zeros((n,) + venv.single_action_space.shape)
     while live.any():
         for g, sig in zip(groups, signals):
             a, values = g(obs[g.block])

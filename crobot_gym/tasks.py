@@ -16,6 +16,8 @@ task               env id                              surface, references
                                                        references
 ``wall``           ``ConstrainedArmWall-v0``           a table 1.2 m below joint 1; its own references,
                                                        force in newtons
+``wall3``          ``ConstrainedArm3Wall-v0``          the three-link arm on a table 1.5 m below joint
+                                                       1: two free joints, their own references
 =================  ==================================  ===============================================
 """
 
@@ -26,9 +28,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from crobot_gym.model.params import ArmParams
+from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
 from crobot_gym.model.surfaces import Circle, Surface, Wall
 from crobot_gym.references import (
     ConstantForce,
+    JointReference,
     PaperTrajectory,
     RandomForce,
     RandomTrajectory,
@@ -68,7 +72,10 @@ class ArmTask:
             raise ValueError(f"ArmTask.name must be a non-empty string without {SEPARATOR!r}, got {self.name!r}.")
         if not isinstance(self.surface, Surface):
             raise ValueError(f"ArmTask.surface must be a Surface (Circle, Wall, Ellipse, UserSurface), got {self.surface!r}.")
-        self.surface.check_reachable(self.plant)
+        if isinstance(self.plant, PlanarArmParams):
+            PlanarConstrainedModel(self.plant, self.surface)  # raises if no configuration reaches the surface
+        else:
+            self.surface.check_reachable(self.plant)
 
     def apply(self, scenario):
         """The scenario on this task: its perturbations and timing, this task's arm, surface and
@@ -88,7 +95,7 @@ class ArmTask:
         if scenario.surface != Circle.paper() or scenario.nominal_surface is not None:
             raise ValueError(f"Scenario {scenario.name!r} has a surface of its own; only scenarios on the paper's "
                              f"circle run on the {self.name!r} task.")  # fmt: skip
-        if scenario.plant != ArmParams.paper() or scenario.nominal != ArmParams.paper():
+        if scenario.plant != ArmParams.paper() or scenario.nominal != ArmParams.paper():  # perturbations apply to the task's arm
             raise ValueError(f"Scenario {scenario.name!r} has an arm of its own; the {self.name!r} task sets the arm.")
         if scenario.reference == paper_reference():
             ref = self.reference
@@ -118,6 +125,17 @@ WALL_RANDOM_FORCE = (10.0, 30.0)
 #: reachable and the paper's references apply unchanged; along them L(q1) = [1, l2]^T has
 #: l2 from -0.86 to +1.01.
 OFFSET_CIRCLE = Circle(radius=0.9, centre=(0.6, 0.3))
+
+#: The three-link task: the arm of PlanarArmParams.three_link() on a table 1.5 m below joint 1
+#: (its links reach 2.4 m). Joints 1 and 2 are free (q3 = sigma(q1, q2)); the references move both
+#: along the paper's cosine, pressing with 20 N; the families draw in the ranges below, where the
+#: arm stays reachable with link 3 well away from standing normal to the table (|J3| >= 0.44 m of its
+#: 0.6 m, |L| <= 4 over the whole box; a box to (50, -40) deg reaches |L| = 19.6).
+WALL3_DEPTH = 1.5
+WALL3_TRAJECTORIES = (PaperTrajectory(start=math.radians(55.0), amplitude=math.radians(12.5)),
+                      PaperTrajectory(start=math.radians(-30.0), amplitude=math.radians(5.0)))  # fmt: skip
+WALL3_RANDOM_RANGES = ((math.radians(55.0), math.radians(85.0)), (math.radians(-35.0), math.radians(-10.0)))
+WALL3_RANDOM_MOVE = math.radians(5.0)  # smallest move of joint 2 (its range is 30 deg)
 
 _TASKS: dict[str, Callable[[], ArmTask]] = {}
 
@@ -171,3 +189,12 @@ register_task("wall", lambda: ArmTask(
     reference=Reference(WALL_TRAJECTORY, ConstantForce(WALL_FORCE)),
     random_reference=Reference(RandomTrajectory(q1_range=WALL_RANDOM_RANGE), RandomForce(value_range=WALL_RANDOM_FORCE)),
     description=f"a table {WALL_DEPTH} m below joint 1 (a straight wall): q1d 45 -> 100 deg, lambda_d = {WALL_FORCE:g} N"))  # fmt: skip
+register_task("wall3", lambda: ArmTask(
+    "wall3", "ConstrainedArm3Wall-v0", Wall.table(WALL3_DEPTH),
+    reference=JointReference(WALL3_TRAJECTORIES, ConstantForce(WALL_FORCE)),
+    random_reference=JointReference(
+        (RandomTrajectory(q1_range=WALL3_RANDOM_RANGES[0]), RandomTrajectory(q1_range=WALL3_RANDOM_RANGES[1], min_move=WALL3_RANDOM_MOVE)),
+        RandomForce(value_range=WALL_RANDOM_FORCE)),
+    plant=PlanarArmParams.three_link(),
+    description=f"the three-link arm on a table {WALL3_DEPTH} m below joint 1: q1d 55 -> 80, q2d -30 -> -20 deg, "
+                f"lambda_d = {WALL_FORCE:g} N"))  # fmt: skip

@@ -49,7 +49,7 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("never", r"benchmarks/rl_study\.py --train", "the study itself: hours of training (tests/test_aggregate.py runs a tiny one)"),
     ("never", r"benchmarks/rl_study\.py$", "evaluates the study's trained runs (runs/study, not in the repository) and rewrites docs/rl-study.md"),
     ("slow", r"benchmarks/adaptive_sensitivity\.py", "about 25 s of episodes"),
-    ("slow", r"benchmarks/three_link\.py", "about 18 s of the general-form model"),
+    ("slow", r"benchmarks/three_link\.py", "10 s of three-link episodes (40 s with --margin)"),
     ("slow", r"tests/fuzz\.py --episodes 10000", "about 70 s of fuzzing"),
     ("slow", r"--engine serial", "one episode at a time: the slow engine, for comparison"),
     ("slow", r"--scenario test --seeds 10", "280 episodes and 24 figures: about 15 s"),
@@ -58,6 +58,7 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("slow", r"--ray ", "starts a Ray cluster"),
     ("slow", r"--scenario all", "the whole suite: 10-20 s"),
     ("slow", r"-t circle -t offset_circle -t wall", "1 200 episodes: about 45 s"),
+    ("slow", r"-t wall3 ", "250 three-link episodes: about 50 s"),
     ("slow", r"-b mujoco", "MuJoCo episodes: about 15 s"),
 )
 

@@ -2,7 +2,6 @@
 instance of the general form (to 1e-12), the three-link arm's physics, and every controller on a
 three-link arm pressing on a wall (two free joints), in the general form the paper states."""
 
-import math
 
 import numpy as np
 import pytest
@@ -10,7 +9,6 @@ from numpy.testing import assert_allclose
 
 import crobot_gym  # noqa: F401
 from baselines import CONTROLLERS
-from benchmarks.three_link import reference, simulate
 from crobot_gym.model import ArmParams, Circle, ConstrainedModel, Ellipse, Wall, wrap_angle
 from crobot_gym.model.planar import PlanarArm, PlanarArmParams, PlanarConstrainedModel
 from crobot_gym.policy import ControlContext, observation_size
@@ -112,30 +110,30 @@ def test_three_link_reduced_model_against_the_full_dae():
 
 # Tracking (deg) and force (N) RMS bounds from 0.5 s to 2 s, about 3x the measured values
 # (one RK4 step per 2 ms period): computed torque 0.032 deg and 0.0024 N, the regressor law
-# 7e-5 deg and 0.0023 N, adaptive VSC 2.0 deg and 3.4 N, PD + gravity 0.33 deg and 0.15 N. The
+# The closed loop of ConstrainedArm3Wall-v0 on the paper scenario (2 s, errors from 0.5 s on), as
+# docs/tasks.md publishes it (python benchmarks/three_link.py). Computed torque and the regressor law
+# have the exact nominal model: their errors are the sampled loop's. Tolerance 2 % of each value: a
+# broken gain, sign or model term moves these by far more, rounding by less than 1e-6 of them. The
 # paper's fixed gains, held at rho_d = (3.5, 3.5, 20), chatter on the three-link wall as on the
-# two-link one, worse: the torque saturates at 150 N m and the force error is 223 N RMS (tracking
-# 7.8 deg). Its bound only says it stays on the table without blowing up.
-BOUNDS = {"computed_torque": (0.1, 0.008), "regressor_adaptive": (2e-4, 0.008), "adaptive_vsc": (6.0, 10.0),
-          "fixed_vsc": (24.0, 700.0), "pd_gravity": (1.0, 0.5)}  # fmt: skip
+# two-link one, worse (the torque saturates at 150 N m, the force error is 223 N RMS, tracking
+# 11 deg): chaotic, so only bounded (it stays on the table without blowing up).
+PUBLISHED = {"computed_torque": (0.0447, 0.00244), "regressor_adaptive": (1.0e-04, 0.00226),
+             "adaptive_vsc": (2.86, 3.39), "pd_gravity": (0.464, 0.153)}  # fmt: skip
 
 
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_every_controller_in_general_form_on_a_three_link_arm_on_a_wall(name):
-    """The baselines, unchanged, on a three-link arm (n = 3, k = 2): observations of 14, three
-    torques, gains as k x k and n x n matrices. Each holds the arm on the table and tracks the
-    two-joint reference within its bound; computed torque and the regressor law (exact nominal
-    model) track it tightly."""
-    model = PlanarConstrainedModel(THREE, TABLE3)
+    """The baselines, unchanged, on the three-link arm (n = 3, k = 2) of ConstrainedArm3Wall-v0:
+    observations of 14, three torques, gains as k x k and n x n matrices. Each holds the arm on
+    the table and tracks the two-joint reference with the published errors."""
+    from benchmarks.three_link import closed_loop
+
     assert observation_size(3, 1) == 14
-    ctrl = CONTROLLERS[name](ControlContext(nominal=model, control_period=0.002, torque_limit=150.0))
-    errs, ferr, torques = simulate(model, ctrl, reference)  # 2 s, the closed loop of benchmarks/three_link.py
-    assert torques.shape[1] == 3 and np.all(np.isfinite(errs))
-    settle = 250
-    track = math.degrees(np.sqrt(np.mean(errs[settle:] ** 2)))
-    force = float(np.sqrt(np.mean(ferr[settle:] ** 2)))
-    tb, fb = BOUNDS[name]
-    assert track < tb and force < fb, (name, track, force)
+    track, force, umax = closed_loop(name)
+    if name == "fixed_vsc":
+        assert track < 24.0 and force < 700.0 and umax <= 150.0
+    else:
+        np.testing.assert_allclose([track, force], PUBLISHED[name], rtol=0.02, err_msg=name)
 
 
 def test_controllers_refuse_an_observation_of_the_wrong_arm():

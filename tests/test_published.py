@@ -87,13 +87,16 @@ def test_residual_rl_test_family_tables_reproduce_for_the_shipped_policies():
     assert _check_mean_ci_tables(doc, rows, SHIPPED) == 3 * 4 * 2
 
 
-def _check_mean_ci_tables(doc: Path, rows: dict, names) -> int:
-    """Every ``mean ± CI`` cell of ``names`` in the doc's cost, tracking and force tables that
-    ``rows`` (summaries by scenario and controller) re-measured, compared to its printed digits;
-    returns how many were checked."""
+MEAN_CI_MARKERS = (("### Episode cost", "cost"), ("### Tracking error RMS", "tracking_rms_deg"),
+                   ("### Force error RMS", "force_rms"))  # fmt: skip
+
+
+def _check_mean_ci_tables(doc: Path, rows: dict, names, markers=MEAN_CI_MARKERS) -> int:
+    """Every ``mean ± CI`` cell of ``names`` in the doc's cost, tracking and force tables (the
+    tables after ``markers``) that ``rows`` (summaries by scenario and controller) re-measured,
+    compared to its printed digits; returns how many were checked."""
     checked = 0
-    for marker, metric in (("### Episode cost", "cost"), ("### Tracking error RMS", "tracking_rms_deg"),
-                           ("### Force error RMS", "force_rms")):  # fmt: skip
+    for marker, metric in markers:
         header, table = _table_after(doc, marker)
         for cells in table:
             for name in names:
@@ -145,3 +148,19 @@ def test_task_family_tables_reproduce():
     recs += evaluate(baselines, ["wall:test_hard"], range(10)).records
     rows = {(r["scenario"], r["controller"]): r for r in summarize(recs)}
     assert _check_mean_ci_tables(doc, rows, names) == 3 * (2 * 8 + 5)
+
+
+def test_three_link_task_table_reproduces():
+    """docs/tasks.md's three-link tables: every baseline's cells on wall3:paper (cost, tracking,
+    force; 10 seeds, deterministic, so the CI is 0), re-measured to the printed digits. A broken
+    per-joint perturbation, reference or model term of the n-joint env moves these."""
+    from crobot_gym.evaluation import summarize
+
+    doc = ROOT / "docs" / "tasks.md"
+    markers = (("#### Three links: episode cost", "cost"), ("#### Three links: tracking error RMS", "tracking_rms_deg"),
+               ("#### Three links: force error RMS", "force_rms"))  # fmt: skip
+    header, _ = _table_after(doc, markers[0][0])
+    names = header[1:]
+    assert len(names) == 5
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(names, ["wall3:paper"], range(10)).records)}
+    assert _check_mean_ci_tables(doc, rows, names, markers) == 3 * 5

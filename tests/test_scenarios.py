@@ -155,7 +155,7 @@ def test_random_disturbances_follow_the_episode_seed():
     assert np.array_equal(a, b) and not np.array_equal(a, c)
     rt = P.NoiseDisturbance(std=(2.0, 0.0), bandwidth=5.0).runtime(1, 0.002, 200.0)
     rt.reset(0, np.random.default_rng(0))
-    x = rt.torque(np.zeros(100_000, dtype=int), np.arange(100_000) * 0.002, 0, 0, 0, 0)[0]
+    x = rt.torque(np.zeros(100_000, dtype=int), np.arange(100_000) * 0.002, (0, 0), (0, 0))[0]
     assert np.std(x) == pytest.approx(2.0, rel=0.1)
     lag = round(1 / (2 * math.pi * 5.0) / 0.002)  # one time constant: correlation exp(-1)
     assert np.corrcoef(x[:-lag], x[lag:])[0, 1] == pytest.approx(math.exp(-1), abs=0.05)

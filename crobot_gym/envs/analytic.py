@@ -21,7 +21,7 @@ def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int,
     Works on floats (one arm) and on arrays (a batch). Returns ``(q1, q1', lambda, terms)`` at
     the end of the period, ``terms`` being :meth:`ConstrainedModel.reduced_terms` there: passed
     back as ``terms0`` for the next period, it saves the first stage's evaluation (the model is
-    linear in the torque). ``torque_fn(t, q1, q2, qd1, qd2)`` adds a state-dependent torque at
+    linear in the torque). ``torque_fn(t, (q1, q2), (qd1, qd2))`` adds a state-dependent torque at
     every stage; stage times come from ``t0`` and counters (no drift), and the last stage of a
     substep is the left limit of its end, so a torque switching exactly there acts from the next one.
     """
@@ -34,7 +34,7 @@ def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int,
         def f(t, q, v, terms=None):
             terms = terms_of(q, v) if terms is None else terms
             J1, J2 = terms[0], terms[1]
-            a, b = torque_fn(t, q, model.sigma(q), v, -J1 / J2 * v)
+            a, b = torque_fn(t, (q, model.sigma(q)), (v, -J1 / J2 * v))
             return accelerate(terms, u1 + a, u2 + b), terms
     h = dt / n_substeps
     for j in range(n_substeps):
@@ -97,7 +97,7 @@ class AnalyticBackend:
     def step(self, u1: float, u2: float, torque_fn=None) -> float:
         """Advance one control period under the held torque; return lambda at its end [N/m].
 
-        ``torque_fn(t, q1, q2, qd1, qd2) -> (tau1, tau2)``, if given, adds a state-dependent
+        ``torque_fn(t, (q1, q2), (qd1, qd2)) -> (tau1, tau2)``, if given, adds a state-dependent
         torque (friction, disturbances) evaluated at every RK4 stage.
         """
         q, v, lam, self._terms = integrate(self.model, self.q1, self.qd1, u1, u2, self.dt, self.n_substeps,

@@ -349,7 +349,7 @@ class MujocoBackend:
         self.warning = None
 
     def step(self, u1: float, u2: float, torque_fn=None) -> float:
-        """One control period; ``torque_fn(t, q1, q2, qd1, qd2)`` is applied every physics step.
+        """One control period; ``torque_fn(t, (q1, q2), (qd1, qd2))`` is applied every physics step.
 
         ``self.warning`` names the MuJoCo warning raised in the period (bad control, bad
         acceleration and the state reset MuJoCo then makes, bad position or velocity), or is None."""
@@ -360,7 +360,7 @@ class MujocoBackend:
         for j in range(self.n_substeps):
             if torque_fn is not None:  # held over the physics step, taken at its start
                 qp, qv = d.qpos, d.qvel
-                d.qfrc_applied[:2] = torque_fn(self._k * self._dt + j * h, qp[0], qp[1], qv[0], qv[1])
+                d.qfrc_applied[:2] = torque_fn(self._k * self._dt + j * h, (qp[0], qp[1]), (qv[0], qv[1]))
             self._mujoco.mj_step(self.mjmodel, d)
         self._k += 1
         after = [d.warning[int(getattr(self._mujoco.mjtWarning, w))].number for w in _FATAL_WARNINGS]

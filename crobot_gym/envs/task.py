@@ -19,8 +19,9 @@ from gymnasium import spaces
 
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import ArmParams
+from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
 from crobot_gym.model.surfaces import SURFACES, Surface
-from crobot_gym.policy import OBS_NAMES, ControlContext
+from crobot_gym.policy import ControlContext, observation_size
 from crobot_gym.references import as_reference_spec
 from crobot_gym.scenarios import Scenario, resolve_members
 
@@ -62,19 +63,24 @@ class RewardWeights:
                 raise ValueError(f"RewardWeights.{k} must be a finite number >= 0, got {v!r}.")
 
 
-def reward_terms(w: RewardWeights, dt: float, e_m, e_lam, u1, u2):
+def reward_terms(w: RewardWeights, dt: float, e_m, e_lam, *u):
     """``(reward_tracking, reward_force, reward_torque)`` of one step: ``-dt`` times the weighted
-    squares of the tracking error [deg], the force error [N/m] and the applied torque [N m]."""
+    squares of the tracking error [deg] (with several free joints, the norm of their errors), the
+    force error [N/m] and the applied torque [N m] (``u``: one value or array per joint)."""
     e_deg = e_m * _RAD2DEG
-    return -dt * w.tracking * (e_deg * e_deg), -dt * w.force * (e_lam * e_lam), -dt * w.torque * (u1 * u1 + u2 * u2)
+    uu = u[0] * u[0]
+    for x in u[1:]:
+        uu = uu + x * x
+    return -dt * w.tracking * (e_deg * e_deg), -dt * w.force * (e_lam * e_lam), -dt * w.torque * uu
 
 
 def termination_rate(task: "Task") -> float:
     """The cost rate [1/s] charged for every second an episode does not live (see
     :func:`termination_charge`), without its force part: the tracking error at its termination
-    bound and both joint torques at the limit, ``w_t (max_tracking_error [deg])^2 + 2 w_u tau_max^2``."""
+    bound and every joint torque at the limit, ``w_t (max_tracking_error [deg])^2 + n w_u tau_max^2``
+    (``n = 2`` joints on the paper's arm)."""
     w = task.reward_weights
-    return w.tracking * (task.max_tracking_error * _RAD2DEG) ** 2 + 2.0 * w.torque * task.torque_limit**2
+    return w.tracking * (task.max_tracking_error * _RAD2DEG) ** 2 + float(task.n_joints) * w.torque * task.torque_limit**2
 
 
 def termination_charge(task: "Task", k, lam_d_sq_tail):
@@ -96,7 +102,8 @@ def termination_code(finite, e_m, qd1, qd2, max_tracking_error: float, max_joint
                      terminate_on_contact_loss: bool = False):  # fmt: skip
     """Index into :data:`TERMINATIONS`: the first rule that fires, in its order (a non-finite
     state, the tracking error past its bound, a joint speed past its bound, a lift-off if asked),
-    from the true signals. Floats give an ``int``, arrays an ``int`` array."""
+    from the true signals. Floats give an ``int``, arrays an ``int`` array. ``qd1, qd2`` are the two
+    joints' speeds; an arm of more joints passes its largest ``|q_i'|`` and 0."""
     track = abs(e_m) > max_tracking_error
     speed = (abs(qd1) > max_joint_speed) | (abs(qd2) > max_joint_speed)
     if isinstance(e_m, float) or np.ndim(e_m) == 0:
@@ -139,13 +146,19 @@ class Task:
     control_context: ControlContext
 
     @property
+    def n_joints(self) -> int:
+        """Joints of the arm (2: the paper's)."""
+        return self.control_context.nominal.n
+
+    @property
     def action_space(self) -> spaces.Box:
         tl = float(self.torque_limit)
-        return spaces.Box(-tl, tl, shape=(2,), dtype=np.float32)
+        return spaces.Box(-tl, tl, shape=(self.n_joints,), dtype=np.float32)
 
     @property
     def observation_space(self) -> spaces.Box:
-        return spaces.Box(-np.inf, np.inf, shape=(len(OBS_NAMES),), dtype=np.float64)
+        nominal = self.control_context.nominal
+        return spaces.Box(-np.inf, np.inf, shape=(observation_size(nominal.n, nominal.m),), dtype=np.float64)
 
 
 def _as(cls, value, name: str):
@@ -159,6 +172,24 @@ def _as(cls, value, name: str):
             fields = ", ".join(f.name for f in dataclasses.fields(cls))
             raise ValueError(f"{name}: {exc}; {cls.__name__}'s fields are {fields}.") from exc
     raise ValueError(f"{name} must be a {cls.__name__} (or a mapping of its fields), got {type(value).__name__} {value!r}.")
+
+
+def _arm(value, name: str):
+    """An arm's parameters: :class:`ArmParams` (or a mapping of its fields), a
+    :class:`PlanarArmParams`, or None."""
+    return value if isinstance(value, PlanarArmParams) else _as(ArmParams, value, name)
+
+
+def is_planar(scenario="paper", task=None, params=None, **_) -> bool:
+    """Whether these env keyword arguments make an arm of more than two links (a
+    :class:`PlanarArmParams` plant: ``params``, the task's arm, or the scenario's)."""
+    if params is not None:
+        return isinstance(params, PlanarArmParams)
+    if task is not None:
+        from crobot_gym.tasks import get_task
+
+        return isinstance(get_task(task).plant, PlanarArmParams)
+    return any(isinstance(m.plant, PlanarArmParams) for m in resolve_members(scenario))
 
 
 def as_surface(value, name: str = "surface"):
@@ -176,6 +207,15 @@ def as_surface(value, name: str = "surface"):
                      f"got {type(value).__name__} {value!r}.")  # fmt: skip
 
 
+def model_of(params, surface):
+    """The constrained model of an arm on a surface: the two-link :class:`ConstrainedModel` (the
+    paper's arm, entry by entry) for :class:`ArmParams`, the matrix-form
+    :class:`~crobot_gym.model.planar.PlanarConstrainedModel` for :class:`PlanarArmParams`."""
+    if isinstance(params, PlanarArmParams):
+        return PlanarConstrainedModel(params, surface)
+    return ConstrainedModel(params, surface)
+
+
 _SHARED = ("nominal", "nominal_surface", "surface", "control_period", "torque_limit", "duration")
 
 
@@ -188,7 +228,7 @@ def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nom
     ``params``, ``nominal_params``, ``surface`` and ``reward_weights`` take their dataclass or a
     mapping of its fields; anything else raises ``ValueError`` naming what is expected. ``task``
     (a name of :mod:`crobot_gym.tasks`) puts every member scenario on that task first."""
-    params, nominal_params = _as(ArmParams, params, "params"), _as(ArmParams, nominal_params, "nominal_params")
+    params, nominal_params = _arm(params, "params"), _arm(nominal_params, "nominal_params")
     surface, reward_weights = as_surface(surface, "surface"), _as(RewardWeights, reward_weights, "reward_weights")
     members = resolve_members(scenario)
     if task is not None:  # the task's arm, surface and references (crobot_gym.tasks)
@@ -217,7 +257,7 @@ def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nom
     dt = first.control_period
     return Task(
         members=members,
-        plants=[ConstrainedModel(m.true_plant(), m.true_surface()) for m in members],
+        plants=[model_of(m.true_plant(), m.true_surface()) for m in members],
         reward_weights=reward_weights or RewardWeights(),
         max_tracking_error=float(max_tracking_error),
         max_joint_speed=float(max_joint_speed),
@@ -227,7 +267,7 @@ def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nom
         n_steps=int(round(first.duration / dt)),
         torque_limit=first.torque_limit,
         control_context=ControlContext(
-            nominal=ConstrainedModel(first.nominal, first.nominal_surface or first.surface),
+            nominal=model_of(first.nominal, first.nominal_surface or first.surface),
             control_period=dt,
             torque_limit=first.torque_limit,
         ),

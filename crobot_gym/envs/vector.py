@@ -72,20 +72,24 @@ def _scatter_torques(parts, n: int):
 
     last: list = [None, None]  # the last time object, and its slices (passed on as the same objects)
 
-    def total(t, q1, q2, qd1, qd2):
+    def total(t, q, qd):
         if last[0] is not t:
             last[0], last[1] = t, [t[j] for j, _ in parts]
-        a, b = np.zeros(n), np.zeros(n)
+        out = tuple(np.zeros(n) for _ in q)
         for (j, fn), tj in zip(parts, last[1]):
-            x, y = fn(tj, q1[j], q2[j], qd1[j], qd2[j])
-            a[j], b[j] = x, y
-        return a, b
+            for o, x in zip(out, fn(tj, tuple(x[j] for x in q), tuple(x[j] for x in qd))):
+                o[j] = x
+        return out
 
     return total
 
 
-class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
-    """N copies of :class:`~crobot_gym.envs.ConstrainedArmEnv` in arrays.
+class ArmVectorEnvBase(gym.vector.VectorEnv):
+    """What every batched arm env shares: the arguments, seeding, member draws, reference
+    tables, the step's torque handling, reward, termination, infos and autoreset, the way
+    ``SyncVectorEnv`` gives them. A subclass holds the arm's state: :meth:`_start_arm` puts arm
+    ``i`` at its initial state, :meth:`_true` gives the true measurements, :meth:`_physics`
+    advances the live arms one control period.
 
     Args:
         num_envs: number of arms N.
@@ -101,6 +105,8 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
     """
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
+    #: The env's name in messages.
+    env_name = "ConstrainedArm-v0"
 
     def __init__(self, num_envs: int, autoreset_mode: str = "next_step", *, n_substeps: int = 2,
                  backend: str = "analytic", render_mode: str | None = None, surface_model: str = "bilateral",
@@ -130,7 +136,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         self.control_context = task.control_context
         self.members, self.plants = task.members, task.plants
         self.plant = self.plants[0]
-        self._stackable = StackedModel.stackable(self.plants)
+        self.n_joints = task.n_joints
         self.dt, self.n_steps, self.n_substeps = task.dt, task.n_steps, n_substeps
         # gym.make_vec passes the spec's max_episode_steps: each arm is truncated there as a
         # TimeLimit truncates each env of SyncVectorEnv (-1 or None: at the end of the reference only).
@@ -140,7 +146,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         self.max_episode_steps = None if max_episode_steps is None or max_episode_steps < 0 else int(max_episode_steps)
         if self.max_episode_steps is not None and self.n_steps > self.max_episode_steps:
             gym.logger.warn(
-                f"ConstrainedArm-v0: this episode has {self.n_steps} steps, more than max_episode_steps="
+                f"{self.env_name}: this episode has {self.n_steps} steps, more than max_episode_steps="
                 f"{self.max_episode_steps} ({TIME_LIMIT_WARNING}); the arms are truncated there unless gym.make_vec is "
                 f"given max_episode_steps={self.n_steps} (or -1)."
             )
@@ -150,22 +156,22 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
                     0 <= arm_members.min() and arm_members.max() < len(self.members)):  # fmt: skip
                 raise ValueError(f"arm_members must be {n} member indices in [0, {len(self.members)}), got {arm_members!r}.")
         self.arm_members = arm_members
-        self._perts = [EpisodePerturbations(sc.perturbations, n, sc.control_period, sc.duration) for sc in self.members]
+        self._perts = [EpisodePerturbations(sc.perturbations, n, sc.control_period, sc.duration, self.n_joints)
+                       for sc in self.members]  # fmt: skip
         self._grid = np.arange(self.n_steps + 1) * self.dt
-        self.q1, self.qd1, self.lam = np.zeros(n), np.zeros(n), np.zeros(n)
-        self.meas = np.zeros((n, 5))
+        self._width = self.single_observation_space.shape[0] - 2 * self.n_joints - 1  # reference entries
+        self.lam = np.zeros(n)
+        self.meas = np.zeros((n, 2 * self.n_joints + 1))
         self.k = np.zeros(n, dtype=np.int64)
         self.member = np.zeros(n, dtype=np.int64)
         self.episode_seed = np.full(n, None, dtype=object)
         self._np_randoms: list = [None] * n
         self._shared: dict = {}  # member -> (reference, row) of its shared table row
-        self._refs = np.zeros((0, self.n_steps + 1, 4))
+        self._refs = np.zeros((0, self.n_steps + 1, self._width))
         self._ref_index = np.zeros(n, dtype=np.int64)  # which table row each arm reads
         self._own_offset: int | None = None  # first row of the per-arm block
         self._autoreset = np.zeros(n, dtype=bool)
         self._needs_reset = True
-        self._terms = tuple(np.zeros(n) for _ in range(7))  # ConstrainedModel.reduced_terms at (q1, qd1)
-        self._terms_ok = np.zeros(n, dtype=bool)
 
     # ------------------------------------------------------------------ resets
     def _table_row(self, i: int, m: int, ref) -> int:
@@ -178,11 +184,11 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             return shared[1]
         if shared is None:
             row = len(self._refs)
-            self._refs = np.concatenate([self._refs, np.zeros((1, self.n_steps + 1, 4))])
+            self._refs = np.concatenate([self._refs, np.zeros((1, self.n_steps + 1, self._width))])
             self._shared[m] = (ref, row)
         else:
             if self._own_offset is None:
-                size = self.num_envs * (self.n_steps + 1) * 4 * 8
+                size = self.num_envs * (self.n_steps + 1) * self._width * 8
                 if size > MAX_TABLE_BYTES:
                     raise ValueError(
                         f"{self.num_envs} arms with random references need {size / 2**30:.1f} GiB of reference tables "
@@ -190,9 +196,16 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
                         "Use fewer arms or shorter episodes."
                     )
                 self._own_offset = len(self._refs)
-                self._refs = np.concatenate([self._refs, np.zeros((self.num_envs, self.n_steps + 1, 4))])
+                self._refs = np.concatenate([self._refs, np.zeros((self.num_envs, self.n_steps + 1, self._width))])
             row = self._own_offset + i
-        self._refs[row] = reference_table(ref, self._grid)
+        table = reference_table(ref, self._grid)
+        if table.shape[1] != self._width:
+            raise ValueError(
+                f"The reference of {self.members[m].name!r} gives {table.shape[1]} values per time; this arm has "
+                f"{self.n_joints - 1} free joint(s) and needs {self._width} (q1d, q1d', q1d'' per free joint and "
+                "lambda_d): give a JointReference with one trajectory per free joint."
+            )
+        self._refs[row] = table
         return row
 
     def _reset_arm(self, i: int, seed: int | None) -> None:
@@ -213,14 +226,8 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         self._perts[m].reset(i, rng)
         row = self._table_row(i, m, ref)
         self._ref_index[i] = row
-        q1 = sc.initial_q1 if sc.initial_q1 is not None else self._refs[row, 0, 0]
-        if not np.isfinite(self.plants[m].sigma(float(q1))):
-            raise ValueError(
-                f"The initial angle q1 = {np.degrees(q1):.2f} deg puts the end-effector out of reach of the "
-                "surface; start inside the reachable arc."
-            )
-        self.q1[i], self.qd1[i], self.lam[i], self.k[i] = q1, sc.initial_qd1, 0.0, 0
-        self._terms_ok[i] = False
+        self._start_arm(i, sc, m, self._refs[row, 0])
+        self.lam[i], self.k[i] = 0.0, 0
 
     def _reset_arms(self, ids: np.ndarray, seeds) -> None:
         for i, s in zip(ids, seeds):
@@ -275,22 +282,16 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             if len(sel):
                 yield m, sel
 
-    def _true(self, idx: np.ndarray, m: int) -> np.ndarray:
-        """The true measurement ``[q1, q2, q1', q2', lambda]`` of arms ``idx`` (member ``m``)."""
-        q1, qd1 = self.q1[idx], self.qd1[idx]
-        q2, qd2 = self.plants[m].dependent_state(q1, qd1)
-        return np.column_stack([q1, q2, qd1, qd2, self.lam[idx]])
-
     def _observe(self) -> np.ndarray:
         return observation(self.meas, self._refs[self._ref_index, self.k])
 
     def step(self, actions):
         if self._needs_reset:
             raise ResetNeeded("Cannot call env.step() before calling env.reset()")
-        n = self.num_envs
+        n, nj = self.num_envs, self.n_joints
         u = np.asarray(actions)
-        if u.shape != (n, 2) or not (np.issubdtype(u.dtype, np.floating) or np.issubdtype(u.dtype, np.integer)):
-            raise ValueError(f"actions must be real joint torques [N m] of shape ({n}, 2), got {u.dtype} of shape {u.shape}.")
+        if u.shape != (n, nj) or not (np.issubdtype(u.dtype, np.floating) or np.issubdtype(u.dtype, np.integer)):
+            raise ValueError(f"actions must be real joint torques [N m] of shape ({n}, {nj}), got {u.dtype} of shape {u.shape}.")
         u = u.astype(np.float64)
         resetting = self._autoreset.copy() if self.autoreset_mode == "next_step" else np.zeros(n, bool)
         live = np.flatnonzero(~resetting)
@@ -303,39 +304,16 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         saturated = np.any(command != u, axis=1)
         applied = command.copy()
         n_live = len(live)
-        q1 = np.zeros(n_live)
-        q2, qd1, qd2, lam = q1.copy(), q1.copy(), q1.copy(), q1.copy()
-        finite = np.ones(n_live, dtype=bool)
-        scale, psi = q1.copy(), q1.copy()
-        pos = np.empty(n, dtype=np.int64)
-        pos[live] = np.arange(n_live)
         groups = list(self._groups(live))
         for m, idx in groups:
             applied[idx] = np.asarray(self._perts[m].actuate(idx, self.k[idx], command[idx]), dtype=np.float64)
-        ends = self._integrate(live, groups, applied)
-        for m, idx in groups:
-            plant, pert = self.plants[m], self._perts[m]
-            j = pos[idx]
-            q, v, lm = ends[0][j], ends[1][j], ends[2][j]
-            with np.errstate(all="ignore"):
-                s, vd2 = plant.dependent_state(q, v)
-            ok = np.isfinite(q) & np.isfinite(s) & np.isfinite(v) & np.isfinite(vd2) & np.isfinite(lm)
-            if not ok.all():  # the single env rolls a non-finite step back to its last finite state
-                self._terms_ok[idx[~ok]] = False
-                q, v, lm = np.where(ok, q, self.q1[idx]), np.where(ok, v, self.qd1[idx]), np.where(ok, lm, self.lam[idx])
-                s, vd2 = plant.dependent_state(q, v)
-            k = self.k[idx]
-            self.q1[idx], self.qd1[idx], self.lam[idx] = q, v, lm
-            self.k[idx] = k + 1
-            true = np.column_stack([q, s, v, vd2, lm])
-            self.meas[idx] = pert.sense(idx, k + 1, true)
-            q1[j], q2[j], qd1[j], qd2[j], lam[j], finite[j] = q, s, v, vd2, lm, ok
-            psi[j], scale[j] = plant.residual_and_force_scale(q, s)
+        ph = self._physics(live, groups, applied)  # advances self.k and self.meas of the live arms
         ref = self._refs[self._ref_index[live], self.k[live]]
-        e_m, e_lam = q1 - ref[:, 0], lam - ref[:, 3]
-        u1, u2 = applied[live, 0], applied[live, 1]
-        r_track, r_force, r_torque = reward_terms(task.reward_weights, dt, e_m, e_lam, u1, u2)
-        code = termination_code(finite, e_m, qd1, qd2, task.max_tracking_error, task.max_joint_speed)
+        e_m, extra = self._tracking_error(ph, ref)
+        lam, finite = ph["lam"], ph["finite"]
+        e_lam = lam - ref[:, -1]
+        r_track, r_force, r_torque = reward_terms(task.reward_weights, dt, e_m, e_lam, *applied[live].T)
+        code = termination_code(finite, e_m, ph["qd1"], ph["qd2"], task.max_tracking_error, task.max_joint_speed)
         rewards, terminated, truncated = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
         rewards[live] = r_track + r_force + r_torque
         r_term = np.zeros(n_live)
@@ -353,11 +331,13 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         infos: dict = {}
         step_mask = ~resetting
         full = lambda x, dtype=float: self._scatter(live, x, dtype)  # noqa: E731
+        scale = ph["scale"]
         step_info = {
             "t": full(self.k[live] * dt), "tracking_error": full(e_m), "tracking_error_deg": full(np.degrees(e_m)),
-            "force_error": full(e_lam), "lambda": full(lam), "lambda_d": full(ref[:, 3]),
-            "normal_force": full(scale * lam), "normal_force_d": full(scale * ref[:, 3]),
-            "torque": applied, "torque_command": command, "saturated": saturated, "constraint_residual": full(psi),
+            **{key: self._scatter_rows(live, x) for key, x in extra.items()},
+            "force_error": full(e_lam), "lambda": full(lam), "lambda_d": full(ref[:, -1]),
+            "normal_force": full(scale * lam), "normal_force_d": full(scale * ref[:, -1]),
+            "torque": applied, "torque_command": command, "saturated": saturated, "constraint_residual": full(ph["psi"]),
             "penetration": np.zeros(n), "in_contact": np.ones(n, bool), "reward_tracking": full(r_track),
             "reward_force": full(r_force), "reward_torque": full(r_torque), "reward_termination": full(r_term),
             "termination": full(_TERMINATION_NAMES[code], object),
@@ -387,6 +367,120 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
                 rewards[resetting], terminated[resetting], truncated[resetting] = 0.0, False, False
         self._autoreset = terminated | truncated if self.autoreset_mode == "next_step" else np.zeros(n, bool)
         return obs, rewards, terminated, truncated, infos
+
+    def _scatter(self, live: np.ndarray, x, dtype) -> np.ndarray:
+        if len(live) == self.num_envs:
+            return np.asarray(x, dtype=dtype)
+        out = np.zeros(self.num_envs, dtype=dtype) if dtype is not object else np.full(self.num_envs, None, dtype=object)
+        out[live] = x
+        return out
+
+    def _scatter_rows(self, live: np.ndarray, x) -> np.ndarray:
+        if len(live) == self.num_envs:
+            return np.asarray(x, dtype=float)
+        out = np.zeros((self.num_envs,) + np.shape(x)[1:])
+        out[live] = x
+        return out
+
+    def close_extras(self, **kwargs):
+        pass
+
+    # ------------------------------------------------------- what a subclass gives
+    def _start_arm(self, i: int, sc, m: int, ref0: np.ndarray) -> None:
+        """Put arm ``i`` (member ``m``, scenario ``sc``) at its initial state; ``ref0`` is its
+        reference at ``t = 0``."""
+        raise NotImplementedError
+
+    def _true(self, idx: np.ndarray, m: int) -> np.ndarray:
+        """The true measurement ``[q, q', lambda]`` of arms ``idx`` (member ``m``), ``(len(idx), 2 n + 1)``."""
+        raise NotImplementedError
+
+    def _physics(self, live: np.ndarray, groups: list, applied: np.ndarray) -> dict:
+        """One control period of the live arms under the applied torques: updates their state,
+        ``self.k`` and ``self.meas``; returns arrays in the order of ``live``: ``lam``, ``finite``,
+        the speeds ``qd1``, ``qd2`` for :func:`termination_code`, ``psi``, ``scale`` and what
+        :meth:`_tracking_error` needs."""
+        raise NotImplementedError
+
+    def _tracking_error(self, ph: dict, ref: np.ndarray):
+        """``(e_m, extra infos)``: the tracking error of the live arms against their reference rows."""
+        raise NotImplementedError
+
+
+class ConstrainedArmVectorEnv(ArmVectorEnvBase):
+    """N copies of :class:`~crobot_gym.envs.ConstrainedArmEnv` in arrays.
+
+    Args:
+        num_envs: number of arms N.
+        autoreset_mode: ``"next_step"`` (Gymnasium's default: the step after an episode ends
+            resets that sub-env) or ``"same_step"`` (reset at once, the final observation and
+            info in ``info["final_obs"]`` and ``info["final_info"]``; what SB3 expects).
+        n_substeps: RK4 steps per control period, as in the single env.
+        arm_members: for a family (or a list of scenarios), the member each arm runs, fixed
+            (indices into the members, one per arm), instead of a draw at every reset: arm
+            ``i`` then equals the single env of that member scenario (the evaluation runs
+            every member and seed of a family in one batch this way).
+        **kwargs: the single env's other arguments (``scenario``, ``params``, ``duration``...).
+    """
+
+    def __init__(self, num_envs: int, autoreset_mode: str = "next_step", **kwargs):
+        super().__init__(num_envs, autoreset_mode, **kwargs)
+        if self.n_joints != 2:
+            raise ValueError(f"ConstrainedArmVectorEnv runs the two-link arm; an arm of {self.n_joints} joints runs in "
+                             "crobot_gym.envs.planar_arm.PlanarArmVectorEnv (crobot_gym.envs.make_vector_env picks it).")  # fmt: skip
+        n = self.num_envs
+        self._stackable = StackedModel.stackable(self.plants)
+        self.q1, self.qd1 = np.zeros(n), np.zeros(n)
+        self._terms = tuple(np.zeros(n) for _ in range(7))  # ConstrainedModel.reduced_terms at (q1, qd1)
+        self._terms_ok = np.zeros(n, dtype=bool)
+
+    def _start_arm(self, i, sc, m, ref0):
+        q1 = sc.initial_q1 if sc.initial_q1 is not None else ref0[0]
+        if not np.isfinite(self.plants[m].sigma(float(q1))):
+            raise ValueError(
+                f"The initial angle q1 = {np.degrees(q1):.2f} deg puts the end-effector out of reach of the "
+                "surface; start inside the reachable arc."
+            )
+        self.q1[i], self.qd1[i] = q1, sc.initial_qd1
+        self._terms_ok[i] = False
+
+    def _true(self, idx: np.ndarray, m: int) -> np.ndarray:
+        """The true measurement ``[q1, q2, q1', q2', lambda]`` of arms ``idx`` (member ``m``)."""
+        q1, qd1 = self.q1[idx], self.qd1[idx]
+        q2, qd2 = self.plants[m].dependent_state(q1, qd1)
+        return np.column_stack([q1, q2, qd1, qd2, self.lam[idx]])
+
+    def _physics(self, live, groups, applied):
+        n_live = len(live)
+        q1 = np.zeros(n_live)
+        qd1, qd2, lam = q1.copy(), q1.copy(), q1.copy()
+        finite = np.ones(n_live, dtype=bool)
+        scale, psi = q1.copy(), q1.copy()
+        pos = np.empty(self.num_envs, dtype=np.int64)
+        pos[live] = np.arange(n_live)
+        ends = self._integrate(live, groups, applied)
+        for m, idx in groups:
+            plant, pert = self.plants[m], self._perts[m]
+            j = pos[idx]
+            q, v, lm = ends[0][j], ends[1][j], ends[2][j]
+            with np.errstate(all="ignore"):
+                s, vd2 = plant.dependent_state(q, v)
+            ok = np.isfinite(q) & np.isfinite(s) & np.isfinite(v) & np.isfinite(vd2) & np.isfinite(lm)
+            if not ok.all():  # the single env rolls a non-finite step back to its last finite state
+                self._terms_ok[idx[~ok]] = False
+                q, v, lm = np.where(ok, q, self.q1[idx]), np.where(ok, v, self.qd1[idx]), np.where(ok, lm, self.lam[idx])
+                s, vd2 = plant.dependent_state(q, v)
+            k = self.k[idx]
+            self.q1[idx], self.qd1[idx], self.lam[idx] = q, v, lm
+            self.k[idx] = k + 1
+            true = np.column_stack([q, s, v, vd2, lm])
+            self.meas[idx] = pert.sense(idx, k + 1, true)
+            q1[j], qd1[j], qd2[j], lam[j], finite[j] = q, v, vd2, lm, ok
+            psi[j], scale[j] = plant.residual_and_force_scale(q, s)
+        return {"q1": q1, "lam": lam, "finite": finite, "qd1": qd1, "qd2": qd2, "psi": psi, "scale": scale}
+
+    def _tracking_error(self, ph, ref):
+        return ph["q1"] - ref[:, 0], {}
 
     def _integrate(self, live: np.ndarray, groups: list, applied: np.ndarray):
         """One control period of the live arms: ``(q1, q1', lambda)`` in the order of ``live``.
@@ -425,12 +519,3 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
                     o[j] = r
             return out
 
-    def _scatter(self, live: np.ndarray, x, dtype) -> np.ndarray:
-        if len(live) == self.num_envs:
-            return np.asarray(x, dtype=dtype)
-        out = np.zeros(self.num_envs, dtype=dtype) if dtype is not object else np.full(self.num_envs, None, dtype=object)
-        out[live] = x
-        return out
-
-    def close_extras(self, **kwargs):
-        pass

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import gymnasium as gym
 
+from crobot_gym.envs import env_id, make_vector_env
 from crobot_gym.envs.task import TIME_LIMIT_WARNING
 from crobot_gym.evaluation.registry import get_policy_factory
 from crobot_gym.metrics import compute_metrics
@@ -30,13 +31,17 @@ BATCHED_BACKENDS = ("analytic",)
 
 
 def make_env(scenario, backend: str = "analytic", **env_kwargs) -> gym.Env:
-    """``gym.make("ConstrainedArm-v0")`` for a scenario (name or object) and an evaluation
-    backend name: ``analytic``, ``mujoco`` (bilateral equality), ``mujoco_contact`` (drum)."""
+    """``gym.make("ConstrainedArm-v0")`` (``ConstrainedArm3Wall-v0`` for a three-link scenario)
+    for a scenario (name or object) and an evaluation backend name: ``analytic``, ``mujoco``
+    (bilateral equality), ``mujoco_contact`` (drum)."""
     if backend not in BACKENDS:
         raise ValueError(f"Unknown backend {backend!r}; known backends: {', '.join(BACKENDS)}.")
+    ident = env_id(scenario=scenario, **env_kwargs)
+    if ident != "ConstrainedArm-v0":
+        env_kwargs = {"task": None, **env_kwargs}  # the scenario names its task ("wall3:test_hard")
     with warnings.catch_warnings():  # no TimeLimit here: the env truncates at the end of its reference
         warnings.filterwarnings("ignore", message=f".*{TIME_LIMIT_WARNING}")
-        return gym.make("ConstrainedArm-v0", max_episode_steps=-1, scenario=scenario, **BACKENDS[backend], **env_kwargs)
+        return gym.make(ident, max_episode_steps=-1, scenario=scenario, **BACKENDS[backend], **env_kwargs)
 
 
 @dataclass(frozen=True)
@@ -105,13 +110,11 @@ def run_batch(job: Job) -> list[tuple[dict, Rollout | None]]:
     groups them so). Backends that are not batched run :func:`run_job`."""
     if job.backend not in BATCHED_BACKENDS:
         return run_job(job)
-    from crobot_gym.envs.vector import ConstrainedArmVectorEnv
-
     cases = list(job.cases())
     per_policy = len(job.scenarios) * len(job.seeds)
     members = [j for _ in job.policies for j in range(len(job.scenarios)) for _ in job.seeds]
-    venv = ConstrainedArmVectorEnv(len(cases), scenario=list(job.scenarios), arm_members=members,
-                                   **BACKENDS[job.backend], **dict(job.env_kwargs))  # fmt: skip
+    venv = make_vector_env(len(cases), scenario=list(job.scenarios), arm_members=members,
+                           **BACKENDS[job.backend], **dict(job.env_kwargs))  # fmt: skip
     ctx = venv.control_context
     spec = [((lambda f=_factory(name, factory): f(ctx)), per_policy) for name, factory in job.policies]
     rollouts = run_batched_episodes(venv, spec, [c[3] for c in cases], keep_signals=any(job.keep_rollout))

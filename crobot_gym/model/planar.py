@@ -98,6 +98,9 @@ class PlanarArm:
         self._l = np.asarray(params.lengths)
         self._m = np.asarray(params.masses)
         self._rotor = np.diag(params.rotor_inertia)
+        n = self.n
+        i, a, j = np.ogrid[:n, :n, :n]
+        self._between = ((j <= a) & (a <= i)).astype(float)  # [i, a, j]: link a lies between joint j and tip i
 
     def __repr__(self) -> str:
         return f"PlanarArm({self.params!r})"
@@ -132,14 +135,21 @@ class PlanarArm:
     def _tip_sums(self, lx, ly) -> np.ndarray:
         """``out[..., i, :, j] = sum_{a=j..i} (lx_a, ly_a)``: each link's contribution summed over
         the links between joint ``j`` and tip ``i``."""
-        n = self.n
-        tri = np.tril(np.ones((n, n)))  # tri[i, a] = 1 for a <= i: links up to tip i
-        out = np.zeros(lx.shape[:-1] + (n, 2, n))
-        for j in range(n):
-            mask = tri * (np.arange(n) >= j)  # links a with j <= a <= i
-            out[..., :, 0, j] = lx @ mask.T
-            out[..., :, 1, j] = ly @ mask.T
-        return out
+        M = self._between
+        return np.stack([np.einsum("...a,iaj->...ij", lx, M), np.einsum("...a,iaj->...ij", ly, M)], axis=-2)
+
+    def dynamics(self, q, qd):
+        """``(D, B, G, J_i, J_i')`` at ``q, q'`` from one evaluation of the link directions and
+        the tip Jacobians (what :meth:`inertia_matrix`, :meth:`coriolis_matrix`,
+        :meth:`gravity_vector`, :meth:`point_jacobians` and :meth:`point_jacobians_dot` give)."""
+        _, c, s = self._link_directions(q)
+        w = np.cumsum(np.asarray(qd, dtype=float), -1)
+        l, m = self._l, self._m
+        Ji, Jd = self._tip_sums(-l * s, l * c), self._tip_sums(-l * c * w, -l * s * w)
+        D = np.einsum("i,...iaj,...iak->...jk", m, Ji, Ji) + self._rotor
+        B = np.einsum("i,...iaj,...iak->...jk", m, Ji, Jd)
+        G = -self.params.g * np.einsum("i,...ij->...j", m, Ji[..., :, 1, :])
+        return D, B, G, Ji, Jd
 
     def ee_jacobian(self, q) -> np.ndarray:
         """``dp/dq`` of the end-effector, shape ``(..., 2, n)``."""
@@ -233,6 +243,17 @@ class PlanarConstrainedModel:
     def psi(self, q):
         return self.surface.phi(*self.arm.forward_kinematics(q))
 
+    def residual_and_force_scale(self, q):
+        """``(psi(q), |grad phi|)``: the constraint residual and the normal force per unit multiplier."""
+        x, y = self.arm.forward_kinematics(q)
+        gx, gy = self.surface.grad(x, y)
+        return self.surface.phi(x, y), np.sqrt(gx * gx + gy * gy)
+
+    def dependent_state(self, q1, qd1):
+        """``(q, q')`` of every joint from the free joints' ``q1, q1'`` (shapes ``(..., k)``)."""
+        q = self.full(q1)
+        return q, np.einsum("...jc,...c->...j", self._L(self._jacobian(q)), np.asarray(qd1, dtype=float))
+
     def constraint_matrices(self, q) -> tuple[np.ndarray, np.ndarray]:
         """``(J, L)`` at ``q`` of shape ``(..., n)``: ``(..., 1, n)``, ``(..., n, k)``."""
         J = self._jacobian(q)
@@ -255,30 +276,42 @@ class PlanarConstrainedModel:
     def terms_at(self, q, qd) -> ReducedTerms:
         """Every term of (6) at a measured ``q, q'`` (shapes ``(..., n)``), as matrices."""
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-        arm, surf, k = self.arm, self.surface, self.k
-        J = self._jacobian(q)
+        x, y = self.arm.forward_kinematics(q)
+        return self._terms(q, qd, x, y, *self.surface.grad(x, y))
+
+    def _terms(self, q, qd, x, y, gx, gy) -> ReducedTerms:
+        """:meth:`terms_at`, given the end-effector ``(x, y)`` and the surface's gradient there."""
+        k = self.k
+        D, B, G, Ji, Jdi = self.arm.dynamics(q, qd)
+        P, Pd = Ji[..., -1, :, :], Jdi[..., -1, :, :]
+        gx, gy = np.asarray(gx)[..., None], np.asarray(gy)[..., None]
+        J = gx * P[..., 0, :] + gy * P[..., 1, :]
         L = self._L(J)
-        x, y = arm.forward_kinematics(q)
-        P, Pd = arm.ee_jacobian(q), arm.point_jacobians_dot(q, qd)[..., -1, :, :]
         pd = np.einsum("...aj,...j->...a", P, qd)
-        hx, hy = surf.hess_times(x, y, pd[..., 0], pd[..., 1])
-        gx, gy = surf.grad(x, y)
+        hx, hy = self.surface.hess_times(x, y, pd[..., 0], pd[..., 1])
         Jd = (np.asarray(hx)[..., None] * P[..., 0, :] + np.asarray(hy)[..., None] * P[..., 1, :]
-              + np.asarray(gx)[..., None] * Pd[..., 0, :] + np.asarray(gy)[..., None] * Pd[..., 1, :])  # fmt: skip
+              + gx * Pd[..., 0, :] + gy * Pd[..., 1, :])  # fmt: skip
         L_dot = np.zeros_like(L)
         L_dot[..., k, :] = -np.einsum("...j,...jc->...c", Jd, L) / J[..., k:]
-        D, B, G = arm.inertia_matrix(q), arm.coriolis_matrix(q, qd), arm.gravity_vector(q)
         B1 = D @ L_dot + B @ L
         return ReducedTerms(q=q, qd=qd, D=D, B=B, G=G, J=J[..., None, :], L=L, L_dot=L_dot, B1=B1)
 
-    def forward(self, q1, qd1, u):
+    def forward(self, q1, qd1, u, torque_fn=None, t=0.0):
         """Reduced forward dynamics on the manifold: ``(q1'', lambda)`` from the free joints'
-        ``q1, q1'`` (shapes ``(..., k)``) and the torques ``u`` (``(..., n)``)."""
+        ``q1, q1'`` (shapes ``(..., k)``) and the torques ``u`` (``(..., n)``).
+        ``torque_fn(t, q, qd)`` (``q``, ``qd`` and its result one value per joint: the
+        perturbations' plant torques) adds a state-dependent torque."""
         q1, qd1, u = (np.asarray(x, dtype=float) for x in (q1, qd1, u))
         q = self.full(q1)
-        J = self._jacobian(q)
+        x, y = self.arm.forward_kinematics(q)
+        gx, gy = self.surface.grad(x, y)
+        P = self.arm.ee_jacobian(q)
+        J = np.asarray(gx)[..., None] * P[..., 0, :] + np.asarray(gy)[..., None] * P[..., 1, :]
         qd = np.einsum("...jc,...c->...j", self._L(J), qd1)
-        t = self.terms_at(q, qd)
+        if torque_fn is not None:
+            extra = torque_fn(t, tuple(np.moveaxis(q, -1, 0)), tuple(np.moveaxis(qd, -1, 0)))
+            u = u + np.stack(np.broadcast_arrays(*extra), -1)
+        t = self._terms(q, qd, x, y, gx, gy)
         c = np.einsum("...jc,...c->...j", t.B1, qd1) + t.G
         A = np.swapaxes(t.L, -1, -2) @ t.D @ t.L
         qdd1 = np.linalg.solve(A, np.einsum("...jc,...j->...c", t.L, u - c)[..., None])[..., 0]
@@ -287,21 +320,27 @@ class PlanarConstrainedModel:
         return qdd1, lam
 
 
-def integrate_reduced(model: PlanarConstrainedModel, q1, qd1, u, dt: float, n_substeps: int = 1):
+def integrate_reduced(model: PlanarConstrainedModel, q1, qd1, u, dt: float, n_substeps: int = 1, torque_fn=None,
+                      t0=0.0):  # fmt: skip
     """One control period of the reduced model of ``model`` under the held torques ``u``, by
-    ``n_substeps`` classical RK4 steps, the analytic backend's rule for ``n`` joints: returns
-    ``(q1, q1', lambda)`` at the end of the period, ``lambda`` read there (the sampled force
-    sensor)."""
+    ``n_substeps`` classical RK4 steps, the analytic backend's rule for ``n`` joints
+    (:func:`crobot_gym.envs.analytic.integrate`): returns ``(q1, q1', lambda)`` at the end of the
+    period, ``lambda`` read there (the sampled force sensor). ``torque_fn(t, q, qd)`` adds the
+    plant torques at every stage, at the stage times of the two-link integrator (from ``t0``, a
+    float or one time per arm; the last stage of a substep the left limit of its end)."""
     h = dt / n_substeps
     q1, qd1 = np.asarray(q1, dtype=float), np.asarray(qd1, dtype=float)
 
-    def f(x, v):
-        return model.forward(x, v, u)[0]
+    def f(t, x, v):
+        return model.forward(x, v, u, torque_fn, t)[0]
 
-    for _ in range(n_substeps):
-        a1 = f(q1, qd1)
-        a2 = f(q1 + 0.5 * h * qd1, qd1 + 0.5 * h * a1)
-        a3 = f(q1 + 0.5 * h * (qd1 + 0.5 * h * a1), qd1 + 0.5 * h * a2)
-        a4 = f(q1 + h * (qd1 + 0.5 * h * a2), qd1 + h * a3)
+    for j in range(n_substeps):
+        t = t0 + j * h
+        t_end = t0 + (j + 1) * h - 1e-9 * h
+        t_mid = t + 0.5 * h  # one object for both midpoint stages (time-only torques are computed once)
+        a1 = f(t, q1, qd1)
+        a2 = f(t_mid, q1 + 0.5 * h * qd1, qd1 + 0.5 * h * a1)
+        a3 = f(t_mid, q1 + 0.5 * h * (qd1 + 0.5 * h * a1), qd1 + 0.5 * h * a2)
+        a4 = f(t_end, q1 + h * (qd1 + 0.5 * h * a2), qd1 + h * a3)
         q1, qd1 = q1 + h * (qd1 + h * (a1 + a2 + a3) / 6.0), qd1 + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
-    return q1, qd1, model.forward(q1, qd1, u)[1]
+    return q1, qd1, model.forward(q1, qd1, u, torque_fn, t0 + dt - 1e-9 * h)[1]

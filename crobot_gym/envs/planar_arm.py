@@ -1,0 +1,236 @@
+"""Constrained planar arms of ``n`` joints: the three-link arm on a table, batched and single.
+
+The paper's model for ``n`` joints and one constraint (:mod:`crobot_gym.model.planar`): the
+first ``k = n - 1`` joints are free, the last one is ``q_n = sigma(q_1..q_k)``. The state is the
+free joints' ``(q1, q1')`` (``(k,)`` each), integrated on the manifold by RK4 under held torques
+with the analytic backend's rule (:func:`~crobot_gym.model.planar.integrate_reduced`).
+
+:class:`PlanarArmVectorEnv` steps N arms in arrays; it shares the arguments, seeding, member
+draws, reference tables, reward, termination, infos and autoreset of
+:class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv` (:class:`ArmVectorEnvBase`), and the
+perturbation runtimes of the suite (:mod:`crobot_gym.perturbations`, per-joint values extended
+to the further joints). :class:`PlanarArmEnv` is one arm of it: the single env and the batched
+one run the same code, so ``SyncVectorEnv`` of single envs and the batched env agree (a test
+checks it on the suite's scenarios and families).
+
+What is not there (yet) for ``n > 2``: the MuJoCo backend (the three-link MJCF exists,
+:func:`crobot_gym.envs.mujoco_backend.build_planar_mjcf`, checked against this model), rendering,
+and ``initial_q1`` (an episode starts at rest on its reference).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from crobot_gym.envs.task import MAX_EPISODE_STEPS, TIME_LIMIT_WARNING
+from crobot_gym.envs.vector import ArmVectorEnvBase
+from crobot_gym.model.planar import PlanarConstrainedModel, integrate_reduced
+
+
+class PlanarArmVectorEnv(ArmVectorEnvBase):
+    """N planar arms of ``n`` joints on a surface, in arrays (see the module docstring).
+
+    Takes :class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv`'s arguments; the task's arm
+    must be a :class:`~crobot_gym.model.planar.PlanarArmParams` (``task="wall3"``). Observations
+    are ``(N, 2n + 2 + 3k)``, actions ``(N, n)``.
+    """
+
+    env_name = "ConstrainedArm3Wall-v0"
+
+    def __init__(self, num_envs: int, autoreset_mode: str = "next_step", **kwargs):
+        super().__init__(num_envs, autoreset_mode, **kwargs)
+        if not all(isinstance(p, PlanarConstrainedModel) for p in self.plants):
+            raise ValueError("PlanarArmVectorEnv runs arms given as PlanarArmParams (task='wall3'); the paper's "
+                             "two-link arm runs in ConstrainedArmVectorEnv.")  # fmt: skip
+        n, k = self.num_envs, self.n_joints - 1
+        self.q1, self.qd1 = np.zeros((n, k)), np.zeros((n, k))
+
+    def _start_arm(self, i, sc, m, ref0):
+        k = self.n_joints - 1
+        if sc.initial_q1 is not None or sc.initial_qd1 != 0.0:
+            raise ValueError(
+                f"Scenario {sc.name!r} sets initial_q1/initial_qd1, the paper's one free joint; an arm of {k} free "
+                "joints starts at rest on its reference (leave them at None and 0)."
+            )
+        q1 = ref0[:k]
+        if not np.isfinite(self.plants[m].sigma(q1)):
+            raise ValueError(
+                f"The initial angles q1 = {np.round(np.degrees(q1), 2).tolist()} deg put the end-effector out of reach "
+                "of the surface; start the reference inside the reachable set."
+            )
+        self.q1[i], self.qd1[i] = q1, 0.0
+
+    def _true(self, idx, m):
+        q, qd = self.plants[m].dependent_state(self.q1[idx], self.qd1[idx])
+        return np.column_stack([q, qd, self.lam[idx]])
+
+    def _physics(self, live, groups, applied):
+        n_live, nj = len(live), self.n_joints
+        pos = np.empty(self.num_envs, dtype=np.int64)
+        pos[live] = np.arange(n_live)
+        out = {"q1": np.zeros((n_live, nj - 1)), "lam": np.zeros(n_live), "finite": np.ones(n_live, bool),
+               "qd1": np.zeros(n_live), "qd2": np.zeros(n_live), "psi": np.zeros(n_live), "scale": np.zeros(n_live)}  # fmt: skip
+        for m, idx in groups:
+            plant, pert = self.plants[m], self._perts[m]
+            j, k = pos[idx], self.k[idx]
+            with np.errstate(all="ignore"):
+                q1, v1, lm = integrate_reduced(plant, self.q1[idx], self.qd1[idx], applied[idx], self.dt, self.n_substeps,
+                                               pert.torque_fn(idx), k * self.dt)  # fmt: skip
+                q, qd = plant.dependent_state(q1, v1)
+            ok = np.isfinite(q).all(-1) & np.isfinite(qd).all(-1) & np.isfinite(lm)
+            if not ok.all():  # a non-finite step is rolled back to the last finite state
+                q1, v1 = np.where(ok[:, None], q1, self.q1[idx]), np.where(ok[:, None], v1, self.qd1[idx])
+                lm = np.where(ok, lm, self.lam[idx])
+                q, qd = plant.dependent_state(q1, v1)
+            self.q1[idx], self.qd1[idx], self.lam[idx] = q1, v1, lm
+            self.k[idx] = k + 1
+            self.meas[idx] = pert.sense(idx, k + 1, np.column_stack([q, qd, lm]))
+            psi, scale = plant.residual_and_force_scale(q)
+            out["q1"][j], out["lam"][j], out["finite"][j] = q1, lm, ok
+            out["qd1"][j], out["psi"][j], out["scale"][j] = np.abs(qd).max(-1), psi, scale
+        return out
+
+    def _tracking_error(self, ph, ref):
+        e = ph["q1"] - ref[:, : self.n_joints - 1]
+        return np.sqrt((e * e).sum(-1)), {"tracking_errors": e}
+
+
+class PlanarArmEnv(gym.Env):
+    """One planar arm of ``n`` joints on a surface: one arm of :class:`PlanarArmVectorEnv`.
+
+    Takes the batched env's keyword arguments (those of ``ConstrainedArm-v0``: ``scenario``,
+    ``task``, ``params`` a :class:`~crobot_gym.model.planar.PlanarArmParams`, ``duration``,
+    ``reward_weights``...); see :class:`ConstrainedArm3WallEnv` for the registered task.
+    """
+
+    metadata = {"render_modes": [], "render_fps": 50}
+
+    def __init__(self, scenario="paper", *, render_mode: str | None = None, **kwargs):
+        if render_mode is not None:
+            raise ValueError(f"{type(self).__name__} does not render yet (render_mode must be None, got {render_mode!r}).")
+        if kwargs.get("backend", "analytic") != "analytic":
+            raise ValueError("An arm of more than two links runs on the analytic backend only; its MuJoCo model "
+                             "(crobot_gym.envs.mujoco_backend.build_planar_mjcf) has no env yet.")  # fmt: skip
+        self._arms = PlanarArmVectorEnv(1, scenario=scenario, **kwargs)
+        arms = self._arms
+        self.task, self.members, self.plant = arms.task, arms.members, arms.plant
+        self.scenario = self.members[0]
+        self.control_context = arms.control_context
+        self.dt, self.n_steps = arms.dt, arms.n_steps
+        self.action_space, self.observation_space = arms.single_action_space, arms.single_observation_space
+        self.render_mode = None
+        self._started = self._done = False
+        if self.n_steps > MAX_EPISODE_STEPS:
+            gym.logger.warn(f"{arms.env_name}: this episode has {self.n_steps} steps, more than the {MAX_EPISODE_STEPS} of "
+                            f"the registered TimeLimit ({TIME_LIMIT_WARNING}); pass max_episode_steps={self.n_steps} to gym.make.")  # fmt: skip
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs, infos = self._arms.reset(seed=None if seed is None else [seed])
+        self._np_random = self._arms._np_randoms[0]
+        self.scenario = self.members[int(self._arms.member[0])]
+        self._started, self._done = True, False
+        return obs[0].copy(), _one(infos)
+
+    def step(self, action):
+        if not self._started:
+            raise RuntimeError("Call reset() before step().")
+        if self._done:
+            gym.logger.warn("step() called after the episode ended (terminated or truncated); call reset() first.")
+        u = np.asarray(action)
+        if isinstance(action, np.ma.MaskedArray) or u.shape != self.action_space.shape or u.dtype.kind not in "fiu":
+            raise ValueError(f"action must be {self.action_space.shape[0]} real joint torques [N m] of shape "
+                             f"{self.action_space.shape}, got {u.dtype} of shape {u.shape}.")  # fmt: skip
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f"action must be finite joint torques [N m], got {u.tolist()}.")
+        self._arms._autoreset[:] = False  # one env: no autoreset (a step after the end warns, as ConstrainedArmEnv)
+        obs, rew, term, trunc, infos = self._arms.step(u[None].astype(np.float64))
+        self._done = bool(term[0] or trunc[0])
+        return obs[0].copy(), float(rew[0]), bool(term[0]), bool(trunc[0]), _one(infos)
+
+
+def _one(infos: dict) -> dict:
+    """Arm 0's info dict from the batched env's (plain Python scalars where they are scalars)."""
+    out = {}
+    for key, v in infos.items():
+        if key.startswith("_"):
+            continue
+        x = v[0]
+        out[key] = x.item() if isinstance(x, np.generic) else x
+    return out
+
+
+class ConstrainedArm3WallEnv(PlanarArmEnv):
+    """``ConstrainedArm3Wall-v0``: a three-link arm pressing on a table while its two free joints
+    track a trajectory (the ``wall3`` task of :mod:`crobot_gym.tasks`).
+
+    The arm is :meth:`PlanarArmParams.three_link <crobot_gym.model.planar.PlanarArmParams.three_link>`:
+    links of 1.0, 0.8 and 0.6 m with point masses of 0.5, 0.5 and 0.3 kg at their tips, gravity
+    along +y. The table is the line ``y = 1.5 m`` below joint 1 (``Wall.table(1.5)``, ``phi = n . p -
+    offset``, ``n = (0, -1)``). Joints 1 and 2 are free; joint 3 is ``q3 = sigma(q1, q2)``, the
+    angle that puts the end-effector on the table with the last link ahead of joint 3 (``elbow=+1``).
+    ``lambda`` is the normal force [N] (``|grad phi| = 1``), ``lambda > 0`` pressing.
+
+    ## Action Space
+    ``Box(-torque_limit, torque_limit, (3,), float32)``: the joint torques ``(u1, u2, u3)`` [N m],
+    held over one control period; clipped to the box (``info["saturated"]``); another shape or a
+    non-finite value raises ``ValueError``.
+
+    ## Observation Space
+    ``Box(-inf, inf, (14,), float64)``: ``q1, q2, q3`` [rad], ``qd1, qd2, qd3`` [rad/s],
+    ``lambda`` [N] (0 at reset), ``q1d, q2d`` [rad], ``qd1d, qd2d`` [rad/s], ``qdd1d, qdd2d``
+    [rad/s^2], ``lambda_d`` [N]: the layout of :func:`crobot_gym.policy.split_observation` with
+    ``n = 3``, ``m = 1`` (``q, q', lambda``, then the free joints' references and ``lambda_d``).
+
+    ## Rewards
+    ``ConstrainedArm-v0``'s, with the tracking error the norm of the two free joints' errors
+    (``e_m = |q_free - q_free,d|`` in degrees) and ``|u|^2`` over three joints; a terminated
+    episode pays for its remaining steps at the termination bound (``3 w_torque tau_max^2`` in the
+    rate). Each term is in ``info``.
+
+    ## Starting State
+    At rest on the reference: ``(q1, q2) = (q1d(0), q2d(0))``, ``q3 = sigma``; for the ``paper``
+    scenario ``q = (55, -30, 59.1) deg``.
+
+    ## Episode End
+    ``ConstrainedArm-v0``'s rules: truncation at the end of the reference (5 s), termination when
+    the error norm exceeds ``max_tracking_error`` (45 deg), a joint speed exceeds
+    ``max_joint_speed``, or the state stops being finite (an arm driven to where link 3 stands
+    normal to the table).
+
+    ## Info
+    ``ConstrainedArm-v0``'s keys, with ``tracking_error`` the error norm [rad] and
+    ``tracking_errors`` the free joints' errors ``(2,)`` [rad]; ``torque``, ``torque_command``
+    ``(3,)``.
+
+    ## Arguments
+    ``ConstrainedArm-v0``'s keyword arguments except the MuJoCo ones, ``n_substeps`` included:
+    ``scenario`` (every scenario and family of the suite runs on the three-link table:
+    ``"test"``, ``"test_hard"``), ``params`` (a ``PlanarArmParams``), ``nominal_params``,
+    ``surface``, ``reference`` (a :class:`~crobot_gym.references.JointReference`), ``duration``,
+    ``control_period``, ``torque_limit``, ``reward_weights``, ``max_tracking_error``,
+    ``max_joint_speed``, ``charge_termination``. The analytic backend only; no rendering.
+    ``gym.make_vec("ConstrainedArm3Wall-v0", num_envs=N)`` gives the batched env.
+
+    ## References
+    ``paper``: ``q1d = 55 + 12.5 (1 - cos 1.26 t)`` deg (55 -> 80), ``q2d = -30 + 5 (1 - cos 1.26 t)``
+    deg (-30 -> -20), held from 2.49 s; ``lambda_d = 20 N``. The ``train``/``test`` families draw
+    ``q1d`` in ``[55, 85]`` deg, ``q2d`` in ``[-35, -10]`` deg and forces in ``[10, 30]`` N.
+
+    ## Version History
+    * v0: initial version (analytic backend).
+    """
+
+    def __init__(self, scenario="paper", **kwargs):
+        kwargs.setdefault("task", "wall3")
+        super().__init__(scenario, **kwargs)
+
+
+class ConstrainedArm3WallVectorEnv(PlanarArmVectorEnv):
+    """The batched ``ConstrainedArm3Wall-v0`` (what ``gym.make_vec`` makes): :class:`PlanarArmVectorEnv` on ``wall3``."""
+
+    def __init__(self, num_envs: int, autoreset_mode: str = "next_step", **kwargs):
+        kwargs.setdefault("task", "wall3")
+        super().__init__(num_envs, autoreset_mode, **kwargs)
+

@@ -1,0 +1,201 @@
+"""The three-link arm as an env (``ConstrainedArm3Wall-v0``, crobot_gym.envs.planar_arm): both
+checkers, the batched env against SyncVectorEnv on the suite's scenarios and families, the
+perturbations on three joints, and the closed loop against the model."""
+
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.error import ResetNeeded
+from test_env import _check_no_unexpected
+from test_vector import TOL, _same_infos
+
+import crobot_gym
+import crobot_gym.perturbations as P
+from crobot_gym.envs import env_id, make_vector_env
+from crobot_gym.envs.planar_arm import PlanarArmEnv, PlanarArmVectorEnv
+from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel, integrate_reduced
+from crobot_gym.model.surfaces import Wall
+from crobot_gym.references import ConstantForce, JointReference, PaperTrajectory, Reference
+from crobot_gym.scenarios import Scenario
+
+ID = "ConstrainedArm3Wall-v0"
+# Every level, every single factor whose hook acts on the analytic backend, and both families.
+SCENARIOS = ["paper", "easy", "medium", "hard", "payload", "friction", "disturbance", "sensor_noise", "delay",
+             "saturation", "radius_error", "test", "train"]  # fmt: skip
+
+
+def test_the_id_is_registered_with_a_spec_and_the_task_family_lists_it():
+    assert ID in crobot_gym.ENV_IDS and crobot_gym.tasks.get_task("wall3").env_id == ID
+    env = gym.make(ID)
+    doc = type(env.unwrapped).__doc__
+    for section in ("## Action Space", "## Observation Space", "## Rewards", "## Episode End", "## Version History"):
+        assert section in doc
+    assert env.action_space.shape == (3,) and env.observation_space.shape == (14,)
+    assert env.spec.max_episode_steps == 2500
+    obs, info = env.reset(seed=0)
+    assert info["scenario"] == "wall3:paper"
+    np.testing.assert_allclose(np.degrees(obs[:2]), [55.0, -30.0])  # at rest on the reference
+    model = PlanarConstrainedModel(PlanarArmParams.three_link(), Wall.table(1.5))
+    assert abs(model.psi(obs[:3])) < 1e-12 and obs[13] == 20.0 and obs[6] == 0.0  # on the table, lambda 0 at reset
+    assert env_id(task="wall3") == ID and env_id(scenario="wall3:test") == ID and env_id(scenario="wall:paper") != ID
+
+
+@pytest.mark.parametrize("scenario", ["paper", "train"])
+def test_gymnasium_and_sb3_checkers_are_clean(scenario):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(gym.make(ID, scenario=scenario, duration=0.2).unwrapped, skip_render_check=True)
+        sb3_check_env(gym.make(ID, scenario=scenario, duration=0.2).unwrapped, warn=True)
+    _check_no_unexpected(caught)
+
+
+def _pair(scenario, n, mode="next_step", **kw):
+    v = gym.make_vec(ID, num_envs=n, autoreset_mode=mode, scenario=scenario, **kw)
+    sync_mode = gym.vector.AutoresetMode.SAME_STEP if mode == "same_step" else gym.vector.AutoresetMode.NEXT_STEP
+    s = gym.make_vec(ID, num_envs=n, vectorization_mode="sync", vector_kwargs={"autoreset_mode": sync_mode},
+                     scenario=scenario, **kw)  # fmt: skip
+    assert isinstance(v, PlanarArmVectorEnv)
+    return v, s
+
+
+def _run(v, s, steps, seed=3):
+    o1, i1 = v.reset(seed=seed)
+    o2, i2 = s.reset(seed=seed)
+    np.testing.assert_allclose(o1, o2, atol=TOL, rtol=0)
+    _same_infos(i1, i2)
+    rng = np.random.default_rng(1)
+    ends = terminations = 0
+    for _ in range(steps):
+        a = rng.uniform(-30, 60, (v.num_envs, 3))  # strong enough that some episodes terminate
+        r1, r2 = v.step(a), s.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            np.testing.assert_allclose(np.asarray(x, float), np.asarray(y, float), atol=TOL, rtol=0)
+        _same_infos(r1[4], r2[4])
+        ends += int(np.sum(r1[2] | r1[3]))
+        terminations += int(np.sum(r1[2]))
+    return ends, terminations
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_batched_matches_sync_vector_env(scenario):
+    """Step for step through next-step autoresets, terminations and truncations both exercised
+    (a 0.06 s episode, a 0.3 deg bound on the error norm, random torques)."""
+    v, s = _pair(scenario, 3, duration=0.06, max_tracking_error=math.radians(0.3))
+    ends, terminations = _run(v, s, 70)
+    assert ends > 4 and terminations > 0
+
+
+def test_same_step_autoreset_matches_sync():
+    v, s = _pair("test", 3, mode="same_step", duration=0.04, max_tracking_error=math.radians(0.3))
+    ends, _ = _run(v, s, 50)
+    assert ends > 4
+
+
+def test_misuse_raises_clearly():
+    v, s = _pair("paper", 2)
+    for env in (v, s):
+        with pytest.raises(ResetNeeded):
+            env.step(np.zeros((2, 3)))
+        with pytest.raises(ValueError, match="length must match num_envs=2"):
+            env.reset(seed=[0])
+    v.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(2, 3\)"):
+        v.step(np.zeros((2, 2)))  # two torques for a three-joint arm
+    single = gym.make(ID)
+    with pytest.raises(RuntimeError, match="reset"):
+        single.unwrapped.step(np.zeros(3))
+    single.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        single.step(np.zeros(2))
+    with pytest.raises(ValueError, match="finite"):
+        single.step(np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ValueError, match="analytic backend only"):
+        gym.make(ID, backend="mujoco")
+    with pytest.raises(ValueError, match="starts at rest on its reference"):
+        gym.make(ID, scenario=Scenario("s", initial_q1=0.5), task="wall3").reset(seed=0)
+    with pytest.raises(ValueError, match="needs 7 .*JointReference"):
+        gym.make(ID, reference=Reference()).reset(seed=0)  # a one-joint reference for two free joints
+    with pytest.raises(ValueError, match="ConstrainedArmVectorEnv runs the two-link arm"):
+        crobot_gym.envs.vector.ConstrainedArmVectorEnv(2, task="wall3")
+
+
+def test_the_single_env_is_one_arm_of_the_batch_and_is_deterministic():
+    a = gym.make(ID, scenario="test_hard", duration=0.2)
+    b = gym.make(ID, scenario="test_hard", duration=0.2)
+    v = make_vector_env(2, scenario="test_hard", task="wall3", duration=0.2)
+    oa, _ = a.reset(seed=7)
+    ob, _ = b.reset(seed=7)
+    ov, _ = v.reset(seed=[7, 8])
+    np.testing.assert_array_equal(oa, ob)
+    np.testing.assert_allclose(oa, ov[0], atol=TOL, rtol=0)
+    u = np.array([5.0, -2.0, 1.0])
+    for _ in range(50):
+        ra, rb, rv = a.step(u), b.step(u), v.step(np.stack([u, u]))
+        np.testing.assert_array_equal(ra[0], rb[0])
+        np.testing.assert_allclose(ra[0], rv[0][0], atol=TOL, rtol=0)
+        assert ra[1] == pytest.approx(rv[1][0], abs=TOL)
+
+
+def test_per_joint_values_extend_to_the_third_joint():
+    """A pair given for the paper's two joints holds its last value for joint 3; a number holds for all."""
+    rt = P.JointFriction(viscous=(0.2, 0.5), coulomb=0.0).runtime(1, 0.002, 1.0, joints=3)
+    assert rt.torque(0, 0.0, (0.0, 0.0, 0.0), (1.0, 1.0, 2.0)) == pytest.approx((-0.2, -0.5, -1.0))
+    rt = P.StepDisturbance(torque=(5.0, 1.0), t_start=0.0).runtime(2, 0.002, 1.0, joints=3)
+    assert [float(x[0]) for x in rt.torque(np.arange(2), np.zeros(2), (0,) * 3, (0,) * 3)] == [5.0, 1.0, 1.0]
+    with pytest.raises(ValueError, match="up to 3 finite numbers"):
+        P.StepDisturbance(torque=(1.0, 2.0, 3.0, 4.0)).runtime(1, 0.002, 1.0, joints=3)
+    with pytest.raises(ValueError, match="up to 2 finite numbers"):
+        P.StepDisturbance(torque=(1.0, 2.0, 3.0)).runtime(1, 0.002, 1.0)  # three values on the two-link arm
+    three = PlanarArmParams.three_link()
+    assert P.Payload(0.5).plant(three).masses == (0.5, 0.5, 0.8)  # on the end-effector, the last tip
+    assert P.MassMismatch(m1_scale=1.5, m2_scale=2.0).plant(three).masses == (0.75, 1.0, 0.6)
+    assert P.LengthMismatch(l1_scale=1.1).plant(three).lengths == pytest.approx((1.1, 0.8, 0.6))
+    assert P.RotorInertia((0.05, 0.01)).plant(three).rotor_inertia == (0.05, 0.01, 0.01)
+    env = gym.make(ID, scenario="hard")
+    assert env.unwrapped.plant.params.masses == (0.75, 0.5, 0.8)  # m1 x 1.5, the payload of 0.5 kg on the last tip
+    assert env.unwrapped.control_context.nominal.params == three  # controllers are told the nominal arm
+
+
+def test_sensor_and_actuator_runtimes_cover_every_joint():
+    env = gym.make(ID, scenario=Scenario("s", perturbations=(P.EncoderNoise(1e-3, 1e-2), P.Delay(1),
+                                                                  P.ActuatorLag(0.01))), task="wall3")  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    clean = gym.make(ID)
+    c, _ = clean.reset(seed=0)
+    assert np.all(obs[:6] != c[:6]) and obs[6] == 0.0  # noise on all three angles and speeds; none on lambda
+    _, _, _, _, info = env.step(np.array([10.0, 10.0, 10.0]))
+    alpha = 1 - math.exp(-0.002 / 0.01)
+    np.testing.assert_allclose(info["torque"], alpha * 10.0)  # the lag acts on the third joint too
+
+
+def test_a_plant_torque_inside_the_integrator_equals_the_same_held_torque():
+    """integrate_reduced's perturbation torques enter the dynamics like the command (and lambda)."""
+    model = PlanarConstrainedModel(PlanarArmParams.three_link(), Wall.table(1.5))
+    q1, qd1, u = np.radians([[55.0, -30.0]]), np.array([[0.2, -0.1]]), np.array([[3.0, 1.0, -2.0]])
+    extra = (1.0, -0.5, 0.25)
+    a = integrate_reduced(model, q1, qd1, u + np.array(extra), 0.002, 2)
+    b = integrate_reduced(model, q1, qd1, u, 0.002, 2, torque_fn=lambda t, q, qd: extra)
+    for x, y in zip(a, b):
+        np.testing.assert_allclose(x, y, atol=1e-13, rtol=0)
+
+
+def test_a_joint_reference_tabulates_what_it_gives_pointwise():
+    ref = JointReference((PaperTrajectory(), PaperTrajectory(start=0.1, amplitude=0.2)), ConstantForce(3.0)).sample(None, 5.0)
+    t = np.array([0.0, 1.0, 3.0])
+    np.testing.assert_allclose(ref.table(t), [ref(x) for x in t])
+    assert len(ref(0.0)) == 7
+    with pytest.raises(ValueError, match="one per free joint"):
+        JointReference(())
+
+
+def test_planar_env_takes_planar_params():
+    longer = PlanarArmParams(lengths=(1.0, 0.8, 0.7), masses=(0.5, 0.5, 0.3))
+    env = PlanarArmEnv(params=longer, task="wall3", duration=0.1)
+    env.reset(seed=0)
+    assert env.plant.params == longer and env.control_context.nominal.params == PlanarArmParams.three_link()
