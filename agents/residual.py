@@ -115,6 +115,15 @@ class ResidualGate:
         return np.minimum(1.0, np.maximum(e_m, e_f))[..., None]
 
 
+def check_two_link(n_joints: int) -> None:
+    """Residual RL's features, gate and bound are the two-link arm's (one free joint, two torques):
+    a clear error on an arm of more joints."""
+    if n_joints != 2:
+        raise ValueError(f"Residual RL runs on the two-link tasks (circle, offset_circle, wall); this arm has {n_joints} "
+                         "joints, and its features (one free joint, two torques) have no n-joint form yet. Evaluate "
+                         "the scripted baselines on it with crobot-eval -t wall3.")  # fmt: skip
+
+
 def as_gate(gate) -> ResidualGate | None:
     """``None``, a :class:`ResidualGate`, or a mapping of its fields (from YAML)."""
     if gate is None or isinstance(gate, ResidualGate):
@@ -196,6 +205,7 @@ class ResidualWrapper(gym.Wrapper):
     def __init__(self, env: gym.Env, base: str | None = "adaptive_vsc", scale=20.0, feature_scales=None,
                  filter_time: float = 0.02, gate=None):  # fmt: skip
         super().__init__(env)
+        check_two_link(env.unwrapped.control_context.nominal.n)
         self.gate = as_gate(gate)
         self.base_name = base
         self.scale = _check_scale(scale)

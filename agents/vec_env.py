@@ -25,10 +25,12 @@ from agents.residual import (
     ResidualFilter,
     _check_scale,
     as_gate,
+    check_two_link,
     gated,
     make_base,
     residual_features,
 )
+from crobot_gym.envs.task import arm_joints
 from crobot_gym.envs.vector import ConstrainedArmVectorEnv
 
 
@@ -36,6 +38,7 @@ class _BatchedVecEnv(VecEnv):
     """What both adapters share: the batched env, seeding, and the attribute interface."""
 
     def __init__(self, num_envs: int, seed: int | None, env_kwargs: dict, observation_space, action_space):
+        check_two_link(arm_joints(**env_kwargs))
         self.venv = ConstrainedArmVectorEnv(num_envs, autoreset_mode="same_step", **env_kwargs)
         self._seed = seed
         self._actions = None
@@ -93,6 +96,7 @@ class SB3VecEnv(_BatchedVecEnv):
     """
 
     def __init__(self, num_envs: int, seed: int | None = None, **env_kwargs):
+        check_two_link(arm_joints(**env_kwargs))
         v = ConstrainedArmVectorEnv(1, **env_kwargs)
         super().__init__(num_envs, seed, env_kwargs, v.single_observation_space, v.single_action_space)
 

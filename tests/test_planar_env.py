@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from gymnasium.error import ResetNeeded
 from test_env import _check_no_unexpected
-from test_vector import TOL, _same_infos
+from test_vector import TOL, _run
 
 import crobot_gym
 import crobot_gym.perturbations as P
@@ -64,36 +64,18 @@ def _pair(scenario, n, mode="next_step", **kw):
     return v, s
 
 
-def _run(v, s, steps, seed=3):
-    o1, i1 = v.reset(seed=seed)
-    o2, i2 = s.reset(seed=seed)
-    np.testing.assert_allclose(o1, o2, atol=TOL, rtol=0)
-    _same_infos(i1, i2)
-    rng = np.random.default_rng(1)
-    ends = terminations = 0
-    for _ in range(steps):
-        a = rng.uniform(-30, 60, (v.num_envs, 3))  # strong enough that some episodes terminate
-        r1, r2 = v.step(a), s.step(a)
-        for x, y in zip(r1[:4], r2[:4]):
-            np.testing.assert_allclose(np.asarray(x, float), np.asarray(y, float), atol=TOL, rtol=0)
-        _same_infos(r1[4], r2[4])
-        ends += int(np.sum(r1[2] | r1[3]))
-        terminations += int(np.sum(r1[2]))
-    return ends, terminations
-
-
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_batched_matches_sync_vector_env(scenario):
     """Step for step through next-step autoresets, terminations and truncations both exercised
     (a 0.06 s episode, a 0.3 deg bound on the error norm, random torques)."""
     v, s = _pair(scenario, 3, duration=0.06, max_tracking_error=math.radians(0.3))
-    ends, terminations = _run(v, s, 70)
+    ends, terminations = _run(v, s, 70, low=-30, high=60)
     assert ends > 4 and terminations > 0
 
 
 def test_same_step_autoreset_matches_sync():
     v, s = _pair("test", 3, mode="same_step", duration=0.04, max_tracking_error=math.radians(0.3))
-    ends, _ = _run(v, s, 50)
+    ends, _ = _run(v, s, 50, low=-30, high=60)
     assert ends > 4
 
 
@@ -123,6 +105,12 @@ def test_misuse_raises_clearly():
         gym.make(ID, reference=Reference()).reset(seed=0)  # a one-joint reference for two free joints
     with pytest.raises(ValueError, match="ConstrainedArmVectorEnv runs the two-link arm"):
         crobot_gym.envs.vector.ConstrainedArmVectorEnv(2, task="wall3")
+    with pytest.raises(ValueError, match="ConstrainedArm-v0 runs the two-link arm.*ConstrainedArm3Wall-v0"):
+        gym.make("ConstrainedArm-v0", task="wall3")
+    from agents.vec_env import ResidualVecEnv
+
+    with pytest.raises(ValueError, match="Residual RL runs on the two-link tasks"):
+        ResidualVecEnv(2, scenario="wall3:train")
 
 
 def test_the_single_env_is_one_arm_of_the_batch_and_is_deterministic():

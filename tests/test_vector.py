@@ -55,7 +55,7 @@ def _run(v, s, steps, seed=3, low=-40, high=80):
     rng = np.random.default_rng(1)
     ends = terminations = 0
     for _ in range(steps):
-        a = rng.uniform(low, high, (v.num_envs, 2))  # strong enough that some episodes terminate
+        a = rng.uniform(low, high, (v.num_envs, v.single_action_space.shape[0]))  # strong enough that some episodes terminate
         r1, r2 = v.step(a), s.step(a)
         for x, y in zip(r1[:4], r2[:4]):
             np.testing.assert_allclose(np.asarray(x, float), np.asarray(y, float), atol=TOL, rtol=0)

@@ -203,6 +203,10 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             reward_weights=reward_weights, max_tracking_error=max_tracking_error, max_joint_speed=max_joint_speed,
             terminate_on_contact_loss=terminate_on_contact_loss, charge_termination=charge_termination,
         )  # fmt: skip
+        if task.n_joints != 2:
+            raise ValueError(f"ConstrainedArm-v0 runs the two-link arm; an arm of {task.n_joints} joints runs in "
+                             "ConstrainedArm3Wall-v0 (crobot_gym.envs.planar_arm.PlanarArmEnv; crobot_gym.envs.env_id "
+                             "picks the id).")  # fmt: skip
         self.members = task.members
         self.scenario = task.members[0]
         self.reward_weights = task.reward_weights

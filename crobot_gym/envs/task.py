@@ -180,16 +180,22 @@ def _arm(value, name: str):
     return value if isinstance(value, PlanarArmParams) else _as(ArmParams, value, name)
 
 
-def is_planar(scenario="paper", task=None, params=None, **_) -> bool:
-    """Whether these env keyword arguments make an arm of more than two links (a
-    :class:`PlanarArmParams` plant: ``params``, the task's arm, or the scenario's)."""
-    if params is not None:
-        return isinstance(params, PlanarArmParams)
-    if task is not None:
+def arm_joints(scenario="paper", task=None, params=None, **_) -> int:
+    """The number of joints of the arm these env keyword arguments make (``params``, else the
+    task's arm, else the scenario's)."""
+    if params is None and task is not None:
         from crobot_gym.tasks import get_task
 
-        return isinstance(get_task(task).plant, PlanarArmParams)
-    return any(isinstance(m.plant, PlanarArmParams) for m in resolve_members(scenario))
+        params = get_task(task).plant
+    if params is None:
+        params = resolve_members(scenario)[0].plant
+    return params.n if isinstance(params, PlanarArmParams) else 2
+
+
+def is_planar(**kwargs) -> bool:
+    """Whether these env keyword arguments make an arm of more than two links (a
+    :class:`PlanarArmParams` plant), run by :mod:`crobot_gym.envs.planar_arm`."""
+    return arm_joints(**kwargs) > 2
 
 
 def as_surface(value, name: str = "surface"):

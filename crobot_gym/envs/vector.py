@@ -408,19 +408,9 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
 
 
 class ConstrainedArmVectorEnv(ArmVectorEnvBase):
-    """N copies of :class:`~crobot_gym.envs.ConstrainedArmEnv` in arrays.
-
-    Args:
-        num_envs: number of arms N.
-        autoreset_mode: ``"next_step"`` (Gymnasium's default: the step after an episode ends
-            resets that sub-env) or ``"same_step"`` (reset at once, the final observation and
-            info in ``info["final_obs"]`` and ``info["final_info"]``; what SB3 expects).
-        n_substeps: RK4 steps per control period, as in the single env.
-        arm_members: for a family (or a list of scenarios), the member each arm runs, fixed
-            (indices into the members, one per arm), instead of a draw at every reset: arm
-            ``i`` then equals the single env of that member scenario (the evaluation runs
-            every member and seed of a family in one batch this way).
-        **kwargs: the single env's other arguments (``scenario``, ``params``, ``duration``...).
+    """N copies of :class:`~crobot_gym.envs.ConstrainedArmEnv` in arrays: the two-link arm's
+    state (the free joint's ``q1, q1'`` as ``(N,)`` arrays) and step (the entry-wise model, RK4,
+    one call for a family whose plants stack). Arguments: :class:`ArmVectorEnvBase`'s.
     """
 
     def __init__(self, num_envs: int, autoreset_mode: str = "next_step", **kwargs):
