@@ -115,6 +115,120 @@ class ResidualGate:
         return np.minimum(1.0, np.maximum(e_m, e_f))[..., None]
 
 
+@dataclass(frozen=True)
+class ObserverGate:
+    """Gating the residual by whether the nominal model (what the base relies on) is right: a
+    one-step disturbance observer. At every step the nominal model predicts, from the last
+    observation and the torque then commanded (clipped to the torque limit), the free joint's
+    velocity and ``lambda`` now, by the analytic backend's rule (RK4, two substeps); the
+    innovations
+
+        nu = (q1'_measured - q1'_predicted) / dt  [rad/s^2],   mu = lambda_measured - lambda_predicted
+
+    are low-passed with ``time_constant`` and the residual is applied as ``g r`` with
+
+        g = clip(max(|nu_f| / accel, |mu_f| / force) - 1, 0, 1)
+
+    zero while the innovations stay below their thresholds, in full from twice them. On a plant
+    that the nominal model describes (``paper``, ``test_nominal``) the innovations are zero to
+    rounding whatever the residual does, so the residual is off and the policy is its base,
+    exactly: the gate does not depend on the tracking error the residual itself causes (the
+    error gate's equilibrium, :class:`ResidualGate`). Payloads, friction, disturbances, sensor
+    bias, lags and delays all show in the innovations. ``g`` is not among the policy's features
+    (it depends on the last step too).
+
+    Attributes:
+        accel: acceleration innovation [rad/s^2] from which the residual starts to act.
+        force: force innovation [unit of lambda] from which it starts to act.
+        time_constant: low-pass of the innovations [s].
+    """
+
+    accel: float = 0.3
+    force: float = 0.3
+    time_constant: float = 0.05
+    kind = "observer"
+
+    def __post_init__(self) -> None:
+        for k in ("accel", "force", "time_constant"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"ObserverGate.{k} must be a positive number, got {v!r}.")
+
+    def runtime(self, context: ControlContext) -> _ObserverState:
+        return _ObserverState(self, context)
+
+
+class _ObserverState:
+    """:class:`ObserverGate`'s per-arm state: the last observation and torque, the filtered innovations."""
+
+    def __init__(self, gate: ObserverGate, context: ControlContext):
+        self.gate, self.model = gate, context.nominal
+        self.dt, self.limit = context.control_period, context.torque_limit
+        self.alpha = 1.0 - math.exp(-self.dt / gate.time_constant)
+        self.prev = None  # (q1, q1', u) of the last step, (N,), (N,), (N, 2)
+        self.nu = self.mu = None
+        self.g = None
+
+    def reset(self, indices=None) -> None:
+        if indices is None or self.prev is None:
+            self.prev = self.nu = self.mu = self.g = None
+        else:
+            self.prev[3][indices] = False
+            self.nu[indices] = self.mu[indices] = 0.0
+
+    def __call__(self, obs) -> np.ndarray:
+        from crobot_gym.envs.analytic import integrate
+
+        o = np.atleast_2d(np.asarray(obs, float))
+        n = len(o)
+        if self.prev is None:
+            self.nu, self.mu = np.zeros(n), np.zeros(n)
+            self.g = np.zeros(n)
+        else:
+            q1, qd1, u, ok = self.prev
+            with np.errstate(all="ignore"):
+                _, v, lam, _ = integrate(self.model, q1, qd1, u[:, 0], u[:, 1], self.dt, 2)
+            nu = np.where(ok, (o[:, 2] - v) / self.dt, 0.0)
+            mu = np.where(ok, o[:, 4] - lam, 0.0)
+            nu, mu = np.nan_to_num(nu, nan=0.0), np.nan_to_num(mu, nan=0.0)
+            a = np.where(ok, self.alpha, 0.0)
+            self.nu, self.mu = self.nu + a * (nu - self.nu), self.mu + a * (mu - self.mu)
+            m = np.maximum(np.abs(self.nu) / self.gate.accel, np.abs(self.mu) / self.gate.force)
+            self.g = np.clip(m - 1.0, 0.0, 1.0)
+        self._obs = o
+        g = self.g[:, None]
+        return g if np.ndim(obs) > 1 else g[0]
+
+    def applied(self, u) -> None:
+        """Record the torque commanded with the observation of the last call."""
+        u = np.clip(np.atleast_2d(np.asarray(u, float)), -self.limit, self.limit)
+        self.prev = (self._obs[:, 0].copy(), self._obs[:, 2].copy(), u, np.ones(len(u), bool))
+
+
+class _Stateless:
+    """A stateless gate (:class:`ResidualGate`) behind the runtime interface."""
+
+    def __init__(self, gate):
+        self.gate = gate
+
+    def reset(self, indices=None) -> None:
+        pass
+
+    def __call__(self, obs):
+        return self.gate(obs)
+
+    def applied(self, u) -> None:
+        pass
+
+
+def gate_runtime(gate, context: ControlContext):
+    """The per-episode state of a gate (``None`` for no gate): ``reset(indices)``, ``g = rt(obs)``
+    and ``rt.applied(u)`` after the torque is sent."""
+    if gate is None:
+        return None
+    return gate.runtime(context) if isinstance(gate, ObserverGate) else _Stateless(gate)
+
+
 def check_two_link(n_joints: int) -> None:
     """Residual RL's features, gate and bound are the two-link arm's (one free joint, two torques):
     a clear error on an arm of more joints."""
@@ -124,18 +238,40 @@ def check_two_link(n_joints: int) -> None:
                          "the scripted baselines on it with crobot-eval -t wall3.")  # fmt: skip
 
 
-def as_gate(gate) -> ResidualGate | None:
-    """``None``, a :class:`ResidualGate`, or a mapping of its fields (from YAML)."""
-    if gate is None or isinstance(gate, ResidualGate):
+GATES = {"error": ResidualGate, "observer": ObserverGate}
+
+
+def as_gate(gate) -> ResidualGate | ObserverGate | None:
+    """``None``, a gate, or a mapping of its fields (from YAML) with an optional ``kind``
+    (``error``, the default: :class:`ResidualGate`; ``observer``: :class:`ObserverGate`)."""
+    if gate is None or isinstance(gate, (ResidualGate, ObserverGate)):
         return gate
     if isinstance(gate, dict):
-        return ResidualGate(**gate)
-    raise ValueError(f"gate must be a mapping {{angle_deg: ..., force: ...}} or None, got {gate!r}.")
+        fields = dict(gate)
+        kind = fields.pop("kind", "error")
+        if kind not in GATES:
+            raise ValueError(f"gate kind must be one of {', '.join(GATES)}, got {kind!r}.")
+        return GATES[kind](**fields)
+    raise ValueError(f"gate must be a mapping {{angle_deg: ..., force: ...}} (or {{kind: observer, accel: ..., force: ...}}) "
+                     f"or None, got {gate!r}.")  # fmt: skip
 
 
-def gated(gate: ResidualGate | None, obs, r: np.ndarray) -> np.ndarray:
-    """The residual torque applied: ``r``, or ``g r`` with a gate."""
-    return r if gate is None else gate(obs) * r
+def gate_config(gate) -> dict | None:
+    """A gate as the mapping ``residual.yml`` records (``as_gate``'s inverse)."""
+    if gate is None:
+        return None
+    fields = {k: getattr(gate, k) for k in gate.__dataclass_fields__}
+    return {"kind": "observer", **fields} if isinstance(gate, ObserverGate) else fields
+
+
+def gated(runtime, obs, r: np.ndarray, u_base: np.ndarray) -> np.ndarray:
+    """The residual torque applied: ``r``, or ``g r`` with a gate's runtime (:func:`gate_runtime`),
+    which then records the torque sent, ``u_base + g r``."""
+    if runtime is None:
+        return r
+    out = runtime(obs) * r
+    runtime.applied(u_base + out)
+    return out
 
 
 class ResidualFilter:
@@ -196,7 +332,8 @@ class ResidualWrapper(gym.Wrapper):
         base: name of the base controller (``adaptive_vsc``, ``computed_torque``...) or ``None``.
         scale: residual torque bound [N m], a number or one per joint, at most :data:`MAX_SCALE`.
         feature_scales: :class:`FeatureScales` (a mapping of its fields from YAML).
-        gate: :class:`ResidualGate` (or a mapping of its fields), or None: the residual always in full.
+        gate: :class:`ResidualGate` or :class:`ObserverGate` (or a mapping of its fields), or None: the
+            residual always in full.
 
     ``info`` gains ``base_torque`` and ``residual_torque`` (what is applied, after the gate); the
     reward is the env's.
@@ -216,6 +353,7 @@ class ResidualWrapper(gym.Wrapper):
         self.filter = ResidualFilter(self.scale, self.filter_time, env.unwrapped.control_context.control_period)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(len(FEATURE_NAMES),), dtype=np.float32)
+        self._gate = gate_runtime(self.gate, env.unwrapped.control_context)
         self._u_base = np.zeros(2)
         self._obs = None
 
@@ -223,6 +361,8 @@ class ResidualWrapper(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         self.base.reset()
         self.filter.reset()
+        if self._gate is not None:
+            self._gate.reset()
         self._u_base = np.asarray(self.base(obs), dtype=np.float64)
         self._obs = obs
         return self._features(obs), info
@@ -231,7 +371,7 @@ class ResidualWrapper(gym.Wrapper):
         return residual_features(obs, self._u_base, self.filter.r, self.scale, self.feature_scales)
 
     def step(self, action):
-        r = gated(self.gate, self._obs, self.filter(action))
+        r = gated(self._gate, self._obs, self.filter(action), self._u_base)
         obs, reward, terminated, truncated, info = self.env.step(self._u_base + r)
         info["base_torque"], info["residual_torque"] = self._u_base, r.copy()
         self._u_base = np.asarray(self.base(obs), dtype=np.float64)
@@ -263,17 +403,20 @@ class ResidualPolicy:
         fs = feature_scales or FeatureScales()
         self.feature_scales = fs if isinstance(fs, FeatureScales) else FeatureScales(**fs)
         self.filter = ResidualFilter(self.scale, float(filter_time), context.control_period)
+        self._gate = gate_runtime(self.gate, context)
         self.signals: dict = {}
 
     def reset(self) -> None:
         self.base.reset()
         self.filter.reset()
+        if self._gate is not None:
+            self._gate.reset()
         self.signals = {}
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         u_base = np.asarray(self.base(obs), dtype=np.float64)
         feats = residual_features(obs, u_base, self.filter.r, self.scale, self.feature_scales)
         action, _ = self.model.predict(feats, deterministic=True)
-        r = gated(self.gate, obs, self.filter(action))
+        r = gated(self._gate, obs, self.filter(action), u_base)
         self.signals = {**getattr(self.base, "signals", {}), "residual_torque": r.copy()}
         return u_base + r

@@ -62,17 +62,27 @@ def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict:
 
 
 def parse_gate(text: str) -> dict | None:
-    """``"0.5,0.5"`` -> ``{"angle_deg": 0.5, "force": 0.5}`` (``"none"`` -> None); bad input raises ``ValueError``."""
-    if text.strip().lower() == "none":
-        return None
-    try:
-        angle, force = (float(x) for x in text.split(","))
-    except ValueError:
-        raise ValueError(f"--gate takes DEG,FORCE (two positive numbers, e.g. 0.5,0.5) or none, got {text!r}.") from None
-    from agents.residual import ResidualGate
+    """``"0.5,0.5"`` -> ``{"angle_deg": 0.5, "force": 0.5}`` (the error gate), ``"observer"`` or
+    ``"observer:0.3,0.3"`` -> ``{"kind": "observer", "accel": 0.3, "force": 0.3}`` (the observer
+    gate), ``"none"`` -> None; bad input raises ``ValueError``."""
+    from agents.residual import ObserverGate, ResidualGate, gate_config
 
-    ResidualGate(angle, force)  # validates
-    return {"angle_deg": angle, "force": force}
+    text = text.strip().lower()
+    if text == "none":
+        return None
+    usage = f"--gate takes DEG,FORCE (the error gate, e.g. 0.5,0.5), observer[:ACCEL,FORCE] or none, got {text!r}."
+    kind, sep, values = text.partition(":")
+    if not sep and kind != "observer":
+        kind, values = "error", text
+    try:
+        nums = [float(x) for x in values.split(",")] if values else []
+    except ValueError:
+        raise ValueError(usage) from None
+    if kind == "observer" and len(nums) in (0, 2):
+        return gate_config(ObserverGate(*nums))  # validates
+    if kind == "error" and len(nums) == 2:
+        return gate_config(ResidualGate(*nums))
+    raise ValueError(usage)
 
 
 def wrapper_kwargs(hp: dict) -> dict:
@@ -102,7 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gate", metavar="DEG,FORCE", default=None,
                    help="gate the residual by the base's errors (agents.residual.ResidualGate): in full from a "
                    "tracking error of DEG degrees or a force error of FORCE, shrunk in proportion below; "
-                   "'none' for no gate; default: the YAML's (none)")
+                   "'observer[:ACCEL,FORCE]' gates it by the nominal model's one-step innovations "
+                   "(agents.residual.ObserverGate, default 0.3,0.3); 'none' for no gate; default: the YAML's (none)")
     p.add_argument("--scenario", default=None, help="training scenario or family (default: the YAML's, 'train')")
     p.add_argument("--timesteps", type=int, default=None, help="total environment steps (default: the YAML's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run: the networks' initialisation and the training "

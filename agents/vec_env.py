@@ -26,6 +26,7 @@ from agents.residual import (
     _check_scale,
     as_gate,
     check_two_link,
+    gate_runtime,
     gated,
     make_base,
     residual_features,
@@ -136,6 +137,7 @@ class ResidualVecEnv(_BatchedVecEnv):
         self.base = make_base(base, ctx)
         self.filter = ResidualFilter(self.scale, float(filter_time), ctx.control_period)
         self.gate = as_gate(gate)
+        self._gate = gate_runtime(self.gate, ctx)
         self._u_base = np.zeros((num_envs, 2))
         self._obs = None
 
@@ -147,12 +149,14 @@ class ResidualVecEnv(_BatchedVecEnv):
         self.base.reset()
         self.filter.reset()
         self.filter.r = np.zeros((self.num_envs, 2))
+        if self._gate is not None:
+            self._gate.reset()
         self._u_base = np.asarray(self.base(obs), dtype=np.float64)
         self._obs = obs
         return self._features(obs, self._u_base)
 
     def step_wait(self):
-        r = gated(self.gate, self._obs, self.filter(self._actions.reshape(self.num_envs, 2)))
+        r = gated(self._gate, self._obs, self.filter(self._actions.reshape(self.num_envs, 2)), self._u_base)
         obs, reward, terminated, truncated, infos = self.venv.step(self._u_base + r)
         self._obs = obs
         done = terminated | truncated
@@ -168,6 +172,8 @@ class ResidualVecEnv(_BatchedVecEnv):
         terminal = self._features(final, u_final)
         self.base.reset(ids)
         self.filter.reset(ids)
+        if self._gate is not None:
+            self._gate.reset(ids)
         u_base = u_final.copy()
         u_base[ids] = self.base(obs[ids], indices=ids)
         self._u_base = u_base

@@ -14,6 +14,8 @@ methods:                      # method: crobot-train arguments (the sweep adds -
   residual_ppo_regressor_adaptive: --algo ppo --base regressor_adaptive
   # "do no harm" (docs/rl-study.md): the residual gated by the base's own errors (agents.residual.ResidualGate)
   residual_ppo_regressor_adaptive_gated: --algo ppo --base regressor_adaptive --gate 0.5,0.5
+  # gated by the nominal model's one-step innovations (agents.residual.ObserverGate): off where the model is right
+  residual_ppo_regressor_adaptive_observer: --algo ppo --base regressor_adaptive --gate observer
   residual_sac_adaptive_vsc: --algo sac --base adaptive_vsc
   residual_sac_computed_torque: --algo sac --base computed_torque
   residual_sac_regressor_adaptive: --algo sac --base regressor_adaptive

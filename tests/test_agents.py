@@ -545,3 +545,79 @@ def test_crobot_train_records_the_gate_and_evaluation_applies_it(tmp_path, capsy
 
     env = gym.make("ConstrainedArm-v0")
     assert build_policy(str(run), env.unwrapped.control_context).gate.angle_deg == 0.5
+
+
+class _Full:
+    """A residual model that always asks for the full residual."""
+
+    def predict(self, feats, deterministic=True):
+        return np.ones(np.shape(feats)[:-1] + (2,)), None
+
+
+@pytest.mark.parametrize("scenario", ["paper", "test_nominal", "wall:test_nominal", "offset_circle:paper"])
+def test_the_observer_gate_makes_the_policy_its_base_where_the_model_is_right(scenario):
+    """ObserverGate: on a plant the nominal model describes, the one-step innovations are zero
+    whatever the residual does, so a policy asking for the full residual at every step gives its
+    base's episode exactly (records equal)."""
+    from agents.residual import ResidualPolicy
+    from crobot_gym.evaluation import evaluate
+
+    gate = {"kind": "observer", "accel": 0.3, "force": 0.3}
+    make = lambda ctx: ResidualPolicy(_Full(), ctx, "regressor_adaptive", 20.0, gate=gate)  # noqa: E731
+    both = evaluate({"gated": make, "base": CONTROLLERS["regressor_adaptive"]}, [scenario], [0, 1],
+                    env_kwargs={"duration": 1.5}).records
+    gated_recs = [r for r in both if r["controller"] == "gated"]
+    base_recs = [r for r in both if r["controller"] == "base"]
+    for g, b in zip(gated_recs, base_recs):
+        assert g["return"] == b["return"] and g["tracking_rms_deg"] == b["tracking_rms_deg"]
+
+
+def test_the_observer_gate_opens_on_a_perturbed_plant_and_keeps_the_bound():
+    """On test_easy (payload, friction, noise) the innovations pass the thresholds and the
+    residual acts, never more than its bound; the gate's state restarts with each episode."""
+    from agents.residual import ObserverGate, ResidualPolicy, as_gate, gate_config
+
+    env = gym.make("ConstrainedArm-v0", scenario="test_easy", max_episode_steps=-1)
+    ctx = env.unwrapped.control_context
+    pol = ResidualPolicy(_Full(), ctx, "regressor_adaptive", 20.0, gate=ObserverGate())
+    base = CONTROLLERS["regressor_adaptive"](ctx)
+    obs, _ = env.reset(seed=0)
+    gaps = []
+    for _ in range(300):
+        u = pol(obs)
+        gaps.append(np.abs(pol.signals["residual_torque"]).max())
+        obs, *_ = env.step(u)
+    assert max(gaps) == pytest.approx(20.0) and gaps[0] == 0.0 and np.mean(np.array(gaps) > 0) > 0.5
+    pol.reset()
+    base.reset()
+    o, _ = env.reset(seed=1)
+    np.testing.assert_array_equal(pol(o), base(o))  # the first step after a reset: no innovation yet
+    for bad in ({"accel": 0.0}, {"force": -1.0}, {"time_constant": float("nan")}):
+        with pytest.raises(ValueError, match="ObserverGate"):
+            ObserverGate(**bad)
+    assert as_gate(gate_config(ObserverGate(0.2, 0.4))) == ObserverGate(0.2, 0.4)
+    with pytest.raises(ValueError, match="gate kind must be one of error, observer"):
+        as_gate({"kind": "oracle"})
+
+
+def test_the_batched_residual_env_applies_the_observer_gate_as_the_wrapper_does():
+    """ResidualVecEnv with the observer gate against DummyVecEnv of ResidualWrapper, through resets."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.residual import ResidualWrapper
+    from agents.vec_env import ResidualVecEnv
+
+    gate = {"kind": "observer"}
+    kw = dict(scenario="test_medium", duration=0.1)
+    batched = ResidualVecEnv(3, seed=4, base="regressor_adaptive", gate=gate, **kw)
+    dummy = DummyVecEnv([lambda: ResidualWrapper(gym.make("ConstrainedArm-v0", **kw), base="regressor_adaptive", gate=gate)
+                         for _ in range(3)])  # fmt: skip
+    dummy.seed(4)
+    np.testing.assert_allclose(batched.reset(), dummy.reset(), atol=1e-6)
+    rng = np.random.default_rng(0)
+    for _ in range(80):  # 50 steps an episode: through an autoreset
+        a = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
+        (o1, r1, d1, _), (o2, r2, d2, _) = batched.step(a), dummy.step(a)
+        np.testing.assert_allclose(o1, o2, atol=1e-5)
+        np.testing.assert_allclose(r1, r2, rtol=1e-6, atol=1e-7)
+        assert np.array_equal(d1, d2)
