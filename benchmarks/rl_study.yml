@@ -8,7 +8,7 @@ runs: runs/study              # where the sweeps live: <runs>/<method>/seed_<s>/
 baselines: [adaptive_vsc, fixed_vsc, computed_torque, regressor_adaptive, pd_gravity]
 methods:                      # method: crobot-train arguments (the sweep adds --seeds and --out)
   ppo: --algo ppo --base none --scale 50     # plain RL: torques directly, up to the residual bound of 50 N m
-  sac: --algo sac --base none --scale 50
+  sac: --algo sac --base none --scale 50 --conf-file benchmarks/sac_study.yml
   residual_ppo_adaptive_vsc: --algo ppo --base adaptive_vsc
   residual_ppo_computed_torque: --algo ppo --base computed_torque
   residual_ppo_regressor_adaptive: --algo ppo --base regressor_adaptive
@@ -16,6 +16,6 @@ methods:                      # method: crobot-train arguments (the sweep adds -
   residual_ppo_regressor_adaptive_gated: --algo ppo --base regressor_adaptive --gate 0.5,0.5
   # gated by the nominal model's one-step innovations (agents.residual.ObserverGate): off where the model is right
   residual_ppo_regressor_adaptive_observer: --algo ppo --base regressor_adaptive --gate observer
-  residual_sac_adaptive_vsc: --algo sac --base adaptive_vsc
-  residual_sac_computed_torque: --algo sac --base computed_torque
-  residual_sac_regressor_adaptive: --algo sac --base regressor_adaptive
+  residual_sac_adaptive_vsc: --algo sac --base adaptive_vsc --conf-file benchmarks/sac_study.yml
+  residual_sac_computed_torque: --algo sac --base computed_torque --conf-file benchmarks/sac_study.yml
+  residual_sac_regressor_adaptive: --algo sac --base regressor_adaptive --conf-file benchmarks/sac_study.yml
