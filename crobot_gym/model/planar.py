@@ -138,14 +138,22 @@ class PlanarArm:
         M = self._between
         return np.stack([np.einsum("...a,iaj->...ij", lx, M), np.einsum("...a,iaj->...ij", ly, M)], axis=-2)
 
-    def dynamics(self, q, qd):
+    def kinematics(self, q):
+        """``(cos th, sin th, J_i, p_i)``: the absolute link directions, every tip's Jacobian and
+        position, from one evaluation (what :meth:`dynamics` reuses)."""
+        _, c, s = self._link_directions(q)
+        lc, ls = self._l * c, self._l * s
+        return c, s, self._tip_sums(-ls, lc), np.stack([np.cumsum(lc, -1), np.cumsum(ls, -1)], axis=-1)
+
+    def dynamics(self, q, qd, kin=None):
         """``(D, B, G, J_i, J_i')`` at ``q, q'`` from one evaluation of the link directions and
         the tip Jacobians (what :meth:`inertia_matrix`, :meth:`coriolis_matrix`,
-        :meth:`gravity_vector`, :meth:`point_jacobians` and :meth:`point_jacobians_dot` give)."""
-        _, c, s = self._link_directions(q)
+        :meth:`gravity_vector`, :meth:`point_jacobians` and :meth:`point_jacobians_dot` give);
+        ``kin`` is :meth:`kinematics` at ``q`` if already computed."""
+        c, s, Ji, _ = self.kinematics(q) if kin is None else kin
         w = np.cumsum(np.asarray(qd, dtype=float), -1)
         l, m = self._l, self._m
-        Ji, Jd = self._tip_sums(-l * s, l * c), self._tip_sums(-l * c * w, -l * s * w)
+        Jd = self._tip_sums(-l * c * w, -l * s * w)
         D = np.einsum("i,...iaj,...iak->...jk", m, Ji, Ji) + self._rotor
         B = np.einsum("i,...iaj,...iak->...jk", m, Ji, Jd)
         G = -self.params.g * np.einsum("i,...ij->...j", m, Ji[..., :, 1, :])
@@ -276,13 +284,15 @@ class PlanarConstrainedModel:
     def terms_at(self, q, qd) -> ReducedTerms:
         """Every term of (6) at a measured ``q, q'`` (shapes ``(..., n)``), as matrices."""
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-        x, y = self.arm.forward_kinematics(q)
-        return self._terms(q, qd, x, y, *self.surface.grad(x, y))
+        kin = self.arm.kinematics(q)
+        x, y = kin[3][..., -1, 0], kin[3][..., -1, 1]
+        return self._terms(q, qd, x, y, *self.surface.grad(x, y), kin)
 
-    def _terms(self, q, qd, x, y, gx, gy) -> ReducedTerms:
-        """:meth:`terms_at`, given the end-effector ``(x, y)`` and the surface's gradient there."""
+    def _terms(self, q, qd, x, y, gx, gy, kin) -> ReducedTerms:
+        """:meth:`terms_at`, given the end-effector ``(x, y)``, the surface's gradient there and
+        the arm's :meth:`~PlanarArm.kinematics` at ``q``."""
         k = self.k
-        D, B, G, Ji, Jdi = self.arm.dynamics(q, qd)
+        D, B, G, Ji, Jdi = self.arm.dynamics(q, qd, kin)
         P, Pd = Ji[..., -1, :, :], Jdi[..., -1, :, :]
         gx, gy = np.asarray(gx)[..., None], np.asarray(gy)[..., None]
         J = gx * P[..., 0, :] + gy * P[..., 1, :]
@@ -303,15 +313,16 @@ class PlanarConstrainedModel:
         perturbations' plant torques) adds a state-dependent torque."""
         q1, qd1, u = (np.asarray(x, dtype=float) for x in (q1, qd1, u))
         q = self.full(q1)
-        x, y = self.arm.forward_kinematics(q)
+        kin = self.arm.kinematics(q)
+        x, y = kin[3][..., -1, 0], kin[3][..., -1, 1]
         gx, gy = self.surface.grad(x, y)
-        P = self.arm.ee_jacobian(q)
+        P = kin[2][..., -1, :, :]
         J = np.asarray(gx)[..., None] * P[..., 0, :] + np.asarray(gy)[..., None] * P[..., 1, :]
         qd = np.einsum("...jc,...c->...j", self._L(J), qd1)
         if torque_fn is not None:
             extra = torque_fn(t, tuple(np.moveaxis(q, -1, 0)), tuple(np.moveaxis(qd, -1, 0)))
             u = u + np.stack(np.broadcast_arrays(*extra), -1)
-        t = self._terms(q, qd, x, y, gx, gy)
+        t = self._terms(q, qd, x, y, gx, gy, kin)
         c = np.einsum("...jc,...c->...j", t.B1, qd1) + t.G
         A = np.swapaxes(t.L, -1, -2) @ t.D @ t.L
         qdd1 = np.linalg.solve(A, np.einsum("...jc,...j->...c", t.L, u - c)[..., None])[..., 0]
