@@ -169,8 +169,9 @@ def test_misuse_raises_as_sync_vector_env_does():
 
 
 def test_make_vec_imports_neither_torch_nor_sb3():
-    code = ("import sys, gymnasium as gym, crobot_gym; v = gym.make_vec('ConstrainedArm-v0', num_envs=4); v.reset(seed=0); "
-            "v.step(v.action_space.sample()); print(any(m in sys.modules for m in ('torch', 'stable_baselines3')))")  # fmt: skip
+    code = ("import sys, gymnasium as gym, crobot_gym\nfor i in ('ConstrainedArm-v0', 'ConstrainedArm3Wall-v0'):\n"
+            "    v = gym.make_vec(i, num_envs=4); v.reset(seed=0); v.step(v.action_space.sample())\n"
+            "print(any(m in sys.modules for m in ('torch', 'stable_baselines3')))")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
 
