@@ -1,7 +1,7 @@
 # rl-zoo3 hyperparameters of the RL study's SAC rows (docs/rl-study.md): agents/hyperparams/sac.yml
-# with 8 batched envs and 2 gradient steps per step of them (one update per 4 transitions), so
-# that 5 seeds x 4 methods fit on two cores: SAC's cost is its updates (60-150 a second here),
-# not the env. 1e5 transitions (the shipped SAC budget) = 2.4e4 updates a run.
+# with 8 batched envs and one gradient step per step of them (one update per 8 transitions), so
+# that 5 seeds x 4 methods fit in an hour of two cores: SAC's cost is its updates (60-150 a second
+# here), not the env. 1e5 transitions (the shipped SAC budget) = 1.2e4 updates a run.
 ConstrainedArm-v0:
   n_envs: 8
   n_timesteps: !!float 1e5
@@ -21,7 +21,7 @@ ConstrainedArm-v0:
   gamma: 0.995
   tau: 0.005
   train_freq: 1
-  gradient_steps: 2
+  gradient_steps: 1
   policy_kwargs:
     net_arch: [64, 64]
     log_std_init: -2.0
