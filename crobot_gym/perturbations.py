@@ -306,7 +306,11 @@ class _Friction(Runtime):
     def torque(self, idx, t, q, qd):
         tanh = math.tanh if isinstance(qd[0], float) else np.tanh
         v = self.v
-        return tuple(-b * w - c * tanh(w / v) for (b, c), w in zip(self.bc, qd))
+        if self.joints == 2:  # the paper's arm, unrolled (inside the integrator: every RK4 stage)
+            (b1, c1), (b2, c2) = self.bc
+            w1, w2 = qd
+            return -b1 * w1 - c1 * tanh(w1 / v), -b2 * w2 - c2 * tanh(w2 / v)
+        return [-b * w - c * tanh(w / v) for (b, c), w in zip(self.bc, qd)]
 
 
 @dataclass(frozen=True)
@@ -333,7 +337,7 @@ class _Step(Runtime):
 
     def torque(self, idx, t, q, qd):
         on = (self.t0 <= t) & (t < self.t1)
-        return tuple(_where(on, a, 0.0) for a in self.a)
+        return [_where(on, a, 0.0) for a in self.a]
 
 
 @dataclass(frozen=True)
@@ -382,7 +386,7 @@ class _Impulse(Runtime):
         for j in range(t0.shape[-1] - 1, -1, -1):  # backwards: where pulses overlap, the first one wins
             start = t0[..., j]
             sgn = np.where((start <= t) & (t < start + w), s[..., j], sgn)
-        return tuple(sgn * a for a in self.a)
+        return [sgn * a for a in self.a]
 
 
 @dataclass(frozen=True)
@@ -424,10 +428,10 @@ class _Noise(Runtime):
     def torque(self, idx, t, q, qd):
         if isinstance(idx, (int, np.integer)):
             j = min(int(t / self.dt + 1e-9), self.len - 1)
-            return tuple(self.seq[idx, j].tolist())
+            return self.seq[idx, j].tolist()
         j = np.minimum((np.asarray(t) / self.dt + 1e-9).astype(np.int64), self.len - 1)
         v = self.seq[idx, j]
-        return tuple(v[..., d] for d in range(self.joints))
+        return [v[..., d] for d in range(self.joints)]
 
 
 # =================================================================== actuators
@@ -646,7 +650,7 @@ class EpisodePerturbations:
 
     def torque_fn(self, idx):
         """``(t, q, qd) -> torques`` summing the plant torques on arms ``idx`` (``q``, ``qd`` and the
-        result one value per joint), or None.
+        result one value per joint, a sequence), or None.
 
         The torques that depend on time alone are computed once per stage time: the integrator
         passes the same time object to the two midpoint stages of RK4.
@@ -659,18 +663,35 @@ class EpisodePerturbations:
             return lambda t, q, qd: r.torque(idx, t, q, qd)
         timed = [r for r in rts if r.time_only]
         state = [r for r in rts if not r.time_only]
-        zero = (0.0,) * self.joints
-        last: list = [None, zero]  # the last time object and the time-only torques there
+        last: list = [None, None]  # the last time object and the time-only torques there
 
-        def total(t, q, qd):
+        if self.joints == 2:  # the paper's arm, unrolled (inside the integrator: every RK4 stage)
+            def total(t, q, qd):
+                if last[0] is not t:
+                    a = b = 0.0
+                    for r in timed:
+                        x, y = r.torque(idx, t, q, qd)
+                        a = a + x
+                        b = b + y
+                    last[0], last[1] = t, (a, b)
+                a, b = last[1]
+                for r in state:
+                    x, y = r.torque(idx, t, q, qd)
+                    a = a + x
+                    b = b + y
+                return a, b
+
+            return total
+
+        def total_n(t, q, qd):
             if last[0] is not t:
-                acc = zero
+                acc = [0.0] * self.joints
                 for r in timed:
-                    acc = tuple(a + x for a, x in zip(acc, r.torque(idx, t, q, qd)))
+                    acc = [a + x for a, x in zip(acc, r.torque(idx, t, q, qd))]
                 last[0], last[1] = t, acc
             acc = last[1]
             for r in state:
-                acc = tuple(a + x for a, x in zip(acc, r.torque(idx, t, q, qd)))
+                acc = [a + x for a, x in zip(acc, r.torque(idx, t, q, qd))]
             return acc
 
-        return total
+        return total_n

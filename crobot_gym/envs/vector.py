@@ -75,9 +75,9 @@ def _scatter_torques(parts, n: int):
     def total(t, q, qd):
         if last[0] is not t:
             last[0], last[1] = t, [t[j] for j, _ in parts]
-        out = tuple(np.zeros(n) for _ in q)
+        out = [np.zeros(n) for _ in q]
         for (j, fn), tj in zip(parts, last[1]):
-            for o, x in zip(out, fn(tj, tuple(x[j] for x in q), tuple(x[j] for x in qd))):
+            for o, x in zip(out, fn(tj, [x[j] for x in q], [x[j] for x in qd])):
                 o[j] = x
         return out
 
