@@ -145,6 +145,9 @@ def test_per_joint_values_extend_to_the_third_joint():
     assert P.MassMismatch(m1_scale=1.5, m2_scale=2.0).plant(three).masses == (0.75, 1.0, 0.6)
     assert P.LengthMismatch(l1_scale=1.1).plant(three).lengths == pytest.approx((1.1, 0.8, 0.6))
     assert P.RotorInertia((0.05, 0.01)).plant(three).rotor_inertia == (0.05, 0.01, 0.01)
+    env = gym.make(ID, scenario="test")
+    env.reset(seed=0)
+    assert env.unwrapped.plant is env.unwrapped._arms.plants[env.unwrapped.members.index(env.unwrapped.scenario)]
     env = gym.make(ID, scenario="hard")
     assert env.unwrapped.plant.params.masses == (0.75, 0.5, 0.8)  # m1 x 1.5, the payload of 0.5 kg on the last tip
     assert env.unwrapped.control_context.nominal.params == three  # controllers are told the nominal arm

@@ -88,6 +88,7 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
             self.meas[idx] = pert.sense(idx, k + 1, np.column_stack([q, qd, lm]))
             psi, scale = plant.residual_and_force_scale(q)
             out["q1"][j], out["lam"][j], out["finite"][j] = q1, lm, ok
+            # termination_code's speeds: the largest |q_i'| as qd1 (qd2 stays 0)
             out["qd1"][j], out["psi"][j], out["scale"][j] = np.abs(qd).max(-1), psi, scale
         return out
 
@@ -129,7 +130,8 @@ class PlanarArmEnv(gym.Env):
         super().reset(seed=seed)
         obs, infos = self._arms.reset(seed=None if seed is None else [seed])
         self._np_random = self._arms._np_randoms[0]
-        self.scenario = self.members[int(self._arms.member[0])]
+        m = int(self._arms.member[0])
+        self.scenario, self.plant = self.members[m], self._arms.plants[m]
         self._started, self._done = True, False
         return obs[0].copy(), _one(infos)
 
