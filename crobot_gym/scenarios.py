@@ -34,7 +34,9 @@ class Scenario:
 
     Attributes:
         name: registry name.
-        plant: the arm's true parameters (what the simulator integrates).
+        plant: the arm's true parameters (what the simulator integrates): :class:`ArmParams`, or a
+            :class:`~crobot_gym.model.planar.PlanarArmParams` for an arm of more links (the
+            ``wall3`` task's).
         nominal: the parameters controllers are given (equal to ``plant`` in ``paper``).
         surface: the true constraint surface.
         nominal_surface: the surface controllers are given (``None``: the true one).
