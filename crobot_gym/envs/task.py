@@ -63,13 +63,14 @@ class RewardWeights:
                 raise ValueError(f"RewardWeights.{k} must be a finite number >= 0, got {v!r}.")
 
 
-def reward_terms(w: RewardWeights, dt: float, e_m, e_lam, *u):
+def reward_terms(w: RewardWeights, dt: float, e_m, e_lam, u1, u2, *more):
     """``(reward_tracking, reward_force, reward_torque)`` of one step: ``-dt`` times the weighted
     squares of the tracking error [deg] (with several free joints, the norm of their errors), the
-    force error [N/m] and the applied torque [N m] (``u``: one value or array per joint)."""
+    force error [N/m] and the applied torque [N m] (one value or array per joint: ``u1, u2`` and
+    those of ``more`` joints)."""
     e_deg = e_m * _RAD2DEG
-    uu = u[0] * u[0]
-    for x in u[1:]:
+    uu = u1 * u1 + u2 * u2
+    for x in more:
         uu = uu + x * x
     return -dt * w.tracking * (e_deg * e_deg), -dt * w.force * (e_lam * e_lam), -dt * w.torque * uu
 
