@@ -416,8 +416,12 @@ def _run_state(run: Path) -> str:
     return "partial" if any((run / n).exists() for n in RUN_ARTEFACTS) else "new"
 
 
-def _train_one(cfg: dict, resume: bool, progress: bool, verbose: int, argv) -> str:
-    """One seed of a sweep (in this process, a worker process or a Ray task): the run folder."""
+def _train_one(cfg: dict, resume: bool, progress: bool, verbose: int, argv, force: bool = False) -> str:
+    """One seed of a sweep (in this process, a worker process or a Ray task): the run folder. A
+    seed that another sweep finished since this one was planned is skipped, not trained again."""
+    if not force and _run_state(Path(cfg["out"])) == "done":
+        print(f"seed {cfg['seed']}: {cfg['out']} was finished meanwhile (another sweep?), skipped", file=sys.stderr)
+        return cfg["out"]
     train(cfg, resume=resume, progress=progress, verbose=verbose, argv=argv, label=f"seed {cfg['seed']}")
     return cfg["out"]
 
@@ -450,7 +454,7 @@ def train_seeds(cfg: dict, seeds: list[int], *, workers: int = 1, ray_address: s
         try:
             with ray_session(ray_address, workers, log_to_driver=True) as ray:  # the seeds' validation lines
                 remote = ray.remote(num_cpus=1)(_train_one)
-                refs = [remote.remote(c, r, False, verbose, argv) for c, r in todo]
+                refs = [remote.remote(c, r, False, verbose, argv, force) for c, r in todo]
                 for ref in refs:
                     print(f"finished {ray.get(ref)}", file=sys.stderr)
         except DependencyNotInstalled as exc:
@@ -460,12 +464,12 @@ def train_seeds(cfg: dict, seeds: list[int], *, workers: int = 1, ray_address: s
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-            futs = [pool.submit(_train_one, c, r, False, verbose, argv) for c, r in todo]
+            futs = [pool.submit(_train_one, c, r, False, verbose, argv, force) for c, r in todo]
             for f in futs:
                 print(f"finished {f.result()}", file=sys.stderr)
     else:
         for c, r in todo:
-            _train_one(c, r, progress, verbose, argv)
+            _train_one(c, r, progress, verbose, argv, force)
     return runs
 
 

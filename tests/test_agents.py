@@ -444,6 +444,21 @@ def test_a_seed_sweep_trains_each_seed_and_continues_where_it_stopped(tmp_path, 
         train_seeds(cfg, [2], progress=False)
 
 
+def test_a_sweep_skips_a_seed_that_another_sweep_finished_after_it_was_planned(tmp_path, capsys):
+    """Two sweeps sharing an out folder: a seed finished by the other one while this one was
+    planned (not started) is skipped, not trained again over it (this happened: the study's
+    seed 3 was trained twice)."""
+    from agents import train as tr
+
+    cfg = {**_small_cfg(tmp_path, 64), "out": str(tmp_path / "sweep"), "eval_freq": 10**9, "checkpoint_freq": 10**9}
+    c = tr.seed_configs(cfg, [5])[0]
+    Path(c["out"]).mkdir(parents=True)
+    (Path(c["out"]) / "final_actor.safetensors").write_bytes(b"finished by the other sweep")
+    assert tr._train_one(c, False, False, 0, None) == c["out"]
+    assert "finished meanwhile" in capsys.readouterr().err
+    assert (Path(c["out"]) / "final_actor.safetensors").read_bytes() == b"finished by the other sweep"
+
+
 def test_crobot_train_seeds_refuses_flags_it_replaces(capsys):
     from agents.train import main
 
