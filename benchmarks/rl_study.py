@@ -123,11 +123,12 @@ def harm_table(records: list[dict], groups: dict, cfg: dict, tasks: list[str]) -
                 vals = np.array([v for (c, sc, _), v in cost.items() if c == bl and sc == task])
                 if len(vals) and vals.mean() < best_mean:
                     best_name, best_mean, best_hw = bl, vals.mean(), confidence_halfwidth(vals)
-            verdict = "better" if m.mean() < best_mean - best_hw else "within" if m.mean() <= best_mean + best_hw else "worse"
+            tol = 1e-9 * abs(best_mean)  # equal episodes averaged over 50 and 10 runs differ in the last bits
+            verdict = "better" if m.mean() < best_mean - best_hw - tol else "within" if m.mean() <= best_mean + best_hw + tol else "worse"
             fm = np.mean([force[(n, task, e)] for n, e in pairs])
             fb = np.mean([force[(base, task, e)] for _, e in pairs])
             rows.append(f"| {method} | {task} | {base} | {m.mean():.4g} | {b.mean():.4g} | {d.mean():+.3g} [{d.mean() - hw:+.3g}, {d.mean() + hw:+.3g}] "
-                        f"| {'**yes**' if d.mean() - hw > 0 else 'no'} | {best_name} {best_mean:.4g} ± {best_hw:.3g} | {verdict} | {fm:.3g} / {fb:.3g} |")  # fmt: skip
+                        f"| {'**yes**' if d.mean() - hw > 1e-9 * abs(b.mean()) else 'no'} | {best_name} {best_mean:.4g} ± {best_hw:.3g} | {verdict} | {fm:.3g} / {fb:.3g} |")  # fmt: skip
     return "\n".join(rows)
 
 
