@@ -89,10 +89,10 @@ KEYS = ("tracking_rms_deg", "tracking_max_deg", "force_rms", "force_max", "torqu
 @pytest.mark.parametrize("backend", list(TOL))
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_baselines_give_the_same_metrics_on_mujoco(analytic_runs, backend, name):
-    _same_metrics(analytic_runs[name], "paper", backend, name, *TOL[backend])
+    assert_same_metrics(analytic_runs[name], "paper", backend, name, *TOL[backend])
 
 
-def _same_metrics(reference_run, scenario, backend, name, rel, abs_):
+def assert_same_metrics(reference_run, scenario, backend, name, rel, abs_):
     """``name``'s episode on ``backend`` has the reference run's metrics within ``rel`` + ``abs_``."""
     from crobot_gym.evaluation import make_env
 
@@ -288,7 +288,7 @@ def test_baselines_give_the_same_metrics_on_the_mujoco_wall(wall_analytic_runs, 
     0.03 deg largest tracking error and 6.7% of its 0.002 N force error (1.3e-4 N); 0.01% elsewhere. fixed_vsc is left out: with the paper's
     fixed gains it chatters on the table (force error RMS 19.8 N against lambda_d = 20 N), and a
     chattering switch amplifies the last bits (its metrics differ by 5-60% between backends)."""
-    _same_metrics(wall_analytic_runs[name], "wall:paper", backend, name, *WALL_TOL[backend])
+    assert_same_metrics(wall_analytic_runs[name], "wall:paper", backend, name, *WALL_TOL[backend])
 
 
 @pytest.mark.parametrize("surface_model", ["bilateral", "contact"])

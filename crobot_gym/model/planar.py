@@ -268,10 +268,15 @@ class PlanarConstrainedModel:
         return J[..., None, :], self._L(J)
 
     def _jacobian(self, q):
-        x, y = self.arm.forward_kinematics(q)
+        return self._at_tip(self.arm.kinematics(q))[4]
+
+    def _at_tip(self, kin):
+        """``(x, y, gx, gy, J)``: the end-effector, the surface's gradient there and the constraint
+        Jacobian ``J = grad phi . dp/dq``, from the arm's :meth:`~PlanarArm.kinematics`."""
+        x, y = kin[3][..., -1, 0], kin[3][..., -1, 1]
         gx, gy = self.surface.grad(x, y)
-        P = self.arm.ee_jacobian(q)
-        return np.asarray(gx)[..., None] * P[..., 0, :] + np.asarray(gy)[..., None] * P[..., 1, :]
+        P = kin[2][..., -1, :, :]
+        return x, y, gx, gy, np.asarray(gx)[..., None] * P[..., 0, :] + np.asarray(gy)[..., None] * P[..., 1, :]
 
     def _L(self, J):
         k = self.k
@@ -285,17 +290,15 @@ class PlanarConstrainedModel:
         """Every term of (6) at a measured ``q, q'`` (shapes ``(..., n)``), as matrices."""
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         kin = self.arm.kinematics(q)
-        x, y = kin[3][..., -1, 0], kin[3][..., -1, 1]
-        return self._terms(q, qd, x, y, *self.surface.grad(x, y), kin)
+        return self._terms(q, qd, kin, *self._at_tip(kin))
 
-    def _terms(self, q, qd, x, y, gx, gy, kin) -> ReducedTerms:
-        """:meth:`terms_at`, given the end-effector ``(x, y)``, the surface's gradient there and
-        the arm's :meth:`~PlanarArm.kinematics` at ``q``."""
+    def _terms(self, q, qd, kin, x, y, gx, gy, J) -> ReducedTerms:
+        """:meth:`terms_at`, given the arm's :meth:`~PlanarArm.kinematics` at ``q`` and
+        :meth:`_at_tip` of them."""
         k = self.k
         D, B, G, Ji, Jdi = self.arm.dynamics(q, qd, kin)
         P, Pd = Ji[..., -1, :, :], Jdi[..., -1, :, :]
         gx, gy = np.asarray(gx)[..., None], np.asarray(gy)[..., None]
-        J = gx * P[..., 0, :] + gy * P[..., 1, :]
         L = self._L(J)
         pd = np.einsum("...aj,...j->...a", P, qd)
         hx, hy = self.surface.hess_times(x, y, pd[..., 0], pd[..., 1])
@@ -314,15 +317,13 @@ class PlanarConstrainedModel:
         q1, qd1, u = (np.asarray(x, dtype=float) for x in (q1, qd1, u))
         q = self.full(q1)
         kin = self.arm.kinematics(q)
-        x, y = kin[3][..., -1, 0], kin[3][..., -1, 1]
-        gx, gy = self.surface.grad(x, y)
-        P = kin[2][..., -1, :, :]
-        J = np.asarray(gx)[..., None] * P[..., 0, :] + np.asarray(gy)[..., None] * P[..., 1, :]
+        tip = self._at_tip(kin)
+        J = tip[4]
         qd = np.einsum("...jc,...c->...j", self._L(J), qd1)
         if torque_fn is not None:
             extra = torque_fn(t, tuple(np.moveaxis(q, -1, 0)), tuple(np.moveaxis(qd, -1, 0)))
             u = u + np.stack(np.broadcast_arrays(*extra), -1)
-        t = self._terms(q, qd, x, y, gx, gy, kin)
+        t = self._terms(q, qd, kin, *tip)
         c = np.einsum("...jc,...c->...j", t.B1, qd1) + t.G
         A = np.swapaxes(t.L, -1, -2) @ t.D @ t.L
         qdd1 = np.linalg.solve(A, np.einsum("...jc,...j->...c", t.L, u - c)[..., None])[..., 0]
