@@ -67,6 +67,15 @@ class Runtime:
     def sense(self, idx, k, m):
         return m
 
+    @classmethod
+    def stacked(cls, parts: list, n: int):
+        """This kind's torque on a batch of ``n`` arms drawn from several members at once, or None
+        (then the members' torques run one by one). ``parts``: ``(runtime, positions, idx)`` for
+        each member that has it: its runtime, where its arms sit in the batch, and their arm
+        indices. Returns ``(t, q, qd) -> one (n,) torque per joint`` (``t`` one time per arm), each
+        arm's values those of its member's :meth:`torque` (0 on arms of members without it)."""
+        return None
+
 
 class NormalStream:
     """Per-arm streams of standard normals of shape ``(d,)``, drawn from each arm's generator
@@ -312,6 +321,16 @@ class _Friction(Runtime):
             return -b1 * w1 - c1 * tanh(w1 / v), -b2 * w2 - c2 * tanh(w2 / v)
         return [-b * w - c * tanh(w / v) for (b, c), w in zip(self.bc, qd)]
 
+    @classmethod
+    def stacked(cls, parts, n):
+        joints = parts[0][0].joints
+        b, c, v = np.zeros((joints, n)), np.zeros((joints, n)), np.ones(n)
+        for rt, j, _ in parts:
+            for d, (bd, cd) in enumerate(rt.bc):
+                b[d, j], c[d, j] = bd, cd
+            v[j] = rt.v
+        return lambda t, q, qd: [-bd * w - cd * np.tanh(w / v) for bd, cd, w in zip(b, c, qd)]
+
 
 @dataclass(frozen=True)
 class StepDisturbance(Perturbation):
@@ -338,6 +357,19 @@ class _Step(Runtime):
     def torque(self, idx, t, q, qd):
         on = (self.t0 <= t) & (t < self.t1)
         return [_where(on, a, 0.0) for a in self.a]
+
+    @classmethod
+    def stacked(cls, parts, n):
+        a, t0, t1 = np.zeros((parts[0][0].joints, n)), np.full(n, np.inf), np.full(n, np.inf)
+        for rt, j, _ in parts:
+            a[:, j] = np.asarray(rt.a)[:, None]
+            t0[j], t1[j] = rt.t0, rt.t1
+
+        def torque(t, q, qd):
+            on = (t0 <= t) & (t < t1)
+            return [np.where(on, ad, 0.0) for ad in a]
+
+        return torque
 
 
 @dataclass(frozen=True)
@@ -388,6 +420,26 @@ class _Impulse(Runtime):
             sgn = np.where((start <= t) & (t < start + w), s[..., j], sgn)
         return [sgn * a for a in self.a]
 
+    @classmethod
+    def stacked(cls, parts, n):
+        count = max(rt.start.shape[1] for rt, _, _ in parts)
+        start, sign = np.full((n, count), np.inf), np.zeros((n, count))
+        a, w = np.zeros((parts[0][0].joints, n)), np.zeros(n)
+        for rt, j, idx in parts:  # pulses that do not exist start at infinity
+            c = rt.start.shape[1]
+            start[j, :c], sign[j, :c] = rt.start[idx], rt.sign[idx]
+            a[:, j] = np.asarray(rt.a)[:, None]
+            w[j] = rt.p.width
+        ends = start + w[:, None]
+
+        def torque(t, q, qd):
+            sgn = np.zeros(n)
+            for p in range(count - 1, -1, -1):  # as torque(): where pulses overlap, the first one wins
+                sgn = np.where((start[:, p] <= t) & (t < ends[:, p]), sign[:, p], sgn)
+            return [sgn * ad for ad in a]
+
+        return torque
+
 
 @dataclass(frozen=True)
 class NoiseDisturbance(Perturbation):
@@ -432,6 +484,28 @@ class _Noise(Runtime):
         j = np.minimum((np.asarray(t) / self.dt + 1e-9).astype(np.int64), self.len - 1)
         v = self.seq[idx, j]
         return [v[..., d] for d in range(self.joints)]
+
+    @classmethod
+    def stacked(cls, parts, n):
+        joints, dt = parts[0][0].joints, parts[0][0].dt
+        if any(rt.dt != dt for rt, _, _ in parts):
+            return None
+        top = np.zeros(n, dtype=np.int64)  # each arm's last sample (0 on arms without the noise)
+        for rt, j, _ in parts:
+            top[j] = rt.len - 1
+        held: list = [None, None]  # the last sample indices and their values
+
+        def torque(t, q, qd):
+            k = np.minimum((t / dt + 1e-9).astype(np.int64), top)
+            if held[0] is not None and np.array_equal(k, held[0]):
+                return held[1]  # stages of one control period share a sample
+            out = np.zeros((joints, n))
+            for rt, j, idx in parts:  # each member's sequences where they are
+                out[:, j] = rt.seq[idx, k[j]].T
+            held[0], held[1] = k, out
+            return out
+
+        return torque
 
 
 # =================================================================== actuators
@@ -695,3 +769,61 @@ class EpisodePerturbations:
             return acc
 
         return total_n
+
+
+def stacked_torque_fn(members: list, n: int):
+    """The plant torques of a batch of ``n`` arms from several members, each kind of torque once
+    over the whole batch (:meth:`Runtime.stacked`), or None if no member has one.
+
+    ``members``: ``(perturbations, positions, idx)`` for each member present, its
+    :class:`EpisodePerturbations`, where its arms sit in the batch and their arm indices. Each
+    arm gets its member's :meth:`EpisodePerturbations.torque_fn` values: the same terms,
+    summed in the same order where the members list them in one order (time-only ones first,
+    each computed once per stage time); arms of members without a term add 0. A runtime
+    without a stacked form (a user's perturbation) makes it run the members one by one.
+    """
+    slots: dict = {}  # (runtime class, its occurrence in the member) -> [(runtime, positions, idx)]
+    for perts, j, idx in members:
+        seen: dict = {}
+        for r in perts.torques:
+            occ = seen[type(r)] = seen.get(type(r), -1) + 1
+            slots.setdefault((type(r), occ), []).append((r, j, idx))
+    if not slots:
+        return None
+    fns = [(cls.time_only, cls.stacked(parts, n)) for (cls, _), parts in slots.items()]
+    if any(fn is None for _, fn in fns):
+        return _scattered(members, n)
+    joints = members[0][0].joints
+    timed = [fn for time_only, fn in fns if time_only]
+    state = [fn for time_only, fn in fns if not time_only]
+    last: list = [None, None]  # the last time object and the time-only torques there
+
+    def total(t, q, qd):
+        if last[0] is not t:
+            acc = [0.0] * joints
+            for fn in timed:
+                acc = [a + x for a, x in zip(acc, fn(t, q, qd))]
+            last[0], last[1] = t, acc
+        acc = last[1]
+        for fn in state:
+            acc = [a + x for a, x in zip(acc, fn(t, q, qd))]
+        return acc
+
+    return total
+
+
+def _scattered(members: list, n: int):
+    """The members' torque functions one by one, each on its arms (positions) of the batch."""
+    parts = [(j, fn) for perts, j, idx in members if (fn := perts.torque_fn(idx)) is not None]
+    last: list = [None, None]  # the last time object, and its slices (passed on as the same objects)
+
+    def total(t, q, qd):
+        if last[0] is not t:
+            last[0], last[1] = t, [t[j] for j, _ in parts]
+        out = [np.zeros(n) for _ in q]
+        for (j, fn), tj in zip(parts, last[1]):
+            for o, x in zip(out, fn(tj, [x[j] for x in q], [x[j] for x in qd])):
+                o[j] = x
+        return out
+
+    return total

@@ -194,3 +194,47 @@ def test_a_family_mixing_seeded_and_unseeded_members_resets():
     v = ConstrainedArmVectorEnv(6, scenario=["paper", "test_easy"], duration=0.02)
     _, info = v.reset(seed=0)
     assert info["episode_seed"].dtype == object and set(info["scenario"]) == {"paper", "test_easy"}
+
+
+class _Push(crobot_gym.perturbations.Perturbation):
+    """A user's plant torque with no stacked form (Runtime.stacked is None): the batched env
+    then runs the members' torques one by one."""
+
+    kind = "push"
+
+    def runtime(self, n, dt, duration, joints=2):
+        class _Rt(crobot_gym.perturbations.Runtime):
+            has_torque = True
+
+            def torque(self, idx, t, q, qd):
+                return -0.3 * qd[0] + 0.5 * np.sin(7.0 * t), 0.2 * np.cos(q[0])
+
+        return _Rt(n, dt, duration, joints)
+
+
+@pytest.mark.parametrize("with_user_torque", [False, True])
+def test_stacked_plant_torques_match_the_members_with_orders_repeats_and_user_torques(with_user_torque):
+    """A family whose members list the torque kinds in different orders, one kind twice, and
+    (second case) a user's torque without a stacked form: the batched env's one-pass torques
+    (perturbations.stacked_torque_fn) equal each member's own, against SyncVectorEnv."""
+    from crobot_gym.perturbations import ImpulseDisturbance, JointFriction, NoiseDisturbance, StepDisturbance
+    from crobot_gym.references import REFERENCES
+    from crobot_gym.scenarios import Scenario, register_family, register_scenario
+
+    extra = (_Push(),) if with_user_torque else ()
+    members = {
+        "mix_a": (JointFriction(0.3, 0.4), NoiseDisturbance((0.8, 0.2)), StepDisturbance((2.0, -1.0), 0.02), *extra),
+        "mix_b": (StepDisturbance((1.0, 0.5), 0.004, 0.012), JointFriction(0.1, 0.2), JointFriction(0.2, 0.1),
+                  ImpulseDisturbance((6.0, 1.0), 0.004, count=3)),
+        "mix_c": (ImpulseDisturbance((4.0, 0.0), 0.004, times=(0.004, 0.006)), NoiseDisturbance((0.5, 0.5), 10.0)),
+        "mix_d": (),
+    }  # fmt: skip
+    for name, perts in members.items():
+        register_scenario(name, lambda name=name, perts=perts: Scenario(name=name, reference=REFERENCES["random"](),
+                                                                        perturbations=perts, episode_seeds=(0, 1000)),
+                          overwrite=True)  # fmt: skip
+    register_family("mix", tuple(members), overwrite=True)
+    # 0.04 s episodes: the steps and pulses act before the random torques end most of them
+    v, s = _pair("mix", 8, duration=0.04, max_tracking_error=np.radians(1.0))
+    ends, terminations = _run(v, s, 120)
+    assert len(set(v.member)) > 2 and ends > 8 and terminations > 0

@@ -41,7 +41,7 @@ from crobot_gym.envs.task import (
     termination_code,
 )
 from crobot_gym.model.constrained import StackedModel
-from crobot_gym.perturbations import EpisodePerturbations
+from crobot_gym.perturbations import EpisodePerturbations, stacked_torque_fn
 from crobot_gym.references import reference_table
 
 _TERMINATION_NAMES = np.array(TERMINATIONS, dtype=object)
@@ -63,25 +63,6 @@ def _put(infos: dict, key: str, values, mask: np.ndarray) -> None:
     arr = np.zeros_like(values) if values.dtype != object else np.full(values.shape, None, dtype=object)
     arr[mask] = values[mask]
     infos[key], infos[f"_{key}"] = arr, mask.copy()
-
-
-def _scatter_torques(parts, n: int):
-    """A plant-torque function over a batch from ``(positions, torque_fn)`` parts, or None."""
-    if not parts:
-        return None
-
-    last: list = [None, None]  # the last time object, and its slices (passed on as the same objects)
-
-    def total(t, q, qd):
-        if last[0] is not t:
-            last[0], last[1] = t, [t[j] for j, _ in parts]
-        out = [np.zeros(n) for _ in q]
-        for (j, fn), tj in zip(parts, last[1]):
-            for o, x in zip(out, fn(tj, [x[j] for x in q], [x[j] for x in qd])):
-                o[j] = x
-        return out
-
-    return total
 
 
 class ArmVectorEnvBase(gym.vector.VectorEnv):
@@ -306,7 +287,8 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         n_live = len(live)
         groups = list(self._groups(live))
         for m, idx in groups:
-            applied[idx] = np.asarray(self._perts[m].actuate(idx, self.k[idx], command[idx]), dtype=np.float64)
+            if self._perts[m].actuators:
+                applied[idx] = np.asarray(self._perts[m].actuate(idx, self.k[idx], command[idx]), dtype=np.float64)
         ph = self._physics(live, groups, applied)  # advances self.k and self.meas of the live arms
         ref = self._refs[self._ref_index[live], self.k[live]]
         e_m, extra = self._tracking_error(ph, ref)
@@ -420,6 +402,7 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
                              "crobot_gym.envs.planar_arm.PlanarArmVectorEnv (crobot_gym.envs.make_vector_env picks it).")  # fmt: skip
         n = self.num_envs
         self._stackable = StackedModel.stackable(self.plants)
+        self._stacked: StackedModel | None = None  # the last live arms' stacked plants
         self.q1, self.qd1 = np.zeros(n), np.zeros(n)
         self._terms = tuple(np.zeros(n) for _ in range(7))  # ConstrainedModel.reduced_terms at (q1, qd1)
         self._terms_ok = np.zeros(n, dtype=bool)
@@ -440,7 +423,17 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         q2, qd2 = self.plants[m].dependent_state(q1, qd1)
         return np.column_stack([q1, q2, qd1, qd2, self.lam[idx]])
 
+    def _stacked_model(self, live: np.ndarray) -> StackedModel:
+        """The family's plants stacked for the live arms (kept while their members stay)."""
+        member = self.member[live]
+        cached = self._stacked
+        if cached is None or not np.array_equal(cached.index, member):
+            cached = self._stacked = StackedModel(self.plants, member)
+        return cached
+
     def _physics(self, live, groups, applied):
+        if len(groups) > 1 and self._stackable:
+            return self._physics_stacked(live, groups, applied)
         n_live = len(live)
         q1 = np.zeros(n_live)
         qd1, qd2, lam = q1.copy(), q1.copy(), q1.copy()
@@ -469,6 +462,31 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
             psi[j], scale[j] = plant.residual_and_force_scale(q, s)
         return {"q1": q1, "lam": lam, "finite": finite, "qd1": qd1, "qd2": qd2, "psi": psi, "scale": scale}
 
+    def _physics_stacked(self, live, groups, applied):
+        """:meth:`_physics` for a family whose plants stack: one call for all members' arms, but
+        each member's sensors on its own arms."""
+        q, v, lm = self._integrate(live, groups, applied)
+        model = self._stacked_model(live)
+        with np.errstate(all="ignore"):
+            s, vd2 = model.dependent_state(q, v)
+        ok = np.isfinite(q) & np.isfinite(s) & np.isfinite(v) & np.isfinite(vd2) & np.isfinite(lm)
+        if not ok.all():  # the single env rolls a non-finite step back to its last finite state
+            self._terms_ok[live[~ok]] = False
+            q, v, lm = np.where(ok, q, self.q1[live]), np.where(ok, v, self.qd1[live]), np.where(ok, lm, self.lam[live])
+            s, vd2 = model.dependent_state(q, v)
+        k = self.k[live] + 1
+        self.q1[live], self.qd1[live], self.lam[live], self.k[live] = q, v, lm, k
+        true = np.column_stack([q, s, v, vd2, lm])
+        pos = np.empty(self.num_envs, dtype=np.int64)
+        pos[live] = np.arange(len(live))
+        self.meas[live] = true
+        for m, idx in groups:
+            if self._perts[m].sensors:
+                j = pos[idx]
+                self.meas[idx] = self._perts[m].sense(idx, k[j], true[j])
+        psi, scale = model.residual_and_force_scale(q, s)
+        return {"q1": q, "lam": lm, "finite": ok, "qd1": v, "qd2": vd2, "psi": psi, "scale": scale}
+
     def _tracking_error(self, ph, ref):
         return ph["q1"] - ref[:, 0], {}
 
@@ -487,8 +505,8 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
                 else:
                     pos = np.empty(self.num_envs, dtype=np.int64)
                     pos[live] = np.arange(len(live))
-                    parts = [(pos[idx], fn) for m, idx in groups if (fn := self._perts[m].torque_fn(idx)) is not None]
-                    model, torque_fn = StackedModel(self.plants, self.member[live]), _scatter_torques(parts, len(live))
+                    model = self._stacked_model(live)
+                    torque_fn = stacked_torque_fn([(self._perts[m], pos[idx], idx) for m, idx in groups], len(live))
                 # The model's terms at the end of the last step serve this step's first RK4 stage
                 # (what the single env does too), for arms whose state has not changed since.
                 terms0 = tuple(t[live] for t in self._terms) if self._terms_ok[live].all() else None

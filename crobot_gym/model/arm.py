@@ -131,7 +131,7 @@ class TwoLinkArm:
     def gravity_vector(self, q) -> np.ndarray:
         """``G(q)``, shape ``(..., 2)``."""
         q = np.asarray(q, dtype=float)
-        return np.stack(self.gravity(q[..., 0], q[..., 1]), axis=-1)
+        return _cols(*self.gravity(q[..., 0], q[..., 1]))
 
     # ---------------------------------------------------------- linear in parameters
     def theta(self) -> np.ndarray:
@@ -167,8 +167,21 @@ class TwoLinkArm:
         return -(self._g1 * sin(q1) + self._g2 * sin(q1 + q2))
 
 
+def _shape(xs) -> tuple:
+    shapes = [np.shape(x) for x in xs]
+    return shapes[0] if all(sh == shapes[0] for sh in shapes) else np.broadcast_shapes(*shapes)
+
+
 def _mat2(a, b, c, d) -> np.ndarray:
-    a, b, c, d = np.broadcast_arrays(a, b, c, d)
-    out = np.empty(a.shape + (2, 2))
+    """``[[a, b], [c, d]]`` over the (broadcast) batch shape of the entries: ``(..., 2, 2)``."""
+    out = np.empty(_shape((a, b, c, d)) + (2, 2))
     out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = a, b, c, d
+    return out
+
+
+def _cols(*xs) -> np.ndarray:
+    """The entries side by side along a last axis (``np.stack(xs, -1)``, broadcast, with less overhead)."""
+    out = np.empty(_shape(xs) + (len(xs),))
+    for i, x in enumerate(xs):
+        out[..., i] = x
     return out

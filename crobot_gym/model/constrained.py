@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from crobot_gym.model import _scalar as xp
-from crobot_gym.model.arm import TwoLinkArm, _mat2
+from crobot_gym.model.arm import TwoLinkArm, _cols, _mat2
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle, Surface
 
@@ -108,9 +108,10 @@ class ConstrainedModel:
 
     def jacobian(self, q1, q2):
         """Entries ``(J1, J2)`` of ``J = d psi/d q`` [m^2/rad]."""
-        x, y = self.arm.forward_kinematics(q1, q2)
+        tr = self.arm.trig(q1, q2)
+        x, y = self.arm.forward_kinematics(q1, q2, tr)
         gx, gy = self.surface.grad(x, y)
-        x1, x2, y1, y2 = self.arm.ee_jacobian(q1, q2)
+        x1, x2, y1, y2 = self.arm.ee_jacobian(q1, q2, tr)
         return gx * x1 + gy * y1, gx * x2 + gy * y2
 
     def residual_and_force_scale(self, q1, q2):
@@ -210,18 +211,17 @@ class ConstrainedModel:
         """
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         e = _Entries(*self._entries(q[..., 0], q[..., 1], qd[..., 0], qd[..., 1])[0])
-        one = np.ones_like(e.l2)
         f = e.f12
         return ReducedTerms(
             q=q,
             qd=qd,
             D=_mat2(e.d11, e.d12, e.d12, e.d22),
             B=_mat2(-f * qd[..., 1], -f * (qd[..., 0] + qd[..., 1]), f * qd[..., 0], 0 * f),
-            G=np.stack([e.g1, e.g2], axis=-1),
-            J=np.stack([e.J1, e.J2], axis=-1)[..., None, :],
-            L=np.stack([one, e.l2], axis=-1)[..., None],
-            L_dot=np.stack([0 * one, e.l2_dot], axis=-1)[..., None],
-            B1=np.stack([e.b1_1, e.b1_2], axis=-1)[..., None],
+            G=_cols(e.g1, e.g2),
+            J=_cols(e.J1, e.J2)[..., None, :],
+            L=_cols(1.0, e.l2)[..., None],
+            L_dot=_cols(0.0, e.l2_dot)[..., None],
+            B1=_cols(e.b1_1, e.b1_2)[..., None],
         )
 
 
@@ -249,6 +249,8 @@ class StackedModel:
         self.arm, self.surface = arm, models[0].surface  # grad and Hessian of a circle depend on its centre only
         self._q2_fixed = q2 = np.array([m._q2_fixed for m in models])[index]
         arm._fixed_q2_trig = (q2, np.cos(q2), np.sin(q2))
+        self._r2 = np.array([m.surface.radius**2 for m in models])[index]  # what Circle.phi subtracts
+        self.index = np.array(index, copy=True)
 
     @staticmethod
     def stackable(models) -> bool:
@@ -257,6 +259,13 @@ class StackedModel:
     def sigma(self, q1):
         q2 = self._q2_fixed
         return q2 if np.shape(q1) == q2.shape else np.broadcast_to(q2, np.shape(q1))
+
+    def residual_and_force_scale(self, q1, q2):
+        """:meth:`ConstrainedModel.residual_and_force_scale`, each arm on its own plant's circle."""
+        x, y = self.arm.forward_kinematics(q1, q2)
+        gx, gy = self.surface.grad(x, y)
+        dx, dy = x - self.surface.centre[0], y - self.surface.centre[1]
+        return dx * dx + dy * dy - self._r2, np.sqrt(gx * gx + gy * gy)
 
     jacobian = ConstrainedModel.jacobian
     dependent_state = ConstrainedModel.dependent_state
