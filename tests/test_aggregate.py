@@ -97,3 +97,15 @@ def test_the_study_script_writes_its_tables_and_figures(tmp_path):
     assert "Not trained yet: ppo" in text and "## Training wall time" in text and "| scripted |" in text
     figs = sorted(p.name for p in (tmp_path / "out" / "figures").glob("rl_*.png"))
     assert figs == ["rl_improvement.png", "rl_intervals.png", "rl_learning_curves.png", "rl_profiles.png"]
+
+
+def test_a_methods_intervals_do_not_depend_on_the_other_methods_listed():
+    # Each method's bootstrap has its own seeded generator: adding a row to the study (a new
+    # method) must not move the intervals already published for the others.
+    rng = np.random.default_rng(1)
+    x, y, z = (rng.lognormal(1.0, 1.0, (20, 4)) for _ in range(3))
+    alone = interval_estimates({"x": x}, reps=300)["x"]
+    assert interval_estimates({"z": z, "y": y, "x": x}, reps=300)["x"] == alone
+    p_alone = probability_of_improvement({"x": x, "y": y}, [("x", "y")], reps=300)[("x", "y")]
+    both = probability_of_improvement({"x": x, "y": y, "z": z}, [("z", "y"), ("x", "y")], reps=300)
+    assert both[("x", "y")] == p_alone

@@ -16,6 +16,7 @@ higher-is-better) and reported for costs.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -63,6 +64,19 @@ def score_matrices(records: list[dict], methods: Mapping[str, Sequence[str]], ta
     return out
 
 
+@contextmanager
+def _seeded(seed: int):
+    """NumPy's global generator seeded for one rliable call, then restored: rliable's stratified
+    bootstrap (1.x) draws its resamples with ``np.random.choice`` and ignores the ``random_state``
+    it is given (that one only reaches arch's IIDBootstrap, whose own draws it replaces)."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield np.random.RandomState(seed)
+    finally:
+        np.random.set_state(state)
+
+
 def interval_estimates(mats: Mapping[str, np.ndarray], reps: int = 2000, seed: int = 0) -> dict[str, dict]:
     """Per method: ``{"iqm": (point, low, high), "mean": (...), "median": (...)}`` of the cost,
     95% stratified bootstrap intervals (``reps`` resamples, seeded)."""
@@ -71,9 +85,12 @@ def interval_estimates(mats: Mapping[str, np.ndarray], reps: int = 2000, seed: i
     def agg(x):
         return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x), metrics.aggregate_median(x)])
 
-    points, cis = library.get_interval_estimates(dict(mats), agg, reps=reps, random_state=np.random.RandomState(seed))  # rliable's API takes a RandomState
-    return {m: {k: (float(points[m][i]), float(cis[m][0, i]), float(cis[m][1, i])) for i, k in enumerate(("iqm", "mean", "median"))}
-            for m in mats}  # fmt: skip
+    out = {}
+    for m, x in mats.items():  # a generator per method: its interval does not depend on which others are listed
+        with _seeded(seed) as rs:
+            points, cis = library.get_interval_estimates({m: x}, agg, reps=reps, random_state=rs)
+        out[m] = {k: (float(points[m][i]), float(cis[m][0, i]), float(cis[m][1, i])) for i, k in enumerate(("iqm", "mean", "median"))}
+    return out
 
 
 def probability_of_improvement(mats: Mapping[str, np.ndarray], pairs: Sequence[tuple[str, str]], reps: int = 2000,
@@ -82,22 +99,24 @@ def probability_of_improvement(mats: Mapping[str, np.ndarray], pairs: Sequence[t
     of X costs less than one of Y on the same task, averaged over tasks (ties count half), with
     its 95% stratified bootstrap interval: ``(point, low, high)``."""
     library, metrics = _rliable()
-    scores = {f"{x}|{y}": (-mats[x], -mats[y]) for x, y in pairs}
-    points, cis = library.get_interval_estimates(scores, metrics.probability_of_improvement, reps=reps,
-                                                 random_state=np.random.RandomState(seed))  # rliable's API takes a RandomState  # fmt: skip
     out = {}
-    for x, y in pairs:
-        p, ci = np.ravel(points[f"{x}|{y}"]), np.ravel(cis[f"{x}|{y}"])
+    for x, y in pairs:  # a generator per pair, as in interval_estimates
+        key = f"{x}|{y}"
+        with _seeded(seed) as rs:
+            points, cis = library.get_interval_estimates({key: (-mats[x], -mats[y])}, metrics.probability_of_improvement,
+                                                         reps=reps, random_state=rs)  # fmt: skip
+        p, ci = np.ravel(points[key]), np.ravel(cis[key])
         out[(x, y)] = (float(p[0]), float(ci[0]), float(ci[-1]))
     return out
 
 
-def performance_profiles(mats: Mapping[str, np.ndarray], taus: np.ndarray, reps: int = 2000) -> tuple[dict, dict]:
+def performance_profiles(mats: Mapping[str, np.ndarray], taus: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[dict, dict]:
     """The fraction of runs (episodes x seeds) with a cost below each ``tau``, with 95% bootstrap
-    bands: ``({method: (len(taus),)}, {method: (2, len(taus))})``."""
+    bands (seeded): ``({method: (len(taus),)}, {method: (2, len(taus))})``."""
     library, _ = _rliable()
     neg = {m: -x for m, x in mats.items()}
-    return library.create_performance_profile(neg, -np.asarray(taus, dtype=float), reps=reps)
+    with _seeded(seed):
+        return library.create_performance_profile(neg, -np.asarray(taus, dtype=float), reps=reps)
 
 
 def estimates_table(est: dict[str, dict], runs: Mapping[str, tuple[int, int]] | None = None) -> str:
