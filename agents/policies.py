@@ -110,12 +110,17 @@ def _load_cached(model_file: str, cfg_path: str, *stamps):
     return MlpActor.from_sb3(model), cfg
 
 
-def build_policy(path: str, context: ControlContext, trust_pickle: bool = False) -> ResidualPolicy:
-    """The policy stored at ``path`` for a scenario's control context (see :func:`locate`)."""
+def build_policy(path: str, context: ControlContext, trust_pickle: bool = False, deploy_gate=None) -> ResidualPolicy:
+    """The policy stored at ``path`` for a scenario's control context (see :func:`locate`).
+
+    ``deploy_gate``: a gate to run the policy with instead of the one it was trained with (a
+    mapping as ``residual.yml`` records it, e.g. ``{"kind": "observer", "accel": 1.5, "force":
+    1.0}``); ``None`` keeps the recorded one. A gate scales the residual and is not among the
+    policy's inputs, so the same weights run under another gate (docs/residual-rl.md)."""
     model_zip, cfg_path = locate(path, trust_pickle)
     model, cfg = _load(str(model_zip), str(cfg_path))
     return ResidualPolicy(model, context, cfg["base"], cfg["scale"], cfg.get("feature_scales"), cfg.get("filter_time", 0.02),
-                          cfg.get("gate"))
+                          cfg.get("gate") if deploy_gate is None else deploy_gate)
 
 
 def _format_steps(steps: int) -> str:
@@ -159,11 +164,20 @@ def residual_wall_adaptive_vsc(context: ControlContext) -> ResidualPolicy:
     return build_policy(str(SHIPPED_DIR / "residual_wall_adaptive_vsc"), context)
 
 
+def residual_regressor_adaptive_observer(context: ControlContext) -> ResidualPolicy:
+    """Shipped: residual PPO on ``regressor_adaptive`` behind the observer gate (zero where the
+    nominal model predicts the plant), trained on the ``train`` family; the "do no harm" design
+    of docs/residual-rl.md, run with the deployment thresholds its ``residual.yml`` records."""
+    return build_policy(str(SHIPPED_DIR / "residual_regressor_adaptive_observer"), context)
+
+
 residual_adaptive_vsc.rank, residual_computed_torque.rank = 10, 11  # after the baselines (5 of them)
-residual_wall_adaptive_vsc.rank = 12
+residual_regressor_adaptive_observer.rank = 12
+residual_wall_adaptive_vsc.rank = 13
 # the tasks each was trained for: crobot-eval's default rows of a task are the policies made for it
-residual_adaptive_vsc.tasks = residual_computed_torque.tasks = ("circle",)
+residual_adaptive_vsc.tasks = residual_computed_torque.tasks = residual_regressor_adaptive_observer.tasks = ("circle",)
 residual_wall_adaptive_vsc.tasks = ("wall",)
 #: What a shipped policy needs beyond the core install: safetensors to read its weights (no torch).
 SHIPPED_REQUIRES = {"safetensors": 'pip install -e ".[policies]" in the crobot-gym folder'}
-residual_adaptive_vsc.requires = residual_computed_torque.requires = residual_wall_adaptive_vsc.requires = SHIPPED_REQUIRES
+for _shipped in (residual_adaptive_vsc, residual_computed_torque, residual_regressor_adaptive_observer, residual_wall_adaptive_vsc):
+    _shipped.requires = SHIPPED_REQUIRES

@@ -2,7 +2,8 @@
 
     python benchmarks/paired.py results/test/metrics.json
 
-For each residual policy (a controller named ``residual_<base>``) and each scenario, and over
+For each residual policy (a controller named ``residual_<base>`` or ``residual_<base>_<variant>``,
+the base being the longest controller of the file that the name starts with) and each scenario, and over
 all of them: the mean episode cost of the base and of the residual, the reduction, and the
 paired difference (base - residual, same scenario and seed) with its 95% Student-t interval.
 Prints a Markdown table; asserts nothing.
@@ -25,8 +26,13 @@ def main(path: str) -> None:
     scenarios = list(dict.fromkeys(s for _, s, _ in cost))
     print("| policy | episodes | base cost | residual cost | reduction | paired difference (base - residual) |")
     print("|---|---|---|---|---|---|")
+    controllers = {c for c, _, _ in cost}
     for pol in policies:
-        base = pol[len("residual_"):]
+        rest = pol[len("residual_"):]
+        bases = [c for c in controllers if rest == c or rest.startswith(c + "_")]
+        if not bases:
+            continue
+        base = max(bases, key=len)
         for label, scs in [(f"all {sum(1 for c, s, _ in cost if c == pol)}", scenarios)] + [(s, [s]) for s in scenarios]:
             keys = [(s, seed) for c, s, seed in cost if c == pol and s in scs and (base, s, seed) in cost]
             if not keys:

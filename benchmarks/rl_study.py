@@ -71,7 +71,26 @@ def base_of(args: str) -> str | None:
     return None if b == "none" else b
 
 
+def deployed(cfg: dict) -> dict[str, dict]:
+    """The study's deployed methods: ``{name: {"runs_of": method, "gate": "observer:A,F"}}``, a
+    trained method's runs evaluated under another gate (``crobot-train --gate`` syntax)."""
+    out = cfg.get("deployed") or {}
+    for name, spec in out.items():
+        if not isinstance(spec, dict) or spec.get("runs_of") not in cfg["methods"] or "gate" not in spec:
+            raise SystemExit(f"deployed method {name!r} needs runs_of (one of the methods) and gate (see benchmarks/rl_study.yml)")
+    return out
+
+
+def method_args(cfg: dict) -> dict[str, str]:
+    """Every method's crobot-train arguments, a deployed method's those of the runs it reuses."""
+    return {**cfg["methods"], **{name: cfg["methods"][spec["runs_of"]] for name, spec in deployed(cfg).items()}}
+
+
 def evaluate_all(cfg: dict, methods: dict[str, list[Path]]):
+    import functools
+
+    from agents.policies import build_policy
+    from agents.train import parse_gate
     from crobot_gym.evaluation import evaluate, get_policy_factory, load_policy_path
     from crobot_gym.scenarios import expand_names
 
@@ -79,10 +98,14 @@ def evaluate_all(cfg: dict, methods: dict[str, list[Path]]):
     for b in cfg["baselines"]:
         policies[b] = get_policy_factory(b)
         groups[b] = [b]
+    gates = {name: parse_gate(spec["gate"]) for name, spec in deployed(cfg).items()}
     for method, runs in methods.items():
         groups[method] = []
         for run in runs:
-            _, factory = load_policy_path(str(run / "best_actor.safetensors"))
+            if method in gates:
+                factory = functools.partial(build_policy, str(run / "best_actor.safetensors"), deploy_gate=gates[method])
+            else:
+                _, factory = load_policy_path(str(run / "best_actor.safetensors"))
             name = f"{method}/{run.name}"
             policies[name] = factory
             groups[method].append(name)
@@ -106,7 +129,7 @@ def harm_table(records: list[dict], groups: dict, cfg: dict, tasks: list[str]) -
     force = {(r["controller"], r["scenario"], r["seed"]): r["force_rms"] for r in records}
     rows = ["| method | task | base | method cost | base cost | method - base [95% CI] | worse? | best scripted (cost ± CI) "
             "| vs best | force RMS, method / base |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
-    for method, args in cfg["methods"].items():
+    for method, args in method_args(cfg).items():
         base = base_of(args)
         if base is None or not groups.get(method):
             continue
@@ -245,6 +268,8 @@ def main(argv=None) -> int:
     )  # fmt: skip
 
     methods = {m: seed_runs(cfg, m) for m in cfg["methods"]}
+    methods.update({m: seed_runs(cfg, spec["runs_of"]) for m, spec in deployed(cfg).items()})
+    all_args = method_args(cfg)
     absent = [m for m, runs in methods.items() if not runs]
     methods = {m: r for m, r in methods.items() if r}
     if absent:
@@ -254,6 +279,10 @@ def main(argv=None) -> int:
     sections = [f"# RL study\n\nMade by `python benchmarks/rl_study.py{' --config ' + args.config if args.config != p.get_default('config') else ''}` "
                 f"on {time.strftime('%Y-%m-%d')}; methods trained with `crobot-train ... --seeds {cfg['seeds']}` "
                 f"(arguments in `{Path(args.config).name}`).\n"]  # fmt: skip
+    for name, spec in deployed(cfg).items():
+        sections.append(f"`{name}` is `{spec['runs_of']}`'s trained weights run with the gate `{spec['gate']}` "
+                        "(a deployment setting, chosen on the train family: see docs/residual-rl.md); its training "
+                        "wall time is theirs.\n")  # fmt: skip
     paths = []
     for label, task_names in (("test family", [t for t in tasks if t.startswith("test_")]), ("paper scenario", ["paper"])):
         task_names = [t for t in task_names if t in tasks]
@@ -263,13 +292,13 @@ def main(argv=None) -> int:
         est = interval_estimates(mats, reps=args.reps)
         counts = {m: (len(groups[m]) if m in methods else "scripted", mats[m].size) for m in mats}
         sections.append(f"## {label}: episode cost ({', '.join(task_names)})\n\n{estimates_table(est, counts)}\n")
-        pairs = [(m, base_of(cfg["methods"][m])) for m in methods if base_of(cfg["methods"][m]) in mats]
+        pairs = [(m, base_of(all_args[m])) for m in methods if base_of(all_args[m]) in mats]
         pairs += [(m, b) for m in methods for b in cfg["baselines"] if (m, b) not in pairs and b in mats]
         probs = probability_of_improvement(mats, pairs, reps=args.reps) if pairs else {}
         if probs:
             sections.append(f"### Probability of improvement ({label})\n\n{improvement_table(probs)}\n")
         if label == "test family":
-            paths = figures(out, mats, est, {k: v for k, v in probs.items() if k[1] == base_of(cfg["methods"].get(k[0], ""))}, methods, cfg, args.reps)
+            paths = figures(out, mats, est, {k: v for k, v in probs.items() if k[1] == base_of(all_args.get(k[0], ""))}, methods, cfg, args.reps)
     harm = harm_table(records, groups, cfg, [t for t in tasks if t.startswith("test_")] + [t for t in tasks if t == "paper"])
     if harm.count("\n") > 1:
         sections.append("## Do no harm: each residual against its own base, task by task\n\n" + harm + "\n\n"

@@ -19,3 +19,9 @@ methods:                      # method: crobot-train arguments (the sweep adds -
   residual_sac_adaptive_vsc: --algo sac --base adaptive_vsc --conf-file benchmarks/sac_study.yml
   residual_sac_computed_torque: --algo sac --base computed_torque --conf-file benchmarks/sac_study.yml
   residual_sac_regressor_adaptive: --algo sac --base regressor_adaptive --conf-file benchmarks/sac_study.yml
+deployed:                     # a method's trained weights evaluated under another residual gate
+  # the observer-gated runs with the gate's thresholds raised for deployment: chosen on the train
+  # family by `python benchmarks/observer_thresholds.py` (docs/residual-rl.md, "Do no harm")
+  residual_ppo_regressor_adaptive_observer_deployed:
+    runs_of: residual_ppo_regressor_adaptive_observer
+    gate: observer:1.5,1.5

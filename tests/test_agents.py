@@ -212,7 +212,7 @@ def test_a_policy_row_never_takes_a_shipped_name_unless_it_is_the_shipped_file(t
     assert names == {"residual_adaptive_vsc/best_actor", "residual_adaptive_vsc/best_actor#2"}
 
 
-SHIPPED = ["residual_adaptive_vsc", "residual_computed_torque", "residual_wall_adaptive_vsc"]
+SHIPPED = ["residual_adaptive_vsc", "residual_computed_torque", "residual_regressor_adaptive_observer", "residual_wall_adaptive_vsc"]
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -636,3 +636,29 @@ def test_the_batched_residual_env_applies_the_observer_gate_as_the_wrapper_does(
         np.testing.assert_allclose(o1, o2, atol=1e-5)
         np.testing.assert_allclose(r1, r2, rtol=1e-6, atol=1e-7)
         assert np.array_equal(d1, d2)
+
+
+def test_a_policy_runs_under_a_deployment_gate_and_the_shipped_one_records_both():
+    """build_policy(..., deploy_gate=G) runs the stored weights under G instead of the gate they
+    trained with (None keeps the recorded one); the shipped observer-gated policy runs its
+    deployment gate and records the training one beside it."""
+    from agents.policies import SHIPPED_DIR, build_policy
+    from agents.residual import ObserverGate
+
+    folder = SHIPPED_DIR / "residual_regressor_adaptive_observer"
+    cfg = yaml.safe_load((folder / "residual.yml").read_text())
+    assert cfg["gate"]["accel"] > cfg["trained_gate"]["accel"] and cfg["trained_gate"]["kind"] == "observer"
+    ctx = gym.make("ConstrainedArm-v0", scenario="test_medium").unwrapped.control_context
+    stored = build_policy(str(folder), ctx)
+    assert stored.gate == ObserverGate(cfg["gate"]["accel"], cfg["gate"]["force"], cfg["gate"]["time_constant"])
+    trained = build_policy(str(folder), ctx, deploy_gate=cfg["trained_gate"])
+    assert trained.gate == ObserverGate(0.3, 0.3, 0.05)
+    assert build_policy(str(folder), ctx, deploy_gate={"angle_deg": 0.5, "force": 0.5}).gate.angle_deg == 0.5
+    # the gate changes what is applied, not the weights: under the lower thresholds the
+    # residual acts earlier on test_medium
+    from crobot_gym.evaluation import evaluate
+
+    recs = evaluate({"deployed": lambda c: build_policy(str(folder), c),
+                     "trained": lambda c: build_policy(str(folder), c, deploy_gate=cfg["trained_gate"])},
+                    ["test_medium"], [0], env_kwargs={"duration": 1.0}).records  # fmt: skip
+    assert recs[0]["return"] != recs[1]["return"]

@@ -77,7 +77,7 @@ def test_engines_agree_for_every_controller_and_shipped_policy():
     """The batched engine (one batched rollout for all members and seeds) and the serial one
     (one episode at a time) give the same records to 1e-9, on the paper scenario and the test family."""
     names = default_policies()
-    assert {"residual_adaptive_vsc", "residual_computed_torque"} <= set(names) and len(names) >= 7
+    assert {"residual_adaptive_vsc", "residual_computed_torque", "residual_regressor_adaptive_observer"} <= set(names)
     kw = dict(scenarios=["paper", "test"], seeds=[0, 1], env_kwargs={"duration": 1.0})
     serial = evaluate(names, engine="serial", **kw).records
     batched = evaluate(names, engine="batched", **kw).records

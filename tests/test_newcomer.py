@@ -75,7 +75,8 @@ def test_without_safetensors_the_default_job_runs_the_baselines_and_says_so_in_o
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "safetensors" else real(name, *a))
     assert main(["--duration", "0.05", "--no-progress", "--no-figures", "--out", str(tmp_path)]) == 0
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "residual_adaptive_vsc, residual_computed_torque" in err[0] and ".[policies]" in err[0], err
+    assert len(err) == 1 and "residual_adaptive_vsc, residual_computed_torque, residual_regressor_adaptive_observer" in err[0]
+    assert ".[policies]" in err[0], err
     names = {r["controller"] for r in json.loads((tmp_path / "metrics.json").read_text())}
     assert names == {"adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"}
 
@@ -94,14 +95,19 @@ def test_crobot_train_without_the_rl_extra_says_so_in_one_line(monkeypatch, caps
 
 def test_shipped_policies_need_only_safetensors(monkeypatch):
     """They run on the core install plus safetensors (the policies extra), never torch or SB3."""
-    from agents.policies import residual_adaptive_vsc, residual_computed_torque
+    from agents.policies import (
+        residual_adaptive_vsc,
+        residual_computed_torque,
+        residual_regressor_adaptive_observer,
+        residual_wall_adaptive_vsc,
+    )
 
-    for f in (residual_adaptive_vsc, residual_computed_torque):
+    for f in (residual_adaptive_vsc, residual_computed_torque, residual_regressor_adaptive_observer, residual_wall_adaptive_vsc):
         assert set(f.requires) == {"safetensors"} and 'pip install -e ".[policies]"' in f.requires["safetensors"]
     import subprocess
 
     code = ("import sys; from crobot_gym.evaluation import evaluate; "
-            "evaluate(['residual_adaptive_vsc'], ['paper'], [0], env_kwargs={'duration': 0.02}); "
+            "evaluate(['residual_adaptive_vsc', 'residual_regressor_adaptive_observer'], ['paper'], [0], env_kwargs={'duration': 0.02}); "
             "print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))")  # fmt: skip
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert res.stdout.strip() == "[]"

@@ -72,7 +72,7 @@ def _close(value: float, cell: str) -> bool:
     return value == pytest.approx(float(cell), abs=_half_unit(cell) * 1.0001, rel=1e-9)
 
 
-SHIPPED = ("residual_adaptive_vsc", "residual_computed_torque")
+SHIPPED = ("residual_adaptive_vsc", "residual_computed_torque", "residual_regressor_adaptive_observer")
 
 
 def test_residual_rl_test_family_tables_reproduce_for_the_shipped_policies():
@@ -84,7 +84,7 @@ def test_residual_rl_test_family_tables_reproduce_for_the_shipped_policies():
 
     doc = ROOT / "docs" / "residual-rl.md"
     rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(list(SHIPPED), ["test"], range(10)).records)}
-    assert _check_mean_ci_tables(doc, rows, SHIPPED) == 3 * 4 * 2
+    assert _check_mean_ci_tables(doc, rows, SHIPPED) == 3 * 4 * len(SHIPPED)
 
 
 MEAN_CI_MARKERS = (("### Episode cost", "cost"), ("### Tracking error RMS", "tracking_rms_deg"),
@@ -125,7 +125,7 @@ def test_mujoco_three_backend_table_reproduces():
     header, table = _table_after(ROOT / "docs" / "mujoco.md", "## Paper scenario on the three backends")
     rows = [dict(zip(header, cells)) for cells in table if cells[0] != "analytic"]
     names = list(dict.fromkeys(r["controller"] for r in rows))
-    assert len(rows) == 2 * len(names) and len(names) == 7
+    assert len(rows) == 2 * len(names) and len(names) == 8
     recs = {(r["backend"], r["controller"]): r for r in evaluate(names, ["paper"], [0], backend=["mujoco", "mujoco_contact"]).records}
     for row in rows:
         rec = recs[(row["backend"], row["controller"])]
@@ -142,12 +142,12 @@ def test_task_family_tables_reproduce():
     doc = ROOT / "docs" / "tasks.md"
     header, _ = _table_after(doc, "### Episode cost")
     names = header[1:]
-    assert len(names) == 8
+    assert len(names) == 9
     baselines = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
     recs = evaluate(names, ["wall:paper", "offset_circle:paper"], range(10)).records
     recs += evaluate(baselines, ["wall:test_hard"], range(10)).records
     rows = {(r["scenario"], r["controller"]): r for r in summarize(recs)}
-    assert _check_mean_ci_tables(doc, rows, names) == 3 * (2 * 8 + 5)
+    assert _check_mean_ci_tables(doc, rows, names) == 3 * (2 * 9 + 5)
 
 
 def test_three_link_task_table_reproduces():

@@ -141,7 +141,7 @@ def test_default_rows_of_a_task_are_the_baselines_and_the_policies_made_for_it()
 
     circle, wall = default_policies(), default_policies(tasks=["wall"])
     baselines = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
-    assert circle == baselines + ["residual_adaptive_vsc", "residual_computed_torque"]
+    assert circle == baselines + ["residual_adaptive_vsc", "residual_computed_torque", "residual_regressor_adaptive_observer"]
     assert wall == baselines + ["residual_wall_adaptive_vsc"]
     assert default_policies(tasks=["offset_circle"]) == baselines
     assert default_policies(tasks=["circle", "wall"]) == circle + ["residual_wall_adaptive_vsc"]
