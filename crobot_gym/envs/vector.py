@@ -431,61 +431,50 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
             cached = self._stacked = StackedModel(self.plants, member)
         return cached
 
-    def _physics(self, live, groups, applied):
-        if len(groups) > 1 and self._stackable:
-            return self._physics_stacked(live, groups, applied)
-        n_live = len(live)
-        q1 = np.zeros(n_live)
-        qd1, qd2, lam = q1.copy(), q1.copy(), q1.copy()
-        finite = np.ones(n_live, dtype=bool)
-        scale, psi = q1.copy(), q1.copy()
-        pos = np.empty(self.num_envs, dtype=np.int64)
-        pos[live] = np.arange(n_live)
-        ends = self._integrate(live, groups, applied)
-        for m, idx in groups:
-            plant, pert = self.plants[m], self._perts[m]
-            j = pos[idx]
-            q, v, lm = ends[0][j], ends[1][j], ends[2][j]
-            with np.errstate(all="ignore"):
-                s, vd2 = plant.dependent_state(q, v)
-            ok = np.isfinite(q) & np.isfinite(s) & np.isfinite(v) & np.isfinite(vd2) & np.isfinite(lm)
-            if not ok.all():  # the single env rolls a non-finite step back to its last finite state
-                self._terms_ok[idx[~ok]] = False
-                q, v, lm = np.where(ok, q, self.q1[idx]), np.where(ok, v, self.qd1[idx]), np.where(ok, lm, self.lam[idx])
-                s, vd2 = plant.dependent_state(q, v)
-            k = self.k[idx]
-            self.q1[idx], self.qd1[idx], self.lam[idx] = q, v, lm
-            self.k[idx] = k + 1
-            true = np.column_stack([q, s, v, vd2, lm])
-            self.meas[idx] = pert.sense(idx, k + 1, true)
-            q1[j], qd1[j], qd2[j], lam[j], finite[j] = q, v, vd2, lm, ok
-            psi[j], scale[j] = plant.residual_and_force_scale(q, s)
-        return {"q1": q1, "lam": lam, "finite": finite, "qd1": qd1, "qd2": qd2, "psi": psi, "scale": scale}
-
-    def _physics_stacked(self, live, groups, applied):
-        """:meth:`_physics` for a family whose plants stack: one call for all members' arms, but
-        each member's sensors on its own arms."""
-        q, v, lm = self._integrate(live, groups, applied)
-        model = self._stacked_model(live)
+    def _advance(self, idx: np.ndarray, model, q, v, lm):
+        """Arms ``idx`` to their state at the end of the period, ``(q1, q1', lambda)`` on
+        ``model``'s manifold; a non-finite one is rolled back to its last finite state, as the
+        single env does. Returns the true measurement rows, which arms were finite, and their
+        new step counts."""
         with np.errstate(all="ignore"):
             s, vd2 = model.dependent_state(q, v)
         ok = np.isfinite(q) & np.isfinite(s) & np.isfinite(v) & np.isfinite(vd2) & np.isfinite(lm)
-        if not ok.all():  # the single env rolls a non-finite step back to its last finite state
-            self._terms_ok[live[~ok]] = False
-            q, v, lm = np.where(ok, q, self.q1[live]), np.where(ok, v, self.qd1[live]), np.where(ok, lm, self.lam[live])
+        if not ok.all():
+            self._terms_ok[idx[~ok]] = False
+            q, v, lm = np.where(ok, q, self.q1[idx]), np.where(ok, v, self.qd1[idx]), np.where(ok, lm, self.lam[idx])
             s, vd2 = model.dependent_state(q, v)
-        k = self.k[live] + 1
-        self.q1[live], self.qd1[live], self.lam[live], self.k[live] = q, v, lm, k
-        true = np.column_stack([q, s, v, vd2, lm])
+        k = self.k[idx] + 1
+        self.q1[idx], self.qd1[idx], self.lam[idx], self.k[idx] = q, v, lm, k
+        return np.column_stack([q, s, v, vd2, lm]), ok, k
+
+    @staticmethod
+    def _physics_out(true, ok, psi, scale) -> dict:
+        return {"q1": true[:, 0], "lam": true[:, 4], "finite": ok, "qd1": true[:, 2], "qd2": true[:, 3], "psi": psi,
+                "scale": scale}  # fmt: skip
+
+    def _physics(self, live, groups, applied):
+        ends = self._integrate(live, groups, applied)
         pos = np.empty(self.num_envs, dtype=np.int64)
         pos[live] = np.arange(len(live))
-        self.meas[live] = true
+        if len(groups) > 1 and self._stackable:  # one call for all members' arms, each member's sensors on its own
+            model = self._stacked_model(live)
+            true, ok, k = self._advance(live, model, *ends)
+            out = self._physics_out(true, ok, *model.residual_and_force_scale(true[:, 0], true[:, 1]))
+            self.meas[live] = true
+            for m, idx in groups:
+                if self._perts[m].sensors:
+                    j = pos[idx]
+                    self.meas[idx] = self._perts[m].sense(idx, k[j], true[j])
+            return out
+        true, ok = np.zeros((len(live), 5)), np.ones(len(live), dtype=bool)
+        psi, scale = np.zeros(len(live)), np.zeros(len(live))
         for m, idx in groups:
-            if self._perts[m].sensors:
-                j = pos[idx]
-                self.meas[idx] = self._perts[m].sense(idx, k[j], true[j])
-        psi, scale = model.residual_and_force_scale(q, s)
-        return {"q1": q, "lam": lm, "finite": ok, "qd1": v, "qd2": vd2, "psi": psi, "scale": scale}
+            j = pos[idx]
+            rows, ok[j], k = self._advance(idx, self.plants[m], ends[0][j], ends[1][j], ends[2][j])
+            true[j] = rows
+            psi[j], scale[j] = self.plants[m].residual_and_force_scale(rows[:, 0], rows[:, 1])
+            self.meas[idx] = self._perts[m].sense(idx, k, rows)
+        return self._physics_out(true, ok, psi, scale)
 
     def _tracking_error(self, ph, ref):
         return ph["q1"] - ref[:, 0], {}
