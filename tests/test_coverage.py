@@ -267,3 +267,42 @@ def test_small_model_helpers_give_their_documented_values():
     assert isinstance(modulation(0.3, 0.2, 0.4), float)
     out = modulation(np.array([0.1, 0.3, 0.5]), 0.2, 0.4)
     assert isinstance(out, np.ndarray) and out == pytest.approx([0.0, 0.5, 1.0])
+
+
+def test_every_metric_against_its_documented_formula_on_a_hand_made_rollout():
+    """crobot_gym.metrics on a rollout whose answers are worked out by hand (the table in the
+    module docstring): the final tracking error is the last step's, the force figures leave out
+    t <= 0.1 s, chattering is the torque's total variation per second. Exact to rounding."""
+    from crobot_gym.metrics import chattering, compute_metrics
+    from crobot_gym.rollout import Rollout
+
+    n, dt = 100, 0.002
+    t = np.arange(1, n + 1) * dt
+    e_deg = np.ones(n)
+    e_deg[-2], e_deg[-1] = 2.0, -4.0
+    f = np.where(t > 0.1 + 1e-9, np.where(np.arange(n) % 2 == 0, 1.0, -1.0), 10.0)  # 10 N/m before 0.1 s, +-1 after
+    u = np.column_stack([np.where(np.arange(n) % 2 == 0, 3.0, -3.0), np.full(n, 4.0)])
+    psi = np.zeros(n)
+    psi[7] = -3e-6
+    r = Rollout(t=t, obs=np.zeros((n, 9)), u=u, reward=np.full(n, -0.01), tracking_error=np.radians(e_deg),
+                force_error=f, normal_force=2.0 * f + 5.0, normal_force_d=np.full(n, 5.0), constraint_residual=psi)  # fmt: skip
+    m = compute_metrics(r)
+    expected = {
+        "tracking_rms_deg": math.sqrt((98 * 1 + 4 + 16) / 100), "tracking_max_deg": 4.0, "tracking_final_deg": 4.0,
+        "force_rms": 1.0, "force_max": 1.0, "force_max_all": 10.0, "normal_force_rms_N": 2.0,
+        "torque_rms": 5.0, "torque_max": 4.0, "chattering": 99 * 6.0 / (t[-1] - t[0]),
+        "constraint_residual_max": 3e-6, "return": -1.0,
+    }  # fmt: skip
+    assert set(m) == set(expected)
+    for k, v in expected.items():
+        assert m[k] == pytest.approx(v, rel=1e-12, abs=1e-15), k
+    short = replace(r, **{k: getattr(r, k)[:10] for k in ("t", "obs", "u", "reward", "tracking_error", "force_error",
+                                                          "normal_force", "normal_force_d", "constraint_residual")})  # fmt: skip
+    assert math.isnan(compute_metrics(short)["force_rms"])  # no step after the settling time
+    assert chattering(replace(r, t=t[:1], u=u[:1])) == 0.0  # one step: no variation
+    assert chattering(replace(r, t=t[:2], u=u[:2])) == pytest.approx(6.0 / dt, rel=1e-12)  # two steps: one jump of 6 N m
+    one = compute_metrics(replace(r, **{k: getattr(r, k)[:1] for k in ("t", "obs", "u", "reward", "tracking_error", "force_error",
+                                                                       "normal_force", "normal_force_d", "constraint_residual")}))  # fmt: skip
+    assert one["tracking_final_deg"] == pytest.approx(1.0) and one["torque_rms"] == pytest.approx(5.0)
+    with pytest.raises(ValueError, match=r"^The rollout has no steps; run at least one step before computing metrics\.$"):
+        compute_metrics(replace(r, t=t[:0]))
