@@ -33,6 +33,7 @@ The env composes them in the order given. Metrics and rewards use the true signa
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields, replace
 
@@ -757,18 +758,28 @@ class EpisodePerturbations:
 
             return total
 
-        def total_n(t, q, qd):
-            if last[0] is not t:
-                acc = [0.0] * self.joints
-                for r in timed:
-                    acc = [a + x for a, x in zip(acc, r.torque(idx, t, q, qd))]
-                last[0], last[1] = t, acc
-            acc = last[1]
-            for r in state:
-                acc = [a + x for a, x in zip(acc, r.torque(idx, t, q, qd))]
-            return acc
+        return _summed([functools.partial(r.torque, idx) for r in timed], [functools.partial(r.torque, idx) for r in state],
+                       self.joints)  # fmt: skip
 
-        return total_n
+
+def _summed(timed: list, state: list, joints: int):
+    """``(t, q, qd) -> torques``, the sum of the ``(t, q, qd) -> one torque per joint`` functions
+    ``timed`` (time only: computed once per stage time, the integrator passing the same time
+    object to the two midpoint stages of RK4) and ``state``, in that order."""
+    last: list = [None, None]  # the last time object and the time-only torques there
+
+    def total(t, q, qd):
+        if last[0] is not t:
+            acc = [0.0] * joints
+            for fn in timed:
+                acc = [a + x for a, x in zip(acc, fn(t, q, qd))]
+            last[0], last[1] = t, acc
+        acc = last[1]
+        for fn in state:
+            acc = [a + x for a, x in zip(acc, fn(t, q, qd))]
+        return acc
+
+    return total
 
 
 def stacked_torque_fn(members: list, n: int):
@@ -793,23 +804,8 @@ def stacked_torque_fn(members: list, n: int):
     fns = [(cls.time_only, cls.stacked(parts, n)) for (cls, _), parts in slots.items()]
     if any(fn is None for _, fn in fns):
         return _scattered(members, n)
-    joints = members[0][0].joints
-    timed = [fn for time_only, fn in fns if time_only]
-    state = [fn for time_only, fn in fns if not time_only]
-    last: list = [None, None]  # the last time object and the time-only torques there
-
-    def total(t, q, qd):
-        if last[0] is not t:
-            acc = [0.0] * joints
-            for fn in timed:
-                acc = [a + x for a, x in zip(acc, fn(t, q, qd))]
-            last[0], last[1] = t, acc
-        acc = last[1]
-        for fn in state:
-            acc = [a + x for a, x in zip(acc, fn(t, q, qd))]
-        return acc
-
-    return total
+    return _summed([fn for time_only, fn in fns if time_only], [fn for time_only, fn in fns if not time_only],
+                   members[0][0].joints)  # fmt: skip
 
 
 def _scattered(members: list, n: int):
