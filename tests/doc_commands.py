@@ -63,6 +63,11 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("slow", r"-b mujoco", "MuJoCo episodes: about 15 s"),
 )
 
+#: A fast command that runs episodes (an evaluation through the CLI or ``evaluate``): seconds
+#: each, so ``tests/test_docs.py`` marks it ``slow`` (run with ``--run-slow``, as CI does).
+#: The same evaluations are pinned in-process by ``tests/test_published.py``.
+EPISODES = re.compile(r"^crobot-eval (?!--list|--help)|\bevaluate\(", re.M)
+
 
 @dataclass(frozen=True)
 class Command:
@@ -83,6 +88,10 @@ class Command:
             if re.search(pattern, self.text):
                 return kind
         return "fast"
+
+    @property
+    def runs_episodes(self) -> bool:
+        return bool(EPISODES.search(self.text))
 
     @property
     def why(self) -> str:

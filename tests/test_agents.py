@@ -144,6 +144,7 @@ def test_ctrl_c_saves_the_model(tmp_path, monkeypatch):
     assert exc.value.code == 130 and (tmp_path / "run" / "interrupted.zip").is_file()
 
 
+@pytest.mark.slow
 def test_an_interrupted_sac_run_keeps_its_replay_buffer_and_resumes_with_it(tmp_path, monkeypatch):
     from stable_baselines3 import SAC
 
@@ -227,6 +228,7 @@ def test_shipped_policy_loads_and_evaluates(name):
     assert rec["steps"] == 250 and np.isfinite(rec["return"])
 
 
+@pytest.mark.slow
 def test_rl_zoo3_trains_with_the_project_hyperparameter_file(tmp_path):
     """The documented command (docs/residual-rl.md) as written, plus a small budget. No --seed:
     rl-zoo3 then draws one up to 2**32, which every scenario and family must take."""
@@ -386,6 +388,7 @@ def test_bad_hyperparameter_files_exit_2(tmp_path, capsys, extra, match):
     assert match in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_sigterm_saves_the_model_like_ctrl_c(tmp_path):
     import signal
     import time as _time
@@ -466,6 +469,7 @@ def test_crobot_train_seeds_refuses_flags_it_replaces(capsys):
     assert main(["--workers", "2"]) == 2 and "give --seeds" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_seed_sweep_runs_on_ray(tmp_path):
     pytest.importorskip("ray")
     from agents.train import train_seeds

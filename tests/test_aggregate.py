@@ -70,6 +70,7 @@ def test_learning_band_contains_the_mean_and_narrows_with_agreeing_seeds():
     np.testing.assert_allclose(tight[1], tight[2])
 
 
+@pytest.mark.slow
 def test_the_study_script_writes_its_tables_and_figures(tmp_path):
     """benchmarks/rl_study.py end to end on a tiny study: two seeds of a residual PPO trained for a
     few steps, one baseline, two tasks, two episodes each."""

@@ -73,15 +73,20 @@ def test_residual_vec_env_equals_dummy_vec_env_of_wrappers(scenario, base, bound
     assert flags == {True, False}  # both truncations and terminations happened
 
 
-def test_engines_agree_for_every_controller_and_shipped_policy():
+def test_the_default_policies_include_every_shipped_one():
+    assert {"residual_adaptive_vsc", "residual_computed_torque", "residual_regressor_adaptive_observer"} <= set(default_policies())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", default_policies())
+def test_engines_agree_for_every_controller_and_shipped_policy(name):
     """The batched engine (one batched rollout for all members and seeds) and the serial one
-    (one episode at a time) give the same records to 1e-9, on the paper scenario and the test family."""
-    names = default_policies()
-    assert {"residual_adaptive_vsc", "residual_computed_torque", "residual_regressor_adaptive_observer"} <= set(names)
+    (one episode at a time) give the same records to 1e-9, on the paper scenario and the test
+    family (one controller a test, so none takes 15 s)."""
     kw = dict(scenarios=["paper", "test"], seeds=[0, 1], env_kwargs={"duration": 1.0})
-    serial = evaluate(names, engine="serial", **kw).records
-    batched = evaluate(names, engine="batched", **kw).records
-    assert len(serial) == len(batched) == len(names) * 5 * 2
+    serial = evaluate([name], engine="serial", **kw).records
+    batched = evaluate([name], engine="batched", **kw).records
+    assert len(serial) == len(batched) == 5 * 2
     for r, s in zip(serial, batched):
         assert (r["controller"], r["scenario"], r["seed"], r["steps"], r["termination"]) == (
             s["controller"], s["scenario"], s["seed"], s["steps"], s["termination"])  # fmt: skip

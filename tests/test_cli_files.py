@@ -49,6 +49,7 @@ def test_unwritable_out_fails_before_any_episode(tmp_path, capsys):
     assert time.perf_counter() - t0 < 5  # no episode ran (the job takes far longer)
 
 
+@pytest.mark.slow
 def test_sigterm_saves_what_is_done(tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "crobot_gym.cli", "-c", "fixed_vsc", "--scenario", "test", "--seeds", "50",

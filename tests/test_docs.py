@@ -1,5 +1,6 @@
 """Every fast command and Python block of the README and docs/ runs as written (see
-``tests/doc_commands.py``; the slow ones run with ``python tests/doc_commands.py --run slow``)."""
+``tests/doc_commands.py``; the slow ones run with ``python tests/doc_commands.py --run slow``).
+The fast ones that run episodes are marked ``slow`` for pytest: they run with ``--run-slow``."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from doc_commands import RULES, extract, run, scratch, unique
 
 COMMANDS, FILES = extract()
 FAST = [c for c in unique(COMMANDS) if c.speed == "fast"]
+PARAMS = [pytest.param(c, id=c.id, marks=[pytest.mark.slow] if c.runs_episodes else []) for c in FAST]
 
 
 @pytest.fixture(scope="module")
@@ -17,7 +19,7 @@ def workdirs(tmp_path_factory):
     return {}
 
 
-@pytest.mark.parametrize("cmd", FAST, ids=[c.id for c in FAST])
+@pytest.mark.parametrize("cmd", PARAMS)
 def test_documented_command_runs(cmd, workdirs, tmp_path_factory):
     if cmd.page not in workdirs:  # one scratch folder per page: its commands run in page order
         workdirs[cmd.page] = scratch(cmd.page, FILES, tmp_path_factory.mktemp(re.sub(r"\W", "_", cmd.page)))

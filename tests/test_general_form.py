@@ -121,6 +121,7 @@ PUBLISHED = {"computed_torque": (0.0447, 0.00244), "regressor_adaptive": (1.0e-0
              "adaptive_vsc": (2.86, 3.39), "pd_gravity": (0.464, 0.153)}  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_every_controller_in_general_form_on_a_three_link_arm_on_a_wall(name):
     """The baselines, unchanged, on the three-link arm (n = 3, k = 2) of ConstrainedArm3Wall-v0:

@@ -75,6 +75,7 @@ def _close(value: float, cell: str) -> bool:
 SHIPPED = ("residual_adaptive_vsc", "residual_computed_torque", "residual_regressor_adaptive_observer")
 
 
+@pytest.mark.slow
 def test_residual_rl_test_family_tables_reproduce_for_the_shipped_policies():
     """The shipped policies' columns of docs/residual-rl.md's test-family tables (cost, tracking,
     force: mean and 95% CI over the 10 seeds of each member), re-measured. Tolerance: half a unit
@@ -116,7 +117,9 @@ MUJOCO_COLUMNS = {"tracking_rms_deg": "tracking_rms_deg", "tracking_final_deg": 
                   "chattering [N m/s]": "chattering", "return": "return"}  # fmt: skip
 
 
-def test_mujoco_three_backend_table_reproduces():
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", ["mujoco", "mujoco_contact"])
+def test_mujoco_three_backend_table_reproduces(backend):
     """docs/mujoco.md's paper scenario on the three backends: every MuJoCo row (bilateral and
     contact), re-measured, to the printed digits (half a unit; MuJoCo is deterministic for a given
     build, and a MuJoCo release that moves a printed digit must update the doc). The analytic rows
@@ -126,41 +129,49 @@ def test_mujoco_three_backend_table_reproduces():
     rows = [dict(zip(header, cells)) for cells in table if cells[0] != "analytic"]
     names = list(dict.fromkeys(r["controller"] for r in rows))
     assert len(rows) == 2 * len(names) and len(names) == 8
-    recs = {(r["backend"], r["controller"]): r for r in evaluate(names, ["paper"], [0], backend=["mujoco", "mujoco_contact"]).records}
+    rows = [r for r in rows if r["backend"] == backend]
+    recs = {(r["backend"], r["controller"]): r for r in evaluate(names, ["paper"], [0], backend=[backend]).records}
     for row in rows:
         rec = recs[(row["backend"], row["controller"])]
         for col, key in MUJOCO_COLUMNS.items():
             assert _close(rec[key], row[col]), (row["backend"], row["controller"], col, rec[key], row[col])
 
 
-def test_task_family_tables_reproduce():
+TASK_BASELINES = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["wall:paper", "offset_circle:paper", "wall:test_hard"])
+def test_task_family_tables_reproduce(scenario):
     """docs/tasks.md's tables (cost, tracking, force; mean and 95% CI over 10 seeds): every
     controller's cell on the other tasks' paper scenarios, and the wall's test_hard row of the
-    scripted baselines, re-measured to the printed digits."""
+    scripted baselines, re-measured to the printed digits (one scenario a test, so none takes
+    15 s)."""
     from crobot_gym.evaluation import summarize
 
     doc = ROOT / "docs" / "tasks.md"
     header, _ = _table_after(doc, "### Episode cost")
     names = header[1:]
     assert len(names) == 9
-    baselines = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
-    recs = evaluate(names, ["wall:paper", "offset_circle:paper"], range(10)).records
-    recs += evaluate(baselines, ["wall:test_hard"], range(10)).records
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(recs)}
-    assert _check_mean_ci_tables(doc, rows, names) == 3 * (2 * 9 + 5)
+    if scenario.endswith("test_hard"):
+        names = TASK_BASELINES
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(names, [scenario], range(10)).records)}
+    assert _check_mean_ci_tables(doc, rows, names) == 3 * len(names)
 
 
-def test_three_link_task_table_reproduces():
+@pytest.mark.slow
+@pytest.mark.parametrize("names", [TASK_BASELINES[:3], TASK_BASELINES[3:]], ids=["vsc_ct", "regressor_pd"])
+def test_three_link_task_table_reproduces(names):
     """docs/tasks.md's three-link tables: every baseline's cells on wall3:paper (cost, tracking,
-    force; 10 seeds, deterministic, so the CI is 0), re-measured to the printed digits. A broken
-    per-joint perturbation, reference or model term of the n-joint env moves these."""
+    force; 10 seeds, deterministic, so the CI is 0), re-measured to the printed digits (in two
+    groups, so no test takes 15 s). A broken per-joint perturbation, reference or model term
+    of the n-joint env moves these."""
     from crobot_gym.evaluation import summarize
 
     doc = ROOT / "docs" / "tasks.md"
     markers = (("#### Three links: episode cost", "cost"), ("#### Three links: tracking error RMS", "tracking_rms_deg"),
                ("#### Three links: force error RMS", "force_rms"))  # fmt: skip
     header, _ = _table_after(doc, markers[0][0])
-    names = header[1:]
-    assert len(names) == 5
+    assert sorted(header[1:]) == sorted(TASK_BASELINES)
     rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(names, ["wall3:paper"], range(10)).records)}
-    assert _check_mean_ci_tables(doc, rows, names, markers) == 3 * 5
+    assert _check_mean_ci_tables(doc, rows, names, markers) == 3 * len(names)

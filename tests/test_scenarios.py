@@ -297,6 +297,7 @@ def test_env_cache_tells_scenario_objects_apart():
     assert recs[0]["return"] == recs[2]["return"] != recs[1]["return"]
 
 
+@pytest.mark.slow
 def test_ray_evaluation_matches_serial():
     pytest.importorskip("ray")
     kw = dict(scenarios=["medium"], seeds=[0, 1], env_kwargs={"duration": 0.2})

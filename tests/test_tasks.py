@@ -120,6 +120,7 @@ def test_a_surface_of_an_unknown_kind_in_a_file_is_named(tmp_path):
     assert env.unwrapped.plant.surface == Wall((0.0, -1.0), -1.25)
 
 
+@pytest.mark.slow
 def test_crobot_eval_runs_the_tasks(tmp_path, capsys):
     from crobot_gym.cli import main
 

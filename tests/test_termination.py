@@ -77,6 +77,7 @@ def test_the_charge_is_the_documented_rule():
     assert info["reward_termination"] == 0.0 and -total_off == pytest.approx(-total + expected, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_trivial_policies_rank_below_every_scripted_baseline_on_every_scenario():
     """Zero torque, a constant 150 N m and uniform random torques, on every scenario of the
     suite (the 13 of `all`): each costs more than every scripted baseline. (The test family's
