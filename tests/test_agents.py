@@ -666,3 +666,85 @@ def test_a_policy_runs_under_a_deployment_gate_and_the_shipped_one_records_both(
                      "trained": lambda c: build_policy(str(folder), c, deploy_gate=cfg["trained_gate"])},
                     ["test_medium"], [0], env_kwargs={"duration": 1.0}).records  # fmt: skip
     assert recs[0]["return"] != recs[1]["return"]
+
+
+def test_the_observer_gate_is_the_documented_filter_on_a_known_innovation():
+    """ObserverGate against its formula: observations made by the nominal model itself (RK4, two
+    substeps) plus a known velocity offset nu*dt and force offset mu each step. The filtered
+    innovations follow (1 - (1 - alpha)^k) with alpha = 1 - exp(-dt / time_constant), and g is
+    clip(max(|nu_f| / accel, |mu_f| / force) - 1, 0, 1). The torque commanded, -1e4 N m, is
+    predicted at the limit (clipped): with no offsets the gate stays at 0."""
+    import math
+
+    from agents.residual import ObserverGate
+    from crobot_gym.envs.analytic import integrate
+
+    env = gym.make("ConstrainedArm-v0").unwrapped
+    ctx = env.control_context
+    model, dt, limit = ctx.nominal, ctx.control_period, ctx.torque_limit
+    gate = ObserverGate(accel=0.5, force=0.2, time_constant=0.01)
+    alpha = 1.0 - math.exp(-dt / gate.time_constant)
+    u = np.array([-1e4, 3.0])
+    for nu, mu in ((0.0, 0.0), (2.0, 0.0), (0.0, -0.7)):
+        rt = gate.runtime(ctx)
+        obs = env.reset(seed=0)[0].astype(float)
+        assert rt(obs).item() == 0.0
+        for k in range(1, 8):
+            rt.applied(u)
+            q, v, lam, _ = integrate(model, obs[0], obs[2], -limit, u[1], dt, 2)
+            obs = obs.copy()
+            obs[0], obs[2], obs[4] = q, v + nu * dt, lam + mu
+            g = rt(obs).item()
+            decay = 1.0 - (1.0 - alpha) ** k
+            assert rt.nu[0] == pytest.approx(nu * decay, rel=1e-6, abs=1e-6)
+            assert rt.mu[0] == pytest.approx(mu * decay, rel=1e-6, abs=1e-6)
+            expected = min(max(max(abs(nu * decay) / 0.5, abs(mu * decay) / 0.2) - 1.0, 0.0), 1.0)
+            assert g == pytest.approx(expected, rel=1e-6, abs=1e-6)
+        assert (g > 0.5) == (nu != 0 or mu != 0)
+
+
+def test_a_residual_policy_exposes_its_bases_signals_and_its_residual():
+    """signals: the base's own (regressor_adaptive's s1, lambda_c, theta_hat, as the base alone
+    gives them) and the residual torque actually added."""
+
+    class Half:
+        def predict(self, feats, deterministic=True):
+            return 0.5 * np.ones(np.shape(feats)[:-1] + (2,)), None
+
+    env = gym.make("ConstrainedArm-v0", scenario="medium")
+    ctx = env.unwrapped.control_context
+    obs, _ = env.reset(seed=0)
+    pol = ResidualPolicy(Half(), ctx, "regressor_adaptive", 20.0, filter_time=0.0)
+    base = CONTROLLERS["regressor_adaptive"](ctx)
+    u = pol(obs)
+    u_base = base(obs)
+    assert set(pol.signals) == set(base.signals) | {"residual_torque"}
+    for k, v in base.signals.items():
+        np.testing.assert_array_equal(pol.signals[k], v)
+    np.testing.assert_allclose(pol.signals["residual_torque"], u - u_base, atol=1e-12)
+    assert np.all(pol.signals["residual_torque"] != 0)
+
+
+def test_feature_scales_given_as_a_mapping_equal_the_dataclass():
+    """residual.yml records the feature scales as a mapping: the policy and the wrapper take it
+    as they take FeatureScales."""
+    from agents.residual import FeatureScales
+
+    class Echo:
+        def predict(self, feats, deterministic=True):
+            self.feats = np.array(feats)
+            return np.zeros(np.shape(feats)[:-1] + (2,)), None
+
+    env = gym.make("ConstrainedArm-v0", scenario="medium")
+    ctx = env.unwrapped.control_context
+    obs, _ = env.reset(seed=0)
+    feats = []
+    for fs in ({"angle_error": 0.1, "force": 5.0}, FeatureScales(angle_error=0.1, force=5.0)):
+        model = Echo()
+        pol = ResidualPolicy(model, ctx, "adaptive_vsc", 20.0, feature_scales=fs)
+        assert pol.feature_scales == FeatureScales(angle_error=0.1, force=5.0)
+        pol(obs)
+        feats.append(model.feats)
+    np.testing.assert_array_equal(feats[0], feats[1])
+    wrapped = ResidualWrapper(gym.make("ConstrainedArm-v0"), base="adaptive_vsc", feature_scales={"torque": 10.0})
+    assert wrapped.feature_scales == FeatureScales(torque=10.0)

@@ -306,3 +306,37 @@ def test_every_metric_against_its_documented_formula_on_a_hand_made_rollout():
     assert one["tracking_final_deg"] == pytest.approx(1.0) and one["torque_rms"] == pytest.approx(5.0)
     with pytest.raises(ValueError, match=r"^The rollout has no steps; run at least one step before computing metrics\.$"):
         compute_metrics(replace(r, t=t[:0]))
+
+
+def test_the_drawing_puts_each_part_where_the_geometry_says():
+    """draw_arm's frame, read back pixel by pixel: both links in the link colour at their
+    midpoints, the joints in the joint colour, the surface's colour on the circle away from the
+    arm, the force along the surface normal from the end-effector, and background past the elbow
+    along link 1 and past the end-effector along link 2 (a link drawn too long would be there).
+    The picture spans 1.15 times the arm's reach each way from the surface's focus, +y down."""
+    from baselines import CONTROLLERS
+    from crobot_gym.envs import rendering as R
+
+    env = gym.make("ConstrainedArm-v0", render_mode="rgb_array").unwrapped
+    obs, _ = env.reset(seed=0)
+    ctrl = CONTROLLERS["computed_torque"](env.control_context)
+    for _ in range(50):  # pressing with the reference's 20 N/m: a 40 cm arrow
+        obs = env.step(ctrl(obs))[0]
+    frame, model = env.render(), env.plant
+    p = model.params
+    extent = 1.15 * max(p.l1 + p.l2, sum(map(abs, model.surface.focus)) + model.surface.size)
+    scale = R.SIZE / (2 * extent)
+
+    def colour(x, y):
+        return tuple(frame[int((y + extent) * scale), int((x + extent) * scale)])
+
+    base, elbow = np.zeros(2), np.asarray(model.arm.elbow(obs[0]))
+    ee = np.asarray(model.arm.forward_kinematics(obs[0], obs[1]))
+    assert colour(*(0.5 * (base + elbow))) == R._LINK and colour(*(0.5 * (elbow + ee))) == R._LINK
+    assert colour(*base) == R._JOINT and colour(*elbow) == R._JOINT  # the force is drawn over the end-effector
+    assert colour(*(base + 1.5 * (elbow - base))) == R._BG
+    assert colour(*(elbow + 1.6 * (ee - elbow))) == R._BG
+    g = np.asarray(model.surface.grad(*ee))
+    assert obs[4] > 5 and colour(*(ee + 0.02 * obs[4] * 0.6 * g / np.hypot(*g))) == R._FORCE
+    far = np.asarray(model.surface.focus) + model.surface.size * np.array([0.0, -1.0])  # the circle's top
+    assert colour(*far) == R._SURF

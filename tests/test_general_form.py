@@ -162,3 +162,44 @@ def test_the_paper_numbers_are_unchanged_when_the_controllers_get_the_general_mo
     b = compute_metrics(run_episode(env, CONTROLLERS[name](general), seed=0))
     for key in ("tracking_rms_deg", "tracking_max_deg", "force_rms", "force_max", "torque_rms", "chattering", "return"):
         assert b[key] == pytest.approx(a[key], rel=1e-9, abs=1e-12), key
+
+
+def test_rotor_inertias_carry_into_the_general_form():
+    """An arm with rotors: from_two_link keeps them, and D (with the rotors on its diagonal) and the
+    forward dynamics equal the two-link model's to 1e-12."""
+    arm = ArmParams(rotor_inertia=(0.03, 0.02))
+    gen = PlanarArmParams.from_two_link(arm)
+    assert tuple(gen.rotor_inertia) == (0.03, 0.02)
+    a, b = ConstrainedModel(arm, Circle.paper()), PlanarConstrainedModel(arm, Circle.paper())
+    rng = np.random.default_rng(3)
+    q1, qd1, u = rng.uniform(-2, 2, 20), rng.normal(size=20), rng.normal(size=(20, 2)) * 10
+    q = np.stack([q1, a.sigma(q1)], -1)
+    assert_allclose(b.terms_at(q, q).D, a.terms_at(q, q).D, atol=1e-12)
+    qdd_a, lam_a = a.forward(q1, qd1, u[:, 0], u[:, 1])
+    qdd_b, lam_b = b.forward(q1[:, None], qd1[:, None], u)
+    assert_allclose(qdd_b[:, 0], qdd_a, rtol=1e-12, atol=1e-11)
+    assert_allclose(lam_b, lam_a, rtol=1e-12, atol=1e-11)
+
+
+def test_the_n_joint_integrator_is_the_two_link_one_under_time_varying_torques():
+    """integrate_reduced (n joints) and the analytic backend's integrate (two links) step the same
+    rule: the same RK4 stages at the same times. Under a torque that varies fast in time and with
+    the state, over several substeps from t0 = 0.3 s, the two give the same state and force to 1e-10."""
+    from crobot_gym.envs.analytic import integrate
+    from crobot_gym.model.planar import integrate_reduced
+
+    arm, surface = ArmParams.paper(), Circle.paper()
+    a, b = ConstrainedModel(arm, surface), PlanarConstrainedModel(arm, surface)
+
+    def torque(t, q, qd):  # both take and give one value per joint
+        return 3.0 * np.sin(400.0 * t) + 0.5 * qd[0], 2.0 * np.cos(300.0 * t) - q[1]
+
+    q1, qd1, u = np.array([0.4, -0.2]), np.array([0.7, -1.1]), np.array([[5.0, -2.0], [-3.0, 4.0]])
+    qa, va, la, _ = integrate(a, q1, qd1, u[:, 0], u[:, 1], 0.01, 4, torque, t0=0.3)
+    qb, vb, lb = integrate_reduced(b, q1[:, None], qd1[:, None], u, 0.01, 4, torque, t0=0.3)
+    assert_allclose(qb[:, 0], qa, atol=1e-10)
+    assert_allclose(vb[:, 0], va, atol=1e-10)
+    assert_allclose(lb, la, rtol=1e-10, atol=1e-10)
+    # and the time dependence matters at this tolerance: the same torques read 1 ms late differ
+    ql, _, _ = integrate_reduced(b, q1[:, None], qd1[:, None], u, 0.01, 4, torque, t0=0.301)
+    assert np.abs(ql[:, 0] - qa).max() > 1e-8

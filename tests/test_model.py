@@ -214,3 +214,56 @@ def test_batched_and_scalar_forward_agree():
         a, b = PAPER.forward(float(q1[i]), float(qd1[i]), float(u1[i]), float(u2[i]))
         assert a == pytest.approx(qdd[i], rel=1e-12, abs=1e-12)
         assert b == pytest.approx(lam[i], rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    "surface, points",
+    [
+        (Circle(0.9, (0.6, 0.3)), [(1.5, 0.3), (0.6, 1.2), (0.6 - 0.9 / math.sqrt(2), 0.3 - 0.9 / math.sqrt(2))]),
+        (Wall((0.6, -0.8), -1.1), [(-0.66, 0.88), (0.2, 1.525), (-1.0, 0.625)]),
+        (Ellipse((1.5, 1.1), (0.2, 0.1), 0.0), [(1.7, 0.1), (0.2, 1.2), (-1.3, 0.1)]),  # its vertices
+    ],
+    ids=["circle", "wall", "ellipse"],
+)
+def test_moved_surfaces_move_delta_away_from_the_material(surface, points):
+    """``moved(delta)`` (what RadiusError applies) moves the surface ``delta`` along its normal
+    away from the material (towards the side of positive distance, the arm's): a point ``p`` of
+    the surface, shifted by ``delta`` along the unit normal, lies on the moved surface (exact for
+    the circle and the wall, and at an ellipse's vertices, where the normal is an axis)."""
+    for x, y in points:
+        assert surface.distance(x, y) == pytest.approx(0.0, abs=1e-12)
+        gx, gy = surface.grad(x, y)
+        nx, ny = np.array([gx, gy]) / math.hypot(gx, gy)
+        for delta in (0.05, -0.03):
+            moved = surface.moved(delta)
+            assert moved.phi(x + delta * nx, y + delta * ny) == pytest.approx(0.0, abs=1e-12), (x, y, delta)
+            assert moved.distance(x, y) * delta < 0  # the old surface is now inside the material
+
+
+@pytest.mark.parametrize("axes", [(0.0, 1.0), (1.0, 0.0), (-1.0, 1.0)])
+def test_an_ellipse_needs_two_positive_axes(axes):
+    with pytest.raises(ValueError, match="axes must be two positive numbers"):
+        Ellipse(axes, (0.0, 0.0))
+
+
+def test_a_user_surfaces_optional_functions_are_functions_or_none():
+    """sigma_fn and moved_fn may be left out or given as functions; anything else is named."""
+    fns = (_parabola_phi, _parabola_grad, _parabola_hess)
+    s = UserSurface(*fns, sigma_fn=lambda arm, q1: q1, moved_fn=lambda d: None)
+    assert s.sigma(ArmParams.paper(), 0.5) == 0.5
+    assert UserSurface(*fns).sigma_fn is None
+    for key in ("sigma_fn", "moved_fn"):
+        with pytest.raises(ValueError, match=f"UserSurface.{key} must be a function or None"):
+            UserSurface(*fns, **{key: 1.0})
+    with pytest.raises(NotImplementedError, match="no moved_fn"):
+        UserSurface(*fns).moved(0.1)
+
+
+def test_a_wall_normal_is_made_unit_and_a_bad_elbow_is_named():
+    w = Wall((3.0, -4.0), -1.1)
+    assert w.normal == pytest.approx((0.6, -0.8), abs=1e-15)
+    assert w.distance(0.0, 1.375) == pytest.approx(0.0, abs=1e-12)  # 0.6 * 0 - 0.8 * 1.375 = -1.1
+    assert Wall((0.6, -0.8), -1.1).normal == (0.6, -0.8)  # a unit normal is kept bit for bit
+    for cls, args in ((Wall, ((0.0, -1.0), -1.2)), (Circle, (0.9,)), (Ellipse, ((1.0, 0.5),))):
+        with pytest.raises(ValueError, match=rf"^{cls.__name__}\.elbow must be \+1 or -1"):
+            cls(*args, elbow=0)

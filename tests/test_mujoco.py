@@ -216,6 +216,8 @@ def test_mjcf_printer(capsys):
     main(["--surface-model", "contact"])
     xml = capsys.readouterr().out
     assert mujoco.MjModel.from_xml_string(xml).ngeom >= 4
+    main(["--scenario", "wall:paper"])  # the scenario's surface: the wall's slider
+    assert mujoco.MjModel.from_xml_string(capsys.readouterr().out).nv == 3
 
 
 def test_mujoco_warnings_end_the_episode_and_write_no_log_file(tmp_path, monkeypatch):
@@ -355,3 +357,53 @@ def test_three_link_mjcf_is_the_general_model(surface_model):
     for _ in range(200):
         mujoco.mj_step(m, d)
     assert _no_warnings(d)
+
+
+def test_the_three_link_mjcf_names_its_links_and_refuses_an_unknown_surface_model():
+    from crobot_gym.envs.mujoco_backend import build_planar_mjcf
+    from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
+
+    model = PlanarConstrainedModel(PlanarArmParams.three_link(), Wall.table(1.5))
+    m = mujoco.MjModel.from_xml_string(build_planar_mjcf(model, "bilateral", MujocoParams(), 150.0))
+    links = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"link{i}") for i in (1, 2, 3)]
+    assert min(links) > 0 and m.body_parentid[links[1]] == links[0] and m.body_parentid[links[2]] == links[1]
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "link4") == -1
+    with pytest.raises(ValueError, match=r"surface_model must be one of \('bilateral', 'contact'\), got 'soft'"):
+        build_planar_mjcf(model, "soft", MujocoParams(), 150.0)
+
+
+@pytest.mark.parametrize("integrator", ["RK4", "implicitfast", "implicit", "Euler"])
+def test_each_mujoco_integrator_is_accepted_and_used(integrator):
+    env = gym.make("ConstrainedArm-v0", backend="mujoco", mujoco_params=MujocoParams(integrator=integrator), duration=0.02)
+    env.reset(seed=0)
+    assert f'integrator="{integrator}"' in env.unwrapped.backend.xml
+    assert env.unwrapped.backend.mjmodel.opt.integrator == getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
+    with pytest.raises(ValueError, match="MujocoParams.integrator must be"):
+        MujocoParams(integrator="rk4")
+
+
+def test_the_wall_slider_starts_moving_with_the_end_effector():
+    """Reset with the free joint moving: the slider's speed is the end-effector's speed along the
+    table (MuJoCo's own velocity of the end-effector site), so the connect equality starts at rest."""
+    env = gym.make("ConstrainedArmWall-v0", backend="mujoco")
+    env.reset(seed=0)
+    b = env.unwrapped.backend
+    b.reset(float(b.data.qpos[0]), 0.8)
+    vel = np.zeros(6)
+    mujoco.mj_objectVelocity(b.mjmodel, b.data, mujoco.mjtObj.mjOBJ_SITE, b._ee_site, vel, 0)
+    assert abs(vel[3]) > 0.1  # the end-effector moves along the table (normal (0, -1): along x)
+    assert b.data.qvel[2] == pytest.approx(vel[3], abs=1e-12)
+
+
+def test_a_copied_mujoco_env_continues_identically_and_independently():
+    import copy
+
+    env = gym.make("ConstrainedArm-v0", backend="mujoco").unwrapped
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(np.array([10.0, -5.0]))
+    clone = copy.deepcopy(env)
+    assert clone.backend.data is not env.backend.data and clone.backend.mjmodel is not env.backend.mjmodel
+    a = [clone.step(np.array([3.0, 1.0]))[0] for _ in range(20)]
+    b = [env.step(np.array([3.0, 1.0]))[0] for _ in range(20)]
+    np.testing.assert_array_equal(a, b)

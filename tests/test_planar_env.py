@@ -190,3 +190,43 @@ def test_planar_env_takes_planar_params():
     env = PlanarArmEnv(params=longer, task="wall3", duration=0.1)
     env.reset(seed=0)
     assert env.plant.params == longer and env.control_context.nominal.params == PlanarArmParams.three_link()
+
+
+def test_a_non_finite_step_rolls_back_only_the_arm_that_overflowed():
+    """A torque of 3e38 N m on arm 0 overflows its step: arm 0 ends as non_finite with the state
+    and observation it had before the step; arm 1 of the same member steps on, exactly as alone."""
+    v = PlanarArmVectorEnv(2, task="wall3", torque_limit=3e38, duration=0.1)
+    alone = PlanarArmVectorEnv(1, task="wall3", torque_limit=3e38, duration=0.1)
+    obs0, _ = v.reset(seed=0)
+    alone.reset(seed=0)
+    q0, qd0 = v.q1.copy(), v.qd1.copy()
+    obs, reward, term, trunc, info = v.step(np.array([[3e38, -3e38, 3e38], [1.0, 0.0, 0.0]]))
+    obs1, reward1, *_ = alone.step(np.array([[1.0, 0.0, 0.0]]))
+    assert list(term) == [True, False] and list(info["termination"]) == ["non_finite", None]
+    np.testing.assert_array_equal(v.q1[0], q0[0])
+    np.testing.assert_array_equal(v.qd1[0], qd0[0])
+    np.testing.assert_array_equal(obs[0, :7], obs0[0, :7])  # q, q' and lambda as before the step
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
+    np.testing.assert_array_equal(obs[1], obs1[0])
+    assert reward[1] == reward1[0] and not np.array_equal(v.q1[1], q0[1])
+
+
+def test_the_per_joint_tracking_errors_are_the_free_joints_errors():
+    """info["tracking_errors"]: the free joints' errors (2,) [rad]; tracking_error is their norm."""
+    env = gym.make(ID, scenario="test_hard", duration=0.1)
+    env.reset(seed=3)
+    for _ in range(20):
+        *_, info = env.step(np.array([5.0, -3.0, 1.0]))
+    e = info["tracking_errors"]
+    assert e.shape == (2,) and np.all(e != 0)
+    assert info["tracking_error"] == pytest.approx(math.hypot(*e), rel=1e-12)
+    assert info["tracking_error_deg"] == pytest.approx(math.degrees(info["tracking_error"]), rel=1e-12)
+
+
+def test_the_registered_three_link_envs_default_to_the_wall3_task():
+    from crobot_gym.envs.planar_arm import ConstrainedArm3WallEnv, ConstrainedArm3WallVectorEnv
+
+    assert ConstrainedArm3WallEnv().scenario.name == "wall3:paper"
+    assert [m.name for m in ConstrainedArm3WallVectorEnv(2).members] == ["wall3:paper"]
+    with pytest.raises(ValueError, match="An arm of more than two links runs on the analytic backend only"):
+        PlanarArmEnv(task="wall3", backend="mujoco")

@@ -107,3 +107,16 @@ def test_batched_env_charges_as_the_single_env():
         done |= te | tr
     total = _zero_torque_episode(duration=1.0)[0]
     assert totals[0] == pytest.approx(total, rel=1e-12) and math.isfinite(total)
+
+
+def test_the_charge_counts_the_remaining_steps_and_is_zero_when_none_remain():
+    """termination_charge by its docstring: -dt (remaining rate + w_force sum lambda_d^2), with
+    remaining = n_steps - k, never negative: 0 after the last step, one step's rate before it."""
+    from crobot_gym.envs.task import termination_charge
+
+    task = make_task(duration=0.1)
+    n, dt, rate = task.n_steps, task.dt, termination_rate(task)
+    assert termination_charge(task, n, 0.0) == 0.0 and termination_charge(task, n + 3, 0.0) == 0.0
+    assert termination_charge(task, n - 1, 0.0) == pytest.approx(-dt * rate, rel=1e-12)
+    assert termination_charge(task, 10, 400.0) == pytest.approx(-dt * ((n - 10) * rate + task.reward_weights.force * 400.0), rel=1e-12)
+    np.testing.assert_allclose(termination_charge(task, np.array([n, n - 1]), np.zeros(2)), [0.0, -dt * rate], rtol=1e-12)
