@@ -86,7 +86,7 @@ def test_a_pickled_env_is_rebuilt_from_its_arguments_and_replays_the_same_episod
     for _ in range(10):
         env.step(np.array([1.0, -2.0]))
     clone = pickle.loads(pickle.dumps(env))
-    with pytest.raises(RuntimeError, match="reset"):
+    with pytest.raises(RuntimeError, match=r"^Call reset\(\) before step\(\)\.$"):
         clone.step(np.array([3.0, 1.0]))  # the episode did not come along
     clone.reset(seed=3)
     env.reset(seed=3)

@@ -190,7 +190,7 @@ def test_bad_mujoco_options():
         gym.make("ConstrainedArm-v0", backend="mujoco", control_period=0.0021)
     with pytest.raises(ValueError, match="surface_model must be one of"):
         gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="soft")
-    with pytest.raises(ValueError, match="needs backend='mujoco'"):
+    with pytest.raises(ValueError, match=r"^surface_model='contact' needs backend='mujoco': the analytic backend is the exact bilateral constraint\.$"):
         gym.make("ConstrainedArm-v0", surface_model="contact")
     with pytest.raises(ValueError, match="Unknown backend"):
         gym.make("ConstrainedArm-v0", backend="bullet")

@@ -238,3 +238,52 @@ def test_stacked_plant_torques_match_the_members_with_orders_repeats_and_user_to
     v, s = _pair("mix", 8, duration=0.04, max_tracking_error=np.radians(1.0))
     ends, terminations = _run(v, s, 120)
     assert len(set(v.member)) > 2 and ends > 8 and terminations > 0
+
+
+class _NanPush(crobot_gym.perturbations.Perturbation):
+    """A plant torque that turns NaN from t = 10 ms: the step that meets it is non-finite."""
+
+    kind = "nan_push"
+
+    def runtime(self, n, dt, duration, joints=2):
+        class _Rt(crobot_gym.perturbations.Runtime):
+            has_torque = True
+
+            def torque(self, idx, t, q, qd):
+                return np.where(np.asarray(t) >= 0.01, np.nan, 0.0) + 0.0 * qd[0], 0.0 * qd[1]
+
+        return _Rt(n, dt, duration, joints)
+
+
+def test_a_non_finite_step_rolls_back_to_the_last_finite_state_in_the_batched_env():
+    """A family of a member whose plant torque turns NaN at 10 ms and one that stays finite: the
+    batched env rolls back only the arms that met it (non_finite, the state before the step, a
+    finite observation and reward) and steps the others on, as SyncVectorEnv of single envs does.
+    And a start out of the surface's reach is named, as in the single env."""
+    from crobot_gym.scenarios import Scenario, register_family, register_scenario
+
+    register_scenario("nan_push", lambda: Scenario(name="nan_push", perturbations=(_NanPush(),)), overwrite=True)
+    register_family("nan_or_not", ("nan_push", "paper"), overwrite=True)
+    v, s = _pair("nan_or_not", 6, duration=0.03)
+    ends, terminations = _run(v, s, 40, low=-5, high=5)
+    assert terminations > 0 and len(set(v.member)) == 2
+    v.reset(seed=3)
+    for _ in range(5):
+        obs0, *_ = v.step(np.zeros((6, 2)))
+    q0, qd0, lam0 = v.q1.copy(), v.qd1.copy(), v.lam.copy()
+    obs, reward, term, _, info = v.step(np.zeros((6, 2)))
+    nan_arms = np.array([v.members[m].name == "nan_push" for m in v.member])
+    assert nan_arms.any() and (~nan_arms).any()
+    np.testing.assert_array_equal(term, nan_arms)
+    assert all(info["termination"][nan_arms] == "non_finite")
+    np.testing.assert_array_equal(v.q1[nan_arms], q0[nan_arms])
+    np.testing.assert_array_equal(v.qd1[nan_arms], qd0[nan_arms])
+    np.testing.assert_array_equal(v.lam[nan_arms], lam0[nan_arms])
+    np.testing.assert_array_equal(obs[nan_arms, :5], obs0[nan_arms, :5])
+    assert np.all(v.q1[~nan_arms] != q0[~nan_arms])
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
+    for env in (ConstrainedArmVectorEnv(2, task="wall", scenario=Scenario("s", initial_q1=3.0)),
+                gym.make("ConstrainedArmWall-v0", scenario=Scenario("s", initial_q1=3.0))):  # fmt: skip
+        with pytest.raises(ValueError, match=r"^The initial angle q1 = 171.89 deg puts the end-effector out of reach of the "
+                                             r"surface; start inside the reachable arc\.$"):  # fmt: skip
+            env.reset(seed=0)
