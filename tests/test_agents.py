@@ -748,3 +748,31 @@ def test_feature_scales_given_as_a_mapping_equal_the_dataclass():
     np.testing.assert_array_equal(feats[0], feats[1])
     wrapped = ResidualWrapper(gym.make("ConstrainedArm-v0"), base="adaptive_vsc", feature_scales={"torque": 10.0})
     assert wrapped.feature_scales == FeatureScales(torque=10.0)
+
+
+def test_the_residual_policy_acts_deterministically_and_the_observer_resets_per_arm():
+    """Evaluation asks the model for its deterministic action (an SB3 policy would otherwise
+    sample). The observer gate's reset(indices) clears only those arms' filter state."""
+    from agents.residual import ObserverGate
+
+    class Flag:
+        def predict(self, feats, deterministic=False):
+            self.deterministic = deterministic
+            return np.zeros(np.shape(feats)[:-1] + (2,)), None
+
+    env = gym.make("ConstrainedArm-v0", scenario="medium")
+    ctx = env.unwrapped.control_context
+    obs, _ = env.reset(seed=0)
+    model = Flag()
+    ResidualPolicy(model, ctx, "adaptive_vsc", 20.0)(obs)
+    assert model.deterministic is True
+    rt = ObserverGate().runtime(ctx)
+    batch = np.stack([obs, obs]).astype(float)
+    rt(batch)
+    rt.applied(np.array([[50.0, 0.0], [50.0, 0.0]]))
+    batch[:, 2] += 0.01  # a velocity the nominal model did not predict, on both arms
+    rt(batch)
+    assert np.all(rt.nu != 0)
+    nu1 = rt.nu[1]
+    rt.reset(np.array([0]))
+    assert rt.nu[0] == 0.0 and rt.nu[1] == nu1 and rt.prev is not None and not rt.prev[3][0] and rt.prev[3][1]

@@ -267,3 +267,11 @@ def test_a_wall_normal_is_made_unit_and_a_bad_elbow_is_named():
     for cls, args in ((Wall, ((0.0, -1.0), -1.2)), (Circle, (0.9,)), (Ellipse, ((1.0, 0.5),))):
         with pytest.raises(ValueError, match=rf"^{cls.__name__}\.elbow must be \+1 or -1"):
             cls(*args, elbow=0)
+
+
+def test_a_table_is_depth_below_joint_1_and_an_ellipse_names_a_bad_centre():
+    for depth in (1.2, 1.5):
+        t = Wall.table(depth)
+        assert (t.normal, t.offset) == ((0.0, -1.0), -depth) and t.distance(0.3, depth) == 0.0
+    with pytest.raises(ValueError, match=r"^Ellipse\.centre must be two finite numbers \[m\], got \(nan, 0\.0\)\.$"):
+        Ellipse((1.0, 1.0), (float("nan"), 0.0))

@@ -178,7 +178,8 @@ def test_missing_mujoco_gives_install_hint(monkeypatch):
 
     monkeypatch.delitem(sys.modules, "mujoco", raising=False)
     monkeypatch.setattr(builtins, "__import__", fake_import)
-    with pytest.raises(DependencyNotInstalled, match=r'pip install -e "\.\[mujoco\]"'):
+    with pytest.raises(DependencyNotInstalled, match=r'^The MuJoCo backend needs the mujoco package: pip install -e "\.\[mujoco\]" in the '
+                                                     r'crobot-gym folder \(the analytic backend, backend="analytic", works without it\)\.$'):
         gym.make("ConstrainedArm-v0", backend="mujoco")
     env = gym.make("ConstrainedArm-v0")  # the analytic backend does not need it
     env.reset(seed=0)
@@ -368,6 +369,13 @@ def test_the_three_link_mjcf_names_its_links_and_refuses_an_unknown_surface_mode
     links = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"link{i}") for i in (1, 2, 3)]
     assert min(links) > 0 and m.body_parentid[links[1]] == links[0] and m.body_parentid[links[2]] == links[1]
     assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "link4") == -1
+    for i in (1, 2, 3):  # a motor per joint, named after it and driving it
+        motor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"joint{i}")
+        assert m.actuator_trnid[motor, 0] == mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"joint{i}")
+    ring = PlanarConstrainedModel(PlanarArmParams.three_link(), Circle(1.2))  # the contact model's drum
+    mc = mujoco.MjModel.from_xml_string(build_planar_mjcf(ring, "contact", MujocoParams(), 150.0))
+    ee = mujoco.mj_name2id(mc, mujoco.mjtObj.mjOBJ_GEOM, "ee")
+    assert ee >= 0 and mc.geom_type[ee] == mujoco.mjtGeom.mjGEOM_SPHERE and mc.geom_contype[ee] == 1
     with pytest.raises(ValueError, match=r"surface_model must be one of \('bilateral', 'contact'\), got 'soft'"):
         build_planar_mjcf(model, "soft", MujocoParams(), 150.0)
 

@@ -230,3 +230,30 @@ def test_the_registered_three_link_envs_default_to_the_wall3_task():
     assert [m.name for m in ConstrainedArm3WallVectorEnv(2).members] == ["wall3:paper"]
     with pytest.raises(ValueError, match="An arm of more than two links runs on the analytic backend only"):
         PlanarArmEnv(task="wall3", backend="mujoco")
+
+
+def test_the_planar_env_and_model_name_what_they_cannot_take():
+    with pytest.raises(ValueError, match=r"^PlanarArmVectorEnv runs arms given as PlanarArmParams \(task='wall3'\); the paper's "
+                                         r"two-link arm runs in ConstrainedArmVectorEnv\.$"):  # fmt: skip
+        PlanarArmVectorEnv(2, task="wall")
+    from crobot_gym.model.surfaces import Circle
+
+    with pytest.raises(ValueError, match=r"^No configuration of PlanarArmParams\(.*\) puts the end-effector on "
+                                         r"Circle\(radius=5.0, .*\); move it within reach\.$"):  # fmt: skip
+        PlanarConstrainedModel(PlanarArmParams.three_link(), Circle(5.0, (9.0, 0.0)))
+
+
+def test_the_planar_models_residual_and_force_scale_on_a_circle_and_a_table():
+    """(psi, |grad phi|) at the tip: on a circle of radius r, |grad phi| = 2 |p - c| (2 r on it)."""
+    from crobot_gym.model.surfaces import Circle
+
+    ring = PlanarConstrainedModel(PlanarArmParams.three_link(), Circle(1.2, (0.3, 0.2)))
+    q = np.array([[0.3, -0.4, 0.5], [1.0, 0.2, -0.3]])
+    x, y = ring.arm.forward_kinematics(q)
+    psi, scale = ring.residual_and_force_scale(q)
+    np.testing.assert_allclose(psi, (x - 0.3) ** 2 + (y - 0.2) ** 2 - 1.44, atol=1e-12)
+    np.testing.assert_allclose(scale, 2 * np.hypot(x - 0.3, y - 0.2), atol=1e-12)
+    table = PlanarConstrainedModel(PlanarArmParams.three_link(), Wall.table(1.5))
+    psi, scale = table.residual_and_force_scale(q)
+    np.testing.assert_allclose(psi, 1.5 - table.arm.forward_kinematics(q)[1], atol=1e-12)
+    np.testing.assert_allclose(scale, 1.0, atol=1e-15)
