@@ -262,3 +262,24 @@ def test_actions_of_the_wrong_shape_or_type_raise(action):
     env.reset(seed=0)
     with pytest.raises(ValueError, match="shape \\(2,\\)"):
         env.step(action)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"nominal_params": 3}, "nominal_params must be a ArmParams (or a mapping of its fields), got int 3."),
+        ({"params": "x"}, "params must be a ArmParams (or a mapping of its fields), got str 'x'."),
+        ({"reward_weights": 5}, "reward_weights must be a RewardWeights (or a mapping of its fields), got int 5."),
+        ({"max_joint_speed": 0}, "max_joint_speed must be a positive finite number, got 0."),
+        ({"control_period": float("nan")}, "Scenario.control_period must be a positive finite number, got nan."),
+        ({"surface": crobot_gym.Circle(radius=0.1)},
+         "Circle radius 0.1 m is out of the arm's reach: a circle centred on joint 1 needs |l1 - l2| < r < l1 + l2, i.e. "
+         "0.2 < r < 1.8 m (at the limits the constraint Jacobian is singular). Change Circle.radius or the link lengths."),
+    ],
+)
+def test_construction_errors_say_exactly_what_is_wrong(kwargs, message):
+    """The whole message, not a fragment of it: it names the argument, what it must be and what it got."""
+    import re
+
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        gym.make("ConstrainedArm-v0", **kwargs)
