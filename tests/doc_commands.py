@@ -39,6 +39,7 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("never", r"^tensorboard ", "a server that runs until stopped"),
     ("never", r"^python -m pytest", "the test suite itself (CI runs it; this runs inside it)"),
     ("never", r"^mutmut ", "mutation testing: hours on two cores (docs/testing.md)"),
+    ("never", r"tests/mutation_sample\.py (sample|score)", "needs mutmut's results (mutants/, not in the repository)"),
     ("never", r"tests/doc_commands\.py --run", "runs the documented commands themselves"),
     ("never", r"^python -m mujoco\.viewer", "an interactive viewer: needs a display"),
     ("slow", r"^crobot-train (?!--help)", "trains for minutes"),

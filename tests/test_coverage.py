@@ -340,3 +340,27 @@ def test_the_drawing_puts_each_part_where_the_geometry_says():
     assert obs[4] > 5 and colour(*(ee + 0.02 * obs[4] * 0.6 * g / np.hypot(*g))) == R._FORCE
     far = np.asarray(model.surface.focus) + model.surface.size * np.array([0.0, -1.0])  # the circle's top
     assert colour(*far) == R._SURF
+
+
+def test_the_mutation_sample_is_seeded_stratified_and_scored_by_its_formula():
+    """tests/mutation_sample.py on made-up results: each part gets its share (at least `least`,
+    all of a small part), the same seed draws the same names, and the score weights each part's
+    kill rate by its number of mutants (timeouts count as killed; no-test and survived do not)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from mutation_sample import sample, score
+
+    codes = {f"crobot_gym.model.m__mutmut_{i}": (1 if i % 4 else 0) for i in range(400)}  # 75% killed
+    codes |= {f"baselines.b__mutmut_{i}": (36 if i < 50 else 33) for i in range(100)}  # 50% (timeouts), 50% no test
+    codes |= {f"elsewhere.x__mutmut_{i}": 1 for i in range(10)}  # not a part: never drawn
+    drawn = sample(codes, 0.1, 20, seed=3)
+    assert drawn == sample(codes, 0.1, 20, seed=3) and drawn != sample(codes, 0.1, 20, seed=4)
+    assert sum(n.startswith("crobot_gym.model") for n in drawn) == 40 and sum(n.startswith("baselines") for n in drawn) == 20
+    rows = {r["part"]: r for r in score(codes, list(codes)[:510])}
+    assert rows["crobot_gym/model"]["score"] == 0.75 and rows["baselines/"]["score"] == 0.5
+    assert rows["baselines/"]["no_tests"] == 50 and rows["crobot_gym/model"]["survived"] == 100
+    whole = rows["all (weighted by mutants)"]
+    assert whole["score"] == pytest.approx((400 * 0.75 + 100 * 0.5) / 500)
+    assert whole["low"] == pytest.approx(whole["high"]) == pytest.approx(whole["score"])  # everything checked: no sampling error
