@@ -32,6 +32,7 @@ def main(argv=None) -> int:
     from rl_study import base_of, load_config, seed_runs
 
     from agents.policies import build_policy
+    from agents.residual import ObserverGate, gate_config
     from crobot_gym.evaluation import evaluate, get_policy_factory
     from crobot_gym.scenarios import expand_names
 
@@ -49,7 +50,7 @@ def main(argv=None) -> int:
     grid = [float(x) for x in args.grid.split(",")]
     policies = {base: get_policy_factory(base)}
     for x in grid:
-        gate = {"kind": "observer", "accel": x, "force": x, "time_constant": 0.05}
+        gate = gate_config(ObserverGate(accel=x, force=x))
         for run in runs:
             policies[f"{x:g}/{run.name}"] = functools.partial(build_policy, str(run / "best_actor.safetensors"), deploy_gate=gate)
     members = expand_names(["train"])

@@ -23,6 +23,18 @@ class ZeroModel:
         return np.zeros(np.shape(obs)[:-1] + (2,), dtype=np.float32), None
 
 
+class _Fixed:
+    """A residual model that always asks for ``value`` of the full residual, and records the
+    features and the ``deterministic`` flag it was last called with (False unless passed)."""
+
+    def __init__(self, value=1.0):
+        self.value = value
+
+    def predict(self, feats, deterministic=False):
+        self.feats, self.deterministic = np.array(feats), deterministic
+        return np.full(np.shape(feats)[:-1] + (2,), self.value), None
+
+
 @pytest.mark.parametrize("base", ["adaptive_vsc", "computed_torque"])
 def test_zero_residual_reproduces_the_base_exactly(base):
     ref_env = gym.make("ConstrainedArm-v0", scenario="medium")
@@ -531,14 +543,10 @@ def test_the_gate_shrinks_the_residual_where_the_base_is_right():
         with pytest.raises(ValueError, match="ResidualGate"):
             ResidualGate(**bad)
 
-    class Full:  # a policy that always asks for the full residual
-        def predict(self, feats, deterministic=True):
-            return np.ones(np.shape(feats)[:-1] + (2,)), None
-
     env = gym.make("ConstrainedArm-v0")
     ctx = env.unwrapped.control_context
     o, _ = env.reset(seed=0)
-    pol = ResidualPolicy(Full(), ctx, "computed_torque", 20.0, filter_time=0.0, gate={"angle_deg": 0.5, "force": 0.5})
+    pol = ResidualPolicy(_Fixed(), ctx, "computed_torque", 20.0, filter_time=0.0, gate={"angle_deg": 0.5, "force": 0.5})
     base = CONTROLLERS["computed_torque"](ctx)
     on_ref = o.copy()
     on_ref[4] = on_ref[8]  # no force error, no tracking error: the base alone
@@ -566,13 +574,6 @@ def test_crobot_train_records_the_gate_and_evaluation_applies_it(tmp_path, capsy
     assert build_policy(str(run), env.unwrapped.control_context).gate.angle_deg == 0.5
 
 
-class _Full:
-    """A residual model that always asks for the full residual."""
-
-    def predict(self, feats, deterministic=True):
-        return np.ones(np.shape(feats)[:-1] + (2,)), None
-
-
 @pytest.mark.parametrize("scenario", ["paper", "test_nominal", "wall:test_nominal", "offset_circle:paper"])
 def test_the_observer_gate_makes_the_policy_its_base_where_the_model_is_right(scenario):
     """ObserverGate: on a plant the nominal model describes, the one-step innovations are zero
@@ -582,7 +583,7 @@ def test_the_observer_gate_makes_the_policy_its_base_where_the_model_is_right(sc
     from crobot_gym.evaluation import evaluate
 
     gate = {"kind": "observer", "accel": 0.3, "force": 0.3}
-    make = lambda ctx: ResidualPolicy(_Full(), ctx, "regressor_adaptive", 20.0, gate=gate)  # noqa: E731
+    make = lambda ctx: ResidualPolicy(_Fixed(), ctx, "regressor_adaptive", 20.0, gate=gate)  # noqa: E731
     both = evaluate({"gated": make, "base": CONTROLLERS["regressor_adaptive"]}, [scenario], [0, 1],
                     env_kwargs={"duration": 1.5}).records
     gated_recs = [r for r in both if r["controller"] == "gated"]
@@ -598,7 +599,7 @@ def test_the_observer_gate_opens_on_a_perturbed_plant_and_keeps_the_bound():
 
     env = gym.make("ConstrainedArm-v0", scenario="test_easy", max_episode_steps=-1)
     ctx = env.unwrapped.control_context
-    pol = ResidualPolicy(_Full(), ctx, "regressor_adaptive", 20.0, gate=ObserverGate())
+    pol = ResidualPolicy(_Fixed(), ctx, "regressor_adaptive", 20.0, gate=ObserverGate())
     base = CONTROLLERS["regressor_adaptive"](ctx)
     obs, _ = env.reset(seed=0)
     gaps = []
@@ -707,14 +708,10 @@ def test_a_residual_policy_exposes_its_bases_signals_and_its_residual():
     """signals: the base's own (regressor_adaptive's s1, lambda_c, theta_hat, as the base alone
     gives them) and the residual torque actually added."""
 
-    class Half:
-        def predict(self, feats, deterministic=True):
-            return 0.5 * np.ones(np.shape(feats)[:-1] + (2,)), None
-
     env = gym.make("ConstrainedArm-v0", scenario="medium")
     ctx = env.unwrapped.control_context
     obs, _ = env.reset(seed=0)
-    pol = ResidualPolicy(Half(), ctx, "regressor_adaptive", 20.0, filter_time=0.0)
+    pol = ResidualPolicy(_Fixed(0.5), ctx, "regressor_adaptive", 20.0, filter_time=0.0)
     base = CONTROLLERS["regressor_adaptive"](ctx)
     u = pol(obs)
     u_base = base(obs)
@@ -730,17 +727,12 @@ def test_feature_scales_given_as_a_mapping_equal_the_dataclass():
     as they take FeatureScales."""
     from agents.residual import FeatureScales
 
-    class Echo:
-        def predict(self, feats, deterministic=True):
-            self.feats = np.array(feats)
-            return np.zeros(np.shape(feats)[:-1] + (2,)), None
-
     env = gym.make("ConstrainedArm-v0", scenario="medium")
     ctx = env.unwrapped.control_context
     obs, _ = env.reset(seed=0)
     feats = []
     for fs in ({"angle_error": 0.1, "force": 5.0}, FeatureScales(angle_error=0.1, force=5.0)):
-        model = Echo()
+        model = _Fixed(0.0)
         pol = ResidualPolicy(model, ctx, "adaptive_vsc", 20.0, feature_scales=fs)
         assert pol.feature_scales == FeatureScales(angle_error=0.1, force=5.0)
         pol(obs)
@@ -755,15 +747,10 @@ def test_the_residual_policy_acts_deterministically_and_the_observer_resets_per_
     sample). The observer gate's reset(indices) clears only those arms' filter state."""
     from agents.residual import ObserverGate
 
-    class Flag:
-        def predict(self, feats, deterministic=False):
-            self.deterministic = deterministic
-            return np.zeros(np.shape(feats)[:-1] + (2,)), None
-
     env = gym.make("ConstrainedArm-v0", scenario="medium")
     ctx = env.unwrapped.control_context
     obs, _ = env.reset(seed=0)
-    model = Flag()
+    model = _Fixed(0.0)
     ResidualPolicy(model, ctx, "adaptive_vsc", 20.0)(obs)
     assert model.deterministic is True
     rt = ObserverGate().runtime(ctx)

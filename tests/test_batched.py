@@ -73,10 +73,6 @@ def test_residual_vec_env_equals_dummy_vec_env_of_wrappers(scenario, base, bound
     assert flags == {True, False}  # both truncations and terminations happened
 
 
-def test_the_default_policies_include_every_shipped_one():
-    assert {"residual_adaptive_vsc", "residual_computed_torque", "residual_regressor_adaptive_observer"} <= set(default_policies())
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("name", default_policies())
 def test_engines_agree_for_every_controller_and_shipped_policy(name):

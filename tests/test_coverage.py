@@ -3,7 +3,7 @@ weights, the nominal surface, the force profiles' values, human rendering, SB3Ve
 get_attr / env_method."""
 
 import math
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import gymnasium as gym
 import numpy as np
@@ -296,13 +296,14 @@ def test_every_metric_against_its_documented_formula_on_a_hand_made_rollout():
     assert set(m) == set(expected)
     for k, v in expected.items():
         assert m[k] == pytest.approx(v, rel=1e-12, abs=1e-15), k
-    short = replace(r, **{k: getattr(r, k)[:10] for k in ("t", "obs", "u", "reward", "tracking_error", "force_error",
-                                                          "normal_force", "normal_force_d", "constraint_residual")})  # fmt: skip
+    def first(steps):  # the rollout's first steps, every per-step field cut alike
+        return replace(r, **{f.name: getattr(r, f.name)[:steps] for f in fields(r) if np.ndim(getattr(r, f.name)) >= 1})
+
+    short = first(10)
     assert math.isnan(compute_metrics(short)["force_rms"])  # no step after the settling time
     assert chattering(replace(r, t=t[:1], u=u[:1])) == 0.0  # one step: no variation
     assert chattering(replace(r, t=t[:2], u=u[:2])) == pytest.approx(6.0 / dt, rel=1e-12)  # two steps: one jump of 6 N m
-    one = compute_metrics(replace(r, **{k: getattr(r, k)[:1] for k in ("t", "obs", "u", "reward", "tracking_error", "force_error",
-                                                                       "normal_force", "normal_force_d", "constraint_residual")}))  # fmt: skip
+    one = compute_metrics(first(1))
     assert one["tracking_final_deg"] == pytest.approx(1.0) and one["torque_rms"] == pytest.approx(5.0)
     with pytest.raises(ValueError, match=r"^The rollout has no steps; run at least one step before computing metrics\.$"):
         compute_metrics(replace(r, t=t[:0]))

@@ -17,7 +17,7 @@ import crobot_gym.perturbations as P
 from crobot_gym.envs import env_id, make_vector_env
 from crobot_gym.envs.planar_arm import PlanarArmEnv, PlanarArmVectorEnv
 from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel, integrate_reduced
-from crobot_gym.model.surfaces import Wall
+from crobot_gym.model.surfaces import Circle, Wall
 from crobot_gym.references import ConstantForce, JointReference, PaperTrajectory, Reference
 from crobot_gym.scenarios import Scenario
 
@@ -236,8 +236,6 @@ def test_the_planar_env_and_model_name_what_they_cannot_take():
     with pytest.raises(ValueError, match=r"^PlanarArmVectorEnv runs arms given as PlanarArmParams \(task='wall3'\); the paper's "
                                          r"two-link arm runs in ConstrainedArmVectorEnv\.$"):  # fmt: skip
         PlanarArmVectorEnv(2, task="wall")
-    from crobot_gym.model.surfaces import Circle
-
     with pytest.raises(ValueError, match=r"^No configuration of PlanarArmParams\(.*\) puts the end-effector on "
                                          r"Circle\(radius=5.0, .*\); move it within reach\.$"):  # fmt: skip
         PlanarConstrainedModel(PlanarArmParams.three_link(), Circle(5.0, (9.0, 0.0)))
@@ -245,8 +243,6 @@ def test_the_planar_env_and_model_name_what_they_cannot_take():
 
 def test_the_planar_models_residual_and_force_scale_on_a_circle_and_a_table():
     """(psi, |grad phi|) at the tip: on a circle of radius r, |grad phi| = 2 |p - c| (2 r on it)."""
-    from crobot_gym.model.surfaces import Circle
-
     ring = PlanarConstrainedModel(PlanarArmParams.three_link(), Circle(1.2, (0.3, 0.2)))
     q = np.array([[0.3, -0.4, 0.5], [1.0, 0.2, -0.3]])
     x, y = ring.arm.forward_kinematics(q)

@@ -258,8 +258,7 @@ class _NanPush(crobot_gym.perturbations.Perturbation):
 def test_a_non_finite_step_rolls_back_to_the_last_finite_state_in_the_batched_env():
     """A family of a member whose plant torque turns NaN at 10 ms and one that stays finite: the
     batched env rolls back only the arms that met it (non_finite, the state before the step, a
-    finite observation and reward) and steps the others on, as SyncVectorEnv of single envs does.
-    And a start out of the surface's reach is named, as in the single env."""
+    finite observation and reward) and steps the others on, as SyncVectorEnv of single envs does."""
     from crobot_gym.scenarios import Scenario, register_family, register_scenario
 
     register_scenario("nan_push", lambda: Scenario(name="nan_push", perturbations=(_NanPush(),)), overwrite=True)
@@ -282,6 +281,11 @@ def test_a_non_finite_step_rolls_back_to_the_last_finite_state_in_the_batched_en
     np.testing.assert_array_equal(obs[nan_arms, :5], obs0[nan_arms, :5])
     assert np.all(v.q1[~nan_arms] != q0[~nan_arms])
     assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
+
+
+def test_a_start_out_of_reach_is_named_as_in_the_single_env():
+    from crobot_gym.scenarios import Scenario
+
     for env in (ConstrainedArmVectorEnv(2, task="wall", scenario=Scenario("s", initial_q1=3.0)),
                 gym.make("ConstrainedArmWall-v0", scenario=Scenario("s", initial_q1=3.0))):  # fmt: skip
         with pytest.raises(ValueError, match=r"^The initial angle q1 = 171.89 deg puts the end-effector out of reach of the "
