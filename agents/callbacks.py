@@ -45,6 +45,38 @@ class MetricsEvalCallback(BaseCallback):
         self.save_dir = Path(save_dir)
         self.best_cost = self._recorded_best(self.save_dir / "evaluations.csv")
         self._last = 0
+        self._t0 = None  # training wall clock, validations excluded (the evaluations.csv wall_s column)
+        self._wall_before = self._recorded_wall(self.save_dir / "evaluations.csv")
+
+    @staticmethod
+    def _recorded_wall(csv: Path) -> float:
+        """The training wall time a resumed run had recorded at its last validation (0 for a new
+        run, or a record without the ``wall_s`` column)."""
+        if not csv.is_file():
+            return 0.0
+        lines = csv.read_text().splitlines()
+        header = lines[0].split(",") if lines else []
+        if "wall_s" not in header:
+            return 0.0
+        i = header.index("wall_s")
+        walls = []
+        for line in lines[1:]:
+            try:
+                walls.append(float(line.split(",")[i]))
+            except (IndexError, ValueError):
+                continue
+        return max(walls, default=0.0)
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.perf_counter()
+        self._excluded = 0.0
+
+    def training_wall(self) -> float:
+        """Seconds of training so far (this process's and a resumed run's recorded ones), the
+        validations' own time excluded."""
+        if self._t0 is None:
+            return self._wall_before
+        return self._wall_before + time.perf_counter() - self._t0 - self._excluded
 
     @staticmethod
     def _recorded_best(csv: Path) -> float:
@@ -64,7 +96,10 @@ class MetricsEvalCallback(BaseCallback):
         if self.num_timesteps - self._last < self.eval_freq:
             return True
         self._last = self.num_timesteps
+        started = time.perf_counter()
         self.evaluate_now()
+        if self._t0 is not None:
+            self._excluded += time.perf_counter() - started
         return True
 
     def evaluate_now(self) -> dict:
@@ -85,9 +120,10 @@ class MetricsEvalCallback(BaseCallback):
         self.save_dir.mkdir(parents=True, exist_ok=True)
         csv = self.save_dir / "evaluations.csv"
         if not csv.exists():
-            csv.write_text("timesteps," + ",".join(self.METRICS) + "\n")
+            csv.write_text("timesteps," + ",".join(self.METRICS) + ",wall_s\n")
         with open(csv, "a") as f:
-            f.write(f"{self.num_timesteps}," + ",".join(f"{means[m]:.6g}" for m in self.METRICS) + "\n")
+            f.write(f"{self.num_timesteps}," + ",".join(f"{means[m]:.6g}" for m in self.METRICS)
+                    + f",{self.training_wall():.2f}\n")
         best = means["cost"] < self.best_cost
         if best:
             self.best_cost = means["cost"]

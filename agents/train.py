@@ -85,6 +85,36 @@ def parse_gate(text: str) -> dict | None:
     raise ValueError(usage)
 
 
+#: The arguments rl-zoo3 reads as schedules when written ``lin_<value>`` (its ``ExperimentManager``).
+SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf", "delta_std")
+
+
+def parse_schedule(key: str, value, source="the hyperparameters"):
+    """``value``, or SB3's ``LinearSchedule`` from ``<value>`` to 0 over the run for rl-zoo3's
+    ``lin_<value>`` strings of :data:`SCHEDULE_KEYS` (parsed as rl-zoo3 does, never evaluated);
+    any other string there is refused."""
+    if key not in SCHEDULE_KEYS or not isinstance(value, str):
+        return value
+    try:
+        float(value)
+    except ValueError:
+        pass
+    else:
+        raise ValueError(f"{source}: {key} is the string {value[:40]!r}: YAML reads a number like 1e-3 without a "
+                         f"decimal point as text; write it as !!float {value[:40]} or 0.001.")
+    kind, _, number = value.partition("_")
+    try:
+        initial = float(number)
+    except ValueError:
+        initial = None
+    if kind != "lin" or initial is None or not (initial > 0 and initial < float("inf")):
+        raise ValueError(f"{source}: {key} takes a number or rl-zoo3's linear schedule 'lin_<positive number>' "
+                         f"(e.g. lin_1e-3), got {value[:40]!r}.")
+    from stable_baselines3.common.utils import LinearSchedule
+
+    return LinearSchedule(initial, 0.0, 1.0)
+
+
 def wrapper_kwargs(hp: dict) -> dict:
     """The kwargs of the ResidualWrapper entry of ``env_wrapper``."""
     wrappers = hp.get("env_wrapper") or []
@@ -140,6 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trust-pickle", action="store_true",
                    help="allow --resume to load RUN's SB3 zips, normaliser and replay buffer: they are Python "
                    "pickles, which run code when loaded, so only for runs you made or trust")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch threads for the policy updates (default: 1; small minibatches gain nothing from a second "
+                   "thread, large ones do: docs/speed.md)")
     p.add_argument("--eval-freq", type=int, default=50_000,
                    help="environment steps between validation evaluations (default: 50000)")
     p.add_argument("--checkpoint-freq", type=int, default=100_000,
@@ -151,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-_RESUME_KEEPS = ("resume", "timesteps", "trust_pickle", "no_progress", "verbose", "force", "workers", "ray")
+_RESUME_KEEPS = ("resume", "timesteps", "trust_pickle", "no_progress", "verbose", "force", "workers", "ray", "threads")
 
 
 def _changed_flags(args) -> list[str]:
@@ -171,12 +204,14 @@ def _resolve(args) -> dict:
         if changed:
             raise ValueError(
                 f"--resume continues {run} with its own configuration (config.yml); these flags would change "
-                f"it: {', '.join(changed)}. Drop them (only --timesteps may change), or start a new run."
+                f"it: {', '.join(changed)}. Drop them (only --timesteps and --threads may change), or start a new run."
             )
         cfg = yaml.safe_load((run / "config.yml").read_text())
         cfg["out"] = str(run)  # the folder given, not the one it was first trained in (a copy stays a copy)
         if args.timesteps is not None:
             cfg["timesteps"] = args.timesteps
+        if args.threads is not None:  # how fast, not what: a resume may change it
+            cfg["threads"] = args.threads
         return cfg
     conf = args.conf_file or HYPERPARAMS_DIR / f"{args.algo}.yml"
     hp = load_hyperparams(conf)
@@ -194,6 +229,7 @@ def _resolve(args) -> dict:
     base = wk.get("base", "adaptive_vsc")
     out = args.out or (f"runs/{args.algo}_{base or 'none'}" if args.seeds else f"runs/{args.algo}_{base or 'none'}_{args.seed}")
     algo_kwargs = {k: v for k, v in hp.items() if k not in ZOO_KEYS}
+    threads = args.threads if args.threads is not None else 1
     return {
         "algo": args.algo, "conf_file": str(conf), "seed": args.seed, "out": out,
         "timesteps": int(args.timesteps if args.timesteps is not None else hp["n_timesteps"]),
@@ -201,7 +237,7 @@ def _resolve(args) -> dict:
         "env_kwargs": env_kwargs, "wrapper": {"base": base, "scale": wk.get("scale", 20.0), "feature_scales": wk.get("feature_scales"),
                     "filter_time": wk.get("filter_time", 0.02), "gate": wk.get("gate")},
         "normalize": hp.get("normalize", False), "algo_kwargs": algo_kwargs,
-        "eval_freq": args.eval_freq, "checkpoint_freq": args.checkpoint_freq, "vec": args.vec,
+        "eval_freq": args.eval_freq, "checkpoint_freq": args.checkpoint_freq, "vec": args.vec, "threads": threads,
     }  # fmt: skip
 
 
@@ -289,14 +325,18 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
 
     from agents.callbacks import MetricsEvalCallback, ProgressCallback
 
-    torch.set_num_threads(1)  # small MLPs: threads cost more than they give on 2 cores
+    torch.set_num_threads(int(cfg.get("threads", 1)))  # 1 for small minibatches: a thread costs more than it gives
     run = Path(cfg["out"])
     run.mkdir(parents=True, exist_ok=True)
     (run / "config.yml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     cmd = "crobot-train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     with open(run / "command.txt", "a") as f:
         f.write(cmd + "\n")
-    residual = {"algo": cfg["algo"], **cfg["wrapper"], "scenario": cfg["env_kwargs"]["scenario"]}
+    from crobot_gym.tasks import training_task
+
+    task, family = training_task(str(cfg["env_kwargs"]["scenario"]))
+    residual = {"algo": cfg["algo"], **cfg["wrapper"], "scenario": cfg["env_kwargs"]["scenario"],
+                "task": task, "family": family}  # what crobot-eval holds the policy to (--off-task)
     residual["scale"] = list(residual["scale"]) if isinstance(residual["scale"], (list, tuple)) else float(residual["scale"])
     (run / "residual.yml").write_text(yaml.safe_dump(residual, sort_keys=False))
 
@@ -316,6 +356,7 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
         kwargs = dict(cfg["algo_kwargs"])
         if "train_freq" in kwargs and isinstance(kwargs["train_freq"], list):
             kwargs["train_freq"] = tuple(kwargs["train_freq"])
+        kwargs = {k: parse_schedule(k, v, cfg.get("conf_file", "the hyperparameters")) for k, v in kwargs.items()}
         import inspect
 
         known = set(inspect.signature(Algo.__init__).parameters) - {"self", "policy", "env"}
@@ -326,6 +367,8 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
         params = inspect.signature(Algo.__init__).parameters
         for k, v in kwargs.items():  # a number where SB3's default is one (SB3 would fail only in learn())
             default = params[k].default
+            if k in SCHEDULE_KEYS and callable(v):
+                continue
             if isinstance(default, (int, float)) and not isinstance(default, bool):
                 if isinstance(v, bool) or not isinstance(v, (int, float)):
                     raise ValueError(f"{cfg.get('conf_file', 'the hyperparameters')}: {k} must be a number, got {v!r}.")
@@ -482,7 +525,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"crobot-train: training needs {' and '.join(missing)}, which the rl extra installs: "
               'pip install torch==2.13.0 && pip install -e ".[rl]" in the crobot-gym folder', file=sys.stderr)  # fmt: skip
         return 2
-    for name in ("timesteps", "n_envs", "eval_freq", "checkpoint_freq"):
+    for name in ("timesteps", "n_envs", "eval_freq", "checkpoint_freq", "threads"):
         v = getattr(args, name)
         if v is not None and v < 1:
             print(f"crobot-train: --{name.replace('_', '-')} must be at least 1, got {v}", file=sys.stderr)

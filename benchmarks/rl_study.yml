@@ -6,16 +6,18 @@ episodes: 10                  # test episodes per task and policy (episode seeds
 tasks: [test, paper]          # the held-out test family (its four members) and the paper scenario
 runs: runs/study              # where the sweeps live: <runs>/<method>/seed_<s>/
 baselines: [adaptive_vsc, fixed_vsc, computed_torque, regressor_adaptive, pd_gravity]
+# The PPO rows were trained with the first PPO recipe (benchmarks/ppo_8x512.yml, 1.2M steps), which
+# agents/hyperparams/ppo.yml held then; the fast recipe that replaced it is not in this study yet.
 methods:                      # method: crobot-train arguments (the sweep adds --seeds and --out)
-  ppo: --algo ppo --base none --scale 50     # plain RL: torques directly, up to the residual bound of 50 N m
+  ppo: --algo ppo --base none --scale 50 --conf-file benchmarks/ppo_8x512.yml     # plain RL: torques directly, up to the residual bound of 50 N m
   sac: --algo sac --base none --scale 50 --conf-file benchmarks/sac_study.yml
-  residual_ppo_adaptive_vsc: --algo ppo --base adaptive_vsc
-  residual_ppo_computed_torque: --algo ppo --base computed_torque
-  residual_ppo_regressor_adaptive: --algo ppo --base regressor_adaptive
+  residual_ppo_adaptive_vsc: --algo ppo --base adaptive_vsc --conf-file benchmarks/ppo_8x512.yml
+  residual_ppo_computed_torque: --algo ppo --base computed_torque --conf-file benchmarks/ppo_8x512.yml
+  residual_ppo_regressor_adaptive: --algo ppo --base regressor_adaptive --conf-file benchmarks/ppo_8x512.yml
   # "do no harm" (docs/rl-study.md): the residual gated by the base's own errors (agents.residual.ResidualGate)
-  residual_ppo_regressor_adaptive_gated: --algo ppo --base regressor_adaptive --gate 0.5,0.5
+  residual_ppo_regressor_adaptive_gated: --algo ppo --base regressor_adaptive --gate 0.5,0.5 --conf-file benchmarks/ppo_8x512.yml
   # gated by the nominal model's one-step innovations (agents.residual.ObserverGate): off where the model is right
-  residual_ppo_regressor_adaptive_observer: --algo ppo --base regressor_adaptive --gate observer
+  residual_ppo_regressor_adaptive_observer: --algo ppo --base regressor_adaptive --gate observer --conf-file benchmarks/ppo_8x512.yml
   residual_sac_adaptive_vsc: --algo sac --base adaptive_vsc --conf-file benchmarks/sac_study.yml
   residual_sac_computed_torque: --algo sac --base computed_torque --conf-file benchmarks/sac_study.yml
   residual_sac_regressor_adaptive: --algo sac --base regressor_adaptive --conf-file benchmarks/sac_study.yml

@@ -15,7 +15,9 @@ read the ratios). Sections:
    --seeds 10): wall time of the batched engine against the serial one, one process each;
 5. residual PPO (base adaptive_vsc, train family): env steps/s while collecting rollouts and
    end to end (collection plus PPO's update), DummyVecEnv of 8 ResidualWrapper envs (the path
-   before the batched one) against ResidualVecEnv of 64 and 256 arms.
+   before the batched one) against ResidualVecEnv of 64 and 256 arms; then (5b) the two PPO
+   recipes as their files give them, with torch on one and two threads: collection, update and
+   the update's share of the time.
 """
 
 from __future__ import annotations
@@ -24,11 +26,14 @@ import argparse
 import platform
 import statistics
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import crobot_gym  # noqa: F401
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def single_rate(env_id: str, steps: int, action, **kw) -> float:
@@ -214,6 +219,53 @@ def training_section(rollouts: int) -> None:
     base = rates["DummyVecEnv, 8 envs x 512 steps"]
     for label, (c, e) in list(rates.items())[1:]:
         print(f"   {label}: collection {c / base[0]:.1f}x, end to end {e / base[1]:.1f}x the DummyVecEnv path")
+    recipe_section(rollouts)
+
+
+def recipe_section(rollouts: int) -> None:
+    """The two PPO recipes as their files give them (agents/hyperparams/ppo.yml, the fast one;
+    benchmarks/ppo_8x512.yml, the first), on the batched path: collection, one update, its share,
+    with torch on one and on two threads."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from agents.train import ZOO_KEYS, load_hyperparams, parse_schedule
+    from agents.vec_env import ResidualVecEnv
+
+    class _Nothing(BaseCallback):
+        def _on_step(self) -> bool:
+            return True
+
+    print(f"\n5b. the PPO recipes on the batched path ({rollouts} rollouts, then one update; residual on adaptive_vsc)")
+    print(f"   {'recipe':44s} {'threads':>7s} {'collect [steps/s]':>18s} {'update [ms/1k steps]':>21s} "
+          f"{'update share':>12s} {'end to end [steps/s]':>21s}")  # fmt: skip
+    for label, conf in (("fast (agents/hyperparams/ppo.yml)", ROOT / "agents" / "hyperparams" / "ppo.yml"),
+                        ("first (benchmarks/ppo_8x512.yml)", ROOT / "benchmarks" / "ppo_8x512.yml")):  # fmt: skip
+        hp = load_hyperparams(conf)
+        kwargs = {k: parse_schedule(k, v) for k, v in hp.items() if k not in ZOO_KEYS}
+        per = hp["n_envs"] * hp["n_steps"]
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            env = VecNormalize(VecMonitor(ResidualVecEnv(hp["n_envs"], seed=0, scenario="train", base="adaptive_vsc",
+                                                         scale=20.0, filter_time=0.02)), norm_obs=False, gamma=hp["gamma"])  # fmt: skip
+            model = PPO("MlpPolicy", env, seed=0, device="cpu", **kwargs)
+            model._setup_learn(10**9, callback=None)
+            cb = _Nothing()
+            cb.init_callback(model)
+            t0 = time.perf_counter()
+            for _ in range(rollouts):
+                model.collect_rollouts(model.env, cb, model.rollout_buffer, n_rollout_steps=hp["n_steps"])
+            collect = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            model.train()
+            update = time.perf_counter() - t0
+            per_step = collect / (rollouts * per) + update / per
+            print(f"   {label:44s} {threads:7d} {rollouts * per / collect:18.0f} {1e3 * update / per * 1000:21.1f} "
+                  f"{update / per / per_step:12.0%} {1 / per_step:21.0f}")  # fmt: skip
+            env.close()
+    torch.set_num_threads(1)
 
 
 if __name__ == "__main__":
