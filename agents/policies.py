@@ -139,13 +139,35 @@ def policy_name(found: Path, steps: int | None) -> str:
     return name if steps is None else f"{name}@{_format_steps(steps)}"
 
 
+def trained_for(cfg: dict) -> tuple[tuple[str, ...] | None, str]:
+    """``(tasks, words)`` of a ``residual.yml``: the task it records (``task``; older files: the
+    task of its training ``scenario``) as the factory's ``tasks`` attribute, and what it was
+    trained on in words (``"the circle task's train family"``). No recorded scenario, or one of
+    a surface of its own, gives ``(None, ...)``: no task to hold the policy to."""
+    from crobot_gym.scenarios import list_families
+    from crobot_gym.tasks import training_task
+
+    scenario = cfg.get("scenario")
+    if scenario is None:
+        return None, "an unrecorded scenario"
+    try:
+        task, rest = training_task(str(scenario))
+    except (ValueError, OSError):
+        return None, f"the scenario {str(scenario)[:60]!r}"
+    task = cfg.get("task", task)
+    what = f"{rest} family" if rest in list_families() else f"{rest} scenario"
+    return ((task,) if task is not None else None), (f"the {task} task's {what}" if task else f"the {what}")
+
+
 def load_policy_factory(path: str, trust_pickle: bool = False):
     """Entry point of ``crobot_gym.policy_loaders``: a picklable factory for ``path``, with the
-    policy's row name as its ``name`` attribute (see :func:`policy_name`)."""
-    found, cfg = locate(path, trust_pickle)  # fail now, with the reason, rather than in a worker
-    actor, _ = _load(str(found), str(cfg))
+    policy's row name as its ``name`` attribute (see :func:`policy_name`) and the task it was
+    trained for as ``tasks`` and ``trained_on`` (see :func:`trained_for`)."""
+    found, cfg_path = locate(path, trust_pickle)  # fail now, with the reason, rather than in a worker
+    actor, cfg = _load(str(found), str(cfg_path))
     factory = functools.partial(build_policy, str(Path(path).resolve()), trust_pickle=trust_pickle)
     factory.name = policy_name(found, actor.steps)
+    factory.tasks, factory.trained_on = trained_for(cfg)
     return factory
 
 
@@ -155,12 +177,12 @@ def residual_adaptive_vsc(context: ControlContext) -> ResidualPolicy:
 
 
 def residual_computed_torque(context: ControlContext) -> ResidualPolicy:
-    """Shipped: residual PPO on ``computed_torque``, trained on the ``train`` family."""
+    """Shipped: residual PPO on ``computed_torque``, train family, behind the observer gate."""
     return build_policy(str(SHIPPED_DIR / "residual_computed_torque"), context)
 
 
 def residual_wall_adaptive_vsc(context: ControlContext) -> ResidualPolicy:
-    """Shipped: residual PPO on ``adaptive_vsc``, trained on the wall task's ``train`` family."""
+    """Shipped: residual PPO on ``adaptive_vsc``, the wall's train family, behind the observer gate."""
     return build_policy(str(SHIPPED_DIR / "residual_wall_adaptive_vsc"), context)
 
 
@@ -174,10 +196,10 @@ def residual_regressor_adaptive_observer(context: ControlContext) -> ResidualPol
 residual_adaptive_vsc.rank, residual_computed_torque.rank = 10, 11  # after the baselines (5 of them)
 residual_regressor_adaptive_observer.rank = 12
 residual_wall_adaptive_vsc.rank = 13
-# the tasks each was trained for: crobot-eval's default rows of a task are the policies made for it
-residual_adaptive_vsc.tasks = residual_computed_torque.tasks = residual_regressor_adaptive_observer.tasks = ("circle",)
-residual_wall_adaptive_vsc.tasks = ("wall",)
 #: What a shipped policy needs beyond the core install: safetensors to read its weights (no torch).
 SHIPPED_REQUIRES = {"safetensors": 'pip install -e ".[policies]" in the crobot-gym folder'}
 for _shipped in (residual_adaptive_vsc, residual_computed_torque, residual_regressor_adaptive_observer, residual_wall_adaptive_vsc):
     _shipped.requires = SHIPPED_REQUIRES
+    # the task each was trained for, as its residual.yml records it: crobot-eval's default rows of a
+    # task are the policies made for it, and another task's scenarios are refused without --off-task
+    _shipped.tasks, _shipped.trained_on = trained_for(yaml.safe_load((SHIPPED_DIR / _shipped.__name__ / "residual.yml").read_text()))

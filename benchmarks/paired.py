@@ -2,8 +2,9 @@
 
     python benchmarks/paired.py results/test/metrics.json
 
-For each residual policy (a controller named ``residual_<base>`` or ``residual_<base>_<variant>``,
-the base being the longest controller of the file that the name starts with) and each scenario, and over
+For each residual policy (a shipped policy, whose ``residual.yml`` names its base, or a controller
+named ``residual_<base>`` or ``residual_<base>_<variant>``, the base being the longest controller of
+the file that the name starts with) and each scenario, and over
 all of them: the mean episode cost of the base and of the residual, the reduction, and the
 paired difference (base - residual, same scenario and seed) with its 95% Student-t interval.
 Prints a Markdown table; asserts nothing.
@@ -19,6 +20,16 @@ import numpy as np
 from crobot_gym.evaluation import confidence_halfwidth
 
 
+def _shipped_base(name: str) -> str | None:
+    """The base a shipped policy's ``residual.yml`` records (None for any other name)."""
+    import yaml
+
+    from agents.policies import SHIPPED_DIR
+
+    cfg = SHIPPED_DIR / name / "residual.yml"
+    return yaml.safe_load(cfg.read_text())["base"] if cfg.is_file() else None
+
+
 def main(path: str) -> None:
     recs = json.load(open(path))
     cost = {(r["controller"], r["scenario"], r["seed"]): -r["return"] for r in recs}
@@ -28,8 +39,9 @@ def main(path: str) -> None:
     print("|---|---|---|---|---|---|")
     controllers = {c for c, _, _ in cost}
     for pol in policies:
+        base = _shipped_base(pol)
         rest = pol[len("residual_"):]
-        bases = [c for c in controllers if rest == c or rest.startswith(c + "_")]
+        bases = [base] if base in controllers else [c for c in controllers if rest == c or rest.startswith(c + "_")]
         if not bases:
             continue
         base = max(bases, key=len)

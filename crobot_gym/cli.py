@@ -29,6 +29,8 @@ from crobot_gym.evaluation import (
     list_policies,
     load_policy_path,
     missing_requirements,
+    off_task_message,
+    off_task_pairs,
     summarize,
 )  # fmt: skip
 from crobot_gym.evaluation.jobs import BACKEND_DESCRIPTIONS
@@ -83,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="task (repeatable): the arm, surface and references the scenarios run on; circle (the "
                    "paper's, ConstrainedArm-v0), offset_circle, wall; default: circle. --task wall -s test is "
                    "the same as -s wall:test. See --list.")
+    p.add_argument("--off-task", action="store_true",
+                   help="evaluate trained policies on tasks they were not trained for (refused without it: a "
+                   "policy's residual.yml records its task); their rows are labelled (off task) in every table")
     p.add_argument("--seeds", type=int, default=1, help="number of seeds per pair: seeds START..START+N-1")
     p.add_argument("--seed-start", type=int, default=0, help="first seed (START)")
     p.add_argument("--backend", "-b", action="append", choices=list(BACKENDS),
@@ -284,6 +289,10 @@ def main(argv: list[str] | None = None) -> int:
 
         for sc in scenarios:  # every scenario builds with these options, before any episode runs
             make_task(sc, **({} if args.duration is None else {"duration": args.duration}))
+        away = off_task_pairs(policies, scenarios)
+        named = bool(args.controller or args.policy)
+        if away and named and not args.off_task:
+            raise ValueError(off_task_message(away, policies))
     except (ValueError, OSError, DependencyNotInstalled) as exc:
         print(f"crobot-eval: {exc}", file=sys.stderr)
         return 2
@@ -302,8 +311,15 @@ def main(argv: list[str] | None = None) -> int:
         for old in [*(out / f for f in RESULT_FILES), *out.glob("*_fig[0-9]_*.png"), out / "summary.png"]:
             old.unlink(missing_ok=True)
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
+    off_task = True if args.off_task else "skip"  # named policies off their task were refused above
+    if away and not args.off_task:  # the default rows: each trained policy on its own tasks only
+        for name in dict.fromkeys(p for p, *_ in away):
+            trained = getattr(policies[name], "trained_on", None) or f"the {' and '.join(policies[name].tasks)} task"
+            print(f"crobot-eval: {name} runs on its own task only (trained on {trained}); "
+                  "--off-task runs it on the others too", file=sys.stderr)  # fmt: skip
+    skipped_pairs = 0 if args.off_task else len(away)
 
-    total = len(controllers) * len(scenarios) * args.seeds * len(backends)
+    total = (len(controllers) * len(scenarios) - skipped_pairs) * args.seeds * len(backends)
     bar = None
     if not args.no_progress:
         from tqdm import tqdm
@@ -323,7 +339,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = evaluate(policies, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
                           keep_rollouts=False if args.no_figures else "first_seed", on_record=on_record,
-                          engine=args.engine, workers=args.workers, ray_address=args.ray)  # fmt: skip
+                          engine=args.engine, workers=args.workers, ray_address=args.ray, off_task=off_task)  # fmt: skip
     except DependencyNotInstalled as exc:  # --ray without Ray, MuJoCo without mujoco
         print(f"crobot-eval: {exc}", file=sys.stderr)
         return 2
@@ -345,6 +361,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.seeds > 1:
         print("(mean ± 95% confidence interval over seeds)")
     for row in rows:
+        if row["off_task"]:
+            trained = getattr(policies[row["controller"]], "trained_on", None) or "another task"
+            print(f"note: {row['controller']} on {row['scenario']} ran off its task (trained on {trained})")
         if row["terminated"]:
             print(f"note: {row['controller']} on {row['scenario']} ({row['backend']}): "
                   f"{row['terminated']} of {row['n']} episodes terminated early")  # fmt: skip
@@ -354,7 +373,8 @@ def main(argv: list[str] | None = None) -> int:
 
         for b in backends:
             for scenario in names:
-                rollouts = {c: result.rollouts[(c, scenario, seeds[0], b)] for c in controllers}
+                rollouts = {c: result.rollouts[(c, scenario, seeds[0], b)] for c in controllers
+                            if (c, scenario, seeds[0], b) in result.rollouts}  # fmt: skip
                 prefix = safe_name(scenario if b == "analytic" else f"{scenario}_{b}")
                 written += paper_figures(rollouts, out, scenario=scenario, seed=seeds[0], backend=b, prefix=prefix)
         if len(names) > 1 or len(backends) > 1:

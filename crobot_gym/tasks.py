@@ -169,6 +169,43 @@ def split_name(name: str) -> tuple[str | None, str]:
     return None, name
 
 
+def task_of(scenario) -> str | None:
+    """The task a scenario (or scenario name) runs on: its name's prefix (``"wall:test_hard"`` ->
+    ``"wall"``), ``"circle"`` for a plain scenario on the paper's circle and arm, and ``None``
+    for a scenario with a surface or an arm of its own (a YAML file's, say): no task of the family."""
+    from crobot_gym.scenarios import Scenario
+
+    name = scenario.name if isinstance(scenario, Scenario) else scenario
+    task, _ = split_name(name)
+    if task is not None:
+        return task
+    if not isinstance(scenario, Scenario):
+        from crobot_gym.scenarios import get_scenario
+
+        scenario = get_scenario(scenario)
+    on_circle = scenario.surface == Circle.paper() and scenario.nominal_surface in (None, Circle.paper())
+    return CIRCLE if on_circle and scenario.plant == ArmParams.paper() and scenario.nominal == ArmParams.paper() else None
+
+
+def training_task(scenario) -> tuple[str | None, str]:
+    """``(task, scenario or family)`` a policy trained on ``scenario`` (a name, a family name or a
+    YAML file's path, as ``crobot-train --scenario`` takes) was made for: ``"wall:train"`` ->
+    ``("wall", "train")``, ``"train"`` -> ``("circle", "train")``; a file's own surface or arm
+    gives no task (``None``)."""
+    from crobot_gym.scenarios import list_families
+
+    task, rest = split_name(scenario)
+    if task is not None:
+        return task, rest
+    if rest in list_families():
+        return CIRCLE, rest
+    if isinstance(rest, str) and rest.endswith((".yaml", ".yml")):
+        from crobot_gym.scenario_io import load_scenario
+
+        return task_of(load_scenario(rest)), rest
+    return task_of(rest), rest
+
+
 def on_task(scenario, task):
     """``scenario`` (a :class:`~crobot_gym.scenarios.Scenario` or a name) on ``task`` (a name or
     an :class:`ArmTask`; ``None`` leaves it as it is)."""

@@ -236,7 +236,8 @@ def test_shipped_policy_loads_and_evaluates(name):
     cfg = yaml.safe_load((folder / "residual.yml").read_text())
     assert {"algo", "base", "scale", "command", "training_time"} <= set(cfg)
     assert (folder / "actor.safetensors").stat().st_size < 1_000_000 and not (folder / "model.zip").exists()
-    rec = evaluate([name], ["test_medium"], [0], env_kwargs={"duration": 0.5}).records[0]
+    task = "" if cfg["task"] == "circle" else f"{cfg['task']}:"
+    rec = evaluate([name], [f"{task}test_medium"], [0], env_kwargs={"duration": 0.5}).records[0]  # on its own task
     assert rec["steps"] == 250 and np.isfinite(rec["return"])
 
 
@@ -389,7 +390,14 @@ def test_a_fresh_run_into_a_used_folder_needs_force(tmp_path, capsys):
     assert (run / "best_model.zip").read_bytes() != b"stale"  # the old best model did not survive
 
 
-@pytest.mark.parametrize("extra, match", [("learning_rat: 0.001", "unknown PPO argument"), ("n_epochs: many", "n_epochs must be a number")])
+@pytest.mark.parametrize("extra, match", [
+    ("learning_rat: 0.001", "unknown PPO argument"), ("n_epochs: many", "n_epochs must be a number"),
+    ("learning_rate: 1e-3", "learning_rate is the string '1e-3': YAML reads a number like 1e-3 without a decimal point as "
+                            "text; write it as !!float 1e-3 or 0.001."),
+    ("learning_rate: exp_1e-3", "learning_rate takes a number or rl-zoo3's linear schedule 'lin_<positive number>' "
+                                "(e.g. lin_1e-3), got 'exp_1e-3'."),
+    ("clip_range: lin_-0.2", "clip_range takes a number or rl-zoo3's linear schedule"),
+])  # fmt: skip
 def test_bad_hyperparameter_files_exit_2(tmp_path, capsys, extra, match):
     from agents.train import main
 
@@ -419,12 +427,46 @@ def test_sigterm_saves_the_model_like_ctrl_c(tmp_path):
     assert (run / "interrupted.zip").is_file() and (run / "vecnormalize.pkl").is_file()
 
 
-@pytest.mark.parametrize("args", [["--timesteps", "0"], ["--n-envs", "0"], ["--scale", "500"], ["--eval-freq", "-1"]])
+@pytest.mark.parametrize("args", [["--timesteps", "0"], ["--n-envs", "0"], ["--scale", "500"], ["--eval-freq", "-1"],
+                                  ["--threads", "0"]])
 def test_bad_training_arguments_exit_2(tmp_path, capsys, args):
     from agents.train import main
 
     assert main([*args, "--out", str(tmp_path / "run")]) == 2
     assert "crobot-train:" in capsys.readouterr().err and not (tmp_path / "run").exists()
+
+
+def test_linear_schedules_are_rl_zoo3s_and_threads_are_recorded(tmp_path):
+    """``lin_<x>`` is parsed (never evaluated) into SB3's linear schedule from x to 0, as rl-zoo3
+    reads it; the run's torch threads are in config.yml and a resume may change them."""
+    from agents.train import main, parse_schedule
+
+    sched = parse_schedule("learning_rate", "lin_1e-3")
+    assert sched(1.0) == pytest.approx(1e-3) and sched(0.25) == pytest.approx(2.5e-4) and sched(0.0) == 0.0
+    assert parse_schedule("learning_rate", 3e-4) == 3e-4 and parse_schedule("n_epochs", "lin_3") == "lin_3"
+    from rl_zoo3.utils import linear_schedule
+
+    assert linear_schedule(1e-3)(0.25) == pytest.approx(sched(0.25))  # the same schedule as rl-zoo3's
+    conf = tmp_path / "ppo.yml"
+    hp = yaml.safe_load((ROOT / "agents" / "hyperparams" / "ppo.yml").read_text())
+    hp["ConstrainedArm-v0"].update(n_steps=32, batch_size=64, learning_rate="lin_3e-4",
+                                   env_kwargs={"scenario": "train", "duration": 0.2})  # short validations
+    conf.write_text(yaml.safe_dump(hp))
+    run = tmp_path / "run"
+    args = ["--conf-file", str(conf), "--timesteps", "128", "--n-envs", "2", "--out", str(run), "--no-progress",
+            "--threads", "2", "--eval-freq", "64"]  # fmt: skip
+    assert main(args) == 0
+    cfg = yaml.safe_load((run / "config.yml").read_text())
+    assert cfg["threads"] == 2 and cfg["algo_kwargs"]["learning_rate"] == "lin_3e-4"
+    header, *rows = (run / "evaluations.csv").read_text().splitlines()
+    assert header.endswith(",wall_s") and len(rows) >= 2
+    walls = [float(r.split(",")[-1]) for r in rows]
+    assert 0 < walls[0] <= walls[-1]
+    assert len(rows) == 2  # 64-step rollouts of 2 envs, a validation after each
+    assert main(["--resume", str(run), "--timesteps", "256", "--threads", "1", "--trust-pickle", "--no-progress"]) == 0
+    assert yaml.safe_load((run / "config.yml").read_text())["threads"] == 1
+    more = [float(r.split(",")[-1]) for r in (run / "evaluations.csv").read_text().splitlines()[1:]]
+    assert len(more) > len(walls) and more[len(walls)] >= walls[-1]  # the resumed run's clock goes on from its record
 
 
 def test_parse_seeds_takes_ranges_and_lists_and_refuses_the_rest():

@@ -155,8 +155,14 @@ def test_task_family_tables_reproduce(scenario):
     assert len(names) == 9
     if scenario.endswith("test_hard"):
         names = TASK_BASELINES
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(names, [scenario], range(10)).records)}
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(names, [scenario], range(10), off_task=True).records)}
     assert _check_mean_ci_tables(doc, rows, names) == 3 * len(names)
+    for marker, _ in MEAN_CI_MARKERS:  # a cell is labelled (off task) exactly where the policy ran off its task
+        _, table = _table_after(doc, marker)
+        for cells in table:
+            if cells[0] == scenario:
+                labelled = [n for n, c in zip(header[1:], cells[1:]) if n in names and c.endswith("(off task)")]
+                assert labelled == [n for n in names if rows[(scenario, n)]["off_task"]], (marker, labelled)
 
 
 @pytest.mark.slow

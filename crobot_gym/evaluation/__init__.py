@@ -28,6 +28,8 @@ from crobot_gym.evaluation.registry import (
     list_policies,
     load_policy_path,
     missing_requirements,
+    off_task_message,
+    off_task_pairs,
     register_policy,
 )  # fmt: skip
 from crobot_gym.evaluation.statistics import confidence_halfwidth, summarize
@@ -56,6 +58,7 @@ def evaluate(
     engine: str = "batched",
     workers: int = 1,
     ray_address: str | None = None,
+    off_task: bool | str = False,
 ) -> EvaluationResult:
     """Evaluate every policy on every scenario, seed and backend, one episode each.
 
@@ -80,12 +83,16 @@ def evaluate(
             local cluster.
         ray_address: a Ray cluster (``"local"`` starts one here; needs the ray extra); given
             alone it implies ``engine="ray"``.
+        off_task: what to do with a trained policy on a scenario of a task it was not trained
+            for (its factory's ``tasks``): ``False`` raises ``ValueError`` before anything runs,
+            ``True`` evaluates it (its records say ``off_task: true``), ``"skip"`` leaves such
+            pairs out (what ``crobot-eval`` does for its default rows).
 
     Returns:
         An :class:`EvaluationResult`; records are in the same order however they were run:
         backend, scenario, policy, seed. Each holds ``controller``, ``scenario``, ``seed``,
         ``backend``, every metric of :data:`crobot_gym.metrics.METRICS`,
-        ``compute_us_per_step``, ``steps``, ``terminated`` and ``termination``.
+        ``compute_us_per_step``, ``steps``, ``terminated``, ``termination`` and ``off_task``.
     """
     from crobot_gym.scenarios import expand_names
 
@@ -101,6 +108,7 @@ def evaluate(
     flat: list = []
     for s in scenarios:  # unknown names fail here, before anything runs
         flat += [n for n in expand_names([s]) if n not in flat] if isinstance(s, str) else [s]
+    away, skip = _off_task(factories, flat, off_task)
     backends = [backend] if isinstance(backend, str) else list(backend)
     for b in backends:
         if b not in BACKENDS:
@@ -112,12 +120,19 @@ def evaluate(
     jobs = []
     for b in backends:
         if engine == "serial":  # one job per episode: the finest grain for a process pool
-            jobs += [Job(((n, f),), (sc,), (s,), b, kw, (k,)) for sc in flat for n, f in pol for s, k in zip(seeds, keep)]
-        else:  # one batched rollout per group of scenarios that can share a batched env
-            jobs += [Job(pol, tuple(group), tuple(seeds), b, kw, keep) for group in _batchable_groups(flat, dict(kw))]
+            jobs += [Job(((n, f),), (sc,), (s,), b, kw, (k,)) for sc in flat for n, f in pol for s, k in zip(seeds, keep)
+                     if (n, _name(sc)) not in skip]  # fmt: skip
+        else:  # one batched rollout per group of scenarios that can share a batched env (and policies)
+            for group in _batchable_groups(flat, dict(kw)):
+                by_policies: dict = {}
+                for sc in group:
+                    by_policies.setdefault(tuple(x for x in pol if (x[0], _name(sc)) not in skip), []).append(sc)
+                jobs += [Job(ps, tuple(scs), tuple(seeds), b, kw, keep) for ps, scs in by_policies.items() if ps]
     outputs: list = [None] * len(jobs)
 
     def done(i, out):
+        for rec, _ in out:
+            rec["off_task"] = (rec["controller"], rec["scenario"]) in away
         outputs[i] = out
         if on_record is not None:
             for rec, _ in out:
@@ -140,6 +155,19 @@ def evaluate(
         if rollout is not None:
             result.rollouts[(rec["controller"], rec["scenario"], rec["seed"], rec["backend"])] = rollout
     return result
+
+
+def _off_task(factories: dict, scenarios: list, off_task) -> tuple[set, set]:
+    """``(pairs off their task, pairs to leave out)`` as ``(policy, scenario name)`` sets, or the
+    ``ValueError`` that ``off_task=False`` raises for the first such pair."""
+    if off_task not in (False, True, "skip"):
+        raise ValueError(f"off_task must be False, True or 'skip', got {off_task!r}.")
+    pairs = off_task_pairs(factories, scenarios)
+    if pairs and off_task is False:
+        named = {n: f if f is not None else get_policy_factory(n) for n, f in factories.items()}
+        raise ValueError(off_task_message(pairs, named, "off_task=True"))
+    away = {(p, sc) for p, sc, _, _ in pairs}
+    return away, (away if off_task == "skip" else set())
 
 
 def _name(scenario) -> str:
@@ -169,6 +197,6 @@ _TASK_KEYS = ("params", "nominal_params", "surface", "reference", "duration", "c
 __all__ = [
     "BACKENDS", "BATCHED_BACKENDS", "ENGINES", "ENTRY_POINT_GROUP", "EvaluationResult", "Job", "PolicyFactory",
     "confidence_halfwidth", "default_policies", "describe_policy", "evaluate", "format_table", "get_policy_factory",
-    "leaderboard", "list_policies", "load_policy_path", "make_env", "missing_requirements", "pivot_table", "register_policy", "run_batch",
+    "leaderboard", "list_policies", "load_policy_path", "make_env", "missing_requirements", "off_task_message", "off_task_pairs", "pivot_table", "register_policy", "run_batch",
     "run_job", "summarize",
 ]  # fmt: skip

@@ -13,8 +13,11 @@ line for ``crobot-eval --list``; the first line of its docstring otherwise). A t
 is left out of :func:`default_policies`, and :func:`missing_requirements` says what to install.
 A fourth, ``tasks``, names the tasks of :mod:`crobot_gym.tasks` a trained policy was made for
 (``("wall",)``): :func:`default_policies` of other tasks leave it out (it is still evaluated when
-named). Without it a policy belongs to every task (the scripted baselines) or, for the shipped
-residual policies trained before the task family, to the paper's circle.
+named). Without it a policy belongs to every task (the scripted baselines). Evaluating a
+policy with ``tasks`` on a scenario of another task is refused (:func:`off_task_pairs`) unless
+asked for (``evaluate(..., off_task=True)``, ``crobot-eval --off-task``): its records then say
+``off_task: true`` and every table labels the row. A fifth, ``trained_on``, says in words what
+it was trained on (``"the circle task's train family"``), for that message.
 """
 
 from __future__ import annotations
@@ -92,6 +95,35 @@ def default_policies(skipped: dict[str, str] | None = None, tasks=None) -> list[
             continue
         ranked.append((getattr(factory, "rank", float("inf")), name))
     return [name for _, name in sorted(ranked)]
+
+
+def off_task_pairs(factories: dict[str, PolicyFactory | None], scenarios) -> list[tuple[str, str, tuple, str | None]]:
+    """``(policy, scenario, tasks it was made for, the scenario's task)`` for every pair of a
+    policy with a ``tasks`` attribute (a factory, or ``None``: resolved by name) and a scenario
+    (name or :class:`~crobot_gym.scenarios.Scenario`) on a task it was not made for."""
+    from crobot_gym.tasks import task_of
+
+    out = []
+    for name, factory in factories.items():
+        made_for = getattr(factory if factory is not None else get_policy_factory(name), "tasks", None)
+        if made_for is None:
+            continue
+        for sc in scenarios:
+            task = task_of(sc)
+            if task not in made_for:
+                out.append((name, sc if isinstance(sc, str) else sc.name, tuple(made_for), task))
+    return out
+
+
+def off_task_message(pairs, factories: dict | None = None, flag: str = "--off-task") -> str:
+    """One line on the first off-task pair (and how many more there are), saying what to pass."""
+    name, scenario, made_for, task = pairs[0]
+    factory = (factories or {}).get(name)
+    trained = getattr(factory, "trained_on", None) or f"the {' and '.join(made_for)} task"
+    where = f"the {task} task" if task is not None else "no task of the family (a surface or arm of its own)"
+    more = f" (and {len(pairs) - 1} more such pairs)" if len(pairs) > 1 else ""
+    return (f"{name} was trained on {trained}, and {scenario} is on {where}{more}; pass {flag} to evaluate it "
+            "there anyway (its rows are then labelled off task).")
 
 
 def describe_policy(name: str) -> str:

@@ -21,7 +21,8 @@ def confidence_halfwidth(values: np.ndarray, level: float = 0.95) -> float:
 
 def summarize(records: list[dict], metrics: Sequence[str] | None = None) -> list[dict]:
     """Per (scenario, controller, backend): mean, sample standard deviation (``_std``) and
-    95% confidence half-width (``_ci95``, Student t) over seeds; ``cost = -return`` too."""
+    95% confidence half-width (``_ci95``, Student t) over seeds; ``cost = -return`` too;
+    ``off_task`` when the policy ran on a task it was not trained for."""
     metrics = list(metrics or [*METRICS, "compute_us_per_step"])
     groups: dict[tuple[str, str, str], list[dict]] = {}
     for r in records:
@@ -29,7 +30,8 @@ def summarize(records: list[dict], metrics: Sequence[str] | None = None) -> list
     rows = []
     for (scenario, controller, backend), recs in groups.items():
         row = {"scenario": scenario, "controller": controller, "backend": backend, "n": len(recs),
-               "terminated": sum(bool(r["terminated"]) for r in recs)}  # fmt: skip
+               "terminated": sum(bool(r["terminated"]) for r in recs),
+               "off_task": any(bool(r.get("off_task")) for r in recs)}  # fmt: skip
         for m in metrics:
             vals = np.array([r[m] for r in recs], dtype=float)
             row[m] = float(np.mean(vals))

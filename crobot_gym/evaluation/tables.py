@@ -7,13 +7,21 @@ from collections.abc import Sequence
 
 import numpy as np
 
+#: What a row of a policy run on a task it was not trained for carries in every table.
+OFF_TASK = "(off task)"
+
+
+def _label(row: dict) -> str:
+    """The controller's name, labelled when it ran off its task."""
+    return f"{row['controller']} {OFF_TASK}" if row.get("off_task") else row["controller"]
+
 
 def format_table(rows: list[dict], metrics: Sequence[str], spread: str = "ci95") -> str:
     """A Markdown table of ``mean ± spread`` per metric (``spread``: ``ci95`` or ``std``)."""
     head = ["scenario", "backend", "controller", "n"] + list(metrics)
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for row in rows:
-        cells = [row["scenario"], row["backend"], row["controller"], str(row["n"])]
+        cells = [row["scenario"], row["backend"], _label(row), str(row["n"])]
         for m in metrics:
             mean, std = row[m], _spread(row[m], row[f"{m}_{spread}"])
             cells.append(_fmt(mean) + ("" if row["n"] < 2 else f" ± {_fmt(std)}"))
@@ -46,7 +54,8 @@ def pivot_table(rows: list[dict], metric: str, backend: str | None = None) -> st
         for c in ctrls:
             r = by.get((sc, b, c))
             cells.append("" if r is None else _cell(r, metric)
-                         + ("" if not r["terminated"] else f" ({r['terminated']}/{r['n']} term.)"))
+                         + ("" if not r["terminated"] else f" ({r['terminated']}/{r['n']} term.)")
+                         + (f" {OFF_TASK}" if r.get("off_task") else ""))
         lines.append(f"| {sc + (f' ({b})' if multi else '')} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -80,7 +89,9 @@ def leaderboard(rows: list[dict]) -> str:
     (``-return``, mean ± 95% CI), then the mean rank of each controller over them."""
     one = all(r["n"] < 2 for r in rows)
     spread = "one seed each, so no interval" if one else "mean ± 95% CI over seeds"
-    out = ["# Leaderboard", "", f"Episode cost = -return (lower is better); {spread}.", "",
+    away = (f" {OFF_TASK}: a trained policy run on a task it was not trained for (crobot-eval --off-task)."
+            if any(r.get("off_task") for r in rows) else "")
+    out = ["# Leaderboard", "", f"Episode cost = -return (lower is better); {spread}.{away}", "",
            "## Episode cost", "", pivot_table(rows, "cost"), "", "## Tracking error RMS [deg]", "",
            pivot_table(rows, "tracking_rms_deg"), "", f"## Force error RMS [{force_units(rows)}]", "", pivot_table(rows, "force_rms"), ""]  # fmt: skip
     groups: dict[tuple[str, str], list[dict]] = {}
@@ -95,7 +106,7 @@ def leaderboard(rows: list[dict]) -> str:
         for i, r in enumerate(rs, 1):
             ranks.setdefault(r["controller"], []).append(i)
             cells = [_cell(r, c) for c in cols]
-            out.append(f"| {i} | {r['controller']} | {r['n']} | " + " | ".join(cells) + f" | {r['terminated']} |")
+            out.append(f"| {i} | {_label(r)} | {r['n']} | " + " | ".join(cells) + f" | {r['terminated']} |")
         out.append("")
     out += ["## Mean rank over all scenarios", "", "| controller | mean rank | wins | scenarios |", "|---|---|---|---|"]
     for name, rk in sorted(ranks.items(), key=lambda kv: np.mean(kv[1])):
