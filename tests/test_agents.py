@@ -262,6 +262,23 @@ def test_rl_zoo3_trains_with_the_project_hyperparameter_file(tmp_path):
     assert list(tmp_path.rglob("ConstrainedArm-v0.zip"))
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
+def test_rl_zoo3s_hyperparameter_search_runs_on_the_project_files(tmp_path, algo):
+    """rl-zoo3's Optuna search (``-optimize``, TPE sampler, median pruner), the search the tuning
+    of SAC and TD3 runs, on each project hyperparameter file: one short trial, which rl-zoo3 scores
+    on an evaluation episode and reports."""
+    pytest.importorskip("rl_zoo3")
+    small = ["n_envs:1"] if algo == "ppo" else ["learning_starts:100"]
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", "ConstrainedArm-v0", "--gym-packages", "crobot_gym",
+           "--conf-file", str(ROOT / "agents" / "hyperparams" / f"{algo}.yml"), "-optimize", "--n-trials", "1",
+           "--n-timesteps", "600", "--n-jobs", "1", "--sampler", "tpe", "--pruner", "median", "--eval-episodes", "1",
+           "--n-evaluations", "1", "-f", str(tmp_path), "--hyperparams", *small]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env={**os.environ, "CUDA_VISIBLE_DEVICES": ""}, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "Number of finished trials:  1" in res.stdout and list(tmp_path.rglob("report_ConstrainedArm-v0_1-trials-600-tpe-median_*"))
+
+
 def test_batched_and_dummy_training_paths_learn_the_same_policy(tmp_path):
     """Same configuration, seed and steps: ResidualVecEnv and DummyVecEnv feed PPO the same
     observations and rewards, so the trained actors agree (to float32 rounding of the features)."""
