@@ -46,26 +46,7 @@ class MetricsEvalCallback(BaseCallback):
         self.best_cost = self._recorded_best(self.save_dir / "evaluations.csv")
         self._last = 0
         self._t0 = None  # training wall clock, validations excluded (the evaluations.csv wall_s column)
-        self._wall_before = self._recorded_wall(self.save_dir / "evaluations.csv")
-
-    @staticmethod
-    def _recorded_wall(csv: Path) -> float:
-        """The training wall time a resumed run had recorded at its last validation (0 for a new
-        run, or a record without the ``wall_s`` column)."""
-        if not csv.is_file():
-            return 0.0
-        lines = csv.read_text().splitlines()
-        header = lines[0].split(",") if lines else []
-        if "wall_s" not in header:
-            return 0.0
-        i = header.index("wall_s")
-        walls = []
-        for line in lines[1:]:
-            try:
-                walls.append(float(line.split(",")[i]))
-            except (IndexError, ValueError):
-                continue
-        return max(walls, default=0.0)
+        self._wall_before = max(self._recorded(self.save_dir / "evaluations.csv", "wall_s"), default=0.0)
 
     def _on_training_start(self) -> None:
         self._t0 = time.perf_counter()
@@ -79,30 +60,45 @@ class MetricsEvalCallback(BaseCallback):
         return self._wall_before + time.perf_counter() - self._t0 - self._excluded
 
     @staticmethod
-    def _recorded_best(csv: Path) -> float:
-        """The lowest validation cost a resumed run has recorded (``inf`` for a new run), so a
-        resume never replaces ``best_model.zip`` by a worse model."""
-        if not csv.is_file():
-            return np.inf
-        costs = []
-        for line in csv.read_text().splitlines()[1:]:
+    def _recorded(csv: Path, column: str) -> list[float]:
+        """The values of ``column`` that a resumed run's ``evaluations.csv`` recorded (none for a
+        new run or a record without that column; unreadable rows are passed over)."""
+        lines = csv.read_text().splitlines() if csv.is_file() else []
+        header = lines[0].split(",") if lines else []
+        if column not in header:
+            return []
+        i, values = header.index(column), []
+        for line in lines[1:]:
             try:
-                costs.append(float(line.split(",")[1]))
+                values.append(float(line.split(",")[i]))
             except (IndexError, ValueError):
                 continue
-        return min(costs, default=np.inf)
+        return values
+
+    @classmethod
+    def _recorded_best(cls, csv: Path) -> float:
+        """The lowest validation cost a resumed run has recorded (``inf`` for a new run), so a
+        resume never replaces ``best_model.zip`` by a worse model."""
+        return min(cls._recorded(csv, "cost"), default=np.inf)
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last < self.eval_freq:
             return True
         self._last = self.num_timesteps
-        started = time.perf_counter()
         self.evaluate_now()
-        if self._t0 is not None:
-            self._excluded += time.perf_counter() - started
         return True
 
     def evaluate_now(self) -> dict:
+        """Validate now: log, record (with the training wall time at the validation's start) and
+        keep the best model; the validation's own time is left out of the training wall time."""
+        started, wall = time.perf_counter(), self.training_wall()
+        try:
+            return self._validate(wall)
+        finally:
+            if self._t0 is not None:
+                self._excluded += time.perf_counter() - started
+
+    def _validate(self, wall: float) -> dict:
         from crobot_gym.evaluation import evaluate
 
         actor = MlpActor.from_sb3(self.model)
@@ -123,7 +119,7 @@ class MetricsEvalCallback(BaseCallback):
             csv.write_text("timesteps," + ",".join(self.METRICS) + ",wall_s\n")
         with open(csv, "a") as f:
             f.write(f"{self.num_timesteps}," + ",".join(f"{means[m]:.6g}" for m in self.METRICS)
-                    + f",{self.training_wall():.2f}\n")
+                    + f",{wall:.2f}\n")
         best = means["cost"] < self.best_cost
         if best:
             self.best_cost = means["cost"]

@@ -94,9 +94,7 @@ def run_trial(params: dict, seed: int, out: Path, budget: float, every: float, r
             wall = self.training_wall()
             if wall < every * (len(history) + 1):
                 return True
-            started = time.perf_counter()
-            means = self.evaluate_now()
-            self._excluded += time.perf_counter() - started
+            means = self.evaluate_now()  # its own time is left out of training_wall()
             history.append((round(every * (len(history) + 1)), self.num_timesteps, means["cost"]))
             if report is not None and report(self.best_cost, history[-1][0]):
                 raise _Pruned

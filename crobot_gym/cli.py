@@ -34,6 +34,7 @@ from crobot_gym.evaluation import (
     summarize,
 )  # fmt: skip
 from crobot_gym.evaluation.jobs import BACKEND_DESCRIPTIONS
+from crobot_gym.evaluation.registry import trained_words
 from crobot_gym.metrics import METRICS
 from crobot_gym.scenarios import expand_names, get_scenario, list_families, list_scenarios
 
@@ -314,8 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     off_task = True if args.off_task else "skip"  # named policies off their task were refused above
     if away and not args.off_task:  # the default rows: each trained policy on its own tasks only
         for name in dict.fromkeys(p for p, *_ in away):
-            trained = getattr(policies[name], "trained_on", None) or f"the {' and '.join(policies[name].tasks)} task"
-            print(f"crobot-eval: {name} runs on its own task only (trained on {trained}); "
+            print(f"crobot-eval: {name} runs on its own task only (trained on {trained_words(policies[name])}); "
                   "--off-task runs it on the others too", file=sys.stderr)  # fmt: skip
     skipped_pairs = 0 if args.off_task else len(away)
 
@@ -362,8 +362,8 @@ def main(argv: list[str] | None = None) -> int:
         print("(mean ± 95% confidence interval over seeds)")
     for row in rows:
         if row["off_task"]:
-            trained = getattr(policies[row["controller"]], "trained_on", None) or "another task"
-            print(f"note: {row['controller']} on {row['scenario']} ran off its task (trained on {trained})")
+            print(f"note: {row['controller']} on {row['scenario']} ran off its task "
+                  f"(trained on {trained_words(policies[row['controller']])})")
         if row["terminated"]:
             print(f"note: {row['controller']} on {row['scenario']} ({row['backend']}): "
                   f"{row['terminated']} of {row['n']} episodes terminated early")  # fmt: skip

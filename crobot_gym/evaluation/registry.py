@@ -115,11 +115,17 @@ def off_task_pairs(factories: dict[str, PolicyFactory | None], scenarios) -> lis
     return out
 
 
+def trained_words(factory, made_for=None) -> str:
+    """What a trained policy was trained on, in words: its factory's ``trained_on``, else its
+    ``tasks`` (or ``made_for``) as ``"the circle task"``."""
+    tasks = made_for or getattr(factory, "tasks", None) or ("another",)
+    return getattr(factory, "trained_on", None) or f"the {' and '.join(tasks)} task"
+
+
 def off_task_message(pairs, factories: dict | None = None, flag: str = "--off-task") -> str:
     """One line on the first off-task pair (and how many more there are), saying what to pass."""
     name, scenario, made_for, task = pairs[0]
-    factory = (factories or {}).get(name)
-    trained = getattr(factory, "trained_on", None) or f"the {' and '.join(made_for)} task"
+    trained = trained_words((factories or {}).get(name), made_for)
     where = f"the {task} task" if task is not None else "no task of the family (a surface or arm of its own)"
     more = f" (and {len(pairs) - 1} more such pairs)" if len(pairs) > 1 else ""
     return (f"{name} was trained on {trained}, and {scenario} is on {where}{more}; pass {flag} to evaluate it "
