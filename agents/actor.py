@@ -62,6 +62,11 @@ class MlpActor:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic actions for ``(n_inputs,)`` or ``(N, n_inputs)`` observations."""
+        return np.clip(self.raw(obs), -1.0, 1.0)
+
+    def raw(self, obs: np.ndarray) -> np.ndarray:
+        """The network's output before the clip to ``[-1, 1]`` (``tanh``-squashed where
+        ``squash``): a plain PPO model's mean, which SB3 clips to its own action box."""
         x = np.asarray(obs, dtype=np.float64)
         act = _ACTIVATIONS[self.activation]
         last = len(self.weights) - 1
@@ -69,9 +74,7 @@ class MlpActor:
             x = x @ w.T + b
             if i < last:
                 x = act(x)
-        if self.squash:
-            x = np.tanh(x)
-        return np.clip(x, -1.0, 1.0)
+        return np.tanh(x) if self.squash else x
 
     def predict(self, obs, deterministic: bool = True):
         """SB3's ``predict`` signature: ``(action, None)``."""

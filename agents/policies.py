@@ -159,15 +159,83 @@ def trained_for(cfg: dict) -> tuple[tuple[str, ...] | None, str]:
     return ((task,) if task is not None else None), (f"the {task} task's {what}" if task else f"the {what}")
 
 
+def _has_residual_yml(p: Path) -> bool:
+    return (p / "residual.yml").is_file() if p.is_dir() else (p.parent / "residual.yml").is_file()
+
+
 def load_policy_factory(path: str, trust_pickle: bool = False):
     """Entry point of ``crobot_gym.policy_loaders``: a picklable factory for ``path``, with the
-    policy's row name as its ``name`` attribute (see :func:`policy_name`) and the task it was
-    trained for as ``tasks`` and ``trained_on`` (see :func:`trained_for`)."""
+    policy's row name as its ``name`` attribute (see :func:`policy_name`), the task it was
+    trained for as ``tasks`` and ``trained_on`` (see :func:`trained_for`), and where it came from
+    as ``provenance`` (file, kind, steps, what it was trained on).
+
+    ``path`` is a residual policy (a folder, actor or model zip with ``residual.yml``), or a model
+    trained elsewhere (:mod:`agents.sb3_models`): a folder that ``crobot-export`` wrote
+    (``policy.yml``), an rl-zoo3 log folder, or a plain SB3 model zip. Zips (and rl-zoo3's
+    ``vecnormalize.pkl``) are read only with ``trust_pickle``."""
+    p = Path(path)
+    if not _has_residual_yml(p):
+        return _load_other(p, trust_pickle)
     found, cfg_path = locate(path, trust_pickle)  # fail now, with the reason, rather than in a worker
     actor, cfg = _load(str(found), str(cfg_path))
-    factory = functools.partial(build_policy, str(Path(path).resolve()), trust_pickle=trust_pickle)
+    factory = functools.partial(build_policy, str(p.resolve()), trust_pickle=trust_pickle)
     factory.name = policy_name(found, actor.steps)
     factory.tasks, factory.trained_on = trained_for(cfg)
+    base = "none" if cfg["base"] in (None, "none") else cfg["base"]
+    kind = f"residual {str(cfg['algo']).upper()} on {base}" + _selection(found)
+    factory.provenance = {"file": str(found), "kind": kind, "steps": actor.steps, "trained_on": factory.trained_on}
+    return factory
+
+
+def _selection(found: Path) -> str:
+    """How a run folder's actor was chosen, from its ``evaluations.csv``: for the best actor,
+    its validation among the run's (so a resumed run says when its best was found); for the
+    final one, the validation at its step if there was one."""
+    csv = found.parent / "evaluations.csv"
+    if found.name not in ("best_actor.safetensors", "final_actor.safetensors") or not csv.is_file():
+        return ""
+    rows = []
+    for line in csv.read_text().splitlines()[1:]:
+        parts = line.split(",")
+        try:
+            rows.append((int(float(parts[0])), float(parts[1])))
+        except (IndexError, ValueError):
+            continue
+    if not rows:
+        return ""
+    last = max(step for step, _ in rows)
+    if found.name == "best_actor.safetensors":
+        step, cost = min(rows, key=lambda r: r[1])
+        final_cost = dict(rows)[last]
+        newer = f"; the newest, final_actor.safetensors at {last} steps, cost {final_cost:.4g}" if last > step else ""
+        return f", the best of {len(rows)} validations (cost {cost:.4g} at {step} steps{newer})"
+    return f", the final actor (validated at {last} steps, cost {dict(rows)[last]:.4g})"
+
+
+def _load_other(p: Path, trust_pickle: bool):
+    """A model trained outside crobot-train (see :func:`load_policy_factory`)."""
+    from agents import sb3_models as m
+
+    if p.is_dir() and (p / m.POLICY_YML).is_file():
+        loaded = m.load_exported(p)
+    elif m.zoo_folder(p) is not None or (p.suffix == ".zip" and p.is_file()):
+        what = m.zoo_folder(p)[0] if p.is_dir() else p
+        if not trust_pickle:
+            raise ValueError(f"{what} {PICKLE_WARNING} Or export its actor once: crobot-export {p} --trust-pickle --out DIR.")
+        loaded = m.load_zoo(p) if p.is_dir() else m.load_zip(p)
+    else:
+        raise ValueError(
+            f"No policy at {p}: give a folder made by crobot-train (residual.yml and an actor), one made by "
+            "crobot-export (policy.yml and actor.safetensors), an rl-zoo3 log folder (<env>.zip beside "
+            "<env>/config.yml), or an SB3 model .zip."
+        )
+    factory = functools.partial(loaded.build)
+    factory.name = policy_name(loaded.found, loaded.steps)
+    if loaded.scenario is None and loaded.task is None:
+        factory.tasks, factory.trained_on = None, "an unrecorded scenario"
+    else:
+        factory.tasks, factory.trained_on = trained_for({"scenario": loaded.scenario or "paper", "task": loaded.task})
+    factory.provenance = loaded.provenance(factory.trained_on)
     return factory
 
 

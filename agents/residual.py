@@ -379,6 +379,16 @@ class ResidualWrapper(gym.Wrapper):
         return self._features(obs), reward, terminated, truncated, info
 
 
+def _actor_shape(model) -> tuple[int | None, int | None]:
+    """``(inputs, outputs)`` of an actor read from a file (:class:`agents.actor.MlpActor`, bare or
+    behind an observation normalisation), or ``(None, None)`` for any other model."""
+    actor = getattr(model, "actor", model)
+    weights = getattr(actor, "weights", None)
+    if not weights:
+        return None, None
+    return weights[0].shape[1], weights[-1].shape[0]
+
+
 class ResidualPolicy:
     """A trained residual policy behind the project's Policy interface (for ``crobot-eval``):
     one arm, ``(9,) -> (2,)``, or a batch, ``(N, 9) -> (N, 2)`` (base, filter and network
@@ -396,6 +406,11 @@ class ResidualPolicy:
 
     def __init__(self, model, context: ControlContext, base: str | None, scale, feature_scales=None,
                  filter_time: float = 0.02, gate=None):  # fmt: skip
+        check_two_link(context.nominal.n)
+        inputs, outputs = _actor_shape(model)
+        if (inputs, outputs) not in ((None, None), (len(FEATURE_NAMES), 2)):
+            raise ValueError(f"The residual actor maps {inputs} inputs to {outputs} outputs; residual RL's are "
+                             f"{len(FEATURE_NAMES)} features to 2 torques (a file of another policy or task?).")  # fmt: skip
         self.model = model
         self.gate = as_gate(gate)
         self.base = make_base(base, context)

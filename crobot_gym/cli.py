@@ -111,6 +111,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="write into an --out folder that already holds results, replacing them")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--check", metavar="NAME",
+                   help="check that a controller keeps the Policy protocol (builds, shapes, reset, batch path, speed) on the "
+                   "first --scenario and --task, and exit: a registered name, FILE.py:NAME or MODULE:NAME "
+                   "(docs/your-controller.md)")
     p.add_argument("--list", action="store_true",
                    help="list the controllers and policies, scenarios, families, backends and engines, one line each, and exit")
     return p
@@ -227,6 +231,46 @@ def print_list(file=None) -> None:
     print("\nengines (--engine NAME): " + ", ".join(ENGINES) + " (see --help)", file=file)
 
 
+def provenance_line(name: str, factory) -> str:
+    """Where a policy read from a file came from, in one line: ``NAME: KIND, FILE, STEPS steps,
+    trained on WHAT`` (its factory's ``provenance``)."""
+    p = factory.provenance
+    steps = "" if p.get("steps") is None else f", {p['steps']} steps"
+    return f"{name}: {p['kind']}, {p['file']}{steps}, trained on {p['trained_on']}"
+
+
+def _check_builds(policies: dict, contexts: dict, skipped: set) -> None:
+    """Build every policy once for each arm it will drive (``contexts``: scenario name to its
+    control context; ``skipped``: the (policy, scenario) pairs that will not run), so that a
+    policy that cannot drive a scenario's arm is refused before any episode, with the reason."""
+    for name, factory in policies.items():
+        shapes = set()
+        for sc_name, ctx in contexts.items():
+            shape = (ctx.nominal.n, ctx.nominal.m)
+            if (name, sc_name) in skipped or shape in shapes:
+                continue
+            shapes.add(shape)
+            try:
+                factory(ctx)
+            except ValueError as exc:
+                raise ValueError(f"{name} cannot run on {sc_name}: {exc}") from None
+
+
+def _check(args) -> int:
+    """``--check NAME``: 0 when every check passes, 1 when one fails, 2 for a bad scenario."""
+    from crobot_gym.evaluation.check import check_policy, format_checks
+
+    try:
+        scenarios = _resolve_scenarios((args.scenario or ["paper"])[:1], (args.task or ["circle"])[:1])
+    except (ValueError, OSError) as exc:
+        print(f"crobot-eval: {exc}", file=sys.stderr)
+        return 2
+    sc = scenarios[0]
+    results = check_policy(args.check, sc)
+    print(format_checks(args.check, sc if isinstance(sc, str) else sc.name, results))
+    return 0 if all(r.ok for r in results) and results[-1].name == "speed" else 1
+
+
 def _raise_keyboard_interrupt(signum, frame):
     raise KeyboardInterrupt
 
@@ -254,6 +298,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.list:
         print_list()
         return 0
+    if args.check:
+        return _check(args)
     skipped: dict[str, str] = {}
     controllers = args.controller or ([] if args.policy else default_policies(skipped, args.task))
     by_reason: dict[str, list[str]] = {}
@@ -288,12 +334,15 @@ def main(argv: list[str] | None = None) -> int:
         scenarios = _resolve_scenarios(args.scenario or ["paper"], args.task)
         from crobot_gym.envs.task import make_task
 
-        for sc in scenarios:  # every scenario builds with these options, before any episode runs
-            make_task(sc, **({} if args.duration is None else {"duration": args.duration}))
+        contexts = {}  # every scenario builds with these options, before any episode runs
+        for sc in scenarios:
+            ctx = make_task(sc, **({} if args.duration is None else {"duration": args.duration})).control_context
+            contexts[sc if isinstance(sc, str) else sc.name] = ctx
         away = off_task_pairs(policies, scenarios)
         named = bool(args.controller or args.policy)
         if away and named and not args.off_task:
             raise ValueError(off_task_message(away, policies))
+        _check_builds(policies, contexts, set() if args.off_task else {(p, s) for p, s, *_ in away})
     except (ValueError, OSError, DependencyNotInstalled) as exc:
         print(f"crobot-eval: {exc}", file=sys.stderr)
         return 2
@@ -356,8 +405,12 @@ def main(argv: list[str] | None = None) -> int:
     elapsed = time.perf_counter() - t0
     _write(out, result.records)
     rows = summarize(result.records, [*METRICS, "compute_us_per_step"])
-    (out / "leaderboard.md").write_text(leaderboard(rows) + f"\nMeasured with: crobot-eval {' '.join(argv if argv is not None else sys.argv[1:])}\n")
+    sources = [provenance_line(name, policies[name]) for name in controllers if getattr(policies[name], "provenance", None)]
+    (out / "leaderboard.md").write_text(leaderboard(rows) + f"\nMeasured with: crobot-eval {' '.join(argv if argv is not None else sys.argv[1:])}\n"
+                                        + "".join(f"\n- {line}" for line in sources) + ("\n" if sources else ""))  # fmt: skip
     print(format_table(rows, TABLE_METRICS))
+    for line in sources:
+        print(f"policy {line}")
     if args.seeds > 1:
         print("(mean ± 95% confidence interval over seeds)")
     for row in rows:
