@@ -53,14 +53,69 @@ def list_policies() -> list[str]:
 
 
 def get_policy_factory(name: str) -> PolicyFactory:
-    """Resolve a policy name. Unknown names raise ``ValueError`` listing the known ones."""
+    """Resolve a policy name, or a factory in your own code: ``FILE.py:NAME`` (the file is run
+    as a module, as ``python FILE.py`` would) or ``MODULE:NAME`` (imported). Unknown names raise
+    ``ValueError`` listing the known ones."""
     if name in _RUNTIME:
         return _RUNTIME[name]
     eps = _entry_points()
+    if name not in eps and ":" in name:
+        return UserFactory(name)
     if name not in eps:
         known = ", ".join(list_policies()) or "(none: is the package installed with pip install -e .?)"
         raise ValueError(f"Unknown controller/policy {name!r}. Known: {known}.")
     return eps[name].load()
+
+
+def _load_attribute(spec: str) -> PolicyFactory:
+    """The factory ``NAME`` of ``FILE.py:NAME`` or ``MODULE:NAME``."""
+    import importlib
+
+    where, _, attr = spec.rpartition(":")
+    try:
+        if where.endswith(".py"):
+            path = os.path.abspath(where)
+            if not os.path.isfile(path):
+                raise ValueError(f"{spec}: there is no file {where}.")
+            module_name = f"crobot_user_{abs(hash(path))}"
+            mod_spec = importlib.util.spec_from_file_location(module_name, path)
+            module = importlib.util.module_from_spec(mod_spec)
+            import sys
+
+            sys.modules[module_name] = module  # picklable for worker processes of this interpreter's kind
+            mod_spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(where)
+    except ValueError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the user's file does not import
+        raise ValueError(f"{spec}: {where} does not import ({type(exc).__name__}: {exc}).") from None
+    factory = getattr(module, attr, None)
+    if not callable(factory):
+        found = [n for n, v in vars(module).items() if callable(v) and not n.startswith("_") and getattr(v, "__module__", None) == module.__name__]
+        raise ValueError(f"{spec}: {where} has no callable {attr!r} (a factory f(context) -> controller); it defines "
+                         f"{', '.join(found) or 'none'}.")  # fmt: skip
+    return factory
+
+
+class UserFactory:
+    """A factory in the user's code, ``FILE.py:NAME`` or ``MODULE:NAME``, that pickles as its
+    spec: a worker process (the serial engine's, Ray's) loads the file again. It carries the
+    factory's optional attributes (``rank``, ``description``, ``requires``, ``tasks``)."""
+
+    def __init__(self, spec: str):
+        self.spec = spec
+        self._factory = _load_attribute(spec)
+        for attr in ("rank", "description", "requires", "tasks", "trained_on"):
+            if hasattr(self._factory, attr):
+                setattr(self, attr, getattr(self._factory, attr))
+        self.__doc__ = self._factory.__doc__
+
+    def __call__(self, context: ControlContext) -> Policy:
+        return self._factory(context)
+
+    def __reduce__(self):
+        return (UserFactory, (self.spec,))
 
 
 def missing_requirements(factory: PolicyFactory) -> dict[str, str]:
