@@ -44,11 +44,12 @@ class MetricsEvalCallback(BaseCallback):
         self.env_kwargs = dict(env_kwargs or {})
         self.save_dir = Path(save_dir)
         self.best_cost = self._recorded_best(self.save_dir / "evaluations.csv")
-        self._last = 0
+        self._last = 0  # the step of the last validation (a resumed run: of the resume's start)
         self._t0 = None  # training wall clock, validations excluded (the evaluations.csv wall_s column)
         self._wall_before = max(self._recorded(self.save_dir / "evaluations.csv", "wall_s"), default=0.0)
 
     def _on_training_start(self) -> None:
+        self._last = self.model.num_timesteps  # a resumed run validates eval_freq steps after its start, not at once
         self._t0 = time.perf_counter()
         self._excluded = 0.0
 
@@ -87,6 +88,14 @@ class MetricsEvalCallback(BaseCallback):
         self._last = self.num_timesteps
         self.evaluate_now()
         return True
+
+    def _on_training_end(self) -> None:
+        """The run's end is validated too (unless its last validation was at that step): the
+        final actor has its cost in ``evaluations.csv``, and a run shorter than ``eval_freq``
+        writes no best actor that was never validated."""
+        if self._last != self.num_timesteps:
+            self._last = self.num_timesteps
+            self.evaluate_now()
 
     def evaluate_now(self) -> dict:
         """Validate now: log, record (with the training wall time at the validation's start) and
@@ -172,7 +181,8 @@ class ProgressCallback(BaseCallback):
         dt = max(time.perf_counter() - self._t0, 1e-9)
         rate = (n - self._start) / dt
         left = (self.target - n) / rate / 60 if rate > 0 else float("nan")
-        return f"step {n} / {self.target} ({100 * n / self.target:.1f}%), {rate:.0f} steps/s, {max(left, 0):.1f} min left"
+        shown = min(n, self.target)  # PPO ends on a whole rollout, past the target: train() says so
+        return f"step {shown} / {self.target} ({100 * shown / self.target:.1f}%), {rate:.0f} steps/s, {max(left, 0):.1f} min left"
 
     def _on_step(self) -> bool:
         now = time.perf_counter()

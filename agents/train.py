@@ -423,13 +423,23 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
     MlpActor.from_sb3(model).save(run / "final_actor.safetensors")
     if bool(cfg["normalize"]):
         env.save(str(run / "vecnormalize.pkl"))
-    if not (run / "best_model.zip").is_file():
-        model.save(run / "best_model.zip")
-        MlpActor.from_sb3(model).save(run / "best_actor.safetensors")
+    trained = model.num_timesteps - (cfg["timesteps"] - remaining)
     with open(run / "training_time.txt", "a") as f:
-        f.write(f"{remaining} steps in {elapsed:.1f} s wall ({model.num_timesteps} total)\n")
-    print(f"trained {remaining} steps in {elapsed:.0f} s; run folder {run}", file=sys.stderr)
+        f.write(f"{trained} steps in {elapsed:.1f} s wall ({model.num_timesteps} total)\n")
+    past = model.num_timesteps - cfg["timesteps"]
+    whole = (f" ({past} past the {cfg['timesteps']} asked: {cfg['algo'].upper()} ends on a whole rollout of "
+             f"{model.num_timesteps and _rollout(model)} steps)" if past > 0 else "")  # fmt: skip
+    print(f"trained {trained} steps in {elapsed:.0f} s{whole}; run folder {run}", file=sys.stderr)
     return model
+
+
+def _rollout(model) -> int:
+    """Steps per collection: PPO's ``n_steps x n_envs``, an off-policy ``train_freq x n_envs``."""
+    n_steps = getattr(model, "n_steps", None)
+    if n_steps is None:
+        freq = getattr(model, "train_freq", None)
+        n_steps = getattr(freq, "frequency", 1)
+    return int(n_steps) * model.n_envs
 
 
 def parse_seeds(spec: str) -> list[int]:

@@ -246,3 +246,46 @@ def test_training_logs_plain_lines_off_a_terminal_and_counts_from_the_resumed_st
     train(cfg, resume=True, progress=True, argv=[])
     err = capsys.readouterr().err
     assert "training from step 128 to 256" in err and "step 256 / 256" in err, err
+
+
+def test_the_progress_line_counts_to_what_was_asked_and_the_end_says_what_was_trained(tmp_path, capsys):
+    """PPO ends on a whole rollout (2 envs x 64 steps): asked 200, it trains 256. The line stops
+    at 200 / 200, the last line says 256 and why, and training_time.txt logs the 256."""
+    from test_agents import _small_cfg
+
+    from agents.train import train
+
+    cfg = {**_small_cfg(tmp_path, 200), "eval_freq": 10_000}  # no validation before the end
+    train(cfg, progress=True, argv=[])
+    err = capsys.readouterr().err
+    assert "step 200 / 200 (100.0%)" in err and "/ 200 (1" not in err.replace("(100.0%)", ""), err
+    assert "trained 256 steps in" in err and "(56 past the 200 asked: PPO ends on a whole rollout of 128 steps)" in err, err
+    run = tmp_path / "run"
+    assert (run / "training_time.txt").read_text().startswith("256 steps in")
+    # a run shorter than --eval-freq is validated once at its end: its best actor was validated
+    rows = (run / "evaluations.csv").read_text().splitlines()
+    assert len(rows) == 2 and rows[1].startswith("256,"), rows
+    assert re.search(r"validation at 256 steps: cost [\d.]+ \(new best\)", err), err
+
+
+def test_a_resumed_run_says_which_actor_crobot_eval_reads(tmp_path, capsys):
+    from test_agents import _small_cfg
+
+    from agents.policies import load_policy_factory
+    from agents.train import train
+
+    cfg = {**_small_cfg(tmp_path, 128), "eval_freq": 128}
+    train(cfg, progress=False, argv=[])
+    run = tmp_path / "run"
+    csv = run / "evaluations.csv"  # make the first validation unbeatable: the best stays before the resume
+    head, first = csv.read_text().splitlines()[:2]
+    csv.write_text(f"{head}\n{first.split(',')[0]},0{first[first.index(',', first.index(',') + 1):]}\n")
+    cfg["timesteps"] = 384
+    train(cfg, resume=True, progress=False, argv=[])
+    kind = load_policy_factory(str(run)).provenance["kind"]
+    rows = csv.read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["128", "256", "384"]  # eval_freq after the resume's start, and its end
+    last = float(rows[-1].split(",")[1])
+    assert f"the best of 3 validations (cost 0 at 128 steps; the newest, final_actor.safetensors at 384 steps, cost {last:.4g})" in kind, kind
+    final = load_policy_factory(str(run / "final_actor.safetensors")).provenance["kind"]
+    assert final.endswith(f"the final actor (validated at 384 steps, cost {last:.4g})"), final
