@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,12 @@ def main() -> None:
     p.add_argument("--baseline", action="append", default=[], help="base controller of each run, in order")
     p.add_argument("--out", default="learning_curves.png")
     args = p.parse_args()
+    for run in args.runs:
+        for need in ("evaluations.csv", "config.yml"):
+            if not (Path(run) / need).is_file():
+                print(f"learning_curves: {run} has no {need}: give run folders of crobot-train that validated at least once "
+                      "(a run validates every --eval-freq steps and at its end).", file=sys.stderr)  # fmt: skip
+                raise SystemExit(2)
     import matplotlib
 
     matplotlib.use("Agg")

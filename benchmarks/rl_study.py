@@ -255,6 +255,9 @@ def main(argv=None) -> int:
     p.add_argument("--train", action="store_true", help="train the methods' missing seeds first")
     p.add_argument("--out", default=str(ROOT / "docs"), help="where rl-study.md and figures/rl_*.png go (default: docs/)")
     p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples (default: 2000)")
+    p.add_argument("--force", action="store_true",
+                   help="write rl-study.md even when methods or seeds of the study are missing (it is refused then, so "
+                   "that a page made from every run is never replaced by one made from fewer)")
     args = p.parse_args(argv)
     cfg = load_config(Path(args.config))
     if args.train:
@@ -271,6 +274,22 @@ def main(argv=None) -> int:
     methods.update({m: seed_runs(cfg, spec["runs_of"]) for m, spec in deployed(cfg).items()})
     all_args = method_args(cfg)
     absent = [m for m, runs in methods.items() if not runs]
+    from agents.train import parse_seeds
+
+    wanted = len(parse_seeds(str(cfg["seeds"])))
+    short = [f"{m} ({len(r)} of {wanted} seeds)" for m, r in methods.items() if r and len(r) < wanted]
+    page = Path(args.out) / "rl-study.md"
+    if (absent or short) and not args.force:
+        if not methods or all(not r for r in methods.values()):
+            print(f"rl_study: no trained runs under {cfg['runs']}: train them with python benchmarks/rl_study.py --train "
+                  f"(hours of both cores). Nothing written.", file=sys.stderr)  # fmt: skip
+            return 2
+        if page.exists():
+            missing = ", ".join([*(f"{m} (none)" for m in absent), *short])
+            print(f"rl_study: {cfg['runs']} lacks runs of {missing}; writing now would replace {page} with a page of "
+                  "fewer. Train them (--train), or pass --force to write the partial page anyway. Nothing written.",
+                  file=sys.stderr)  # fmt: skip
+            return 2
     methods = {m: r for m, r in methods.items() if r}
     if absent:
         print(f"not trained yet (left out): {', '.join(absent)}; --train trains them", file=sys.stderr)

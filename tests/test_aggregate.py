@@ -98,6 +98,29 @@ def test_the_study_script_writes_its_tables_and_figures(tmp_path):
     assert "Not trained yet: ppo" in text and "## Training wall time" in text and "| scripted |" in text
     figs = sorted(p.name for p in (tmp_path / "out" / "figures").glob("rl_*.png"))
     assert figs == ["rl_improvement.png", "rl_intervals.png", "rl_learning_curves.png", "rl_profiles.png"]
+    # the page now exists: a run that lacks a method (ppo) may not replace it, unless forced
+    assert rl_study.main(["--config", str(conf), "--out", str(tmp_path / "out"), "--reps", "200"]) == 2
+    assert (tmp_path / "out" / "rl-study.md").read_text() == text
+    assert rl_study.main(["--config", str(conf), "--out", str(tmp_path / "out"), "--reps", "200", "--force"]) == 0
+
+
+def test_the_study_script_with_no_runs_writes_nothing(tmp_path, capsys):
+    import sys
+
+    import yaml
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1] / "benchmarks"))
+    import rl_study
+
+    study = {"seeds": "0-1", "episodes": 2, "tasks": ["test_nominal"], "runs": str(tmp_path / "runs"),
+             "baselines": ["adaptive_vsc"], "methods": {"ppo": "--algo ppo --base none"}}  # fmt: skip
+    (tmp_path / "study.yml").write_text(yaml.safe_dump(study))
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "rl-study.md").write_text("the published study\n")
+    assert rl_study.main(["--config", str(tmp_path / "study.yml"), "--out", str(tmp_path / "out")]) == 2
+    assert "no trained runs under" in capsys.readouterr().err
+    assert (tmp_path / "out" / "rl-study.md").read_text() == "the published study\n"
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["rl-study.md"]
 
 
 def test_a_methods_intervals_do_not_depend_on_the_other_methods_listed():
