@@ -259,7 +259,16 @@ def test_rl_zoo3_trains_with_the_project_hyperparameter_file(tmp_path):
     env = {**os.environ, "CUDA_VISIBLE_DEVICES": ""}
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert list(tmp_path.rglob("ConstrainedArm-v0.zip"))
+    (model,) = tmp_path.rglob("ConstrainedArm-v0.zip")
+    # crobot-eval scores the log folder as it is: a residual on adaptive_vsc, trained on the train family
+    from agents.policies import load_policy_factory
+    from crobot_gym.evaluation import evaluate
+
+    factory = load_policy_factory(str(model.parent), trust_pickle=True)
+    assert factory.provenance["kind"] == "rl-zoo3 residual PPO on adaptive_vsc" and factory.provenance["steps"] == 512
+    assert factory.tasks == ("circle",) and factory.trained_on == "the circle task's train family"
+    rec = evaluate({"zoo": factory}, ["test_medium"], [0], env_kwargs={"duration": 0.3}).records[0]
+    assert rec["steps"] > 0 and np.isfinite(rec["return"])
 
 
 @pytest.mark.slow
