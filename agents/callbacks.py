@@ -116,7 +116,7 @@ class MetricsEvalCallback(BaseCallback):
             return ResidualPolicy(actor, context, self.base, self.scale, self.feature_scales, self.filter_time, self.gate)
 
         recs = evaluate({"policy": factory}, self.scenarios, self.seeds, env_kwargs=self.env_kwargs).records
-        means = {"cost": float(np.mean([-r["return"] for r in recs]))}
+        means = {"cost": float(np.mean([r["cost"] for r in recs]))}
         for m in self.METRICS[1:]:
             means[m] = float(np.mean([r[m] for r in recs]))
         for k, v in means.items():

@@ -52,7 +52,7 @@ def main() -> None:
         cfg = yaml.safe_load((Path(run) / "config.yml").read_text())
         base = args.baseline[i] if i < len(args.baseline) else cfg["wrapper"]["base"]
         recs = evaluate([base], expand_names([cfg["env_kwargs"]["scenario"]]), VALIDATION_SEEDS).records
-        base_vals = {"cost": np.mean([-r["return"] for r in recs])}
+        base_vals = {"cost": np.mean([r["cost"] for r in recs])}
         for m in metrics[1:]:
             base_vals[m] = np.mean([r[m] for r in recs])
         color = styles[names[i]]["color"]

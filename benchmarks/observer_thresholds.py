@@ -84,7 +84,7 @@ def main(argv=None) -> int:
           f"in {time.perf_counter() - t0:.0f} s\n")  # fmt: skip
 
     def mean(key, sel, member):
-        return float(np.mean([(-r["return"] if key == "cost" else r[key]) for r in records if sel(r["controller"]) and r["scenario"] == member]))
+        return float(np.mean([r[key] for r in records if sel(r["controller"]) and r["scenario"] == member]))
 
     head = "| gate x | " + " | ".join(f"{m}: cost / force RMS" for m in members) + " |"
     print(head + "\n" + "|---" * (len(members) + 1) + "|")

@@ -32,7 +32,7 @@ def _shipped_base(name: str) -> str | None:
 
 def main(path: str) -> None:
     recs = json.load(open(path))
-    cost = {(r["controller"], r["scenario"], r["seed"]): -r["return"] for r in recs}
+    cost = {(r["controller"], r["scenario"], r["seed"]): r["cost"] for r in recs}
     policies = sorted({c for c, _, _ in cost if c.startswith("residual_")})
     scenarios = list(dict.fromkeys(s for _, s, _ in cost))
     print("| policy | episodes | base cost | residual cost | reduction | paired difference (base - residual) |")

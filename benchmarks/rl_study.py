@@ -125,7 +125,7 @@ def harm_table(records: list[dict], groups: dict, cfg: dict, tasks: list[str]) -
     that interval or below it, and the force error RMS of method and base."""
     from crobot_gym.evaluation import confidence_halfwidth
 
-    cost = {(r["controller"], r["scenario"], r["seed"]): -r["return"] for r in records}
+    cost = {(r["controller"], r["scenario"], r["seed"]): r["cost"] for r in records}
     force = {(r["controller"], r["scenario"], r["seed"]): r["force_rms"] for r in records}
     rows = ["| method | task | base | method cost | base cost | method - base [95% CI] | worse? | best scripted (cost ± CI) "
             "| vs best | force RMS, method / base |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip

@@ -38,8 +38,9 @@ from crobot_gym.evaluation.registry import trained_words
 from crobot_gym.metrics import METRICS
 from crobot_gym.scenarios import expand_names, get_scenario, list_families, list_scenarios
 
-TABLE_METRICS = ["tracking_rms_deg", "tracking_final_deg", "force_rms", "force_max", "normal_force_rms_N",
-                 "torque_rms", "chattering", "return", "compute_us_per_step"]  # fmt: skip
+#: The CLI table's columns: the few a reader needs first (the README's paper table has the same);
+#: every metric, with its interval, is in leaderboard.md, and every episode in metrics.csv.
+TABLE_METRICS = ["cost", "tracking_rms_deg", "force_rms", "force_max", "torque_rms", "chattering"]
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -53,6 +54,13 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         return f"{text} (default: {action.default})"
 
 
+def _task_names() -> list[str]:
+    """Every task's name, the paper's circle labelled."""
+    from crobot_gym.tasks import CIRCLE, get_task, list_tasks
+
+    return [f"{n} (the paper's, {get_task(n).env_id})" if n == CIRCLE else n for n in list_tasks()]
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="crobot-eval",
@@ -63,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=HelpFormatter,
         epilog="examples:\n"
         "  crobot-eval                                   every baseline and shipped policy, paper scenario\n"
-        "  crobot-eval --list                            what can be evaluated, with one line each\n"
+        "  crobot-eval --list                            what can be evaluated, each with its description\n"
         "  crobot-eval -s test --seeds 10                the held-out test family, 10 seeds per member\n"
         "  crobot-eval -t wall -t offset_circle          every baseline on the other tasks' paper scenario\n"
         "  crobot-eval -c adaptive_vsc -b analytic -b mujoco   one controller on two backends\n"
@@ -83,9 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scenario, family (all, train, test) or YAML scenario file (repeatable); "
                    "default: paper. See --list.")
     p.add_argument("--task", "-t", action="append", metavar="NAME",
-                   help="task (repeatable): the arm, surface and references the scenarios run on; circle (the "
-                   "paper's, ConstrainedArm-v0), offset_circle, wall; default: circle. --task wall -s test is "
-                   "the same as -s wall:test. See --list.")
+                   help="task (repeatable): the arm, surface and references the scenarios run on: "
+                   f"{', '.join(_task_names())}; default: circle. --task wall -s test is the same as -s wall:test. "
+                   "See --list.")
     p.add_argument("--off-task", action="store_true",
                    help="evaluate trained policies on tasks they were not trained for (refused without it: a "
                    "policy's residual.yml records its task); their rows are labelled (off task) in every table")
@@ -116,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "first --scenario and --task, and exit: a registered name, FILE.py:NAME or MODULE:NAME "
                    "(docs/your-controller.md)")
     p.add_argument("--list", action="store_true",
-                   help="list the controllers and policies, scenarios, families, backends and engines, one line each, and exit")
+                   help="list the controllers and policies, scenarios, families, tasks, backends and engines, each with its description, and exit")
     return p
 
 
@@ -190,14 +198,21 @@ def _check_out(out: Path, force: bool = False) -> str | None:
     return None
 
 
-def _short(text: str, width: int = 100) -> str:
-    """One line of at most ``width`` characters; a long perturbation listing keeps only the
-    perturbations' names (their arguments are in ``docs/scenarios.md``)."""
-    text = " ".join(str(text).replace("``", "").split())
-    if len(text) > width:
-        while re.search(r"\([^()]*\)", text):
-            text = re.sub(r"\([^()]*\)", "", text)
-    return text if len(text) <= width else text[: width - 3] + "..."
+LIST_WIDTH = 100  #: the width ``--list`` wraps to
+NAME_COLUMN = 29  #: where descriptions start
+
+
+def _entry(name: str, text: str, width: int = LIST_WIDTH) -> str:
+    """``  name  description`` wrapped to ``width`` columns under the description column, in
+    full (never cut); a name too long for its column gets a line of its own."""
+    import textwrap
+
+    text = " ".join(str(text).replace("``", "").split()) or "(no description)"
+    indent = " " * NAME_COLUMN
+    head = f"  {name}"
+    if len(head) < NAME_COLUMN - 1:
+        return textwrap.fill(text, width, initial_indent=head.ljust(NAME_COLUMN), subsequent_indent=indent)
+    return head + "\n" + textwrap.fill(text, width, initial_indent=indent, subsequent_indent=indent)
 
 
 def print_list(file=None) -> None:
@@ -212,22 +227,22 @@ def print_list(file=None) -> None:
             line, missing = f"does not load: {type(exc).__name__}: {exc}", {}
         if missing:
             line += f" [not installed: needs {', '.join(missing)}; {'; '.join(dict.fromkeys(missing.values()))}]"
-        print(f"  {name:26s} {_short(line) or '(no description)'}", file=file)
+        print(_entry(name, line), file=file)
     print("\nscenarios (--scenario NAME, or a YAML file; docs/scenarios.md):", file=file)
     for name in list_scenarios():
-        print(f"  {name:26s} {_short(get_scenario(name).description) or '(no description)'}", file=file)
+        print(_entry(name, get_scenario(name).description), file=file)
     print("\nfamilies (--scenario NAME runs every member):", file=file)
     for fam, members in list_families().items():
-        print(f"  {fam:26s} {_short(', '.join(members))}", file=file)
+        print(_entry(fam, ", ".join(members)), file=file)
     from crobot_gym.tasks import get_task, list_tasks
 
     print("\ntasks (--task NAME, or a scenario name NAME:SCENARIO; docs/tasks.md):", file=file)
     for name in list_tasks():
         t = get_task(name)
-        print(f"  {name:26s} {_short(f'{t.env_id}: {t.description}')}", file=file)
+        print(_entry(name, f"{t.env_id}: {t.description}"), file=file)
     print("\nbackends (--backend NAME):", file=file)
     for name in BACKENDS:
-        print(f"  {name:26s} {BACKEND_DESCRIPTIONS.get(name, '')}", file=file)
+        print(_entry(name, BACKEND_DESCRIPTIONS.get(name, "")), file=file)
     print("\nengines (--engine NAME): " + ", ".join(ENGINES) + " (see --help)", file=file)
 
 
@@ -408,7 +423,7 @@ def main(argv: list[str] | None = None) -> int:
     sources = [provenance_line(name, policies[name]) for name in controllers if getattr(policies[name], "provenance", None)]
     (out / "leaderboard.md").write_text(leaderboard(rows) + f"\nMeasured with: crobot-eval {' '.join(argv if argv is not None else sys.argv[1:])}\n"
                                         + "".join(f"\n- {line}" for line in sources) + ("\n" if sources else ""))  # fmt: skip
-    print(format_table(rows, TABLE_METRICS))
+    print(format_table(rows, TABLE_METRICS, backend=len(backends) > 1))
     for line in sources:
         print(f"policy {line}")
     if args.seeds > 1:
@@ -433,6 +448,7 @@ def main(argv: list[str] | None = None) -> int:
         if len(names) > 1 or len(backends) > 1:
             label = f"{', '.join(args.scenario or ['paper'])}, {', '.join(backends)} backend"
             written.append(summary_figure(rows, ["tracking_rms_deg", "force_rms", "cost"], out / "summary.png", title=label))
+    print(f"every metric with its interval: {out}/leaderboard.md; every episode: {out}/metrics.csv")
     files = [p.name for p in written]
     shown = files if len(files) <= 8 else [*files[:3], f"... {len(files) - 3} more"]
     print(f"\n{total} episodes in {elapsed:.1f} s; wrote to {out}/: " + ", ".join(shown))

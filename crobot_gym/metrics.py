@@ -18,7 +18,7 @@ in the unit of ``lambda`` on the surface (N/m on a circle, N on a wall: ``Surfac
 | `torque_max`              | max ``|u_i|``                                              | N m     |
 | `chattering`              | total variation of the torque per second, summed on joints | N m/s   |
 | `constraint_residual_max` | max ``|psi(q)|``                                           | m^2     |
-| `return`                  | sum of rewards                                             | -       |
+| `cost`                    | episode cost: minus the sum of rewards (lower is better)   | -       |
 
 The first ``FORCE_SETTLE_TIME`` seconds are left out of the force figures because the measured
 lambda starts at 0 (the paper's assumption) and the sampled force loop needs a few periods to
@@ -94,8 +94,10 @@ def constraint_residual_max(r: Rollout) -> float:
     return _max_abs(r.constraint_residual)
 
 
-def episode_return(r: Rollout) -> float:
-    return float(np.sum(r.reward))
+def episode_cost(r: Rollout) -> float:
+    """The episode cost, ``-sum(reward)`` (>= 0 with the default reward): one name and one sign for
+    it in every record, table, file and page (RL's return is its negative)."""
+    return float(-np.sum(r.reward))
 
 
 #: Every metric, by name, in table order.
@@ -111,7 +113,7 @@ METRICS: dict[str, Callable[[Rollout], float]] = {
     "torque_max": torque_max,
     "chattering": chattering,
     "constraint_residual_max": constraint_residual_max,
-    "return": episode_return,
+    "cost": episode_cost,
 }
 
 

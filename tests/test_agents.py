@@ -53,7 +53,7 @@ def test_zero_residual_reproduces_the_base_exactly(base):
 
     a = evaluate([base], ["medium"], [3], env_kwargs={"duration": 0.3}).records[0]
     b = evaluate({base: lambda c: ResidualPolicy(ZeroModel(), c, base, 20.0)}, ["medium"], [3], env_kwargs={"duration": 0.3}).records[0]
-    for k in ("return", "tracking_rms_deg", "force_rms", "torque_rms"):
+    for k in ("cost", "tracking_rms_deg", "force_rms", "torque_rms"):
         assert a[k] == b[k]
 
 
@@ -189,7 +189,7 @@ def test_trained_run_evaluates_with_crobot_eval(tmp_path, capsys):
                  "--no-figures", "--out", str(tmp_path / "eval")]) == 0  # fmt: skip
     # the row says which file and how many steps (the validation's best, or the final model's)
     out = capsys.readouterr().out
-    assert "| paper | analytic | run/best_actor@" in out, out
+    assert "| paper | run/best_actor@" in out, out
     assert main(["--policy", str(tmp_path / "nothing"), "--no-progress"]) == 2
 
 
@@ -238,7 +238,7 @@ def test_shipped_policy_loads_and_evaluates(name):
     assert (folder / "actor.safetensors").stat().st_size < 1_000_000 and not (folder / "model.zip").exists()
     task = "" if cfg["task"] == "circle" else f"{cfg['task']}:"
     rec = evaluate([name], [f"{task}test_medium"], [0], env_kwargs={"duration": 0.5}).records[0]  # on its own task
-    assert rec["steps"] == 250 and np.isfinite(rec["return"])
+    assert rec["steps"] == 250 and np.isfinite(rec["cost"])
 
 
 @pytest.mark.slow
@@ -268,7 +268,7 @@ def test_rl_zoo3_trains_with_the_project_hyperparameter_file(tmp_path):
     assert factory.provenance["kind"] == "rl-zoo3 residual PPO on adaptive_vsc" and factory.provenance["steps"] == 512
     assert factory.tasks == ("circle",) and factory.trained_on == "the circle task's train family"
     rec = evaluate({"zoo": factory}, ["test_medium"], [0], env_kwargs={"duration": 0.3}).records[0]
-    assert rec["steps"] > 0 and np.isfinite(rec["return"])
+    assert rec["steps"] > 0 and np.isfinite(rec["cost"])
 
 
 @pytest.mark.slow
@@ -657,7 +657,7 @@ def test_the_observer_gate_makes_the_policy_its_base_where_the_model_is_right(sc
     gated_recs = [r for r in both if r["controller"] == "gated"]
     base_recs = [r for r in both if r["controller"] == "base"]
     for g, b in zip(gated_recs, base_recs):
-        assert g["return"] == b["return"] and g["tracking_rms_deg"] == b["tracking_rms_deg"]
+        assert g["cost"] == b["cost"] and g["tracking_rms_deg"] == b["tracking_rms_deg"]
 
 
 def test_the_observer_gate_opens_on_a_perturbed_plant_and_keeps_the_bound():
@@ -734,7 +734,7 @@ def test_a_policy_runs_under_a_deployment_gate_and_the_shipped_one_records_both(
     recs = evaluate({"deployed": lambda c: build_policy(str(folder), c),
                      "trained": lambda c: build_policy(str(folder), c, deploy_gate=cfg["trained_gate"])},
                     ["test_medium"], [0], env_kwargs={"duration": 1.0}).records  # fmt: skip
-    assert recs[0]["return"] != recs[1]["return"]
+    assert recs[0]["cost"] != recs[1]["cost"]
 
 
 def test_the_observer_gate_is_the_documented_filter_on_a_known_innovation():

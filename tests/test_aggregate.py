@@ -17,7 +17,7 @@ from crobot_gym.evaluation.aggregate import (  # noqa: E402
 
 
 def _records(controller, scenario, seeds, costs):
-    return [{"controller": controller, "scenario": scenario, "seed": s, "backend": "analytic", "return": -c}
+    return [{"controller": controller, "scenario": scenario, "seed": s, "backend": "analytic", "cost": c}
             for s, c in zip(seeds, costs)]  # fmt: skip
 
 

@@ -152,7 +152,7 @@ def test_cli_end_to_end(tmp_path, capsys):
                 "fig6_torque_joint1", "fig7_torque_joint2"):  # fmt: skip
         assert (out / f"paper_{fig}.png").stat().st_size > 1000
     table = capsys.readouterr().out
-    assert "| paper | analytic | fixed_vsc | 2 |" in table
+    assert "| paper | fixed_vsc | 2 |" in table
 
 
 def test_cli_rejects_unknown_controller(capsys):

@@ -291,7 +291,7 @@ def test_every_metric_against_its_documented_formula_on_a_hand_made_rollout():
         "tracking_rms_deg": math.sqrt((98 * 1 + 4 + 16) / 100), "tracking_max_deg": 4.0, "tracking_final_deg": 4.0,
         "force_rms": 1.0, "force_max": 1.0, "force_max_all": 10.0, "normal_force_rms_N": 2.0,
         "torque_rms": 5.0, "torque_max": 4.0, "chattering": 99 * 6.0 / (t[-1] - t[0]),
-        "constraint_residual_max": 3e-6, "return": -1.0,
+        "constraint_residual_max": 3e-6, "cost": 1.0,
     }  # fmt: skip
     assert set(m) == set(expected)
     for k, v in expected.items():

@@ -38,3 +38,16 @@ def test_the_extraction_finds_what_the_pages_document():
     assert len(FAST) >= 10
     for kind, pattern, _ in RULES:  # no rule left behind by an edit of the docs
         assert any(re.search(pattern, t) for t in texts), f"rule {pattern!r} ({kind}) matches no documented command"
+
+
+def test_the_readme_picture_is_drawn_by_its_command(tmp_path):
+    """benchmarks/episode_picture.py, the README's figure, into a scratch file (the documented
+    command writes docs/figures/episode.png; doc_commands.py --run slow runs it there)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import episode_picture
+
+    assert episode_picture.main(["--out", str(tmp_path / "episode.png")]) == 0
+    assert (tmp_path / "episode.png").stat().st_size > 20_000

@@ -52,6 +52,35 @@ def test_sb3_check_env(env_id):
     _check_no_unexpected(caught)
 
 
+def test_the_checkers_give_exactly_the_documented_advice_and_rescale_action_answers_sb3s():
+    """docs/environment.md says which advice remains (a [-1, 1] action box, finite observation bounds):
+    each is given, nothing else is, and after RescaleAction SB3 has no advice on the actions."""
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from gymnasium.wrappers import RescaleAction
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    for env_id in ("ConstrainedArm-v0", "ConstrainedArm3Wall-v0"):
+        env = gym.make(env_id).unwrapped
+        # float32 torques (SB3 advises it; a float64 box draws its "cast errors" advice), float64 observations
+        assert env.action_space.dtype == np.float32 and env.observation_space.dtype == np.float64
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            gym_check(env)
+            sb3_check(env, warn=True)
+        said = " ".join(str(w.message) for w in caught)
+        _check_no_unexpected(caught)
+        assert "normalized space (range=[-1, 1]" in said and "symmetric and normalized Box action space" in said
+        assert "minimum value is -infinity" in said and "maximum value is infinity" in said
+        wrapped = RescaleAction(gym.make(env_id), np.float32(-1.0), np.float32(1.0))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            sb3_check(wrapped, warn=True)
+        assert not [w for w in caught if "action" in str(w.message).lower()], [str(w.message) for w in caught]
+        obs, _ = wrapped.reset(seed=0)
+        _, _, _, _, info = wrapped.step(np.ones(env.action_space.shape))
+        np.testing.assert_allclose(info["torque"], env.action_space.high)  # +1 is the full torque
+
+
 def _rollout(env, seed, n=300):
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)

@@ -160,7 +160,7 @@ def test_the_paper_numbers_are_unchanged_when_the_controllers_get_the_general_mo
     general = ControlContext(PlanarConstrainedModel(ctx.nominal.params, ctx.nominal.surface), ctx.control_period, ctx.torque_limit)
     a = compute_metrics(run_episode(env, CONTROLLERS[name](ctx), seed=0))
     b = compute_metrics(run_episode(env, CONTROLLERS[name](general), seed=0))
-    for key in ("tracking_rms_deg", "tracking_max_deg", "force_rms", "force_max", "torque_rms", "chattering", "return"):
+    for key in ("tracking_rms_deg", "tracking_max_deg", "force_rms", "force_max", "torque_rms", "chattering", "cost"):
         assert b[key] == pytest.approx(a[key], rel=1e-9, abs=1e-12), key
 
 

@@ -148,18 +148,44 @@ def test_train_help_is_plain_text_and_documents_every_option():
     assert "--verbose {0,1,2}" in text
 
 
-def test_list_gives_one_line_on_every_name(capsys):
-    from crobot_gym.evaluation import BACKENDS, list_policies
-    from crobot_gym.scenarios import list_families, list_scenarios
+def test_list_describes_every_name_in_full_within_100_columns(capsys):
+    """Every name with its whole description (never cut, no parenthesis dropped), wrapped under
+    the description column; a name too long for its column has a line of its own."""
+    from crobot_gym.cli import NAME_COLUMN
+    from crobot_gym.evaluation import BACKENDS, describe_policy, list_policies
+    from crobot_gym.scenarios import get_scenario, list_families, list_scenarios
+    from crobot_gym.tasks import get_task, list_tasks
 
     assert main(["--list"]) == 0
     out = capsys.readouterr().out
-    lines = {ln.split()[0]: ln for ln in out.splitlines() if ln.startswith("  ")}
-    for name in [*list_policies(), *list_scenarios(), *list_families(), *BACKENDS]:
-        assert name in lines, name
-        assert len(lines[name].split(None, 1)) == 2, f"{name} has no description"
-        assert len(lines[name]) <= 140 and "``" not in lines[name]
-    assert "random_reference" in lines and "engines" in out
+    assert max(len(ln) for ln in out.splitlines()) <= 100 and "..." not in out and "``" not in out
+    entries, name = {}, None
+    for ln in out.splitlines():
+        if ln.startswith(" " * NAME_COLUMN) and name:
+            entries[name] += " " + ln.strip()
+        elif ln.startswith("  ") and not ln.startswith("   "):
+            name, _, text = ln.strip().partition(" ")
+            entries[name] = text.strip()
+    entries = {k: v.strip() for k, v in entries.items()}
+    for name in [*list_policies(), *list_scenarios(), *list_families(), *BACKENDS, *list_tasks()]:
+        assert entries.get(name), f"{name} has no description"
+    assert entries["residual_regressor_adaptive_observer"] == describe_policy("residual_regressor_adaptive_observer").replace("``", "")
+    assert entries["residual_regressor_adaptive_observer"].endswith("deployment thresholds its residual.yml records.")
+    t = get_task("offset_circle")
+    assert entries["offset_circle"] == " ".join(f"{t.env_id}: {t.description}".replace("``", "").split())
+    assert "(0.6, 0.3) m" in entries["offset_circle"]
+    assert entries["hard"] == " ".join(get_scenario("hard").description.split())
+    assert "engines" in out
+
+
+def test_help_names_every_task_and_fits_100_columns(monkeypatch):
+    from crobot_gym.tasks import list_tasks
+
+    monkeypatch.setenv("COLUMNS", "100")
+    text = build_parser().format_help()
+    assert max(len(ln) for ln in text.splitlines()) <= 100
+    flat = " ".join(text.split())
+    assert all(name in flat for name in list_tasks()) and "wall3" in flat
 
 
 # --------------------------------------------------------------------------- the spec and info

@@ -53,7 +53,7 @@ def test_off_task_when_asked_is_marked_in_records_and_every_table():
     rows = summarize(recs)
     away = [r for r in rows if r["off_task"]]
     assert [(r["controller"], r["scenario"]) for r in away] == [("residual_wall_adaptive_vsc", "paper")]
-    table = format_table(rows, ["return"]).splitlines()
+    table = format_table(rows, ["cost"]).splitlines()
     assert sum(OFF_TASK in line for line in table) == 1
     assert [line for line in table if OFF_TASK in line][0].startswith(f"| paper | analytic | residual_wall_adaptive_vsc {OFF_TASK} |")
     pivot = pivot_table(rows, "cost").splitlines()
@@ -95,7 +95,7 @@ def test_no_shipped_policy_costs_more_than_its_base_where_its_model_is_right(nam
     cfg = yaml.safe_load((SHIPPED_DIR / name / "residual.yml").read_text())
     prefix = "" if cfg["task"] == "circle" else f"{cfg['task']}:"
     recs = evaluate([name, cfg["base"]], [f"{prefix}paper", f"{prefix}test_nominal"], [0, 1], env_kwargs={"duration": 1.0}).records
-    cost = {(r["controller"], r["scenario"], r["seed"]): -r["return"] for r in recs}
+    cost = {(r["controller"], r["scenario"], r["seed"]): r["cost"] for r in recs}
     for (c, sc, seed), value in cost.items():
         if c == name:
             base = cost[(cfg["base"], sc, seed)]

@@ -107,7 +107,7 @@ def test_reduced_model_follows_the_full_dae(name):
 
 @pytest.mark.parametrize("scenario", ["paper", "nominal"])
 def test_reward_from_the_observation_with_the_documented_formula(scenario):
-    """r = -dt (e_m^2 [deg^2] + e_lambda^2 [(N/m)^2] + 1e-4 |u|^2) (README, "Reward"), computed
+    """r = -dt (e_m^2 [deg^2] + e_lambda^2 [(N/m)^2] + 1e-4 |u|^2) (docs/environment.md, "Reward"), computed
     from the observation after the step (q1 - q1d, lambda - lambda_d: exact sensors here) and the
     action, not from the env's info. Tolerance 1e-9 relative: floating-point order only. The
     tracking term in rad^2 would be off by (180/pi)^2 = 3283 times."""

@@ -9,12 +9,12 @@ import crobot_gym  # noqa: F401
 from crobot_gym.evaluation import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
-COLUMNS = ("tracking_rms_deg", "force_rms", "force_max", "torque_rms", "chattering", "cost")
+COLUMNS = ("cost", "tracking_rms_deg", "force_rms", "force_max", "torque_rms", "chattering")
 
 
 def _readme_paper_table() -> dict[str, list[str]]:
     text = (ROOT / "README.md").read_text()
-    head = text.index("| controller | tracking_rms_deg | force_rms [N/m]")
+    head = text.index("| controller | cost | tracking_rms_deg | force_rms [N/m]")
     rows = {}
     for line in text[head:].splitlines()[2:]:
         if not line.startswith("|"):
@@ -31,6 +31,14 @@ def _half_unit(cell: str) -> float:
     return 0.5 * 10.0 ** (-decimals) * (10.0 ** int(exp) if exp else 1.0)
 
 
+def test_reproducing_the_paper_shows_the_readme_table():
+    """docs/reproducing-the-paper.md's measured table is the README's (pinned below), row for row."""
+    header, rows = _table_after(ROOT / "docs" / "reproducing-the-paper.md", "## Measured table")
+    assert header[:2] == ["controller", "cost"] and header[2:] == [
+        "tracking_rms_deg", "force_rms [N/m]", "force_max [N/m]", "torque_rms [N m]", "chattering [N m/s]"]  # fmt: skip
+    assert {r[0]: r[1:] for r in rows} == _readme_paper_table()
+
+
 def test_readme_paper_table_reproduces():
     """Every controller's row of the README's paper table, to its printed digits (the paper
     scenario is deterministic; tolerance: half a unit of the last digit, plus 1e-9 relative for
@@ -40,7 +48,7 @@ def test_readme_paper_table_reproduces():
     assert {"adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"} <= set(table)
     recs = {r["controller"]: r for r in evaluate(list(table), ["paper"], [0]).records}
     for name, cells in table.items():
-        rec = {**recs[name], "cost": -recs[name]["return"]}
+        rec = recs[name]
         for col, cell in zip(COLUMNS, cells):
             value = float(cell)
             assert rec[col] == pytest.approx(value, abs=_half_unit(cell) * 1.0001, rel=1e-9), (name, col, rec[col], cell)
@@ -111,10 +119,8 @@ def _check_mean_ci_tables(doc: Path, rows: dict, names, markers=MEAN_CI_MARKERS)
     return checked
 
 
-MUJOCO_COLUMNS = {"tracking_rms_deg": "tracking_rms_deg", "tracking_final_deg": "tracking_final_deg",
-                  "force_rms [N/m]": "force_rms", "force_max [N/m]": "force_max",
-                  "normal_force_rms_N": "normal_force_rms_N", "torque_rms [N m]": "torque_rms",
-                  "chattering [N m/s]": "chattering", "return": "return"}  # fmt: skip
+MUJOCO_COLUMNS = {"cost": "cost", "tracking_rms_deg": "tracking_rms_deg", "force_rms [N/m]": "force_rms",
+                  "force_max [N/m]": "force_max", "torque_rms [N m]": "torque_rms", "chattering [N m/s]": "chattering"}  # fmt: skip
 
 
 @pytest.mark.slow

@@ -94,7 +94,7 @@ def test_the_exported_actor_scores_as_the_zip_did_with_no_pickle(plain_ppo, tmp_
     for name, args in {"zip": [str(zip_path), "--trust-pickle"], "exported": [str(exported)]}.items():
         assert eval_main(["--policy", *args, "--duration", "0.3", "--no-figures", "--no-progress", "--out", str(tmp_path / name)]) == 0
         recs[name] = json.loads((tmp_path / name / "metrics.json").read_text())[0]
-    for key in ("tracking_rms_deg", "force_rms", "torque_rms", "return", "steps"):
+    for key in ("tracking_rms_deg", "force_rms", "torque_rms", "cost", "steps"):
         assert recs["zip"][key] == pytest.approx(recs["exported"][key], rel=1e-9, abs=1e-12), key
     assert recs["exported"]["controller"] == "exported/actor@2048"
 

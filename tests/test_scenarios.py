@@ -257,7 +257,7 @@ def test_yaml_scenario_in_the_cli(tmp_path, capsys):
     path.write_text("name: mine\nduration: 0.1\nperturbations:\n  - {type: payload, mass: 0.2}\n")
     assert scenario_from_dict({"name": "mine", "duration": 0.1}).duration == 0.1
     assert main(["-c", "fixed_vsc", "-s", str(path), "--no-progress", "--no-figures", "--out", str(tmp_path / "o")]) == 0
-    assert "| mine | analytic | fixed_vsc |" in capsys.readouterr().out
+    assert "| mine | fixed_vsc |" in capsys.readouterr().out
     assert main(["-s", str(tmp_path / "missing.yaml"), "--no-progress"]) == 2
 
 
@@ -294,7 +294,7 @@ def test_env_cache_tells_scenario_objects_apart():
     recs = []
     for sc in (a, b, a):
         recs += evaluate(["fixed_vsc"], [sc], [0]).records
-    assert recs[0]["return"] == recs[2]["return"] != recs[1]["return"]
+    assert recs[0]["cost"] == recs[2]["cost"] != recs[1]["cost"]
 
 
 @pytest.mark.slow
@@ -312,7 +312,7 @@ def test_a_re_registered_scenario_runs_its_new_plant(engine):
     from crobot_gym.scenarios import register_scenario
 
     register_scenario("tmp_heavy", lambda: Scenario(name="tmp_heavy", plant=PAPER, duration=0.2), overwrite=True)
-    light = evaluate(["fixed_vsc"], ["tmp_heavy"], [0], engine=engine).records[0]["return"]
+    light = evaluate(["fixed_vsc"], ["tmp_heavy"], [0], engine=engine).records[0]["cost"]
     register_scenario("tmp_heavy", lambda: Scenario(name="tmp_heavy", plant=PAPER.replace(m2=2.0), duration=0.2), overwrite=True)
-    heavy = evaluate(["fixed_vsc"], ["tmp_heavy"], [0], engine=engine).records[0]["return"]
+    heavy = evaluate(["fixed_vsc"], ["tmp_heavy"], [0], engine=engine).records[0]["cost"]
     assert light != heavy

@@ -41,14 +41,14 @@ def _rliable():
 
 def score_matrices(records: list[dict], methods: Mapping[str, Sequence[str]], tasks: Sequence[str] | None = None,
                    metric: str = "cost", backend: str = "analytic") -> dict[str, np.ndarray]:  # fmt: skip
-    """``{method: (runs, tasks) array}`` of ``metric`` (``cost`` is ``-return``) from evaluation
+    """``{method: (runs, tasks) array}`` of ``metric`` (``cost``: the episode cost) from evaluation
     records. Rows are ``(policy, seed)`` pairs in a fixed order; every policy of a method must
     have the same seeds on every task (a ``ValueError`` says which are missing)."""
     tasks = list(tasks) if tasks is not None else list(dict.fromkeys(r["scenario"] for r in records))
     by = {}
     for r in records:
         if r["backend"] == backend:
-            by[(r["controller"], r["scenario"], r["seed"])] = -r["return"] if metric == "cost" else r[metric]
+            by[(r["controller"], r["scenario"], r["seed"])] = r[metric]
     out = {}
     for method, policies in methods.items():
         seeds = sorted({s for (c, t, s) in by if c in policies and t == tasks[0]})

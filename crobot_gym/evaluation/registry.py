@@ -188,10 +188,11 @@ def off_task_message(pairs, factories: dict | None = None, flag: str = "--off-ta
 
 
 def describe_policy(name: str) -> str:
-    """One line on a policy: its factory's ``description`` or the first line of its docstring."""
+    """A line on a policy: its factory's ``description`` or the first paragraph of its docstring
+    (its first sentence may run over several lines of the source)."""
     factory = get_policy_factory(name)
-    text = getattr(factory, "description", None) or (factory.__doc__ or "").strip().split("\n")[0]
-    return text.strip()
+    text = getattr(factory, "description", None) or (factory.__doc__ or "").strip().split("\n\n")[0]
+    return " ".join(text.split())
 
 
 def load_policy_path(path: str, trust_pickle: bool = False) -> tuple[str, PolicyFactory]:

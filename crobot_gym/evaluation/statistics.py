@@ -21,7 +21,7 @@ def confidence_halfwidth(values: np.ndarray, level: float = 0.95) -> float:
 
 def summarize(records: list[dict], metrics: Sequence[str] | None = None) -> list[dict]:
     """Per (scenario, controller, backend): mean, sample standard deviation (``_std``) and
-    95% confidence half-width (``_ci95``, Student t) over seeds; ``cost = -return`` too;
+    95% confidence half-width (``_ci95``, Student t) over seeds;
     ``off_task`` when the policy ran on a task it was not trained for."""
     metrics = list(metrics or [*METRICS, "compute_us_per_step"])
     groups: dict[tuple[str, str, str], list[dict]] = {}
@@ -37,7 +37,5 @@ def summarize(records: list[dict], metrics: Sequence[str] | None = None) -> list
             row[m] = float(np.mean(vals))
             row[m + "_std"] = float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0
             row[m + "_ci95"] = confidence_halfwidth(vals)
-        if "return" in metrics:
-            row["cost"], row["cost_std"], row["cost_ci95"] = -row["return"], row["return_std"], row["return_ci95"]
         rows.append(row)
     return rows

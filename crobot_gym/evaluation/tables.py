@@ -16,12 +16,13 @@ def _label(row: dict) -> str:
     return f"{row['controller']} {OFF_TASK}" if row.get("off_task") else row["controller"]
 
 
-def format_table(rows: list[dict], metrics: Sequence[str], spread: str = "ci95") -> str:
-    """A Markdown table of ``mean ± spread`` per metric (``spread``: ``ci95`` or ``std``)."""
-    head = ["scenario", "backend", "controller", "n"] + list(metrics)
+def format_table(rows: list[dict], metrics: Sequence[str], spread: str = "ci95", backend: bool = True) -> str:
+    """A Markdown table of ``mean ± spread`` per metric (``spread``: ``ci95`` or ``std``); the
+    ``backend`` column only if asked (a run of one backend needs none)."""
+    head = ["scenario", *(["backend"] if backend else []), "controller", "n"] + list(metrics)
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for row in rows:
-        cells = [row["scenario"], row["backend"], _label(row), str(row["n"])]
+        cells = [row["scenario"], *([row["backend"]] if backend else []), _label(row), str(row["n"])]
         for m in metrics:
             mean, std = row[m], _spread(row[m], row[f"{m}_{spread}"])
             cells.append(_fmt(mean) + ("" if row["n"] < 2 else f" ± {_fmt(std)}"))
@@ -86,12 +87,12 @@ def force_units(rows: list[dict]) -> str:
 
 def leaderboard(rows: list[dict]) -> str:
     """A Markdown leaderboard: per scenario and backend, controllers ranked by episode cost
-    (``-return``, mean ± 95% CI), then the mean rank of each controller over them."""
+    (mean ± 95% CI), then the mean rank of each controller over them, and every metric."""
     one = all(r["n"] < 2 for r in rows)
     spread = "one seed each, so no interval" if one else "mean ± 95% CI over seeds"
     away = (f" {OFF_TASK}: a trained policy run on a task it was not trained for (crobot-eval --off-task)."
             if any(r.get("off_task") for r in rows) else "")
-    out = ["# Leaderboard", "", f"Episode cost = -return (lower is better); {spread}.{away}", "",
+    out = ["# Leaderboard", "", f"Episode cost: minus the episode's sum of rewards (lower is better); {spread}.{away}", "",
            "## Episode cost", "", pivot_table(rows, "cost"), "", "## Tracking error RMS [deg]", "",
            pivot_table(rows, "tracking_rms_deg"), "", f"## Force error RMS [{force_units(rows)}]", "", pivot_table(rows, "force_rms"), ""]  # fmt: skip
     groups: dict[tuple[str, str], list[dict]] = {}
@@ -111,4 +112,12 @@ def leaderboard(rows: list[dict]) -> str:
     out += ["## Mean rank over all scenarios", "", "| controller | mean rank | wins | scenarios |", "|---|---|---|---|"]
     for name, rk in sorted(ranks.items(), key=lambda kv: np.mean(kv[1])):
         out.append(f"| {name} | {np.mean(rk):.2f} | {sum(1 for x in rk if x == 1)} | {len(rk)} |")
+    from crobot_gym.metrics import METRICS
+
+    every = [m for m in ("cost", *METRICS, "compute_us_per_step") if rows and m in rows[0]]
+    every = list(dict.fromkeys(every))
+    out += ["", "## Every metric", "", "`compute_us_per_step` is wall time per policy call on the machine that ran this, "
+            "under its load: compare it between rows of one run, not across machines.", "",
+            format_table(rows, every, backend=len({r['backend'] for r in rows}) > 1)]  # fmt: skip
     return "\n".join(out) + "\n"
+
