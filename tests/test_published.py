@@ -172,18 +172,23 @@ def test_task_family_tables_reproduce(scenario):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("names", [TASK_BASELINES[:3], TASK_BASELINES[3:]], ids=["vsc_ct", "regressor_pd"])
-def test_three_link_task_table_reproduces(names):
-    """docs/tasks.md's three-link tables: every baseline's cells on wall3:paper (cost, tracking,
-    force; 10 seeds, deterministic, so the CI is 0), re-measured to the printed digits (in two
-    groups, so no test takes 15 s). A broken per-joint perturbation, reference or model term
-    of the n-joint env moves these."""
+def test_three_link_task_tables_reproduce_cell_for_cell():
+    """docs/tasks.md's three-link tables, every cell (cost, tracking, force; 5 baselines x the paper
+    scenario and the 4 test members; mean and 95% CI over 10 seeds), against the evaluation of
+    its documented command (crobot-eval -t wall3 -s paper -s test --seeds 10), run whole as the
+    command runs it. To the printed digits, as every published table; the unstable episodes
+    (costs of 1e4 to 2e5) are deterministic too (the same on either engine), so they are pinned
+    as well. A broken per-joint perturbation, reference or model term of the n-joint env moves
+    these."""
     from crobot_gym.evaluation import summarize
+    from crobot_gym.scenarios import expand_names
 
     doc = ROOT / "docs" / "tasks.md"
+    assert "crobot-eval -t wall3 -s paper -s test --seeds 10 --no-figures" in doc.read_text()
     markers = (("#### Three links: episode cost", "cost"), ("#### Three links: tracking error RMS", "tracking_rms_deg"),
                ("#### Three links: force error RMS", "force_rms"))  # fmt: skip
     header, _ = _table_after(doc, markers[0][0])
     assert sorted(header[1:]) == sorted(TASK_BASELINES)
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(names, ["wall3:paper"], range(10)).records)}
-    assert _check_mean_ci_tables(doc, rows, names, markers) == 3 * len(names)
+    scenarios = expand_names(["wall3:paper", "wall3:test"])
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(TASK_BASELINES, scenarios, range(10)).records)}
+    assert _check_mean_ci_tables(doc, rows, TASK_BASELINES, markers) == 3 * len(TASK_BASELINES) * len(scenarios) == 75
