@@ -301,10 +301,34 @@ class ResidualFilter:
 
 
 def _check_scale(scale) -> np.ndarray:
-    s = np.broadcast_to(np.asarray(scale, dtype=np.float64), (2,)).copy()
+    message = f"residual scale must be a number or two numbers in (0, {MAX_SCALE}] N m per joint, got {repr(scale)[:40]}."
+    values = scale if isinstance(scale, (list, tuple, np.ndarray)) else [scale]
+    if not all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)) for v in np.ravel(values)):
+        raise ValueError(message)
+    try:
+        s = np.broadcast_to(np.asarray(scale, dtype=np.float64), (2,)).copy()
+    except ValueError:
+        raise ValueError(message) from None
     if not (np.all(np.isfinite(s)) and np.all(s > 0) and np.all(s <= MAX_SCALE)):
-        raise ValueError(f"residual scale must be in (0, {MAX_SCALE}] N m per joint, got {scale!r}.")
+        raise ValueError(message)
     return s
+
+
+def as_feature_scales(fs) -> FeatureScales:
+    """``None`` (the defaults), a :class:`FeatureScales`, or a mapping of its fields."""
+    if fs is None:
+        return FeatureScales()
+    if isinstance(fs, FeatureScales):
+        return fs
+    if not isinstance(fs, dict):
+        raise ValueError(f"feature_scales must be a mapping of {', '.join(FeatureScales.__dataclass_fields__)} or null, got {repr(fs)[:40]}.")
+    unknown = sorted(set(fs) - set(FeatureScales.__dataclass_fields__))
+    if unknown:
+        raise ValueError(f"feature_scales: unknown key(s) {', '.join(map(str, unknown))}; known: {', '.join(FeatureScales.__dataclass_fields__)}.")
+    bad = [k for k, v in fs.items() if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v > 0)]
+    if bad:
+        raise ValueError(f"feature_scales.{bad[0]} must be a positive finite number, got {repr(fs[bad[0]])[:40]}.")
+    return FeatureScales(**fs)
 
 
 class _ZeroBase:
@@ -346,8 +370,7 @@ class ResidualWrapper(gym.Wrapper):
         self.gate = as_gate(gate)
         self.base_name = base
         self.scale = _check_scale(scale)
-        fs = feature_scales or FeatureScales()
-        self.feature_scales = fs if isinstance(fs, FeatureScales) else FeatureScales(**fs)
+        self.feature_scales = as_feature_scales(feature_scales)
         self.base = make_base(base, env.unwrapped.control_context)
         self.filter_time = float(filter_time)
         self.filter = ResidualFilter(self.scale, self.filter_time, env.unwrapped.control_context.control_period)
@@ -415,8 +438,7 @@ class ResidualPolicy:
         self.gate = as_gate(gate)
         self.base = make_base(base, context)
         self.scale = _check_scale(scale)
-        fs = feature_scales or FeatureScales()
-        self.feature_scales = fs if isinstance(fs, FeatureScales) else FeatureScales(**fs)
+        self.feature_scales = as_feature_scales(feature_scales)
         self.filter = ResidualFilter(self.scale, float(filter_time), context.control_period)
         self._gate = gate_runtime(self.gate, context)
         self.signals: dict = {}

@@ -21,9 +21,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from agents.residual import (
     FEATURE_CLIP,
     FEATURE_NAMES,
-    FeatureScales,
     ResidualFilter,
     _check_scale,
+    as_feature_scales,
     as_gate,
     check_two_link,
     gate_runtime,
@@ -131,8 +131,7 @@ class ResidualVecEnv(_BatchedVecEnv):
         super().__init__(num_envs, seed, env_kwargs, obs_space, act_space)
         self.base_name = base
         self.scale = _check_scale(scale)
-        fs = feature_scales or FeatureScales()
-        self.feature_scales = fs if isinstance(fs, FeatureScales) else FeatureScales(**fs)
+        self.feature_scales = as_feature_scales(feature_scales)
         ctx = self.venv.control_context
         self.base = make_base(base, ctx)
         self.filter = ResidualFilter(self.scale, float(filter_time), ctx.control_period)

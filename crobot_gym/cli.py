@@ -267,8 +267,9 @@ def _check_builds(policies: dict, contexts: dict, skipped: set) -> None:
             shapes.add(shape)
             try:
                 factory(ctx)
-            except ValueError as exc:
-                raise ValueError(f"{name} cannot run on {sc_name}: {exc}") from None
+            except Exception as exc:  # noqa: BLE001 - a policy's own code (a user's file) may raise anything
+                what = str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
+                raise ValueError(f"{name} cannot run on {sc_name}: {what}") from None
 
 
 def _check(args) -> int:

@@ -19,12 +19,63 @@ from dataclasses import dataclass, field
 import numpy as np
 
 RefSample = tuple[float, float, float, float]
+#: Draws a random trajectory makes for one waypoint before it gives up with a message.
+MAX_DRAWS = 100_000
 
 
 def _finite(owner: str, **values) -> None:
     for name, v in values.items():
         if not np.all(np.isfinite(np.asarray(v, dtype=float))):
             raise ValueError(f"{owner}.{name} must be finite, got {v!r}.")
+
+
+def _is_real(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+#: A spec field's annotation -> what it must hold: a finite real number, or a sequence of them.
+_NUMBER_TYPES = {"float": "number", "int": "number", "float | None": "number or None",
+                 "tuple[float, float]": "pair", "tuple[float, ...]": "numbers"}  # fmt: skip
+
+
+def check_fields(spec) -> None:
+    """Every number field of a reference spec (by its annotation) is a finite real number (not a
+    bool, a string or NaN), every pair a pair of them: a spec read from a YAML file whose
+    ``frequency: x`` or ``start: 5.6e16`` (PyYAML reads that as a string) would fail only once
+    episodes run is refused where it is built, with the field's name."""
+    from dataclasses import fields
+
+    owner = type(spec).__name__
+    for f in fields(spec):
+        kind = _NUMBER_TYPES.get(str(f.type))
+        if kind is None:
+            continue
+        value = getattr(spec, f.name)
+        if kind == "number or None" and value is None:
+            continue
+        if kind in ("number", "number or None"):
+            ok = _is_real(value) and math.isfinite(value)
+        else:
+            ok = isinstance(value, (tuple, list)) and all(_is_real(v) and math.isfinite(v) for v in value)
+            ok = ok and (kind != "pair" or len(value) == 2)
+            if ok:
+                object.__setattr__(spec, f.name, tuple(value))
+        if not ok:
+            what = {"number": "a finite number", "number or None": "a finite number or null",
+                    "pair": "a pair of finite numbers [low, high]", "numbers": "a list of finite numbers"}[kind]  # fmt: skip
+            hint = ""
+            if isinstance(value, str):
+                try:
+                    float(value)
+                    hint = " (YAML reads a number like 5.6e16, with no dot, as text: write 5.6e+16)"
+                except ValueError:
+                    pass
+            raise ValueError(f"{owner}.{f.name} must be {what}, got {_short(value)}{hint}.")
 
 
 # =============================================================== joint trajectories
@@ -49,6 +100,7 @@ class PaperTrajectory:
     switch_time: float | None = None
 
     def __post_init__(self) -> None:
+        check_fields(self)
         _finite("PaperTrajectory", start=self.start, amplitude=self.amplitude, omega=self.omega)
         if self.omega <= 0:
             raise ValueError(f"PaperTrajectory.omega must be > 0 [rad/s], got {self.omega}.")
@@ -161,22 +213,30 @@ class RandomTrajectory:
     min_duration: float = 0.5
 
     def __post_init__(self) -> None:
+        check_fields(self)
         lo, hi = self.q1_range
         if not lo < hi:
             raise ValueError(f"RandomTrajectory.q1_range must be (low, high) with low < high, got {self.q1_range}.")
         if self.max_velocity <= 0 or self.max_acceleration <= 0:
             raise ValueError("RandomTrajectory.max_velocity and max_acceleration must be > 0.")
-        if not 0 <= self.min_move < hi - lo:
-            raise ValueError("RandomTrajectory.min_move must be >= 0 and smaller than the range.")
+        if not 0 <= self.min_move < 0.5 * (hi - lo):
+            raise ValueError(f"RandomTrajectory.min_move must be >= 0 and less than half of q1_range's width "
+                             f"({0.5 * (hi - lo):.4g} rad), so that every waypoint has a next one; got {_short(self.min_move)}.")  # fmt: skip
+        hold_lo, hold_hi = self.hold_range
+        if not 0 <= hold_lo <= hold_hi:
+            raise ValueError(f"RandomTrajectory.hold_range must be (low, high) with 0 <= low <= high, got {self.hold_range}.")
 
     def sample(self, rng: np.random.Generator, duration: float) -> WaypointTrajectory:
         lo, hi = self.q1_range
         times, positions = [0.0], [float(rng.uniform(lo, hi))]
         while times[-1] < duration:
-            while True:
+            for _ in range(MAX_DRAWS):
                 nxt = float(rng.uniform(lo, hi))
                 if abs(nxt - positions[-1]) >= self.min_move:
                     break
+            else:
+                raise ValueError(f"RandomTrajectory: no waypoint {self.min_move:.4g} rad from {positions[-1]:.4g} in "
+                                 f"{MAX_DRAWS} draws of q1_range {self.q1_range}; make min_move smaller.")  # fmt: skip
             d = abs(nxt - positions[-1])
             T = max(self.min_duration, 1.875 * d / self.max_velocity, math.sqrt(5.7735 * d / self.max_acceleration))
             times.append(times[-1] + T)
@@ -194,6 +254,9 @@ class ConstantForce:
     """``lambda_d(t) = value`` [N/m] (the paper: 10)."""
 
     value: float = 10.0
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
     def sample(self, rng, duration):
         return self
@@ -214,6 +277,7 @@ class StepForce:
     values: tuple[float, ...] = (15.0,)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if len(self.times) != len(self.values):
             raise ValueError("StepForce needs as many times as values.")
         if any(b <= a for a, b in zip(self.times, self.times[1:])):
@@ -241,6 +305,7 @@ class RampForce:
     t_end: float = 3.0
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if not self.t_end > self.t_start:
             raise ValueError("RampForce needs t_end > t_start.")
 
@@ -264,6 +329,9 @@ class SineForce:
     amplitude: float = 3.0
     frequency: float = 0.5
     phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
     def sample(self, rng, duration):
         return self
@@ -292,6 +360,7 @@ class RandomForce:
     _KINDS = ("constant", "steps", "ramps", "sine")
 
     def __post_init__(self) -> None:
+        check_fields(self)
         bad = [k for k in self.kinds if k not in self._KINDS]
         if bad or not self.kinds:
             raise ValueError(f"RandomForce.kinds must be a non-empty subset of {self._KINDS}, got {self.kinds}.")

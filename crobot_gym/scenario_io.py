@@ -85,8 +85,8 @@ def _typed(table: dict, data, where: str, src: str):
     if not isinstance(data, dict) or "type" not in data:
         raise ScenarioFileError(f"{src}: {where}: expected a mapping with a 'type' (one of {', '.join(table)}), got {data!r}.")
     kind = data["type"]
-    if kind not in table:
-        raise ScenarioFileError(f"{src}: {where}: unknown type {kind!r}; known types: {', '.join(table)}.")
+    if not isinstance(kind, str) or kind not in table:
+        raise ScenarioFileError(f"{src}: {where}: unknown type {str(kind)[:40]!r}; known types: {', '.join(table)}.")
     return _build(table[kind], data, f"{where} ({kind})", src, typed=True)
 
 
@@ -107,8 +107,8 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
         if data.get(key) is not None:
             spec = data[key]
             kind = spec.get("kind", "circle") if isinstance(spec, dict) else "circle"
-            if kind not in SURFACES:
-                raise ScenarioFileError(f"{source}: {key}: unknown kind {kind!r}; known kinds: {', '.join(SURFACES)}.")
+            if not isinstance(kind, str) or kind not in SURFACES:
+                raise ScenarioFileError(f"{source}: {key}: unknown kind {str(kind)[:40]!r}; known kinds: {', '.join(SURFACES)}.")
             fields = {k: v for k, v in spec.items() if k != "kind"} if isinstance(spec, dict) else spec
             kw[key] = _build(SURFACES[kind], fields, key, source)
     if "surface" not in kw:

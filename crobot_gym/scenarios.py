@@ -215,7 +215,12 @@ def resolve_members(name) -> list[Scenario]:
     if isinstance(name, Scenario):
         return [name]
     if isinstance(name, (list, tuple)):
+        if not name:
+            raise ValueError("scenario is an empty list; give a scenario or family name, a Scenario, or a list of them.")
         return [s for n in name for s in resolve_members(n)]
+    if not isinstance(name, str):
+        raise ValueError(f"scenario must be a name, a Scenario or a list of them, got a {type(name).__name__} "
+                         f"({str(name)[:40]}); a scenario given as a mapping is read by crobot_gym.scenario_io.scenario_from_dict.")  # fmt: skip
     if isinstance(name, str):
         task, rest = _split(name)
         if rest in _FAMILIES:

@@ -66,7 +66,7 @@ def test_residual_scale_bound_holds():
         assert np.all(np.abs(info["residual_torque"]) <= np.array([7.0, 3.0]) + 1e-12)
         if te or tr:
             break
-    with pytest.raises(ValueError, match="residual scale must be in"):
+    with pytest.raises(ValueError, match="residual scale must be a number or two numbers in"):
         ResidualWrapper(gym.make("ConstrainedArm-v0"), scale=MAX_SCALE + 1)
 
 

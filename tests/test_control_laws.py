@@ -235,7 +235,7 @@ def test_residual_features_filter_and_scale_by_hand():
     np.testing.assert_array_equal(filt.r[1], [0.0, 0.0])
     assert np.all(filt.r[0] > 0)
     for bad in (0.0, -1.0, MAX_SCALE + 1e-9, float("nan"), (1.0, 0.0)):
-        with pytest.raises(ValueError, match="residual scale must be in"):
+        with pytest.raises(ValueError, match="residual scale must be a number or two numbers in"):
             _check_scale(bad)
     assert np.array_equal(_check_scale(MAX_SCALE), [MAX_SCALE, MAX_SCALE]) and np.array_equal(_check_scale(0.5), [0.5, 0.5])
     for bad in (-0.01, float("nan"), float("inf")):

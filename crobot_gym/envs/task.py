@@ -59,7 +59,7 @@ class RewardWeights:
     def __post_init__(self) -> None:
         for k in ("tracking", "force", "torque"):
             v = getattr(self, k)
-            if not (math.isfinite(v) and v >= 0):
+            if not (_real(v) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"RewardWeights.{k} must be a finite number >= 0, got {v!r}.")
 
 
@@ -226,6 +226,24 @@ def model_of(params, surface):
 _SHARED = ("nominal", "nominal_surface", "surface", "control_period", "torque_limit", "duration")
 
 
+def _real(x) -> bool:
+    """A real number that is not a bool (``True`` is not a length or a weight)."""
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+
+
+def _quote(v) -> str:
+    """A bad value in a message: its repr, at most 40 characters."""
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _reference(reference):
+    try:
+        return as_reference_spec(reference)
+    except TypeError as exc:  # one kind of error for every bad keyword
+        raise ValueError(str(exc)) from None
+
+
 def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nominal_params=None, surface=None, reference=None,
               duration=None, control_period=None, torque_limit=None, reward_weights=None,
               max_tracking_error: float = math.radians(45.0), max_joint_speed: float = 50.0,
@@ -235,6 +253,12 @@ def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nom
     ``params``, ``nominal_params``, ``surface`` and ``reward_weights`` take their dataclass or a
     mapping of its fields; anything else raises ``ValueError`` naming what is expected. ``task``
     (a name of :mod:`crobot_gym.tasks`) puts every member scenario on that task first."""
+    for key, v in (("max_tracking_error", max_tracking_error), ("max_joint_speed", max_joint_speed)):
+        if not (_real(v) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{key} must be a positive finite number, got {_quote(v)}.")
+    for key, v in (("terminate_on_contact_loss", terminate_on_contact_loss), ("charge_termination", charge_termination)):
+        if not isinstance(v, (bool, np.bool_)):
+            raise ValueError(f"{key} must be True or False, got {_quote(v)}.")
     params, nominal_params = _arm(params, "params"), _arm(nominal_params, "nominal_params")
     surface, reward_weights = as_surface(surface, "surface"), _as(RewardWeights, reward_weights, "reward_weights")
     members = resolve_members(scenario)
@@ -245,14 +269,11 @@ def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nom
         members = [arm_task.apply(m) for m in members]
     overrides = {
         "plant": params, "nominal": nominal_params, "surface": surface,
-        "reference": None if reference is None else as_reference_spec(reference),
+        "reference": None if reference is None else _reference(reference),
         "duration": duration, "control_period": control_period, "torque_limit": torque_limit,
     }  # fmt: skip
     overrides = {k: v for k, v in overrides.items() if v is not None}
     members = [m.replace(**overrides) for m in members]
-    for key, v in (("max_tracking_error", max_tracking_error), ("max_joint_speed", max_joint_speed)):
-        if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"{key} must be a positive finite number, got {v!r}.")
     first = members[0]
     for m in members[1:]:
         for key in _SHARED:

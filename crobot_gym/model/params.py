@@ -10,11 +10,23 @@ import math
 from dataclasses import dataclass, field, replace
 
 
+#: The largest length [m] or mass [kg] an arm's parameters may have: far beyond any arm, well
+#: below where the dynamics' products (``l1^2 m2``, ...) overflow to inf.
+MAX_PARAMETER = 1e6
+
+
+def _is_real(value) -> bool:
+    """A real number (NumPy's too) that is not a bool."""
+    import numpy as np
+
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 def _check_positive(owner: str, **values: float) -> None:
     for name, value in values.items():
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        if not (_is_real(value) and math.isfinite(value) and 0 < value <= MAX_PARAMETER):
             raise ValueError(
-                f"{owner}.{name} must be a positive finite number, got {value!r}; "
+                f"{owner}.{name} must be a positive finite number of at most {MAX_PARAMETER:g}, got {repr(value)[:40]}; "
                 f"give the {name} in SI units (m, kg, s)."
             )
 
@@ -44,10 +56,10 @@ class ArmParams:
 
     def __post_init__(self) -> None:
         _check_positive("ArmParams", l1=self.l1, l2=self.l2, m1=self.m1, m2=self.m2)
-        if not (isinstance(self.g, (int, float)) and math.isfinite(self.g) and self.g >= 0):
+        if not (_is_real(self.g) and math.isfinite(self.g) and self.g >= 0):  # a huge g ends an episode as non_finite
             raise ValueError(f"ArmParams.g must be a finite number >= 0 [m/s^2], got {self.g!r}.")
-        ri = tuple(float(v) for v in self.rotor_inertia)
-        if len(ri) != 2 or not all(math.isfinite(v) and v >= 0 for v in ri):
+        ri = tuple(float(v) if _is_real(v) else math.nan for v in self.rotor_inertia)
+        if len(ri) != 2 or not all(math.isfinite(v) and 0 <= v <= MAX_PARAMETER for v in ri):
             raise ValueError(
                 "ArmParams.rotor_inertia must be two finite numbers >= 0 [kg m^2], "
                 f"got {self.rotor_inertia!r}."
