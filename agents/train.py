@@ -115,6 +115,30 @@ def parse_schedule(key: str, value, source="the hyperparameters"):
     return LinearSchedule(initial, 0.0, 1.0)
 
 
+NOISES = ("normal", "ornstein-uhlenbeck")
+
+
+def action_noise(kwargs: dict, n_actions: int, source="the hyperparameters") -> dict:
+    """rl-zoo3's ``noise_type`` (``normal`` or ``ornstein-uhlenbeck``) and ``noise_std`` keys as
+    SB3's ``action_noise`` (an off-policy algorithm's exploration), as rl-zoo3 reads them."""
+    kwargs = dict(kwargs)
+    kind, std = kwargs.pop("noise_type", None), kwargs.pop("noise_std", None)
+    if kind is None:
+        if std is not None:
+            raise ValueError(f"{source}: noise_std needs noise_type ({' or '.join(NOISES)}).")
+        return kwargs
+    if kind not in NOISES:
+        raise ValueError(f"{source}: noise_type must be {' or '.join(NOISES)}, got {str(kind)[:40]!r}.")
+    if isinstance(std, bool) or not isinstance(std, (int, float)) or not (0 < std < float("inf")):
+        raise ValueError(f"{source}: noise_std must be a positive number, got {str(std)[:40]!r}.")
+    import numpy as np
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    cls = NormalActionNoise if kind == "normal" else OrnsteinUhlenbeckActionNoise
+    kwargs["action_noise"] = cls(mean=np.zeros(n_actions), sigma=float(std) * np.ones(n_actions))
+    return kwargs
+
+
 def wrapper_kwargs(hp: dict) -> dict:
     """The kwargs of the ResidualWrapper entry of ``env_wrapper``."""
     wrappers = hp.get("env_wrapper") or []
@@ -357,6 +381,7 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
         if "train_freq" in kwargs and isinstance(kwargs["train_freq"], list):
             kwargs["train_freq"] = tuple(kwargs["train_freq"])
         kwargs = {k: parse_schedule(k, v, cfg.get("conf_file", "the hyperparameters")) for k, v in kwargs.items()}
+        kwargs = action_noise(kwargs, env.action_space.shape[0], cfg.get("conf_file", "the hyperparameters"))
         import inspect
 
         known = set(inspect.signature(Algo.__init__).parameters) - {"self", "policy", "env"}

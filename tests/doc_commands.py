@@ -43,6 +43,8 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("never", r"tests/doc_commands\.py --run", "runs the documented commands themselves"),
     ("never", r"^python -m mujoco\.viewer", "an interactive viewer: needs a display"),
     ("slow", r"^crobot-train (?!--help)", "trains for minutes"),
+    ("never", r"rl_zoo3\.train .*-optimize", "a hyperparameter search: hours of a core (a one-trial variant runs in test_agents)"),
+    ("never", r"benchmarks/tune_offpolicy\.py", "the off-policy search (hours), its report (runs/, not in the repository) or a timing"),
     ("slow", r"^python -m rl_zoo3\.train", "trains the YAML's 1.2M steps (a fast variant runs in test_agents)"),
     ("slow", r"--policy runs/", "needs a policy trained by a slow command"),
     ("slow", r"benchmarks/learning_curves\.py", "needs the runs of the slow training commands"),

@@ -272,14 +272,15 @@ def test_rl_zoo3_trains_with_the_project_hyperparameter_file(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["sac", "td3"])  # PPO's recipe is searched on the batched path (ppo-search.md)
-def test_rl_zoo3s_hyperparameter_search_runs_on_the_project_files(tmp_path, algo):
+@pytest.mark.parametrize("algo, entry", [("sac", "rl_zoo3"), ("td3", "rl_zoo3"), ("sac", "cost-aware")])  # PPO: ppo-search.md
+def test_rl_zoo3s_hyperparameter_search_runs_on_the_project_files(tmp_path, algo, entry):
     """rl-zoo3's Optuna search (``-optimize``, TPE sampler, median pruner), the search the tuning
     of SAC and TD3 runs, on each project hyperparameter file: one short trial, which rl-zoo3 scores
     on an evaluation episode and reports."""
     pytest.importorskip("rl_zoo3")
     small = ["learning_starts:100"]
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", "ConstrainedArm-v0", "--gym-packages", "crobot_gym",
+    head = ["-m", "rl_zoo3.train"] if entry == "rl_zoo3" else [str(ROOT / "benchmarks" / "tune_offpolicy.py")]  # docs/offpolicy-search.md
+    cmd = [sys.executable, *head, "--algo", algo, "--env", "ConstrainedArm-v0", "--gym-packages", "crobot_gym",
            "--conf-file", str(ROOT / "agents" / "hyperparams" / f"{algo}.yml"), "-optimize", "--n-trials", "1",
            "--n-timesteps", "600", "--n-jobs", "1", "--sampler", "tpe", "--pruner", "median", "--eval-episodes", "1",
            "--n-evaluations", "1", "-f", str(tmp_path), "--hyperparams", *small]  # fmt: skip

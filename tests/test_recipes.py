@@ -103,3 +103,53 @@ def test_the_search_stops_its_workers_on_sigterm(tmp_path):
     assert len(children) >= 2
     time.sleep(1)
     assert not [c for c in children if os.path.exists(f"/proc/{c}") and "Z" not in open(f"/proc/{c}/stat").read().split()[2]]
+
+
+@pytest.mark.parametrize("conf, algo", [("agents/hyperparams/td3.yml", "td3"), ("agents/hyperparams/sac.yml", "sac"),
+                                        ("benchmarks/sac_plain_1m.yml", "sac")])  # fmt: skip
+def test_the_tuned_off_policy_files_train_as_written(tmp_path, conf, algo):
+    """The tuned SAC and TD3 files (docs/offpolicy-search.md) with their own envs, updates per step,
+    batch, network and exploration (TD3's rl-zoo3 noise_type and noise_std become SB3's
+    action_noise), for a few hundred transitions past learning_starts."""
+    from agents.train import ZOO_KEYS, load_hyperparams, train
+
+    hp = load_hyperparams(ROOT / conf)
+    kw = {k: v for k, v in hp.items() if k not in ZOO_KEYS}
+    kw["learning_starts"] = 64
+    wrapper = hp["env_wrapper"][0]["agents.residual.ResidualWrapper"]
+    cfg = {"algo": algo, "seed": 0, "out": str(tmp_path / "run"), "timesteps": 64 + 16 * hp["n_envs"], "n_envs": hp["n_envs"],
+           "policy": "MlpPolicy", "env_kwargs": {"scenario": "train", "duration": 0.2},
+           "wrapper": {"base": wrapper["base"], "scale": wrapper["scale"], "feature_scales": None, "filter_time": 0.02},
+           "normalize": hp["normalize"], "algo_kwargs": kw, "eval_freq": 10**9, "checkpoint_freq": 10**9, "vec": "batched"}  # fmt: skip
+    model = train(cfg, progress=False, argv=[])
+    assert model.batch_size == hp["batch_size"] and model.gradient_steps == hp["gradient_steps"]
+    if algo == "td3":  # SB3 wraps the noise in a VecNoise, one per env
+        from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
+
+        noise = model.action_noise
+        assert isinstance(noise, VectorizedActionNoise) and isinstance(noise.base_noise, NormalActionNoise)
+        assert np.allclose(noise.base_noise._sigma, hp["noise_std"])
+    assert (tmp_path / "run" / "final_actor.safetensors").is_file()
+
+
+@pytest.mark.parametrize("hp, message", [({"noise_type": "pink", "noise_std": 0.1}, "noise_type must be normal or ornstein-uhlenbeck"),
+                                         ({"noise_type": "normal", "noise_std": -1}, "noise_std must be a positive number"),
+                                         ({"noise_std": 0.2}, "noise_std needs noise_type")])  # fmt: skip
+def test_a_bad_noise_is_refused(hp, message):
+    from agents.train import action_noise
+
+    with pytest.raises(ValueError, match=message):
+        action_noise(hp, 2, "td3.yml")
+
+
+def test_the_off_policy_search_space_prices_its_updates():
+    """benchmarks/tune_offpolicy.py's samplers stay in the space its docstring states."""
+    import optuna
+    import tune_offpolicy
+
+    for sampler in (tune_offpolicy.sample_sac, tune_offpolicy.sample_td3):
+        study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+        for _ in range(20):
+            params = sampler(study.ask(), 2, 8, {})
+            assert params["policy_kwargs"]["net_arch"] in ([64, 64], [256, 256])
+            assert params["train_freq"] == 1 and params["gradient_steps"] in (1, 2) and 64 <= params["batch_size"] <= 512
