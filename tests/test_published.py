@@ -84,16 +84,42 @@ SHIPPED = ("residual_adaptive_vsc", "residual_computed_torque", "residual_regres
 
 
 @pytest.mark.slow
-def test_residual_rl_test_family_tables_reproduce_for_the_shipped_policies():
-    """The shipped policies' columns of docs/residual-rl.md's test-family tables (cost, tracking,
-    force: mean and 95% CI over the 10 seeds of each member), re-measured. Tolerance: half a unit
+def test_residual_rl_test_family_tables_reproduce_every_column():
+    """docs/residual-rl.md's test-family tables, every column (the baselines and the shipped
+    policies; cost, tracking, force: mean and 95% CI over the 10 seeds of each member),
+    re-measured in one evaluation of them all, as the page's command runs. Tolerance: half a unit
     of the printed digit, as for the paper table. A flipped residual sign or swapped sin/cos
     features moves the costs by orders of magnitude."""
     from crobot_gym.evaluation import summarize
 
     doc = ROOT / "docs" / "residual-rl.md"
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(list(SHIPPED), ["test"], range(10)).records)}
-    assert _check_mean_ci_tables(doc, rows, SHIPPED) == 3 * 4 * len(SHIPPED)
+    header, _ = _table_after(doc, MEAN_CI_MARKERS[0][0])
+    names = header[1:]
+    assert set(SHIPPED) <= set(names) and set(TASK_BASELINES) <= set(names)
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(names, ["test"], range(10)).records)}
+    assert _check_mean_ci_tables(doc, rows, names) == 3 * 4 * len(names)
+
+
+@pytest.mark.slow
+def test_scenarios_leaderboard_reproduces_cell_for_cell():
+    """docs/scenarios.md's leaderboard (crobot-eval --scenario all --seeds 5: every baseline and
+    shipped policy of the circle over the 13 scenarios of the suite), every cell of its cost,
+    tracking and force tables, and its mean-rank table, against one evaluation of the command."""
+    from crobot_gym.evaluation import leaderboard, summarize
+
+    doc = ROOT / "docs" / "scenarios.md"
+    assert "crobot-eval --scenario all --seeds 5 --out results/suite" in doc.read_text()
+    markers = (("### Episode cost (lower is better)", "cost"), ("### Tracking error RMS [deg]", "tracking_rms_deg"),
+               ("### Force error RMS [N/m]", "force_rms"))  # fmt: skip
+    header, table = _table_after(doc, markers[0][0])
+    names = header[1:]
+    rows = summarize(evaluate(names, ["all"], range(5)).records)
+    by = {(r["scenario"], r["controller"]): r for r in rows}
+    assert _check_mean_ci_tables(doc, by, names, markers) == 3 * len(table) * len(names) == 3 * 13 * 8
+    _, ranks = _table_after(doc, "### Mean rank over the 13 scenarios")
+    measured = leaderboard(rows)
+    measured_ranks = measured[measured.index("## Mean rank over all scenarios"):].splitlines()[4:4 + len(ranks)]
+    assert [[c.strip() for c in ln.strip("|").split("|")] for ln in measured_ranks] == ranks
 
 
 MEAN_CI_MARKERS = (("### Episode cost", "cost"), ("### Tracking error RMS", "tracking_rms_deg"),
