@@ -437,7 +437,7 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
         if hasattr(model, "save_replay_buffer"):  # SAC/TD3: the buffer, or a resume starts from an empty one
             model.save_replay_buffer(run / "interrupted_replay_buffer.pkl")
         print(f"\ninterrupted at {model.num_timesteps} steps: saved {run / 'interrupted.zip'}; "
-              f"continue with crobot-train --resume {run}", file=sys.stderr)  # fmt: skip
+              f"continue with crobot-train --resume {run} --trust-pickle (it reads that SB3 zip)", file=sys.stderr)  # fmt: skip
         raise SystemExit(130) from None
     finally:
         signal.signal(signal.SIGTERM, previous)

@@ -118,3 +118,17 @@ def test_an_actor_of_the_wrong_size_is_refused(tmp_path, capsys):
 def test_a_residual_on_the_three_link_arm_is_refused_with_the_reason(tmp_path, capsys):
     code = eval_main(["-c", "residual_adaptive_vsc", "-t", "wall3", "--off-task", "--no-progress", "--out", str(tmp_path / "o")])
     assert code == 2 and "cannot run on wall3:paper: Residual RL runs on the two-link tasks" in capsys.readouterr().err
+
+
+def test_results_files_are_written_with_the_umask_like_the_others(tmp_path):
+    import os
+    import stat
+
+    out = tmp_path / "o"
+    old = os.umask(0o022)
+    try:
+        assert eval_main(["-c", "fixed_vsc", "--duration", "0.1", "--no-progress", "--out", str(out)]) == 0
+    finally:
+        os.umask(old)
+    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in out.iterdir()}
+    assert modes["metrics.json"] == modes["metrics.csv"] == modes["leaderboard.md"] == 0o644, modes
