@@ -2,7 +2,7 @@
 space that prices their updates (docs/offpolicy-search.md).
 
 SAC's and TD3's cost here is their gradient updates, not the env: on one core a [64, 64] SAC
-update takes 6 ms and a [256, 256] one 19 ms, against about 0.1 ms for a batched env step of an
+update takes 6 ms and a [256, 256] one 22 ms (batch 256), against well under 0.1 ms for a batched env step of an
 arm (``python benchmarks/tune_offpolicy.py --update-rate`` measures them). rl-zoo3's own SAC
 space samples networks up to [400, 300] and batches up to 2048, so one trial of 1e5 transitions
 took 15 minutes. This space keeps what changes the learning and bounds the cost:
