@@ -197,15 +197,20 @@ def test_task_family_tables_reproduce(scenario):
                 assert labelled == [n for n in names if rows[(scenario, n)]["off_task"]], (marker, labelled)
 
 
+THREE_LINK_SCENARIOS = ["wall3:paper", "wall3:test_nominal", "wall3:test_easy", "wall3:test_medium", "wall3:test_hard"]
+
+
 @pytest.mark.slow
-def test_three_link_task_tables_reproduce_cell_for_cell():
+@pytest.mark.parametrize("scenario", THREE_LINK_SCENARIOS)
+def test_three_link_task_tables_reproduce_cell_for_cell(scenario):
     """docs/tasks.md's three-link tables, every cell (cost, tracking, force; 5 baselines x the paper
     scenario and the 4 test members; mean and 95% CI over 10 seeds), against the evaluation of
-    its documented command (crobot-eval -t wall3 -s paper -s test --seeds 10), run whole as the
-    command runs it. To the printed digits, as every published table; the unstable episodes
-    (costs of 1e4 to 2e5) are deterministic too (the same on either engine), so they are pinned
-    as well. A broken per-joint perturbation, reference or model term of the n-joint env moves
-    these."""
+    its documented command (crobot-eval -t wall3 -s paper -s test --seeds 10), a scenario a test
+    (a scenario's episodes are the same alone or beside the others: the batched engine runs every
+    arm on its own; the 15 cells of 2026-12-15 that had moved were stale, not order-dependent). To the printed digits, as every
+    published table; the unstable episodes (costs of 1e4 to 2e5) are deterministic too (the same
+    on either engine), so they are pinned as well. A broken per-joint perturbation, reference or
+    model term of the n-joint env moves these."""
     from crobot_gym.evaluation import summarize
     from crobot_gym.scenarios import expand_names
 
@@ -215,6 +220,6 @@ def test_three_link_task_tables_reproduce_cell_for_cell():
                ("#### Three links: force error RMS", "force_rms"))  # fmt: skip
     header, _ = _table_after(doc, markers[0][0])
     assert sorted(header[1:]) == sorted(TASK_BASELINES)
-    scenarios = expand_names(["wall3:paper", "wall3:test"])
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(TASK_BASELINES, scenarios, range(10)).records)}
-    assert _check_mean_ci_tables(doc, rows, TASK_BASELINES, markers) == 3 * len(TASK_BASELINES) * len(scenarios) == 75
+    assert expand_names(["wall3:paper", "wall3:test"]) == THREE_LINK_SCENARIOS  # the command's five rows
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(TASK_BASELINES, [scenario], range(10)).records)}
+    assert _check_mean_ci_tables(doc, rows, TASK_BASELINES, markers) == 3 * len(TASK_BASELINES)  # 5 x 15 = 75 cells
