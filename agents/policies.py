@@ -91,10 +91,9 @@ def _load(model_file: str, cfg_path: str):
 
 @functools.lru_cache(maxsize=16)
 def _load_cached(model_file: str, cfg_path: str, *stamps):
-    try:
-        cfg = yaml.safe_load(Path(cfg_path).read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{cfg_path} is not valid YAML ({exc}).") from exc
+    from crobot_gym.scenario_io import read_yaml
+
+    cfg = read_yaml(cfg_path, "residual.yml")
     missing = [k for k in REQUIRED_KEYS if not isinstance(cfg, dict) or k not in cfg]
     if missing:
         raise ValueError(f"{cfg_path} lacks {', '.join(missing)}: residual.yml records the algorithm, the base "

@@ -51,11 +51,10 @@ examples:
 
 def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict:
     """The block for ``env_id`` of an rl-zoo3 hyperparameter file."""
+    from crobot_gym.scenario_io import read_yaml
+
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML ({exc}).") from exc
+    data = read_yaml(path, "hyperparameter file")
     if not isinstance(data, dict) or env_id not in data or not isinstance(data[env_id], dict):
         raise ValueError(f"{path}: no hyperparameters for {env_id!r} (an rl-zoo3 file keyed by env id).")
     return copy.deepcopy(data[env_id])

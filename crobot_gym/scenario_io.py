@@ -66,7 +66,7 @@ def _plain(x):
 
 def _build(cls, data, where: str, src: str, *, typed: bool = False):
     if not isinstance(data, dict):
-        raise ScenarioFileError(f"{src}: {where}: expected a mapping of {cls.__name__} fields, got {data!r}.")
+        raise ScenarioFileError(f"{src}: {where}: expected a mapping of {cls.__name__} fields, got {repr(data)[:60]}.")
     data = {k: v for k, v in data.items() if not (typed and k == "type")}
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = [k for k in data if k not in names]
@@ -83,7 +83,7 @@ def _build(cls, data, where: str, src: str, *, typed: bool = False):
 
 def _typed(table: dict, data, where: str, src: str):
     if not isinstance(data, dict) or "type" not in data:
-        raise ScenarioFileError(f"{src}: {where}: expected a mapping with a 'type' (one of {', '.join(table)}), got {data!r}.")
+        raise ScenarioFileError(f"{src}: {where}: expected a mapping with a 'type' (one of {', '.join(table)}), got {repr(data)[:60]}.")
     kind = data["type"]
     if not isinstance(kind, str) or kind not in table:
         raise ScenarioFileError(f"{src}: {where}: unknown type {str(kind)[:40]!r}; known types: {', '.join(table)}.")
@@ -116,7 +116,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     ref = data.get("reference", "paper")
     if isinstance(ref, str):
         if ref not in REFERENCES:
-            raise ScenarioFileError(f"{source}: reference: unknown name {ref!r}; known: {', '.join(REFERENCES)}.")
+            raise ScenarioFileError(f"{source}: reference: unknown name {repr(ref)[:60]}; known: {', '.join(REFERENCES)}.")
         kw["reference"] = REFERENCES[ref]()
     elif isinstance(ref, dict):
         extra = set(ref) - {"trajectory", "force"}
@@ -126,10 +126,10 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
         force = _typed(FORCES, ref.get("force", {"type": "constant"}), "reference.force", source)
         kw["reference"] = Reference(traj, force)
     else:
-        raise ScenarioFileError(f"{source}: reference: expected a name or a mapping, got {ref!r}.")
+        raise ScenarioFileError(f"{source}: reference: expected a name or a mapping, got {repr(ref)[:60]}.")
     perts = data.get("perturbations") or []
     if not isinstance(perts, list):
-        raise ScenarioFileError(f"{source}: perturbations: expected a list, got {perts!r}.")
+        raise ScenarioFileError(f"{source}: perturbations: expected a list, got {repr(perts)[:60]}.")
     kw["perturbations"] = tuple(_typed(PERTURBATIONS, p, f"perturbations[{i}]", source) for i, p in enumerate(perts))
     try:
         return Scenario(**kw)
@@ -180,17 +180,65 @@ def scenario_to_dict(sc: Scenario) -> dict:
     return out
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read a scenario from a YAML file (errors name the file and the place in it)."""
+#: Bounds on any YAML file the project reads (scenarios, hyperparameters, residual.yml, config.yml):
+#: its size [bytes], its nesting depth, and the values it expands to (aliases included).
+YAML_MAX_BYTES, YAML_MAX_DEPTH, YAML_MAX_VALUES = 1 << 20, 50, 100_000
+
+
+def read_yaml(path: str | Path, what: str = "file"):
+    """A YAML file's data, read safely and within bounds: at most :data:`YAML_MAX_BYTES`, nested at
+    most :data:`YAML_MAX_DEPTH` deep and expanding (aliases followed) to at most
+    :data:`YAML_MAX_VALUES` values. Anything else raises ``ValueError`` naming the file: a
+    5 000-deep nesting (a RecursionError before) or an alias chain that expands to millions of
+    values is refused before it is used or printed."""
     import yaml
 
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        if size > YAML_MAX_BYTES:
+            raise ValueError(f"{path}: a {what} of {size} bytes; at most {YAML_MAX_BYTES} are read.")
+        text = path.read_text()
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the {what} ({exc.strerror or exc}).") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: the {what} is not text (UTF-8).") from None
+    try:
+        data = yaml.safe_load(text)
+    except RecursionError:
+        raise ValueError(f"{path}: the {what} is nested too deep to read (at most {YAML_MAX_DEPTH} levels).") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML ({str(exc).splitlines()[0][:160]}).") from None
+    budget = [YAML_MAX_VALUES]
+
+    def walk(x, depth):
+        budget[0] -= 1
+        if budget[0] < 0:
+            raise ValueError(f"{path}: the {what} expands to more than {YAML_MAX_VALUES} values (YAML aliases?); "
+                             "write it out plainly.")  # fmt: skip
+        if depth > YAML_MAX_DEPTH:
+            raise ValueError(f"{path}: the {what} is nested more than {YAML_MAX_DEPTH} levels deep.")
+        if isinstance(x, dict):
+            for k, v in x.items():
+                walk(k, depth + 1)
+                walk(v, depth + 1)
+        elif isinstance(x, list):
+            for v in x:
+                walk(v, depth + 1)
+
+    walk(data, 0)
+    return data
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario from a YAML file (errors name the file and the place in it)."""
     path = Path(path)
     if not path.is_file():
         raise ScenarioFileError(f"{path}: no such scenario file.")
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ScenarioFileError(f"{path}: not valid YAML: {exc}") from exc
+        data = read_yaml(path, "scenario file")
+    except ValueError as exc:
+        raise ScenarioFileError(str(exc)) from None
     return scenario_from_dict(data, str(path))
 
 

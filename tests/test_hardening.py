@@ -132,3 +132,36 @@ def test_results_files_are_written_with_the_umask_like_the_others(tmp_path):
         os.umask(old)
     modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in out.iterdir()}
     assert modes["metrics.json"] == modes["metrics.csv"] == modes["leaderboard.md"] == 0o644, modes
+
+
+def _alias_bomb(levels=6):
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
+    lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, levels)]
+    return "\n".join(lines)
+
+
+@pytest.mark.parametrize("body, message", [
+    ("duration: " + "[" * 5000 + "]" * 5000, "nested too deep to read"),
+    ("duration: " + "[" * 60 + "]" * 60, "nested more than 50 levels deep"),
+    (_alias_bomb() + "\nreference: {force: {type: constant, value: *a5}}", "expands to more than 100000 values"),
+])  # fmt: skip
+def test_yaml_is_read_within_bounds_and_says_which_bound(tmp_path, capsys, body, message):
+    path = tmp_path / "big.yaml"
+    path.write_text(f"name: big\n{body}\n")
+    assert eval_main(["-c", "fixed_vsc", "-s", str(path), "--no-progress", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err) < 400 and "Traceback" not in err, err[:400]
+
+
+def test_hyperparameter_and_policy_files_are_read_within_the_same_bounds(tmp_path):
+    from agents.train import load_hyperparams
+    from crobot_gym.scenario_io import YAML_MAX_BYTES, read_yaml
+
+    deep = tmp_path / "deep.yml"
+    deep.write_text("ConstrainedArm-v0:\n  n_envs: " + "[" * 3000 + "]" * 3000 + "\n")
+    with pytest.raises(ValueError, match="hyperparameter file is nested too deep"):
+        load_hyperparams(deep)
+    big = tmp_path / "big.yml"
+    big.write_text("a: " + "x" * (YAML_MAX_BYTES + 1))
+    with pytest.raises(ValueError, match=f"at most {YAML_MAX_BYTES} are read"):
+        read_yaml(big, "residual.yml")
