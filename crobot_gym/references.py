@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from crobot_gym.model.params import is_real, quote
+
 RefSample = tuple[float, float, float, float]
 #: Draws a random trajectory makes for one waypoint before it gives up with a message.
 MAX_DRAWS = 100_000
@@ -27,15 +29,6 @@ def _finite(owner: str, **values) -> None:
     for name, v in values.items():
         if not np.all(np.isfinite(np.asarray(v, dtype=float))):
             raise ValueError(f"{owner}.{name} must be finite, got {v!r}.")
-
-
-def _is_real(x) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
-
-
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
 
 
 #: A spec field's annotation -> what it must hold: a finite real number, or a sequence of them.
@@ -59,9 +52,9 @@ def check_fields(spec) -> None:
         if kind == "number or None" and value is None:
             continue
         if kind in ("number", "number or None"):
-            ok = _is_real(value) and math.isfinite(value)
+            ok = is_real(value) and math.isfinite(value)
         else:
-            ok = isinstance(value, (tuple, list)) and all(_is_real(v) and math.isfinite(v) for v in value)
+            ok = isinstance(value, (tuple, list)) and all(is_real(v) and math.isfinite(v) for v in value)
             ok = ok and (kind != "pair" or len(value) == 2)
             if ok:
                 object.__setattr__(spec, f.name, tuple(value))
@@ -75,7 +68,7 @@ def check_fields(spec) -> None:
                     hint = " (YAML reads a number like 5.6e16, with no dot, as text: write 5.6e+16)"
                 except ValueError:
                     pass
-            raise ValueError(f"{owner}.{f.name} must be {what}, got {_short(value)}{hint}.")
+            raise ValueError(f"{owner}.{f.name} must be {what}, got {quote(value)}{hint}.")
 
 
 # =============================================================== joint trajectories
@@ -221,7 +214,7 @@ class RandomTrajectory:
             raise ValueError("RandomTrajectory.max_velocity and max_acceleration must be > 0.")
         if not 0 <= self.min_move < 0.5 * (hi - lo):
             raise ValueError(f"RandomTrajectory.min_move must be >= 0 and less than half of q1_range's width "
-                             f"({0.5 * (hi - lo):.4g} rad), so that every waypoint has a next one; got {_short(self.min_move)}.")  # fmt: skip
+                             f"({0.5 * (hi - lo):.4g} rad), so that every waypoint has a next one; got {quote(self.min_move)}.")  # fmt: skip
         hold_lo, hold_hi = self.hold_range
         if not 0 <= hold_lo <= hold_hi:
             raise ValueError(f"RandomTrajectory.hold_range must be (low, high) with 0 <= low <= high, got {self.hold_range}.")

@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 
 from crobot_gym.model.constrained import ConstrainedModel
-from crobot_gym.model.params import ArmParams
+from crobot_gym.model.params import ArmParams, is_real, quote
 from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
 from crobot_gym.model.surfaces import SURFACES, Surface
 from crobot_gym.policy import ControlContext, observation_size
@@ -59,7 +59,7 @@ class RewardWeights:
     def __post_init__(self) -> None:
         for k in ("tracking", "force", "torque"):
             v = getattr(self, k)
-            if not (_real(v) and math.isfinite(v) and v >= 0):
+            if not (is_real(v) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"RewardWeights.{k} must be a finite number >= 0, got {v!r}.")
 
 
@@ -226,17 +226,6 @@ def model_of(params, surface):
 _SHARED = ("nominal", "nominal_surface", "surface", "control_period", "torque_limit", "duration")
 
 
-def _real(x) -> bool:
-    """A real number that is not a bool (``True`` is not a length or a weight)."""
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
-
-
-def _quote(v) -> str:
-    """A bad value in a message: its repr, at most 40 characters."""
-    text = repr(v)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
 def _reference(reference):
     try:
         return as_reference_spec(reference)
@@ -254,11 +243,11 @@ def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nom
     mapping of its fields; anything else raises ``ValueError`` naming what is expected. ``task``
     (a name of :mod:`crobot_gym.tasks`) puts every member scenario on that task first."""
     for key, v in (("max_tracking_error", max_tracking_error), ("max_joint_speed", max_joint_speed)):
-        if not (_real(v) and math.isfinite(v) and v > 0):
-            raise ValueError(f"{key} must be a positive finite number, got {_quote(v)}.")
+        if not (is_real(v) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{key} must be a positive finite number, got {quote(v)}.")
     for key, v in (("terminate_on_contact_loss", terminate_on_contact_loss), ("charge_termination", charge_termination)):
         if not isinstance(v, (bool, np.bool_)):
-            raise ValueError(f"{key} must be True or False, got {_quote(v)}.")
+            raise ValueError(f"{key} must be True or False, got {quote(v)}.")
     params, nominal_params = _arm(params, "params"), _arm(nominal_params, "nominal_params")
     surface, reward_weights = as_surface(surface, "surface"), _as(RewardWeights, reward_weights, "reward_weights")
     members = resolve_members(scenario)

@@ -15,18 +15,25 @@ from dataclasses import dataclass, field, replace
 MAX_PARAMETER = 1e6
 
 
-def _is_real(value) -> bool:
-    """A real number (NumPy's too) that is not a bool."""
+def is_real(value) -> bool:
+    """A real number (NumPy's too) that is not a bool: what every numeric argument of the project
+    must be (``True`` is not a length, a weight or a frequency)."""
     import numpy as np
 
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
+def quote(value, width: int = 40) -> str:
+    """A bad value in an error message: its repr, cut to ``width`` characters."""
+    text = repr(value)
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
 def _check_positive(owner: str, **values: float) -> None:
     for name, value in values.items():
-        if not (_is_real(value) and math.isfinite(value) and 0 < value <= MAX_PARAMETER):
+        if not (is_real(value) and math.isfinite(value) and 0 < value <= MAX_PARAMETER):
             raise ValueError(
-                f"{owner}.{name} must be a positive finite number of at most {MAX_PARAMETER:g}, got {repr(value)[:40]}; "
+                f"{owner}.{name} must be a positive finite number of at most {MAX_PARAMETER:g}, got {quote(value)}; "
                 f"give the {name} in SI units (m, kg, s)."
             )
 
@@ -56,9 +63,9 @@ class ArmParams:
 
     def __post_init__(self) -> None:
         _check_positive("ArmParams", l1=self.l1, l2=self.l2, m1=self.m1, m2=self.m2)
-        if not (_is_real(self.g) and math.isfinite(self.g) and self.g >= 0):  # a huge g ends an episode as non_finite
+        if not (is_real(self.g) and math.isfinite(self.g) and self.g >= 0):  # a huge g ends an episode as non_finite
             raise ValueError(f"ArmParams.g must be a finite number >= 0 [m/s^2], got {self.g!r}.")
-        ri = tuple(float(v) if _is_real(v) else math.nan for v in self.rotor_inertia)
+        ri = tuple(float(v) if is_real(v) else math.nan for v in self.rotor_inertia)
         if len(ri) != 2 or not all(math.isfinite(v) and 0 <= v <= MAX_PARAMETER for v in ri):
             raise ValueError(
                 "ArmParams.rotor_inertia must be two finite numbers >= 0 [kg m^2], "
