@@ -39,12 +39,42 @@ def load_config(path: Path) -> dict:
     return cfg
 
 
-def train_missing(cfg: dict) -> None:
-    for method, args in cfg["methods"].items():
-        cmd = ["crobot-train", *shlex.split(args), "--seeds", str(cfg["seeds"]), "--out", f"{cfg['runs']}/{method}",
+def train_missing(cfg: dict, workers: int | None = None) -> None:
+    """Train every (method, seed) whose run is not finished, ``workers`` at once (default: the
+    configuration's ``workers``, else 1), each one ``crobot-train ARGS --seeds S --out
+    <runs>/<method>`` in its own process, its output in ``<runs>/<method>/seed_<s>.log``. A
+    finished seed is skipped and an interrupted one resumed, so the same command continues."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from agents.train import parse_seeds
+
+    workers = int(workers or cfg.get("workers") or 1)
+    if workers < 1:
+        raise SystemExit(f"workers must be at least 1, got {workers}")
+    jobs = [(m, s) for m in cfg["methods"] for s in parse_seeds(str(cfg["seeds"]))
+            if not (Path(cfg["runs"]) / m / f"seed_{s}" / "final_actor.safetensors").is_file()]
+    print(f"rl_study: {len(jobs)} runs to train, {workers} at once", flush=True)
+    t0 = time.perf_counter()
+
+    def one(i_job):
+        i, (method, seed) = i_job
+        folder = Path(cfg["runs"]) / method
+        folder.mkdir(parents=True, exist_ok=True)
+        cmd = ["crobot-train", *shlex.split(cfg["methods"][method]), "--seeds", str(seed), "--out", str(folder),
                "--no-progress", "--trust-pickle"]  # fmt: skip
-        print("$", " ".join(cmd), flush=True)
-        subprocess.run(cmd, check=True)
+        print(f"[{i + 1}/{len(jobs)}] $ {shlex.join(cmd)}", flush=True)
+        t = time.perf_counter()
+        with open(folder / f"seed_{seed}.log", "a") as log:
+            rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
+        state = "finished" if rc == 0 else f"FAILED (exit {rc}, see {folder / f'seed_{seed}.log'})"
+        print(f"[{i + 1}/{len(jobs)}] {method} seed {seed} {state} in {time.perf_counter() - t:.0f} s "
+              f"({time.perf_counter() - t0:.0f} s since the start)", flush=True)  # fmt: skip
+        return rc
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        codes = list(pool.map(one, enumerate(jobs)))
+    if any(codes):
+        raise SystemExit(f"rl_study: {sum(1 for c in codes if c)} of {len(jobs)} runs failed (their logs are named above)")
 
 
 def seed_runs(cfg: dict, method: str) -> list[Path]:
@@ -254,6 +284,8 @@ def main(argv=None) -> int:
     p.add_argument("--config", default=str(ROOT / "benchmarks" / "rl_study.yml"), help="the study (default: benchmarks/rl_study.yml)")
     p.add_argument("--train", action="store_true", help="train the methods' missing seeds first")
     p.add_argument("--out", default=str(ROOT / "docs"), help="where rl-study.md and figures/rl_*.png go (default: docs/)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="with --train: runs trained at once, one process each (default: the configuration's workers)")
     p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples (default: 2000)")
     p.add_argument("--force", action="store_true",
                    help="write rl-study.md even when methods or seeds of the study are missing (it is refused then, so "
@@ -261,7 +293,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     cfg = load_config(Path(args.config))
     if args.train:
-        train_missing(cfg)
+        train_missing(cfg, args.workers)
     from crobot_gym.evaluation.aggregate import (
         estimates_table,
         improvement_table,
