@@ -133,3 +133,40 @@ def test_a_methods_intervals_do_not_depend_on_the_other_methods_listed():
     p_alone = probability_of_improvement({"x": x, "y": y}, [("x", "y")], reps=300)[("x", "y")]
     both = probability_of_improvement({"x": x, "y": y, "z": z}, [("z", "y"), ("x", "y")], reps=300)
     assert both[("x", "y")] == p_alone
+
+
+def test_the_study_trains_each_missing_seed_once_in_its_own_process(tmp_path, monkeypatch):
+    """``--train``: one crobot-train per (method, seed) whose run is not finished, ``workers`` at
+    once, each logging beside its run; a failed run is named and the study exits non-zero."""
+    import subprocess
+    import sys
+    import threading
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1] / "benchmarks"))
+    import rl_study
+
+    runs = tmp_path / "runs"
+    (runs / "a" / "seed_1").mkdir(parents=True)
+    (runs / "a" / "seed_1" / "final_actor.safetensors").write_bytes(b"")  # finished: skipped
+    calls, lock = [], threading.Lock()
+
+    class Done:
+        def __init__(self, rc):
+            self.returncode = rc
+
+    def fake_run(cmd, stdout, stderr):
+        with lock:
+            calls.append(cmd)
+        stdout.write(f"trained {cmd}\n")
+        return Done(1 if cmd[cmd.index("--seeds") + 1] == "2" and "b" in cmd[cmd.index("--out") + 1] else 0)
+
+    monkeypatch.setattr(subprocess, "run", fake_run)
+    cfg = {"seeds": "0-2", "runs": str(runs), "workers": 2, "methods": {"a": "--algo ppo", "b": "--algo sac --base none"}}
+    with pytest.raises(SystemExit, match="1 of 5 runs failed"):
+        rl_study.train_missing(cfg)
+    done = sorted((c[c.index("--out") + 1].rsplit("/", 1)[-1], c[c.index("--seeds") + 1]) for c in calls)
+    assert done == [("a", "0"), ("a", "2"), ("b", "0"), ("b", "1"), ("b", "2")]
+    assert all(c[:3] == ["crobot-train", "--algo", c[2]] and "--trust-pickle" in c for c in calls)
+    assert "trained" in (runs / "b" / "seed_0.log").read_text()
+    with pytest.raises(SystemExit, match="workers must be at least 1"):
+        rl_study.train_missing(cfg, workers=-1)
