@@ -20,6 +20,7 @@ from gymnasium.error import DependencyNotInstalled
 from crobot_gym.evaluation import (
     BACKENDS,
     ENGINES,
+    MAX_SEEDS,
     default_policies,
     describe_policy,
     evaluate,
@@ -28,10 +29,12 @@ from crobot_gym.evaluation import (
     leaderboard,
     list_policies,
     load_policy_path,
+    make_env,
     missing_requirements,
     off_task_message,
     off_task_pairs,
     summarize,
+    unique_scenarios,
 )  # fmt: skip
 from crobot_gym.evaluation.jobs import BACKEND_DESCRIPTIONS
 from crobot_gym.evaluation.registry import trained_words
@@ -128,11 +131,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+SAFE_NAME_LENGTH = 80  #: longest file-name part made from a name (file names stop at 255 bytes)
+
+
 def safe_name(name) -> str:
     """A file-name part from a scenario or controller name: no separators, no ``..``, nothing
-    outside ``[A-Za-z0-9_.-]``, so a path built from it stays in its folder."""
-    text = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(name)).strip("._")
-    return text or "unnamed"
+    outside ``[A-Za-z0-9_.-]``, so a path built from it stays in its folder; a name longer than
+    :data:`SAFE_NAME_LENGTH` is cut and ends with 8 hex digits of its hash, so that two long
+    names stay two files."""
+    text = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(name)).strip("._") or "unnamed"
+    if len(text) > SAFE_NAME_LENGTH:
+        import hashlib
+
+        text = f"{text[:SAFE_NAME_LENGTH - 9]}-{hashlib.sha256(str(name).encode()).hexdigest()[:8]}"
+    return text
 
 
 def _strict(value):
@@ -199,6 +211,24 @@ def _check_out(out: Path, force: bool = False) -> str | None:
     except OSError as exc:
         return f"cannot write the results to --out {out} ({exc.strerror or exc}); choose a folder you can write to."
     return None
+
+
+def _lock_out(out: Path):
+    """Take ``out``'s lock (``.crobot-eval.lock``, held until this process ends), so that two
+    runs never write into one folder; an open file, or why it cannot be had."""
+    import fcntl
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        f = open(out / ".crobot-eval.lock", "a+")  # noqa: SIM115 - held open for the run
+    except OSError as exc:
+        return f"cannot write the results to --out {out} ({exc.strerror or exc}); choose a folder you can write to."
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        return f"another crobot-eval is writing to --out {out}; wait for it to end, or choose another --out."
+    return f
 
 
 LIST_WIDTH = 100  #: the width ``--list`` wraps to
@@ -290,7 +320,11 @@ def _check(args) -> int:
     return 0 if all(r.ok for r in results) and results[-1].name == "speed" else 1
 
 
-def _raise_keyboard_interrupt(signum, frame):
+def _interrupt_once(signum, frame):
+    """Ctrl-C or SIGTERM during a run: every later one is ignored (so that saving what finished
+    is never itself interrupted), and the run stops with ``KeyboardInterrupt``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     raise KeyboardInterrupt
 
 
@@ -313,6 +347,15 @@ def _resolve_scenarios(values: list[str], tasks: list[str] | None = None) -> lis
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``crobot-eval``: the exit status (0 done, 1 a failed check, 2 refused, 130 interrupted)."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # before the run's own handler (imports, checks): nothing was written
+        print("\ncrobot-eval: interrupted before any episode ran; nothing written", file=sys.stderr)
+        return 130
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     if args.list:
         print_list()
@@ -328,6 +371,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"crobot-eval: left out {', '.join(names_)} (each {why})", file=sys.stderr)
     if args.seeds < 1 or args.workers < 1:
         print("crobot-eval: --seeds and --workers must be at least 1", file=sys.stderr)
+        return 2
+    if args.seeds > MAX_SEEDS:
+        print(f"crobot-eval: --seeds {args.seeds} is more than one run takes ({MAX_SEEDS:.0e}: every episode's record "
+              "is held in memory); split the seeds over runs with --seed-start", file=sys.stderr)  # fmt: skip
         return 2
     if args.seed_start < 0:
         print(f"crobot-eval: --seed-start must be >= 0 (seeds are non-negative integers), got {args.seed_start}", file=sys.stderr)
@@ -350,7 +397,7 @@ def main(argv: list[str] | None = None) -> int:
                 name = f"{base}#{k}"
             policies[name] = factory
         controllers = list(policies)
-        scenarios = _resolve_scenarios(args.scenario or ["paper"], args.task)
+        scenarios = unique_scenarios(_resolve_scenarios(args.scenario or ["paper"], args.task))
         from crobot_gym.envs.task import make_task
 
         contexts = {}  # every scenario builds with these options, before any episode runs
@@ -362,6 +409,14 @@ def main(argv: list[str] | None = None) -> int:
         if away and named and not args.off_task:
             raise ValueError(off_task_message(away, policies))
         _check_builds(policies, contexts, set() if args.off_task else {(p, s) for p, s, *_ in away})
+        if args.ray:
+            from crobot_gym.evaluation.engines import check_ray_address
+
+            check_ray_address(args.ray)
+        for b in args.backend or []:  # a backend that cannot hold a scenario is refused here, not mid-run
+            if b != "analytic":
+                for sc in scenarios:
+                    make_env(sc, b, **({} if args.duration is None else {"duration": args.duration})).close()
     except (ValueError, OSError, DependencyNotInstalled) as exc:
         print(f"crobot-eval: {exc}", file=sys.stderr)
         return 2
@@ -372,7 +427,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.task and args.task[0] != "circle" and not (first.endswith((".yaml", ".yml")) or os.sep in first):
         first = f"{args.task[0]}-{first}"
     out = Path(args.out) if args.out else default_out(names[0] if first.endswith((".yaml", ".yml")) or os.sep in first else first)
-    problem = _check_out(out, args.force)
+    lock = _lock_out(out)
+    problem = lock if isinstance(lock, str) else _check_out(out, args.force)
     if problem:
         print(f"crobot-eval: {problem}", file=sys.stderr)
         return 2
@@ -402,23 +458,26 @@ def main(argv: list[str] | None = None) -> int:
             bar.update(1)
 
     t0 = time.perf_counter()
-    # SIGTERM (a scheduler, timeout) ends the run like Ctrl-C: what is done is saved.
-    previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    # SIGTERM (a scheduler, timeout) ends the run like Ctrl-C: what is done is saved, whatever
+    # number of signals follow.
+    previous = {s: signal.signal(s, _interrupt_once) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         result = evaluate(policies, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
                           keep_rollouts=False if args.no_figures else "first_seed", on_record=on_record,
                           engine=args.engine, workers=args.workers, ray_address=args.ray, off_task=off_task)  # fmt: skip
-    except DependencyNotInstalled as exc:  # --ray without Ray, MuJoCo without mujoco
+    except (DependencyNotInstalled, ConnectionError) as exc:  # --ray without Ray or cluster, MuJoCo without mujoco
         print(f"crobot-eval: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        previous = {}  # signals stay ignored until the process ends: a late one cannot cut the save short
         if bar is not None:
             bar.close()
         _write(out, done)
         print(f"\ninterrupted: {len(done)} of {total} episodes saved to {out}/metrics.json", file=sys.stderr)
         return 130
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
         if bar is not None:
             bar.close()
     elapsed = time.perf_counter() - t0

@@ -68,6 +68,21 @@ def _plt():
     return plt
 
 
+def _plain_text(fn):
+    """Run a figure function with matplotlib's mathtext off: scenario and controller names are
+    shown as written (a name like ``a$x$b`` is text, never a formula that fails to parse)."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        import matplotlib
+
+        with matplotlib.rc_context({"text.parse_math": False}):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
 def _with_t0(r: Rollout, values: np.ndarray, initial) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([[0.0], r.t]), np.concatenate([[initial], values])
 
@@ -81,6 +96,7 @@ def _context(scenario: str, seed, backend: str | None) -> str:
     return ", ".join(parts)
 
 
+@_plain_text
 def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: str = "paper", *,
                   seed: int | None = None, backend: str | None = None, prefix: str | None = None) -> list[Path]:
     """Write the Section 4 figures for ``{controller: rollout}`` of one scenario, seed and
@@ -156,6 +172,7 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
     return paths
 
 
+@_plain_text
 def summary_figure(rows: list[dict], metrics: list[str], path: str | Path, title: str | None = None) -> Path:
     """Aggregates as interval plots (as rliable draws them): one panel per metric, one band
     per scenario (and backend), each controller a marker at its mean across seeds with its 95%

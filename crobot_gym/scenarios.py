@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from crobot_gym.model.params import ArmParams
+from crobot_gym.model.params import ArmParams, quote
 from crobot_gym.model.surfaces import Circle, Surface
 from crobot_gym.references import paper_reference, random_reference
 
@@ -244,7 +244,7 @@ def get_scenario(name: str | Scenario) -> Scenario:
         return on_task(get_scenario(rest), task)
     if name not in _REGISTRY:
         fam = f" Families: {', '.join(sorted(_FAMILIES))}." if _FAMILIES else ""
-        raise ValueError(f"Unknown scenario {name!r}. Known scenarios: {', '.join(list_scenarios())}.{fam}")
+        raise ValueError(f"Unknown scenario {quote(name)}. Known scenarios: {', '.join(list_scenarios())}.{fam}")
     return _REGISTRY[name]()
 
 

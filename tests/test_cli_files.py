@@ -1,6 +1,7 @@
 """crobot-eval's files: strict JSON, nothing outside --out, --out checked first, SIGTERM saves."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -64,6 +65,35 @@ def test_sigterm_saves_what_is_done(tmp_path):
     assert proc.returncode == 130, err
     recs = _reject_nan((out / "metrics.json").read_text())
     assert 0 < len(recs) < 200 and "interrupted" in err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine, sig, gap", [
+    (["--engine", "serial", "--workers", "2"], signal.SIGINT, 0.01),  # Ctrl-C reaches the pool's workers too
+    (["--engine", "serial", "--workers", "2"], signal.SIGINT, 0.3),
+    ([], signal.SIGTERM, 0.01),  # a second SIGTERM once gave a traceback from the finally block
+])  # fmt: skip
+def test_repeated_signals_exit_at_once_and_save_what_is_done(tmp_path, engine, sig, gap):
+    """Three signals 10-300 ms apart (serial with two workers hung in 4 of 5 tries; batched gave a
+    traceback): exit 130 with what finished saved, no traceback, no hang."""
+    out = tmp_path / "out"
+    cmd = [str(Path(sys.executable).with_name("crobot-eval")), "--scenario", "test", "--seeds", "4", *engine,
+           "--no-progress", "--no-figures", "--out", str(out)]  # the console script users run  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not out.exists():
+        time.sleep(0.2)
+    time.sleep(3)
+    for _ in range(3):
+        os.killpg(proc.pid, sig) if sig == signal.SIGINT else proc.send_signal(sig)
+        time.sleep(gap)
+    try:
+        _, err = proc.communicate(timeout=30)  # a hang, not a speed: an interrupted run ends in well under a second
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        raise AssertionError("crobot-eval did not exit after repeated signals") from None
+    assert proc.returncode == 130 and "Traceback" not in err and "interrupted" in err, err
+    _reject_nan((out / "metrics.json").read_text())
 
 
 @pytest.mark.parametrize("args, match", [

@@ -94,8 +94,6 @@ def evaluate(
         ``backend``, every metric of :data:`crobot_gym.metrics.METRICS`,
         ``compute_us_per_step``, ``steps``, ``terminated``, ``termination`` and ``off_task``.
     """
-    from crobot_gym.scenarios import expand_names
-
     if ray_address is not None and engine == "batched":
         engine = "ray"
     if engine not in ENGINES:
@@ -105,21 +103,25 @@ def evaluate(
     else:
         factories = {n: get_policy_factory(n) for n in policies}
         factories = {n: None for n in factories}  # resolved by name where they run
-    flat: list = []
-    for s in scenarios:  # unknown names fail here, before anything runs
-        flat += [n for n in expand_names([s]) if n not in flat] if isinstance(s, str) else [s]
+    flat = unique_scenarios(scenarios)
     away, skip = _off_task(factories, flat, off_task)
     backends = [backend] if isinstance(backend, str) else list(backend)
     for b in backends:
         if b not in BACKENDS:
             raise ValueError(f"Unknown backend {b!r}; known backends: {', '.join(BACKENDS)}.")
+    if hasattr(seeds, "__len__") and len(seeds) > MAX_SEEDS:
+        raise ValueError(f"{len(seeds)} seeds asked; an evaluation takes at most {MAX_SEEDS:.0e} (its records are "
+                         "held in memory): split the seeds over several runs.")  # fmt: skip
     seeds = [int(s) for s in seeds]
+    if len(seeds) > MAX_SEEDS:
+        raise ValueError(f"{len(seeds)} seeds asked; an evaluation takes at most {MAX_SEEDS:.0e}: split them over runs.")
     kw = tuple(sorted((env_kwargs or {}).items()))
     keep = tuple(keep_rollouts is True or (keep_rollouts == "first_seed" and s == seeds[0]) for s in seeds)
     pol = tuple(factories.items())
     jobs = []
     for b in backends:
-        if engine == "serial":  # one job per episode: the finest grain for a process pool
+        if engine == "serial" or b not in BATCHED_BACKENDS:
+            # one job per episode: the finest grain for a process pool, and each episode saved as it ends
             jobs += [Job(((n, f),), (sc,), (s,), b, kw, (k,)) for sc in flat for n, f in pol for s, k in zip(seeds, keep)
                      if (n, _name(sc)) not in skip]  # fmt: skip
         else:  # one batched rollout per group of scenarios that can share a batched env (and policies)
@@ -127,7 +129,7 @@ def evaluate(
                 by_policies: dict = {}
                 for sc in group:
                     by_policies.setdefault(tuple(x for x in pol if (x[0], _name(sc)) not in skip), []).append(sc)
-                jobs += [Job(ps, tuple(scs), tuple(seeds), b, kw, keep) for ps, scs in by_policies.items() if ps]
+                jobs += [job for ps, scs in by_policies.items() if ps for job in _chunks(ps, tuple(scs), seeds, b, kw, keep)]
     outputs: list = [None] * len(jobs)
 
     def done(i, out):
@@ -170,6 +172,42 @@ def _off_task(factories: dict, scenarios: list, off_task) -> tuple[set, set]:
     return away, (away if off_task == "skip" else set())
 
 
+#: Most seeds one evaluation takes (its records are held in memory).
+MAX_SEEDS = 1_000_000
+#: Most arms one batched rollout steps at once: a larger job is cut into several (by seeds, then
+#: by policies), so that memory stays bounded (a random reference's table is 80 kB an arm) and
+#: records arrive, and are saved, as each part ends.
+MAX_BATCH_ARMS = 2048
+
+
+def _chunks(policies: tuple, scenarios: tuple, seeds: list, backend: str, kw: tuple, keep: tuple) -> list[Job]:
+    """Batched jobs of at most :data:`MAX_BATCH_ARMS` arms covering policies x scenarios x seeds."""
+    per_seed = len(policies) * len(scenarios)
+    if per_seed > MAX_BATCH_ARMS and len(policies) > 1:
+        step = max(1, MAX_BATCH_ARMS // len(scenarios))
+        return [j for i in range(0, len(policies), step) for j in _chunks(policies[i:i + step], scenarios, seeds, backend, kw, keep)]
+    step = max(1, MAX_BATCH_ARMS // per_seed)
+    return [Job(policies, scenarios, tuple(seeds[i:i + step]), backend, kw, keep[i:i + step]) for i in range(0, len(seeds), step)]
+
+
+def unique_scenarios(scenarios: Sequence) -> list:
+    """The scenarios with families expanded (unknown names raise ``ValueError`` here, before
+    anything runs), each once; two different scenarios of one name (two files, or a file named
+    like a registered scenario) are refused, since their records would merge into one row."""
+    from crobot_gym.scenarios import expand_names
+
+    flat: list = []
+    for s in scenarios:
+        for sc in expand_names([s]) if isinstance(s, str) else [s]:
+            same = [x for x in flat if _name(x) == _name(sc)]
+            if not same:
+                flat.append(sc)
+            elif not any(x is sc or x == sc for x in same):
+                raise ValueError(f"two different scenarios are named {_name(sc)!r}; their episodes would merge into one "
+                                 "row: give each its own name (the name: field of a scenario file).")  # fmt: skip
+    return flat
+
+
 def _name(scenario) -> str:
     return scenario if isinstance(scenario, str) else scenario.name
 
@@ -197,6 +235,6 @@ _TASK_KEYS = ("params", "nominal_params", "surface", "reference", "duration", "c
 __all__ = [
     "BACKENDS", "BATCHED_BACKENDS", "ENGINES", "ENTRY_POINT_GROUP", "EvaluationResult", "Job", "PolicyFactory",
     "confidence_halfwidth", "default_policies", "describe_policy", "evaluate", "format_table", "get_policy_factory",
-    "leaderboard", "list_policies", "load_policy_path", "make_env", "missing_requirements", "off_task_message", "off_task_pairs", "pivot_table", "register_policy", "run_batch",
-    "run_job", "summarize",
+    "leaderboard", "list_policies", "MAX_BATCH_ARMS", "MAX_SEEDS", "load_policy_path", "make_env", "missing_requirements", "off_task_message", "off_task_pairs", "pivot_table", "register_policy", "run_batch",
+    "run_job", "summarize", "unique_scenarios",
 ]  # fmt: skip
