@@ -223,10 +223,9 @@ _ZooLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.Or
 
 def read_zoo_yaml(path: Path) -> dict:
     """An rl-zoo3 ``config.yml`` or ``args.yml`` as a dict (no other Python tag is constructed)."""
-    try:
-        data = yaml.load(path.read_text(), Loader=_ZooLoader)  # noqa: S506 - a SafeLoader subclass
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path} is not an rl-zoo3 file this reader takes ({str(exc).splitlines()[0][:120]}).") from None
+    from crobot_gym.scenario_io import read_yaml
+
+    data = read_yaml(path, "rl-zoo3 configuration", loader=_ZooLoader)
     if not isinstance(data, dict):
         raise ValueError(f"{path} is not an rl-zoo3 hyperparameter file (a mapping).")
     return data
@@ -323,10 +322,9 @@ def load_zip(path: Path) -> Loaded:
 
 def read_policy_yml(path: Path) -> PlainSpec:
     """An exported plain policy's ``policy.yml``."""
-    try:
-        d = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path} is not valid YAML ({str(exc).splitlines()[0][:120]}).") from None
+    from crobot_gym.scenario_io import read_yaml
+
+    d = read_yaml(path, "policy file")
     if not isinstance(d, dict) or d.get("kind") != "observation":
         raise ValueError(f"{path} is not a plain policy's file: it needs kind: observation (crobot-export writes it).")
     try:

@@ -57,7 +57,67 @@ def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict:
     data = read_yaml(path, "hyperparameter file")
     if not isinstance(data, dict) or env_id not in data or not isinstance(data[env_id], dict):
         raise ValueError(f"{path}: no hyperparameters for {env_id!r} (an rl-zoo3 file keyed by env id).")
-    return copy.deepcopy(data[env_id])
+    hp = copy.deepcopy(data[env_id])
+    _check_kinds(hp, _HYPERPARAMETER_KINDS, f"{path}: {env_id}")
+    return hp
+
+
+#: The hyperparameters whose kind crobot-train relies on: ``key -> (types, what to write)``.
+_HYPERPARAMETER_KINDS = {
+    "env_kwargs": ((dict,), "a mapping of env keywords"),
+    "env_wrapper": ((list, str, dict), "rl-zoo3's wrapper list"),
+    "normalize": ((bool, dict), "true, false or a mapping of VecNormalize keywords"),
+    "policy_kwargs": ((dict,), "a mapping of policy keywords"),
+    "n_timesteps": ((int, float), "a positive number of steps"),
+    "n_envs": ((int,), "a positive whole number"),
+    "policy": ((str,), "a policy name such as MlpPolicy"),
+}
+#: What a run's config.yml holds (crobot-train writes it; --resume reads it back).
+_RUN_KINDS = {
+    "algo": ((str,), "ppo, sac or td3"),
+    "seed": ((int,), "a whole number"),
+    "timesteps": ((int,), "a positive whole number of steps"),
+    "n_envs": ((int,), "a positive whole number"),
+    "policy": ((str,), "a policy name such as MlpPolicy"),
+    "env_kwargs": ((dict,), "a mapping of env keywords"),
+    "wrapper": ((dict,), "the residual wrapper's mapping (base, scale, ...)"),
+    "normalize": ((bool, dict), "true, false or a mapping of VecNormalize keywords"),
+    "algo_kwargs": ((dict,), "a mapping of the algorithm's keywords"),
+    "eval_freq": ((int,), "a positive whole number of steps"),
+    "checkpoint_freq": ((int,), "a positive whole number of steps"),
+}
+
+
+def _check_kinds(data: dict, kinds: dict, where: str, required: bool = False) -> None:
+    """Refuse a value of the wrong kind (or, if ``required``, a missing key) with one line."""
+    from crobot_gym.model.params import quote
+
+    for key, (types, what) in kinds.items():
+        if key not in data:
+            if required:
+                raise ValueError(f"{where}: {key} is missing; it must be {what}.")
+            continue
+        v = data[key]
+        wrong = not isinstance(v, types) or (isinstance(v, bool) and bool not in types)
+        if not wrong and isinstance(v, int | float) and not isinstance(v, bool) and "positive" in what:
+            wrong = not (v >= 1 and v < float("inf"))
+        if wrong:
+            raise ValueError(f"{where}: {key} must be {what}, got {quote(v)}.")
+
+
+def read_run_config(run: Path) -> dict:
+    """A run folder's ``config.yml`` (what ``--resume`` continues), checked key by key."""
+    from crobot_gym.scenario_io import read_yaml
+
+    path = run / "config.yml"
+    cfg = read_yaml(path, "run configuration")
+    if not isinstance(cfg, dict):
+        raise ValueError(f"{path}: a run configuration is a mapping (crobot-train writes it); this one is not: "
+                         "resume a folder made by crobot-train, or start a new run.")  # fmt: skip
+    _check_kinds(cfg, _RUN_KINDS, str(path), required=True)
+    if cfg["algo"] not in ALGOS:
+        raise ValueError(f"{path}: algo must be one of {', '.join(ALGOS)}, got {cfg['algo'][:40]!r}.")
+    return cfg
 
 
 def parse_gate(text: str) -> dict | None:
@@ -229,7 +289,7 @@ def _resolve(args) -> dict:
                 f"--resume continues {run} with its own configuration (config.yml); these flags would change "
                 f"it: {', '.join(changed)}. Drop them (only --timesteps and --threads may change), or start a new run."
             )
-        cfg = yaml.safe_load((run / "config.yml").read_text())
+        cfg = read_run_config(run)
         cfg["out"] = str(run)  # the folder given, not the one it was first trained in (a copy stays a copy)
         if args.timesteps is not None:
             cfg["timesteps"] = args.timesteps
@@ -466,16 +526,28 @@ def _rollout(model) -> int:
     return int(n_steps) * model.n_envs
 
 
+#: Most runs one ``--seeds`` sweep trains.
+MAX_TRAINING_SEEDS = 10_000
+
+
 def parse_seeds(spec: str) -> list[int]:
     """``"0-4"`` -> ``[0, 1, 2, 3, 4]``; ``"0,3,7"`` -> ``[0, 3, 7]``; ranges and lists mix
     (``"0-2,9"``). Seeds are non-negative and distinct."""
+    from crobot_gym.model.params import quote
+
     seeds: list[int] = []
     try:
         for part in str(spec).split(","):
             lo, sep, hi = part.strip().partition("-")
+            n = int(hi) - int(lo) + 1 if sep else 1
+            if len(seeds) + n > MAX_TRAINING_SEEDS:
+                raise OverflowError
             seeds += list(range(int(lo), int(hi) + 1)) if sep else [int(lo)]
+    except OverflowError:
+        raise ValueError(f"--seeds {quote(spec)} asks for more than {MAX_TRAINING_SEEDS} runs; a sweep trains at most "
+                         f"{MAX_TRAINING_SEEDS}: split it.") from None  # fmt: skip
     except ValueError:
-        raise ValueError(f"--seeds takes seeds like 0-4 or 0,3,7, got {spec!r}.") from None
+        raise ValueError(f"--seeds takes seeds like 0-4 or 0,3,7, got {quote(spec)}.") from None
     if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
         raise ValueError(f"--seeds needs distinct non-negative seeds, got {spec!r} -> {seeds}.")
     return seeds
@@ -534,7 +606,7 @@ def train_seeds(cfg: dict, seeds: list[int], *, workers: int = 1, ray_address: s
                 refs = [remote.remote(c, r, False, verbose, argv, force) for c, r in todo]
                 for ref in refs:
                     print(f"finished {ray.get(ref)}", file=sys.stderr)
-        except DependencyNotInstalled as exc:
+        except (DependencyNotInstalled, ConnectionError) as exc:
             raise ValueError(str(exc)) from None
     elif workers > 1 and len(todo) > 1:
         import multiprocessing as mp

@@ -185,12 +185,13 @@ def scenario_to_dict(sc: Scenario) -> dict:
 YAML_MAX_BYTES, YAML_MAX_DEPTH, YAML_MAX_VALUES = 1 << 20, 50, 100_000
 
 
-def read_yaml(path: str | Path, what: str = "file"):
+def read_yaml(path: str | Path, what: str = "file", loader=None):
     """A YAML file's data, read safely and within bounds: at most :data:`YAML_MAX_BYTES`, nested at
     most :data:`YAML_MAX_DEPTH` deep and expanding (aliases followed) to at most
     :data:`YAML_MAX_VALUES` values. Anything else raises ``ValueError`` naming the file: a
     5 000-deep nesting (a RecursionError before) or an alias chain that expands to millions of
-    values is refused before it is used or printed."""
+    values is refused before it is used or printed. ``loader``: a ``yaml.SafeLoader`` subclass
+    (default: ``SafeLoader`` itself)."""
     import yaml
 
     path = Path(path)
@@ -204,7 +205,7 @@ def read_yaml(path: str | Path, what: str = "file"):
     except UnicodeDecodeError:
         raise ValueError(f"{path}: the {what} is not text (UTF-8).") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=loader or yaml.SafeLoader)  # noqa: S506 - a SafeLoader (sub)class
     except RecursionError:
         raise ValueError(f"{path}: the {what} is nested too deep to read (at most {YAML_MAX_DEPTH} levels).") from None
     except yaml.YAMLError as exc:

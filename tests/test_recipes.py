@@ -37,7 +37,6 @@ def test_the_recipe_files_and_the_search_agree():
                "gamma": hp["gamma"], "gae_lambda": hp["gae_lambda"], "clip_range": hp["clip_range"],
                "max_grad_norm": hp["max_grad_norm"], "log_std_init": hp["policy_kwargs"]["log_std_init"]}  # fmt: skip
     import optuna
-
     from tune_ppo_fast import suggest
 
     trial = optuna.trial.FixedTrial({**shipped, "learning_rate": hp["learning_rate"], "lr_schedule": "constant", "width": 64})

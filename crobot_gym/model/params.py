@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-
 #: The largest length [m] or mass [kg] an arm's parameters may have: far beyond any arm, well
 #: below where the dynamics' products (``l1^2 m2``, ...) overflow to inf.
 MAX_PARAMETER = 1e6
