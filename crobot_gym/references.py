@@ -31,6 +31,9 @@ def _finite(owner: str, **values) -> None:
             raise ValueError(f"{owner}.{name} must be finite, got {v!r}.")
 
 
+#: Largest magnitude of any number of a reference (an angle in rad, a time in s, a force in N):
+#: a force of 1e308 N would give an infinite reward, and nothing physical is near this bound.
+MAX_REFERENCE_VALUE = 1e6
 #: A spec field's annotation -> what it must hold: a finite real number, or a sequence of them.
 _NUMBER_TYPES = {"float": "number", "int": "number", "float | None": "number or None",
                  "tuple[float, float]": "pair", "tuple[float, ...]": "numbers"}  # fmt: skip
@@ -52,15 +55,19 @@ def check_fields(spec) -> None:
         if kind == "number or None" and value is None:
             continue
         if kind in ("number", "number or None"):
-            ok = is_real(value) and math.isfinite(value)
+            ok = is_real(value) and math.isfinite(value) and abs(value) <= MAX_REFERENCE_VALUE
         else:
-            ok = isinstance(value, (tuple, list)) and all(is_real(v) and math.isfinite(v) for v in value)
+            ok = isinstance(value, (tuple, list)) and all(is_real(v) and math.isfinite(v) and abs(v) <= MAX_REFERENCE_VALUE
+                                                          for v in value)  # fmt: skip
             ok = ok and (kind != "pair" or len(value) == 2)
             if ok:
                 object.__setattr__(spec, f.name, tuple(value))
         if not ok:
             what = {"number": "a finite number", "number or None": "a finite number or null",
                     "pair": "a pair of finite numbers [low, high]", "numbers": "a list of finite numbers"}[kind]  # fmt: skip
+            values = value if isinstance(value, (tuple, list)) else [value]
+            if all(is_real(v) and math.isfinite(v) for v in values) and (kind != "pair" or len(values) == 2):
+                raise ValueError(f"{owner}.{f.name} must be at most {MAX_REFERENCE_VALUE:g} in magnitude, got {quote(value)}.")
             hint = ""
             if isinstance(value, str):
                 try:
@@ -462,10 +469,10 @@ class UserReference:
 
     def __call__(self, t: float) -> RefSample:
         out = tuple(float(v) for v in self.fn(t))
-        if len(out) != 4 or not all(math.isfinite(v) for v in out):
+        if len(out) != 4 or not all(math.isfinite(v) and abs(v) <= MAX_REFERENCE_VALUE for v in out):
             raise ValueError(
-                f"UserReference callable must return 4 finite numbers (q1d, q1d', q1d'', lambda_d) "
-                f"at t={t}, got {out!r}."
+                f"UserReference callable must return 4 finite numbers (q1d, q1d', q1d'', lambda_d) of magnitude at "
+                f"most {MAX_REFERENCE_VALUE:g} at t={t}, got {quote(out)}."
             )
         return out  # type: ignore[return-value]
 
@@ -495,6 +502,8 @@ class ArrayReference:
                 raise ValueError(f"ArrayReference.{k} has shape {a.shape}; every array must have shape {shape} like t.")
             if not np.all(np.isfinite(a)):
                 raise ValueError(f"ArrayReference.{k} contains non-finite values.")
+            if np.any(np.abs(a) > MAX_REFERENCE_VALUE):
+                raise ValueError(f"ArrayReference.{k} holds values of magnitude over {MAX_REFERENCE_VALUE:g}.")
             object.__setattr__(self, k, a)
         if np.any(np.diff(arrays["t"]) <= 0):
             raise ValueError("ArrayReference.t must strictly increase.")

@@ -15,6 +15,7 @@ from crobot_gym.envs.task import (
     TERMINATIONS,
     TIME_LIMIT_WARNING,
     RewardWeights,
+    check_seed,
     make_task,
     observation,
     reward_terms,
@@ -251,7 +252,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         i = int(self.np_random.integers(len(self.members))) if len(self.members) > 1 else 0
         sc = self.scenario = self.members[i]
         self.plant, self.backend, self._pert = self._worlds[i]
@@ -321,8 +322,8 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         extra = backend.extra_info()
         code = termination_code(finite, e_m, qd1, qd2, self.max_tracking_error, self.max_joint_speed,
                                 extra["in_contact"], self.terminate_on_contact_loss)  # fmt: skip
-        if code == 0 and getattr(backend, "warning", None):  # MuJoCo zeroed the control or reset the state
-            code = TERMINATIONS.index("simulator_warning")
+        if getattr(backend, "warning", None):  # MuJoCo zeroed the control or reset the state: the cause of any
+            code = TERMINATIONS.index("simulator_warning")  # tracking or speed error that the reset then shows
         termination = TERMINATIONS[code]
         truncated = termination is None and self._k >= self.n_steps
         r_term = 0.0

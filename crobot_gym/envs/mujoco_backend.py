@@ -89,14 +89,31 @@ class MujocoParams:
     slider_mass: float = 1e-3
 
     def __post_init__(self) -> None:
-        if not (self.timestep > 0 and math.isfinite(self.timestep)):
-            raise ValueError(f"MujocoParams.timestep must be > 0, got {self.timestep}.")
+        from crobot_gym.model.params import is_real, quote
+
+        def number(name, value, low, low_ok, high=math.inf):
+            ok = is_real(value) and math.isfinite(value) and (value >= low if low_ok else value > low) and value <= high
+            if not ok:
+                bound = f"{'>=' if low_ok else '>'} {low:g}" + ("" if high == math.inf else f" and <= {high:g}")
+                raise ValueError(f"MujocoParams.{name} must be a finite number {bound}, got {quote(value)}.")
+
+        number("timestep", self.timestep, 0.0, False)
         if self.integrator not in ("RK4", "implicitfast", "implicit", "Euler"):
-            raise ValueError(f"MujocoParams.integrator must be RK4, implicitfast, implicit or Euler, got {self.integrator!r}.")
-        if self.contact_stiffness <= 0 or self.contact_damping < 0 or self.friction < 0 or self.ee_radius <= 0:
-            raise ValueError("MujocoParams needs contact_stiffness > 0, contact_damping >= 0, friction >= 0, ee_radius > 0.")
-        if not (self.slider_mass > 0 and math.isfinite(self.slider_mass)):
-            raise ValueError(f"MujocoParams.slider_mass must be a positive number [kg], got {self.slider_mass!r}.")
+            raise ValueError(f"MujocoParams.integrator must be RK4, implicitfast, implicit or Euler, got {quote(self.integrator)}.")
+        for name, length in (("equality_solref", 2), ("equality_solimp", 3), ("contact_solimp", 3)):
+            value = getattr(self, name)
+            if not isinstance(value, tuple | list) or len(value) != length:
+                raise ValueError(f"MujocoParams.{name} must be {length} numbers, got {quote(value)}.")
+            for i, v in enumerate(value):
+                if name == "equality_solref":
+                    number(f"{name}[{i}]", v, 0.0, False)
+                else:  # MuJoCo's impedance: dmin, dmax in (0, 1), width > 0
+                    number(f"{name}[{i}]", v, 0.0, False, 1.0 if i < 2 else math.inf)
+        number("contact_stiffness", self.contact_stiffness, 0.0, False)
+        number("contact_damping", self.contact_damping, 0.0, True)
+        number("friction", self.friction, 0.0, True)
+        number("ee_radius", self.ee_radius, 0.0, False)
+        number("slider_mass", self.slider_mass, 0.0, False)
 
 
 #: The MJCF defaults and the start of the world body, shared by the two-link and the n-link models.

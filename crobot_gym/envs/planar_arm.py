@@ -23,7 +23,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from crobot_gym.envs.task import MAX_EPISODE_STEPS, TIME_LIMIT_WARNING
+from crobot_gym.envs.task import MAX_EPISODE_STEPS, TIME_LIMIT_WARNING, check_seed
 from crobot_gym.envs.vector import ArmVectorEnvBase
 from crobot_gym.model.planar import PlanarConstrainedModel, integrate_reduced
 
@@ -127,7 +127,7 @@ class PlanarArmEnv(gym.Env):
                             f"the registered TimeLimit ({TIME_LIMIT_WARNING}); pass max_episode_steps={self.n_steps} to gym.make.")  # fmt: skip
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         obs, infos = self._arms.reset(seed=None if seed is None else [seed])
         self._np_random = self._arms._np_randoms[0]
         m = int(self._arms.member[0])

@@ -115,6 +115,19 @@ def termination_code(finite, e_m, qd1, qd2, max_tracking_error: float, max_joint
     return np.select([~finite, track, speed, lost], [1, 2, 3, 4], 0)
 
 
+def check_seed(seed, where: str = "reset"):
+    """``seed`` as a Python int (a NumPy integer too) if it is a non-negative whole number, None if
+    None, else ``ValueError``: ``True`` (a bool) or ``1.5`` seeded as 1 on one env and failed on
+    another, and ``np.int64(3)`` failed on the single env alone."""
+    if seed is None:
+        return None
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool | np.bool_) and seed >= 0:
+        return int(seed)
+    from crobot_gym.model.params import quote
+
+    raise ValueError(f"{where}: seed must be None or a non-negative integer, got {quote(seed)}.")
+
+
 def observation(meas, ref) -> np.ndarray:
     """The observation: the measured ``q1, q2, q1', q2', lambda`` and the references
     ``q1d, q1d', q1d'', lambda_d``; shapes ``(5,), (4,) -> (9,)`` or ``(N, 5), (N, 4) -> (N, 9)``."""

@@ -34,6 +34,7 @@ from crobot_gym.envs.analytic import MAX_SUBSTEPS, integrate
 from crobot_gym.envs.task import (
     TERMINATIONS,
     TIME_LIMIT_WARNING,
+    check_seed,
     make_task,
     observation,
     reward_terms,
@@ -229,10 +230,10 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
     def reset(self, *, seed=None, options=None):
         if seed is None:
             seeds = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
+        elif isinstance(seed, list | tuple | np.ndarray):
+            seeds = [check_seed(s, "reset") for s in seed]
         else:
-            seeds = list(seed)
+            seeds = [check_seed(seed, "reset") + i for i in range(self.num_envs)]
         if len(seeds) != self.num_envs:
             raise ValueError(
                 f"If seeds are passed as a list the length must match num_envs={self.num_envs} but got length={len(seeds)}."
@@ -270,6 +271,8 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         if self._needs_reset:
             raise ResetNeeded("Cannot call env.step() before calling env.reset()")
         n, nj = self.num_envs, self.n_joints
+        if isinstance(actions, np.ma.MaskedArray):
+            raise ValueError(f"actions must be a plain array of joint torques [N m] of shape ({n}, {nj}), not a masked array.")
         u = np.asarray(actions)
         if u.shape != (n, nj) or not (np.issubdtype(u.dtype, np.floating) or np.issubdtype(u.dtype, np.integer)):
             raise ValueError(f"actions must be real joint torques [N m] of shape ({n}, {nj}), got {u.dtype} of shape {u.shape}.")
