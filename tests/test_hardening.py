@@ -165,3 +165,260 @@ def test_hyperparameter_and_policy_files_are_read_within_the_same_bounds(tmp_pat
     big.write_text("a: " + "x" * (YAML_MAX_BYTES + 1))
     with pytest.raises(ValueError, match=f"at most {YAML_MAX_BYTES} are read"):
         read_yaml(big, "residual.yml")
+
+
+# ---------------------------------------------------------------- found only once a run starts
+def _refused(capsys, argv, message, out=None):
+    """``crobot-eval argv`` exits 2 with one line matching ``message`` and writes no results."""
+    import re
+
+    assert eval_main([*argv, "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err) and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    if out is not None:
+        assert not (out / "metrics.json").exists()
+
+
+def test_a_backend_that_cannot_hold_a_scenario_is_refused_before_the_run(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    out = tmp_path / "o"
+    _refused(capsys, ["-c", "fixed_vsc", "--backend", "mujoco", "-t", "wall3", "--out", str(out)],
+             "more than two links runs on the analytic backend only", out)  # fmt: skip
+
+
+def test_too_many_seeds_are_refused_before_anything_is_built(tmp_path, capsys):
+    from crobot_gym.evaluation import MAX_SEEDS, evaluate
+
+    out = tmp_path / "o"
+    _refused(capsys, ["-c", "fixed_vsc", "--seeds", "2000000000", "--out", str(out)], r"--seeds 2000000000 is more than", out)
+    with pytest.raises(ValueError, match="seeds asked"):
+        evaluate(["fixed_vsc"], ["paper"], range(MAX_SEEDS + 1))
+
+
+def test_a_training_sweep_of_too_many_seeds_is_refused_without_building_it():
+    from agents.train import MAX_TRAINING_SEEDS, parse_seeds
+
+    assert parse_seeds(f"0-{MAX_TRAINING_SEEDS - 1}")[-1] == MAX_TRAINING_SEEDS - 1
+    with pytest.raises(ValueError, match="asks for more than 10000 runs"):
+        parse_seeds("0-2000000000")
+    with pytest.raises(ValueError, match="asks for more than"):
+        parse_seeds(f"0-{MAX_TRAINING_SEEDS - 1},{MAX_TRAINING_SEEDS}")
+
+
+def test_a_large_batched_job_is_cut_into_parts_with_the_same_records(monkeypatch):
+    """More arms than MAX_BATCH_ARMS run as several batched rollouts (13 600 random-reference arms
+    needed 1 GiB of tables in one): records equal the one-rollout run to rounding."""
+    import crobot_gym.evaluation as ev
+
+    whole = ev.evaluate(["fixed_vsc", "pd_gravity"], ["random_reference", "nominal"], range(3), env_kwargs={"duration": 0.2}).records
+    seen = []
+    monkeypatch.setattr(ev, "MAX_BATCH_ARMS", 2)
+    parts = ev.evaluate(["fixed_vsc", "pd_gravity"], ["random_reference", "nominal"], range(3), env_kwargs={"duration": 0.2},
+                        on_record=seen.append).records  # fmt: skip
+    assert [(r["controller"], r["scenario"], r["seed"]) for r in parts] == [(r["controller"], r["scenario"], r["seed"]) for r in whole]
+    for a, b in zip(whole, parts):
+        assert a["cost"] == pytest.approx(b["cost"], rel=1e-9)
+    assert len(seen) == 12
+    jobs = ev._chunks(tuple(range(5)), ("a", "b"), list(range(7)), "analytic", (), (False,) * 7)
+    assert all(len(j.policies) * len(j.scenarios) * len(j.seeds) <= 2 for j in jobs)
+    assert sorted((p, s, d) for j in jobs for p in j.policies for s in j.scenarios for d in j.seeds) == sorted(
+        (p, s, d) for p in range(5) for s in "ab" for d in range(7))
+
+
+def test_unbatched_backends_save_each_episode_as_it_ends():
+    """MuJoCo episodes on the default engine are jobs of one episode each (they formed one job
+    that reported nothing for minutes, so an interrupt saved none)."""
+    pytest.importorskip("mujoco")
+    import crobot_gym.evaluation as ev
+
+    seen = []
+    ev.evaluate(["fixed_vsc"], ["paper"], range(2), backend="mujoco", env_kwargs={"duration": 0.02}, on_record=lambda r: seen.append(len(seen)))
+    assert seen == [0, 1]
+
+
+def test_two_scenarios_of_one_name_are_refused(tmp_path, capsys):
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text("name: same\nduration: 0.1\n")
+    b.write_text("name: same\nduration: 0.2\n")
+    _refused(capsys, ["-c", "fixed_vsc", "-s", str(a), "-s", str(b), "--out", str(tmp_path / "o")], "two different scenarios are named 'same'")
+    paper = tmp_path / "paper.yaml"
+    paper.write_text("name: paper\nduration: 0.1\n")
+    _refused(capsys, ["-c", "fixed_vsc", "-s", "paper", "-s", str(paper), "--out", str(tmp_path / "p")], "named 'paper'")
+    from crobot_gym.evaluation import unique_scenarios
+
+    assert unique_scenarios(["paper", "paper", "test"]) == ["paper", "test_nominal", "test_easy", "test_medium", "test_hard"]
+
+
+def test_names_that_matplotlib_would_parse_or_that_are_too_long_still_make_figures(tmp_path):
+    from crobot_gym.cli import SAFE_NAME_LENGTH, safe_name
+
+    odd, long = tmp_path / "odd.yaml", tmp_path / "long.yaml"
+    odd.write_text("name: a$\\frac{x$b\nduration: 0.1\n")
+    long.write_text(f"name: {'b' * 250}\nduration: 0.1\n")
+    for path in (odd, long):
+        out = tmp_path / path.stem
+        assert eval_main(["-c", "fixed_vsc", "-s", str(path), "--no-progress", "--out", str(out)]) == 0
+        assert len(list(out.glob("*_fig[0-9]_*.png"))) == 6
+    assert len(safe_name("b" * 250)) == SAFE_NAME_LENGTH and safe_name("b" * 250) != safe_name("b" * 249 + "c")
+
+
+def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
+    from crobot_gym.cli import _lock_out
+
+    out = tmp_path / "o"
+    held = _lock_out(out)
+    assert not isinstance(held, str)
+    try:
+        _refused(capsys, ["-c", "fixed_vsc", "--duration", "0.1", "--out", str(out)], "another crobot-eval is writing to --out", out)
+    finally:
+        held.close()
+    assert eval_main(["-c", "fixed_vsc", "--duration", "0.1", "--no-progress", "--out", str(out)]) == 0
+
+
+def test_an_address_without_a_ray_cluster_is_refused_in_seconds(tmp_path, capsys):
+    from crobot_gym.evaluation.engines import check_ray_address
+
+    _refused(capsys, ["-c", "fixed_vsc", "--ray", "nosuchhost.invalid:1234", "--out", str(tmp_path / "o")], "no Ray cluster answers at")
+    for bad in ("nohost", "host:x", "ray://:1", "host:99999"):
+        with pytest.raises(ValueError, match="--ray takes"):
+            check_ray_address(bad)
+    check_ray_address("local")
+
+
+RUN_CONFIGS = [
+    ("[]", "a run configuration is a mapping"),
+    ("", "a run configuration is a mapping"),
+    (":: bad: [", "not valid YAML"),
+    ("algo: ppo", "seed is missing"),
+]
+
+
+@pytest.mark.parametrize("body, message", RUN_CONFIGS)
+def test_resume_refuses_a_bad_config_yml_with_one_line(tmp_path, body, message):
+    from agents.train import _resolve, build_parser
+
+    (tmp_path / "config.yml").write_text(body + "\n")
+    with pytest.raises(ValueError, match=message):
+        _resolve(build_parser().parse_args(["--resume", str(tmp_path), "--trust-pickle"]))
+
+
+def test_resume_checks_every_key_of_config_yml(tmp_path):
+    from agents.train import _RUN_KINDS, read_run_config
+
+    good = {"algo": "ppo", "seed": 0, "timesteps": 1000, "n_envs": 2, "policy": "MlpPolicy", "env_kwargs": {}, "wrapper": {},
+            "normalize": False, "algo_kwargs": {}, "eval_freq": 500, "checkpoint_freq": 1000}  # fmt: skip
+    assert set(good) == set(_RUN_KINDS)
+    (tmp_path / "config.yml").write_text(yaml.safe_dump(good))
+    assert read_run_config(tmp_path) == good
+    for key, bad in [("timesteps", "abc"), ("timesteps", 0), ("n_envs", 1.5), ("env_kwargs", [1, 2]), ("algo", "dqn"), ("seed", True)]:
+        (tmp_path / "config.yml").write_text(yaml.safe_dump({**good, key: bad}))
+        with pytest.raises(ValueError, match=f"{key} must be"):
+            read_run_config(tmp_path)
+
+
+def test_a_hyperparameter_file_of_the_wrong_kinds_is_refused(tmp_path):
+    from agents.train import load_hyperparams
+
+    for body, message in [("env_kwargs: [1, 2]", "env_kwargs must be a mapping of env keywords, got \\[1, 2\\]"),
+                          ("n_timesteps: -5", "n_timesteps must be a positive number"),
+                          ("normalize: maybe", "normalize must be true, false or a mapping"),
+                          ("policy_kwargs: 3", "policy_kwargs must be a mapping")]:  # fmt: skip
+        (tmp_path / "hp.yml").write_text(f"ConstrainedArm-v0:\n  {body}\n")
+        with pytest.raises(ValueError, match=message):
+            load_hyperparams(tmp_path / "hp.yml")
+
+
+def test_a_zoo_config_is_read_within_the_yaml_bounds(tmp_path):
+    from agents.sb3_models import read_zoo_yaml
+
+    (tmp_path / "config.yml").write_text("a: " + "[" * 3000 + "]" * 3000 + "\n")
+    with pytest.raises(ValueError, match="nested too deep"):
+        read_zoo_yaml(tmp_path / "config.yml")
+    (tmp_path / "config.yml").write_text(_alias_bomb())
+    with pytest.raises(ValueError, match="expands to more than"):
+        read_zoo_yaml(tmp_path / "config.yml")
+
+
+def test_references_are_bounded_so_that_rewards_stay_finite():
+    from crobot_gym.references import ArrayReference, ConstantForce, PaperTrajectory, UserReference
+
+    with pytest.raises(ValueError, match=r"ConstantForce\.value must be at most 1e\+06 in magnitude, got 1e\+308"):
+        ConstantForce(1e308)
+    with pytest.raises(ValueError, match="PaperTrajectory.start must be at most"):
+        PaperTrajectory(start=5.6e16)
+    t = np.array([0.0, 1.0])
+    with pytest.raises(ValueError, match="lambda_d holds values of magnitude over"):
+        ArrayReference(t, t, t, t, np.array([10.0, 1e308]))
+    with pytest.raises(ValueError, match="of magnitude at most"):
+        UserReference(lambda s: (0.0, 0.0, 0.0, 1e308))(0.0)
+
+
+def test_mujoco_settings_are_checked_field_by_field():
+    from crobot_gym.envs.mujoco_backend import MujocoParams
+
+    for kw, message in [({"friction": float("nan")}, "friction must be a finite number >= 0, got nan"),
+                        ({"timestep": True}, "timestep must be a finite number > 0, got True"),
+                        ({"equality_solref": (0.001,)}, "equality_solref must be 2 numbers"),
+                        ({"contact_solimp": (0.9, 1.5, 0.001)}, r"contact_solimp\[1\] must be a finite number > 0 and <= 1"),
+                        ({"contact_damping": -1.0}, "contact_damping must be a finite number >= 0")]:  # fmt: skip
+        with pytest.raises(ValueError, match=message):
+            MujocoParams(**kw)
+
+
+def test_a_mujoco_blow_up_ends_as_a_simulator_warning_not_a_tracking_error():
+    """mjWARN_BADQACC resets MuJoCo's state; a tracking error the reset shows in the same step is
+    its effect, so the warning names the termination (it said tracking_error)."""
+    pytest.importorskip("mujoco")
+    env = gym.make("ConstrainedArm-v0", backend="mujoco", max_tracking_error=1e-12)  # any error ends the episode
+    env.reset(seed=0)
+    backend = env.unwrapped.backend
+    step = backend.step
+
+    def warned(*args, **kwargs):
+        out = step(*args, **kwargs)
+        backend.warning = "mjWARN_BADQACC"
+        return out
+
+    backend.step = warned
+    *_, terminated, _, info = env.step(np.ones(2, dtype=np.float32))
+    assert terminated and info["termination"] == "simulator_warning" and info["simulator_warning"] == "mjWARN_BADQACC"
+    backend.step = step
+    env.reset(seed=0)
+    *_, terminated, _, info = env.step(np.ones(2, dtype=np.float32))
+    assert terminated and info["termination"] == "tracking_error"
+
+
+def test_batched_and_single_envs_refuse_the_same_seeds_and_actions():
+    from crobot_gym.envs import make_vector_env
+
+    single, three, venv = gym.make("ConstrainedArm-v0"), gym.make("ConstrainedArm3Wall-v0"), make_vector_env(2)
+    for reset in (single.reset, three.reset, venv.reset):
+        for bad in (True, 1.5, -1, "0"):
+            with pytest.raises(ValueError, match="seed must be None or a non-negative integer"):
+                reset(seed=bad)
+    with pytest.raises(ValueError, match="seed must be None"):
+        venv.reset(seed=[True, 1])
+    venv.reset(seed=np.int64(3))
+    single.reset(seed=np.int64(3))
+    masked = np.ma.masked_array(np.zeros((2, 2)), mask=[[True, False], [False, False]])
+    with pytest.raises(ValueError, match="not a masked array"):
+        venv.step(masked)
+    with pytest.raises(ValueError, match="not a masked array"):
+        single.step(masked[0])
+
+
+@pytest.mark.parametrize("exc, message", [(ValueError("RandomTrajectory found no waypoint"), "found no waypoint"),
+                                          (MemoryError(), "out of memory")])  # fmt: skip
+def test_an_error_found_while_running_is_one_line_and_writes_nothing(tmp_path, capsys, monkeypatch, exc, message):
+    import crobot_gym.cli as cli
+
+    def failing(*args, on_record, **kwargs):
+        on_record({"controller": "fixed_vsc", "scenario": "paper", "backend": "analytic", "seed": 0})
+        raise exc
+
+    monkeypatch.setattr(cli, "evaluate", failing)
+    out = tmp_path / "o"
+    assert cli.main(["-c", "fixed_vsc", "--seeds", "2", "--no-progress", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "stopped after 1 of 2 episodes, nothing written: " in err and message in err and "Traceback" not in err
+    assert not (out / "metrics.json").exists()
