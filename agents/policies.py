@@ -269,4 +269,8 @@ for _shipped in (residual_adaptive_vsc, residual_computed_torque, residual_regre
     _shipped.requires = SHIPPED_REQUIRES
     # the task each was trained for, as its residual.yml records it: crobot-eval's default rows of a
     # task are the policies made for it, and another task's scenarios are refused without --off-task
-    _shipped.tasks, _shipped.trained_on = trained_for(yaml.safe_load((SHIPPED_DIR / _shipped.__name__ / "residual.yml").read_text()))
+    _yml = yaml.safe_load((SHIPPED_DIR / _shipped.__name__ / "residual.yml").read_text())
+    _shipped.tasks, _shipped.trained_on = trained_for(_yml)
+    # what the results report records of it (crobot_gym.report.provenance)
+    _shipped.shipped = {"kind": f"shipped residual {str(_yml.get('algo', '')).upper()}".strip(), "steps": _yml.get("timesteps"),
+                        "file": f"agents/shipped/{_shipped.__name__}/actor.safetensors", "trained_on": _shipped.trained_on}  # fmt: skip

@@ -183,7 +183,7 @@ def _write(out: Path, records: list[dict]) -> None:
         _atomic_write(out / "metrics.csv", buf.getvalue())
 
 
-RESULT_FILES = ("metrics.json", "metrics.csv", "leaderboard.md")
+RESULT_FILES = ("metrics.json", "metrics.csv", "leaderboard.md", "run.json", "trajectories.json", "report.html")
 
 
 def default_out(scenario: str, root: str | Path = "results", now: float | None = None) -> Path:
@@ -468,6 +468,12 @@ def _main(argv: list[str] | None) -> int:
     except (DependencyNotInstalled, ConnectionError) as exc:  # --ray without Ray or cluster, MuJoCo without mujoco
         print(f"crobot-eval: {exc}", file=sys.stderr)
         return 2
+    except (ValueError, MemoryError) as exc:  # found only while running (a reference that cannot be drawn)
+        if bar is not None:
+            bar.close()
+        what = str(exc) or "out of memory: evaluate fewer seeds or scenarios at once"
+        print(f"\ncrobot-eval: stopped after {len(done)} of {total} episodes, nothing written: {what}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         previous = {}  # signals stay ignored until the process ends: a late one cannot cut the save short
         if bar is not None:
@@ -498,7 +504,17 @@ def _main(argv: list[str] | None) -> int:
         if row["terminated"]:
             print(f"note: {row['controller']} on {row['scenario']} ({row['backend']}): "
                   f"{row['terminated']} of {row['n']} episodes terminated early")  # fmt: skip
-    written = [out / "metrics.json", out / "metrics.csv", out / "leaderboard.md"]
+    from crobot_gym.report import REPORT, provenance, render, trajectories
+    from crobot_gym.report import Run as ReportRun
+
+    prov = provenance(argv if argv is not None else sys.argv[1:], seeds, backends, args.engine, args.workers, policies)
+    _atomic_write(out / "run.json", json.dumps(prov, indent=1))
+    tracks = trajectories(result.rollouts)
+    if tracks:
+        _atomic_write(out / "trajectories.json", json.dumps(tracks, allow_nan=False))
+    clean = json.loads((out / "metrics.json").read_text())
+    _atomic_write(out / REPORT, render([ReportRun(out, clean, prov, tracks, out.name)], f"crobot-gym results: {out.name}"))
+    written = [out / "metrics.json", out / "metrics.csv", out / "leaderboard.md", out / REPORT]
     if not args.no_figures:
         from crobot_gym.plotting import paper_figures, summary_figure
 

@@ -68,9 +68,19 @@ def _plt():
     return plt
 
 
+def plain_log_axis(axis) -> None:
+    """Decade ticks of a log axis as plain numbers (``0.01``, ``100``): the default labels are
+    mathtext, which the figures turn off (:func:`_plain_text`)."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
 def _plain_text(fn):
     """Run a figure function with matplotlib's mathtext off: scenario and controller names are
-    shown as written (a name like ``a$x$b`` is text, never a formula that fails to parse)."""
+    shown as written (a name like ``a$x$b`` is text, never a formula that fails to parse); log
+    axes label their ticks with :func:`plain_log_axis`."""
     import functools
 
     @functools.wraps(fn)
@@ -201,6 +211,7 @@ def summary_figure(rows: list[dict], metrics: list[str], path: str | Path, title
         vals = [r[m] for r in rows]
         if vals and min(vals) > 0 and max(vals) / min(vals) > 100:
             ax.set_xscale("log")
+            plain_log_axis(ax.xaxis)
         for i in range(1, len(keys)):
             ax.axhline(i - 0.5, color="0.85", lw=0.8)
         ax.set_xlabel(m)

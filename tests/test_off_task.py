@@ -61,7 +61,7 @@ def test_off_task_when_asked_is_marked_in_records_and_every_table():
     assert paper.count(OFF_TASK) == 1 and next(line for line in pivot if line.startswith("| wall:paper |")).count(OFF_TASK) == 0
     board = leaderboard(rows)
     assert f"{OFF_TASK}: a trained policy run on a task it was not trained for" in board
-    assert f"| residual_wall_adaptive_vsc {OFF_TASK} | 2 |" in board
+    assert f"| residual_wall_adaptive_vsc {OFF_TASK} | 2 (deterministic) |" in board  # paper: both seeds alike
     assert OFF_TASK not in leaderboard(summarize([r for r in recs if not r["off_task"]]))
 
 
