@@ -15,14 +15,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from crobot_gym.model.params import ArmParams, quote
+from crobot_gym.model.params import MAX_INITIAL_ANGLE, ArmParams, quote
 from crobot_gym.model.surfaces import Circle, Surface
 from crobot_gym.references import paper_reference, random_reference
 
 #: Longest episode a scenario may have [s]: an hour (1.8 M steps of 2 ms). A reference is
 #: sampled for the whole episode at reset, so an unbounded duration would never finish it.
-#: Largest ``|initial_q1|`` [rad]: two turns.
-MAX_INITIAL_ANGLE = 4 * math.pi
 MAX_DURATION = 3600.0
 #: Most control periods an episode may have (ten million: 5.6 hours of 2 ms steps).
 MAX_STEPS = 10_000_000

@@ -363,6 +363,14 @@ def test_mujoco_settings_are_checked_field_by_field():
                         ({"contact_damping": -1.0}, "contact_damping must be a finite number >= 0")]:  # fmt: skip
         with pytest.raises(ValueError, match=message):
             MujocoParams(**kw)
+    pytest.importorskip("mujoco")
+    for mp, message in [({"timestep": "x"}, "MujocoParams.timestep must be a finite number > 0, got 'x'"),
+                        ({"nope": 1}, "mujoco_params: .*unexpected keyword argument 'nope'"),
+                        (5, "mujoco_params must be a MujocoParams \\(or a mapping of its fields\\), got int 5"),
+                        ({"timestep": 1e-9}, "is 2000000 MuJoCo time steps of 1e-09 s; at most 1000")]:  # fmt: skip
+        with pytest.raises(ValueError, match=message):
+            gym.make("ConstrainedArm-v0", backend="mujoco", mujoco_params=mp)
+    gym.make("ConstrainedArm-v0", backend="mujoco", mujoco_params={"friction": 0.1}).reset(seed=0)  # a mapping of fields
 
 
 def test_a_mujoco_blow_up_ends_as_a_simulator_warning_not_a_tracking_error():
@@ -422,3 +430,47 @@ def test_an_error_found_while_running_is_one_line_and_writes_nothing(tmp_path, c
     err = capsys.readouterr().err
     assert "stopped after 1 of 2 episodes, nothing written: " in err and message in err and "Traceback" not in err
     assert not (out / "metrics.json").exists()
+
+
+def test_a_reference_that_starts_beyond_two_turns_is_refused_on_every_backend():
+    """The start-angle guard held for Scenario.initial_q1 only; a reference's own start (here 1000
+    rad) went through, on every env."""
+    from crobot_gym.envs import make_vector_env
+    from crobot_gym.references import ConstantForce, JointReference, PaperTrajectory, Reference, WaypointTrajectory
+
+    makers = [lambda ref: gym.make("ConstrainedArm-v0", reference=ref), lambda ref: make_vector_env(2, reference=ref)]
+    try:
+        import mujoco  # noqa: F401
+
+        makers.append(lambda ref: gym.make("ConstrainedArm-v0", reference=ref, backend="mujoco"))
+    except ImportError:
+        pass
+    for ref in (Reference(PaperTrajectory(start=1000.0), ConstantForce()),
+                Reference(WaypointTrajectory(times=(0.0, 1.0), positions=(-500.0, 1.0)), ConstantForce())):  # fmt: skip
+        for make in makers:
+            with pytest.raises(ValueError, match=r"beyond two turns \(\+-12.5664 rad\)"):
+                make(ref).reset(seed=0)
+    three = JointReference((WaypointTrajectory(times=(0.0, 1.0), positions=(20.0, 1.0)), PaperTrajectory()), ConstantForce())
+    with pytest.raises(ValueError, match=r"The initial angles q1 = \[1145.92, -90.0\] deg is beyond two turns"):
+        gym.make("ConstrainedArm3Wall-v0", reference=three).reset(seed=0)
+
+
+def test_single_and_batched_agree_near_the_rim_of_the_workspace():
+    """On a circle of radius 0.2001 m (the rim is l1 - l2 = 0.2 m, where J2 vanishes) the model is
+    ill-conditioned; the single and the batched env still agree over a whole episode (measured:
+    1e-13 in the reward, 2e-11 in the observation; asserted with a margin for other machines' BLAS)."""
+    from crobot_gym.envs import make_vector_env
+    from crobot_gym.model.surfaces import Circle
+
+    surf = Circle(radius=0.2001)
+    single, batched = gym.make("ConstrainedArm-v0", surface=surf), make_vector_env(1, surface=surf)
+    o1, _ = single.reset(seed=0)
+    o2, _ = batched.reset(seed=0)
+    a = np.array([1.0, -2.0], dtype=np.float32)
+    for _ in range(2500):
+        o1, r1, t1, tr1, _ = single.step(a)
+        o2, r2, *_ = batched.step(a[None])
+        assert r2[0] == pytest.approx(r1, rel=1e-9, abs=1e-12) and np.allclose(o2[0], o1, rtol=0, atol=1e-8)
+        if t1 or tr1:
+            break
+    assert t1  # the episode ran into its tracking limit: the rim was really stressed

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 from crobot_gym.model.constrained import ConstrainedModel
+from crobot_gym.model.params import MAX_INITIAL_ANGLE, check_start
 
 
 def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int, torque_fn=None, t0: float = 0.0,
@@ -84,11 +85,7 @@ class AnalyticBackend:
 
     def reset(self, q1: float, qd1: float) -> None:
         """Put the arm at ``q1`` [rad] with velocity ``qd1`` [rad/s] on the surface."""
-        if not math.isfinite(self.model.sigma(q1)):
-            raise ValueError(
-                f"The initial angle q1 = {math.degrees(q1):.2f} deg puts the end-effector out of "
-                "reach of the surface; start inside the reachable arc."
-            )
+        check_start(q1, self.model.sigma(q1) if abs(q1) <= MAX_INITIAL_ANGLE else math.nan)
         self.q1, self.qd1 = float(q1), float(qd1)
         self.t = 0.0
         self._k = 0

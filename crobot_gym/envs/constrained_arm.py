@@ -225,6 +225,12 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
                 f"max_episode_steps={self.n_steps} (or -1: the env truncates at the end of its reference itself)."
             )
 
+        if backend == "mujoco" and mujoco_params is not None:  # a MujocoParams or a mapping of its fields
+            from crobot_gym.envs.mujoco_backend import MujocoParams
+            from crobot_gym.envs.task import as_dataclass
+
+            mujoco_params = as_dataclass(MujocoParams, mujoco_params, "mujoco_params")
+
         def world(sc: Scenario, plant: ConstrainedModel):
             mj = mujoco_params
             if backend == "mujoco":

@@ -27,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 
 from crobot_gym.model.constrained import ConstrainedModel
+from crobot_gym.model.params import MAX_INITIAL_ANGLE, check_start
 from crobot_gym.model.surfaces import Circle, Wall
 
 SURFACE_MODELS = ("bilateral", "contact")
@@ -49,6 +50,8 @@ def _import_mujoco():
     return mujoco
 
 
+#: Most MuJoCo steps per control period (the default is 8; 1e-9 s steps made a period 2e6 of them).
+MAX_MUJOCO_SUBSTEPS = 1000
 #: MuJoCo's data warnings that end an episode (the simulation is no longer the arm's).
 _FATAL_WARNINGS = ("mjWARN_BADCTRL", "mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
 
@@ -333,6 +336,9 @@ class MujocoBackend:
                 f"control_period ({control_period} s) must be a whole number of MuJoCo time steps "
                 f"({self.mj.timestep} s); change one of them."
             )
+        if round(n) > MAX_MUJOCO_SUBSTEPS:
+            raise ValueError(f"control_period ({control_period} s) is {round(n)} MuJoCo time steps of {self.mj.timestep} s; at "
+                             f"most {MAX_MUJOCO_SUBSTEPS} are run per period: raise MujocoParams.timestep.")  # fmt: skip
         self.n_substeps = int(round(n))
         self._dt = float(control_period)
         self._k = 0
@@ -347,12 +353,8 @@ class MujocoBackend:
 
     # --------------------------------------------------------------- interface
     def reset(self, q1: float, qd1: float) -> None:
-        q2 = float(self.model.sigma(q1))
-        if not math.isfinite(q2):
-            raise ValueError(
-                f"The initial angle q1 = {math.degrees(q1):.2f} deg puts the end-effector out of "
-                "reach of the surface; start inside the reachable arc."
-            )
+        q2 = float(self.model.sigma(q1)) if abs(q1) <= MAX_INITIAL_ANGLE else math.nan
+        check_start(q1, q2)
         qd2 = self.model.dependent_state(q1, qd1)[1]
         mujoco = self._mujoco
         mujoco.mj_resetData(self.mjmodel, self.data)

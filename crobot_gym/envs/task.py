@@ -175,8 +175,8 @@ class Task:
         return spaces.Box(-np.inf, np.inf, shape=(observation_size(nominal.n, nominal.m),), dtype=np.float64)
 
 
-def _as(cls, value, name: str):
-    """``value`` as a ``cls`` (a ``cls``, a mapping of its fields, or None)."""
+def as_dataclass(cls, value, name: str):
+    """``value`` as a ``cls`` (a ``cls``, a mapping of its fields, or None), else ``ValueError``."""
     if value is None or isinstance(value, cls):
         return value
     if isinstance(value, Mapping):
@@ -191,7 +191,7 @@ def _as(cls, value, name: str):
 def _arm(value, name: str):
     """An arm's parameters: :class:`ArmParams` (or a mapping of its fields), a
     :class:`PlanarArmParams`, or None."""
-    return value if isinstance(value, PlanarArmParams) else _as(ArmParams, value, name)
+    return value if isinstance(value, PlanarArmParams) else as_dataclass(ArmParams, value, name)
 
 
 def arm_joints(scenario="paper", task=None, params=None, **_) -> int:
@@ -222,7 +222,7 @@ def as_surface(value, name: str = "surface"):
         kind = fields.pop("kind", "circle")
         if kind not in SURFACES:
             raise ValueError(f"{name}: unknown kind {kind!r}; known kinds: {', '.join(SURFACES)}.")
-        return _as(SURFACES[kind], fields, name)
+        return as_dataclass(SURFACES[kind], fields, name)
     raise ValueError(f"{name} must be a Surface (Circle, Wall, Ellipse, UserSurface) or a mapping of its fields, "
                      f"got {type(value).__name__} {value!r}.")  # fmt: skip
 
@@ -262,7 +262,7 @@ def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nom
         if not isinstance(v, (bool, np.bool_)):
             raise ValueError(f"{key} must be True or False, got {quote(v)}.")
     params, nominal_params = _arm(params, "params"), _arm(nominal_params, "nominal_params")
-    surface, reward_weights = as_surface(surface, "surface"), _as(RewardWeights, reward_weights, "reward_weights")
+    surface, reward_weights = as_surface(surface, "surface"), as_dataclass(RewardWeights, reward_weights, "reward_weights")
     members = resolve_members(scenario)
     if task is not None:  # the task's arm, surface and references (crobot_gym.tasks)
         from crobot_gym.tasks import get_task

@@ -80,3 +80,25 @@ class ArmParams:
     def replace(self, **changes) -> ArmParams:
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
+
+
+#: Largest ``|q1|`` [rad] an episode may start at (two turns): past a few turns the trigonometry
+#: loses its digits (-5.6e16 rad divided by zero at reset).
+MAX_INITIAL_ANGLE = 4 * math.pi
+
+
+def check_start(q1, q2) -> None:
+    """An episode's start: the free joint angle(s) ``q1`` [rad] within two turns, and ``q2``, the
+    dependent joint that puts the end-effector on the surface, finite (NaN: out of reach). The
+    one check of every backend's reset (the analytic, MuJoCo, batched and n-link envs)."""
+    import numpy as np
+
+    a = np.atleast_1d(np.asarray(q1, dtype=float))
+    deg = np.round(np.degrees(a), 2).tolist()
+    what = f"angle q1 = {deg[0]:.2f} deg" if a.size == 1 else f"angles q1 = {deg} deg"
+    if not np.all(np.abs(a) <= MAX_INITIAL_ANGLE):
+        raise ValueError(f"The initial {what} is beyond two turns (+-{MAX_INITIAL_ANGLE:g} rad): start the reference "
+                         "at an angle, not a count of turns.")  # fmt: skip
+    if not np.all(np.isfinite(q2)):
+        raise ValueError(f"The initial {what} puts the end-effector out of reach of the surface; start inside the "
+                         "reachable arc.")  # fmt: skip
