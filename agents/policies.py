@@ -63,6 +63,8 @@ def _locate(p: Path) -> tuple[Path, Path]:
                 f"{p} is not a residual policy folder: it needs residual.yml and one of "
                 f"{', '.join(MODEL_NAMES)} (made by crobot-train)."
             )
+        if resumed(p) and (p / "final_actor.safetensors").is_file() and files[0].name == "best_actor.safetensors":
+            return p / "final_actor.safetensors", cfg  # trained on: the newest actor, validated at the run's end
         return files[0], cfg
     if p.suffix in (".zip", ".safetensors") and p.is_file():
         cfg = p.parent / "residual.yml"
@@ -73,6 +75,16 @@ def _locate(p: Path) -> tuple[Path, Path]:
         f"No residual policy at {p}: give a folder made by crobot-train, or an actor .safetensors or model .zip "
         "beside its residual.yml."
     )
+
+
+def resumed(run: Path) -> bool:
+    """Whether a run folder was trained on with ``crobot-train --resume`` (its
+    ``training_time.txt`` has a line per training). ``--policy RUN`` then reads the newest
+    actor (``final_actor.safetensors``, validated at the run's end), not the best of all
+    validations: the user trained on to use what came of it; the best stays in
+    ``best_actor.safetensors``, and the row's provenance names both."""
+    f = run / "training_time.txt"
+    return f.is_file() and sum(" s wall" in line for line in f.read_text().splitlines()) > 1
 
 
 REQUIRED_KEYS = ("algo", "base", "scale")
@@ -208,7 +220,10 @@ def _selection(found: Path) -> str:
         final_cost = dict(rows)[last]
         newer = f"; the newest, final_actor.safetensors at {last} steps, cost {final_cost:.4g}" if last > step else ""
         return f", the best of {len(rows)} validations (cost {cost:.4g} at {step} steps{newer})"
-    return f", the final actor (validated at {last} steps, cost {dict(rows)[last]:.4g})"
+    step, cost = min(rows, key=lambda r: r[1])
+    best = f"; the best of {len(rows)} validations, best_actor.safetensors, cost {cost:.4g} at {step} steps" if step != last else ""
+    why = "the newest actor of a resumed run" if resumed(found.parent) else "the final actor"
+    return f", {why} (validated at {last} steps, cost {dict(rows)[last]:.4g}{best})"
 
 
 def _load_other(p: Path, trust_pickle: bool):

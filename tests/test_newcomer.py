@@ -308,10 +308,17 @@ def test_a_resumed_run_says_which_actor_crobot_eval_reads(tmp_path, capsys):
     csv.write_text(f"{head}\n{first.split(',')[0]},0{first[first.index(',', first.index(',') + 1):]}\n")
     cfg["timesteps"] = 384
     train(cfg, resume=True, progress=False, argv=[])
-    kind = load_policy_factory(str(run)).provenance["kind"]
+    resumed = load_policy_factory(str(run))
+    kind = resumed.provenance["kind"]
     rows = csv.read_text().splitlines()
     assert [r.split(",")[0] for r in rows[1:]] == ["128", "256", "384"]  # eval_freq after the resume's start, and its end
     last = float(rows[-1].split(",")[1])
-    assert f"the best of 3 validations (cost 0 at 128 steps; the newest, final_actor.safetensors at 384 steps, cost {last:.4g})" in kind, kind
-    final = load_policy_factory(str(run / "final_actor.safetensors")).provenance["kind"]
-    assert final.endswith(f"the final actor (validated at 384 steps, cost {last:.4g})"), final
+    # after a resume, --policy RUN reads the newest validated actor, and names the best beside it
+    assert resumed.name == "run/final_actor@384" and resumed.provenance["file"].endswith("final_actor.safetensors")
+    assert kind.endswith(f"the newest actor of a resumed run (validated at 384 steps, cost {last:.4g}; the best of 3 "
+                         "validations, best_actor.safetensors, cost 0 at 128 steps)"), kind  # fmt: skip
+    best = load_policy_factory(str(run / "best_actor.safetensors")).provenance["kind"]
+    assert f"the best of 3 validations (cost 0 at 128 steps; the newest, final_actor.safetensors at 384 steps, cost {last:.4g})" in best, best
+    fresh = tmp_path / "fresh"  # a run trained once: the best validated actor, as before
+    train({**cfg, "out": str(fresh), "timesteps": 256}, progress=False, argv=[])
+    assert load_policy_factory(str(fresh)).provenance["file"].endswith("best_actor.safetensors")
