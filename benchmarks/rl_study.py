@@ -10,8 +10,9 @@ arguments, the training seeds, the tasks and the episodes per task. ``--train`` 
 ``crobot-train ... --seeds S --out <runs>/<method>`` for each method (a finished seed is skipped,
 so an interrupted study continues where it stopped). The evaluation scores every seed's best
 validation actor (``best_actor.safetensors``) and every baseline on the same episodes, and
-writes into ``--out`` (default ``docs/``): ``rl-study.md`` (the tables, the training wall time of
-each method, the command) and ``figures/rl_*.png`` (interval estimates, probabilities of
+writes into ``--out`` (default ``docs/``): ``rl-study.md`` (the tables, the training wall time and
+transitions of each method, the command), ``rl-study.html`` (the same page, its tables sortable and
+its figures inlined: it works offline) and ``figures/rl_*.png`` (interval estimates, probabilities of
 improvement against each base, performance profiles, learning curves with their band over seeds).
 """
 
@@ -93,6 +94,16 @@ def wall_time(run: Path) -> float:
     if not f.is_file():
         return float("nan")
     return sum(float(line.split(" s wall")[0].split(" in ")[-1]) for line in f.read_text().splitlines() if " s wall" in line)
+
+
+def transitions(run: Path) -> float:
+    """Environment steps a run trained, from its training_time.txt (the last line's total)."""
+    f = run / "training_time.txt"
+    lines = [line for line in f.read_text().splitlines() if " total)" in line] if f.is_file() else []
+    try:
+        return float(lines[-1].rsplit("(", 1)[1].split()[0])
+    except (IndexError, ValueError):
+        return float("nan")
 
 
 def base_of(args: str) -> str | None:
@@ -329,7 +340,10 @@ def main(argv=None) -> int:
     out = Path(args.out)
     sections = [f"# RL study\n\nMade by `python benchmarks/rl_study.py{' --config ' + args.config if args.config != p.get_default('config') else ''}` "
                 f"on {time.strftime('%Y-%m-%d')}; methods trained with `crobot-train ... --seeds {cfg['seeds']}` "
-                f"(arguments in `{Path(args.config).name}`).\n"]  # fmt: skip
+                f"(arguments in `{Path(args.config).name}`).\n",
+                "> **A record of one study.** Costs depend on the training seeds (5 per method, with their intervals "
+                "below), wall times on this 2-core machine and its load; no test re-measures the tables (training "
+                "them takes hours). The command above makes the page again from the runs it trains.\n"]  # fmt: skip
     for name, spec in deployed(cfg).items():
         sections.append(f"`{name}` is `{spec['runs_of']}`'s trained weights run with the gate `{spec['gate']}` "
                         "(a deployment setting, chosen on the train family: see docs/residual-rl.md); its training "
@@ -355,10 +369,10 @@ def main(argv=None) -> int:
         sections.append("## Do no harm: each residual against its own base, task by task\n\n" + harm + "\n\n"
                         "*worse?*: the paired interval of method - base lies above 0. *vs best*: the method's mean "
                         "below the best scripted baseline's interval (better), inside it (within) or above it (worse).\n")  # fmt: skip
-    times = [f"| {m} | {len(r)} | {np.median([wall_time(x) for x in r]):.0f} | " + ", ".join(f"{wall_time(x):.0f}" for x in r) + " |"
-             for m, r in methods.items()]  # fmt: skip
+    times = [f"| {m} | {len(r)} | {np.median([transitions(x) for x in r]):.0f} | {np.median([wall_time(x) for x in r]):.0f} | "
+             + ", ".join(f"{wall_time(x):.0f}" for x in r) + " |" for m, r in methods.items()]  # fmt: skip
     if times:
-        sections.append("## Training wall time\n\n| method | seeds | median [s] | each seed [s] |\n|---|---|---|---|\n"
+        sections.append("## Training wall time\n\n| method | seeds | transitions | median [s] | each seed [s] |\n|---|---|---|---|---|\n"
                         + "\n".join(times) + "\n\nEach seed's run on this 2-core machine, beside the other seeds of its sweep "
                         "(two at a time) and whatever else ran: the times follow the machine's load more than the method.\n")  # fmt: skip
     if absent:
@@ -366,7 +380,10 @@ def main(argv=None) -> int:
     sections += [f"![{pth.stem}](figures/{pth.name})\n" for pth in paths]
     out.mkdir(parents=True, exist_ok=True)
     (out / "rl-study.md").write_text("\n".join(sections))
-    print(f"wrote {out / 'rl-study.md'} and {len(paths)} figures", flush=True)
+    from crobot_gym.report import markdown_page
+
+    (out / "rl-study.html").write_text(markdown_page("RL study", "\n".join(sections), out))
+    print(f"wrote {out / 'rl-study.md'}, {out / 'rl-study.html'} (the same, sortable, figures inlined) and {len(paths)} figures", flush=True)
     return 0
 
 

@@ -242,9 +242,9 @@ dl.prov dd{margin:0;overflow-wrap:anywhere}
 
 _SCRIPT = """
 (function(){
-  const table=document.getElementById('leaderboard');
-  const body=table.tBodies[0];
-  table.querySelectorAll('thead th').forEach((th,i)=>{
+  document.querySelectorAll('table.sortable').forEach(table=>{
+   const body=table.tBodies[0];
+   table.querySelectorAll('thead th').forEach((th,i)=>{
     th.addEventListener('click',()=>{
       const up=th.getAttribute('aria-sort')!=='ascending';
       table.querySelectorAll('thead th').forEach(h=>h.removeAttribute('aria-sort'));
@@ -258,9 +258,10 @@ _SCRIPT = """
       });
       rows.forEach(r=>body.appendChild(r));
     });
+   });
   });
   const pick=document.getElementById('scenario-filter');
-  pick.addEventListener('change',()=>{
+  if(pick) pick.addEventListener('change',()=>{
     Array.from(body.rows).forEach(r=>r.classList.toggle('hidden',pick.value!=='*'&&r.dataset.scenario!==pick.value));
     document.querySelectorAll('section.scenario').forEach(s=>{s.hidden=pick.value!=='*'&&s.dataset.scenario!==pick.value;});
   });
@@ -355,7 +356,7 @@ def render(runs: list[Run], title: str = "crobot-gym results") -> str:
              "episode's sum of rewards (lower is better). Click a column to sort; each controller links to its "
              "episodes. Policy time is wall time per call on the machine that ran it: compare it within a run.</p>",
              f"<p><label>Scenario <select id=scenario-filter>{options}</select></label></p>",
-             f"<div class=scroll><table id=leaderboard><thead><tr>{ths}</tr></thead><tbody>{''.join(trs)}</tbody></table></div>"]  # fmt: skip
+             f"<div class=scroll><table id=leaderboard class=sortable><thead><tr>{ths}</tr></thead><tbody>{''.join(trs)}</tbody></table></div>"]  # fmt: skip
     with _figures_context():
         for sc in scenarios:
             srows = sorted([r for r in rows if r["scenario"] == sc], key=lambda r: (r["backend"], r["cost"]))
@@ -385,6 +386,71 @@ def render(runs: list[Run], title: str = "crobot-gym results") -> str:
             "<meta name=viewport content='width=device-width, initial-scale=1'>"
             f"<title>{_e(title)}</title><style>{_STYLE}</style></head><body>" + "".join(parts)
             + f"<script>{_SCRIPT}</script></body></html>\n")  # fmt: skip
+
+
+def _inline(text: str) -> str:
+    """Markdown's inline marks (code, bold, italics, links) in escaped text, as HTML."""
+    import re
+
+    out = _e(text)
+    out = re.sub(r"`([^`]+)`", r"<code>\1</code>", out)
+    out = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", out)
+    out = re.sub(r"(?<![\w*])\*([^*\s][^*]*)\*(?![\w*])", r"<em>\1</em>", out)
+    return re.sub(r"\[([^\]]+)\]\(([^)\s]+)\)", r"<a href='\2'>\1</a>", out)
+
+
+def _number(cell: str) -> float | None:
+    """The leading number of a table cell (``1.37 [1.31, 1.42]`` -> 1.37), or None."""
+    import re
+
+    m = re.match(r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?)", cell)
+    return float(m.group(1)) if m else None
+
+
+def markdown_page(title: str, text: str, base: Path) -> str:
+    """A self-contained page from the Markdown this project's scripts write (headings, paragraphs,
+    quotes, tables, images): every table sortable (a column of numbers sorts as numbers), every
+    image ``![alt](path)`` (relative to ``base``) inlined as a data URI, so the page works offline."""
+    import base64
+
+    parts, lines, i = [], text.splitlines(), 0
+    while i < len(lines):
+        line = lines[i]
+        if line.startswith("#"):
+            level = min(len(line) - len(line.lstrip("#")), 4)
+            parts.append(f"<h{level}>{_inline(line.lstrip('#').strip())}</h{level}>")
+        elif line.startswith("|"):
+            block = []
+            while i < len(lines) and lines[i].startswith("|"):
+                block.append([c.strip() for c in lines[i].strip().strip("|").split("|")])
+                i += 1
+            head, rows = block[0], [r for r in block[2:]]
+            numeric = [all(_number(r[j]) is not None for r in rows if j < len(r) and r[j]) and any(j < len(r) and r[j] for r in rows)
+                       for j in range(len(head))]  # fmt: skip
+            ths = "".join(f"<th data-type={'number' if numeric[j] else 'text'}>{_inline(h)}</th>" for j, h in enumerate(head))
+            trs = "".join("<tr>" + "".join(
+                f"<td{'' if numeric[j] else ' class=text'} data-value='{_e(_number(c) if numeric[j] else c)}'>{_inline(c)}</td>"
+                for j, c in enumerate(r)) + "</tr>" for r in rows)  # fmt: skip
+            parts.append(f"<div class=scroll><table class=sortable><thead><tr>{ths}</tr></thead><tbody>{trs}</tbody></table></div>")
+            continue
+        elif line.startswith("!["):
+            alt, _, src = line[2:].partition("](")
+            path = base / src.rstrip(")").strip()
+            data = base64.b64encode(path.read_bytes()).decode() if path.is_file() else ""
+            parts.append(f"<figure><img alt='{_e(alt)}' src='data:image/png;base64,{data}'></figure>")
+        elif line.startswith(">"):
+            parts.append(f"<blockquote>{_inline(line.lstrip('> '))}</blockquote>")
+        elif line.strip():
+            para = [line]
+            while i + 1 < len(lines) and lines[i + 1].strip() and not lines[i + 1].startswith(("#", "|", "![", ">")):
+                i += 1
+                para.append(lines[i])
+            parts.append(f"<p>{_inline(' '.join(para))}</p>")
+        i += 1
+    return ("<!DOCTYPE html><html lang=en><head><meta charset=utf-8>"
+            "<meta name=viewport content='width=device-width, initial-scale=1'>"
+            f"<title>{_e(title)}</title><style>{_STYLE}img{{max-width:100%;height:auto}}</style></head><body>"
+            + "".join(parts) + f"<script>{_SCRIPT}</script></body></html>\n")  # fmt: skip
 
 
 def _episode_cell(e: dict, c: str, fmts: dict) -> str:

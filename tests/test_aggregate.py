@@ -98,6 +98,12 @@ def test_the_study_script_writes_its_tables_and_figures(tmp_path):
     assert "Not trained yet: ppo" in text and "## Training wall time" in text and "| scripted |" in text
     figs = sorted(p.name for p in (tmp_path / "out" / "figures").glob("rl_*.png"))
     assert figs == ["rl_improvement.png", "rl_intervals.png", "rl_learning_curves.png", "rl_profiles.png"]
+    assert "| method | seeds | transitions | median [s] | each seed [s] |" in text
+    page = (tmp_path / "out" / "rl-study.html").read_text()  # the same page, sortable, its figures inlined
+    assert page.count("<table class=sortable>") == sum(1 for a, b in zip(text.splitlines(), text.splitlines()[1:])
+                                                       if a.startswith("|") and b.startswith("|---"))  # fmt: skip
+    assert page.count("src='data:image/png;base64,iVBOR") == 4 and "http" not in page.replace("https://", "").split("<body>")[0]
+    assert "<th data-type=number>IQM cost [95% CI]</th>" in page and "data-value='" in page
     # the page now exists: a run that lacks a method (ppo) may not replace it, unless forced
     assert rl_study.main(["--config", str(conf), "--out", str(tmp_path / "out"), "--reps", "200"]) == 2
     assert (tmp_path / "out" / "rl-study.md").read_text() == text
