@@ -8,6 +8,24 @@ import pytest
 import crobot_gym  # noqa: F401
 from crobot_gym.evaluation import evaluate
 
+#: Records already evaluated in this file's run, by (controller, scenario, seeds): the published
+#: tables share rows (residual-rl.md's test family is tasks.md's circle rows), and each is run once.
+_EVALUATED: dict = {}
+
+
+def _evaluated(names, scenarios, seeds) -> list[dict]:
+    """``evaluate(names, scenarios, seeds, off_task=True).records``, each (controller, scenario)
+    run once per test run of this file and reused (an episode is the same alone or beside
+    others: the batched engine steps every arm on its own)."""
+    from crobot_gym.scenarios import expand_names
+
+    flat, seeds = expand_names(list(scenarios)), tuple(seeds)
+    missing = [n for n in names if any((n, sc, seeds) not in _EVALUATED for sc in flat)]
+    if missing:
+        for r in evaluate(missing, flat, seeds, off_task=True).records:
+            _EVALUATED.setdefault((r["controller"], r["scenario"], seeds), []).append(r)
+    return [r for sc in flat for n in names for r in _EVALUATED[(n, sc, seeds)]]
+
 ROOT = Path(__file__).resolve().parents[1]
 COLUMNS = ("cost", "tracking_rms_deg", "force_rms", "force_max", "torque_rms", "chattering")
 
@@ -96,7 +114,7 @@ def test_residual_rl_test_family_tables_reproduce_every_column():
     header, _ = _table_after(doc, MEAN_CI_MARKERS[0][0])
     names = header[1:]
     assert set(SHIPPED) <= set(names) and set(TASK_BASELINES) <= set(names)
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(names, ["test"], range(10)).records)}
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(_evaluated(names, ["test"], range(10)))}
     assert _check_mean_ci_tables(doc, rows, names) == 3 * 4 * len(names)
 
 
@@ -172,22 +190,26 @@ def test_mujoco_three_backend_table_reproduces(backend):
 TASK_BASELINES = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
 
 
+TASK_SCENARIOS = [f"{task}{sc}" for task in ("", "offset_circle:", "wall:")
+                  for sc in ("paper", "test_nominal", "test_easy", "test_medium", "test_hard")]  # fmt: skip
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", ["wall:paper", "offset_circle:paper", "wall:test_hard"])
+@pytest.mark.parametrize("scenario", TASK_SCENARIOS)
 def test_task_family_tables_reproduce(scenario):
-    """docs/tasks.md's tables (cost, tracking, force; mean and 95% CI over 10 seeds): every
-    controller's cell on the other tasks' paper scenarios, and the wall's test_hard row of the
-    scripted baselines, re-measured to the printed digits (one scenario a test, so none takes
-    15 s)."""
+    """docs/tasks.md's first tables (cost, tracking, force; mean and 95% CI over 10 seeds), every
+    cell: 9 controllers and policies x the 15 rows of its documented command (crobot-eval -t
+    circle -t offset_circle -t wall -s paper -s test --seeds 10 --off-task), re-measured to the
+    printed digits, one scenario a test (a scenario's episodes are the same alone or beside the
+    others)."""
     from crobot_gym.evaluation import summarize
 
     doc = ROOT / "docs" / "tasks.md"
-    header, _ = _table_after(doc, "### Episode cost")
+    assert "crobot-eval -t circle -t offset_circle -t wall -s paper -s test --seeds 10 --no-figures" in doc.read_text()
+    header, table = _table_after(doc, "### Episode cost")
     names = header[1:]
-    assert len(names) == 9
-    if scenario.endswith("test_hard"):
-        names = TASK_BASELINES
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(names, [scenario], range(10), off_task=True).records)}
+    assert len(names) == 9 and [c[0] for c in table] == TASK_SCENARIOS
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(_evaluated(names, [scenario], range(10)))}
     assert _check_mean_ci_tables(doc, rows, names) == 3 * len(names)
     for marker, _ in MEAN_CI_MARKERS:  # a cell is labelled (off task) exactly where the policy ran off its task
         _, table = _table_after(doc, marker)
