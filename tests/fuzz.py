@@ -364,14 +364,16 @@ _signal_cases = st.tuples(
 )
 
 
-def make_tests(max_examples: int, derandomize: bool = False, process_examples: int | None = None):
+def make_tests(max_examples: int, derandomize: bool = False, process_examples: int | None = None,
+               few_examples: int | None = None):
     """The fuzz tests: env, scenario-file fields, YAML structure (``max_examples`` cases each; env
-    cases count as episodes), policy folders and CLI arguments (a twentieth), signals and
-    concurrent runs (``process_examples``, default a hundredth: each starts processes).
+    cases count as episodes), policy folders and CLI arguments (``few_examples``, default a
+    twentieth), signals and concurrent runs (``process_examples``, default a hundredth: each
+    starts processes).
     ``derandomize``: the same cases every run (the test suite's subset), else new ones each run."""
     common = settings(max_examples=max_examples, deadline=None, suppress_health_check=list(HealthCheck), database=None,
                       derandomize=derandomize)
-    few = settings(max_examples=max(1, max_examples // 20), deadline=None, suppress_health_check=list(HealthCheck),
+    few = settings(max_examples=few_examples or max(1, max_examples // 20), deadline=None, suppress_health_check=list(HealthCheck),
                    database=None, derandomize=derandomize)  # fmt: skip
     procs = settings(max_examples=process_examples or max(1, max_examples // 100), deadline=None,
                      suppress_health_check=list(HealthCheck), database=None, derandomize=derandomize)  # fmt: skip
@@ -434,7 +436,7 @@ def main() -> int:
         tests["env"]()
     tests["yaml"]()
     tests["yaml structure"]()
-    fewer = make_tests(max(1, args.episodes // 50), process_examples=max(1, args.episodes // 1000))
+    fewer = make_tests(1, few_examples=max(1, args.episodes // 50), process_examples=max(1, args.episodes // 1000))
     for name in ("policy folder", "cli", "signals", "concurrent runs"):
         fewer[name]()
     print(f"env cases that ran an episode: {COUNTS['episodes']}; clear errors (ValueError, exit 2): {COUNTS['clear_errors']}")

@@ -474,3 +474,18 @@ def test_single_and_batched_agree_near_the_rim_of_the_workspace():
         if t1 or tr1:
             break
     assert t1  # the episode ran into its tracking limit: the rim was really stressed
+
+
+def test_records_carry_their_force_unit_so_a_wall_from_a_file_says_newtons():
+    """tables.force_units looked scenarios up by name and fell back to N/m: a wall loaded from a
+    file (not registered under its name) was labelled N/m. Records now carry the unit."""
+    import dataclasses
+
+    from crobot_gym.evaluation import evaluate, leaderboard, summarize
+    from crobot_gym.scenarios import get_scenario
+
+    wall = dataclasses.replace(get_scenario("wall:paper"), name="my_wall", duration=0.1)
+    recs = evaluate(["fixed_vsc"], [wall, "paper"], [0]).records
+    assert [(r["scenario"], r["force_unit"]) for r in recs] == [("my_wall", "N"), ("paper", "N/m")]
+    assert "## Force error RMS [N; N/m]" in leaderboard(summarize(recs))
+    assert "## Force error RMS [N]" in leaderboard(summarize(recs[:1]))

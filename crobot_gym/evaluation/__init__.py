@@ -92,7 +92,8 @@ def evaluate(
         An :class:`EvaluationResult`; records are in the same order however they were run:
         backend, scenario, policy, seed. Each holds ``controller``, ``scenario``, ``seed``,
         ``backend``, every metric of :data:`crobot_gym.metrics.METRICS`,
-        ``compute_us_per_step``, ``steps``, ``terminated``, ``termination`` and ``off_task``.
+        ``compute_us_per_step``, ``steps``, ``terminated``, ``termination``, ``force_unit`` (of the force
+        metrics on the scenario's surface: ``N/m`` on a circle, ``N`` on a wall) and ``off_task``.
     """
     if ray_address is not None and engine == "batched":
         engine = "ray"

@@ -41,7 +41,18 @@ def run_pool(jobs: list[Job], done: Callable[[int, list], None], run: Callable[[
     import multiprocessing as mp
     import signal
 
-    pool = mp.get_context("spawn").Pool(workers, initializer=_ignore_interrupts)
+    # Ctrl-C is ignored while the workers are started: an ignored signal stays ignored across their
+    # exec, so one that reaches them while they import (before their initializer runs) cannot kill
+    # them with a traceback. One pressed in those few milliseconds is lost; press it again.
+    import threading
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        pool = mp.get_context("spawn").Pool(workers, initializer=_ignore_interrupts)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     try:
         for i, out in pool.imap_unordered(_run_indexed, [(i, run, job) for i, job in enumerate(jobs)]):
             done(i, out)

@@ -74,11 +74,21 @@ class Job:
                     yield name, factory, sc, seed, keep
 
 
-def _record(name: str, scenario, seed: int, backend: str, r: Rollout) -> dict:
+def force_unit(scenario) -> str:
+    """The unit of ``lambda`` (and of the force metrics) on a scenario's surface: ``N/m`` on a
+    circle, ``N`` on a wall; read from the scenario itself, so a wall loaded from a file says N."""
+    from crobot_gym.scenarios import Scenario, get_scenario
+
+    sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
+    return sc.surface.force_unit
+
+
+def _record(name: str, scenario, seed: int, backend: str, r: Rollout, unit: str | None = None) -> dict:
     rec = {"controller": name, "scenario": scenario if isinstance(scenario, str) else scenario.name,
            "seed": seed, "backend": backend}  # fmt: skip
     rec.update(compute_metrics(r))
-    rec.update(compute_us_per_step=float(r.compute_us_per_step), steps=r.steps, terminated=r.terminated, termination=r.termination)
+    rec.update(compute_us_per_step=float(r.compute_us_per_step), steps=r.steps, terminated=r.terminated, termination=r.termination,
+               force_unit=unit or force_unit(scenario))  # fmt: skip
     return rec
 
 
@@ -118,5 +128,6 @@ def run_batch(job: Job) -> list[tuple[dict, Rollout | None]]:
     ctx = venv.control_context
     spec = [((lambda f=_factory(name, factory): f(ctx)), per_policy) for name, factory in job.policies]
     rollouts = run_batched_episodes(venv, spec, [c[3] for c in cases], keep_signals=any(job.keep_rollout))
-    return [(_record(name, sc, seed, job.backend, r), r if keep else None)
+    units = {id(sc): force_unit(sc) for sc in job.scenarios}
+    return [(_record(name, sc, seed, job.backend, r, units[id(sc)]), r if keep else None)
             for (name, _, sc, seed, keep), r in zip(cases, rollouts)]  # fmt: skip

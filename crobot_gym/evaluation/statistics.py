@@ -32,6 +32,8 @@ def summarize(records: list[dict], metrics: Sequence[str] | None = None) -> list
         row = {"scenario": scenario, "controller": controller, "backend": backend, "n": len(recs),
                "terminated": sum(bool(r["terminated"]) for r in recs),
                "off_task": any(bool(r.get("off_task")) for r in recs)}  # fmt: skip
+        if recs[0].get("force_unit"):
+            row["force_unit"] = recs[0]["force_unit"]
         for m in metrics:
             vals = np.array([r[m] for r in recs], dtype=float)
             row[m] = float(np.mean(vals))

@@ -109,14 +109,19 @@ def _interval(row: dict, metric: str, fmt, plain: bool) -> str:
 
 def force_units(rows: list[dict]) -> str:
     """The unit of the force errors of these rows: ``lambda``'s on their scenarios' surfaces
-    (``N/m`` on circles, ``N`` on walls, both named when the rows mix them)."""
+    (``N/m`` on circles, ``N`` on walls, both named when the rows mix them), as their records
+    carry it (``force_unit``); rows of older records, without it, look their scenario up by name
+    (a scenario not registered under its name counts as a circle's)."""
     from crobot_gym.scenarios import get_scenario
 
     units: dict[str, None] = {}
     for r in rows:
+        if r.get("force_unit"):
+            units[r["force_unit"]] = None
+            continue
         try:
             units[get_scenario(r["scenario"]).surface.force_unit] = None
-        except ValueError:  # a scenario from a file, not registered: the circle's unit by default
+        except ValueError:
             units["N/m"] = None
     return "; ".join(units) or "N/m"
 
