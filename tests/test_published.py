@@ -245,3 +245,21 @@ def test_three_link_task_tables_reproduce_cell_for_cell(scenario):
     assert expand_names(["wall3:paper", "wall3:test"]) == THREE_LINK_SCENARIOS  # the command's five rows
     rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(TASK_BASELINES, [scenario], range(10)).records)}
     assert _check_mean_ci_tables(doc, rows, TASK_BASELINES, markers) == 3 * len(TASK_BASELINES)  # 5 x 15 = 75 cells
+
+
+@pytest.mark.slow
+def test_the_adaptive_sensitivity_table_reproduces(capsys):
+    """docs/reproducing-the-paper.md's sensitivity table is what its command
+    (python benchmarks/adaptive_sensitivity.py) prints, line for line: the adaptive law's
+    tracking, force and final gains under each changed interpretation."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import adaptive_sensitivity
+
+    doc = (ROOT / "docs" / "reproducing-the-paper.md").read_text()
+    assert "python benchmarks/adaptive_sensitivity.py" in doc
+    adaptive_sensitivity.main()
+    printed = capsys.readouterr().out.strip().splitlines()
+    start = doc.splitlines().index(printed[0])
+    assert doc.splitlines()[start:start + len(printed)] == printed
