@@ -119,6 +119,48 @@ def test_residual_rl_test_family_tables_reproduce_every_column():
 
 
 @pytest.mark.slow
+def test_residual_rl_paired_table_reproduces(tmp_path, capsys):
+    """docs/residual-rl.md's paired comparison is what its command (python benchmarks/paired.py
+    results/test/metrics.json, on the page's evaluation) prints, line for line; the records are
+    the evaluation of the test-family tables above (reused, not run again)."""
+    import json
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import paired
+
+    doc = ROOT / "docs" / "residual-rl.md"
+    assert "python benchmarks/paired.py results/test/metrics.json" in doc.read_text()
+    header, _ = _table_after(doc, MEAN_CI_MARKERS[0][0])
+    (tmp_path / "metrics.json").write_text(json.dumps(_evaluated(header[1:], ["test"], range(10))))
+    paired.main(str(tmp_path / "metrics.json"))
+    printed = capsys.readouterr().out.strip().splitlines()
+    lines = doc.read_text().splitlines()
+    start = lines.index(printed[0])
+    assert lines[start:start + len(printed)] == printed
+
+
+@pytest.mark.slow
+def test_observer_threshold_table_reproduces(capsys):
+    """docs/residual-rl.md's threshold table (the shipped computed-torque residual's observer gate
+    on the train family) is what its command prints, row for row."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import observer_thresholds
+
+    doc = (ROOT / "docs" / "residual-rl.md").read_text()
+    assert "python benchmarks/observer_thresholds.py --policy agents/shipped/residual_computed_torque" in doc
+    assert observer_thresholds.main(["--policy", "agents/shipped/residual_computed_torque"]) == 0
+    def cells(line):  # a row's numbers: the page labels its rows in words of its own ("**1.5** (chosen)")
+        return tuple(c.strip() for c in line.strip().strip("|").split("|")[1:])
+
+    rows = [cells(ln) for ln in capsys.readouterr().out.splitlines() if ln.startswith("| ") and " / " in ln and "gate x" not in ln]
+    published = {cells(ln) for ln in doc.splitlines() if ln.strip().startswith("| ") and " / " in ln}
+    assert len(rows) == 8 and all(r in published for r in rows), [r for r in rows if r not in published]
+
+
+@pytest.mark.slow
 def test_scenarios_leaderboard_reproduces_cell_for_cell():
     """docs/scenarios.md's leaderboard (crobot-eval --scenario all --seeds 5: every baseline and
     shipped policy of the circle over the 13 scenarios of the suite), every cell of its cost,
