@@ -141,17 +141,22 @@ def test_residual_rl_paired_table_reproduces(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_observer_threshold_table_reproduces(capsys):
-    """docs/residual-rl.md's threshold table (the shipped computed-torque residual's observer gate
-    on the train family) is what its command prints, row for row."""
+@pytest.mark.parametrize("page, args", [
+    ("residual-rl.md", ["--policy", "agents/shipped/residual_computed_torque"]),
+    ("tasks.md", ["--policy", "agents/shipped/residual_wall_adaptive_vsc", "--family", "wall:train"]),
+])  # fmt: skip
+def test_observer_threshold_table_reproduces(capsys, page, args):
+    """The threshold tables of docs/residual-rl.md (the shipped computed-torque residual) and
+    docs/tasks.md (the wall's residual): the observer gate's grid on the train family, every
+    number of every row as its command prints it."""
     import sys
 
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import observer_thresholds
 
-    doc = (ROOT / "docs" / "residual-rl.md").read_text()
-    assert "python benchmarks/observer_thresholds.py --policy agents/shipped/residual_computed_torque" in doc
-    assert observer_thresholds.main(["--policy", "agents/shipped/residual_computed_torque"]) == 0
+    doc = (ROOT / "docs" / page).read_text()
+    assert "python benchmarks/observer_thresholds.py " + " ".join(args) in doc
+    assert observer_thresholds.main(args) == 0
     def cells(line):  # a row's numbers: the page labels its rows in words of its own ("**1.5** (chosen)")
         return tuple(c.strip() for c in line.strip().strip("|").split("|")[1:])
 
