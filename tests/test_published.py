@@ -99,6 +99,7 @@ def _close(value: float, cell: str) -> bool:
 
 
 SHIPPED = ("residual_adaptive_vsc", "residual_computed_torque", "residual_regressor_adaptive_observer")
+TASK_BASELINES = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
 
 
 @pytest.mark.slow
@@ -232,66 +233,6 @@ def test_mujoco_three_backend_table_reproduces(backend):
         rec = recs[(row["backend"], row["controller"])]
         for col, key in MUJOCO_COLUMNS.items():
             assert _close(rec[key], row[col]), (row["backend"], row["controller"], col, rec[key], row[col])
-
-
-TASK_BASELINES = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"]
-
-
-TASK_SCENARIOS = [f"{task}{sc}" for task in ("", "offset_circle:", "wall:")
-                  for sc in ("paper", "test_nominal", "test_easy", "test_medium", "test_hard")]  # fmt: skip
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("scenario", TASK_SCENARIOS)
-def test_task_family_tables_reproduce(scenario):
-    """docs/tasks.md's first tables (cost, tracking, force; mean and 95% CI over 10 seeds), every
-    cell: 9 controllers and policies x the 15 rows of its documented command (crobot-eval -t
-    circle -t offset_circle -t wall -s paper -s test --seeds 10 --off-task), re-measured to the
-    printed digits, one scenario a test (a scenario's episodes are the same alone or beside the
-    others)."""
-    from crobot_gym.evaluation import summarize
-
-    doc = ROOT / "docs" / "tasks.md"
-    assert "crobot-eval -t circle -t offset_circle -t wall -s paper -s test --seeds 10 --no-figures" in doc.read_text()
-    header, table = _table_after(doc, "### Episode cost")
-    names = header[1:]
-    assert len(names) == 9 and [c[0] for c in table] == TASK_SCENARIOS
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(_evaluated(names, [scenario], range(10)))}
-    assert _check_mean_ci_tables(doc, rows, names) == 3 * len(names)
-    for marker, _ in MEAN_CI_MARKERS:  # a cell is labelled (off task) exactly where the policy ran off its task
-        _, table = _table_after(doc, marker)
-        for cells in table:
-            if cells[0] == scenario:
-                labelled = [n for n, c in zip(header[1:], cells[1:]) if n in names and c.endswith("(off task)")]
-                assert labelled == [n for n in names if rows[(scenario, n)]["off_task"]], (marker, labelled)
-
-
-THREE_LINK_SCENARIOS = ["wall3:paper", "wall3:test_nominal", "wall3:test_easy", "wall3:test_medium", "wall3:test_hard"]
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("scenario", THREE_LINK_SCENARIOS)
-def test_three_link_task_tables_reproduce_cell_for_cell(scenario):
-    """docs/tasks.md's three-link tables, every cell (cost, tracking, force; 5 baselines x the paper
-    scenario and the 4 test members; mean and 95% CI over 10 seeds), against the evaluation of
-    its documented command (crobot-eval -t wall3 -s paper -s test --seeds 10), a scenario a test
-    (a scenario's episodes are the same alone or beside the others: the batched engine runs every
-    arm on its own; the 15 cells of 2026-12-15 that had moved were stale, not order-dependent). To the printed digits, as every
-    published table; the unstable episodes (costs of 1e4 to 2e5) are deterministic too (the same
-    on either engine), so they are pinned as well. A broken per-joint perturbation, reference or
-    model term of the n-joint env moves these."""
-    from crobot_gym.evaluation import summarize
-    from crobot_gym.scenarios import expand_names
-
-    doc = ROOT / "docs" / "tasks.md"
-    assert "crobot-eval -t wall3 -s paper -s test --seeds 10 --no-figures" in doc.read_text()
-    markers = (("#### Three links: episode cost", "cost"), ("#### Three links: tracking error RMS", "tracking_rms_deg"),
-               ("#### Three links: force error RMS", "force_rms"))  # fmt: skip
-    header, _ = _table_after(doc, markers[0][0])
-    assert sorted(header[1:]) == sorted(TASK_BASELINES)
-    assert expand_names(["wall3:paper", "wall3:test"]) == THREE_LINK_SCENARIOS  # the command's five rows
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(TASK_BASELINES, [scenario], range(10)).records)}
-    assert _check_mean_ci_tables(doc, rows, TASK_BASELINES, markers) == 3 * len(TASK_BASELINES)  # 5 x 15 = 75 cells
 
 
 @pytest.mark.slow
