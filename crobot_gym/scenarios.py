@@ -72,39 +72,39 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.name, str) and self.name):
-            raise ValueError(f"Scenario.name must be a non-empty string, got {self.name!r}.")
+            raise ValueError(f"Scenario.name must be a non-empty string, got {quote(self.name)}.")
         if not isinstance(self.description, str):
-            raise ValueError(f"Scenario.description must be a string, got {self.description!r}.")
+            raise ValueError(f"Scenario.description must be a string, got {quote(self.description)}.")
         for key in ("initial_q1", "initial_qd1"):
             v = getattr(self, key)
             if v is None and key == "initial_q1":
                 continue
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-                raise ValueError(f"Scenario.{key} must be a finite number [rad, rad/s]" + (" or None" if key == "initial_q1" else "") + f", got {v!r}.")
+                raise ValueError(f"Scenario.{key} must be a finite number [rad, rad/s]" + (" or None" if key == "initial_q1" else "") + f", got {quote(v)}.")
             object.__setattr__(self, key, float(v))
         if self.initial_q1 is not None and abs(self.initial_q1) > MAX_INITIAL_ANGLE:
             # an angle, not a count of turns: past a few turns the trigonometry loses its digits
             raise ValueError(f"Scenario.initial_q1 must be an angle within +-{MAX_INITIAL_ANGLE:g} rad (two turns), "
-                             f"got {self.initial_q1!r}.")  # fmt: skip
+                             f"got {quote(self.initial_q1)}.")  # fmt: skip
         for key in ("duration", "control_period", "torque_limit"):
             v = getattr(self, key)
             # Any real number (NumPy scalars too), but not a bool: True is no control period.
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) or not (math.isfinite(v) and v > 0):
-                raise ValueError(f"Scenario.{key} must be a positive finite number, got {v!r}.")
+                raise ValueError(f"Scenario.{key} must be a positive finite number, got {quote(v)}.")
             object.__setattr__(self, key, float(v))
         object.__setattr__(self, "perturbations", tuple(self.perturbations))
         steps = self.duration / self.control_period
         if not (math.isfinite(steps) and steps <= MAX_STEPS):
             raise ValueError(
-                f"Scenario: {self.duration!r} s at a control period of {self.control_period!r} s is {steps:.3g} steps; "
+                f"Scenario: {quote(self.duration)} s at a control period of {quote(self.control_period)} s is {steps:.3g} steps; "
                 f"an episode may have at most {MAX_STEPS:.0e}. Use a longer control period or a shorter episode."
             )
         if self.duration > MAX_DURATION:
-            raise ValueError(f"Scenario.duration must be at most {MAX_DURATION:g} s (an hour of 2 ms steps), got {self.duration!r}.")
+            raise ValueError(f"Scenario.duration must be at most {MAX_DURATION:g} s (an hour of 2 ms steps), got {quote(self.duration)}.")
         if self.episode_seeds is not None:
             lo, hi = self.episode_seeds
             if not (isinstance(lo, int) and isinstance(hi, int) and 0 <= lo < hi):
-                raise ValueError(f"Scenario.episode_seeds must be (low, high) integers with 0 <= low < high, got {self.episode_seeds!r}.")
+                raise ValueError(f"Scenario.episode_seeds must be (low, high) integers with 0 <= low < high, got {quote(self.episode_seeds)}.")
         if self.control_period > self.duration:
             raise ValueError(
                 f"Scenario.control_period ({self.control_period} s) is longer than the episode "

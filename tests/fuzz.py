@@ -154,9 +154,11 @@ def _load_and_run(path: Path, category: str, case) -> None:
     try:
         sc = load_scenario(path)
     except (ScenarioFileError, ValueError) as exc:
+        if not str(exc) or len(str(exc)) > 2000:  # a message must say what is wrong, not repeat the bad value
+            _record_failure(category, case, RuntimeError(f"a message of {len(str(exc))} characters: {str(exc)[:200]}"))
+            return
         COUNTS["clear_errors"] += 1
         _count(category, "clear error")
-        assert str(exc) and len(str(exc)) < 2000, "a message that repeats the bad value"
         return
     except Exception as exc:  # noqa: BLE001
         _record_failure(category, case, exc)
