@@ -262,7 +262,7 @@ _SCRIPT = """
   });
   const pick=document.getElementById('scenario-filter');
   if(pick) pick.addEventListener('change',()=>{
-    Array.from(body.rows).forEach(r=>r.classList.toggle('hidden',pick.value!=='*'&&r.dataset.scenario!==pick.value));
+    Array.from(document.getElementById('leaderboard').tBodies[0].rows).forEach(r=>r.classList.toggle('hidden',pick.value!=='*'&&r.dataset.scenario!==pick.value));
     document.querySelectorAll('section.scenario').forEach(s=>{s.hidden=pick.value!=='*'&&s.dataset.scenario!==pick.value;});
   });
 })();

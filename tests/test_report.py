@@ -191,7 +191,7 @@ def _rows(driver):
 @pytest.mark.slow
 def test_in_a_browser_sorting_filtering_images_console_and_width(results, browser):
     from selenium.webdriver.common.by import By
-    from selenium.webdriver.support.ui import Select
+    from selenium.webdriver.support.ui import Select, WebDriverWait
 
     browser.set_window_size(1280, 900)
     browser.get((results / "report.html").resolve().as_uri())
@@ -199,13 +199,17 @@ def test_in_a_browser_sorting_filtering_images_console_and_width(results, browse
     headers = browser.find_elements(By.CSS_SELECTOR, "#leaderboard thead th")
     names = [h.text for h in headers]
     cost = names.index("episode cost")
+    expected = [(r["scenario"], r["controller"]) for r in sorted(summary, key=lambda r: r["cost"])]
     headers[cost].click()
+    WebDriverWait(browser, 20).until(lambda d: headers[cost].get_attribute("aria-sort") == "ascending")
     order = [(r[0][1], r[2][1]) for r in _rows(browser)]
-    assert order == [(r["scenario"], r["controller"]) for r in sorted(summary, key=lambda r: r["cost"])]
+    assert order == expected
     headers[cost].click()  # again: descending
-    assert [(r[0][1], r[2][1]) for r in _rows(browser)] == order[::-1]
+    WebDriverWait(browser, 20).until(lambda d: headers[cost].get_attribute("aria-sort") == "descending")
+    assert [(r[0][1], r[2][1]) for r in _rows(browser)] == expected[::-1]
     tracking = names.index("tracking error RMS [deg]")
     headers[tracking].click()
+    WebDriverWait(browser, 20).until(lambda d: headers[tracking].get_attribute("aria-sort") == "ascending")
     assert [float(r[tracking][0]) for r in _rows(browser)] == sorted(r["tracking_rms_deg"] for r in summary)
     for row in _rows(browser):  # what is shown is what the page holds, to its printed digits
         for value, text in row[4:-1]:
@@ -213,10 +217,13 @@ def test_in_a_browser_sorting_filtering_images_console_and_width(results, browse
             digits = len(mean.split(".")[1]) if "." in mean else 0
             assert abs(float(mean) - float(value)) <= 0.5 * 10 ** -digits + 1e-12
     Select(browser.find_element(By.ID, "scenario-filter")).select_by_value("paper")
-    assert {r[0][1] for r in _rows(browser)} == {"paper"} and len(_rows(browser)) == 3
+    # the change event may be handled after select_by_value returns (seen on a loaded machine): wait for it
+    WebDriverWait(browser, 20).until(lambda d: {r[0][1] for r in _rows(d)} == {"paper"})
+    assert len(_rows(browser)) == 3
     hidden = browser.execute_script("return Array.from(document.querySelectorAll('section.scenario')).map(s => [s.dataset.scenario, s.hidden])")
     assert dict(hidden) == {"paper": False, "test_easy": True}
     Select(browser.find_element(By.ID, "scenario-filter")).select_by_value("*")
+    WebDriverWait(browser, 20).until(lambda d: len(_rows(d)) == 6)
     sizes = browser.execute_script("return Array.from(document.querySelectorAll('svg')).map(s => {const b = s.getBoundingClientRect(); return [b.width, b.height];})")
     assert len(sizes) == 8 and all(w > 100 and h > 50 for w, h in sizes)
     assert browser.execute_script("return Array.from(document.images).every(i => i.complete && i.naturalWidth > 0)")
