@@ -10,7 +10,16 @@ def pytest_addoption(parser):
     parser.addoption("--run-slow", action="store_true", help="also run the tests marked slow (CI does)")
 
 
+#: The files that take longest, run first: with ``-n 2 --dist loadfile`` a file goes whole to one
+#: worker in collection order, so a long file collected last leaves the other worker idle while
+#: it runs. Within a file the order stays as written (test_docs.py's pages need it).
+LONGEST_FIRST = ("test_published_tasks.py", "test_published.py", "test_docs.py", "test_agents.py", "test_sb3_models.py",
+                 "test_recipes.py", "test_batched.py", "test_planar_env.py", "test_report.py", "test_fuzz.py")  # fmt: skip
+
+
 def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
     if config.getoption("--run-slow"):
         return
     skip = pytest.mark.skip(reason="slow: run with --run-slow (CI does)")
