@@ -235,6 +235,40 @@ def test_mujoco_three_backend_table_reproduces(backend):
             assert _close(rec[key], row[col]), (row["backend"], row["controller"], col, rec[key], row[col])
 
 
+TASK_SCENARIOS = [f"{task}{sc}" for task in ("", "offset_circle:", "wall:")
+                  for sc in ("paper", "test_nominal", "test_easy", "test_medium", "test_hard")]  # fmt: skip
+
+
+def check_task_row(scenario: str) -> None:
+    """docs/tasks.md's first tables (cost, tracking, force; mean and 95% CI over 10 seeds), every
+    cell: 9 controllers and policies x the 15 rows of its documented command (crobot-eval -t
+    circle -t offset_circle -t wall -s paper -s test --seeds 10 --off-task), re-measured to the
+    printed digits, one scenario a test (a scenario's episodes are the same alone or beside the
+    others)."""
+    from crobot_gym.evaluation import summarize
+
+    doc = ROOT / "docs" / "tasks.md"
+    assert "crobot-eval -t circle -t offset_circle -t wall -s paper -s test --seeds 10 --no-figures" in doc.read_text()
+    header, table = _table_after(doc, "### Episode cost")
+    names = header[1:]
+    assert len(names) == 9 and [c[0] for c in table] == TASK_SCENARIOS
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(_evaluated(names, [scenario], range(10)))}
+    assert _check_mean_ci_tables(doc, rows, names) == 3 * len(names)
+    for marker, _ in MEAN_CI_MARKERS:  # a cell is labelled (off task) exactly where the policy ran off its task
+        _, table = _table_after(doc, marker)
+        for cells in table:
+            if cells[0] == scenario:
+                labelled = [n for n, c in zip(header[1:], cells[1:]) if n in names and c.endswith("(off task)")]
+                assert labelled == [n for n in names if rows[(scenario, n)]["off_task"]], (marker, labelled)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", [s for s in TASK_SCENARIOS if ":" not in s])
+def test_task_family_tables_reproduce_on_the_circle(scenario):
+    """docs/tasks.md's first tables, the circle's rows (the others: test_published_tasks.py)."""
+    check_task_row(scenario)
+
+
 @pytest.mark.slow
 def test_the_adaptive_sensitivity_table_reproduces(capsys):
     """docs/reproducing-the-paper.md's sensitivity table is what its command

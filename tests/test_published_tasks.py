@@ -4,38 +4,18 @@ the three-link arm's. Apart from tests/test_published.py, whose helpers they use
 files' evaluations run on two pytest-xdist workers."""
 
 import pytest
-from test_published import MEAN_CI_MARKERS, ROOT, TASK_BASELINES, _check_mean_ci_tables, _evaluated, _table_after
+from test_published import ROOT, TASK_BASELINES, TASK_SCENARIOS, _check_mean_ci_tables, _table_after, check_task_row
 
 import crobot_gym  # noqa: F401
 from crobot_gym.evaluation import evaluate
 
-TASK_SCENARIOS = [f"{task}{sc}" for task in ("", "offset_circle:", "wall:")
-                  for sc in ("paper", "test_nominal", "test_easy", "test_medium", "test_hard")]  # fmt: skip
-
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", TASK_SCENARIOS)
-def test_task_family_tables_reproduce(scenario):
-    """docs/tasks.md's first tables (cost, tracking, force; mean and 95% CI over 10 seeds), every
-    cell: 9 controllers and policies x the 15 rows of its documented command (crobot-eval -t
-    circle -t offset_circle -t wall -s paper -s test --seeds 10 --off-task), re-measured to the
-    printed digits, one scenario a test (a scenario's episodes are the same alone or beside the
-    others)."""
-    from crobot_gym.evaluation import summarize
-
-    doc = ROOT / "docs" / "tasks.md"
-    assert "crobot-eval -t circle -t offset_circle -t wall -s paper -s test --seeds 10 --no-figures" in doc.read_text()
-    header, table = _table_after(doc, "### Episode cost")
-    names = header[1:]
-    assert len(names) == 9 and [c[0] for c in table] == TASK_SCENARIOS
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(_evaluated(names, [scenario], range(10)))}
-    assert _check_mean_ci_tables(doc, rows, names) == 3 * len(names)
-    for marker, _ in MEAN_CI_MARKERS:  # a cell is labelled (off task) exactly where the policy ran off its task
-        _, table = _table_after(doc, marker)
-        for cells in table:
-            if cells[0] == scenario:
-                labelled = [n for n, c in zip(header[1:], cells[1:]) if n in names and c.endswith("(off task)")]
-                assert labelled == [n for n in names if rows[(scenario, n)]["off_task"]], (marker, labelled)
+@pytest.mark.parametrize("scenario", [s for s in TASK_SCENARIOS if ":" in s])
+def test_task_family_tables_reproduce_off_the_circle(scenario):
+    """docs/tasks.md's first tables, the offset circle's and the wall's rows (the circle's are in
+    test_published.py, where they share the residual-rl.md tables' evaluation)."""
+    check_task_row(scenario)
 
 
 THREE_LINK_SCENARIOS = ["wall3:paper", "wall3:test_nominal", "wall3:test_easy", "wall3:test_medium", "wall3:test_hard"]
