@@ -168,8 +168,9 @@ def test_hyperparameter_and_policy_files_are_read_within_the_same_bounds(tmp_pat
 
 
 # ---------------------------------------------------------------- found only once a run starts
-def _refused(capsys, argv, message, out=None):
-    """``crobot-eval argv`` exits 2 with one line matching ``message`` and writes no results."""
+def _refused(capsys, argv, message, out=None) -> str:
+    """``crobot-eval argv`` exits 2 with one line matching ``message`` and writes no results;
+    returns that line."""
     import re
 
     assert eval_main([*argv, "--no-progress"]) == 2
@@ -177,13 +178,15 @@ def _refused(capsys, argv, message, out=None):
     assert re.search(message, err) and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
     if out is not None:
         assert not (out / "metrics.json").exists()
+    return err.strip()
 
 
 def test_a_backend_that_cannot_hold_a_scenario_is_refused_before_the_run(tmp_path, capsys):
     pytest.importorskip("mujoco")
     out = tmp_path / "o"
-    _refused(capsys, ["-c", "fixed_vsc", "--backend", "mujoco", "-t", "wall3", "--out", str(out)],
-             "more than two links runs on the analytic backend only", out)  # fmt: skip
+    line = _refused(capsys, ["-c", "fixed_vsc", "--backend", "mujoco", "-t", "wall3", "--out", str(out)],
+                    "more than two links runs on the analytic backend only", out)  # fmt: skip
+    assert line.startswith("crobot-eval: ") and not list(out.glob("*.png"))  # refused before any episode or figure
 
 
 def test_too_many_seeds_are_refused_before_anything_is_built(tmp_path, capsys):

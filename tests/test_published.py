@@ -239,7 +239,7 @@ TASK_SCENARIOS = [f"{task}{sc}" for task in ("", "offset_circle:", "wall:")
                   for sc in ("paper", "test_nominal", "test_easy", "test_medium", "test_hard")]  # fmt: skip
 
 
-def check_task_row(scenario: str) -> None:
+def check_task_row(scenario: str) -> int:
     """docs/tasks.md's first tables (cost, tracking, force; mean and 95% CI over 10 seeds), every
     cell: 9 controllers and policies x the 15 rows of its documented command (crobot-eval -t
     circle -t offset_circle -t wall -s paper -s test --seeds 10 --off-task), re-measured to the
@@ -260,13 +260,14 @@ def check_task_row(scenario: str) -> None:
             if cells[0] == scenario:
                 labelled = [n for n, c in zip(header[1:], cells[1:]) if n in names and c.endswith("(off task)")]
                 assert labelled == [n for n in names if rows[(scenario, n)]["off_task"]], (marker, labelled)
+    return 3 * len(names)  # the cells checked: cost, tracking and force of every column
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", [s for s in TASK_SCENARIOS if ":" not in s])
 def test_task_family_tables_reproduce_on_the_circle(scenario):
     """docs/tasks.md's first tables, the circle's rows (the others: test_published_tasks.py)."""
-    check_task_row(scenario)
+    assert check_task_row(scenario) == 3 * 9
 
 
 @pytest.mark.slow

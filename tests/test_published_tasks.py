@@ -15,7 +15,7 @@ from crobot_gym.evaluation import evaluate
 def test_task_family_tables_reproduce_off_the_circle(scenario):
     """docs/tasks.md's first tables, the offset circle's and the wall's rows (the circle's are in
     test_published.py, where they share the residual-rl.md tables' evaluation)."""
-    check_task_row(scenario)
+    assert check_task_row(scenario) == 3 * 9
 
 
 THREE_LINK_SCENARIOS = ["wall3:paper", "wall3:test_nominal", "wall3:test_easy", "wall3:test_medium", "wall3:test_hard"]
