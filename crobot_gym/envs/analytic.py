@@ -9,10 +9,8 @@ sensor's reading (docs/reproducing-the-paper.md, "Every interpretation": sampled
 
 from __future__ import annotations
 
-import math
-
 from crobot_gym.model.constrained import ConstrainedModel
-from crobot_gym.model.params import MAX_INITIAL_ANGLE, check_start
+from crobot_gym.model.params import check_start
 
 
 def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int, torque_fn=None, t0: float = 0.0,
@@ -85,7 +83,7 @@ class AnalyticBackend:
 
     def reset(self, q1: float, qd1: float) -> None:
         """Put the arm at ``q1`` [rad] with velocity ``qd1`` [rad/s] on the surface."""
-        check_start(q1, self.model.sigma(q1) if abs(q1) <= MAX_INITIAL_ANGLE else math.nan)
+        check_start(q1, self.model.sigma)
         self.q1, self.qd1 = float(q1), float(qd1)
         self.t = 0.0
         self._k = 0

@@ -27,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 
 from crobot_gym.model.constrained import ConstrainedModel
-from crobot_gym.model.params import MAX_INITIAL_ANGLE, check_start
+from crobot_gym.model.params import check_start
 from crobot_gym.model.surfaces import Circle, Wall
 
 SURFACE_MODELS = ("bilateral", "contact")
@@ -353,8 +353,7 @@ class MujocoBackend:
 
     # --------------------------------------------------------------- interface
     def reset(self, q1: float, qd1: float) -> None:
-        q2 = float(self.model.sigma(q1)) if abs(q1) <= MAX_INITIAL_ANGLE else math.nan
-        check_start(q1, q2)
+        q2 = float(check_start(q1, self.model.sigma))
         qd2 = self.model.dependent_state(q1, qd1)[1]
         mujoco = self._mujoco
         mujoco.mj_resetData(self.mjmodel, self.data)

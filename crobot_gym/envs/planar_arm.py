@@ -25,7 +25,7 @@ import numpy as np
 
 from crobot_gym.envs.task import MAX_EPISODE_STEPS, TIME_LIMIT_WARNING, check_seed
 from crobot_gym.envs.vector import ArmVectorEnvBase
-from crobot_gym.model.params import MAX_INITIAL_ANGLE, check_start
+from crobot_gym.model.params import check_start
 from crobot_gym.model.planar import PlanarConstrainedModel, integrate_reduced
 
 
@@ -55,7 +55,7 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
                 "joints starts at rest on its reference (leave them at None and 0)."
             )
         q1 = ref0[:k]
-        check_start(q1, self.plants[m].sigma(q1) if np.all(np.abs(q1) <= MAX_INITIAL_ANGLE) else np.nan)
+        check_start(q1, self.plants[m].sigma)
         self.q1[i], self.qd1[i] = q1, 0.0
 
     def _true(self, idx, m):

@@ -42,7 +42,7 @@ from crobot_gym.envs.task import (
     termination_code,
 )
 from crobot_gym.model.constrained import StackedModel
-from crobot_gym.model.params import MAX_INITIAL_ANGLE, check_start
+from crobot_gym.model.params import check_start
 from crobot_gym.perturbations import EpisodePerturbations, stacked_torque_fn
 from crobot_gym.references import reference_table
 
@@ -413,7 +413,7 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
 
     def _start_arm(self, i, sc, m, ref0):
         q1 = sc.initial_q1 if sc.initial_q1 is not None else ref0[0]
-        check_start(q1, self.plants[m].sigma(float(q1)) if abs(q1) <= MAX_INITIAL_ANGLE else np.nan)
+        check_start(float(q1), self.plants[m].sigma)
         self.q1[i], self.qd1[i] = q1, sc.initial_qd1
         self._terms_ok[i] = False
 

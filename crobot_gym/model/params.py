@@ -87,10 +87,12 @@ class ArmParams:
 MAX_INITIAL_ANGLE = 4 * math.pi
 
 
-def check_start(q1, q2) -> None:
-    """An episode's start: the free joint angle(s) ``q1`` [rad] within two turns, and ``q2``, the
-    dependent joint that puts the end-effector on the surface, finite (NaN: out of reach). The
-    one check of every backend's reset (the analytic, MuJoCo, batched and n-link envs)."""
+def check_start(q1, sigma):
+    """An episode's start: the free joint angle(s) ``q1`` [rad] within two turns, and
+    ``sigma(q1)``, the dependent joint that puts the end-effector on the surface, finite (NaN: out
+    of reach); returns ``sigma(q1)``. ``sigma`` is not evaluated beyond two turns (-5.6e16 rad
+    divided by zero there). The one check of every backend's reset (the analytic, MuJoCo,
+    batched and n-link envs)."""
     import numpy as np
 
     a = np.atleast_1d(np.asarray(q1, dtype=float))
@@ -99,6 +101,8 @@ def check_start(q1, q2) -> None:
     if not np.all(np.abs(a) <= MAX_INITIAL_ANGLE):
         raise ValueError(f"The initial {what} is beyond two turns (+-{MAX_INITIAL_ANGLE:g} rad): start the reference "
                          "at an angle, not a count of turns.")  # fmt: skip
+    q2 = sigma(q1)
     if not np.all(np.isfinite(q2)):
         raise ValueError(f"The initial {what} puts the end-effector out of reach of the surface; start inside the "
                          "reachable arc.")  # fmt: skip
+    return q2
