@@ -579,7 +579,8 @@ def train_seeds(cfg: dict, seeds: list[int], *, workers: int = 1, ray_address: s
                 trust_pickle: bool = False, progress: bool = True, verbose: int = 0, argv=None) -> list[str]:
     """Train one run per seed into ``<out>/seed_<s>/``; return the run folders. A finished seed
     is skipped; a partial one is resumed when ``trust_pickle`` (it loads the run's pickles) and
-    refused otherwise, unless ``force`` starts it over. Runs go one at a time, in ``workers``
+    refused otherwise, unless ``force`` starts it over; one stopped before its first checkpoint
+    (nothing to resume) starts over. Runs go one at a time, in ``workers``
     processes, or as Ray tasks at ``ray_address``."""
     todo = []
     for c in seed_configs(cfg, seeds):
@@ -587,6 +588,13 @@ def train_seeds(cfg: dict, seeds: list[int], *, workers: int = 1, ray_address: s
         if state == "done" and not force:
             print(f"seed {c['seed']}: {run} is finished, skipped", file=sys.stderr)
             continue
+        if state == "partial" and not force and not _models_newest_first(run):
+            # killed before its first checkpoint (SIGKILL, a machine stopped): nothing to resume
+            # and nothing lost but those steps, so it starts over instead of failing every rerun
+            print(f"seed {c['seed']}: {run} stopped before its first checkpoint, so there is nothing to resume: "
+                  "starting it over", file=sys.stderr)  # fmt: skip
+            prepare_run_folder(run, True)
+            state = "new"
         if state == "partial" and not force and not trust_pickle:
             raise ValueError(f"{run} holds an unfinished run: pass --trust-pickle to resume it (its checkpoints are "
                              "pickles), or --force to start it over.")  # fmt: skip

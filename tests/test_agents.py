@@ -526,6 +526,13 @@ def test_a_seed_sweep_trains_each_seed_and_continues_where_it_stopped(tmp_path, 
     (partial / "interrupted.zip").write_bytes(b"not a model")
     with pytest.raises(ValueError, match="--trust-pickle"):
         train_seeds(cfg, [2], progress=False)
+    capsys.readouterr()
+    stopped = tmp_path / "sweep" / "seed_3"  # killed before its first checkpoint: a log, no model
+    (stopped / "checkpoints").mkdir(parents=True)
+    (stopped / "evaluations.csv").write_text("timesteps,cost\n")
+    train_seeds(cfg, [3], progress=False)  # no --trust-pickle needed: it loads nothing
+    assert "nothing to resume: starting it over" in capsys.readouterr().err
+    assert (stopped / "final_actor.safetensors").is_file()
 
 
 def test_a_sweep_skips_a_seed_that_another_sweep_finished_after_it_was_planned(tmp_path, capsys):
