@@ -24,6 +24,10 @@ from crobot_gym.references import paper_reference, random_reference
 MAX_DURATION = 3600.0
 #: Most control periods an episode may have (ten million: 5.6 hours of 2 ms steps).
 MAX_STEPS = 10_000_000
+#: Largest actuator limit a scenario may have [N m]: a million, some 7 000 times the paper's
+#: 150. Past it the squared torque of the reward's regulariser and of the termination charge
+#: leaves float range (3e38 gave -inf rewards; 1.4e29 drove the state to 1e207).
+MAX_TORQUE_LIMIT = 1e6
 
 
 @dataclass(frozen=True)
@@ -92,6 +96,9 @@ class Scenario:
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) or not (math.isfinite(v) and v > 0):
                 raise ValueError(f"Scenario.{key} must be a positive finite number, got {quote(v)}.")
             object.__setattr__(self, key, float(v))
+        if self.torque_limit > MAX_TORQUE_LIMIT:
+            raise ValueError(f"Scenario.torque_limit must be at most {MAX_TORQUE_LIMIT:g} N m (the paper's is 150), "
+                             f"got {quote(self.torque_limit)}.")  # fmt: skip
         object.__setattr__(self, "perturbations", tuple(self.perturbations))
         steps = self.duration / self.control_period
         if not (math.isfinite(steps) and steps <= MAX_STEPS):

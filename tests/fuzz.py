@@ -77,7 +77,7 @@ _env_kwargs = st.fixed_dictionaries(
         "nominal_params": _mostly(st.none(), _params),
         "duration": _mostly(st.floats(0.004, 0.1)),
         "control_period": _mostly(st.floats(5e-4, 0.004), st.one_of(st.sampled_from([np.float32(0.002), True]), _wild)),
-        "torque_limit": _mostly(st.floats(1e-3, 1e30), _positive),
+        "torque_limit": _mostly(st.floats(1e-3, 1e6), _positive),  # past 1e6 N m: refused
         "n_substeps": _mostly(st.integers(1, 4)),
         "max_tracking_error": _mostly(st.floats(1e-4, 10.0), _positive),
         "max_joint_speed": _mostly(st.floats(1e-2, 1e3), _positive),

@@ -2,6 +2,7 @@
 episode (the CLI) or a ValueError naming the field (the env and the files)."""
 
 import math
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -41,11 +42,16 @@ ENV_KEYWORDS = [
     ({"max_tracking_error": "a"}, "max_tracking_error must be a positive finite number, got 'a'"),
     ({"max_tracking_error": None}, "max_tracking_error must be a positive finite number, got None"),
     ({"max_joint_speed": 1j}, "max_joint_speed must be a positive finite number, got 1j"),
+    # the termination charge squared it into an OverflowError
+    ({"max_tracking_error": 1e300}, "max_tracking_error must be at most 1e+06 rad (a bound that never fires"),
     ({"scenario": []}, "scenario is an empty list"),
     ({"scenario": {"name": "x"}}, "scenario must be a name, a Scenario or a list of them, got a dict"),
     ({"params": {"l1": 1e300}}, "ArmParams.l1 must be a positive finite number of at most 1e+06, got 1e+300"),
     ({"params": {"m1": True}}, "ArmParams.m1 must be a positive finite number of at most 1e+06, got True"),
-    ({"reward_weights": {"tracking": True}}, "RewardWeights.tracking must be a finite number >= 0, got True"),
+    ({"reward_weights": {"tracking": True}}, "RewardWeights.tracking must be a number in [0, 1e+06], got True"),
+    ({"reward_weights": {"force": 1e300}}, "RewardWeights.force must be a number in [0, 1e+06], got 1e+300"),
+    # the fuzz run's -inf rewards: torques past float range once squared
+    ({"torque_limit": 3e38}, "Scenario.torque_limit must be at most 1e+06 N m (the paper's is 150), got 3e+38"),
     ({"charge_termination": "no"}, "charge_termination must be True or False, got 'no'"),
     ({"reference": 5}, "reference must be a reference spec"),
 ]  # fmt: skip
@@ -53,7 +59,7 @@ ENV_KEYWORDS = [
 
 @pytest.mark.parametrize("kwargs, message", ENV_KEYWORDS)
 def test_a_bad_env_keyword_is_a_value_error_naming_it(kwargs, message):
-    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)").replace("+", r"\+")):
+    with pytest.raises(ValueError, match=re.escape(message)):
         gym.make("ConstrainedArm-v0", **kwargs)
 
 

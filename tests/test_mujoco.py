@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import crobot_gym  # noqa: F401
+import crobot_gym.perturbations as P
 from baselines import CONTROLLERS
 from crobot_gym.metrics import compute_metrics
 from crobot_gym.model import ArmParams, Circle, ConstrainedModel, Wall
@@ -221,18 +222,37 @@ def test_mjcf_printer(capsys):
     assert mujoco.MjModel.from_xml_string(capsys.readouterr().out).nv == 3
 
 
+class _HugePlantTorque(P.Perturbation):
+    """A plant torque of 1e20 N m on joint 1 (the env's torque limit, at most 1e6, cannot reach
+    MuJoCo's 1e10 bound on a control; a disturbance can)."""
+
+    kind = "huge_plant_torque"
+
+    def runtime(self, n, dt, duration, joints=2):
+        class _Rt(P.Runtime):
+            has_torque = True
+
+            def torque(self, idx, t, q, qd):
+                return 1e20 + 0.0 * qd[0], 0.0 * qd[1]
+
+        return _Rt(n, dt, duration, joints)
+
+
 def test_mujoco_warnings_end_the_episode_and_write_no_log_file(tmp_path, monkeypatch):
-    """A torque past MuJoCo's limit makes it zero the control (mjWARN_BADCTRL): the episode ends
-    with a reason instead of running on, and MUJOCO_LOG.TXT is not written in the working directory."""
+    """A torque of 1e20 N m makes MuJoCo's accelerations blow up (mjWARN_BADQACC: it resets the
+    state): the episode ends with a reason instead of running on, and MUJOCO_LOG.TXT is not
+    written in the working directory."""
     import warnings
 
+    from crobot_gym.scenarios import Scenario
+
     monkeypatch.chdir(tmp_path)
-    env = gym.make("ConstrainedArm-v0", backend="mujoco", torque_limit=1e30).unwrapped
+    env = gym.make("ConstrainedArm-v0", backend="mujoco", scenario=Scenario("huge", perturbations=(_HugePlantTorque(),))).unwrapped
     env.reset(seed=0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        *_, terminated, _, info = env.step(np.array([1e20, 0.0]))
-    assert terminated and info["termination"] == "simulator_warning" and info["simulator_warning"] == "mjWARN_BADCTRL"
+        *_, terminated, _, info = env.step(np.zeros(2))
+    assert terminated and info["termination"] == "simulator_warning" and info["simulator_warning"] == "mjWARN_BADQACC"
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 

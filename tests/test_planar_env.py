@@ -192,15 +192,37 @@ def test_planar_env_takes_planar_params():
     assert env.plant.params == longer and env.control_context.nominal.params == PlanarArmParams.three_link()
 
 
+class _PushArm0(crobot_gym.perturbations.Perturbation):
+    """A plant torque of ``value`` [N m] on every joint of arm 0 alone."""
+
+    kind = "push_arm0"
+    value = np.inf
+
+    def runtime(self, n, dt, duration, joints=2):
+        value = self.value
+
+        class _Rt(crobot_gym.perturbations.Runtime):
+            has_torque = True
+
+            def torque(self, idx, t, q, qd):
+                return tuple(np.where(np.asarray(idx) == 0, value, 0.0) + 0.0 * qd[i] for i in range(joints))
+
+        return _Rt(n, dt, duration, joints)
+
+
 def test_a_non_finite_step_rolls_back_only_the_arm_that_overflowed():
-    """A torque of 3e38 N m on arm 0 overflows its step: arm 0 ends as non_finite with the state
-    and observation it had before the step; arm 1 of the same member steps on, exactly as alone."""
-    v = PlanarArmVectorEnv(2, task="wall3", torque_limit=3e38, duration=0.1)
-    alone = PlanarArmVectorEnv(1, task="wall3", torque_limit=3e38, duration=0.1)
+    """A plant torque of inf N m on arm 0 overflows its step (a torque limit of 3e38 did, before
+    limits were capped at 1e6): arm 0 ends as non_finite with the state and observation it had
+    before the step; arm 1 of the same member steps on, exactly as alone."""
+    from crobot_gym.scenarios import Scenario
+
+    sc = Scenario("push_arm0", perturbations=(_PushArm0(),))
+    v = PlanarArmVectorEnv(2, task="wall3", scenario=sc, duration=0.1)
+    alone = PlanarArmVectorEnv(1, task="wall3", duration=0.1)
     obs0, _ = v.reset(seed=0)
     alone.reset(seed=0)
     q0, qd0 = v.q1.copy(), v.qd1.copy()
-    obs, reward, term, trunc, info = v.step(np.array([[3e38, -3e38, 3e38], [1.0, 0.0, 0.0]]))
+    obs, reward, term, trunc, info = v.step(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]))
     obs1, reward1, *_ = alone.step(np.array([[1.0, 0.0, 0.0]]))
     assert list(term) == [True, False] and list(info["termination"]) == ["non_finite", None]
     np.testing.assert_array_equal(v.q1[0], q0[0])

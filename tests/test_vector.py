@@ -244,13 +244,16 @@ class _NanPush(crobot_gym.perturbations.Perturbation):
     """A plant torque that turns NaN from t = 10 ms: the step that meets it is non-finite."""
 
     kind = "nan_push"
+    value = np.nan
 
     def runtime(self, n, dt, duration, joints=2):
+        value = self.value
+
         class _Rt(crobot_gym.perturbations.Runtime):
             has_torque = True
 
             def torque(self, idx, t, q, qd):
-                return np.where(np.asarray(t) >= 0.01, np.nan, 0.0) + 0.0 * qd[0], 0.0 * qd[1]
+                return np.where(np.asarray(t) >= 0.01, value, 0.0) + 0.0 * qd[0], 0.0 * qd[1]
 
         return _Rt(n, dt, duration, joints)
 
@@ -281,6 +284,37 @@ def test_a_non_finite_step_rolls_back_to_the_last_finite_state_in_the_batched_en
     np.testing.assert_array_equal(obs[nan_arms, :5], obs0[nan_arms, :5])
     assert np.all(v.q1[~nan_arms] != q0[~nan_arms])
     assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
+
+
+@pytest.mark.parametrize("task", ["circle", "wall3"])
+def test_a_state_past_max_state_is_rolled_back_as_diverged_by_every_env(task, monkeypatch):
+    """A finite state past MAX_STATE counts as diverged, as inf and NaN do: the fuzz run's torque
+    limit of 1.4e29 N m drove a state to 1e207, finite, and its force error squared to a -inf
+    reward. No torque the env now admits gets there (the limit is at most 1e6 N m, and larger plant
+    torques overflow to inf first), so the bound is lowered to 3 (rad, rad/s, N/m) here: strong
+    torques pass it within a few steps. The single, the batched and the three-link env end that
+    step as non_finite, back on the state before it (every value within the bound), and the
+    batched env agrees with SyncVectorEnv step for step."""
+    import crobot_gym.envs.task as task_module
+    from crobot_gym.envs.planar_arm import PlanarArmVectorEnv
+
+    monkeypatch.setattr(task_module, "MAX_STATE", 3.0)
+    kw = dict(duration=0.2, max_joint_speed=1e3, max_tracking_error=3.0, charge_termination=False)
+    if task == "circle":
+        v, s = _pair("paper", 2, **kw)
+        ends, terminations = _run(v, s, 60, low=100, high=150)
+        assert terminations >= 2
+    else:
+        v = PlanarArmVectorEnv(2, task="wall3", **kw)
+    v.reset(seed=0)
+    for _ in range(100):
+        before = np.column_stack([v.q1, v.qd1, v.lam])
+        obs, reward, term, _, info = v.step(np.full((2, v.n_joints), 150.0))
+        if term.any():
+            break
+    assert list(info["termination"][term]) == ["non_finite"] * int(term.sum())
+    np.testing.assert_array_equal(np.column_stack([v.q1, v.qd1, v.lam])[term], before[term])
+    assert np.all(np.abs(before[term]) <= 3.0) and np.all(np.isfinite(reward))
 
 
 def test_a_start_out_of_reach_is_named_as_in_the_single_env():

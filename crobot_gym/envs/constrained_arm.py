@@ -21,6 +21,7 @@ from crobot_gym.envs.task import (
     reward_terms,
     termination_charge,
     termination_code,
+    within_state_bound,
 )
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import ArmParams
@@ -305,7 +306,8 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             with np.errstate(all="ignore"):
                 lam = backend.step(u1, u2, self._torque_fn)
             q1, q2, qd1, qd2 = backend.joint_state()
-            finite = math.isfinite(lam) and math.isfinite(q1) and math.isfinite(q2) and math.isfinite(qd1) and math.isfinite(qd2)
+            finite = (within_state_bound(lam) and within_state_bound(q1) and within_state_bound(q2)
+                      and within_state_bound(qd1) and within_state_bound(qd2))  # fmt: skip
         except (ZeroDivisionError, OverflowError, ValueError):
             # Python floats raise where arrays give inf or nan (a division by zero, cos(inf)): the
             # arithmetic overflowed, which ends the episode as a non-finite state does.

@@ -23,7 +23,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from crobot_gym.envs.task import MAX_EPISODE_STEPS, TIME_LIMIT_WARNING, check_seed
+from crobot_gym.envs.task import MAX_EPISODE_STEPS, TIME_LIMIT_WARNING, check_seed, within_state_bound
 from crobot_gym.envs.vector import ArmVectorEnvBase
 from crobot_gym.model.params import check_start
 from crobot_gym.model.planar import PlanarConstrainedModel, integrate_reduced
@@ -75,7 +75,7 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
                 q1, v1, lm = integrate_reduced(plant, self.q1[idx], self.qd1[idx], applied[idx], self.dt, self.n_substeps,
                                                pert.torque_fn(idx), k * self.dt)  # fmt: skip
                 q, qd = plant.dependent_state(q1, v1)
-            ok = np.isfinite(q).all(-1) & np.isfinite(qd).all(-1) & np.isfinite(lm)
+            ok = within_state_bound(q).all(-1) & within_state_bound(qd).all(-1) & within_state_bound(lm)
             if not ok.all():  # a non-finite step is rolled back to the last finite state
                 q1, v1 = np.where(ok[:, None], q1, self.q1[idx]), np.where(ok[:, None], v1, self.qd1[idx])
                 lm = np.where(ok, lm, self.lam[idx])

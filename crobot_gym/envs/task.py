@@ -37,6 +37,20 @@ TIME_LIMIT_WARNING = "spec.max_episode_steps"
 
 TERMINATIONS = (None, "non_finite", "tracking_error", "joint_speed", "contact_lost", "simulator_warning")
 _RAD2DEG = 180.0 / math.pi
+#: Largest magnitude of a state value (angle, speed, multiplier) that a step keeps: a step past it
+#: (or to inf or NaN) has diverged and is rolled back, ``termination="non_finite"``. Far beyond any
+#: arm's motion, and low enough that the squared errors of the reward stay in float range (a state
+#: of 1e207 was finite but its force error squared to -inf).
+MAX_STATE = 1e100
+#: Largest weight of a reward term (:class:`RewardWeights`), for the same float range.
+MAX_REWARD_WEIGHT = 1e6
+#: Largest ``max_tracking_error`` [rad]: the termination charge squares it.
+MAX_STATE_BOUND = 1e6
+
+
+def within_state_bound(x):
+    """``|x| <= MAX_STATE`` (False for inf and NaN): a float gives a bool, an array its elements'."""
+    return abs(x) <= MAX_STATE
 
 
 @dataclass(frozen=True)
@@ -59,8 +73,8 @@ class RewardWeights:
     def __post_init__(self) -> None:
         for k in ("tracking", "force", "torque"):
             v = getattr(self, k)
-            if not (is_real(v) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"RewardWeights.{k} must be a finite number >= 0, got {v!r}.")
+            if not (is_real(v) and math.isfinite(v) and 0 <= v <= MAX_REWARD_WEIGHT):
+                raise ValueError(f"RewardWeights.{k} must be a number in [0, {MAX_REWARD_WEIGHT:g}], got {v!r}.")
 
 
 def reward_terms(w: RewardWeights, dt: float, e_m, e_lam, u1, u2, *more):
@@ -258,6 +272,9 @@ def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nom
     for key, v in (("max_tracking_error", max_tracking_error), ("max_joint_speed", max_joint_speed)):
         if not (is_real(v) and math.isfinite(v) and v > 0):
             raise ValueError(f"{key} must be a positive finite number, got {quote(v)}.")
+    if max_tracking_error > MAX_STATE_BOUND:  # the termination charge squares it: 1e300 overflowed
+        raise ValueError(f"max_tracking_error must be at most {MAX_STATE_BOUND:g} rad (a bound that never fires is "
+                         f"a large one, not an infinite one), got {quote(max_tracking_error)}.")  # fmt: skip
     for key, v in (("terminate_on_contact_loss", terminate_on_contact_loss), ("charge_termination", charge_termination)):
         if not isinstance(v, (bool, np.bool_)):
             raise ValueError(f"{key} must be True or False, got {quote(v)}.")

@@ -40,6 +40,7 @@ from crobot_gym.envs.task import (
     reward_terms,
     termination_charge,
     termination_code,
+    within_state_bound,
 )
 from crobot_gym.model.constrained import StackedModel
 from crobot_gym.model.params import check_start
@@ -438,7 +439,7 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         new step counts."""
         with np.errstate(all="ignore"):
             s, vd2 = model.dependent_state(q, v)
-        ok = np.isfinite(q) & np.isfinite(s) & np.isfinite(v) & np.isfinite(vd2) & np.isfinite(lm)
+        ok = within_state_bound(q) & within_state_bound(s) & within_state_bound(v) & within_state_bound(vd2) & within_state_bound(lm)
         if not ok.all():
             self._terms_ok[idx[~ok]] = False
             q, v, lm = np.where(ok, q, self.q1[idx]), np.where(ok, v, self.qd1[idx]), np.where(ok, lm, self.lam[idx])
