@@ -10,10 +10,11 @@ RL (``u = r``) for reference. The policy sees :func:`residual_features`, a
 normalised vector of errors, references, state and the base torque, without absolute time, so it
 carries over to references it did not see in training.
 
-:class:`ResidualWrapper` is the training env (a Gymnasium wrapper, usable from SB3 and rl-zoo3);
-:class:`ResidualPolicy` is the same thing at evaluation time, behind the project's one
-:class:`~crobot_gym.policy.Policy` interface. Both call :func:`residual_features` and
-:func:`residual_torque`, so a trained model acts identically in both.
+:class:`ResidualController` is that controller, written once. Three adapters use it:
+:class:`ResidualWrapper`, the training env (a Gymnasium wrapper, usable from SB3 and rl-zoo3);
+:class:`ResidualPolicy`, the same thing at evaluation time, behind the project's one
+:class:`~crobot_gym.policy.Policy` interface; and :class:`agents.vec_env.ResidualVecEnv`, the
+batched training env. So a trained model acts identically in all three.
 """
 
 from __future__ import annotations
@@ -348,16 +349,83 @@ def make_base(base: str | None, context: ControlContext):
     return get_policy_factory(base)(context)
 
 
-class ResidualWrapper(gym.Wrapper):
-    """Training env of a residual policy on ``ConstrainedArm-v0``.
+class ResidualController:
+    """The residual controller, written once: ``u = u_base(obs) + g r``, ``r`` the filtered,
+    bounded residual of the network's action ``a`` (see the module docstring), ``g`` the gate's
+    weight (1 without one), and the features the network reads. One arm (``obs`` of shape
+    ``(9,)``) or a batch (``(N, 9)``: base, filter and gate batched). The training wrapper, the
+    evaluation policy and the batched training env are three adapters of it.
 
     Args:
-        env: a ``ConstrainedArm-v0`` env.
+        context: the scenario's control context (the base is built from its nominal model).
         base: name of the base controller (``adaptive_vsc``, ``computed_torque``...) or ``None``.
         scale: residual torque bound [N m], a number or one per joint, at most :data:`MAX_SCALE`.
         feature_scales: :class:`FeatureScales` (a mapping of its fields from YAML).
+        filter_time: the residual filter's time constant [s] (0: no filter).
         gate: :class:`ResidualGate` or :class:`ObserverGate` (or a mapping of its fields), or None: the
             residual always in full.
+    """
+
+    def __init__(self, context: ControlContext, base: str | None = "adaptive_vsc", scale=20.0, feature_scales=None,
+                 filter_time: float = 0.02, gate=None):  # fmt: skip
+        check_two_link(context.nominal.n)
+        self.base_name = base
+        self.gate = as_gate(gate)
+        self.scale = _check_scale(scale)
+        self.feature_scales = as_feature_scales(feature_scales)
+        self.filter_time = float(filter_time)
+        self.base = make_base(base, context)
+        self.filter = ResidualFilter(self.scale, self.filter_time, context.control_period)
+        self._gate = gate_runtime(self.gate, context)
+
+    def reset(self, indices=None, batch: int | None = None) -> None:
+        """A new episode for every arm (``batch`` arms, else one or the last batch's size) or for
+        the arms ``indices`` of a batch: base state, residual and gate back to their start."""
+        if indices is None:
+            self.base.reset()
+            self.filter.reset()
+            if batch is not None:
+                self.filter.r = np.zeros((batch, 2))
+        else:
+            self.base.reset(indices)
+            self.filter.reset(indices)
+        if self._gate is not None:
+            self._gate.reset(indices)
+
+    def base_torque(self, obs, indices=None) -> np.ndarray:
+        """The base controller's torque on ``obs`` (of the arms ``indices`` of a batch)."""
+        return np.asarray(self.base(obs) if indices is None else self.base(obs, indices=indices), dtype=np.float64)
+
+    def features(self, obs, u_base) -> np.ndarray:
+        """What the network reads: :func:`residual_features` of ``obs``, the base torque and the residual."""
+        return residual_features(obs, u_base, self.filter.r, self.scale, self.feature_scales)
+
+    def residual(self, action, obs, u_base) -> np.ndarray:
+        """The residual torque applied for the network's ``action`` on ``obs``: filtered, bounded
+        by ``scale``, weighted by the gate (which records ``u_base + r`` as sent)."""
+        return gated(self._gate, obs, self.filter(action), u_base)
+
+
+class _ControllerSettings:
+    """The settings of an adapter's :class:`ResidualController`, read as its own attributes."""
+
+    controller: ResidualController
+    base_name = property(lambda self: self.controller.base_name)
+    scale = property(lambda self: self.controller.scale)
+    feature_scales = property(lambda self: self.controller.feature_scales)
+    filter_time = property(lambda self: self.controller.filter_time)
+    gate = property(lambda self: self.controller.gate)
+    base = property(lambda self: self.controller.base)
+    filter = property(lambda self: self.controller.filter)
+
+
+class ResidualWrapper(_ControllerSettings, gym.Wrapper):
+    """Training env of a residual policy on ``ConstrainedArm-v0``: its :class:`ResidualController`
+    between the agent and the env.
+
+    Args:
+        env: a ``ConstrainedArm-v0`` env.
+        base, scale, feature_scales, filter_time, gate: the :class:`ResidualController`'s.
 
     ``info`` gains ``base_torque`` and ``residual_torque`` (what is applied, after the gate); the
     reward is the env's.
@@ -366,40 +434,26 @@ class ResidualWrapper(gym.Wrapper):
     def __init__(self, env: gym.Env, base: str | None = "adaptive_vsc", scale=20.0, feature_scales=None,
                  filter_time: float = 0.02, gate=None):  # fmt: skip
         super().__init__(env)
-        check_two_link(env.unwrapped.control_context.nominal.n)
-        self.gate = as_gate(gate)
-        self.base_name = base
-        self.scale = _check_scale(scale)
-        self.feature_scales = as_feature_scales(feature_scales)
-        self.base = make_base(base, env.unwrapped.control_context)
-        self.filter_time = float(filter_time)
-        self.filter = ResidualFilter(self.scale, self.filter_time, env.unwrapped.control_context.control_period)
+        self.controller = ResidualController(env.unwrapped.control_context, base, scale, feature_scales, filter_time, gate)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(len(FEATURE_NAMES),), dtype=np.float32)
-        self._gate = gate_runtime(self.gate, env.unwrapped.control_context)
         self._u_base = np.zeros(2)
         self._obs = None
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
-        self.base.reset()
-        self.filter.reset()
-        if self._gate is not None:
-            self._gate.reset()
-        self._u_base = np.asarray(self.base(obs), dtype=np.float64)
+        self.controller.reset()
+        self._u_base = self.controller.base_torque(obs)
         self._obs = obs
-        return self._features(obs), info
-
-    def _features(self, obs):
-        return residual_features(obs, self._u_base, self.filter.r, self.scale, self.feature_scales)
+        return self.controller.features(obs, self._u_base), info
 
     def step(self, action):
-        r = gated(self._gate, self._obs, self.filter(action), self._u_base)
+        r = self.controller.residual(action, self._obs, self._u_base)
         obs, reward, terminated, truncated, info = self.env.step(self._u_base + r)
         info["base_torque"], info["residual_torque"] = self._u_base, r.copy()
-        self._u_base = np.asarray(self.base(obs), dtype=np.float64)
+        self._u_base = self.controller.base_torque(obs)
         self._obs = obs
-        return self._features(obs), reward, terminated, truncated, info
+        return self.controller.features(obs, self._u_base), reward, terminated, truncated, info
 
 
 def _actor_shape(model) -> tuple[int | None, int | None]:
@@ -412,10 +466,10 @@ def _actor_shape(model) -> tuple[int | None, int | None]:
     return weights[0].shape[1], weights[-1].shape[0]
 
 
-class ResidualPolicy:
+class ResidualPolicy(_ControllerSettings):
     """A trained residual policy behind the project's Policy interface (for ``crobot-eval``):
-    one arm, ``(9,) -> (2,)``, or a batch, ``(N, 9) -> (N, 2)`` (base, filter and network
-    batched).
+    its :class:`ResidualController` around the network, for one arm, ``(9,) -> (2,)``, or a
+    batch, ``(N, 9) -> (N, 2)``.
 
     Args:
         model: anything with SB3's ``predict(obs, deterministic=True)``.
@@ -435,25 +489,17 @@ class ResidualPolicy:
             raise ValueError(f"The residual actor maps {inputs} inputs to {outputs} outputs; residual RL's are "
                              f"{len(FEATURE_NAMES)} features to 2 torques (a file of another policy or task?).")  # fmt: skip
         self.model = model
-        self.gate = as_gate(gate)
-        self.base = make_base(base, context)
-        self.scale = _check_scale(scale)
-        self.feature_scales = as_feature_scales(feature_scales)
-        self.filter = ResidualFilter(self.scale, float(filter_time), context.control_period)
-        self._gate = gate_runtime(self.gate, context)
+        self.controller = ResidualController(context, base, scale, feature_scales, float(filter_time), gate)
         self.signals: dict = {}
 
     def reset(self) -> None:
-        self.base.reset()
-        self.filter.reset()
-        if self._gate is not None:
-            self._gate.reset()
+        self.controller.reset()
         self.signals = {}
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        u_base = np.asarray(self.base(obs), dtype=np.float64)
-        feats = residual_features(obs, u_base, self.filter.r, self.scale, self.feature_scales)
-        action, _ = self.model.predict(feats, deterministic=True)
-        r = gated(self._gate, obs, self.filter(action), u_base)
-        self.signals = {**getattr(self.base, "signals", {}), "residual_torque": r.copy()}
+        c = self.controller
+        u_base = c.base_torque(obs)
+        action, _ = self.model.predict(c.features(obs, u_base), deterministic=True)
+        r = c.residual(action, obs, u_base)
+        self.signals = {**getattr(c.base, "signals", {}), "residual_torque": r.copy()}
         return u_base + r

@@ -18,19 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from agents.residual import (
-    FEATURE_CLIP,
-    FEATURE_NAMES,
-    ResidualFilter,
-    _check_scale,
-    as_feature_scales,
-    as_gate,
-    check_two_link,
-    gate_runtime,
-    gated,
-    make_base,
-    residual_features,
-)
+from agents.residual import FEATURE_CLIP, FEATURE_NAMES, ResidualController, _ControllerSettings, check_two_link
 from crobot_gym.envs.task import arm_joints
 from crobot_gym.envs.vector import ConstrainedArmVectorEnv
 
@@ -114,8 +102,9 @@ class SB3VecEnv(_BatchedVecEnv):
         return obs, reward.astype(np.float32), done, self._infos(done, terminated, terminal)
 
 
-class ResidualVecEnv(_BatchedVecEnv):
-    """Residual RL training env on the batched env (see the module docstring).
+class ResidualVecEnv(_ControllerSettings, _BatchedVecEnv):
+    """Residual RL training env on the batched env (see the module docstring): one
+    :class:`~agents.residual.ResidualController` for all arms.
 
     Args:
         num_envs: number of arms.
@@ -129,51 +118,36 @@ class ResidualVecEnv(_BatchedVecEnv):
         obs_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(len(FEATURE_NAMES),), dtype=np.float32)
         act_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         super().__init__(num_envs, seed, env_kwargs, obs_space, act_space)
-        self.base_name = base
-        self.scale = _check_scale(scale)
-        self.feature_scales = as_feature_scales(feature_scales)
-        ctx = self.venv.control_context
-        self.base = make_base(base, ctx)
-        self.filter = ResidualFilter(self.scale, float(filter_time), ctx.control_period)
-        self.gate = as_gate(gate)
-        self._gate = gate_runtime(self.gate, ctx)
+        self.controller = ResidualController(self.venv.control_context, base, scale, feature_scales, float(filter_time), gate)
         self._u_base = np.zeros((num_envs, 2))
         self._obs = None
 
-    def _features(self, obs, u_base):
-        return residual_features(obs, u_base, self.filter.r, self.scale, self.feature_scales)
-
     def reset(self):
         obs = self._reset_venv()
-        self.base.reset()
-        self.filter.reset()
-        self.filter.r = np.zeros((self.num_envs, 2))
-        if self._gate is not None:
-            self._gate.reset()
-        self._u_base = np.asarray(self.base(obs), dtype=np.float64)
+        c = self.controller
+        c.reset(batch=self.num_envs)
+        self._u_base = c.base_torque(obs)
         self._obs = obs
-        return self._features(obs, self._u_base)
+        return c.features(obs, self._u_base)
 
     def step_wait(self):
-        r = gated(self._gate, self._obs, self.filter(self._actions.reshape(self.num_envs, 2)), self._u_base)
+        c = self.controller
+        r = c.residual(self._actions.reshape(self.num_envs, 2), self._obs, self._u_base)
         obs, reward, terminated, truncated, infos = self.venv.step(self._u_base + r)
         self._obs = obs
         done = terminated | truncated
         if not done.any():
-            self._u_base = np.asarray(self.base(obs), dtype=np.float64)
-            return self._features(obs, self._u_base), reward.astype(np.float32), done, self._infos(done, terminated, None)
+            self._u_base = c.base_torque(obs)
+            return c.features(obs, self._u_base), reward.astype(np.float32), done, self._infos(done, terminated, None)
         # The single wrapper computes the base and the features on the final observation, then
         # resets: base state and residual back to zero, the base on the first observation.
         ids = np.flatnonzero(done)
         final = obs.copy()
         final[ids] = np.stack(infos["final_obs"][ids])
-        u_final = np.asarray(self.base(final), dtype=np.float64)
-        terminal = self._features(final, u_final)
-        self.base.reset(ids)
-        self.filter.reset(ids)
-        if self._gate is not None:
-            self._gate.reset(ids)
+        u_final = c.base_torque(final)
+        terminal = c.features(final, u_final)
+        c.reset(ids)
         u_base = u_final.copy()
-        u_base[ids] = self.base(obs[ids], indices=ids)
+        u_base[ids] = c.base_torque(obs[ids], indices=ids)
         self._u_base = u_base
-        return self._features(obs, u_base), reward.astype(np.float32), done, self._infos(done, terminated, terminal)
+        return c.features(obs, u_base), reward.astype(np.float32), done, self._infos(done, terminated, terminal)
