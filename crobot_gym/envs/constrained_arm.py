@@ -13,14 +13,16 @@ from crobot_gym.envs.analytic import AnalyticBackend
 from crobot_gym.envs.task import (
     MAX_EPISODE_STEPS,
     TERMINATIONS,
-    TIME_LIMIT_WARNING,
     RewardWeights,
     check_seed,
+    clip_command,
     make_task,
     observation,
     reward_terms,
+    step_info,
     termination_charge,
     termination_code,
+    time_limit_warning,
     within_state_bound,
 )
 from crobot_gym.model.constrained import ConstrainedModel
@@ -220,11 +222,9 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         self.n_steps = task.n_steps
         self.control_context = task.control_context
         if self.n_steps > MAX_EPISODE_STEPS:
-            gym.logger.warn(
-                f"ConstrainedArm-v0: this episode has {self.n_steps} steps, more than the {MAX_EPISODE_STEPS} of the "
-                f"registered TimeLimit ({TIME_LIMIT_WARNING}); gym.make truncates it there unless given "
-                f"max_episode_steps={self.n_steps} (or -1: the env truncates at the end of its reference itself)."
-            )
+            gym.logger.warn(time_limit_warning(
+                "ConstrainedArm-v0", self.n_steps, MAX_EPISODE_STEPS, f"gym.make truncates it there unless given "
+                f"max_episode_steps={self.n_steps} (or -1: the env truncates at the end of its reference itself)."))  # fmt: skip
 
         if backend == "mujoco" and mujoco_params is not None:  # a MujocoParams or a mapping of its fields
             from crobot_gym.envs.mujoco_backend import MujocoParams
@@ -292,10 +292,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         a1, a2 = float(u[0]), float(u[1])
         if not (math.isfinite(a1) and math.isfinite(a2)):
             raise ValueError(f"action must be finite joint torques [N m], got {[a1, a2]}.")
-        tl = self.task.torque_limit
-        c1, c2 = min(max(a1, -tl), tl), min(max(a2, -tl), tl)
-        command = np.array([c1, c2])
-        saturated = c1 != a1 or c2 != a2
+        command, saturated = clip_command(u, self.task.torque_limit)
         pert = self._pert
         applied = np.asarray(pert.actuate(0, self._k, command), dtype=np.float64) if pert.actuators else command
         u1, u2 = float(applied[0]), float(applied[1])
@@ -339,26 +336,8 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             lam_d_rest = reference_table(self._ref, np.arange(self._k + 1, self.n_steps + 1) * self.dt)[:, 3]
             r_term = termination_charge(self.task, self._k, float(lam_d_rest @ lam_d_rest))
         psi, scale = self.plant.residual_and_force_scale(q1, q2)
-        info = {
-            "t": t,
-            "tracking_error": e_m,
-            "tracking_error_deg": math.degrees(e_m),
-            "force_error": e_lam,
-            "lambda": lam,
-            "lambda_d": lam_d,
-            "normal_force": scale * lam,
-            "normal_force_d": scale * lam_d,
-            "torque": applied,
-            "torque_command": command,
-            "saturated": saturated,
-            "constraint_residual": psi,
-            **extra,
-            "reward_tracking": r_track,
-            "reward_force": r_force,
-            "reward_torque": r_torque,
-            "reward_termination": r_term,
-            "termination": termination,
-        }
+        info = step_info(t, e_m, e_lam, lam, lam_d, scale, applied, command, saturated, psi, extra,
+                         (r_track, r_force, r_torque, r_term), termination)  # fmt: skip
         if getattr(backend, "warning", None):
             info["simulator_warning"] = backend.warning
         self._obs = obs

@@ -23,7 +23,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from crobot_gym.envs.task import MAX_EPISODE_STEPS, TIME_LIMIT_WARNING, check_seed, within_state_bound
+from crobot_gym.envs.task import MAX_EPISODE_STEPS, check_seed, time_limit_warning, within_state_bound
 from crobot_gym.envs.vector import ArmVectorEnvBase
 from crobot_gym.model.params import check_start
 from crobot_gym.model.planar import PlanarConstrainedModel, integrate_reduced
@@ -120,8 +120,8 @@ class PlanarArmEnv(gym.Env):
         self.render_mode = None
         self._started = self._done = False
         if self.n_steps > MAX_EPISODE_STEPS:
-            gym.logger.warn(f"{arms.env_name}: this episode has {self.n_steps} steps, more than the {MAX_EPISODE_STEPS} of "
-                            f"the registered TimeLimit ({TIME_LIMIT_WARNING}); pass max_episode_steps={self.n_steps} to gym.make.")  # fmt: skip
+            gym.logger.warn(time_limit_warning(arms.env_name, self.n_steps, MAX_EPISODE_STEPS,
+                                               f"pass max_episode_steps={self.n_steps} to gym.make."))  # fmt: skip
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=check_seed(seed))

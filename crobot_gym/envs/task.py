@@ -77,6 +77,43 @@ class RewardWeights:
                 raise ValueError(f"RewardWeights.{k} must be a number in [0, {MAX_REWARD_WEIGHT:g}], got {v!r}.")
 
 
+def time_limit_warning(env_name: str, n_steps: int, limit: int, fix: str) -> str:
+    """The warning that an episode of ``n_steps`` is longer than the TimeLimit of ``limit`` steps
+    that will cut it (``fix``: how to lift it). It contains :data:`TIME_LIMIT_WARNING`."""
+    return (f"{env_name}: this episode has {n_steps} steps, more than the {limit} of the TimeLimit "
+            f"({TIME_LIMIT_WARNING}); {fix}")  # fmt: skip
+
+
+def clip_command(u, limit: float):
+    """``(command, saturated)``: the torques ``u`` clipped to ``[-limit, limit]``, and whether a
+    joint was clipped (one bool for an arm's ``(n,)`` torques, one per arm for ``(N, n)``)."""
+    u = np.asarray(u)
+    if u.ndim == 1:  # one arm: Python floats take 4 us, np.clip and np.any on 2 values 6 to 15 us
+        values = u.tolist()
+        clipped = [min(max(x, -limit), limit) for x in values]
+        return np.array(clipped, dtype=np.float64), clipped != values
+    command = np.clip(u, -limit, limit)
+    return command, np.any(command != u, axis=-1)
+
+
+def step_info(t, e_m, e_lam, lam, lam_d, scale, applied, command, saturated, psi, contact: dict,
+              rewards: tuple, termination) -> dict:  # fmt: skip
+    """The ``info`` of a step, the same keys and rules for one arm (floats) and a batch (arrays of
+    the arms): ``e_m`` the tracking error [rad], ``e_lam`` the force error, ``lam``, ``lam_d`` the
+    multiplier and its reference, ``scale`` the normal force per unit of it, ``applied`` and
+    ``command`` the torques sent to the plant and asked for, ``psi`` the constraint residual,
+    ``contact`` the backend's contact signals (``penetration``, ``in_contact``...), ``rewards``
+    ``(tracking, force, torque, termination)``."""
+    r_track, r_force, r_torque, r_term = rewards
+    return {
+        "t": t, "tracking_error": e_m, "tracking_error_deg": e_m * _RAD2DEG, "force_error": e_lam, "lambda": lam,
+        "lambda_d": lam_d, "normal_force": scale * lam, "normal_force_d": scale * lam_d, "torque": applied,
+        "torque_command": command, "saturated": saturated, "constraint_residual": psi, **contact,
+        "reward_tracking": r_track, "reward_force": r_force, "reward_torque": r_torque, "reward_termination": r_term,
+        "termination": termination,
+    }  # fmt: skip
+
+
 def reward_terms(w: RewardWeights, dt: float, e_m, e_lam, u1, u2, *more):
     """``(reward_tracking, reward_force, reward_torque)`` of one step: ``-dt`` times the weighted
     squares of the tracking error [deg] (with several free joints, the norm of their errors), the

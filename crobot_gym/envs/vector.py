@@ -33,13 +33,15 @@ from gymnasium.vector.utils import batch_space
 from crobot_gym.envs.analytic import MAX_SUBSTEPS, integrate
 from crobot_gym.envs.task import (
     TERMINATIONS,
-    TIME_LIMIT_WARNING,
     check_seed,
+    clip_command,
     make_task,
     observation,
     reward_terms,
+    step_info,
     termination_charge,
     termination_code,
+    time_limit_warning,
     within_state_bound,
 )
 from crobot_gym.model.constrained import StackedModel
@@ -129,11 +131,9 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
             raise ValueError(f"max_episode_steps must be an integer (or -1 or None for no limit), got {max_episode_steps!r}.")
         self.max_episode_steps = None if max_episode_steps is None or max_episode_steps < 0 else int(max_episode_steps)
         if self.max_episode_steps is not None and self.n_steps > self.max_episode_steps:
-            gym.logger.warn(
-                f"{self.env_name}: this episode has {self.n_steps} steps, more than max_episode_steps="
-                f"{self.max_episode_steps} ({TIME_LIMIT_WARNING}); the arms are truncated there unless gym.make_vec is "
-                f"given max_episode_steps={self.n_steps} (or -1)."
-            )
+            gym.logger.warn(time_limit_warning(
+                self.env_name, self.n_steps, self.max_episode_steps, f"the arms are truncated there unless gym.make_vec "
+                f"is given max_episode_steps={self.n_steps} (or -1)."))  # fmt: skip
         if arm_members is not None:
             arm_members = np.asarray(arm_members)
             if arm_members.shape != (n,) or arm_members.dtype.kind not in "iu" or not (
@@ -285,9 +285,7 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         if len(bad):
             raise ValueError(f"actions must be finite joint torques [N m]; sub-envs {bad.tolist()} are not.")
         task, dt = self.task, self.dt
-        tl = task.torque_limit
-        command = np.clip(u, -tl, tl)
-        saturated = np.any(command != u, axis=1)
+        command, saturated = clip_command(u, task.torque_limit)
         applied = command.copy()
         n_live = len(live)
         groups = list(self._groups(live))
@@ -317,18 +315,11 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
 
         infos: dict = {}
         step_mask = ~resetting
-        full = lambda x, dtype=float: self._scatter(live, x, dtype)  # noqa: E731
-        scale = ph["scale"]
-        step_info = {
-            "t": full(self.k[live] * dt), "tracking_error": full(e_m), "tracking_error_deg": full(np.degrees(e_m)),
-            **{key: self._scatter_rows(live, x) for key, x in extra.items()},
-            "force_error": full(e_lam), "lambda": full(lam), "lambda_d": full(ref[:, -1]),
-            "normal_force": full(scale * lam), "normal_force_d": full(scale * ref[:, -1]),
-            "torque": applied, "torque_command": command, "saturated": saturated, "constraint_residual": full(ph["psi"]),
-            "penetration": np.zeros(n), "in_contact": np.ones(n, bool), "reward_tracking": full(r_track),
-            "reward_force": full(r_force), "reward_torque": full(r_torque), "reward_termination": full(r_term),
-            "termination": full(_TERMINATION_NAMES[code], object),
-        }  # fmt: skip
+        contact = {"penetration": np.zeros(n_live), "in_contact": np.ones(n_live, bool), **extra}
+        info = step_info(self.k[live] * dt, e_m, e_lam, lam, ref[:, -1], ph["scale"], applied[live], command[live],
+                         saturated[live], ph["psi"], contact, (r_track, r_force, r_torque, r_term),
+                         _TERMINATION_NAMES[code])  # fmt: skip
+        step_infos = {key: self._scatter(live, x) for key, x in info.items()}
         obs = self._observe()
         done = terminated | truncated
         if self.autoreset_mode == "same_step" and done.any():
@@ -337,12 +328,12 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
                 infos["final_obs"][i] = obs[i].copy()
             infos["_final_obs"] = done.copy()
             infos["final_info"] = {}
-            for key, val in step_info.items():
+            for key, val in step_infos.items():
                 _put(infos["final_info"], key, val, done)
             infos["_final_info"] = done.copy()
             step_mask = ~done
             resetting = done
-        for key, val in step_info.items():
+        for key, val in step_infos.items():
             if step_mask.any():
                 _put(infos, key, val, step_mask)
         if resetting.any():
@@ -355,17 +346,13 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         self._autoreset = terminated | truncated if self.autoreset_mode == "next_step" else np.zeros(n, bool)
         return obs, rewards, terminated, truncated, infos
 
-    def _scatter(self, live: np.ndarray, x, dtype) -> np.ndarray:
+    def _scatter(self, live: np.ndarray, x) -> np.ndarray:
+        """The live arms' values ``x`` (one row each) at their places among all arms: zeros (None
+        for objects) at the others, whose values the step's info masks out."""
+        x = np.asarray(x)
         if len(live) == self.num_envs:
-            return np.asarray(x, dtype=dtype)
-        out = np.zeros(self.num_envs, dtype=dtype) if dtype is not object else np.full(self.num_envs, None, dtype=object)
-        out[live] = x
-        return out
-
-    def _scatter_rows(self, live: np.ndarray, x) -> np.ndarray:
-        if len(live) == self.num_envs:
-            return np.asarray(x, dtype=float)
-        out = np.zeros((self.num_envs,) + np.shape(x)[1:])
+            return x
+        out = np.full((self.num_envs,) + x.shape[1:], None, dtype=object) if x.dtype == object else np.zeros((self.num_envs,) + x.shape[1:], x.dtype)
         out[live] = x
         return out
 
