@@ -19,7 +19,9 @@ batched training env. So a trained model acts identically in all three.
 
 from __future__ import annotations
 
+import functools
 import math
+import sys
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -60,6 +62,10 @@ FEATURE_NAMES = ("e_m", "e_m_dot", "e_lambda", "sin_q1", "cos_q1", "qd1", "qd1d"
                  "u_base1", "u_base2", "residual1", "residual2")  # fmt: skip
 
 
+_ERRORS_OF, _ERRORS_FROM = np.array([0, 2, 4]), np.array([5, 6, 8])  # q1 - q1d, q1' - q1d', lambda - lambda_d
+_PLAIN = np.array([2, 6, 7, 8])  # q1', q1d', q1d'', lambda_d: columns of the observation
+
+
 def residual_features(obs: np.ndarray, u_base: np.ndarray, residual: np.ndarray,
                       scale: np.ndarray, scales: FeatureScales = FeatureScales()) -> np.ndarray:  # fmt: skip
     """The policy's input, shape ``(13,)`` float32 (``(N, 13)`` for a batch of ``(N, 9)``
@@ -69,16 +75,22 @@ def residual_features(obs: np.ndarray, u_base: np.ndarray, residual: np.ndarray,
     absolute time."""
     obs = np.asarray(obs, float)
     batch = obs.shape[:-1] + (2,)
-    u_base, residual = np.broadcast_to(np.asarray(u_base, float), batch), np.broadcast_to(np.asarray(residual, float), batch)
-    q1, qd1, lam, q1d, qd1d, qdd1d, lam_d = (obs[..., i] for i in (0, 2, 4, 5, 6, 7, 8))
-    s = scales
-    f = np.stack([
-        (q1 - q1d) / s.angle_error, (qd1 - qd1d) / s.velocity_error, (lam - lam_d) / s.force_error,
-        np.sin(q1), np.cos(q1), qd1 / s.velocity, qd1d / s.velocity, qdd1d / s.acceleration,
-        lam_d / s.force, u_base[..., 0] / s.torque, u_base[..., 1] / s.torque,
-        residual[..., 0] / scale[0], residual[..., 1] / scale[1],
-    ], axis=-1)  # fmt: skip
-    return np.clip(f, -FEATURE_CLIP, FEATURE_CLIP).astype(np.float32)
+    u_base, residual = (x if np.shape(x) == batch else np.broadcast_to(np.asarray(x, float), batch) for x in (u_base, residual))
+    # every feature as a signal over its scale (sin and cos over 1), in one division: a dozen
+    # NumPy calls where one per feature took 80 us on one arm
+    signals = np.concatenate([obs.take(_ERRORS_OF, -1) - obs.take(_ERRORS_FROM, -1), np.sin(obs[..., :1]),
+                              np.cos(obs[..., :1]), obs.take(_PLAIN, -1), u_base, residual], axis=-1)  # fmt: skip
+    f = signals / _divisors(scales, float(scale[0]), float(scale[1]))
+    return np.minimum(np.maximum(f, -FEATURE_CLIP), FEATURE_CLIP).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=64)
+def _divisors(s: FeatureScales, scale1: float, scale2: float) -> np.ndarray:
+    """The features' scales in their order (read-only: cached)."""
+    out = np.array([s.angle_error, s.velocity_error, s.force_error, 1.0, 1.0, s.velocity, s.velocity, s.acceleration,
+                    s.force, s.torque, s.torque, scale1, scale2])  # fmt: skip
+    out.flags.writeable = False
+    return out
 
 
 @dataclass(frozen=True)
@@ -159,6 +171,13 @@ class ObserverGate:
         return _ObserverState(self, context)
 
 
+def _finite_or_zero(x: float) -> float:
+    """``np.nan_to_num(x, nan=0.0)`` of one float: NaN to 0, +-inf to the largest floats."""
+    if math.isnan(x):
+        return 0.0
+    return x if math.isfinite(x) else math.copysign(sys.float_info.max, x)
+
+
 class _ObserverState:
     """:class:`ObserverGate`'s per-arm state: the last observation and torque, the filtered innovations."""
 
@@ -185,6 +204,8 @@ class _ObserverState:
         if self.prev is None:
             self.nu, self.mu = np.zeros(n), np.zeros(n)
             self.g = np.zeros(n)
+        elif n == 1:  # one arm: the same arithmetic on Python floats (NumPy on 1-element arrays costs 5x)
+            self._update_one(o[0])
         else:
             q1, qd1, u, ok = self.prev
             with np.errstate(all="ignore"):
@@ -200,9 +221,33 @@ class _ObserverState:
         g = self.g[:, None]
         return g if np.ndim(obs) > 1 else g[0]
 
+    def _update_one(self, o: np.ndarray) -> None:
+        """The batch rule of :meth:`__call__` for one arm, value for value."""
+        q1, qd1, u, ok = self.prev
+        if ok[0]:
+            v, lam = self._predict_one(float(q1[0]), float(qd1[0]), float(u[0, 0]), float(u[0, 1]))
+            nu, mu, a = _finite_or_zero((float(o[2]) - v) / self.dt), _finite_or_zero(float(o[4]) - lam), self.alpha
+        else:
+            nu = mu = a = 0.0
+        nu_f, mu_f = float(self.nu[0]), float(self.mu[0])
+        nu_f, mu_f = nu_f + a * (nu - nu_f), mu_f + a * (mu - mu_f)
+        m = max(abs(nu_f) / self.gate.accel, abs(mu_f) / self.gate.force)
+        self.nu[0], self.mu[0], self.g[0] = nu_f, mu_f, min(max(m - 1.0, 0.0), 1.0)
+
+    def _predict_one(self, q1: float, qd1: float, u1: float, u2: float) -> tuple[float, float]:
+        """One arm's predicted ``(q1', lambda)``; NaN where the float arithmetic overflows (arrays
+        give inf or NaN there, floats raise)."""
+        from crobot_gym.envs.analytic import integrate
+
+        try:
+            _, v, lam, _ = integrate(self.model, q1, qd1, u1, u2, self.dt, 2)
+        except (ZeroDivisionError, OverflowError, ValueError):
+            return math.nan, math.nan
+        return v, lam
+
     def applied(self, u) -> None:
         """Record the torque commanded with the observation of the last call."""
-        u = np.clip(np.atleast_2d(np.asarray(u, float)), -self.limit, self.limit)
+        u = np.minimum(np.maximum(np.atleast_2d(np.asarray(u, float)), -self.limit), self.limit)  # np.clip's wrapper costs 5 us
         self.prev = (self._obs[:, 0].copy(), self._obs[:, 2].copy(), u, np.ones(len(u), bool))
 
 
@@ -294,7 +339,7 @@ class ResidualFilter:
             self.r[indices] = 0.0
 
     def __call__(self, action: np.ndarray) -> np.ndarray:
-        target = self.scale * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        target = self.scale * np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
         if self.r.shape != target.shape:  # the first call of a batch: one residual per arm
             self.r = np.broadcast_to(self.r, np.broadcast_shapes(self.r.shape, target.shape)).copy()
         self.r = self.r + self.alpha * (target - self.r)
