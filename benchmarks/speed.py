@@ -10,7 +10,8 @@ read the ratios). Sections:
    test family: the batched env (gym.make_vec's default) against
    gym.make_vec(..., vectorization_mode="sync") of the single env;
 3. per baseline on the paper scenario: wall time of one episode, controller time per call
-   (compute_us_per_step) and the number of adapted parameters;
+   (compute_us_per_step) and the number of adapted parameters; then each shipped residual
+   policy's time per call against its base's, on one arm and per arm in a batch of 64;
 4. the docs' test-family evaluation (every baseline and shipped policy, --scenario test
    --seeds 10): wall time of the batched engine against the serial one, one process each;
 5. residual PPO (base adaptive_vsc, train family): env steps/s while collecting rollouts and
@@ -154,6 +155,40 @@ def baseline_section(repeats: int) -> None:
     for name in names:
         us = statistics.median(calls[name])
         print(f"   {name:20s} {statistics.median(walls[name]):12.2f} {us:9.1f} {us / ref:16.2f} {n_adapted.get(name, 0):15d}")
+    policy_cost_section(env, ctx, repeats)
+
+
+def policy_cost_section(env, ctx, repeats: int, batch: int = 64) -> None:
+    """The shipped residual policies' time per call against their base's, one arm and per arm in a
+    batch of ``batch`` (each replays the observations of its own paper episode; a batch repeats
+    them on every arm)."""
+    from crobot_gym.evaluation import get_policy_factory
+    from crobot_gym.evaluation.registry import list_policies
+    from crobot_gym.rollout import run_episode
+
+    names = [n for n in ("residual_adaptive_vsc", "residual_computed_torque", "residual_regressor_adaptive_observer")
+             if n in list_policies()]  # fmt: skip
+    if not names:
+        return
+    pairs = [(n, get_policy_factory(n)(ctx).controller.base_name) for n in names]
+    cost = {n: {"one": [], "batch": []} for pair in pairs for n in pair}
+    for _ in range(repeats):
+        for name in cost:  # interleaved
+            ctrl = get_policy_factory(name)(ctx)
+            r = run_episode(env, ctrl, seed=0)
+            obs = np.vstack([r.obs0[None], r.obs[:-1]])[:500]
+            for key, rows in (("one", obs), ("batch", np.repeat(obs[:, None], batch, axis=1))):
+                ctrl.reset()
+                t0 = time.perf_counter()
+                for o in rows:
+                    ctrl(o)
+                cost[name][key].append(1e6 * (time.perf_counter() - t0) / len(rows) / (1 if key == "one" else batch))
+    print(f"\n   shipped policies against their base: us/call on one arm, us per arm and call in a batch of {batch}")
+    print(f"   {'policy':38s} {'one arm':>8s} {'x base':>7s} {f'N={batch}':>8s} {'x base':>7s}")
+    for name, base in pairs:
+        one, many = (statistics.median(cost[name][k]) for k in ("one", "batch"))
+        b_one, b_many = (statistics.median(cost[base][k]) for k in ("one", "batch"))
+        print(f"   {name:38s} {one:8.1f} {one / b_one:7.2f} {many:8.2f} {many / b_many:7.2f}   (base {base}: {b_one:.1f}, {b_many:.2f})")
 
 
 
