@@ -60,7 +60,7 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("slow", r"benchmarks/three_link\.py", "10 s of three-link episodes (40 s with --margin)"),
     ("slow", r"benchmarks/episode_picture\.py$", "redraws the README's figure in docs/figures (tests/test_docs.py draws it elsewhere)"),
     ("slow", r"benchmarks/report_picture\.py$", "redraws the results page's picture in docs/figures with Chromium (tests/test_report.py checks the page)"),
-    ("slow", r"tests/fuzz\.py --episodes 10000", "about 70 s of fuzzing"),
+    ("slow", r"tests/fuzz\.py --episodes \d+", "minutes of fuzzing (37 for 10 000 episodes)"),
     ("slow", r"--engine serial", "one episode at a time: the slow engine, for comparison"),
     ("slow", r"--scenario test --seeds 10", "320 episodes and 24 figures: about 15 s"),
     ("slow", r"benchmarks/paired\.py results/", "needs the results of the evaluation before it on its page"),
