@@ -24,6 +24,14 @@ _ACTIVATIONS = {
 }
 _TORCH_NAMES = {"Tanh": "tanh", "ReLU": "relu", "Identity": "identity"}
 
+#: Why an SB3 zip is not loaded without asking: the message of every refusal (the actor files of
+#: this module hold weights only).
+PICKLE_WARNING = (
+    "is an SB3 model zip, which holds Python pickles: loading one can run any code it contains. "
+    "Load it only if you made it or trust its source, with --trust-pickle (crobot-eval) or "
+    "trust_pickle=True; crobot-train also writes best_actor.safetensors, weights only, which loads without it."
+)
+
 
 @dataclass
 class MlpActor:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import yaml
 
-from agents.actor import MlpActor
+from agents.actor import PICKLE_WARNING, MlpActor
 from agents.residual import ResidualPolicy
 from crobot_gym.policy import ControlContext
 
@@ -34,13 +34,6 @@ def _algo(name: str):
     if name not in algos:
         raise ValueError(f"Unknown algorithm {name!r} in residual.yml; known: {', '.join(algos)}.")
     return algos[name]
-
-
-PICKLE_WARNING = (
-    "is an SB3 model zip, which holds Python pickles: loading one can run any code it contains. "
-    "Load it only if you made it or trust its source, with --trust-pickle (crobot-eval) or "
-    "trust_pickle=True; crobot-train also writes best_actor.safetensors, weights only, which loads without it."
-)
 
 
 def locate(path: str | Path, trust_pickle: bool = False) -> tuple[Path, Path]:
@@ -155,8 +148,8 @@ def trained_for(cfg: dict) -> tuple[tuple[str, ...] | None, str]:
     task of its training ``scenario``) as the factory's ``tasks`` attribute, and what it was
     trained on in words (``"the circle task's train family"``). No recorded scenario, or one of
     a surface of its own, gives ``(None, ...)``: no task to hold the policy to."""
+    from crobot_gym.scenario_io import training_task
     from crobot_gym.scenarios import list_families
-    from crobot_gym.tasks import training_task
 
     scenario = cfg.get("scenario")
     if scenario is None:

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from agents.actor import MlpActor
+from agents.actor import PICKLE_WARNING, MlpActor
 from crobot_gym.policy import ControlContext, observation_size
 
 #: The metadata file of an exported plain policy (beside its ``actor.safetensors``).
@@ -349,7 +349,6 @@ def load_exported(folder: Path) -> Loaded:
 def export(source: str | Path, out: str | Path, trust_pickle: bool = False, force: bool = False) -> Path:
     """Write the actor of an SB3 zip or rl-zoo3 log folder as weights (``actor.safetensors``) and
     its metadata (``policy.yml``; ``residual.yml`` for a residual), into ``out``."""
-    from agents.policies import PICKLE_WARNING
 
     src, out = Path(source), Path(out)
     if not trust_pickle:

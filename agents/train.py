@@ -415,7 +415,7 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
     cmd = "crobot-train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     with open(run / "command.txt", "a") as f:
         f.write(cmd + "\n")
-    from crobot_gym.tasks import training_task
+    from crobot_gym.scenario_io import training_task
 
     task, family = training_task(str(cfg["env_kwargs"]["scenario"]))
     residual = {"algo": cfg["algo"], **cfg["wrapper"], "scenario": cfg["env_kwargs"]["scenario"],

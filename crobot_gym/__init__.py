@@ -22,14 +22,27 @@ __version__ = "0.1.0"
 
 _TWO_LINK = ("crobot_gym.envs.constrained_arm", "crobot_gym.envs.vector:ConstrainedArmVectorEnv")
 _PLANAR = ("crobot_gym.envs.planar_arm", "crobot_gym.envs.planar_arm:ConstrainedArm3WallVectorEnv")
+
+
+def _env_ids() -> dict:
+    """The registered ids, made from the task table (:mod:`crobot_gym.tasks`): each task's
+    ``env_id`` -> (its env class, named after the id: ``ConstrainedArmWall-v0`` ->
+    ``ConstrainedArmWallEnv``; the task, None for the paper's; the modules of the single and the
+    batched env, by its arm)."""
+    from crobot_gym.model.planar import PlanarArmParams
+    from crobot_gym.tasks import CIRCLE, get_task, list_tasks
+
+    out = {}
+    for name in list_tasks():
+        task = get_task(name)
+        cls = task.env_id.rsplit("-v", 1)[0] + "Env"
+        out[task.env_id] = (cls, None if name == CIRCLE else name, _PLANAR if isinstance(task.plant, PlanarArmParams) else _TWO_LINK)
+    return out
+
+
 #: The registered ids: the paper's task and the other tasks of crobot_gym.tasks (id -> env class,
 #: its task, and the modules of the single and the batched env).
-ENV_IDS = {
-    "ConstrainedArm-v0": ("ConstrainedArmEnv", None, _TWO_LINK),
-    "ConstrainedArmOffsetCircle-v0": ("ConstrainedArmOffsetCircleEnv", "offset_circle", _TWO_LINK),
-    "ConstrainedArmWall-v0": ("ConstrainedArmWallEnv", "wall", _TWO_LINK),
-    "ConstrainedArm3Wall-v0": ("ConstrainedArm3WallEnv", "wall3", _PLANAR),
-}
+ENV_IDS = _env_ids()
 for _id, (_cls, _task, (_module, _vector)) in ENV_IDS.items():
     if _id not in registry:
         # max_episode_steps is the paper episode's length (2500 steps), for tools that read the

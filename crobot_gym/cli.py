@@ -331,7 +331,8 @@ def _interrupt_once(signum, frame):
 def _resolve_scenarios(values: list[str], tasks: list[str] | None = None) -> list:
     """Scenario names (families expanded) and scenarios loaded from files, on each task."""
     from crobot_gym.scenario_io import load_scenario
-    from crobot_gym.tasks import CIRCLE, get_task, on_task
+    from crobot_gym.scenarios import on_task
+    from crobot_gym.tasks import CIRCLE, get_task
 
     out: list = []
     for task in tasks or [CIRCLE]:

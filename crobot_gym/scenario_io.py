@@ -38,7 +38,8 @@ from crobot_gym.references import (
     StepForce,
     WaypointTrajectory,
 )  # fmt: skip
-from crobot_gym.scenarios import Scenario
+from crobot_gym.scenarios import Scenario, list_families, task_of
+from crobot_gym.tasks import CIRCLE, split_name
 
 TRAJECTORIES = {"paper": PaperTrajectory, "waypoints": WaypointTrajectory, "random": RandomTrajectory}
 FORCES = {"constant": ConstantForce, "steps": StepForce, "ramp": RampForce, "sine": SineForce, "random": RandomForce}
@@ -250,3 +251,18 @@ def save_scenario(sc: Scenario, path: str | Path) -> Path:
     path = Path(path)
     path.write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
     return path
+
+
+def training_task(scenario) -> tuple[str | None, str]:
+    """``(task, scenario or family)`` a policy trained on ``scenario`` (a name, a family name or a
+    YAML file's path, as ``crobot-train --scenario`` takes) was made for: ``"wall:train"`` ->
+    ``("wall", "train")``, ``"train"`` -> ``("circle", "train")``; a file's own surface or arm
+    gives no task (``None``)."""
+    task, rest = split_name(scenario)
+    if task is not None:
+        return task, rest
+    if rest in list_families():
+        return CIRCLE, rest
+    if isinstance(rest, str) and rest.endswith((".yaml", ".yml")):
+        return task_of(load_scenario(rest)), rest
+    return task_of(rest), rest

@@ -18,6 +18,7 @@ import numpy as np
 from crobot_gym.model.params import MAX_INITIAL_ANGLE, ArmParams, quote
 from crobot_gym.model.surfaces import Circle, Surface
 from crobot_gym.references import paper_reference, random_reference
+from crobot_gym.tasks import CIRCLE, SEPARATOR, ArmTask, get_task, split_name
 
 #: Longest episode a scenario may have [s]: an hour (1.8 M steps of 2 ms). A reference is
 #: sampled for the whole episode at reset, so an unbounded duration would never finish it.
@@ -182,8 +183,6 @@ def list_families() -> dict[str, tuple[str, ...]]:
 
 
 def _split(name):
-    from crobot_gym.tasks import get_task, split_name
-
     task, rest = split_name(name)
     if task is not None:
         get_task(task)  # an unknown task raises, naming the known ones
@@ -191,8 +190,6 @@ def _split(name):
 
 
 def _join(task, name: str) -> str:
-    from crobot_gym.tasks import SEPARATOR
-
     return name if task is None else f"{task}{SEPARATOR}{name}"
 
 
@@ -244,13 +241,70 @@ def get_scenario(name: str | Scenario) -> Scenario:
         return name
     task, rest = _split(name) if isinstance(name, str) else (None, name)
     if task is not None:
-        from crobot_gym.tasks import on_task
-
         return on_task(get_scenario(rest), task)
     if name not in _REGISTRY:
         fam = f" Families: {', '.join(sorted(_FAMILIES))}." if _FAMILIES else ""
         raise ValueError(f"Unknown scenario {quote(name)}. Known scenarios: {', '.join(list_scenarios())}.{fam}")
     return _REGISTRY[name]()
+
+
+# ------------------------------------------------------------ scenarios on tasks
+# The one place where a task (crobot_gym.tasks: arm, surface, references) and a scenario
+# (perturbations, timing, seeds) are composed, and where "task:scenario" names are read.
+
+
+def put_on_task(task: ArmTask, scenario: Scenario) -> Scenario:
+    """``scenario`` on ``task``: its perturbations and timing, the task's arm, surface and
+    references. The paper's reference becomes the task's ``reference``, the seeded random one its
+    ``random_reference``; a scenario with a reference of its own, or a surface or arm of its own,
+    is refused (there is no telling what it means on another surface), and so is one on a task
+    already."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"put_on_task takes a Scenario, got {type(scenario).__name__}.")
+    if task.name == CIRCLE:
+        return scenario
+    done, _ = split_name(scenario.name)
+    if done is not None:
+        raise ValueError(f"Scenario {scenario.name!r} is on the {done!r} task already; name the plain scenario "
+                         f"({scenario.name.split(SEPARATOR, 1)[1]!r}) to put it on {task.name!r}.")  # fmt: skip
+    if scenario.surface != Circle.paper() or scenario.nominal_surface is not None:
+        raise ValueError(f"Scenario {scenario.name!r} has a surface of its own; only scenarios on the paper's "
+                         f"circle run on the {task.name!r} task.")  # fmt: skip
+    if scenario.plant != ArmParams.paper() or scenario.nominal != ArmParams.paper():  # perturbations apply to the task's arm
+        raise ValueError(f"Scenario {scenario.name!r} has an arm of its own; the {task.name!r} task sets the arm.")
+    if scenario.reference == paper_reference():
+        ref = task.reference
+    elif scenario.reference == random_reference():
+        ref = task.random_reference
+    else:
+        raise ValueError(
+            f"Scenario {scenario.name!r} has a reference of its own, made for the paper's circle; on the "
+            f"{task.name!r} task give the env reference=... (or use a scenario with the paper's or the random reference)."
+        )
+    return scenario.replace(name=f"{task.name}{SEPARATOR}{scenario.name}", plant=task.plant, nominal=task.plant,
+                            surface=task.surface, reference=ref,
+                            description=f"{task.name} task: {scenario.description}")  # fmt: skip
+
+
+def task_of(scenario) -> str | None:
+    """The task a scenario (or scenario name) runs on: its name's prefix (``"wall:test_hard"`` ->
+    ``"wall"``), ``"circle"`` for a plain scenario on the paper's circle and arm, and ``None``
+    for a scenario with a surface or an arm of its own (a YAML file's, say): no task of the family."""
+    name = scenario.name if isinstance(scenario, Scenario) else scenario
+    task, _ = split_name(name)
+    if task is not None:
+        return task
+    if not isinstance(scenario, Scenario):
+        scenario = get_scenario(scenario)
+    on_circle = scenario.surface == Circle.paper() and scenario.nominal_surface in (None, Circle.paper())
+    return CIRCLE if on_circle and scenario.plant == ArmParams.paper() and scenario.nominal == ArmParams.paper() else None
+
+
+def on_task(scenario, task):
+    """``scenario`` (a :class:`~crobot_gym.scenarios.Scenario` or a name) on ``task`` (a name or
+    an :class:`ArmTask`; ``None`` leaves it as it is)."""
+    sc = get_scenario(scenario)
+    return sc if task is None else put_on_task(get_task(task), sc)
 
 
 register_scenario(

@@ -4,7 +4,8 @@ A *task* is what dm_control calls a domain and a task together: the arm, the sur
 end-effector is held on, the joint trajectory and the force it must track there. A *scenario*
 (:mod:`crobot_gym.scenarios`) is what is perturbed: the plant's errors, friction, disturbances,
 sensors and actuators. Every scenario of the suite runs on every task: ``"wall:test_hard"`` is the
-``test_hard`` scenario with the wall task's surface and references (:func:`on_task`), and
+``test_hard`` scenario with the wall task's surface and references
+(:func:`crobot_gym.scenarios.on_task`), and
 ``"wall:test"`` the whole test family on the wall. A plain name (``"test_hard"``) is the paper's
 circle, as it always was.
 
@@ -77,39 +78,6 @@ class ArmTask:
         else:
             self.surface.check_reachable(self.plant)
 
-    def apply(self, scenario):
-        """The scenario on this task: its perturbations and timing, this task's arm, surface and
-        references. The paper's reference becomes :attr:`reference`, the seeded random one
-        :attr:`random_reference`; a scenario with a reference of its own, or a surface or arm of
-        its own, is refused (there is no telling what it means on another surface)."""
-        from crobot_gym.scenarios import Scenario
-
-        if not isinstance(scenario, Scenario):
-            raise TypeError(f"ArmTask.apply takes a Scenario, got {type(scenario).__name__}.")
-        if self.name == CIRCLE:
-            return scenario
-        done, _ = split_name(scenario.name)
-        if done is not None:
-            raise ValueError(f"Scenario {scenario.name!r} is on the {done!r} task already; name the plain scenario "
-                             f"({scenario.name.split(SEPARATOR, 1)[1]!r}) to put it on {self.name!r}.")  # fmt: skip
-        if scenario.surface != Circle.paper() or scenario.nominal_surface is not None:
-            raise ValueError(f"Scenario {scenario.name!r} has a surface of its own; only scenarios on the paper's "
-                             f"circle run on the {self.name!r} task.")  # fmt: skip
-        if scenario.plant != ArmParams.paper() or scenario.nominal != ArmParams.paper():  # perturbations apply to the task's arm
-            raise ValueError(f"Scenario {scenario.name!r} has an arm of its own; the {self.name!r} task sets the arm.")
-        if scenario.reference == paper_reference():
-            ref = self.reference
-        elif scenario.reference == random_reference():
-            ref = self.random_reference
-        else:
-            raise ValueError(
-                f"Scenario {scenario.name!r} has a reference of its own, made for the paper's circle; on the "
-                f"{self.name!r} task give the env reference=... (or use a scenario with the paper's or the random reference)."
-            )
-        return scenario.replace(name=f"{self.name}{SEPARATOR}{scenario.name}", plant=self.plant, nominal=self.plant,
-                                surface=self.surface, reference=ref,
-                                description=f"{self.name} task: {scenario.description}")  # fmt: skip
-
 
 CIRCLE = "circle"
 
@@ -167,52 +135,6 @@ def split_name(name: str) -> tuple[str | None, str]:
         task, rest = name.split(SEPARATOR, 1)
         return task, rest
     return None, name
-
-
-def task_of(scenario) -> str | None:
-    """The task a scenario (or scenario name) runs on: its name's prefix (``"wall:test_hard"`` ->
-    ``"wall"``), ``"circle"`` for a plain scenario on the paper's circle and arm, and ``None``
-    for a scenario with a surface or an arm of its own (a YAML file's, say): no task of the family."""
-    from crobot_gym.scenarios import Scenario
-
-    name = scenario.name if isinstance(scenario, Scenario) else scenario
-    task, _ = split_name(name)
-    if task is not None:
-        return task
-    if not isinstance(scenario, Scenario):
-        from crobot_gym.scenarios import get_scenario
-
-        scenario = get_scenario(scenario)
-    on_circle = scenario.surface == Circle.paper() and scenario.nominal_surface in (None, Circle.paper())
-    return CIRCLE if on_circle and scenario.plant == ArmParams.paper() and scenario.nominal == ArmParams.paper() else None
-
-
-def training_task(scenario) -> tuple[str | None, str]:
-    """``(task, scenario or family)`` a policy trained on ``scenario`` (a name, a family name or a
-    YAML file's path, as ``crobot-train --scenario`` takes) was made for: ``"wall:train"`` ->
-    ``("wall", "train")``, ``"train"`` -> ``("circle", "train")``; a file's own surface or arm
-    gives no task (``None``)."""
-    from crobot_gym.scenarios import list_families
-
-    task, rest = split_name(scenario)
-    if task is not None:
-        return task, rest
-    if rest in list_families():
-        return CIRCLE, rest
-    if isinstance(rest, str) and rest.endswith((".yaml", ".yml")):
-        from crobot_gym.scenario_io import load_scenario
-
-        return task_of(load_scenario(rest)), rest
-    return task_of(rest), rest
-
-
-def on_task(scenario, task):
-    """``scenario`` (a :class:`~crobot_gym.scenarios.Scenario` or a name) on ``task`` (a name or
-    an :class:`ArmTask`; ``None`` leaves it as it is)."""
-    from crobot_gym.scenarios import get_scenario
-
-    sc = get_scenario(scenario)
-    return sc if task is None else get_task(task).apply(sc)
 
 
 register_task(CIRCLE, lambda: ArmTask(

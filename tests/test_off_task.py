@@ -8,7 +8,8 @@ import yaml
 
 from crobot_gym.evaluation import evaluate, get_policy_factory, leaderboard, summarize
 from crobot_gym.evaluation.tables import OFF_TASK, format_table, pivot_table
-from crobot_gym.tasks import task_of, training_task
+from crobot_gym.scenario_io import training_task
+from crobot_gym.scenarios import task_of
 
 SHIPPED = {"residual_adaptive_vsc": "circle", "residual_computed_torque": "circle",
            "residual_regressor_adaptive_observer": "circle", "residual_wall_adaptive_vsc": "wall"}  # fmt: skip

@@ -9,8 +9,8 @@ import pytest
 import crobot_gym
 from crobot_gym.model.surfaces import Circle, Ellipse, Wall
 from crobot_gym.references import REFERENCES, reference_table
-from crobot_gym.scenarios import Scenario, expand_names, get_scenario
-from crobot_gym.tasks import ArmTask, get_task, list_tasks, on_task
+from crobot_gym.scenarios import Scenario, expand_names, get_scenario, on_task
+from crobot_gym.tasks import ArmTask, get_task, list_tasks
 
 
 def test_every_task_has_an_id_a_docstring_and_the_paper_task_is_unchanged():

@@ -23,7 +23,8 @@ from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
 from crobot_gym.model.surfaces import SURFACES, Surface
 from crobot_gym.policy import ControlContext, observation_size
 from crobot_gym.references import as_reference_spec
-from crobot_gym.scenarios import Scenario, resolve_members
+from crobot_gym.scenarios import Scenario, put_on_task, resolve_members
+from crobot_gym.tasks import get_task
 
 #: ``info["termination"]`` by code: 0 is a running episode.
 #: The registered spec's ``max_episode_steps``: the paper scenario's episode, 5 s at 2 ms (every
@@ -249,8 +250,6 @@ def arm_joints(scenario="paper", task=None, params=None, **_) -> int:
     """The number of joints of the arm these env keyword arguments make (``params``, else the
     task's arm, else the scenario's)."""
     if params is None and task is not None:
-        from crobot_gym.tasks import get_task
-
         params = get_task(task).plant
     if params is None:
         params = resolve_members(scenario)[0].plant
@@ -319,10 +318,8 @@ def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nom
     surface, reward_weights = as_surface(surface, "surface"), as_dataclass(RewardWeights, reward_weights, "reward_weights")
     members = resolve_members(scenario)
     if task is not None:  # the task's arm, surface and references (crobot_gym.tasks)
-        from crobot_gym.tasks import get_task
-
         arm_task = get_task(task)
-        members = [arm_task.apply(m) for m in members]
+        members = [put_on_task(arm_task, m) for m in members]
     overrides = {
         "plant": params, "nominal": nominal_params, "surface": surface,
         "reference": None if reference is None else _reference(reference),

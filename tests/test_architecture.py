@@ -1,0 +1,95 @@
+"""The layout's rules that no behaviour test sees (docs/architecture.md): the import graph of the
+project's modules has no circle, counting the imports inside functions (they hid the one between
+tasks and scenarios), and a task knows nothing of scenarios."""
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("crobot_gym", "agents", "baselines")
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for package in PACKAGES:
+        for path in (ROOT / package).rglob("*.py"):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return out
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Module -> the project's modules it imports anywhere in its text (top level or in a
+    function); ``from package import name`` counts as importing ``package.name`` when that is a
+    module, else ``package``."""
+    mods = _modules()
+
+    def owner(name: str) -> str | None:
+        while name and name not in mods:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph: dict[str, set[str]] = {m: set() for m in mods}
+    for mod, path in mods.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                targets = [owner(a.name) for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                targets = [owner(f"{node.module}.{a.name}") for a in node.names]
+            else:
+                continue
+            graph[mod] |= {t for t in targets if t is not None and t != mod}
+    return graph
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import circle of ``graph`` (its modules in order, the first repeated last), or None."""
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    path: list[str] = []
+
+    def visit(m: str) -> list[str] | None:
+        state[m] = 1
+        path.append(m)
+        for t in sorted(graph.get(m, ())):
+            if state.get(t) == 1:
+                return path[path.index(t):] + [t]
+            if t not in state and (found := visit(t)):
+                return found
+        state[m] = 2
+        path.pop()
+        return None
+
+    for m in sorted(graph):
+        if m not in state and (found := visit(m)):
+            return found
+    return None
+
+
+def test_find_cycle_finds_a_circle_and_only_a_circle():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
+
+
+def test_the_import_graph_has_no_circle():
+    graph = import_graph()
+    assert len(graph) > 40 and "crobot_gym.scenarios" in graph["crobot_gym.envs.task"]  # it read the files
+    assert find_cycle(graph) is None, " -> ".join(find_cycle(graph))
+
+
+def test_tasks_import_nothing_of_scenarios():
+    """Scenarios put themselves on tasks (crobot_gym.scenarios.put_on_task), one way."""
+    graph = import_graph()
+    assert "crobot_gym.tasks" in graph["crobot_gym.scenarios"]
+    assert not graph["crobot_gym.tasks"] & {"crobot_gym.scenarios", "crobot_gym.scenario_io", "crobot_gym.suite"}
+
+
+def test_the_env_ids_are_the_task_tables():
+    import gymnasium as gym
+
+    import crobot_gym
+    from crobot_gym.tasks import get_task, list_tasks
+
+    assert list(crobot_gym.ENV_IDS) == [get_task(t).env_id for t in list_tasks()]
+    for env_id, (cls, task, _) in crobot_gym.ENV_IDS.items():
+        spec = gym.spec(env_id)
+        assert spec.entry_point.endswith(":" + cls) and spec.kwargs == ({} if task is None else {"task": task})
