@@ -74,8 +74,9 @@ RULES: tuple[tuple[str, str, str], ...] = (
 
 #: A fast command that runs episodes (an evaluation through the CLI or ``evaluate``): seconds
 #: each, so ``tests/test_docs.py`` marks it ``slow`` (run with ``--run-slow``, as CI does).
-#: The same evaluations are pinned in-process by ``tests/test_published.py``.
-EPISODES = re.compile(r"^crobot-eval (?!--list|--help)|\bevaluate\(", re.M)
+#: The same evaluations are pinned in-process by ``tests/test_published.py``. ``crobot-report``
+#: reads the folders those evaluations wrote, so it runs with them (the quick suite failed on it).
+EPISODES = re.compile(r"^crobot-eval (?!--list|--help)|\bevaluate\(|^crobot-report (?!--help)", re.M)
 
 
 @dataclass(frozen=True)
