@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from gymnasium.error import ResetNeeded
 from test_env import _check_no_unexpected
-from test_vector import TOL, _run
+from test_vector import TOL, _NanPush, _run
 
 import crobot_gym
 import crobot_gym.perturbations as P
@@ -192,22 +192,10 @@ def test_planar_env_takes_planar_params():
     assert env.plant.params == longer and env.control_context.nominal.params == PlanarArmParams.three_link()
 
 
-class _PushArm0(crobot_gym.perturbations.Perturbation):
-    """A plant torque of ``value`` [N m] on every joint of arm 0 alone."""
+class _PushArm0(_NanPush):
+    """A plant torque of inf N m on every joint of arm 0 alone."""
 
-    kind = "push_arm0"
-    value = np.inf
-
-    def runtime(self, n, dt, duration, joints=2):
-        value = self.value
-
-        class _Rt(crobot_gym.perturbations.Runtime):
-            has_torque = True
-
-            def torque(self, idx, t, q, qd):
-                return tuple(np.where(np.asarray(idx) == 0, value, 0.0) + 0.0 * qd[i] for i in range(joints))
-
-        return _Rt(n, dt, duration, joints)
+    kind, value, arm = "push_arm0", np.inf, 0
 
 
 def test_a_non_finite_step_rolls_back_only_the_arm_that_overflowed():

@@ -241,19 +241,23 @@ def test_stacked_plant_torques_match_the_members_with_orders_repeats_and_user_to
 
 
 class _NanPush(crobot_gym.perturbations.Perturbation):
-    """A plant torque that turns NaN from t = 10 ms: the step that meets it is non-finite."""
+    """A plant torque that turns NaN on joint 1 from t = 10 ms: the step that meets it is
+    non-finite. A subclass sets another ``value`` and ``start``, or ``arm`` (one arm alone, on
+    every joint)."""
 
     kind = "nan_push"
-    value = np.nan
+    value, start, arm = np.nan, 0.01, None
 
     def runtime(self, n, dt, duration, joints=2):
-        value = self.value
+        value, start, arm = self.value, self.start, self.arm
 
         class _Rt(crobot_gym.perturbations.Runtime):
             has_torque = True
 
             def torque(self, idx, t, q, qd):
-                return np.where(np.asarray(t) >= 0.01, value, 0.0) + 0.0 * qd[0], 0.0 * qd[1]
+                if arm is None:
+                    return (np.where(np.asarray(t) >= start, value, 0.0) + 0.0 * qd[0],) + tuple(0.0 * x for x in qd[1:])
+                return tuple(np.where(np.asarray(idx) == arm, value, 0.0) + 0.0 * x for x in qd)
 
         return _Rt(n, dt, duration, joints)
 
