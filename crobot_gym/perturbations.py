@@ -125,6 +125,8 @@ class Perturbation:
         return surface
 
     def mujoco(self, mj):
+        """The MuJoCo parameters (a ``MujocoParams``: the env passes its own) this perturbation's
+        episodes run with."""
         return mj
 
     def runtime(self, n: int, dt: float, duration: float, joints: int = 2) -> Runtime | None:
@@ -262,9 +264,6 @@ class ContactProperties(Perturbation):
     kind = "contact_properties"
 
     def mujoco(self, mj):
-        from crobot_gym.envs.mujoco_backend import MujocoParams
-
-        mj = mj or MujocoParams()
         changes = {"contact_stiffness": self.stiffness, "contact_damping": self.damping, "friction": self.friction}
         return replace(mj, **{k: v for k, v in changes.items() if v is not None})
 

@@ -93,3 +93,32 @@ def test_the_env_ids_are_the_task_tables():
     for env_id, (cls, task, _) in crobot_gym.ENV_IDS.items():
         spec = gym.spec(env_id)
         assert spec.entry_point.endswith(":" + cls) and spec.kwargs == ({} if task is None else {"task": task})
+
+
+#: Lowest first: a module imports modules of its own layer or below, never above (the data path
+#: of docs/architecture.md). A name covers the module and everything under it.
+LAYERS = (
+    ("crobot_gym.model",),
+    ("crobot_gym.references", "crobot_gym.perturbations", "crobot_gym.tasks", "crobot_gym.policy"),
+    ("crobot_gym.scenarios", "crobot_gym.scenario_io", "crobot_gym.suite"),
+    ("crobot_gym.envs",),
+    ("crobot_gym.rollout", "crobot_gym.metrics"),
+    ("crobot_gym.evaluation", "crobot_gym.plotting"),
+    ("crobot_gym.report", "crobot_gym.cli", "crobot_gym"),
+    ("baselines",),
+    ("agents",),
+)
+
+
+def layer_of(module: str) -> int:
+    best = max((len(name), i) for i, names in enumerate(LAYERS) for name in names
+               if module == name or module.startswith(name + "."))  # fmt: skip
+    return best[1]
+
+
+def test_every_module_imports_only_its_layer_or_below():
+    """The perturbations' MuJoCo hook imported the MuJoCo backend (envs) until the env passed
+    its MujocoParams in; no module reaches up now."""
+    assert layer_of("crobot_gym.envs.task") == 3 and layer_of("crobot_gym") == 6 and layer_of("crobot_gym.model.arm") == 0
+    up = [(m, t) for m, targets in import_graph().items() for t in targets if layer_of(t) > layer_of(m)]
+    assert up == [], up

@@ -226,11 +226,11 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
                 "ConstrainedArm-v0", self.n_steps, MAX_EPISODE_STEPS, f"gym.make truncates it there unless given "
                 f"max_episode_steps={self.n_steps} (or -1: the env truncates at the end of its reference itself)."))  # fmt: skip
 
-        if backend == "mujoco" and mujoco_params is not None:  # a MujocoParams or a mapping of its fields
+        if backend == "mujoco":  # a MujocoParams or a mapping of its fields; None for the defaults
             from crobot_gym.envs.mujoco_backend import MujocoParams
             from crobot_gym.envs.task import as_dataclass
 
-            mujoco_params = as_dataclass(MujocoParams, mujoco_params, "mujoco_params")
+            mujoco_params = MujocoParams() if mujoco_params is None else as_dataclass(MujocoParams, mujoco_params, "mujoco_params")
 
         def world(sc: Scenario, plant: ConstrainedModel):
             mj = mujoco_params
