@@ -524,7 +524,9 @@ def _main(argv: list[str] | None) -> int:
                 rollouts = {c: result.rollouts[(c, scenario, seeds[0], b)] for c in controllers
                             if (c, scenario, seeds[0], b) in result.rollouts}  # fmt: skip
                 prefix = safe_name(scenario if b == "analytic" else f"{scenario}_{b}")
-                written += paper_figures(rollouts, out, scenario=scenario, seed=seeds[0], backend=b, prefix=prefix)
+                unit = next((r["force_unit"] for r in rows if r["scenario"] == scenario and r.get("force_unit")), None)
+                written += paper_figures(rollouts, out, scenario=scenario, seed=seeds[0], backend=b, prefix=prefix,
+                                         force_unit=unit)  # fmt: skip
         if len(names) > 1 or len(backends) > 1:
             label = f"{', '.join(args.scenario or ['paper'])}, {', '.join(backends)} backend"
             written.append(summary_figure(rows, ["tracking_rms_deg", "force_rms", "cost"], out / "summary.png", title=label))

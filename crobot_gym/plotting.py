@@ -108,10 +108,12 @@ def _context(scenario: str, seed, backend: str | None) -> str:
 
 @_plain_text
 def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: str = "paper", *,
-                  seed: int | None = None, backend: str | None = None, prefix: str | None = None) -> list[Path]:
+                  seed: int | None = None, backend: str | None = None, prefix: str | None = None,
+                  force_unit: str | None = None) -> list[Path]:  # fmt: skip
     """Write the Section 4 figures for ``{controller: rollout}`` of one scenario, seed and
     backend (named in each title); return the file paths, ``<prefix>_fig<k>_<what>.png``
-    (``prefix`` defaults to the scenario)."""
+    (``prefix`` defaults to the scenario). ``force_unit``: the unit of lambda, as the episodes'
+    records carry it; without it the scenario is looked up by name (N/m if it is not registered)."""
     plt = _plt()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -150,12 +152,14 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
 
     per_controller("fig4_tracking_error", "Fig. 4: tracking error", "e_m = q1 - q1d [deg]",
                    lambda r: _with_t0(r, np.degrees(r.tracking_error), 0.0))
-    try:  # the unit of lambda on the scenario's surface (N on a wall)
+    unit = force_unit
+    if unit is None:  # the unit of lambda on the scenario's surface (N on a wall)
         from crobot_gym.scenarios import get_scenario
 
-        unit = get_scenario(scenario).surface.force_unit
-    except ValueError:  # a scenario built in code and not registered
-        unit = "N/m"
+        try:
+            unit = get_scenario(scenario).surface.force_unit
+        except ValueError:  # a scenario built in code and not registered
+            unit = "N/m"
     per_controller("fig5_contact_force", "Fig. 5: contact force", f"lambda [{unit}]",
                    lambda r: _with_t0(r, r.obs[:, 4], r.obs0[4]),
                    ref=lambda r: _with_t0(r, r.obs[:, 8], r.obs0[8]))

@@ -119,3 +119,19 @@ def test_bad_policy_folders_exit_2_with_a_message(tmp_path, capsys):
     (run / "actor.safetensors").write_bytes(b"")  # empty
     assert main(["--policy", str(run), "--no-progress", "--out", str(tmp_path / "o")]) == 2
     assert "not a readable actor file" in capsys.readouterr().err
+
+
+def test_the_force_figure_of_a_wall_from_a_file_is_in_newtons(tmp_path, monkeypatch):
+    """A YAML scenario on a wall is not registered under its name: the force figure takes the
+    unit its records carry (N), not the by-name lookup's fallback (N/m)."""
+    import matplotlib.axes
+
+    yml = tmp_path / "my_wall.yaml"
+    yml.write_text("name: my_wall_from_a_file\nduration: 0.1\nsurface: {kind: wall, normal: [0, -1], offset: -1.2}\n"
+                   "reference: {trajectory: {type: paper, start: 0.8, amplitude: 0.4}, force: {type: constant, value: 20}}\n")  # fmt: skip
+    labels = []
+    real_set = matplotlib.axes.Axes.set
+    monkeypatch.setattr(matplotlib.axes.Axes, "set", lambda self, **kw: (labels.append(kw.get("ylabel")), real_set(self, **kw))[1])
+    assert main(["-c", "fixed_vsc", "--scenario", str(yml), "--no-progress", "--out", str(tmp_path / "out")]) == 0
+    assert "lambda [N]" in labels and "lambda [N/m]" not in labels
+    assert json.loads((tmp_path / "out" / "metrics.json").read_text())[0]["force_unit"] == "N"
