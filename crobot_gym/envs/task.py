@@ -289,6 +289,12 @@ def model_of(params, surface):
 _SHARED = ("nominal", "nominal_surface", "surface", "control_period", "torque_limit", "duration")
 
 
+def shared_settings(scenario: Scenario) -> tuple:
+    """What the members of one env (a family, or the arms of one batched env) must share: what
+    controllers are told (the nominal arm and surface) and the timing. Compare with ``==``."""
+    return tuple(getattr(scenario, key) for key in _SHARED)
+
+
 def _reference(reference):
     try:
         return as_reference_spec(reference)
@@ -329,8 +335,8 @@ def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nom
     members = [m.replace(**overrides) for m in members]
     first = members[0]
     for m in members[1:]:
-        for key in _SHARED:
-            if getattr(m, key) != getattr(first, key):
+        for key, mine, theirs in zip(_SHARED, shared_settings(m), shared_settings(first)):
+            if mine != theirs:
                 raise ValueError(
                     f"Scenarios of one family must share {key} (what controllers are told and the "
                     f"timing); {m.name!r} differs from {first.name!r}."

@@ -214,20 +214,24 @@ def _name(scenario) -> str:
 
 
 def _batchable_groups(scenarios: list, env_kwargs: dict) -> list[list]:
-    """The scenarios in groups that one batched env can hold (members must share what
-    controllers are told and the timing), in order of first appearance."""
-    from crobot_gym.envs.task import make_task
+    """The scenarios in groups that one batched env can hold (members must share
+    :func:`~crobot_gym.envs.task.shared_settings`, the rule ``make_task`` applies), in order of
+    first appearance. A scenario ``make_task`` refuses goes alone: its job reports why."""
+    from crobot_gym.envs.task import make_task, shared_settings
 
-    groups: dict = {}
+    groups: list[tuple[tuple | None, list]] = []  # settings are compared with ==: not all of them hash
     for sc in scenarios:
         try:
-            t = make_task(sc, **{k: v for k, v in env_kwargs.items() if k in _TASK_KEYS})
-            m = t.members[0]
-            key = (repr(m.nominal), repr(m.nominal_surface or m.surface), repr(m.surface), t.dt, t.torque_limit, m.duration)
-        except Exception:  # noqa: BLE001 - let the job itself report the problem
-            key = ("alone", id(sc))
-        groups.setdefault(key, []).append(sc)
-    return list(groups.values())
+            key = shared_settings(make_task(sc, **{k: v for k, v in env_kwargs.items() if k in _TASK_KEYS}).members[0])
+        except ValueError:
+            groups.append((None, [sc]))
+            continue
+        same = next((g for k, g in groups if k is not None and k == key), None)
+        if same is None:
+            groups.append((key, [sc]))
+        else:
+            same.append(sc)
+    return [g for _, g in groups]
 
 
 _TASK_KEYS = ("params", "nominal_params", "surface", "reference", "duration", "control_period", "torque_limit")
