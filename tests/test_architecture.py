@@ -18,10 +18,22 @@ def _modules() -> dict[str, Path]:
     return out
 
 
+def _run_time_nodes(node):
+    """Every node of ``node``'s tree but those under ``if TYPE_CHECKING:`` (imports for
+    annotations only, which never run)."""
+    yield node
+    for child in ast.iter_child_nodes(node):
+        test = getattr(child, "test", None) if isinstance(child, ast.If) else None
+        if test is not None and "TYPE_CHECKING" in ast.unparse(test):
+            yield from (n for orelse in child.orelse for n in _run_time_nodes(orelse))
+            continue
+        yield from _run_time_nodes(child)
+
+
 def import_graph() -> dict[str, set[str]]:
     """Module -> the project's modules it imports anywhere in its text (top level or in a
-    function); ``from package import name`` counts as importing ``package.name`` when that is a
-    module, else ``package``."""
+    function, but not under ``if TYPE_CHECKING:``); ``from package import name`` counts as
+    importing ``package.name`` when that is a module, else ``package``."""
     mods = _modules()
 
     def owner(name: str) -> str | None:
@@ -31,7 +43,7 @@ def import_graph() -> dict[str, set[str]]:
 
     graph: dict[str, set[str]] = {m: set() for m in mods}
     for mod, path in mods.items():
-        for node in ast.walk(ast.parse(path.read_text())):
+        for node in _run_time_nodes(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
                 targets = [owner(a.name) for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
@@ -66,6 +78,8 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 
 def test_find_cycle_finds_a_circle_and_only_a_circle():
+    typed = ast.parse("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import a\nelse:\n    import b\nimport c\n")
+    assert [n.names[0].name for n in _run_time_nodes(typed) if isinstance(n, ast.Import)] == ["b", "c"]
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
 

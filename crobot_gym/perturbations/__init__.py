@@ -1,0 +1,65 @@
+"""Perturbations: small composable pieces that make the plant differ from what controllers know.
+
+Each perturbation is a frozen dataclass (its parameters, with units) and acts through one or
+more of four hooks, all no-ops by default:
+
+- ``plant(params)`` / ``surface(circle)`` / ``mujoco(mj)``: change the *plant* at construction
+  (never the nominal model the controllers are given);
+- ``runtime(n, dt, duration, joints=2)`` returns the per-episode state of ``n`` arms of
+  ``joints`` joints (``None`` for a perturbation that only changes the plant).
+  ``runtime.reset(i, rng)`` starts arm ``i``'s episode (its random draws come from ``rng``, a
+  generator derived from the episode seed); then
+  - ``actuate(idx, k, u)`` maps the commanded torque to the applied one (once per control period),
+  - ``torque(idx, t, q, qd)`` adds a torque on the plant, evaluated inside the integrator (every
+    RK4 stage on the analytic backend, every physics step on MuJoCo): ``q`` and ``qd`` are
+    sequences of one value per joint, the result a tuple of one torque per joint,
+  - ``sense(idx, k, m)`` maps the true measurement ``m = [q, q', lambda]`` (``[q1, q2, q1', q2',
+    lambda]`` on the two-link arm) to what the sensors report.
+
+``idx`` is one arm's index (an ``int``: values are scalars, ``u`` is ``(joints,)``, ``m`` is
+``(2 joints + 1,)``) or an index array (values batched along the first axis): the single env and
+the batched env run the same code. ``k`` is the arm's step count (0 at reset), ``t`` its time.
+
+**Per-joint values on longer arms.** Values given per joint (friction, disturbance torques,
+rotor inertias, mass and length scales) are written for the paper's two joints; on an arm with
+more joints the last value holds for every further joint (``(5.0, 1.0)`` is ``(5.0, 1.0, 1.0)``
+on three links), and a single number holds for all of them. On a
+:class:`~crobot_gym.model.planar.PlanarArmParams` arm, :class:`MassMismatch`'s ``m2_scale`` (and
+:class:`LengthMismatch`'s ``l2_scale``) scales every link after the first, and the
+:class:`Payload` adds to the last tip's mass, the end-effector's.
+
+The env composes them in the order given. Metrics and rewards use the true signals.
+
+The package is split by layer: :mod:`~crobot_gym.perturbations.specs` (the dataclasses),
+:mod:`~crobot_gym.perturbations.runtime` (their per-episode state) and
+:mod:`~crobot_gym.perturbations.batching` (a batch of arms from several members at once).
+"""
+
+from crobot_gym.perturbations.batching import stacked_torque_fn
+from crobot_gym.perturbations.runtime import EpisodePerturbations, NormalStream, Runtime
+from crobot_gym.perturbations.specs import (
+    PERTURBATIONS,
+    ActuatorLag,
+    ContactProperties,
+    Delay,
+    EncoderNoise,
+    ForceSensor,
+    ImpulseDisturbance,
+    JointFriction,
+    LengthMismatch,
+    MassMismatch,
+    NoiseDisturbance,
+    Payload,
+    Perturbation,
+    RadiusError,
+    RotorInertia,
+    Saturation,
+    StepDisturbance,
+)
+
+__all__ = [
+    "ActuatorLag", "ContactProperties", "Delay", "EncoderNoise", "EpisodePerturbations", "ForceSensor",
+    "ImpulseDisturbance", "JointFriction", "LengthMismatch", "MassMismatch", "NoiseDisturbance", "NormalStream",
+    "PERTURBATIONS", "Payload", "Perturbation", "RadiusError", "RotorInertia", "Runtime", "Saturation",
+    "StepDisturbance", "stacked_torque_fn"
+]  # fmt: skip

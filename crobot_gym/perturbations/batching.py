@@ -1,0 +1,70 @@
+"""Batching the plant torques: the sum of a member's torque terms (time-only ones once per
+stage time) and one pass over a batch of arms from several members (:func:`stacked_torque_fn`).
+Below the per-episode runtimes (:mod:`crobot_gym.perturbations.runtime`), above nothing."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _summed(timed: list, state: list, joints: int):
+    """``(t, q, qd) -> torques``, the sum of the ``(t, q, qd) -> one torque per joint`` functions
+    ``timed`` (time only: computed once per stage time, the integrator passing the same time
+    object to the two midpoint stages of RK4) and ``state``, in that order."""
+    last: list = [None, None]  # the last time object and the time-only torques there
+
+    def total(t, q, qd):
+        if last[0] is not t:
+            acc = [0.0] * joints
+            for fn in timed:
+                acc = [a + x for a, x in zip(acc, fn(t, q, qd))]
+            last[0], last[1] = t, acc
+        acc = last[1]
+        for fn in state:
+            acc = [a + x for a, x in zip(acc, fn(t, q, qd))]
+        return acc
+
+    return total
+
+
+def stacked_torque_fn(members: list, n: int):
+    """The plant torques of a batch of ``n`` arms from several members, each kind of torque once
+    over the whole batch (:meth:`Runtime.stacked`), or None if no member has one.
+
+    ``members``: ``(perturbations, positions, idx)`` for each member present, its
+    :class:`EpisodePerturbations`, where its arms sit in the batch and their arm indices. Each
+    arm gets its member's :meth:`EpisodePerturbations.torque_fn` values: the same terms,
+    summed in the same order where the members list them in one order (time-only ones first,
+    each computed once per stage time); arms of members without a term add 0. A runtime
+    without a stacked form (a user's perturbation) makes it run the members one by one.
+    """
+    slots: dict = {}  # (runtime class, its occurrence in the member) -> [(runtime, positions, idx)]
+    for perts, j, idx in members:
+        seen: dict = {}
+        for r in perts.torques:
+            occ = seen[type(r)] = seen.get(type(r), -1) + 1
+            slots.setdefault((type(r), occ), []).append((r, j, idx))
+    if not slots:
+        return None
+    fns = [(cls.time_only, cls.stacked(parts, n)) for (cls, _), parts in slots.items()]
+    if any(fn is None for _, fn in fns):
+        return _scattered(members, n)
+    return _summed([fn for time_only, fn in fns if time_only], [fn for time_only, fn in fns if not time_only],
+                   members[0][0].joints)  # fmt: skip
+
+
+def _scattered(members: list, n: int):
+    """The members' torque functions one by one, each on its arms (positions) of the batch."""
+    parts = [(j, fn) for perts, j, idx in members if (fn := perts.torque_fn(idx)) is not None]
+    last: list = [None, None]  # the last time object, and its slices (passed on as the same objects)
+
+    def total(t, q, qd):
+        if last[0] is not t:
+            last[0], last[1] = t, [t[j] for j, _ in parts]
+        out = [np.zeros(n) for _ in q]
+        for (j, fn), tj in zip(parts, last[1]):
+            for o, x in zip(out, fn(tj, [x[j] for x in q], [x[j] for x in qd])):
+                o[j] = x
+        return out
+
+    return total

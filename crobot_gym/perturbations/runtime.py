@@ -1,0 +1,433 @@
+"""The per-episode side of the perturbations: :class:`Runtime` (what a perturbation does to
+``n`` arms during an episode: actuate, torque, sense), each kind's runtime, and
+:class:`EpisodePerturbations`, a scenario's runtimes composed in order. The specs that make them
+are in :mod:`crobot_gym.perturbations.specs`."""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from crobot_gym.perturbations.batching import _summed
+
+if TYPE_CHECKING:
+    from crobot_gym.perturbations.specs import (
+        ActuatorLag,
+        Delay,
+        EncoderNoise,
+        ForceSensor,
+        ImpulseDisturbance,
+        JointFriction,
+        NoiseDisturbance,
+        Saturation,
+        StepDisturbance,
+    )
+
+
+class Runtime:
+    """Per-episode state of one perturbation for ``n`` arms; the default passes everything through.
+
+    The ``has_*`` flags say which hooks do something, so the env can skip the others.
+    """
+
+    has_actuate = has_torque = has_sense = False
+    time_only = False  #: its torque depends on time alone (not on the state)
+
+    def __init__(self, n: int, dt: float, duration: float, joints: int = 2):
+        self.n, self.dt, self.duration, self.joints = n, dt, duration, joints
+
+    def reset(self, i: int, rng: np.random.Generator) -> None:
+        """Start arm ``i``'s episode."""
+
+    def actuate(self, idx, k, u):
+        return u
+
+    def torque(self, idx, t, q, qd):
+        return (0.0,) * self.joints
+
+    def sense(self, idx, k, m):
+        return m
+
+    @classmethod
+    def stacked(cls, parts: list, n: int):
+        """This kind's torque on a batch of ``n`` arms drawn from several members at once, or None
+        (then the members' torques run one by one). ``parts``: ``(runtime, positions, idx)`` for
+        each member that has it: its runtime, where its arms sit in the batch, and their arm
+        indices. Returns ``(t, q, qd) -> one (n,) torque per joint`` (``t`` one time per arm), each
+        arm's values those of its member's :meth:`torque` (0 on arms of members without it)."""
+        return None
+
+
+class NormalStream:
+    """Per-arm streams of standard normals of shape ``(d,)``, drawn from each arm's generator
+    in chunks: the values are those of one ``rng.standard_normal(d)`` call per draw (numpy's
+    generators give the same numbers in chunks), without a Python call per arm and step."""
+
+    def __init__(self, n: int, d: int, chunk: int = 64):
+        self.d, self.chunk = d, chunk
+        self.rngs: list = [None] * n
+        self.buf = np.zeros((n, chunk, d))
+        self.pos = np.full(n, chunk, dtype=np.int64)
+
+    def reset(self, i: int, rng: np.random.Generator) -> None:
+        self.rngs[i] = rng
+        self.pos[i] = self.chunk
+
+    def _refill(self, i: int) -> None:
+        self.buf[i] = self.rngs[i].standard_normal((self.chunk, self.d))
+        self.pos[i] = 0
+
+    def draw(self, idx) -> np.ndarray:
+        """``(d,)`` for an int ``idx``, ``(len(idx), d)`` for an index array."""
+        if isinstance(idx, (int, np.integer)):
+            if self.pos[idx] >= self.chunk:
+                self._refill(idx)
+            p = self.pos[idx]
+            self.pos[idx] = p + 1
+            return self.buf[idx, p]
+        pos = self.pos[idx]
+        for i in idx[pos >= self.chunk]:
+            self._refill(i)
+        pos = self.pos[idx]
+        self.pos[idx] = pos + 1
+        return self.buf[idx, pos]
+
+
+def _per_joint(value, name: str, joints: int = 2) -> tuple[float, ...]:
+    """One value per joint: a number for every joint, or values for the first joints, the last
+    one holding for the joints after it (see the module docstring)."""
+    v = (float(value),) if np.ndim(value) == 0 else tuple(float(x) for x in value)
+    if not (1 <= len(v) <= joints) or not all(math.isfinite(x) for x in v):
+        raise ValueError(f"{name} must be a number or up to {joints} finite numbers (one per joint), got {value!r}.")
+    return v + (v[-1],) * (joints - len(v))
+
+
+def _where(cond, a, b):
+    """``a if cond else b`` for a bool or, elementwise, a bool array."""
+    if isinstance(cond, (bool, np.bool_)):
+        return a if cond else b
+    return np.where(cond, a, b)
+
+
+class _Friction(Runtime):
+    has_torque = True
+
+    def __init__(self, p: JointFriction, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.bc = tuple(zip(_per_joint(p.viscous, "JointFriction.viscous", joints),
+                            _per_joint(p.coulomb, "JointFriction.coulomb", joints)))  # fmt: skip
+        self.v = p.smoothing
+
+    def torque(self, idx, t, q, qd):
+        tanh = math.tanh if isinstance(qd[0], float) else np.tanh
+        v = self.v
+        if self.joints == 2:  # the paper's arm, unrolled (inside the integrator: every RK4 stage)
+            (b1, c1), (b2, c2) = self.bc
+            w1, w2 = qd
+            return -b1 * w1 - c1 * tanh(w1 / v), -b2 * w2 - c2 * tanh(w2 / v)
+        return [-b * w - c * tanh(w / v) for (b, c), w in zip(self.bc, qd)]
+
+    @classmethod
+    def stacked(cls, parts, n):
+        joints = parts[0][0].joints
+        b, c, v = np.zeros((joints, n)), np.zeros((joints, n)), np.ones(n)
+        for rt, j, _ in parts:
+            for d, (bd, cd) in enumerate(rt.bc):
+                b[d, j], c[d, j] = bd, cd
+            v[j] = rt.v
+        return lambda t, q, qd: [-bd * w - cd * np.tanh(w / v) for bd, cd, w in zip(b, c, qd)]
+
+
+class _Step(Runtime):
+    has_torque = True
+    time_only = True
+
+    def __init__(self, p: StepDisturbance, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.a = _per_joint(p.torque, "StepDisturbance.torque", joints)
+        self.t0, self.t1 = p.t_start, p.t_end
+
+    def torque(self, idx, t, q, qd):
+        on = (self.t0 <= t) & (t < self.t1)
+        return [_where(on, a, 0.0) for a in self.a]
+
+    @classmethod
+    def stacked(cls, parts, n):
+        a, t0, t1 = np.zeros((parts[0][0].joints, n)), np.full(n, np.inf), np.full(n, np.inf)
+        for rt, j, _ in parts:
+            a[:, j] = np.asarray(rt.a)[:, None]
+            t0[j], t1[j] = rt.t0, rt.t1
+
+        def torque(t, q, qd):
+            on = (t0 <= t) & (t < t1)
+            return [np.where(on, ad, 0.0) for ad in a]
+
+        return torque
+
+
+class _Impulse(Runtime):
+    has_torque = True
+    time_only = True
+
+    def __init__(self, p: ImpulseDisturbance, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.p = p
+        self.a = _per_joint(p.torque, "ImpulseDisturbance.torque", joints)
+        m = p.count if p.times is None else len(p.times)
+        self.start = np.zeros((n, m))
+        self.sign = np.ones((n, m))
+        if p.times is not None:
+            self.start[:] = np.asarray(p.times, float)
+
+    def reset(self, i, rng):
+        p = self.p
+        if p.times is None:
+            self.start[i] = np.sort(rng.uniform(0.1 * self.duration, 0.9 * self.duration, p.count))
+            self.sign[i] = rng.choice([-1.0, 1.0], p.count)
+
+    def torque(self, idx, t, q, qd):
+        t0, s = self.start[idx], self.sign[idx]
+        w = self.p.width
+        sgn = np.zeros(np.shape(t))
+        for j in range(t0.shape[-1] - 1, -1, -1):  # backwards: where pulses overlap, the first one wins
+            start = t0[..., j]
+            sgn = np.where((start <= t) & (t < start + w), s[..., j], sgn)
+        return [sgn * a for a in self.a]
+
+    @classmethod
+    def stacked(cls, parts, n):
+        count = max(rt.start.shape[1] for rt, _, _ in parts)
+        start, sign = np.full((n, count), np.inf), np.zeros((n, count))
+        a, w = np.zeros((parts[0][0].joints, n)), np.zeros(n)
+        for rt, j, idx in parts:  # pulses that do not exist start at infinity
+            c = rt.start.shape[1]
+            start[j, :c], sign[j, :c] = rt.start[idx], rt.sign[idx]
+            a[:, j] = np.asarray(rt.a)[:, None]
+            w[j] = rt.p.width
+        ends = start + w[:, None]
+
+        def torque(t, q, qd):
+            sgn = np.zeros(n)
+            for p in range(count - 1, -1, -1):  # as torque(): where pulses overlap, the first one wins
+                sgn = np.where((start[:, p] <= t) & (t < ends[:, p]), sign[:, p], sgn)
+            return [sgn * ad for ad in a]
+
+        return torque
+
+
+class _Noise(Runtime):
+    has_torque = True
+    time_only = True
+
+    def __init__(self, p: NoiseDisturbance, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.s = np.asarray(_per_joint(p.std, "NoiseDisturbance.std", joints))
+        self.len = int(math.ceil(duration / dt)) + 2
+        self.a = math.exp(-2 * math.pi * p.bandwidth * dt)
+        self.seq = np.zeros((n, self.len, joints))
+
+    def reset(self, i, rng):
+        n, a, d = self.len, self.a, self.joints
+        from scipy.signal import lfilter
+
+        w = rng.standard_normal((n, d)) * math.sqrt(1 - a * a)  # stationary unit variance
+        x = np.empty((n, d))
+        x[0] = rng.standard_normal(d)
+        # x[j] = a x[j-1] + w[j], as a first-order recursive filter from x[0] (the same sums)
+        x[1:] = lfilter([1.0], [1.0, -a], w[1:], axis=0, zi=(a * x[0])[None, :])[0]
+        self.seq[i] = x * self.s
+
+    def torque(self, idx, t, q, qd):
+        if isinstance(idx, (int, np.integer)):
+            j = min(int(t / self.dt + 1e-9), self.len - 1)
+            return self.seq[idx, j].tolist()
+        j = np.minimum((np.asarray(t) / self.dt + 1e-9).astype(np.int64), self.len - 1)
+        v = self.seq[idx, j]
+        return [v[..., d] for d in range(self.joints)]
+
+    @classmethod
+    def stacked(cls, parts, n):
+        joints, dt = parts[0][0].joints, parts[0][0].dt
+        if any(rt.dt != dt for rt, _, _ in parts):
+            return None
+        top = np.zeros(n, dtype=np.int64)  # each arm's last sample (0 on arms without the noise)
+        for rt, j, _ in parts:
+            top[j] = rt.len - 1
+        held: list = [None, None]  # the last sample indices and their values
+
+        def torque(t, q, qd):
+            k = np.minimum((t / dt + 1e-9).astype(np.int64), top)
+            if held[0] is not None and np.array_equal(k, held[0]):
+                return held[1]  # stages of one control period share a sample
+            out = np.zeros((joints, n))
+            for rt, j, idx in parts:  # each member's sequences where they are
+                out[:, j] = rt.seq[idx, k[j]].T
+            held[0], held[1] = k, out
+            return out
+
+        return torque
+
+
+class _Saturation(Runtime):
+    has_actuate = True
+
+    def __init__(self, p: Saturation, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.lim = p.limit
+
+    def actuate(self, idx, k, u):
+        return np.clip(u, -self.lim, self.lim)
+
+
+class _Lag(Runtime):
+    has_actuate = True
+
+    def __init__(self, p: ActuatorLag, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.alpha = 1.0 - math.exp(-dt / p.time_constant)
+        self.state = np.zeros((n, joints))
+
+    def reset(self, i, rng):
+        self.state[i] = 0.0
+
+    def actuate(self, idx, k, u):
+        s = self.state[idx]
+        s = s + self.alpha * (u - s)
+        self.state[idx] = s
+        return s
+
+
+class _Force(Runtime):
+    has_sense = True
+
+    def __init__(self, p: ForceSensor, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.p = p
+        self.alpha = 1.0 if p.time_constant == 0 else 1.0 - math.exp(-dt / p.time_constant)
+        self.filt = np.zeros(n)
+        self.noise = NormalStream(n, 1) if p.noise_std else None
+
+    def reset(self, i, rng):
+        self.filt[i] = 0.0
+        if self.noise is not None:
+            self.noise.reset(i, rng)
+
+    def sense(self, idx, k, m):
+        f = self.filt[idx]
+        f = f + self.alpha * (m[..., -1] - f)  # lambda, the last entry
+        self.filt[idx] = f
+        m = m.copy()
+        m[..., -1] = f + self.p.bias + (self.p.noise_std * self.noise.draw(idx)[..., 0] if self.noise is not None else 0.0)
+        return m
+
+
+class _Encoder(Runtime):
+    has_sense = True
+
+    def __init__(self, p: EncoderNoise, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.std = np.array([p.angle_std] * joints + [p.velocity_std] * joints + [0.0])
+        self.noise = NormalStream(n, 2 * joints + 1)
+
+    def reset(self, i, rng):
+        self.noise.reset(i, rng)
+
+    def sense(self, idx, k, m):
+        return m + self.std * self.noise.draw(idx)
+
+
+class _Delay(Runtime):
+    """A ring of ``steps + 1`` measurements per arm; slot ``k mod (steps + 1)`` is written at
+    step ``k`` and the one ``steps`` behind is read (slot 0, the reset measurement, until then)."""
+
+    has_sense = True
+
+    def __init__(self, p: Delay, n, dt, duration, joints=2):
+        super().__init__(n, dt, duration, joints)
+        self.len = p.steps + 1
+        self.buf = np.zeros((n, self.len, 2 * joints + 1))
+
+    def sense(self, idx, k, m):
+        n = self.len
+        self.buf[idx, k % n] = m
+        return self.buf[idx, np.where(k >= n - 1, (k - (n - 1)) % n, 0)].copy()
+
+
+class EpisodePerturbations:
+    """The runtimes of a scenario's perturbations for ``n`` arms, composed in order.
+
+    Args:
+        perturbations: the scenario's perturbations.
+        n: number of arms (1 for the single env).
+        dt: control period [s]; duration: episode length [s].
+        joints: joints of the arm (2: the paper's).
+    """
+
+    def __init__(self, perturbations=(), n: int = 1, dt: float = 0.002, duration: float = 1.0, joints: int = 2):
+        self.count, self.joints = len(perturbations), joints
+        runtimes = [p.runtime(n, dt, duration, joints) for p in perturbations]
+        # Children are spawned for every perturbation (static ones included), so an episode's
+        # draws do not depend on which of them have a runtime.
+        self._slots = [(j, r) for j, r in enumerate(runtimes) if r is not None]
+        self.actuators = [r for _, r in self._slots if r.has_actuate]
+        self.torques = [r for _, r in self._slots if r.has_torque]
+        self.sensors = [r for _, r in self._slots if r.has_sense]
+
+    def reset(self, i: int, rng: np.random.Generator) -> None:
+        """Start arm ``i``'s episode: one child generator per perturbation, in order."""
+        if not self.count:
+            return
+        children = rng.spawn(self.count)
+        for j, r in self._slots:
+            r.reset(i, children[j])
+
+    def actuate(self, idx, k, u):
+        for r in self.actuators:
+            u = r.actuate(idx, k, u)
+        return u
+
+    def sense(self, idx, k, m):
+        for r in self.sensors:
+            m = r.sense(idx, k, m)
+        return m
+
+    def torque_fn(self, idx):
+        """``(t, q, qd) -> torques`` summing the plant torques on arms ``idx`` (``q``, ``qd`` and the
+        result one value per joint, a sequence), or None.
+
+        The torques that depend on time alone are computed once per stage time: the integrator
+        passes the same time object to the two midpoint stages of RK4.
+        """
+        rts = self.torques
+        if not rts:
+            return None
+        if len(rts) == 1:
+            r = rts[0]
+            return lambda t, q, qd: r.torque(idx, t, q, qd)
+        timed = [r for r in rts if r.time_only]
+        state = [r for r in rts if not r.time_only]
+        last: list = [None, None]  # the last time object and the time-only torques there
+
+        if self.joints == 2:  # the paper's arm, unrolled (inside the integrator: every RK4 stage)
+            def total(t, q, qd):
+                if last[0] is not t:
+                    a = b = 0.0
+                    for r in timed:
+                        x, y = r.torque(idx, t, q, qd)
+                        a = a + x
+                        b = b + y
+                    last[0], last[1] = t, (a, b)
+                a, b = last[1]
+                for r in state:
+                    x, y = r.torque(idx, t, q, qd)
+                    a = a + x
+                    b = b + y
+                return a, b
+
+            return total
+
+        return _summed([functools.partial(r.torque, idx) for r in timed], [functools.partial(r.torque, idx) for r in state],
+                       self.joints)  # fmt: skip
