@@ -35,31 +35,9 @@ The package is split by layer: :mod:`~crobot_gym.perturbations.specs` (the datac
 :mod:`~crobot_gym.perturbations.batching` (a batch of arms from several members at once).
 """
 
+from crobot_gym.perturbations import specs
 from crobot_gym.perturbations.batching import stacked_torque_fn
 from crobot_gym.perturbations.runtime import EpisodePerturbations, NormalStream, Runtime
-from crobot_gym.perturbations.specs import (
-    PERTURBATIONS,
-    ActuatorLag,
-    ContactProperties,
-    Delay,
-    EncoderNoise,
-    ForceSensor,
-    ImpulseDisturbance,
-    JointFriction,
-    LengthMismatch,
-    MassMismatch,
-    NoiseDisturbance,
-    Payload,
-    Perturbation,
-    RadiusError,
-    RotorInertia,
-    Saturation,
-    StepDisturbance,
-)
+from crobot_gym.perturbations.specs import *  # noqa: F403 - every spec, as specs.__all__ lists them
 
-__all__ = [
-    "ActuatorLag", "ContactProperties", "Delay", "EncoderNoise", "EpisodePerturbations", "ForceSensor",
-    "ImpulseDisturbance", "JointFriction", "LengthMismatch", "MassMismatch", "NoiseDisturbance", "NormalStream",
-    "PERTURBATIONS", "Payload", "Perturbation", "RadiusError", "RotorInertia", "Runtime", "Saturation",
-    "StepDisturbance", "stacked_torque_fn"
-]  # fmt: skip
+__all__ = [*specs.__all__, "EpisodePerturbations", "NormalStream", "Runtime", "stacked_torque_fn"]

@@ -27,6 +27,12 @@ from crobot_gym.perturbations.runtime import (
     _Step,
 )
 
+__all__ = [
+    "Perturbation", "Payload", "MassMismatch", "LengthMismatch", "RotorInertia", "RadiusError",
+    "ContactProperties", "JointFriction", "StepDisturbance", "ImpulseDisturbance", "NoiseDisturbance",
+    "Saturation", "ActuatorLag", "ForceSensor", "EncoderNoise", "Delay", "PERTURBATIONS"
+]  # fmt: skip
+
 
 class Perturbation:
     """Base class; see the module docstring for the hooks."""
