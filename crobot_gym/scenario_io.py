@@ -192,7 +192,7 @@ def read_yaml(path: str | Path, what: str = "file", loader=None):
     :data:`YAML_MAX_VALUES` values. Anything else raises ``ValueError`` naming the file: a
     5 000-deep nesting (a RecursionError before) or an alias chain that expands to millions of
     values is refused before it is used or printed. ``loader``: a ``yaml.SafeLoader`` subclass
-    (default: ``SafeLoader`` itself)."""
+    (default: libyaml's ``CSafeLoader``, else ``SafeLoader`` itself)."""
     import yaml
 
     path = Path(path)
@@ -205,11 +205,16 @@ def read_yaml(path: str | Path, what: str = "file", loader=None):
         raise ValueError(f"{path}: cannot read the {what} ({exc.strerror or exc}).") from None
     except UnicodeDecodeError:
         raise ValueError(f"{path}: the {what} is not text (UTF-8).") from None
+    # libyaml's parser where PyYAML has it: a 1 MiB list took 16 s to read in Python, 2.3 s so
+    default = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+    too_deep = f"{path}: the {what} is nested too deep to read (at most {YAML_MAX_DEPTH} levels)."
     try:
-        data = yaml.load(text, Loader=loader or yaml.SafeLoader)  # noqa: S506 - a SafeLoader (sub)class
-    except RecursionError:
-        raise ValueError(f"{path}: the {what} is nested too deep to read (at most {YAML_MAX_DEPTH} levels).") from None
+        data = yaml.load(text, Loader=loader or default)  # noqa: S506 - a safe loader
+    except RecursionError:  # Python's parser
+        raise ValueError(too_deep) from None
     except yaml.YAMLError as exc:
+        if "maximum nesting depth" in str(exc):  # libyaml's
+            raise ValueError(too_deep) from None
         raise ValueError(f"{path}: not valid YAML ({str(exc).splitlines()[0][:160]}).") from None
     budget = [YAML_MAX_VALUES]
 
