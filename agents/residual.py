@@ -528,13 +528,12 @@ class ResidualPolicy(_ControllerSettings):
 
     def __init__(self, model, context: ControlContext, base: str | None, scale, feature_scales=None,
                  filter_time: float = 0.02, gate=None):  # fmt: skip
-        check_two_link(context.nominal.n)
+        self.controller = ResidualController(context, base, scale, feature_scales, filter_time, gate)  # checks the arm first
         inputs, outputs = _actor_shape(model)
         if (inputs, outputs) not in ((None, None), (len(FEATURE_NAMES), 2)):
             raise ValueError(f"The residual actor maps {inputs} inputs to {outputs} outputs; residual RL's are "
                              f"{len(FEATURE_NAMES)} features to 2 torques (a file of another policy or task?).")  # fmt: skip
         self.model = model
-        self.controller = ResidualController(context, base, scale, feature_scales, float(filter_time), gate)
         self.signals: dict = {}
 
     def reset(self) -> None:

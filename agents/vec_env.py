@@ -118,7 +118,7 @@ class ResidualVecEnv(_ControllerSettings, _BatchedVecEnv):
         obs_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(len(FEATURE_NAMES),), dtype=np.float32)
         act_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         super().__init__(num_envs, seed, env_kwargs, obs_space, act_space)
-        self.controller = ResidualController(self.venv.control_context, base, scale, feature_scales, float(filter_time), gate)
+        self.controller = ResidualController(self.venv.control_context, base, scale, feature_scales, filter_time, gate)
         self._u_base = np.zeros((num_envs, 2))
         self._obs = None
 

@@ -154,10 +154,10 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
                    lambda r: _with_t0(r, np.degrees(r.tracking_error), 0.0))
     unit = force_unit
     if unit is None:  # the unit of lambda on the scenario's surface (N on a wall)
-        from crobot_gym.scenarios import get_scenario
+        from crobot_gym.scenarios import force_unit as unit_of
 
         try:
-            unit = get_scenario(scenario).surface.force_unit
+            unit = unit_of(scenario)
         except ValueError:  # a scenario built in code and not registered
             unit = "N/m"
     per_controller("fig5_contact_force", "Fig. 5: contact force", f"lambda [{unit}]",

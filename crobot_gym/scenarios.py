@@ -286,6 +286,13 @@ def put_on_task(task: ArmTask, scenario: Scenario) -> Scenario:
                             description=f"{task.name} task: {scenario.description}")  # fmt: skip
 
 
+def force_unit(scenario) -> str:
+    """The unit of ``lambda`` (and of the force metrics) on a scenario's surface: ``N/m`` on a
+    circle, ``N`` on a wall; read from the scenario itself (a name is looked up, and an unknown
+    one raises ``ValueError``), so a wall loaded from a file says N."""
+    return get_scenario(scenario).surface.force_unit
+
+
 def task_of(scenario) -> str | None:
     """The task a scenario (or scenario name) runs on: its name's prefix (``"wall:test_hard"`` ->
     ``"wall"``), ``"circle"`` for a plain scenario on the paper's circle and arm, and ``None``

@@ -46,7 +46,7 @@ MAX_STATE = 1e100
 #: Largest weight of a reward term (:class:`RewardWeights`), for the same float range.
 MAX_REWARD_WEIGHT = 1e6
 #: Largest ``max_tracking_error`` [rad]: the termination charge squares it.
-MAX_STATE_BOUND = 1e6
+MAX_TRACKING_BOUND = 1e6
 
 
 def within_state_bound(x):
@@ -314,8 +314,8 @@ def make_task(scenario: str | Scenario = "paper", *, task=None, params=None, nom
     for key, v in (("max_tracking_error", max_tracking_error), ("max_joint_speed", max_joint_speed)):
         if not (is_real(v) and math.isfinite(v) and v > 0):
             raise ValueError(f"{key} must be a positive finite number, got {quote(v)}.")
-    if max_tracking_error > MAX_STATE_BOUND:  # the termination charge squares it: 1e300 overflowed
-        raise ValueError(f"max_tracking_error must be at most {MAX_STATE_BOUND:g} rad (a bound that never fires is "
+    if max_tracking_error > MAX_TRACKING_BOUND:  # the termination charge squares it: 1e300 overflowed
+        raise ValueError(f"max_tracking_error must be at most {MAX_TRACKING_BOUND:g} rad (a bound that never fires is "
                          f"a large one, not an infinite one), got {quote(max_tracking_error)}.")  # fmt: skip
     for key, v in (("terminate_on_contact_loss", terminate_on_contact_loss), ("charge_termination", charge_termination)):
         if not isinstance(v, (bool, np.bool_)):

@@ -13,6 +13,7 @@ from crobot_gym.envs.task import TIME_LIMIT_WARNING
 from crobot_gym.evaluation.registry import get_policy_factory
 from crobot_gym.metrics import compute_metrics
 from crobot_gym.rollout import Rollout, run_batched_episodes, run_episode
+from crobot_gym.scenarios import force_unit
 
 #: Backend names of the evaluation: ``name -> gym.make keywords``.
 BACKENDS = {
@@ -72,15 +73,6 @@ class Job:
             for sc in self.scenarios:
                 for seed, keep in zip(self.seeds, self.keep_rollout):
                     yield name, factory, sc, seed, keep
-
-
-def force_unit(scenario) -> str:
-    """The unit of ``lambda`` (and of the force metrics) on a scenario's surface: ``N/m`` on a
-    circle, ``N`` on a wall; read from the scenario itself, so a wall loaded from a file says N."""
-    from crobot_gym.scenarios import Scenario, get_scenario
-
-    sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
-    return sc.surface.force_unit
 
 
 def _record(name: str, scenario, seed: int, backend: str, r: Rollout, unit: str | None = None) -> dict:

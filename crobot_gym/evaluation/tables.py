@@ -112,7 +112,7 @@ def force_units(rows: list[dict]) -> str:
     (``N/m`` on circles, ``N`` on walls, both named when the rows mix them), as their records
     carry it (``force_unit``); rows of older records, without it, look their scenario up by name
     (a scenario not registered under its name counts as a circle's)."""
-    from crobot_gym.scenarios import get_scenario
+    from crobot_gym.scenarios import force_unit
 
     units: dict[str, None] = {}
     for r in rows:
@@ -120,7 +120,7 @@ def force_units(rows: list[dict]) -> str:
             units[r["force_unit"]] = None
             continue
         try:
-            units[get_scenario(r["scenario"]).surface.force_unit] = None
+            units[force_unit(r["scenario"])] = None
         except ValueError:
             units["N/m"] = None
     return "; ".join(units) or "N/m"
