@@ -155,7 +155,13 @@ def baseline_section(repeats: int) -> None:
     for name in names:
         us = statistics.median(calls[name])
         print(f"   {name:20s} {statistics.median(walls[name]):12.2f} {us:9.1f} {us / ref:16.2f} {n_adapted.get(name, 0):15d}")
-    policy_cost_section(env, ctx, repeats)
+    from threadpoolctl import threadpool_limits
+
+    from crobot_gym.evaluation.jobs import BLAS_THREADS
+
+    with threadpool_limits(BLAS_THREADS, user_api="blas"):  # as the evaluation runs them
+        policy_cost_section(env, ctx, repeats)
+    blas_section(repeats)
 
 
 def policy_cost_section(env, ctx, repeats: int, batch: int = 64) -> None:
@@ -190,6 +196,35 @@ def policy_cost_section(env, ctx, repeats: int, batch: int = 64) -> None:
         b_one, b_many = (statistics.median(cost[base][k]) for k in ("one", "batch"))
         print(f"   {name:38s} {one:8.1f} {one / b_one:7.2f} {many:8.2f} {many / b_many:7.2f}   (base {base}: {b_one:.1f}, {b_many:.2f})")
 
+
+def blas_section(repeats: int, batch: int = 50, width: int = 256) -> None:
+    """One SAC-sized actor (two hidden layers of ``width``) on ``batch`` arms, with the BLAS's own
+    threads and with the evaluation's :data:`~crobot_gym.evaluation.jobs.BLAS_THREADS`."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from agents.actor import MlpActor
+    from crobot_gym.evaluation.jobs import BLAS_THREADS
+
+    rng = np.random.default_rng(0)
+    actor = MlpActor([rng.normal(size=(width, 13)), rng.normal(size=(width, width)), rng.normal(size=(2, width))],
+                     [np.zeros(width), np.zeros(width), np.zeros(2)], activation="relu", squash=True)  # fmt: skip
+    obs = rng.normal(size=(batch, 13))
+    threads = max((i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"), default=1)
+
+    def per_call():
+        t0 = time.perf_counter()
+        for _ in range(200):
+            actor(obs)
+        return 1e6 * (time.perf_counter() - t0) / 200
+
+    own, limited = [], []
+    for _ in range(repeats):  # interleaved
+        own.append(per_call())
+        with threadpool_limits(BLAS_THREADS, user_api="blas"):
+            limited.append(per_call())
+    a, b = statistics.median(own), statistics.median(limited)
+    print(f"\n   BLAS threads: an actor of two {width}-wide layers on {batch} arms, us/call")
+    print(f"   {threads} BLAS threads (its default) {a:10.1f}   {BLAS_THREADS} (the evaluation's) {b:10.1f}   ratio {a / b:6.2f}")
 
 
 def evaluation_section(seeds: int) -> None:

@@ -84,10 +84,32 @@ def _record(name: str, scenario, seed: int, backend: str, r: Rollout, unit: str 
     return rec
 
 
+#: BLAS threads while a job runs its episodes. A learned policy's layers are small matrix products
+#: (50 arms x 256 x 256), which OpenBLAS splits over every core; beside any other process (a pool's
+#: other worker, a training run) each product then waits for a time slice: 16 ms instead of 0.25 ms
+#: (benchmarks/speed.py, "BLAS threads"). One thread per job keeps them at their own cost.
+BLAS_THREADS = 1
+
+
+def _blas_threads(run):
+    """``run`` under :data:`BLAS_THREADS` BLAS threads (threadpoolctl, the limit scikit-learn uses)."""
+    import functools
+
+    @functools.wraps(run)
+    def limited(job):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(BLAS_THREADS, user_api="blas"):
+            return run(job)
+
+    return limited
+
+
 def _factory(name: str, factory):
     return factory if factory is not None else get_policy_factory(name)
 
 
+@_blas_threads
 def run_job(job: Job) -> list[tuple[dict, Rollout | None]]:
     """Run the job's episodes one at a time on the single env (one env per scenario)."""
     out, envs = [], {}
@@ -105,6 +127,7 @@ def run_job(job: Job) -> list[tuple[dict, Rollout | None]]:
     return out
 
 
+@_blas_threads
 def run_batch(job: Job) -> list[tuple[dict, Rollout | None]]:
     """Run all the job's episodes at once on one batched env: arm by arm, policy x scenario x
     seed, each policy acting on its block of arms (a policy that takes batches serves its whole
