@@ -10,46 +10,33 @@ sensor's reading (docs/reproducing-the-paper.md, "Every interpretation": sampled
 from __future__ import annotations
 
 from crobot_gym.model.constrained import ConstrainedModel
+from crobot_gym.model.integrator import rk4_period
 from crobot_gym.model.params import check_start
 
 
 def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int, torque_fn=None, t0: float = 0.0,
               terms0=None):  # fmt: skip
-    """One control period of the reduced model (6) under held torques, by ``n_substeps`` RK4 steps.
+    """One control period of the reduced model (6) under held torques, by ``n_substeps`` RK4 steps
+    (:func:`crobot_gym.model.integrator.rk4_period`, whose docstring gives the stage-time rule).
 
     Works on floats (one arm) and on arrays (a batch). Returns ``(q1, q1', lambda, terms)`` at
     the end of the period, ``terms`` being :meth:`ConstrainedModel.reduced_terms` there: passed
     back as ``terms0`` for the next period, it saves the first stage's evaluation (the model is
     linear in the torque). ``torque_fn(t, (q1, q2), (qd1, qd2))`` adds a state-dependent torque at
-    every stage; stage times come from ``t0`` and counters (no drift), and the last stage of a
-    substep is the left limit of its end, so a torque switching exactly there acts from the next one.
+    every stage.
     """
     terms_of, accelerate = model.reduced_terms, model.accelerate
     if torque_fn is None:
-        def f(t, q, v, terms=None):
+        def stage(t, q, v, terms):
             terms = terms_of(q, v) if terms is None else terms
-            return accelerate(terms, u1, u2), terms
+            return (*accelerate(terms, u1, u2), terms)
     else:
-        def f(t, q, v, terms=None):
+        def stage(t, q, v, terms):
             terms = terms_of(q, v) if terms is None else terms
             J1, J2 = terms[0], terms[1]
             a, b = torque_fn(t, (q, model.sigma(q)), (v, -J1 / J2 * v))
-            return accelerate(terms, u1 + a, u2 + b), terms
-    h = dt / n_substeps
-    for j in range(n_substeps):
-        t = t0 + j * h
-        t_end = t0 + (j + 1) * h - 1e-9 * h
-        t_mid = t + 0.5 * h  # one object for both midpoint stages (time-only torques are computed once)
-        (a1, _), _ = f(t, q, v, terms0 if j == 0 else None)
-        (a2, _), _ = f(t_mid, q + 0.5 * h * v, v + 0.5 * h * a1)
-        v2 = v + 0.5 * h * a2
-        (a3, _), _ = f(t_mid, q + 0.5 * h * (v + 0.5 * h * a1), v2)
-        v3 = v + h * a3
-        (a4, _), _ = f(t_end, q + h * v2, v3)
-        q, v = q + h * (v + h * (a1 + a2 + a3) / 6.0), v + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
-    # The sensor reads at the end of the period, under the torques of the period it ends.
-    (_, lam), terms = f(t0 + dt - 1e-9 * h, q, v)
-    return q, v, lam, terms
+            return (*accelerate(terms, u1 + a, u2 + b), terms)
+    return rk4_period(stage, q, v, dt, n_substeps, t0, terms0)
 
 
 #: Most RK4 substeps per control period (two are accurate to 1e-9 of the metrics already).

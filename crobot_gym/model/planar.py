@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from crobot_gym.model.constrained import ReducedTerms
+from crobot_gym.model.integrator import rk4_period
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Surface, wrap_angle
 
@@ -335,24 +336,14 @@ class PlanarConstrainedModel:
 def integrate_reduced(model: PlanarConstrainedModel, q1, qd1, u, dt: float, n_substeps: int = 1, torque_fn=None,
                       t0=0.0):  # fmt: skip
     """One control period of the reduced model of ``model`` under the held torques ``u``, by
-    ``n_substeps`` classical RK4 steps, the analytic backend's rule for ``n`` joints
-    (:func:`crobot_gym.envs.analytic.integrate`): returns ``(q1, q1', lambda)`` at the end of the
-    period, ``lambda`` read there (the sampled force sensor). ``torque_fn(t, q, qd)`` adds the
-    plant torques at every stage, at the stage times of the two-link integrator (from ``t0``, a
-    float or one time per arm; the last stage of a substep the left limit of its end)."""
-    h = dt / n_substeps
-    q1, qd1 = np.asarray(q1, dtype=float), np.asarray(qd1, dtype=float)
+    ``n_substeps`` classical RK4 steps (:func:`crobot_gym.model.integrator.rk4_period`, the one
+    integrator of both models, whose docstring gives the stage-time rule): returns
+    ``(q1, q1', lambda)`` at the end of the period, ``lambda`` read there (the sampled force
+    sensor). ``torque_fn(t, q, qd)`` adds the plant torques at every stage (``t0`` a float or one
+    time per arm)."""
 
-    def f(t, x, v):
-        return model.forward(x, v, u, torque_fn, t)[0]
+    def stage(t, x, v, cache):
+        return (*model.forward(x, v, u, torque_fn, t), None)
 
-    for j in range(n_substeps):
-        t = t0 + j * h
-        t_end = t0 + (j + 1) * h - 1e-9 * h
-        t_mid = t + 0.5 * h  # one object for both midpoint stages (time-only torques are computed once)
-        a1 = f(t, q1, qd1)
-        a2 = f(t_mid, q1 + 0.5 * h * qd1, qd1 + 0.5 * h * a1)
-        a3 = f(t_mid, q1 + 0.5 * h * (qd1 + 0.5 * h * a1), qd1 + 0.5 * h * a2)
-        a4 = f(t_end, q1 + h * (qd1 + 0.5 * h * a2), qd1 + h * a3)
-        q1, qd1 = q1 + h * (qd1 + h * (a1 + a2 + a3) / 6.0), qd1 + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
-    return q1, qd1, model.forward(q1, qd1, u, torque_fn, t0 + dt - 1e-9 * h)[1]
+    q1, qd1, lam, _ = rk4_period(stage, np.asarray(q1, dtype=float), np.asarray(qd1, dtype=float), dt, n_substeps, t0)
+    return q1, qd1, lam

@@ -1,0 +1,57 @@
+"""The one integrator of the analytic plants: classical RK4 over a control period, on the manifold.
+
+Both constrained models (:class:`~crobot_gym.model.constrained.ConstrainedModel`, two links, on
+floats or arrays, and :class:`~crobot_gym.model.planar.PlanarConstrainedModel`, ``n`` links)
+are integrated by :func:`rk4_period` in their free coordinates under a torque held over the
+period; each gives its own ``stage`` function (the reduced forward dynamics). The stage-time
+rule lives here only:
+
+- stage times come from ``t0`` and counters (``t0 + j h``), never from a running sum, so they
+  do not drift over an episode;
+- the last stage of a substep is evaluated at the *left limit* of its end (``- 1e-9 h``), so a
+  torque that switches exactly there (a step disturbance, a pulse) acts from the next substep;
+- both midpoint stages get one time object, so a perturbation that depends on time only computes
+  its torque once for both (it caches on that object);
+- the force sensor reads lambda at the end of the period, under the torques of the period it ends
+  (sampled data: docs/reproducing-the-paper.md, "Every interpretation").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+#: A stage of the reduced dynamics: ``stage(t, q, v, cache) -> (q'', lambda, cache)``. ``cache``
+#: is what the model computed at ``(q, v)`` (passed back in, it saves the evaluation; ``None``
+#: to compute it).
+Stage = Callable
+
+
+def rk4_period(stage: Stage, q, v, dt: float, n_substeps: int, t0=0.0, cache=None):
+    """One control period by ``n_substeps`` classical RK4 steps of ``stage``.
+
+    Args:
+        stage: the reduced forward dynamics (:data:`Stage`).
+        q, v: the free coordinates and their velocities at the start (floats or arrays).
+        dt: the control period [s].
+        n_substeps: RK4 steps per period.
+        t0: the period's start time [s] (a float, or one per arm).
+        cache: the stage's cache at ``(q, v)`` from the previous period's end, if any.
+
+    Returns:
+        ``(q, v, lambda, cache)`` at the end of the period: lambda is the sensor's reading, and
+        ``cache`` the stage's at the new state (pass it back as ``cache`` next period).
+    """
+    h = dt / n_substeps
+    for j in range(n_substeps):
+        t = t0 + j * h
+        t_end = t0 + (j + 1) * h - 1e-9 * h
+        t_mid = t + 0.5 * h  # one object for both midpoint stages (time-only torques are computed once)
+        a1 = stage(t, q, v, cache if j == 0 else None)[0]
+        a2 = stage(t_mid, q + 0.5 * h * v, v + 0.5 * h * a1, None)[0]
+        v2 = v + 0.5 * h * a2
+        a3 = stage(t_mid, q + 0.5 * h * (v + 0.5 * h * a1), v2, None)[0]
+        v3 = v + h * a3
+        a4 = stage(t_end, q + h * v2, v3, None)[0]
+        q, v = q + h * (v + h * (a1 + a2 + a3) / 6.0), v + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
+    _, lam, cache = stage(t0 + dt - 1e-9 * h, q, v, None)
+    return q, v, lam, cache
