@@ -106,31 +106,9 @@ def evaluate(
         factories = {n: None for n in factories}  # resolved by name where they run
     flat = unique_scenarios(scenarios)
     away, skip = _off_task(factories, flat, off_task)
-    backends = [backend] if isinstance(backend, str) else list(backend)
-    for b in backends:
-        if b not in BACKENDS:
-            raise ValueError(f"Unknown backend {b!r}; known backends: {', '.join(BACKENDS)}.")
-    if hasattr(seeds, "__len__") and len(seeds) > MAX_SEEDS:
-        raise ValueError(f"{len(seeds)} seeds asked; an evaluation takes at most {MAX_SEEDS:.0e} (its records are "
-                         "held in memory): split the seeds over several runs.")  # fmt: skip
-    seeds = [int(s) for s in seeds]
-    if len(seeds) > MAX_SEEDS:
-        raise ValueError(f"{len(seeds)} seeds asked; an evaluation takes at most {MAX_SEEDS:.0e}: split them over runs.")
-    kw = tuple(sorted((env_kwargs or {}).items()))
-    keep = tuple(keep_rollouts is True or (keep_rollouts == "first_seed" and s == seeds[0]) for s in seeds)
-    pol = tuple(factories.items())
-    jobs = []
-    for b in backends:
-        if engine == "serial" or b not in BATCHED_BACKENDS:
-            # one job per episode: the finest grain for a process pool, and each episode saved as it ends
-            jobs += [Job(((n, f),), (sc,), (s,), b, kw, (k,)) for sc in flat for n, f in pol for s, k in zip(seeds, keep)
-                     if (n, _name(sc)) not in skip]  # fmt: skip
-        else:  # one batched rollout per group of scenarios that can share a batched env (and policies)
-            for group in _batchable_groups(flat, dict(kw)):
-                by_policies: dict = {}
-                for sc in group:
-                    by_policies.setdefault(tuple(x for x in pol if (x[0], _name(sc)) not in skip), []).append(sc)
-                jobs += [job for ps, scs in by_policies.items() if ps for job in _chunks(ps, tuple(scs), seeds, b, kw, keep)]
+    backends = _backends(backend)
+    seeds = _seeds(seeds)
+    jobs = _plan_jobs(factories, flat, seeds, backends, engine, env_kwargs, keep_rollouts, skip)
     outputs: list = [None] * len(jobs)
 
     def done(i, out):
@@ -148,12 +126,59 @@ def evaluate(
         run_pool(jobs, done, run, workers)
     else:
         run_local(jobs, done, run)
+    return _in_order(outputs, backends, flat, factories, seeds)
+
+
+def _backends(backend: str | Sequence[str]) -> list[str]:
+    backends = [backend] if isinstance(backend, str) else list(backend)
+    for b in backends:
+        if b not in BACKENDS:
+            raise ValueError(f"Unknown backend {b!r}; known backends: {', '.join(BACKENDS)}.")
+    return backends
+
+
+def _seeds(seeds: Iterable[int]) -> list[int]:
+    if hasattr(seeds, "__len__") and len(seeds) > MAX_SEEDS:
+        raise ValueError(f"{len(seeds)} seeds asked; an evaluation takes at most {MAX_SEEDS:.0e} (its records are "
+                         "held in memory): split the seeds over several runs.")  # fmt: skip
+    seeds = [int(s) for s in seeds]
+    if len(seeds) > MAX_SEEDS:
+        raise ValueError(f"{len(seeds)} seeds asked; an evaluation takes at most {MAX_SEEDS:.0e}: split them over runs.")
+    return seeds
+
+
+def _plan_jobs(factories: dict, scenarios: list, seeds: list[int], backends: list[str], engine: str,
+              env_kwargs: dict | None, keep_rollouts: bool | str, skip: set) -> list[Job]:  # fmt: skip
+    """The jobs of an evaluation: one per episode on the serial engine and the backends that are
+    not batched (the finest grain for a process pool, each episode saved as it ends), else one
+    batched rollout per group of scenarios that can share a batched env, cut to at most
+    :data:`MAX_BATCH_ARMS` arms. ``skip`` holds the ``(policy, scenario name)`` pairs left out."""
+    kw = tuple(sorted((env_kwargs or {}).items()))
+    keep = tuple(keep_rollouts is True or (keep_rollouts == "first_seed" and s == seeds[0]) for s in seeds)
+    pol = tuple(factories.items())
+    jobs = []
+    for b in backends:
+        if engine == "serial" or b not in BATCHED_BACKENDS:
+            jobs += [Job(((n, f),), (sc,), (s,), b, kw, (k,)) for sc in scenarios for n, f in pol for s, k in zip(seeds, keep)
+                     if (n, _name(sc)) not in skip]  # fmt: skip
+            continue
+        for group in _batchable_groups(scenarios, dict(kw)):
+            by_policies: dict = {}
+            for sc in group:
+                by_policies.setdefault(tuple(x for x in pol if (x[0], _name(sc)) not in skip), []).append(sc)
+            jobs += [job for ps, scs in by_policies.items() if ps for job in _chunks(ps, tuple(scs), seeds, b, kw, keep)]
+    return jobs
+
+
+def _in_order(outputs: list, backends: list, scenarios: list, factories: dict, seeds: list) -> EvaluationResult:
+    """The jobs' outputs as one result, in the same order however they ran: backend, scenario,
+    policy, seed (jobs cut short by an interrupt are missing)."""
     order = {(b, _name(sc), p, s): i for i, (b, sc, p, s) in enumerate(
-        (b, sc, p, s) for b in backends for sc in flat for p in factories for s in seeds)}  # fmt: skip
+        (b, sc, p, s) for b in backends for sc in scenarios for p in factories for s in seeds)}  # fmt: skip
     pairs = sorted(((rec, r) for out in outputs if out is not None for rec, r in out),
                    key=lambda x: order[(x[0]["backend"], x[0]["scenario"], x[0]["controller"], x[0]["seed"])])  # fmt: skip
     result = EvaluationResult()
-    for rec, rollout in pairs:  # jobs cut short by an interrupt are missing
+    for rec, rollout in pairs:
         result.records.append(rec)
         if rollout is not None:
             result.rollouts[(rec["controller"], rec["scenario"], rec["seed"], rec["backend"])] = rollout
