@@ -363,71 +363,22 @@ def _main(argv: list[str] | None) -> int:
         return 0
     if args.check:
         return _check(args)
-    skipped: dict[str, str] = {}
-    controllers = args.controller or ([] if args.policy else default_policies(skipped, args.task))
-    by_reason: dict[str, list[str]] = {}
-    for name, why in skipped.items():  # one line per reason: "the shipped policies need safetensors (...)"
-        by_reason.setdefault(why, []).append(name)
-    for why, names_ in by_reason.items():
-        print(f"crobot-eval: left out {', '.join(names_)} (each {why})", file=sys.stderr)
-    if args.seeds < 1 or args.workers < 1:
-        print("crobot-eval: --seeds and --workers must be at least 1", file=sys.stderr)
+    controllers = args.controller or ([] if args.policy else _default_rows(args.task))
+    problem = _bad_numbers(args)
+    if problem:
+        print(f"crobot-eval: {problem}", file=sys.stderr)
         return 2
-    if args.seeds > MAX_SEEDS:
-        print(f"crobot-eval: --seeds {args.seeds} is more than one run takes ({MAX_SEEDS:.0e}: every episode's record "
-              "is held in memory); split the seeds over runs with --seed-start", file=sys.stderr)  # fmt: skip
-        return 2
-    if args.seed_start < 0:
-        print(f"crobot-eval: --seed-start must be >= 0 (seeds are non-negative integers), got {args.seed_start}", file=sys.stderr)
-        return 2
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        print(f"crobot-eval: --duration must be a positive number of seconds, got {args.duration}", file=sys.stderr)
-        return 2
+    env_kwargs = {} if args.duration is None else {"duration": args.duration}
     try:
-        policies = {name: get_policy_factory(name) for name in controllers}
-        for name, factory in policies.items():
-            missing = missing_requirements(factory)
-            if missing:
-                raise DependencyNotInstalled(f"{name} needs {', '.join(missing)}, which is not installed: "
-                                             + "; ".join(dict.fromkeys(missing.values())))  # fmt: skip
-        for path in args.policy or []:
-            name, factory = load_policy_path(path, trust_pickle=args.trust_pickle)
-            base, k = name, 1
-            while name in policies:  # two files named alike get two rows, never one
-                k += 1
-                name = f"{base}#{k}"
-            policies[name] = factory
-        controllers = list(policies)
-        scenarios = unique_scenarios(_resolve_scenarios(args.scenario or ["paper"], args.task))
-        from crobot_gym.envs.task import make_task
-
-        contexts = {}  # every scenario builds with these options, before any episode runs
-        for sc in scenarios:
-            ctx = make_task(sc, **({} if args.duration is None else {"duration": args.duration})).control_context
-            contexts[sc if isinstance(sc, str) else sc.name] = ctx
-        away = off_task_pairs(policies, scenarios)
-        named = bool(args.controller or args.policy)
-        if away and named and not args.off_task:
-            raise ValueError(off_task_message(away, policies))
-        _check_builds(policies, contexts, set() if args.off_task else {(p, s) for p, s, *_ in away})
-        if args.ray:
-            from crobot_gym.evaluation.engines import check_ray_address
-
-            check_ray_address(args.ray)
-        for b in args.backend or []:  # a backend that cannot hold a scenario is refused here, not mid-run
-            if b != "analytic":
-                for sc in scenarios:
-                    make_env(sc, b, **({} if args.duration is None else {"duration": args.duration})).close()
+        policies = _policies(controllers, args.policy or [], args.trust_pickle)
+        scenarios, away = _prepare(args, policies, env_kwargs)
     except (ValueError, OSError, DependencyNotInstalled) as exc:
         print(f"crobot-eval: {exc}", file=sys.stderr)
         return 2
     names = [s if isinstance(s, str) else s.name for s in scenarios]
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     backends = args.backend or ["analytic"]
-    first = (args.scenario or ["paper"])[0]
-    if args.task and args.task[0] != "circle" and not (first.endswith((".yaml", ".yml")) or os.sep in first):
-        first = f"{args.task[0]}-{first}"
-    out = Path(args.out) if args.out else default_out(names[0] if first.endswith((".yaml", ".yml")) or os.sep in first else first)
+    out = _out_dir(args, names)
     lock = _lock_out(out)
     problem = lock if isinstance(lock, str) else _check_out(out, args.force)
     if problem:
@@ -436,15 +387,107 @@ def _main(argv: list[str] | None) -> int:
     if args.force:  # no figure or table of the replaced run stays beside the new ones
         for old in [*(out / f for f in RESULT_FILES), *out.glob("*_fig[0-9]_*.png"), out / "summary.png"]:
             old.unlink(missing_ok=True)
-    env_kwargs = {} if args.duration is None else {"duration": args.duration}
-    off_task = True if args.off_task else "skip"  # named policies off their task were refused above
     if away and not args.off_task:  # the default rows: each trained policy on its own tasks only
         for name in dict.fromkeys(p for p, *_ in away):
             print(f"crobot-eval: {name} runs on its own task only (trained on {trained_words(policies[name])}); "
                   "--off-task runs it on the others too", file=sys.stderr)  # fmt: skip
-    skipped_pairs = 0 if args.off_task else len(away)
+    total = (len(policies) * len(scenarios) - (0 if args.off_task else len(away))) * args.seeds * len(backends)
+    t0 = time.perf_counter()
+    result = _run(args, policies, scenarios, seeds, backends, env_kwargs, out, total)
+    if isinstance(result, int):
+        return result
+    elapsed = time.perf_counter() - t0
+    written = _write_results(args, argv, out, result, policies, names, seeds, backends)
+    files = [p.name for p in written]
+    shown = files if len(files) <= 8 else [*files[:3], f"... {len(files) - 3} more"]
+    print(f"\n{total} episodes in {elapsed:.1f} s; wrote to {out}/: " + ", ".join(shown))
+    return 0
 
-    total = (len(controllers) * len(scenarios) - skipped_pairs) * args.seeds * len(backends)
+
+def _default_rows(tasks: list[str] | None) -> list[str]:
+    """The rows run when none are named (:func:`default_policies`), saying once per reason which
+    were left out ("the shipped policies need safetensors (...)")."""
+    skipped: dict[str, str] = {}
+    rows = default_policies(skipped, tasks)
+    by_reason: dict[str, list[str]] = {}
+    for name, why in skipped.items():
+        by_reason.setdefault(why, []).append(name)
+    for why, names_ in by_reason.items():
+        print(f"crobot-eval: left out {', '.join(names_)} (each {why})", file=sys.stderr)
+    return rows
+
+
+def _bad_numbers(args) -> str | None:
+    """What is wrong with ``--seeds``, ``--workers``, ``--seed-start`` or ``--duration``, if anything."""
+    if args.seeds < 1 or args.workers < 1:
+        return "--seeds and --workers must be at least 1"
+    if args.seeds > MAX_SEEDS:
+        return (f"--seeds {args.seeds} is more than one run takes ({MAX_SEEDS:.0e}: every episode's record is held in "
+                "memory); split the seeds over runs with --seed-start")  # fmt: skip
+    if args.seed_start < 0:
+        return f"--seed-start must be >= 0 (seeds are non-negative integers), got {args.seed_start}"
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        return f"--duration must be a positive number of seconds, got {args.duration}"
+    return None
+
+
+def _policies(controllers: list[str], paths: list[str], trust_pickle: bool) -> dict:
+    """The rows: named policies (each refused if a package it needs is missing), then those read
+    from files (two files named alike get two rows, ``NAME`` and ``NAME#2``, never one)."""
+    policies = {name: get_policy_factory(name) for name in controllers}
+    for name, factory in policies.items():
+        missing = missing_requirements(factory)
+        if missing:
+            raise DependencyNotInstalled(f"{name} needs {', '.join(missing)}, which is not installed: "
+                                         + "; ".join(dict.fromkeys(missing.values())))  # fmt: skip
+    for path in paths:
+        name, factory = load_policy_path(path, trust_pickle=trust_pickle)
+        base, k = name, 1
+        while name in policies:
+            k += 1
+            name = f"{base}#{k}"
+        policies[name] = factory
+    return policies
+
+
+def _prepare(args, policies: dict, env_kwargs: dict) -> tuple[list, list]:
+    """``(scenarios, pairs off their task)``, with everything that can be refused before an episode
+    runs refused here (``ValueError``): every scenario builds, every policy builds on each arm, a
+    named policy off its task without ``--off-task``, an unreachable Ray address, a backend that
+    cannot hold a scenario."""
+    from crobot_gym.envs.task import make_task
+
+    scenarios = unique_scenarios(_resolve_scenarios(args.scenario or ["paper"], args.task))
+    contexts = {sc if isinstance(sc, str) else sc.name: make_task(sc, **env_kwargs).control_context for sc in scenarios}
+    away = off_task_pairs(policies, scenarios)
+    if away and bool(args.controller or args.policy) and not args.off_task:
+        raise ValueError(off_task_message(away, policies))
+    _check_builds(policies, contexts, set() if args.off_task else {(p, s) for p, s, *_ in away})
+    if args.ray:
+        from crobot_gym.evaluation.engines import check_ray_address
+
+        check_ray_address(args.ray)
+    for b in args.backend or []:
+        if b != "analytic":
+            for sc in scenarios:
+                make_env(sc, b, **env_kwargs).close()
+    return scenarios, away
+
+
+def _out_dir(args, names: list[str]) -> Path:
+    """``--out``, or ``results/<first scenario>-<time>`` (the task's prefix on a task other than the circle)."""
+    if args.out:
+        return Path(args.out)
+    first = (args.scenario or ["paper"])[0]
+    from_file = first.endswith((".yaml", ".yml")) or os.sep in first
+    if args.task and args.task[0] != "circle" and not from_file:
+        first = f"{args.task[0]}-{first}"
+    return default_out(names[0] if from_file else first)
+
+
+def _run(args, policies, scenarios, seeds, backends, env_kwargs, out: Path, total: int):
+    """The evaluation with a progress bar: its result, or the exit status when it stopped (what
+    finished is saved on Ctrl-C or SIGTERM, whatever number of signals follow)."""
     bar = None
     if not args.no_progress:
         from tqdm import tqdm
@@ -458,14 +501,12 @@ def _main(argv: list[str] | None) -> int:
             bar.set_postfix_str(f"{rec['controller']}/{rec['scenario']}/{rec['backend']}/seed {rec['seed']}")
             bar.update(1)
 
-    t0 = time.perf_counter()
-    # SIGTERM (a scheduler, timeout) ends the run like Ctrl-C: what is done is saved, whatever
-    # number of signals follow.
     previous = {s: signal.signal(s, _interrupt_once) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        result = evaluate(policies, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
-                          keep_rollouts=False if args.no_figures else "first_seed", on_record=on_record,
-                          engine=args.engine, workers=args.workers, ray_address=args.ray, off_task=off_task)  # fmt: skip
+        return evaluate(policies, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
+                        keep_rollouts=False if args.no_figures else "first_seed", on_record=on_record,
+                        engine=args.engine, workers=args.workers, ray_address=args.ray,
+                        off_task=True if args.off_task else "skip")  # fmt: skip
     except (DependencyNotInstalled, ConnectionError) as exc:  # --ray without Ray or cluster, MuJoCo without mujoco
         print(f"crobot-eval: {exc}", file=sys.stderr)
         return 2
@@ -487,8 +528,12 @@ def _main(argv: list[str] | None) -> int:
             signal.signal(s, h)
         if bar is not None:
             bar.close()
-    elapsed = time.perf_counter() - t0
+
+
+def _write_results(args, argv, out: Path, result, policies: dict, names: list[str], seeds, backends: list[str]) -> list[Path]:
+    """Records, leaderboard, report and figures of a finished run, the table printed; the files written."""
     _write(out, result.records)
+    controllers = list(policies)
     rows = summarize(result.records, [*METRICS, "compute_us_per_step"])
     sources = [provenance_line(name, policies[name]) for name in controllers if getattr(policies[name], "provenance", None)]
     (out / "leaderboard.md").write_text(leaderboard(rows) + f"\nMeasured with: crobot-eval {' '.join(argv if argv is not None else sys.argv[1:])}\n"
@@ -531,10 +576,7 @@ def _main(argv: list[str] | None) -> int:
             label = f"{', '.join(args.scenario or ['paper'])}, {', '.join(backends)} backend"
             written.append(summary_figure(rows, ["tracking_rms_deg", "force_rms", "cost"], out / "summary.png", title=label))
     print(f"every metric with its interval: {out}/leaderboard.md; every episode: {out}/metrics.csv")
-    files = [p.name for p in written]
-    shown = files if len(files) <= 8 else [*files[:3], f"... {len(files) - 3} more"]
-    print(f"\n{total} episodes in {elapsed:.1f} s; wrote to {out}/: " + ", ".join(shown))
-    return 0
+    return written
 
 
 if __name__ == "__main__":  # pragma: no cover
