@@ -404,12 +404,41 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
     """Train (or resume) the run described by ``cfg``; return the model. ``label`` prefixes the
     progress and validation lines (a sweep's seed)."""
     import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-
-    from agents.callbacks import MetricsEvalCallback, ProgressCallback
 
     torch.set_num_threads(int(cfg.get("threads", 1)))  # 1 for small minibatches: a thread costs more than it gives
     run = Path(cfg["out"])
+    _write_run_files(cfg, run, argv)
+    env = _normalize(make_env(cfg, cfg["n_envs"], cfg["seed"]), cfg, run, resume)
+    Algo = _algo(cfg["algo"])
+    model = _resumed(Algo, run, env) if resume else _new_model(Algo, cfg, env, run, verbose)
+    remaining = cfg["timesteps"] - model.num_timesteps
+    if remaining <= 0:
+        print(f"crobot-train: {run} already has {model.num_timesteps} >= {cfg['timesteps']} steps", file=sys.stderr)
+        return model
+    callbacks = _callbacks(cfg, run, progress, label, verbose)
+    t0 = time.perf_counter()
+    _learn(model, remaining, callbacks, env, cfg, run)
+    elapsed = time.perf_counter() - t0
+    model.save(run / "final_model.zip")
+    from agents.actor import MlpActor
+
+    MlpActor.from_sb3(model).save(run / "final_actor.safetensors")
+    if bool(cfg["normalize"]):
+        env.save(str(run / "vecnormalize.pkl"))
+    trained = model.num_timesteps - (cfg["timesteps"] - remaining)
+    with open(run / "training_time.txt", "a") as f:
+        f.write(f"{trained} steps in {elapsed:.1f} s wall ({model.num_timesteps} total)\n")
+    past = model.num_timesteps - cfg["timesteps"]
+    whole = (f" ({past} past the {cfg['timesteps']} asked: {cfg['algo'].upper()} ends on a whole rollout of "
+             f"{model.num_timesteps and _rollout(model)} steps)" if past > 0 else "")  # fmt: skip
+    print(f"trained {trained} steps in {elapsed:.0f} s{whole}; run folder {run}", file=sys.stderr)
+    return model
+
+
+def _write_run_files(cfg: dict, run: Path, argv) -> None:
+    """The run folder's ``config.yml``, ``command.txt`` (appended) and ``residual.yml`` (what
+    the policy is: its base, scale, features, and the task and family it is trained on, which
+    crobot-eval holds it to: ``--off-task``)."""
     run.mkdir(parents=True, exist_ok=True)
     (run / "config.yml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     cmd = "crobot-train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
@@ -419,68 +448,79 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
 
     task, family = training_task(str(cfg["env_kwargs"]["scenario"]))
     residual = {"algo": cfg["algo"], **cfg["wrapper"], "scenario": cfg["env_kwargs"]["scenario"],
-                "task": task, "family": family}  # what crobot-eval holds the policy to (--off-task)
+                "task": task, "family": family}  # fmt: skip
     residual["scale"] = list(residual["scale"]) if isinstance(residual["scale"], (list, tuple)) else float(residual["scale"])
     (run / "residual.yml").write_text(yaml.safe_dump(residual, sort_keys=False))
 
-    env = make_env(cfg, cfg["n_envs"], cfg["seed"])
-    env = _normalize(env, cfg, run, resume)
-    Algo = _algo(cfg["algo"])
-    if resume:
-        model, newest = _load_newest(Algo, run, env)
-        bufs = [run / "checkpoints" / f"model_replay_buffer_{model.num_timesteps}_steps.pkl"]
-        if newest.name == "interrupted.zip":
-            bufs.insert(0, run / "interrupted_replay_buffer.pkl")
-        buf = next((b for b in bufs if b.is_file()), None)
-        if hasattr(model, "load_replay_buffer") and buf is not None:
-            model.load_replay_buffer(buf)
-        print(f"resuming {newest.name} at {model.num_timesteps} steps", file=sys.stderr)
-    else:
-        kwargs = dict(cfg["algo_kwargs"])
-        if "train_freq" in kwargs and isinstance(kwargs["train_freq"], list):
-            kwargs["train_freq"] = tuple(kwargs["train_freq"])
-        kwargs = {k: parse_schedule(k, v, cfg.get("conf_file", "the hyperparameters")) for k, v in kwargs.items()}
-        kwargs = action_noise(kwargs, env.action_space.shape[0], cfg.get("conf_file", "the hyperparameters"))
-        import inspect
 
-        known = set(inspect.signature(Algo.__init__).parameters) - {"self", "policy", "env"}
-        unknown = sorted(set(kwargs) - known)
-        if unknown:
-            raise ValueError(f"{cfg.get('conf_file', 'the hyperparameters')}: unknown {cfg['algo'].upper()} argument(s) "
-                             f"{', '.join(unknown)}; {Algo.__name__} takes {', '.join(sorted(known))}.")  # fmt: skip
-        params = inspect.signature(Algo.__init__).parameters
-        for k, v in kwargs.items():  # a number where SB3's default is one (SB3 would fail only in learn())
-            default = params[k].default
-            if k in SCHEDULE_KEYS and callable(v):
-                continue
-            if isinstance(default, (int, float)) and not isinstance(default, bool):
-                if isinstance(v, bool) or not isinstance(v, (int, float)):
-                    raise ValueError(f"{cfg.get('conf_file', 'the hyperparameters')}: {k} must be a number, got {v!r}.")
-        try:
-            model = Algo(cfg["policy"], env, seed=cfg["seed"], device="cpu", verbose=verbose,
-                         tensorboard_log=str(run / "tb"), **kwargs)  # fmt: skip
-        except (TypeError, ValueError, AssertionError) as exc:
-            raise ValueError(f"{cfg.get('conf_file', 'the hyperparameters')}: {Algo.__name__} refuses them: "
-                             f"{type(exc).__name__}: {exc}") from exc  # fmt: skip
-    remaining = cfg["timesteps"] - model.num_timesteps
-    if remaining <= 0:
-        print(f"crobot-train: {run} already has {model.num_timesteps} >= {cfg['timesteps']} steps", file=sys.stderr)
-        return model
+def _resumed(Algo, run: Path, env):
+    """The run's newest checkpoint (``interrupted.zip`` first), with its replay buffer where the
+    algorithm has one."""
+    model, newest = _load_newest(Algo, run, env)
+    bufs = [run / "checkpoints" / f"model_replay_buffer_{model.num_timesteps}_steps.pkl"]
+    if newest.name == "interrupted.zip":
+        bufs.insert(0, run / "interrupted_replay_buffer.pkl")
+    buf = next((b for b in bufs if b.is_file()), None)
+    if hasattr(model, "load_replay_buffer") and buf is not None:
+        model.load_replay_buffer(buf)
+    print(f"resuming {newest.name} at {model.num_timesteps} steps", file=sys.stderr)
+    return model
+
+
+def _new_model(Algo, cfg: dict, env, run: Path, verbose: int):
+    """A new SB3 model from the configuration's ``algo_kwargs``, each checked against the
+    algorithm's signature first (a ``ValueError`` naming the file and the argument: SB3 itself
+    would fail only in ``learn()`` for some)."""
+    import inspect
+
+    conf = cfg.get("conf_file", "the hyperparameters")
+    kwargs = dict(cfg["algo_kwargs"])
+    if "train_freq" in kwargs and isinstance(kwargs["train_freq"], list):
+        kwargs["train_freq"] = tuple(kwargs["train_freq"])
+    kwargs = {k: parse_schedule(k, v, conf) for k, v in kwargs.items()}
+    kwargs = action_noise(kwargs, env.action_space.shape[0], conf)
+    params = inspect.signature(Algo.__init__).parameters
+    known = set(params) - {"self", "policy", "env"}
+    unknown = sorted(set(kwargs) - known)
+    if unknown:
+        raise ValueError(f"{conf}: unknown {cfg['algo'].upper()} argument(s) {', '.join(unknown)}; "
+                         f"{Algo.__name__} takes {', '.join(sorted(known))}.")  # fmt: skip
+    for k, v in kwargs.items():  # a number where SB3's default is one
+        default = params[k].default
+        if k in SCHEDULE_KEYS and callable(v):
+            continue
+        if isinstance(default, (int, float)) and not isinstance(default, bool):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"{conf}: {k} must be a number, got {v!r}.")
+    try:
+        return Algo(cfg["policy"], env, seed=cfg["seed"], device="cpu", verbose=verbose, tensorboard_log=str(run / "tb"), **kwargs)
+    except (TypeError, ValueError, AssertionError) as exc:
+        raise ValueError(f"{conf}: {Algo.__name__} refuses them: {type(exc).__name__}: {exc}") from exc
+
+
+def _callbacks(cfg: dict, run: Path, progress: bool, label: str, verbose: int):
+    """Progress bar (or plain lines), checkpoints, and the validation on the training family."""
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+
+    from agents.callbacks import MetricsEvalCallback, ProgressCallback
     from crobot_gym.scenarios import expand_names
 
     val_scenarios = expand_names([cfg["env_kwargs"]["scenario"]])
-    n = cfg["n_envs"]
     bar = ProgressCallback(cfg["timesteps"], label=label) if progress else None
     log = bar.write if bar is not None else (lambda line: print(f"{label}: {line}" if label else line, file=sys.stderr, flush=True))
-    callbacks = CallbackList([*([bar] if bar is not None else []),
-        CheckpointCallback(max(cfg["checkpoint_freq"] // n, 1), str(run / "checkpoints"), name_prefix="model",
+    return CallbackList([*([bar] if bar is not None else []),
+        CheckpointCallback(max(cfg["checkpoint_freq"] // cfg["n_envs"], 1), str(run / "checkpoints"), name_prefix="model",
                            save_replay_buffer=cfg["algo"] != "ppo", save_vecnormalize=bool(cfg["normalize"])),
         MetricsEvalCallback(cfg["eval_freq"], val_scenarios, VALIDATION_SEEDS, cfg["wrapper"]["base"],
                             cfg["wrapper"]["scale"], cfg["wrapper"]["feature_scales"], run, verbose=verbose,
                             filter_time=cfg["wrapper"].get("filter_time", 0.02), gate=cfg["wrapper"].get("gate"),
                             env_kwargs={k: v for k, v in cfg["env_kwargs"].items() if k != "scenario"}, log=log),
     ])  # fmt: skip
-    t0 = time.perf_counter()
+
+
+def _learn(model, remaining: int, callbacks, env, cfg: dict, run: Path) -> None:
+    """``model.learn`` for the ``remaining`` steps; on Ctrl-C or SIGTERM the model, its
+    normalisation and its replay buffer are saved for ``--resume``, then ``SystemExit(130)``."""
     import signal
 
     def _sigterm(signum, frame):  # a scheduler's or timeout's SIGTERM saves like Ctrl-C
@@ -500,21 +540,6 @@ def train(cfg: dict, *, resume: bool = False, progress: bool = True, verbose: in
         raise SystemExit(130) from None
     finally:
         signal.signal(signal.SIGTERM, previous)
-    elapsed = time.perf_counter() - t0
-    model.save(run / "final_model.zip")
-    from agents.actor import MlpActor
-
-    MlpActor.from_sb3(model).save(run / "final_actor.safetensors")
-    if bool(cfg["normalize"]):
-        env.save(str(run / "vecnormalize.pkl"))
-    trained = model.num_timesteps - (cfg["timesteps"] - remaining)
-    with open(run / "training_time.txt", "a") as f:
-        f.write(f"{trained} steps in {elapsed:.1f} s wall ({model.num_timesteps} total)\n")
-    past = model.num_timesteps - cfg["timesteps"]
-    whole = (f" ({past} past the {cfg['timesteps']} asked: {cfg['algo'].upper()} ends on a whole rollout of "
-             f"{model.num_timesteps and _rollout(model)} steps)" if past > 0 else "")  # fmt: skip
-    print(f"trained {trained} steps in {elapsed:.0f} s{whole}; run folder {run}", file=sys.stderr)
-    return model
 
 
 def _rollout(model) -> int:
