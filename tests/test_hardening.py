@@ -498,3 +498,16 @@ def test_records_carry_their_force_unit_so_a_wall_from_a_file_says_newtons():
     assert [(r["scenario"], r["force_unit"]) for r in recs] == [("my_wall", "N"), ("paper", "N/m")]
     assert "## Force error RMS [N; N/m]" in leaderboard(summarize(recs))
     assert "## Force error RMS [N]" in leaderboard(summarize(recs[:1]))
+
+
+def test_a_pool_from_a_piped_script_is_refused_not_respawned_for_ever(monkeypatch):
+    """``python - < script`` with workers > 1: every spawned worker would fail to read '<stdin>'
+    and the pool would start another without end; it is refused before any process starts."""
+    import sys
+    import types
+
+    from crobot_gym.evaluation import evaluate
+
+    monkeypatch.setitem(sys.modules, "__main__", types.SimpleNamespace(__file__="<stdin>"))
+    with pytest.raises(ValueError, match="'<stdin>', which is not a file they can read"):
+        evaluate(["fixed_vsc"], ["paper"], range(2), workers=2, env_kwargs={"duration": 0.1})

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from contextlib import contextmanager
 
@@ -34,6 +35,20 @@ def _run_indexed(item: tuple) -> tuple[int, list]:
     return i, run(job)
 
 
+def check_spawnable() -> None:
+    """Refuse (``ValueError``) a process pool when this program's main module cannot be read
+    again by a spawned worker (``python - < script``, ``python -c``'s stdin variants): each
+    worker would fail at its start, and ``multiprocessing.Pool`` starts another, for ever."""
+    import os
+
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if path is not None and not os.path.exists(path):
+        raise ValueError(f"workers > 1 starts processes that import this program's main module, {path!r}, which is "
+                         "not a file they can read (a script piped to python?): save it to a file and run that, "
+                         "or use workers=1.")  # fmt: skip
+
+
 def run_pool(jobs: list[Job], done: Callable[[int, list], None], run: Callable[[Job], list], workers: int) -> None:
     """The jobs in ``workers`` spawned processes, each result handed to ``done`` as it ends.
     An interrupt (``KeyboardInterrupt``) terminates the workers at once and is raised again:
@@ -41,6 +56,7 @@ def run_pool(jobs: list[Job], done: Callable[[int, list], None], run: Callable[[
     import multiprocessing as mp
     import signal
 
+    check_spawnable()
     # Ctrl-C is ignored while the workers are started: an ignored signal stays ignored across their
     # exec, so one that reaches them while they import (before their initializer runs) cannot kill
     # them with a traceback. One pressed in those few milliseconds is lost; press it again.
