@@ -152,24 +152,22 @@ def evaluate_all(cfg: dict, methods: dict[str, list[Path]]):
             groups[method].append(name)
     tasks = expand_names(cfg["tasks"])
     t0 = time.perf_counter()
-    records = evaluate(policies, tasks, range(int(cfg["episodes"]))).records
+    records = evaluate(policies, tasks, range(int(cfg["episodes"])), workers=int(cfg.get("workers", 1))).records
     print(f"evaluated {len(records)} episodes in {time.perf_counter() - t0:.1f} s", flush=True)
     return records, groups, tasks
 
 
-def harm_table(records: list[dict], groups: dict, cfg: dict, tasks: list[str]) -> str:
-    """The "do no harm" check of each residual method against its own base, task by task
-    (every test member and the paper scenario): the mean episode cost of both, the paired
-    difference (method - base, the same episode seeds, every training seed) with its 95%
-    Student-t interval, whether the method is worse (the whole interval above 0), the best
-    scripted baseline there (mean ± 95% CI over its episodes) and whether the method is within
-    that interval or below it, and the force error RMS of method and base."""
+def paired_costs(records: list[dict], groups: dict, cfg: dict, tasks: list[str]) -> dict:
+    """Each residual method against its own base, task by task: ``{(method, task): row}``, a row
+    holding the mean episode cost of both, the paired difference (method - base, the same
+    episode seeds, every training seed) with its 95% Student-t half-width, the best scripted
+    baseline there (mean and 95% half-width over its episodes) and the mean force error RMS of
+    method and base."""
     from crobot_gym.evaluation import confidence_halfwidth
 
     cost = {(r["controller"], r["scenario"], r["seed"]): r["cost"] for r in records}
     force = {(r["controller"], r["scenario"], r["seed"]): r["force_rms"] for r in records}
-    rows = ["| method | task | base | method cost | base cost | method - base [95% CI] | worse? | best scripted (cost ± CI) "
-            "| vs best | force RMS, method / base |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    out = {}
     for method, args in method_args(cfg).items():
         base = base_of(args)
         if base is None or not groups.get(method):
@@ -181,18 +179,75 @@ def harm_table(records: list[dict], groups: dict, cfg: dict, tasks: list[str]) -
             m = np.array([cost[(n, task, e)] for n, e in pairs])
             b = np.array([cost[(base, task, e)] for _, e in pairs])
             d = m - b
-            hw = confidence_halfwidth(d)
             best_name, best_mean, best_hw = None, np.inf, 0.0
             for bl in cfg["baselines"]:
                 vals = np.array([v for (c, sc, _), v in cost.items() if c == bl and sc == task])
                 if len(vals) and vals.mean() < best_mean:
                     best_name, best_mean, best_hw = bl, vals.mean(), confidence_halfwidth(vals)
-            tol = 1e-9 * abs(best_mean)  # equal episodes averaged over 50 and 10 runs differ in the last bits
-            verdict = "better" if m.mean() < best_mean - best_hw - tol else "within" if m.mean() <= best_mean + best_hw + tol else "worse"
-            fm = np.mean([force[(n, task, e)] for n, e in pairs])
-            fb = np.mean([force[(base, task, e)] for _, e in pairs])
-            rows.append(f"| {method} | {task} | {base} | {m.mean():.4g} | {b.mean():.4g} | {d.mean():+.3g} [{d.mean() - hw:+.3g}, {d.mean() + hw:+.3g}] "
-                        f"| {'**yes**' if d.mean() - hw > 1e-9 * abs(b.mean()) else 'no'} | {best_name} {best_mean:.4g} ± {best_hw:.3g} | {verdict} | {fm:.3g} / {fb:.3g} |")  # fmt: skip
+            out[(method, task)] = {
+                "base": base, "method": m.mean(), "base_cost": b.mean(), "diff": d.mean(), "hw": confidence_halfwidth(d),
+                "best": best_name, "best_mean": best_mean, "best_hw": best_hw,
+                "force": np.mean([force[(n, task, e)] for n, e in pairs]), "base_force": np.mean([force[(base, task, e)] for _, e in pairs]),
+            }  # fmt: skip
+    return out
+
+
+def verdict(row: dict) -> str:
+    """``worse``, ``better`` or ``same`` against the base: the paired interval above, below or
+    around 0 (to 1e-9 of the base's cost: identical episodes averaged differ in the last bits)."""
+    tol = 1e-9 * abs(row["base_cost"])
+    return "worse" if row["diff"] - row["hw"] > tol else "better" if row["diff"] + row["hw"] < -tol else "same"
+
+
+def harm_table(paired: dict) -> str:
+    """The "do no harm" table of :func:`paired_costs`: whether the method is worse than its base
+    (the whole interval above 0) and whether it is within the best scripted baseline's interval
+    or below it."""
+    rows = ["| method | task | base | method cost | base cost | method - base [95% CI] | worse? | best scripted (cost ± CI) "
+            "| vs best | force RMS, method / base |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for (method, task), r in paired.items():
+        tol = 1e-9 * abs(r["best_mean"])  # equal episodes averaged over 50 and 10 runs differ in the last bits
+        vs = "better" if r["method"] < r["best_mean"] - r["best_hw"] - tol else "within" if r["method"] <= r["best_mean"] + r["best_hw"] + tol else "worse"
+        d, hw = r["diff"], r["hw"]
+        rows.append(f"| {method} | {task} | {r['base']} | {r['method']:.4g} | {r['base_cost']:.4g} | {d:+.3g} [{d - hw:+.3g}, {d + hw:+.3g}] "
+                    f"| {'**yes**' if verdict(r) == 'worse' else 'no'} | {r['best']} {r['best_mean']:.4g} ± {r['best_hw']:.3g} | {vs} | "
+                    f"{r['force']:.3g} / {r['base_force']:.3g} |")  # fmt: skip
+    return "\n".join(rows)
+
+
+#: The members on which the study asks every residual to beat its base (issue 23).
+HARD_MEMBERS = ("test_medium", "test_hard")
+
+
+def summary_table(methods: dict, cfg: dict, est_test: dict, est_paper: dict, probs: dict, paired: dict,
+                  records: list[dict], groups: dict) -> str:  # fmt: skip
+    """One row per learned method: its algorithm and base, transitions and median training wall
+    time per seed, IQM cost on the test family and the paper scenario, the probability of
+    improvement over its base on the test family, how it does against its base on
+    :data:`HARD_MEMBERS` (paired intervals), and how many of its episodes ended early."""
+    all_args = method_args(cfg)
+    rows = ["| method | base | transitions | training [s] | test family IQM | paper IQM | P(better than base) | "
+            + " / ".join(HARD_MEMBERS) + " vs base | ended early |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    names = {name: m for m, members in groups.items() for name in members}
+    ended, episodes = {}, {}
+    for r in records:
+        m = names.get(r["controller"])
+        episodes[m] = episodes.get(m, 0) + 1
+        ended[m] = ended.get(m, 0) + bool(r["terminated"])
+
+    def iqm(est, m):
+        if m not in est:
+            return "-"
+        p, lo, hi = est[m]["iqm"]
+        return f"{p:.3g} [{lo:.3g}, {hi:.3g}]"
+
+    for m, runs in methods.items():
+        base = base_of(all_args[m])
+        pr = probs.get((m, base))
+        hard = " / ".join(verdict(paired[(m, t)]) if (m, t) in paired else "-" for t in HARD_MEMBERS)
+        rows.append(f"| {m} | {base or '(none)'} | {np.median([transitions(x) for x in runs]):.3g} | "
+                    f"{np.median([wall_time(x) for x in runs]):.0f} | {iqm(est_test, m)} | {iqm(est_paper, m)} | "
+                    f"{'-' if pr is None else f'{pr[0]:.2f}'} | {hard if base else '-'} | {ended.get(m, 0)} of {episodes.get(m, 0)} |")  # fmt: skip
     return "\n".join(rows)
 
 
@@ -290,6 +345,15 @@ def figures(out: Path, mats, est, probs, methods, cfg, reps: int = 2000) -> list
     return paths
 
 
+#: What the summary's columns mean (under its table in rl-study.md; the README quotes both).
+SUMMARY_NOTE = ("IQM episode cost (lower is better) with its 95% stratified bootstrap interval over 5 training seeds x "
+                "10 episodes per member; *P(better than base)*: the probability that an episode of the method costs "
+                "less than one of its base, test family; the last column compares each residual with its own base "
+                "episode by episode (paired 95% interval: better, same or worse); *ended early*: its episodes (every "
+                "seed, test family and paper scenario) that a termination cut short; *training*: median wall time of "
+                "a seed, two runs at once on this 2-core machine.")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", default=str(ROOT / "benchmarks" / "rl_study.yml"), help="the study (default: benchmarks/rl_study.yml)")
@@ -348,27 +412,30 @@ def main(argv=None) -> int:
         sections.append(f"`{name}` is `{spec['runs_of']}`'s trained weights run with the gate `{spec['gate']}` "
                         "(a deployment setting, chosen on the train family: see docs/residual-rl.md); its training "
                         "wall time is theirs.\n")  # fmt: skip
-    paths = []
+    paths, est_by, probs_by = [], {}, {}
     for label, task_names in (("test family", [t for t in tasks if t.startswith("test_")]), ("paper scenario", ["paper"])):
         task_names = [t for t in task_names if t in tasks]
         if not task_names:
             continue
         mats = score_matrices(records, groups, task_names)
-        est = interval_estimates(mats, reps=args.reps)
+        est = est_by[label] = interval_estimates(mats, reps=args.reps)
         counts = {m: (len(groups[m]) if m in methods else "scripted", mats[m].size) for m in mats}
         sections.append(f"## {label}: episode cost ({', '.join(task_names)})\n\n{estimates_table(est, counts)}\n")
         pairs = [(m, base_of(all_args[m])) for m in methods if base_of(all_args[m]) in mats]
         pairs += [(m, b) for m in methods for b in cfg["baselines"] if (m, b) not in pairs and b in mats]
-        probs = probability_of_improvement(mats, pairs, reps=args.reps) if pairs else {}
+        probs = probs_by[label] = probability_of_improvement(mats, pairs, reps=args.reps) if pairs else {}
         if probs:
             sections.append(f"### Probability of improvement ({label})\n\n{improvement_table(probs)}\n")
         if label == "test family":
             paths = figures(out, mats, est, {k: v for k, v in probs.items() if k[1] == base_of(all_args.get(k[0], ""))}, methods, cfg, args.reps)
-    harm = harm_table(records, groups, cfg, [t for t in tasks if t.startswith("test_")] + [t for t in tasks if t == "paper"])
-    if harm.count("\n") > 1:
-        sections.append("## Do no harm: each residual against its own base, task by task\n\n" + harm + "\n\n"
+    paired = paired_costs(records, groups, cfg, [t for t in tasks if t.startswith("test_")] + [t for t in tasks if t == "paper"])
+    if paired:
+        sections.append("## Do no harm: each residual against its own base, task by task\n\n" + harm_table(paired) + "\n\n"
                         "*worse?*: the paired interval of method - base lies above 0. *vs best*: the method's mean "
                         "below the best scripted baseline's interval (better), inside it (within) or above it (worse).\n")  # fmt: skip
+    summary = summary_table(methods, cfg, est_by.get("test family", {}), est_by.get("paper scenario", {}),
+                            probs_by.get("test family", {}), paired, records, groups)  # fmt: skip
+    sections.insert(2 + len(deployed(cfg)), "## Summary\n\n" + summary + "\n\n" + SUMMARY_NOTE + "\n")
     times = [f"| {m} | {len(r)} | {np.median([transitions(x) for x in r]):.0f} | {np.median([wall_time(x) for x in r]):.0f} | "
              + ", ".join(f"{wall_time(x):.0f}" for x in r) + " |" for m, r in methods.items()]  # fmt: skip
     if times:
@@ -382,8 +449,9 @@ def main(argv=None) -> int:
     (out / "rl-study.md").write_text("\n".join(sections))
     from crobot_gym.report import markdown_page
 
-    (out / "rl-study.html").write_text(markdown_page("RL study", "\n".join(sections), out))
-    print(f"wrote {out / 'rl-study.md'}, {out / 'rl-study.html'} (the same, sortable, figures inlined) and {len(paths)} figures", flush=True)
+    (out / "rl-study.html").write_text(markdown_page("RL study", "\n".join(sections), out, inline_images=False))
+    print(f"wrote {out / 'rl-study.md'}, {out / 'rl-study.html'} (the same, sortable; its figures beside it in "
+          f"{out / 'figures'}) and {len(paths)} figures", flush=True)  # fmt: skip
     return 0
 
 

@@ -6,7 +6,7 @@ episodes: 10                  # test episodes per task and policy (episode seeds
 tasks: [test, paper]          # the held-out test family (its four members) and the paper scenario
 runs: runs/study              # where the sweeps live: <runs>/<method>/seed_<s>/
 baselines: [adaptive_vsc, fixed_vsc, computed_torque, regressor_adaptive, pd_gravity]
-workers: 2                    # --train: runs trained at once, one process each (both cores of this machine)
+workers: 2                    # runs trained at once, and evaluation processes (both cores of this machine)
 # Every row at its tuned budget (issue 23): PPO the fast recipe (agents/hyperparams/ppo.yml, 1.4M steps,
 # docs/ppo-search.md), SAC and TD3 the files tuned by rl-zoo3's Optuna search (agents/hyperparams/sac.yml
 # and td3.yml, 1e5 transitions, docs/offpolicy-search.md). Plain RL rows drive the torques directly,
@@ -34,4 +34,4 @@ deployed:                     # a method's trained weights evaluated under anoth
   # family by `python benchmarks/observer_thresholds.py` (docs/residual-rl.md, "Do no harm")
   residual_ppo_regressor_adaptive_observer_deployed:
     runs_of: residual_ppo_regressor_adaptive_observer
-    gate: observer:1.5,1.5
+    gate: observer:1,1

@@ -407,10 +407,12 @@ def _number(cell: str) -> float | None:
     return float(m.group(1)) if m else None
 
 
-def markdown_page(title: str, text: str, base: Path) -> str:
-    """A self-contained page from the Markdown this project's scripts write (headings, paragraphs,
-    quotes, tables, images): every table sortable (a column of numbers sorts as numbers), every
-    image ``![alt](path)`` (relative to ``base``) inlined as a data URI, so the page works offline."""
+def markdown_page(title: str, text: str, base: Path, inline_images: bool = True) -> str:
+    """A page from the Markdown this project's scripts write (headings, paragraphs, quotes,
+    tables, images): every table sortable (a column of numbers sorts as numbers). Every image
+    ``![alt](path)`` (relative to ``base``) is inlined as a data URI (one self-contained file), or
+    with ``inline_images=False`` linked by its relative path (a page kept beside its figures, as
+    docs/rl-study.html is: the repository then holds each figure once). Either works offline."""
     import base64
 
     parts, lines, i = [], text.splitlines(), 0
@@ -435,9 +437,13 @@ def markdown_page(title: str, text: str, base: Path) -> str:
             continue
         elif line.startswith("!["):
             alt, _, src = line[2:].partition("](")
-            path = base / src.rstrip(")").strip()
-            data = base64.b64encode(path.read_bytes()).decode() if path.is_file() else ""
-            parts.append(f"<figure><img alt='{_e(alt)}' src='data:image/png;base64,{data}'></figure>")
+            rel = src.rstrip(")").strip()
+            if inline_images:
+                path = base / rel
+                data = base64.b64encode(path.read_bytes()).decode() if path.is_file() else ""
+                parts.append(f"<figure><img alt='{_e(alt)}' src='data:image/png;base64,{data}'></figure>")
+            else:
+                parts.append(f"<figure><img alt='{_e(alt)}' src='{_e(rel)}'></figure>")
         elif line.startswith(">"):
             parts.append(f"<blockquote>{_inline(line.lstrip('> '))}</blockquote>")
         elif line.strip():
@@ -449,7 +455,7 @@ def markdown_page(title: str, text: str, base: Path) -> str:
         i += 1
     return ("<!DOCTYPE html><html lang=en><head><meta charset=utf-8>"
             "<meta name=viewport content='width=device-width, initial-scale=1'>"
-            f"<title>{_e(title)}</title><style>{_STYLE}img{{max-width:100%;height:auto}}</style></head><body>"
+            f"<title>{_e(title)}</title><style>{_STYLE}img{{max-width:100%;height:auto}}p,blockquote{{overflow-wrap:anywhere}}</style></head><body>"
             + "".join(parts) + f"<script>{_SCRIPT}</script></body></html>\n")  # fmt: skip
 
 

@@ -1,5 +1,7 @@
 """The RL aggregates (crobot_gym.evaluation.aggregate) on data whose answer is known."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -99,10 +101,15 @@ def test_the_study_script_writes_its_tables_and_figures(tmp_path):
     figs = sorted(p.name for p in (tmp_path / "out" / "figures").glob("rl_*.png"))
     assert figs == ["rl_improvement.png", "rl_intervals.png", "rl_learning_curves.png", "rl_profiles.png"]
     assert "| method | seeds | transitions | median [s] | each seed [s] |" in text
-    page = (tmp_path / "out" / "rl-study.html").read_text()  # the same page, sortable, its figures inlined
+    summary = text.split("## Summary\n\n")[1].split("\n\n")[0].splitlines()  # one row per trained method
+    assert summary[0].startswith("| method | base | transitions | training [s] | test family IQM | paper IQM |")
+    assert len(summary) == 3 and summary[2].startswith("| residual_ppo_adaptive_vsc | adaptive_vsc | 128 |")
+    assert summary[2].endswith(" | - / - | 0 of 4 |")  # no test_medium nor test_hard in this tiny study; 2 seeds x 2 episodes
+    page = (tmp_path / "out" / "rl-study.html").read_text()  # the same page, sortable, its figures linked beside it
     assert page.count("<table class=sortable>") == sum(1 for a, b in zip(text.splitlines(), text.splitlines()[1:])
                                                        if a.startswith("|") and b.startswith("|---"))  # fmt: skip
-    assert page.count("src='data:image/png;base64,iVBOR") == 4 and "http" not in page.replace("https://", "").split("<body>")[0]
+    assert sorted(re.findall(r"src='(figures/rl_\w+\.png)'", page)) == [f"figures/{f}" for f in figs]
+    assert "http" not in page.replace("https://", "").split("<body>")[0]
     assert "<th data-type=number>IQM cost [95% CI]</th>" in page and "data-value='" in page
     # the page now exists: a run that lacks a method (ppo) may not replace it, unless forced
     assert rl_study.main(["--config", str(conf), "--out", str(tmp_path / "out"), "--reps", "200"]) == 2

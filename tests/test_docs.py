@@ -51,3 +51,15 @@ def test_the_readme_picture_is_drawn_by_its_command(tmp_path):
 
     assert episode_picture.main(["--out", str(tmp_path / "episode.png")]) == 0
     assert (tmp_path / "episode.png").stat().st_size > 20_000
+
+
+def test_the_readme_quotes_the_study_summary_as_written():
+    """The README's RL-study table is the summary benchmarks/rl_study.py wrote into
+    docs/rl-study.md, row for row (a regenerated study that is not copied over fails here)."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    study = (root / "docs" / "rl-study.md").read_text()
+    assert "## Summary\n\n" in study, "docs/rl-study.md has no summary: regenerate it with python benchmarks/rl_study.py"
+    table = study.split("## Summary\n\n")[1].split("\n\n")[0]
+    assert table.count("\n") >= 10 and table in (root / "README.md").read_text()

@@ -251,3 +251,42 @@ def test_the_readme_picture_of_the_page_is_drawn_by_its_command(tmp_path):
 
     assert report_picture.main(["--out", str(tmp_path / "report.png")]) == 0
     assert (tmp_path / "report.png").stat().st_size > 20_000
+
+
+@pytest.mark.slow
+def test_the_rl_study_page_in_a_browser(browser):
+    """docs/rl-study.html, as committed (benchmarks/rl_study.py writes it beside rl-study.md):
+    its summary sorts by a click on a column header (the order checked against the Markdown),
+    every number shown is the Markdown's, its figures load, the console has no errors, and the
+    page has no horizontal scroll at 1280 px and at a 390 px phone width."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    from crobot_gym.report import _number
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    summary = (docs / "rl-study.md").read_text().split("## Summary\n\n")[1].split("\n\n")[0].splitlines()
+    head = [c.strip() for c in summary[0].strip("|").split("|")]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in summary[2:]]
+    col = head.index("test family IQM")
+    browser.set_window_size(1280, 900)
+    browser.get((docs / "rl-study.html").resolve().as_uri())
+    table = browser.find_elements(By.CSS_SELECTOR, "table.sortable")[0]  # the summary comes first
+    shown = lambda: browser.execute_script(  # noqa: E731
+        "return Array.from(arguments[0].querySelectorAll('tbody tr')).map(r => Array.from(r.cells).map(c => c.innerText))", table)
+    assert shown() == rows  # every cell as written in the Markdown
+    header = table.find_elements(By.CSS_SELECTOR, "thead th")[col]
+    header.click()
+    WebDriverWait(browser, 20).until(lambda d: header.get_attribute("aria-sort") == "ascending")
+    assert [r[0] for r in shown()] == [r[0] for r in sorted(rows, key=lambda r: _number(r[col]))]
+    header.click()
+    WebDriverWait(browser, 20).until(lambda d: header.get_attribute("aria-sort") == "descending")
+    assert [r[0] for r in shown()] == [r[0] for r in sorted(rows, key=lambda r: -_number(r[col]))]
+    assert browser.execute_script("return document.images.length") == 4
+    assert browser.execute_script("return Array.from(document.images).every(i => i.complete && i.naturalWidth > 0)")
+    errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert not errors, errors
+    for width in (1280, 390):
+        browser.set_window_size(width, 900)
+        scroll = browser.execute_script("return [document.documentElement.scrollWidth, document.documentElement.clientWidth]")
+        assert scroll[0] <= scroll[1], (width, scroll)
