@@ -188,6 +188,18 @@ def _rows(driver):
         ".map(r => Array.from(r.cells).map(c => [c.dataset.value, c.innerText]))")
 
 
+def _check_images_console_and_width(driver):
+    """Every image of the open page loaded, no console error, and no horizontal scroll at 1280 px
+    nor at a 390 px phone width."""
+    assert driver.execute_script("return Array.from(document.images).every(i => i.complete && i.naturalWidth > 0)")
+    errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+    assert not errors, errors
+    for width in (1280, 390):
+        driver.set_window_size(width, 900)
+        scroll = driver.execute_script("return [document.documentElement.scrollWidth, document.documentElement.clientWidth]")
+        assert scroll[0] <= scroll[1], (width, scroll)
+
+
 @pytest.mark.slow
 def test_in_a_browser_sorting_filtering_images_console_and_width(results, browser):
     from selenium.webdriver.common.by import By
@@ -226,13 +238,7 @@ def test_in_a_browser_sorting_filtering_images_console_and_width(results, browse
     WebDriverWait(browser, 20).until(lambda d: len(_rows(d)) == 6)
     sizes = browser.execute_script("return Array.from(document.querySelectorAll('svg')).map(s => {const b = s.getBoundingClientRect(); return [b.width, b.height];})")
     assert len(sizes) == 8 and all(w > 100 and h > 50 for w, h in sizes)
-    assert browser.execute_script("return Array.from(document.images).every(i => i.complete && i.naturalWidth > 0)")
-    errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
-    assert not errors, errors
-    for width in (1280, 390):
-        browser.set_window_size(width, 900)
-        scroll = browser.execute_script("return [document.documentElement.scrollWidth, document.documentElement.clientWidth]")
-        assert scroll[0] <= scroll[1], (width, scroll)
+    _check_images_console_and_width(browser)
     link = browser.find_element(By.CSS_SELECTOR, "#leaderboard tbody tr td a")
     target = link.get_attribute("href").split("#")[1]
     assert browser.find_element(By.ID, target).tag_name == "details"
@@ -283,10 +289,4 @@ def test_the_rl_study_page_in_a_browser(browser):
     WebDriverWait(browser, 20).until(lambda d: header.get_attribute("aria-sort") == "descending")
     assert [r[0] for r in shown()] == [r[0] for r in sorted(rows, key=lambda r: -_number(r[col]))]
     assert browser.execute_script("return document.images.length") == 4
-    assert browser.execute_script("return Array.from(document.images).every(i => i.complete && i.naturalWidth > 0)")
-    errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
-    assert not errors, errors
-    for width in (1280, 390):
-        browser.set_window_size(width, 900)
-        scroll = browser.execute_script("return [document.documentElement.scrollWidth, document.documentElement.clientWidth]")
-        assert scroll[0] <= scroll[1], (width, scroll)
+    _check_images_console_and_width(browser)
