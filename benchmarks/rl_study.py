@@ -423,7 +423,7 @@ def main(argv=None) -> int:
         sections.append(f"## {label}: episode cost ({', '.join(task_names)})\n\n{estimates_table(est, counts)}\n")
         pairs = [(m, base_of(all_args[m])) for m in methods if base_of(all_args[m]) in mats]
         pairs += [(m, b) for m in methods for b in cfg["baselines"] if (m, b) not in pairs and b in mats]
-        probs = probs_by[label] = probability_of_improvement(mats, pairs, reps=args.reps) if pairs else {}
+        probs = probs_by[label] = probability_of_improvement(mats, pairs, reps=args.reps, workers=int(cfg.get("workers", 1))) if pairs else {}
         if probs:
             sections.append(f"### Probability of improvement ({label})\n\n{improvement_table(probs)}\n")
         if label == "test family":

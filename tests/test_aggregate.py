@@ -56,6 +56,16 @@ def test_probability_of_improvement_is_about_costs():
     assert "P(X costs less than Y)" in improvement_table(probs)
 
 
+def test_probability_of_improvement_on_two_processes_gives_the_same_numbers():
+    """Each pair has its own seeded generator: sharing the pairs out among processes changes no bit."""
+    rng = np.random.default_rng(3)
+    mats = {k: rng.normal(mu, 0.3, (10, 2)) for k, mu in (("a", 1.0), ("b", 1.1), ("c", 1.5))}
+    pairs = [("a", "b"), ("b", "c"), ("a", "c"), ("c", "a")]
+    one = probability_of_improvement(mats, pairs, reps=50)
+    assert probability_of_improvement(mats, pairs, reps=50, workers=2) == one
+    assert 0.0 < one[("a", "b")][0] < 1.0 and one[("c", "a")][0] < 0.5 < one[("a", "c")][0]
+
+
 def test_performance_profile_is_the_fraction_below_each_tau():
     x = np.array([[1.0, 10.0], [2.0, 20.0], [3.0, 30.0], [4.0, 40.0]])
     prof, ci = performance_profiles({"x": x}, np.array([0.5, 2.5, 25.0, 100.0]), reps=200)

@@ -94,20 +94,38 @@ def interval_estimates(mats: Mapping[str, np.ndarray], reps: int = 2000, seed: i
 
 
 def probability_of_improvement(mats: Mapping[str, np.ndarray], pairs: Sequence[tuple[str, str]], reps: int = 2000,
-                               seed: int = 0) -> dict[tuple[str, str], tuple[float, float, float]]:  # fmt: skip
+                               seed: int = 0, workers: int = 1) -> dict[tuple[str, str], tuple[float, float, float]]:  # fmt: skip
     """``P(X better than Y)`` for each ``(X, Y)`` in ``pairs``: the probability that an episode
     of X costs less than one of Y on the same task, averaged over tasks (ties count half), with
-    its 95% stratified bootstrap interval: ``(point, low, high)``."""
+    its 95% stratified bootstrap interval: ``(point, low, high)``.
+
+    Each pair has its own seeded generator, so ``workers`` processes (the pairs shared out among
+    them) give the same numbers as one: the bootstrap is the slow part of a study (rliable calls
+    SciPy's Mann-Whitney test once per resample, pair and task)."""
+    items = [(x, y, mats[x], mats[y], reps, seed) for x, y in pairs]
+    if workers > 1 and len(items) > 1:
+        import multiprocessing as mp
+
+        from crobot_gym.evaluation.engines import check_spawnable
+
+        check_spawnable()
+        with mp.get_context("spawn").Pool(min(workers, len(items))) as pool:
+            results = pool.map(_improvement_of_pair, items, chunksize=max(1, len(items) // (4 * workers)))
+    else:
+        results = [_improvement_of_pair(item) for item in items]
+    return {(x, y): r for (x, y), r in zip(pairs, results)}
+
+
+def _improvement_of_pair(item: tuple) -> tuple[float, float, float]:
+    """One pair of :func:`probability_of_improvement`, with a generator of its own."""
+    x, y, mx, my, reps, seed = item
     library, metrics = _rliable()
-    out = {}
-    for x, y in pairs:  # a generator per pair, as in interval_estimates
-        key = f"{x}|{y}"
-        with _seeded(seed) as rs:
-            points, cis = library.get_interval_estimates({key: (-mats[x], -mats[y])}, metrics.probability_of_improvement,
-                                                         reps=reps, random_state=rs)  # fmt: skip
-        p, ci = np.ravel(points[key]), np.ravel(cis[key])
-        out[(x, y)] = (float(p[0]), float(ci[0]), float(ci[-1]))
-    return out
+    key = f"{x}|{y}"
+    with _seeded(seed) as rs:
+        points, cis = library.get_interval_estimates({key: (-mx, -my)}, metrics.probability_of_improvement,
+                                                     reps=reps, random_state=rs)  # fmt: skip
+    p, ci = np.ravel(points[key]), np.ravel(cis[key])
+    return float(p[0]), float(ci[0]), float(ci[-1])
 
 
 def performance_profiles(mats: Mapping[str, np.ndarray], taus: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[dict, dict]:
