@@ -272,27 +272,36 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
     def step(self, actions):
         if self._needs_reset:
             raise ResetNeeded("Cannot call env.step() before calling env.reset()")
+        u = self._checked_actions(actions)
+        resetting = self._autoreset.copy() if self.autoreset_mode == "next_step" else np.zeros(self.num_envs, bool)
+        live = np.flatnonzero(~resetting)
+        bad = live[~np.all(np.isfinite(u[live]), axis=1)]
+        if len(bad):
+            raise ValueError(f"actions must be finite joint torques [N m]; sub-envs {bad.tolist()} are not.")
+        command, saturated = clip_command(u, self.task.torque_limit)
+        applied = command.copy()
+        groups = list(self._groups(live))
+        for m, idx in groups:
+            if self._perts[m].actuators:
+                applied[idx] = np.asarray(self._perts[m].actuate(idx, self.k[idx], command[idx]), dtype=np.float64)
+        ph = self._physics(live, groups, applied)  # advances self.k and self.meas of the live arms
+        rewards, terminated, truncated, info = self._outcome(live, ph, applied, command, saturated)
+        return self._finish(live, resetting, rewards, terminated, truncated, info)
+
+    def _checked_actions(self, actions) -> np.ndarray:
+        """The actions as float64 ``(num_envs, n_joints)``, or the ``ValueError`` saying what they are."""
         n, nj = self.num_envs, self.n_joints
         if isinstance(actions, np.ma.MaskedArray):
             raise ValueError(f"actions must be a plain array of joint torques [N m] of shape ({n}, {nj}), not a masked array.")
         u = np.asarray(actions)
         if u.shape != (n, nj) or not (np.issubdtype(u.dtype, np.floating) or np.issubdtype(u.dtype, np.integer)):
             raise ValueError(f"actions must be real joint torques [N m] of shape ({n}, {nj}), got {u.dtype} of shape {u.shape}.")
-        u = u.astype(np.float64)
-        resetting = self._autoreset.copy() if self.autoreset_mode == "next_step" else np.zeros(n, bool)
-        live = np.flatnonzero(~resetting)
-        bad = live[~np.all(np.isfinite(u[live]), axis=1)]
-        if len(bad):
-            raise ValueError(f"actions must be finite joint torques [N m]; sub-envs {bad.tolist()} are not.")
-        task, dt = self.task, self.dt
-        command, saturated = clip_command(u, task.torque_limit)
-        applied = command.copy()
-        n_live = len(live)
-        groups = list(self._groups(live))
-        for m, idx in groups:
-            if self._perts[m].actuators:
-                applied[idx] = np.asarray(self._perts[m].actuate(idx, self.k[idx], command[idx]), dtype=np.float64)
-        ph = self._physics(live, groups, applied)  # advances self.k and self.meas of the live arms
+        return u.astype(np.float64)
+
+    def _outcome(self, live, ph, applied, command, saturated):
+        """The live arms' reward (its terms and the termination's charge), termination, truncation
+        and step info (:func:`~crobot_gym.envs.task.step_info`), from the physics' results ``ph``."""
+        n, task, dt = self.num_envs, self.task, self.dt
         ref = self._refs[self._ref_index[live], self.k[live]]
         e_m, extra = self._tracking_error(ph, ref)
         lam, finite = ph["lam"], ph["finite"]
@@ -301,7 +310,7 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         code = termination_code(finite, e_m, ph["qd1"], ph["qd2"], task.max_tracking_error, task.max_joint_speed)
         rewards, terminated, truncated = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
         rewards[live] = r_track + r_force + r_torque
-        r_term = np.zeros(n_live)
+        r_term = np.zeros(len(live))
         ending = np.flatnonzero((code != 0) & (self.k[live] < self.n_steps)) if task.charge_termination else ()
         for j in ending:  # few arms end at once: the rest of each one's reference table
             i = live[j]
@@ -312,13 +321,19 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         truncated[live] = (code == 0) & (self.k[live] >= self.n_steps)
         if self.max_episode_steps is not None:  # as TimeLimit: truncated at the limit, terminated or not
             truncated[live] |= self.k[live] >= self.max_episode_steps
-
-        infos: dict = {}
-        step_mask = ~resetting
-        contact = {"penetration": np.zeros(n_live), "in_contact": np.ones(n_live, bool), **extra}
+        contact = {"penetration": np.zeros(len(live)), "in_contact": np.ones(len(live), bool), **extra}
         info = step_info(self.k[live] * dt, e_m, e_lam, lam, ref[:, -1], ph["scale"], applied[live], command[live],
                          saturated[live], ph["psi"], contact, (r_track, r_force, r_torque, r_term),
                          _TERMINATION_NAMES[code])  # fmt: skip
+        return rewards, terminated, truncated, info
+
+    def _finish(self, live, resetting, rewards, terminated, truncated, info):
+        """The step's observations and infos in ``SyncVectorEnv``'s layout, and the autoreset of
+        the arms whose episode ended (``next_step``: at the next call; ``same_step``: now, with
+        their final observation and info)."""
+        n = self.num_envs
+        infos: dict = {}
+        step_mask = ~resetting
         step_infos = {key: self._scatter(live, x) for key, x in info.items()}
         obs = self._observe()
         done = terminated | truncated
