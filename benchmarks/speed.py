@@ -94,6 +94,9 @@ def single_env_section(steps: int, repeats: int) -> None:
     cases = {
         "Pendulum-v1": ("Pendulum-v1", np.zeros(1, np.float32), {}),
         "ConstrainedArm-v0 analytic": ("ConstrainedArm-v0", np.zeros(2), {}),
+        # the three-link arm (issue 27 item 1: within 2x of the two-link env's step time); 20x
+        # fewer steps, it being that much slower
+        "ConstrainedArm3Wall-v0 analytic": ("ConstrainedArm3Wall-v0", np.zeros(3), {}),
     }
     try:
         import mujoco  # noqa: F401
@@ -105,23 +108,28 @@ def single_env_section(steps: int, repeats: int) -> None:
     rates = {k: [] for k in cases}
     for _ in range(repeats):  # interleaved
         for name, (env_id, a, kw) in cases.items():
-            rates[name].append(single_rate(env_id, steps, a, **kw))
+            rates[name].append(single_rate(env_id, steps // 20 if "3Wall" in name else steps, a, **kw))
     pend = statistics.median(rates["Pendulum-v1"])
+    two = statistics.median(rates["ConstrainedArm-v0 analytic"])
     for name, r in rates.items():
         m = statistics.median(r)
-        print(f"   {name:38s} {m:10.0f}   ratio to Pendulum-v1 {m / pend:6.3f}")
+        extra = f"   step time x two-link {two / m:6.1f}" if "3Wall" in name else ""
+        print(f"   {name:38s} {m:10.0f}   ratio to Pendulum-v1 {m / pend:6.3f}{extra}")
 
 
 
 def vector_section(steps: int, repeats: int) -> None:
     print("\n2. vector env, env-steps/s (zero torque)")
     print(f"   {'scenario':10s} {'N':>6s} {'batched':>12s} {'SyncVectorEnv':>14s} {'ratio':>8s}")
-    for scenario, n in (("paper", 1), ("paper", 64), ("paper", 1024), ("paper", 8192), ("test", 1024)):
+    # N = 1 on the paper scenario and N = 16 on the test family: the batched env's fixed cost per
+    # step (issue 27 item 2: at most 100 and 300 us), printed below as us per step
+    for scenario, n in (("paper", 1), ("test", 16), ("paper", 64), ("paper", 1024), ("paper", 8192), ("test", 1024)):
         budget = steps * (4 if n >= 1024 else 1)
         b = median_of(lambda: vector_rate(n, None, budget, scenario), repeats)
         s = median_of(lambda: vector_rate(n, "sync", max(budget // 4, 3 * n) if n < 8192 else 3 * n, scenario),
                       1 if n >= 1024 else repeats)  # fmt: skip
-        print(f"   {scenario:10s} {n:6d} {b:12.0f} {s:14.0f} {b / s:8.1f}")
+        per_step = f"   ({1e6 * n / b:.0f} us a batched step)" if n <= 16 else ""
+        print(f"   {scenario:10s} {n:6d} {b:12.0f} {s:14.0f} {b / s:8.1f}{per_step}")
 
 
 def baseline_section(repeats: int) -> None:
@@ -162,6 +170,7 @@ def baseline_section(repeats: int) -> None:
     with threadpool_limits(BLAS_THREADS, user_api="blas"):  # as the evaluation runs them
         policy_cost_section(env, ctx, repeats)
     blas_section(repeats)
+    gate_section(repeats)
 
 
 def policy_cost_section(env, ctx, repeats: int, batch: int = 64) -> None:
@@ -195,6 +204,41 @@ def policy_cost_section(env, ctx, repeats: int, batch: int = 64) -> None:
         one, many = (statistics.median(cost[name][k]) for k in ("one", "batch"))
         b_one, b_many = (statistics.median(cost[base][k]) for k in ("one", "batch"))
         print(f"   {name:38s} {one:8.1f} {one / b_one:7.2f} {many:8.2f} {many / b_many:7.2f}   (base {base}: {b_one:.1f}, {b_many:.2f})")
+
+
+def gate_section(repeats: int, batch: int = 64, calls: int = 300) -> None:
+    """The observer gate alone (``agents.residual.ObserverGate``: its one-step prediction of the
+    nominal model) against its base, ``regressor_adaptive``, us per call on one arm and on
+    ``batch`` arms, replaying the base's own observations on ``test_medium`` (issue 27 item 5:
+    at most 2x the base)."""
+    from agents.residual import ObserverGate
+    from crobot_gym.evaluation import get_policy_factory
+    from crobot_gym.rollout import run_episode
+
+    env = gym.make("ConstrainedArm-v0", scenario="test_medium")
+    ctx = env.unwrapped.control_context
+    r = run_episode(env, get_policy_factory("regressor_adaptive")(ctx), seed=0)
+    obs = np.vstack([r.obs0[None], r.obs[:-1]])[:calls]
+    cost = {(who, n): [] for who in ("base", "gate") for n in (1, batch)}
+    for _ in range(repeats):  # interleaved
+        for n in (1, batch):
+            rows = obs if n == 1 else np.repeat(obs[:, None], n, axis=1)
+            base = get_policy_factory("regressor_adaptive")(ctx)
+            base.reset()
+            t0 = time.perf_counter()
+            for o in rows:
+                base(o)
+            cost[("base", n)].append(1e6 * (time.perf_counter() - t0) / len(rows))
+            gate, u = ObserverGate(1.5, 1.5).runtime(ctx), np.zeros((n, 2)) if n > 1 else np.zeros(2)
+            t0 = time.perf_counter()
+            for o in rows:
+                gate(o)
+                gate.applied(u)
+            cost[("gate", n)].append(1e6 * (time.perf_counter() - t0) / len(rows))
+    print("\n   the observer gate alone against its base (regressor_adaptive), us/call on test_medium's observations")
+    for n in (1, batch):
+        b, g = statistics.median(cost[("base", n)]), statistics.median(cost[("gate", n)])
+        print(f"   N={n:<4d} base {b:9.1f}   gate {g:9.1f}   gate / base {g / b:5.2f}")
 
 
 def blas_section(repeats: int, batch: int = 50, width: int = 256) -> None:
