@@ -7,8 +7,18 @@ ids (``ConstrainedArmWall-v0``, ``ConstrainedArmOffsetCircle-v0``, the three-lin
     import gymnasium as gym
     import crobot_gym  # noqa: F401
     env = gym.make("ConstrainedArm-v0")
+
+**The same numbers on every CPU.** OpenBLAS picks its kernels by the CPU, and the n-link model's
+small matrix products and solves (``@``, ``numpy.linalg.solve``) round differently on an
+AVX-512 machine (its SkylakeX kernels) than on the others (Haswell's, which AMD's Zen uses too):
+a switching controller's episode on the three-link arm amplifies that into its cost. So, when
+NumPy is not loaded yet, importing the package sets ``OPENBLAS_CORETYPE=Haswell`` (unless it is
+set already), the kernels every published table was measured with (docs/testing.md, "The pinned
+tables hold on every CPU"). Import ``crobot_gym`` before NumPy, or set the variable yourself, to
+get them in your own scripts; ``crobot-eval`` and the test suite do.
 """
 
+from crobot_gym import _blas  # noqa: F401  (first: it must run before NumPy loads OpenBLAS)
 from gymnasium.envs.registration import register, registry
 
 from crobot_gym import suite as _suite  # noqa: F401  (registers the scenario suite)

@@ -3,6 +3,7 @@ next (the registries are module globals; tests that depended on their order fail
 mutmut's order). The slow checks: marked ``slow``, skipped unless ``--run-slow`` (CI passes it;
 docs/testing.md)."""
 
+import crobot_gym._blas  # noqa: F401  (first: the published tables' BLAS kernels, set before NumPy loads; crobot_gym/_blas.py)
 import pytest
 
 

@@ -1,6 +1,7 @@
 """Physics properties of the model, with stated tolerances."""
 
 import math
+import platform
 
 import numpy as np
 import pytest
@@ -214,6 +215,40 @@ def test_batched_and_scalar_forward_agree():
         a, b = PAPER.forward(float(q1[i]), float(qd1[i]), float(u1[i]), float(u2[i]))
         assert a == pytest.approx(qdd[i], rel=1e-12, abs=1e-12)
         assert b == pytest.approx(lam[i], rel=1e-12, abs=1e-12)
+
+
+def test_the_elementary_functions_give_the_c_librarys_bits_on_this_cpu():
+    """The batched model's ``arccos``, ``arctan2``, ``sin``, ``cos`` and ``sqrt`` are :mod:`math`'s
+    to the last bit (exact equality), so a batch, the single env and another CPU give the same
+    episodes (crobot_gym/model/_scalar.py: NumPy's AVX-512 loops of ``arccos`` and ``arctan2``
+    are other implementations, and a switching controller's episode amplifies the difference)."""
+    from crobot_gym.model import _scalar as xp
+
+    rng = np.random.default_rng(27)
+    c = np.concatenate([rng.uniform(-1.0, 1.0, 3000), [-1.0, 1.0, 0.0, -0.0, 1.5, -2.0, np.nan, np.inf]])
+    expect = [math.acos(v) if -1.0 <= v <= 1.0 else math.nan for v in c.tolist()]
+    assert np.array_equal(xp.arccos_or_nan(c), expect, equal_nan=True)
+    assert np.array_equal(xp.arccos_or_nan(c.reshape(2, -1)), np.reshape(expect, (2, -1)), equal_nan=True)
+    assert xp.arccos_or_nan(np.array(0.3)).shape == () and xp.arccos_or_nan(0.3) == math.acos(0.3)
+    y, x = rng.normal(0.0, 3.0, (2, 3000))
+    assert np.array_equal(xp.arctan2(y, x), [math.atan2(a, b) for a, b in zip(y.tolist(), x.tolist())])
+    assert np.array_equal(xp.arctan2(y[:3, None], 1.0), [[math.atan2(a, 1.0)] for a in y[:3].tolist()])
+    t = rng.uniform(-20.0, 20.0, 3000)
+    for fn, ref in ((xp.sin, math.sin), (xp.cos, math.cos), (xp.sqrt, math.sqrt)):
+        arg = np.abs(t) if fn is xp.sqrt else t
+        assert np.array_equal(fn(arg), [ref(v) for v in arg.tolist()]), fn.__name__
+
+
+def test_the_process_runs_the_published_tables_blas_kernels():
+    """OpenBLAS's Haswell kernels, which every published table was measured with (crobot_gym/_blas.py:
+    AVX-512's SkylakeX kernels move the three-link tables), are the test process's: an import of
+    NumPy before the package's, here or in conftest.py, would leave them to the CPU."""
+    from crobot_gym._blas import CORETYPE, blas_kernels
+
+    kernels = blas_kernels()
+    if kernels is None or platform.machine() not in ("x86_64", "AMD64"):
+        pytest.skip(f"no OpenBLAS on x86-64 here (kernels {kernels!r}, machine {platform.machine()})")
+    assert kernels == CORETYPE
 
 
 @pytest.mark.parametrize(

@@ -41,14 +41,6 @@ def wrap_angle(x):
     return (x + np.pi) % (2 * np.pi) - np.pi
 
 
-def _acos_or_nan(c):
-    """``arccos`` that gives NaN (out of reach) outside [-1, 1] without a warning."""
-    if isinstance(c, float):  # one arm: math is several times faster than a NumPy scalar op
-        return math.acos(c) if -1.0 <= c <= 1.0 else math.nan
-    with np.errstate(invalid="ignore"):
-        return np.arccos(c)
-
-
 def _check_elbow(owner: str, elbow) -> None:
     if elbow not in (1, -1) or isinstance(elbow, bool):
         raise ValueError(f"{owner}.elbow must be +1 or -1 (which of the two arm configurations), got {elbow!r}.")
@@ -252,13 +244,13 @@ class Circle(Surface):
         """
         if self.centre == (0.0, 0.0):  # the paper's case: the elbow is at distance l1, q2 is constant
             c = (self.radius**2 - arm.l1**2 - arm.l2**2) / (2.0 * arm.l2 * arm.l1)
-            rel = self.elbow * _acos_or_nan(c)
+            rel = self.elbow * xp.arccos_or_nan(c)
             return rel if isinstance(q1, float) else np.full(np.shape(q1), rel)
         dx = arm.l1 * xp.cos(q1) - self.centre[0]
         dy = arm.l1 * xp.sin(q1) - self.centre[1]
         dist2 = dx * dx + dy * dy
         cos_rel = (self.radius**2 - dist2 - arm.l2**2) / (2.0 * arm.l2 * xp.sqrt(dist2))
-        rel = _acos_or_nan(cos_rel)
+        rel = xp.arccos_or_nan(cos_rel)
         return wrap_angle(xp.arctan2(dy, dx) - q1) + self.elbow * rel
 
     def moved(self, delta: float) -> Circle:
@@ -269,7 +261,7 @@ class Circle(Surface):
         dx, dy = ex - self.centre[0], ey - self.centre[1]
         dist2 = dx * dx + dy * dy
         cos_rel = (self.radius**2 - dist2 - length**2) / (2.0 * length * np.sqrt(dist2))
-        return np.arctan2(dy, dx) + self.elbow * _acos_or_nan(np.asarray(cos_rel, dtype=float))
+        return xp.arctan2(dy, dx) + self.elbow * xp.arccos_or_nan(np.asarray(cos_rel, dtype=float))
 
     def distance(self, x, y):
         return xp.sqrt((x - self.centre[0]) ** 2 + (y - self.centre[1]) ** 2) - self.radius
@@ -352,7 +344,7 @@ class Wall(Surface):
         ``alpha`` the normal's direction, ``e`` the elbow."""
         nx, ny = self.normal
         k = (self.offset - arm.l1 * (nx * xp.cos(q1) + ny * xp.sin(q1))) / arm.l2
-        beta = math.atan2(ny, nx) + self.elbow * _acos_or_nan(k)
+        beta = math.atan2(ny, nx) + self.elbow * xp.arccos_or_nan(k)
         return wrap_angle(beta - q1)
 
     def moved(self, delta: float) -> Wall:
@@ -361,7 +353,7 @@ class Wall(Surface):
     def last_link_angle(self, ex, ey, length):
         nx, ny = self.normal
         k = (self.offset - (nx * ex + ny * ey)) / length
-        return math.atan2(ny, nx) + self.elbow * _acos_or_nan(np.asarray(k, dtype=float))
+        return math.atan2(ny, nx) + self.elbow * xp.arccos_or_nan(np.asarray(k, dtype=float))
 
     def distance(self, x, y):
         return self.phi(x, y)
