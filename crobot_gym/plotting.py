@@ -114,76 +114,91 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
     backend (named in each title); return the file paths, ``<prefix>_fig<k>_<what>.png``
     (``prefix`` defaults to the scenario). ``force_unit``: the unit of lambda, as the episodes'
     records carry it; without it the scenario is looked up by name (N/m if it is not registered)."""
-    plt = _plt()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths: list[Path] = []
-    styles = controller_styles(list(rollouts))
-    context = _context(scenario, seed, backend)
-    prefix = prefix or scenario
+    figs = _PaperFigures(rollouts, out, prefix or scenario, _context(scenario, seed, backend))
+    figs.desired_trajectory()
+    figs.per_controller("fig4_tracking_error", "Fig. 4: tracking error", "e_m = q1 - q1d [deg]",
+                        lambda r: _with_t0(r, np.degrees(r.tracking_error), 0.0))  # fmt: skip
+    unit = force_unit if force_unit is not None else _force_unit_of(scenario)
+    figs.per_controller("fig5_contact_force", "Fig. 5: contact force", f"lambda [{unit}]",
+                        lambda r: _with_t0(r, r.obs[:, 4], r.obs0[4]),
+                        ref=lambda r: _with_t0(r, r.obs[:, 8], r.obs0[8]))  # fmt: skip
+    figs.per_controller("fig6_torque_joint1", "Fig. 6: torque at joint 1", "u1 [N m]", lambda r: (r.t, r.u[:, 0]))
+    figs.per_controller("fig7_torque_joint2", "Fig. 7: torque at joint 2", "u2 [N m]", lambda r: (r.t, r.u[:, 1]))
+    figs.adapted_parameters()
+    return figs.paths
 
-    def save(fig, name):
-        p = out / f"{prefix}_{name}.png"
+
+def _force_unit_of(scenario: str) -> str:
+    """The unit of lambda on a registered scenario's surface (N on a wall), N/m for a scenario
+    built in code and not registered."""
+    from crobot_gym.scenarios import force_unit
+
+    try:
+        return force_unit(scenario)
+    except ValueError:
+        return "N/m"
+
+
+class _PaperFigures:
+    """:func:`paper_figures`' figures, one method a kind, each saved as ``<prefix>_<name>.png``."""
+
+    def __init__(self, rollouts: dict[str, Rollout], out: Path, prefix: str, context: str):
+        self.plt, self.rollouts, self.out, self.prefix, self.context = _plt(), rollouts, out, prefix, context
+        self.styles = controller_styles(list(rollouts))
+        self.first = next(iter(rollouts.values()))
+        self.paths: list[Path] = []
+
+    def save(self, fig, name: str) -> None:
+        p = self.out / f"{self.prefix}_{name}.png"
         fig.savefig(p, dpi=100, bbox_inches="tight")
-        plt.close(fig)
-        paths.append(p)
+        self.plt.close(fig)
+        self.paths.append(p)
 
-    first = next(iter(rollouts.values()))
-    fig, ax = plt.subplots(figsize=(7.0, 3.2), layout="constrained")
-    t, q1d = _with_t0(first, first.obs[:, 5], first.obs0[5])
-    ax.plot(t, np.degrees(q1d), "k")
-    ax.set(xlabel="t [s]", ylabel="q1d [deg]", title=f"Fig. 3: desired trajectory\n{context}")
-    ax.grid(alpha=0.3)
-    save(fig, "fig3_desired_trajectory")
+    def desired_trajectory(self) -> None:
+        fig, ax = self.plt.subplots(figsize=(7.0, 3.2), layout="constrained")
+        t, q1d = _with_t0(self.first, self.first.obs[:, 5], self.first.obs0[5])
+        ax.plot(t, np.degrees(q1d), "k")
+        ax.set(xlabel="t [s]", ylabel="q1d [deg]", title=f"Fig. 3: desired trajectory\n{self.context}")
+        ax.grid(alpha=0.3)
+        self.save(fig, "fig3_desired_trajectory")
 
-    def per_controller(name, title, ylabel, getter, ref=None):
-        fig, ax = plt.subplots(figsize=(8.5, 3.4), layout="constrained")
-        for ctrl, r in rollouts.items():
+    def per_controller(self, name, title, ylabel, getter, ref=None) -> None:
+        """One line per controller of ``getter(rollout) -> (t, y)``, and ``ref``'s in grey."""
+        fig, ax = self.plt.subplots(figsize=(8.5, 3.4), layout="constrained")
+        for ctrl, r in self.rollouts.items():
             t, y = getter(r)
-            st = styles[ctrl]
+            st = self.styles[ctrl]
             ax.plot(t, y, color=st["color"], linestyle=st["linestyle"], label=ctrl, lw=1.4)
         if ref is not None:
-            t, y = ref(first)
+            t, y = ref(self.first)
             ax.plot(t, y, color="0.55", lw=2.5, alpha=0.6, label="reference", zorder=0)
-        ax.set(xlabel="t [s]", ylabel=ylabel, title=f"{title}\n{context}")
+        ax.set(xlabel="t [s]", ylabel=ylabel, title=f"{title}\n{self.context}")
         _legend_outside(ax)
         ax.grid(alpha=0.3)
-        save(fig, name)
+        self.save(fig, name)
 
-    per_controller("fig4_tracking_error", "Fig. 4: tracking error", "e_m = q1 - q1d [deg]",
-                   lambda r: _with_t0(r, np.degrees(r.tracking_error), 0.0))
-    unit = force_unit
-    if unit is None:  # the unit of lambda on the scenario's surface (N on a wall)
-        from crobot_gym.scenarios import force_unit as unit_of
-
-        try:
-            unit = unit_of(scenario)
-        except ValueError:  # a scenario built in code and not registered
-            unit = "N/m"
-    per_controller("fig5_contact_force", "Fig. 5: contact force", f"lambda [{unit}]",
-                   lambda r: _with_t0(r, r.obs[:, 4], r.obs0[4]),
-                   ref=lambda r: _with_t0(r, r.obs[:, 8], r.obs0[8]))
-    per_controller("fig6_torque_joint1", "Fig. 6: torque at joint 1", "u1 [N m]", lambda r: (r.t, r.u[:, 0]))
-    per_controller("fig7_torque_joint2", "Fig. 7: torque at joint 2", "u2 [N m]", lambda r: (r.t, r.u[:, 1]))
-
-    adaptive = {c: r for c, r in rollouts.items() if "rho_hat" in r.signals}
-    if adaptive:
+    def adapted_parameters(self) -> None:
+        """Fig. 8: one panel per adapted gain, one colour and line per controller that adapts
+        (none drawn when no controller does)."""
+        adaptive = {c: r for c, r in self.rollouts.items() if "rho_hat" in r.signals}
+        if not adaptive:
+            return
         k = max(r.signals["rho_hat"].shape[1] for r in adaptive.values())
-        fig, axes = plt.subplots(k, 1, figsize=(8.5, 1.9 * k + 0.8), sharex=True, layout="constrained")
+        fig, axes = self.plt.subplots(k, 1, figsize=(8.5, 1.9 * k + 0.8), sharex=True, layout="constrained")
         axes = np.atleast_1d(axes)
-        for ctrl, r in adaptive.items():  # one panel per adapted gain, one colour and line per controller
-            rho = r.signals["rho_hat"]
-            st = styles[ctrl]
+        for ctrl, r in adaptive.items():
+            rho, st = r.signals["rho_hat"], self.styles[ctrl]
             for i in range(rho.shape[1]):
                 axes[i].plot(r.t, rho[:, i], color=st["color"], linestyle=st["linestyle"], lw=1.4, label=ctrl)
         for i, ax in enumerate(axes):
             ax.set_ylabel(f"rho_hat{i + 1}")
             ax.grid(alpha=0.3)
-        axes[0].set_title(f"Fig. 8: adapted parameters\n{context}")
+        axes[0].set_title(f"Fig. 8: adapted parameters\n{self.context}")
         axes[-1].set_xlabel("t [s]")
         _legend_outside(axes[0])
-        save(fig, "fig8_adapted_parameters")
-    return paths
+        self.save(fig, "fig8_adapted_parameters")
 
 
 @_plain_text

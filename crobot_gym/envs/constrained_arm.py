@@ -53,6 +53,28 @@ def make_backend(name: str, plant: ConstrainedModel, control_period: float, *, n
     raise ValueError(f"Unknown backend {name!r}; known backends: {', '.join(BACKENDS)}.")
 
 
+def _worlds(task, backend: str, n_substeps: int, surface_model: str, mujoco_params) -> list:
+    """Each member's ``(plant, backend, perturbations)`` of a two-link task: the backend built on
+    the member's plant, with its perturbations' MuJoCo changes (``mujoco_params`` a
+    ``MujocoParams``, a mapping of its fields or None for the defaults)."""
+    if backend == "mujoco":
+        from crobot_gym.envs.mujoco_backend import MujocoParams
+        from crobot_gym.envs.task import as_dataclass
+
+        mujoco_params = MujocoParams() if mujoco_params is None else as_dataclass(MujocoParams, mujoco_params, "mujoco_params")
+
+    def world(sc: Scenario, plant: ConstrainedModel):
+        mj = mujoco_params
+        if backend == "mujoco":
+            for pert in sc.perturbations:
+                mj = pert.mujoco(mj)
+        be = make_backend(backend, plant, sc.control_period, n_substeps=n_substeps, surface_model=surface_model,
+                          mujoco_params=mj, torque_limit=sc.torque_limit)  # fmt: skip
+        return plant, be, EpisodePerturbations(sc.perturbations, 1, sc.control_period, sc.duration)
+
+    return [world(m, p) for m, p in zip(task.members, task.plants)]
+
+
 class ConstrainedArmEnv(gym.Env, EzPickle):
     """A planar two-link arm whose end-effector is held on a circle (Su & Stepanenko, Sec. 4).
 
@@ -226,26 +248,14 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
                 "ConstrainedArm-v0", self.n_steps, MAX_EPISODE_STEPS, f"gym.make truncates it there unless given "
                 f"max_episode_steps={self.n_steps} (or -1: the env truncates at the end of its reference itself)."))  # fmt: skip
 
-        if backend == "mujoco":  # a MujocoParams or a mapping of its fields; None for the defaults
-            from crobot_gym.envs.mujoco_backend import MujocoParams
-            from crobot_gym.envs.task import as_dataclass
-
-            mujoco_params = MujocoParams() if mujoco_params is None else as_dataclass(MujocoParams, mujoco_params, "mujoco_params")
-
-        def world(sc: Scenario, plant: ConstrainedModel):
-            mj = mujoco_params
-            if backend == "mujoco":
-                for pert in sc.perturbations:
-                    mj = pert.mujoco(mj)
-            be = make_backend(backend, plant, sc.control_period, n_substeps=n_substeps, surface_model=surface_model,
-                              mujoco_params=mj, torque_limit=sc.torque_limit)  # fmt: skip
-            return plant, be, EpisodePerturbations(sc.perturbations, 1, sc.control_period, sc.duration)
-
-        self._worlds = [world(m, p) for m, p in zip(task.members, task.plants)]
+        self._worlds = _worlds(task, backend, n_substeps, surface_model, mujoco_params)
         self.plant, self.backend, self._pert = self._worlds[0]
         self.action_space = task.action_space
         self.observation_space = task.observation_space
+        self._clear_episode()
 
+    def _clear_episode(self) -> None:
+        """The per-episode state before the first ``reset()``."""
         self._ref = None
         self._k = 0
         self._done = False
