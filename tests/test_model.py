@@ -219,8 +219,7 @@ def test_batched_and_scalar_forward_agree():
 
 def test_the_elementary_functions_give_the_c_librarys_bits_on_this_cpu():
     """The batched model's ``arccos``, ``arctan2``, ``sin``, ``cos`` and ``sqrt`` are :mod:`math`'s
-    to the last bit (exact equality), so a batch, the single env and another CPU give the same
-    episodes (crobot_gym/model/_scalar.py: NumPy's AVX-512 loops of ``arccos`` and ``arctan2``
+    to the last bit (exact equality), so a batch gives the same episodes on every CPU (crobot_gym/model/_scalar.py: NumPy's AVX-512 loops of ``arccos`` and ``arctan2``
     are other implementations, and a switching controller's episode amplifies the difference)."""
     from crobot_gym.model import _scalar as xp
 

@@ -12,10 +12,13 @@ units in the last place apart (on 2e5 random arguments, 18 938 of ``arccos`` and
 AVX-512 NumPy calls the C library, as :mod:`math` does. So :func:`arccos` and :func:`arctan2`
 check once, at import, whether NumPy's loop gives the C library's values on a probe of
 arguments, and use it if so (the fast path, bit for bit what :mod:`math` gives); otherwise they
-call :mod:`math` element by element (about 0.1 us an element, 0.08 ms for 1024). A batch, the single env and any
-machine then give the same numbers, and the published tables reproduce on every CPU. ``sin``,
-``cos`` and ``sqrt`` agree on every CPU (``sqrt`` is exact; NumPy's ``sin`` and ``cos`` are one
-implementation everywhere), as checked by ``tests/test_model.py``.
+call :mod:`math` element by element (about 0.1 us an element, 0.08 ms for 1024). A batch then gets the same
+bits on every machine, the single env's :mod:`math` ones, and the published tables reproduce on
+every CPU. ``sin``, ``cos`` and ``sqrt`` agree with :mod:`math` on every CPU (``sqrt`` is exact;
+NumPy's ``sin`` and ``cos`` are one implementation everywhere), as ``tests/test_model.py``
+checks. (NumPy's ``tanh``, which the friction runtimes use on batches, is one implementation on
+every CPU too, but not the C library's: 51 741 of 2e5 values differ from ``math.tanh``, so the
+single env and a batch of arms with friction agree to rounding, not to the bit.)
 """
 
 from __future__ import annotations
