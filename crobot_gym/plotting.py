@@ -120,25 +120,17 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
     figs.desired_trajectory()
     figs.per_controller("fig4_tracking_error", "Fig. 4: tracking error", "e_m = q1 - q1d [deg]",
                         lambda r: _with_t0(r, np.degrees(r.tracking_error), 0.0))  # fmt: skip
-    unit = force_unit if force_unit is not None else _force_unit_of(scenario)
-    figs.per_controller("fig5_contact_force", "Fig. 5: contact force", f"lambda [{unit}]",
+    if force_unit is None:  # the scenario's surface says it; N/m for one built in code and not registered
+        from crobot_gym.scenarios import force_unit as unit_of
+
+        force_unit = unit_of(scenario, default="N/m")
+    figs.per_controller("fig5_contact_force", "Fig. 5: contact force", f"lambda [{force_unit}]",
                         lambda r: _with_t0(r, r.obs[:, 4], r.obs0[4]),
                         ref=lambda r: _with_t0(r, r.obs[:, 8], r.obs0[8]))  # fmt: skip
     figs.per_controller("fig6_torque_joint1", "Fig. 6: torque at joint 1", "u1 [N m]", lambda r: (r.t, r.u[:, 0]))
     figs.per_controller("fig7_torque_joint2", "Fig. 7: torque at joint 2", "u2 [N m]", lambda r: (r.t, r.u[:, 1]))
     figs.adapted_parameters()
     return figs.paths
-
-
-def _force_unit_of(scenario: str) -> str:
-    """The unit of lambda on a registered scenario's surface (N on a wall), N/m for a scenario
-    built in code and not registered."""
-    from crobot_gym.scenarios import force_unit
-
-    try:
-        return force_unit(scenario)
-    except ValueError:
-        return "N/m"
 
 
 class _PaperFigures:

@@ -286,11 +286,17 @@ def put_on_task(task: ArmTask, scenario: Scenario) -> Scenario:
                             description=f"{task.name} task: {scenario.description}")  # fmt: skip
 
 
-def force_unit(scenario) -> str:
+def force_unit(scenario, default: str | None = None) -> str:
     """The unit of ``lambda`` (and of the force metrics) on a scenario's surface: ``N/m`` on a
     circle, ``N`` on a wall; read from the scenario itself (a name is looked up, and an unknown
-    one raises ``ValueError``), so a wall loaded from a file says N."""
-    return get_scenario(scenario).surface.force_unit
+    one raises ``ValueError``, or gives ``default`` if one is given), so a wall loaded from a
+    file says N."""
+    try:
+        return get_scenario(scenario).surface.force_unit
+    except ValueError:
+        if default is None:
+            raise
+        return default
 
 
 def task_of(scenario) -> str | None:

@@ -119,10 +119,7 @@ def force_units(rows: list[dict]) -> str:
         if r.get("force_unit"):
             units[r["force_unit"]] = None
             continue
-        try:
-            units[force_unit(r["scenario"])] = None
-        except ValueError:
-            units["N/m"] = None
+        units[force_unit(r["scenario"], default="N/m")] = None
     return "; ".join(units) or "N/m"
 
 
