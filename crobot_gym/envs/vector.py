@@ -411,7 +411,7 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         self._stackable = StackedModel.stackable(self.plants)
         self._stacked: StackedModel | None = None  # the last live arms' stacked plants
         self.q1, self.qd1 = np.zeros(n), np.zeros(n)
-        self._terms = tuple(np.zeros(n) for _ in range(7))  # ConstrainedModel.reduced_terms at (q1, qd1)
+        self._terms = np.zeros((7, n))  # ConstrainedModel.reduced_terms at (q1, qd1)
         self._terms_ok = np.zeros(n, dtype=bool)
 
     def _start_arm(self, i, sc, m, ref0):
@@ -501,10 +501,9 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
                     torque_fn = stacked_torque_fn([(self._perts[m], pos[idx], idx) for m, idx in groups], len(live))
                 # The model's terms at the end of the last step serve this step's first RK4 stage
                 # (what the single env does too), for arms whose state has not changed since.
-                terms0 = tuple(t[live] for t in self._terms) if self._terms_ok[live].all() else None
+                terms0 = self._terms[:, live] if self._terms_ok[live].all() else None
                 q, v, lam, terms = integrate(model, self.q1[live], self.qd1[live], u1, u2, dt, n_sub, torque_fn, k * dt, terms0)
-                for t, x in zip(self._terms, terms):
-                    t[live] = x
+                self._terms[:, live] = terms
                 self._terms_ok[live] = True
                 return q, v, lam
             self._terms_ok[:] = False

@@ -16,8 +16,79 @@ import math
 
 import numpy as np
 
+from crobot_gym.model._jit import compiled_as, jitable
 from crobot_gym.model._scalar import cos, sin
 from crobot_gym.model.params import ArmParams
+
+
+# The formulas of (27), entry by entry: plain functions of floats or arrays that the batched
+# kernels compile too (crobot_gym.model._jit). ``tr`` is :func:`trig`'s tuple.
+def trig(q1, q2, fixed=None):
+    """``(cos q1, sin q1, cos q2, sin q2, cos(q1+q2), sin(q1+q2))``, computed once per state.
+
+    On floats six :mod:`math` calls. On arrays the sum angle by the addition formulas (four
+    trigonometric calls, not six: on a batch they are most of the cost), equal to rounding;
+    ``fixed`` is ``(q2, cos q2, sin q2)`` of a fixed ``q2`` array (a StackedModel's), reused when
+    ``q2`` is that array. A kernel runs the arrays' formulas, arm by arm."""
+    if isinstance(q1, float) and isinstance(q2, float):
+        return float_trig(q1, q2)
+    if fixed is not None and q2 is fixed[0]:
+        c1, s1, c2, s2 = cos(q1), sin(q1), fixed[1], fixed[2]
+    else:
+        c1, s1, c2, s2 = cos(q1), sin(q1), cos(q2), sin(q2)
+    return _by_addition(c1, s1, c2, s2)
+
+
+@jitable
+def float_trig(q1, q2):
+    """:func:`trig` of one arm on floats: six calls of the C library's functions."""
+    b = q1 + q2
+    return math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(b), math.sin(b)
+
+
+@jitable
+def _by_addition(c1, s1, c2, s2):
+    return c1, s1, c2, s2, c1 * c2 - s1 * s2, s1 * c2 + c1 * s2
+
+
+@compiled_as(trig)
+def _trig(q1, q2, fixed=None):
+    return _by_addition(math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2))
+
+
+@jitable
+def forward_kinematics_of(l1, l2, tr):
+    """End-effector position ``(x, y)`` [m]."""
+    return l1 * tr[0] + l2 * tr[4], l1 * tr[1] + l2 * tr[5]
+
+
+@jitable
+def ee_jacobian_of(l1, l2, tr):
+    """Entries ``(x_1, x_2, y_1, y_2)`` of ``dp/dq`` (``x_i = dx/dq_i``)."""
+    x2, y2 = -l2 * tr[5], l2 * tr[4]
+    return -l1 * tr[1] + x2, x2, l1 * tr[0] + y2, y2
+
+
+@jitable
+def ee_jacobian_dot_of(l1, l2, tr, qd1, qd2):
+    """Entries of ``d/dt (dp/dq)`` along ``q'``, ordered as :func:`ee_jacobian_of`."""
+    bd = qd1 + qd2
+    x2, y2 = -l2 * tr[4] * bd, -l2 * tr[5] * bd
+    return -l1 * tr[0] * qd1 + x2, x2, -l1 * tr[1] * qd1 + y2, y2
+
+
+@jitable
+def inertia_of(a, b, c, j1, j2, cos_q2):
+    """``(D11, D12, D22)`` [kg m^2], rotors included, from the constant groups of (27)."""
+    bc = b * cos_q2
+    return a + 2.0 * bc + j1, c + bc, c + j2
+
+
+@jitable
+def gravity_of(g1, g2, cos_q1, cos_q12):
+    """``(G1, G2)`` [N m], gravity along +y."""
+    gg2 = -g2 * cos_q12
+    return -g1 * cos_q1 + gg2, gg2
 
 
 class TwoLinkArm:
@@ -45,31 +116,19 @@ class TwoLinkArm:
     def __repr__(self) -> str:
         return f"TwoLinkArm({self.params!r})"
 
+    def constants(self) -> np.ndarray:
+        """The constant groups ``(a, b, c, g1, g2, l1, l2, j1, j2)`` the entries are written in."""
+        return np.array([self._a, self._b, self._c, self._g1, self._g2, self._l1, self._l2, self._j1, self._j2], dtype=float)
+
     # ----------------------------------------------------------------- kinematics
     def trig(self, q1, q2):
-        """``(cos q1, sin q1, cos q2, sin q2, cos(q1+q2), sin(q1+q2))``, computed once per state.
-
-        Every entry method below takes it as ``tr=`` so that one evaluation of the dynamics
-        computes six trigonometric functions, not one set per term.
-        """
-        if isinstance(q1, float) and isinstance(q2, float):
-            b = q1 + q2
-            return math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(b), math.sin(b)
-        # Arrays: the sum angle by the addition formulas (four trigonometric calls, not six: on a
-        # batch the trigonometric functions are most of the cost); equal to rounding. A fixed
-        # q2 array (StackedModel) brings its cos and sin along.
-        fixed = self._fixed_q2_trig
-        if fixed is not None and q2 is fixed[0]:
-            c1, s1, c2, s2 = cos(q1), sin(q1), fixed[1], fixed[2]
-        else:
-            c1, s1, c2, s2 = cos(q1), sin(q1), cos(q2), sin(q2)
-        return c1, s1, c2, s2, c1 * c2 - s1 * s2, s1 * c2 + c1 * s2
+        """:func:`trig` at ``q1, q2``: every entry method below takes it as ``tr=``, so that one
+        evaluation of the dynamics computes its trigonometric functions once."""
+        return trig(q1, q2, self._fixed_q2_trig)
 
     def forward_kinematics(self, q1, q2, tr=None):
         """End-effector position ``(x, y)`` [m]."""
-        c1, s1, _, _, c12, s12 = self.trig(q1, q2) if tr is None else tr
-        l1, l2 = self._l1, self._l2
-        return l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
+        return forward_kinematics_of(self._l1, self._l2, self.trig(q1, q2) if tr is None else tr)
 
     def elbow(self, q1):
         """Elbow (tip of link 1) position ``(x, y)`` [m]."""
@@ -77,24 +136,16 @@ class TwoLinkArm:
 
     def ee_jacobian(self, q1, q2, tr=None):
         """Entries ``(x_1, x_2, y_1, y_2)`` of ``dp/dq`` (``x_i = dx/dq_i``)."""
-        c1, s1, _, _, c12, s12 = self.trig(q1, q2) if tr is None else tr
-        l1, l2 = self._l1, self._l2
-        x2, y2 = -l2 * s12, l2 * c12
-        return -l1 * s1 + x2, x2, l1 * c1 + y2, y2
+        return ee_jacobian_of(self._l1, self._l2, self.trig(q1, q2) if tr is None else tr)
 
     def ee_jacobian_dot(self, q1, q2, qd1, qd2, tr=None):
         """Entries of ``d/dt (dp/dq)`` along ``q'``, ordered as :meth:`ee_jacobian`."""
-        c1, s1, _, _, c12, s12 = self.trig(q1, q2) if tr is None else tr
-        l1, l2 = self._l1, self._l2
-        bd = qd1 + qd2
-        x2, y2 = -l2 * c12 * bd, -l2 * s12 * bd
-        return -l1 * c1 * qd1 + x2, x2, -l1 * s1 * qd1 + y2, y2
+        return ee_jacobian_dot_of(self._l1, self._l2, self.trig(q1, q2) if tr is None else tr, qd1, qd2)
 
     # ------------------------------------------------------------------- dynamics
     def inertia(self, q2, tr=None):
         """Entries ``(D11, D12, D22)`` of the symmetric inertia matrix [kg m^2], rotors included."""
-        bc = self._b * (cos(q2) if tr is None else tr[2])
-        return self._a + 2.0 * bc + self._j1, self._c + bc, self._c + self._j2
+        return inertia_of(self._a, self._b, self._c, self._j1, self._j2, cos(q2) if tr is None else tr[2])
 
     def coriolis_factor(self, q2, tr=None):
         """``F12(q2) = m2 l1 l2 sin q2`` [kg m^2]; ``B = [[-F q2', -F (q1'+q2')], [F q1', 0]]``."""
@@ -106,8 +157,7 @@ class TwoLinkArm:
             c1, c12 = cos(q1), cos(q1 + q2)
         else:
             c1, c12 = tr[0], tr[4]
-        g2 = -self._g2 * c12
-        return -self._g1 * c1 + g2, g2
+        return gravity_of(self._g1, self._g2, c1, c12)
 
     # --------------------------------------------------------- matrix-form views
     def inertia_matrix(self, q) -> np.ndarray:

@@ -17,9 +17,13 @@ off-centre circle gives another ``L``. Projecting (6) with ``L^T`` removes lambd
 
 and lambda is the rest of (6): ``lambda = (J J^T)^{-1} J (D L q1'' + B1 q1' + G - u)``.
 
-As in :mod:`crobot_gym.model.arm`, the core is written entry by entry and runs on floats or on
-arrays of any shape (one arm or a batch); :meth:`ConstrainedModel.terms_at` returns the same
-terms as matrices for matrix-form controllers.
+As in :mod:`crobot_gym.model.arm`, the core is written entry by entry, once (:func:`entries_of`
+and the functions after it), and runs on floats or on arrays of any shape (one arm or a batch);
+:meth:`ConstrainedModel.terms_at` returns the same terms as matrices for matrix-form controllers.
+On the built-in surfaces the model's methods call kernels that numba compiles from those same
+functions (:mod:`crobot_gym.model._jit`): one call for one arm or a whole batch, with the bits of
+the Python run (``tests/test_jit.py``); a :class:`~crobot_gym.model.surfaces.UserSurface` runs
+them in Python.
 """
 
 from __future__ import annotations
@@ -29,9 +33,132 @@ from typing import NamedTuple
 import numpy as np
 
 from crobot_gym.model import _scalar as xp
-from crobot_gym.model.arm import TwoLinkArm, _cols, _mat2
+from crobot_gym.model._jit import jitable, kernel
+from crobot_gym.model.arm import (TwoLinkArm, _cols, _mat2, ee_jacobian_dot_of, ee_jacobian_of, forward_kinematics_of,
+                                  float_trig, gravity_of, inertia_of, trig)  # fmt: skip
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.surfaces import Circle, Surface
+from crobot_gym.model.surfaces import (Circle, Surface, kernel_sigma, kernel_surface, sigma_kernel, sigma_one, surface_grad,
+                                       surface_hess_times)  # fmt: skip
+
+
+# ---------------------------------------------------------------------- the core
+# Plain functions of floats or arrays, which the batched kernels compile too
+# (crobot_gym.model._jit): the model's one source.
+@jitable
+def entries_of(k, tr, surface, qd1, qd2, on_manifold):
+    """The entries of (6) in the order of :class:`_Entries`, and ``q2'``.
+
+    Args:
+        k: the arm's constant groups ``(a, b, c, g1, g2, l1, l2, j1, j2)`` (:class:`TwoLinkArm`).
+        tr: :func:`~crobot_gym.model.arm.trig` at ``(q1, q2)``.
+        surface: the surface (a kernel gets its :func:`~crobot_gym.model.surfaces.kernel_surface`).
+        qd1, qd2: the joint velocities; with ``on_manifold``, ``q2' = L q1'`` instead of ``qd2``.
+    """
+    l1, l2 = k[5], k[6]
+    x, y = forward_kinematics_of(l1, l2, tr)
+    gx, gy = surface_grad(surface, x, y)
+    x1, x2, y1, y2 = ee_jacobian_of(l1, l2, tr)
+    J1, J2 = gx * x1 + gy * y1, gx * x2 + gy * y2
+    l2v = -J1 / J2
+    if on_manifold:
+        qd2 = l2v * qd1  # on the manifold, q' = L q1'
+    # J' = (H p')^T dp/dq + grad^T d/dt(dp/dq)
+    hx, hy = surface_hess_times(surface, x, y, x1 * qd1 + x2 * qd2, y1 * qd1 + y2 * qd2)
+    xd1, xd2, yd1, yd2 = ee_jacobian_dot_of(l1, l2, tr, qd1, qd2)
+    Jd1 = hx * x1 + hy * y1 + gx * xd1 + gy * yd1
+    Jd2 = hx * x2 + hy * y2 + gx * xd2 + gy * yd2
+    l2_dot = -(Jd1 + Jd2 * l2v) / J2
+    d11, d12, d22 = inertia_of(k[0], k[1], k[2], k[7], k[8], tr[2])
+    f = k[1] * tr[3]  # the Coriolis factor F12 = m2 l1 l2 sin q2
+    g1, g2 = gravity_of(k[3], k[4], tr[0], tr[4])
+    # B = [[-f qd2, -f (qd1 + qd2)], [f qd1, 0]];  B1 = D L' + B L
+    b1_1 = d12 * l2_dot - f * qd2 - f * (qd1 + qd2) * l2v
+    b1_2 = d22 * l2_dot + f * qd1
+    # A plain tuple in _Entries' order (this is the innermost loop of the single env).
+    return (J1, J2, l2v, l2_dot, d11, d12, d22, f, g1, g2, b1_1, b1_2), qd2
+
+
+@jitable
+def reduce_entries(e, qd1):
+    """:meth:`ConstrainedModel.reduced_terms` from :func:`entries_of`'s entries."""
+    J1, J2, l2, _, d11, d12, d22, _, g1, g2, b1_1, b1_2 = e
+    return J1, J2, l2, d11 + d12 * l2, d12 + d22 * l2, b1_1 * qd1 + g1, b1_2 * qd1 + g2
+
+
+@jitable
+def matrix_entries(e, qd1, qd2):
+    """The 18 entries of :class:`ReducedTerms`' matrices, row by row (``D``, ``B``, ``G``, ``J``,
+    ``L``, ``L'``, ``B1``), from :func:`entries_of`'s entries at a measured ``q'``."""
+    J1, J2, l2, l2_dot, d11, d12, d22, f, g1, g2, b1_1, b1_2 = e
+    return (d11, d12, d12, d22, -f * qd2, -f * (qd1 + qd2), f * qd1, 0.0 * f, g1, g2, J1, J2, 1.0, l2, 0.0, l2_dot,
+            b1_1, b1_2)
+
+
+@jitable
+def accelerate(terms, u1, u2):
+    """:meth:`ConstrainedModel.accelerate`."""
+    J1, J2, l2, dl1, dl2, c1, c2 = terms
+    qdd1 = (u1 - c1 + l2 * (u2 - c2)) / (dl1 + dl2 * l2)
+    return qdd1, (J1 * (dl1 * qdd1 + c1 - u1) + J2 * (dl2 * qdd1 + c2 - u2)) / (J1 * J1 + J2 * J2)
+
+
+@kernel
+def _reduced_terms_kernel(q1, q2, qd1, constants, kind, surface_constants):
+    """:func:`reduce_entries` of :func:`entries_of` on the manifold for a batch, as a ``(7, N)``
+    array: ``q1, qd1`` of shape ``(N,)``, ``q2`` too or one value for all, ``constants`` the arm's
+    groups, one row per arm or one row for all."""
+    n, per_arm, q2_each = q1.shape[0], constants.shape[0] > 1, q2.shape[0] > 1
+    out = np.empty((7, n))
+    surface = (kind, surface_constants)
+    for i in range(n):
+        c = constants[i if per_arm else 0]
+        k = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8])
+        e, _ = entries_of(k, trig(q1[i], q2[i if q2_each else 0]), surface, qd1[i], 0.0, True)
+        t = reduce_entries(e, qd1[i])
+        for j in range(7):
+            out[j, i] = t[j]
+    return out
+
+
+@kernel
+def _reduced_terms_one(q1, q2, qd1, k, kind, surface_constants):
+    """:func:`reduce_entries` of :func:`entries_of` on the manifold for one arm on floats, with
+    :func:`~crobot_gym.model.arm.float_trig` (the single env's arithmetic, bit for bit)."""
+    c = (k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8])
+    e, _ = entries_of(c, float_trig(q1, q2), (kind, surface_constants), qd1, 0.0, True)
+    return reduce_entries(e, qd1)
+
+
+@kernel
+def _accelerate_kernel(terms, u1, u2):
+    """:func:`accelerate` for a batch: ``terms`` of shape ``(7, N)``, ``u1, u2`` of shape ``(N,)``;
+    returns ``(2, N)``: ``q1''`` and ``lambda``."""
+    n = terms.shape[1]
+    out = np.empty((2, n))
+    for i in range(n):
+        out[0, i], out[1, i] = accelerate((terms[0, i], terms[1, i], terms[2, i], terms[3, i], terms[4, i], terms[5, i],
+                                           terms[6, i]), u1[i], u2[i])  # fmt: skip
+    return out
+
+
+@kernel
+def _terms_at_kernel(q, qd, k, kind, surface_constants):
+    """:func:`matrix_entries` at measured states ``q, qd`` of shape ``(N, 2)``: ``(N, 18)``."""
+    n = q.shape[0]
+    out = np.empty((n, 18))
+    surface = (kind, surface_constants)
+    c = (k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8])
+    for i in range(n):
+        e, _ = entries_of(c, trig(q[i, 0], q[i, 1]), surface, qd[i, 0], qd[i, 1], False)
+        m = matrix_entries(e, qd[i, 0], qd[i, 1])
+        for j in range(18):
+            out[i, j] = m[j]
+    return out
+
+
+def _batch(x) -> bool:
+    """Whether ``x`` is what the kernels take: a float64 array of shape ``(N,)``."""
+    return isinstance(x, np.ndarray) and x.ndim == 1 and x.dtype == np.float64
 
 
 class _Entries(NamedTuple):
@@ -83,10 +210,14 @@ class ConstrainedModel:
         self.params = params
         self.arm = TwoLinkArm(params)
         self.surface = surface if surface is not None else Circle.paper(params)
+        self._kernel_sigma = kernel_sigma(self.surface, params)  # None: sigma runs in Python on arrays too
         self.surface.check_reachable(params)
         # A circle centred on joint 1 fixes q2 (the paper's case): the dynamics skip sigma.
         centred = isinstance(self.surface, Circle) and self.surface.centre == (0.0, 0.0)
         self._q2_fixed = float(self.sigma(0.0)) if centred else None
+        self._kernel_surface = kernel_surface(self.surface)  # None: the model runs in Python on arrays too
+        self._constants = self.arm.constants()[None, :]
+        self._q2_array = None if self._q2_fixed is None else np.array([self._q2_fixed])
 
     def __repr__(self) -> str:
         return f"ConstrainedModel({self.params!r}, {self.surface!r})"
@@ -94,6 +225,11 @@ class ConstrainedModel:
     # ---------------------------------------------------------------- constraint
     def sigma(self, q1):
         """``q2 = sigma(q1)`` (4) [rad]."""
+        if self._kernel_sigma is not None:
+            if isinstance(q1, float):
+                return sigma_one(q1, *self._kernel_sigma)
+            if _batch(q1):
+                return sigma_kernel(q1, *self._kernel_sigma)
         return self.surface.sigma(self.params, q1)
 
     def dependent_state(self, q1, qd1):
@@ -133,45 +269,34 @@ class ConstrainedModel:
     # ------------------------------------------------------------------ the core
     def _entries(self, q1, q2, qd1, qd2=None) -> tuple[tuple, object]:
         """The entries of (6) at a state, in the order of :class:`_Entries`, and ``q2'``."""
-        arm, surf = self.arm, self.surface
+        arm = self.arm
+        k = (arm._a, arm._b, arm._c, arm._g1, arm._g2, arm._l1, arm._l2, arm._j1, arm._j2)
         tr = arm.trig(q1, q2)
-        x, y = arm.forward_kinematics(q1, q2, tr)
-        gx, gy = surf.grad(x, y)
-        x1, x2, y1, y2 = arm.ee_jacobian(q1, q2, tr)
-        J1, J2 = gx * x1 + gy * y1, gx * x2 + gy * y2
-        l2 = -J1 / J2
-        if qd2 is None:
-            qd2 = l2 * qd1  # on the manifold, q' = L q1'
-        # J' = (H p')^T dp/dq + grad^T d/dt(dp/dq)
-        hx, hy = surf.hess_times(x, y, x1 * qd1 + x2 * qd2, y1 * qd1 + y2 * qd2)
-        xd1, xd2, yd1, yd2 = arm.ee_jacobian_dot(q1, q2, qd1, qd2, tr)
-        Jd1 = hx * x1 + hy * y1 + gx * xd1 + gy * yd1
-        Jd2 = hx * x2 + hy * y2 + gx * xd2 + gy * yd2
-        l2_dot = -(Jd1 + Jd2 * l2) / J2
-        d11, d12, d22 = arm.inertia(q2, tr)
-        f = arm.coriolis_factor(q2, tr)
-        g1, g2 = arm.gravity(q1, q2, tr)
-        # B = [[-f qd2, -f (qd1 + qd2)], [f qd1, 0]];  B1 = D L' + B L
-        b1_1 = d12 * l2_dot - f * qd2 - f * (qd1 + qd2) * l2
-        b1_2 = d22 * l2_dot + f * qd1
-        # A plain tuple in _Entries' order (this is the innermost loop of the single env).
-        return (J1, J2, l2, l2_dot, d11, d12, d22, f, g1, g2, b1_1, b1_2), qd2
+        return entries_of(k, tr, self.surface, qd1, 0.0 if qd2 is None else qd2, qd2 is None)
 
     def reduced_terms(self, q1, qd1):
         """The state-dependent part of (6) on the manifold, ``(J1, J2, l2, (D L)_1, (D L)_2, c1, c2)``
         with ``c = B1 q1' + G``: :meth:`accelerate` turns it and a torque into ``(q1'', lambda)``,
         linear in the torque (so one state serves several torques)."""
+        if self._kernel_surface is not None:
+            if isinstance(q1, float) and isinstance(qd1, float):  # one arm (the single env): floats out
+                q2 = self.sigma(q1) if self._q2_fixed is None else self._q2_fixed
+                return _reduced_terms_one(q1, q2, qd1, self._constants[0], *self._kernel_surface)
+            if _batch(q1) and _batch(qd1) and q1.shape == qd1.shape:
+                q2 = self.sigma(q1) if self._q2_fixed is None else self._q2_array
+                return _reduced_terms_kernel(q1, q2, qd1, self._constants, *self._kernel_surface)  # a (7, N) array
         q2 = self.sigma(q1) if self._q2_fixed is None else self._q2_fixed
-        (J1, J2, l2, _, d11, d12, d22, _, g1, g2, b1_1, b1_2), _ = self._entries(q1, q2, qd1)
-        return J1, J2, l2, d11 + d12 * l2, d12 + d22 * l2, b1_1 * qd1 + g1, b1_2 * qd1 + g2
+        return reduce_entries(self._entries(q1, q2, qd1)[0], qd1)
 
     @staticmethod
     def accelerate(terms, u1, u2):
         """``(q1'', lambda)`` from :meth:`reduced_terms` and the joint torques ``u`` [N m]:
         ``q1'' = A^-1 L^T (u - c)``, ``lambda = (J J^T)^-1 J (D L q1'' + c - u)``."""
-        J1, J2, l2, dl1, dl2, c1, c2 = terms
-        qdd1 = (u1 - c1 + l2 * (u2 - c2)) / (dl1 + dl2 * l2)
-        return qdd1, (J1 * (dl1 * qdd1 + c1 - u1) + J2 * (dl2 * qdd1 + c2 - u2)) / (J1 * J1 + J2 * J2)
+        if isinstance(terms, np.ndarray) and terms.ndim == 2 and _batch(u1) and _batch(u2):
+            n = terms.shape[1]
+            if u1.shape == u2.shape == (n,):
+                return tuple(_accelerate_kernel(terms, u1, u2))
+        return accelerate(terms, u1, u2)
 
     def forward(self, q1, qd1, u1, u2):
         """Reduced forward dynamics of the plant on the manifold.
@@ -210,19 +335,17 @@ class ConstrainedModel:
         ``q'``. This is what a controller given the nominal model evaluates.
         """
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-        e = _Entries(*self._entries(q[..., 0], q[..., 1], qd[..., 0], qd[..., 1])[0])
-        f = e.f12
-        return ReducedTerms(
-            q=q,
-            qd=qd,
-            D=_mat2(e.d11, e.d12, e.d12, e.d22),
-            B=_mat2(-f * qd[..., 1], -f * (qd[..., 0] + qd[..., 1]), f * qd[..., 0], 0 * f),
-            G=_cols(e.g1, e.g2),
-            J=_cols(e.J1, e.J2)[..., None, :],
-            L=_cols(1.0, e.l2)[..., None],
-            L_dot=_cols(0.0, e.l2_dot)[..., None],
-            B1=_cols(e.b1_1, e.b1_2)[..., None],
-        )
+        shape = np.broadcast_shapes(q.shape, qd.shape)[:-1]
+        if self._kernel_surface is not None and q.shape == qd.shape and q.shape[-1:] == (2,):
+            m = _terms_at_kernel(np.ascontiguousarray(q.reshape(-1, 2)), np.ascontiguousarray(qd.reshape(-1, 2)),
+                                 self.arm.constants(), *self._kernel_surface)  # fmt: skip
+        else:  # a surface no kernel knows: the same formulas on arrays
+            e = self._entries(q[..., 0], q[..., 1], qd[..., 0], qd[..., 1])[0]
+            m = _cols(*matrix_entries(e, qd[..., 0], qd[..., 1]))
+        m = m.reshape(shape + (18,))
+        return ReducedTerms(q=q, qd=qd, D=m[..., 0:4].reshape(shape + (2, 2)), B=m[..., 4:8].reshape(shape + (2, 2)),
+                            G=m[..., 8:10], J=m[..., 10:12].reshape(shape + (1, 2)), L=m[..., 12:14].reshape(shape + (2, 1)),
+                            L_dot=m[..., 14:16].reshape(shape + (2, 1)), B1=m[..., 16:18].reshape(shape + (2, 1)))  # fmt: skip
 
 
 class StackedModel:
@@ -251,6 +374,9 @@ class StackedModel:
         arm._fixed_q2_trig = (q2, np.cos(q2), np.sin(q2))
         self._r2 = np.array([m.surface.radius**2 for m in models])[index]  # what Circle.phi subtracts
         self.index = np.array(index, copy=True)
+        self._kernel_surface = kernel_surface(self.surface)
+        self._constants = np.array([m.arm.constants() for m in models])[index]
+        self._q2_array = q2
 
     @staticmethod
     def stackable(models) -> bool:

@@ -33,9 +33,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from crobot_gym.model import _scalar as xp
+from crobot_gym.model._jit import compiled_as, jitable, kernel
 from crobot_gym.model.params import ArmParams
 
 
+@jitable
 def wrap_angle(x):
     """Wrap angles [rad] to ``[-pi, pi)``."""
     return (x + np.pi) % (2 * np.pi) - np.pi
@@ -230,11 +232,11 @@ class Circle(Surface):
 
     def grad(self, x, y):
         """``(d phi/dx, d phi/dy)`` [m]; points out of the circle."""
-        return 2.0 * (x - self.centre[0]), 2.0 * (y - self.centre[1])
+        return circle_grad(self.centre[0], self.centre[1], x, y)
 
     def hess_times(self, x, y, vx, vy):
         """Hessian of ``phi`` times the vector ``(vx, vy)``."""
-        return 2.0 * vx, 2.0 * vy
+        return circle_hess_times(vx, vy)
 
     def sigma(self, arm: ArmParams, q1):
         """``q2 = sigma(q1)`` [rad]; NaN where the circle is out of reach.
@@ -246,12 +248,11 @@ class Circle(Surface):
             c = (self.radius**2 - arm.l1**2 - arm.l2**2) / (2.0 * arm.l2 * arm.l1)
             rel = self.elbow * xp.arccos_or_nan(c)
             return rel if isinstance(q1, float) else np.full(np.shape(q1), rel)
-        dx = arm.l1 * xp.cos(q1) - self.centre[0]
-        dy = arm.l1 * xp.sin(q1) - self.centre[1]
-        dist2 = dx * dx + dy * dy
-        cos_rel = (self.radius**2 - dist2 - arm.l2**2) / (2.0 * arm.l2 * xp.sqrt(dist2))
-        rel = xp.arccos_or_nan(cos_rel)
-        return wrap_angle(xp.arctan2(dy, dx) - q1) + self.elbow * rel
+        return circle_sigma(self.sigma_constants(arm), q1)
+
+    def sigma_constants(self, arm: ArmParams) -> tuple:
+        """What :func:`circle_sigma` takes: ``(l1, l2, cx, cy, r^2, l2^2, elbow)``."""
+        return (arm.l1, arm.l2, self.centre[0], self.centre[1], self.radius**2, arm.l2**2, float(self.elbow))
 
     def moved(self, delta: float) -> Circle:
         return Circle(self.radius + delta, self.centre, self.elbow)
@@ -332,20 +333,22 @@ class Wall(Surface):
     def grad(self, x, y):
         nx, ny = self.normal
         if isinstance(x, float):
-            return nx, ny
+            return nx, ny  # what a kernel returns too
         z = np.zeros(np.shape(x))
         return z + nx, z + ny
 
     def hess_times(self, x, y, vx, vy):
-        return 0.0 * vx, 0.0 * vy
+        return wall_hess_times(vx, vy)
 
     def sigma(self, arm: ArmParams, q1):
         """``n . (e + l2 u(beta)) = offset``: ``beta = alpha + elbow acos((offset - n . e) / l2)``,
         ``alpha`` the normal's direction, ``e`` the elbow."""
+        return wall_sigma(self.sigma_constants(arm), q1)
+
+    def sigma_constants(self, arm: ArmParams) -> tuple:
+        """What :func:`wall_sigma` takes: ``(l1, l2, nx, ny, offset, atan2(ny, nx), elbow)``."""
         nx, ny = self.normal
-        k = (self.offset - arm.l1 * (nx * xp.cos(q1) + ny * xp.sin(q1))) / arm.l2
-        beta = math.atan2(ny, nx) + self.elbow * xp.arccos_or_nan(k)
-        return wrap_angle(beta - q1)
+        return (arm.l1, arm.l2, nx, ny, self.offset, math.atan2(ny, nx), float(self.elbow))
 
     def moved(self, delta: float) -> Wall:
         return Wall(self.normal, self.offset + delta, self.elbow)
@@ -400,15 +403,11 @@ class Ellipse(Surface):
 
     def grad(self, x, y):
         a, b = self.axes
-        u, v, c, s = self._frame(x, y)
-        gu, gv = 2.0 * (b / a) * u, 2.0 * (a / b) * v
-        return c * gu - s * gv, s * gu + c * gv
+        return ellipse_grad(a, b, self.centre[0], self.centre[1], math.cos(self.angle), math.sin(self.angle), x, y)
 
     def hess_times(self, x, y, vx, vy):
         a, b = self.axes
-        c, s = math.cos(self.angle), math.sin(self.angle)
-        wu, wv = 2.0 * (b / a) * (c * vx + s * vy), 2.0 * (a / b) * (-s * vx + c * vy)
-        return c * wu - s * wv, s * wu + c * wv
+        return ellipse_hess_times(a, b, math.cos(self.angle), math.sin(self.angle), vx, vy)
 
     @property
     def size(self) -> float:
@@ -473,6 +472,136 @@ class UserSurface(Surface):
 
     def __repr__(self) -> str:
         return f"UserSurface({self.name!r})"
+
+
+# ------------------------------------------------------------- the formulas, once
+# Plain functions of floats or arrays that the methods above call and the batched kernels compile
+# (crobot_gym.model._jit); a kernel sees a surface as ``(kind, constants)``
+# (:func:`kernel_surface`).
+@jitable
+def circle_grad(cx, cy, x, y):
+    return 2.0 * (x - cx), 2.0 * (y - cy)
+
+
+@jitable
+def circle_hess_times(vx, vy):
+    return 2.0 * vx, 2.0 * vy
+
+
+@jitable
+def wall_hess_times(vx, vy):
+    return 0.0 * vx, 0.0 * vy
+
+
+@jitable
+def ellipse_grad(a, b, cx, cy, c, s, x, y):
+    dx, dy = x - cx, y - cy
+    u, v = c * dx + s * dy, -s * dx + c * dy
+    gu, gv = 2.0 * (b / a) * u, 2.0 * (a / b) * v
+    return c * gu - s * gv, s * gu + c * gv
+
+
+@jitable
+def ellipse_hess_times(a, b, c, s, vx, vy):
+    wu, wv = 2.0 * (b / a) * (c * vx + s * vy), 2.0 * (a / b) * (-s * vx + c * vy)
+    return c * wu - s * wv, s * wu + c * wv
+
+
+@jitable
+def circle_sigma(k, q1):
+    """:meth:`Circle.sigma` off joint 1, ``k`` its :meth:`Circle.sigma_constants`: the elbow ``e``,
+    then the angle of link 2 that puts the end-effector on the circle."""
+    l1, l2, cx, cy, r2, l2sq, elbow = k
+    dx = l1 * xp.cos(q1) - cx
+    dy = l1 * xp.sin(q1) - cy
+    dist2 = dx * dx + dy * dy
+    cos_rel = (r2 - dist2 - l2sq) / (2.0 * l2 * xp.sqrt(dist2))
+    rel = xp.arccos_or_nan(cos_rel)
+    return wrap_angle(xp.arctan2(dy, dx) - q1) + elbow * rel
+
+
+@jitable
+def wall_sigma(k, q1):
+    """:meth:`Wall.sigma`, ``k`` its :meth:`Wall.sigma_constants`: ``n . (e + l2 u(beta)) = offset``."""
+    l1, l2, nx, ny, offset, alpha, elbow = k
+    c = (offset - l1 * (nx * xp.cos(q1) + ny * xp.sin(q1))) / l2
+    beta = alpha + elbow * xp.arccos_or_nan(c)
+    return wrap_angle(beta - q1)
+
+
+#: A kernel's surface kinds (:func:`kernel_surface`).
+CIRCLE, WALL, ELLIPSE = 0, 1, 2
+
+
+def kernel_surface(surface: Surface) -> tuple[int, np.ndarray] | None:
+    """``(kind, constants)``: the surface as a batched kernel takes it, None for a surface no kernel
+    knows (a :class:`UserSurface`: its model runs in Python, on NumPy arrays)."""
+    if type(surface) is Circle:
+        return CIRCLE, np.array([*surface.centre, surface.radius, surface.elbow], dtype=float)
+    if type(surface) is Wall:
+        return WALL, np.array([*surface.normal, surface.offset, surface.elbow], dtype=float)
+    if type(surface) is Ellipse:
+        c, s = math.cos(surface.angle), math.sin(surface.angle)
+        return ELLIPSE, np.array([*surface.axes, *surface.centre, c, s, surface.elbow], dtype=float)
+    return None
+
+
+def kernel_sigma(surface: Surface, arm: ArmParams) -> tuple[int, np.ndarray] | None:
+    """``(kind, sigma_constants)`` of a surface whose ``sigma`` a kernel computes (a circle off
+    joint 1, a wall), None for the others (a centred circle's is a constant, the ellipse's a
+    numeric solve)."""
+    if type(surface) is Circle and surface.centre != (0.0, 0.0):
+        return CIRCLE, np.array(surface.sigma_constants(arm), dtype=float)
+    if type(surface) is Wall:
+        return WALL, np.array(surface.sigma_constants(arm), dtype=float)
+    return None
+
+
+@kernel
+def sigma_kernel(q1, kind, k):
+    """``sigma`` of :func:`kernel_sigma`'s surface for a batch ``q1`` of shape ``(N,)``."""
+    out = np.empty_like(q1)
+    c = (k[0], k[1], k[2], k[3], k[4], k[5], k[6])
+    for i in range(q1.shape[0]):
+        out[i] = circle_sigma(c, q1[i]) if kind == CIRCLE else wall_sigma(c, q1[i])
+    return out
+
+
+@kernel
+def sigma_one(q1, kind, k):
+    """``sigma`` of :func:`kernel_sigma`'s surface for one arm on floats."""
+    c = (k[0], k[1], k[2], k[3], k[4], k[5], k[6])
+    return circle_sigma(c, q1) if kind == CIRCLE else wall_sigma(c, q1)
+
+
+def surface_grad(surface, x, y):
+    """``surface.grad(x, y)``; in a kernel, by the surface's kind."""
+    return surface.grad(x, y)
+
+
+def surface_hess_times(surface, x, y, vx, vy):
+    """``surface.hess_times(x, y, vx, vy)``; in a kernel, by the surface's kind."""
+    return surface.hess_times(x, y, vx, vy)
+
+
+@compiled_as(surface_grad)
+def _surface_grad(surface, x, y):
+    kind, k = surface
+    if kind == CIRCLE:
+        return circle_grad(k[0], k[1], x, y)
+    if kind == WALL:
+        return k[0], k[1]
+    return ellipse_grad(k[0], k[1], k[2], k[3], k[4], k[5], x, y)
+
+
+@compiled_as(surface_hess_times)
+def _surface_hess_times(surface, x, y, vx, vy):
+    kind, k = surface
+    if kind == CIRCLE:
+        return circle_hess_times(vx, vy)
+    if kind == WALL:
+        return wall_hess_times(vx, vy)
+    return ellipse_hess_times(k[0], k[1], k[4], k[5], vx, vy)
 
 
 #: Surface types by the ``kind`` a scenario file names them with.

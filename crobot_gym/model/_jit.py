@@ -1,0 +1,106 @@
+"""What makes the model's one source run compiled: numba's ``register_jitable`` and overloads.
+
+The model's formulas are written once, as plain Python functions of floats (or of NumPy arrays,
+entry by entry). Python runs them as they are: on floats (one arm, the single env's fast path)
+and on arrays (a batch, or any surface, the user's included). The batched kernels
+(:func:`kernel`) compile the *same* functions with numba and loop over the arms, one call for a
+whole batch instead of one NumPy call per term and stage (NumPy's cost per call on small arrays
+was most of a batched step: docs/speed.md).
+
+- :data:`jitable` (numba's ``register_jitable``) marks a formula that a kernel may call: called
+  from Python it is the plain function;
+- :func:`compiled_as` gives a Python function that cannot compile as it stands (it branches on
+  the type of its argument, or calls a method) the body a kernel runs instead, written with the
+  same formulas: :mod:`crobot_gym.model._scalar`'s functions become :mod:`math`'s, a surface's
+  ``grad`` a switch over the built-in surfaces' formula functions;
+- :func:`kernel` compiles a batched loop (cached on disk, so a process after the first loads it).
+
+**The same bits as NumPy.** A kernel does the arithmetic of the NumPy code it replaces, operation
+by operation: numba's default (no ``fastmath``) neither reassociates nor fuses a multiply and an
+add, ``math.cos`` and ``math.sin`` are the C library's, as NumPy's are (``tests/test_model.py``),
+and division by zero gives ``inf`` or NaN as in NumPy (``error_model="numpy"``).
+``tests/test_jit.py`` checks every kernel against its Python run bit for bit, and the pinned
+tables (``tests/test_published*.py``) did not move when the kernels came in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import math
+from pathlib import Path
+
+from numba import njit
+from numba.extending import overload, register_jitable
+
+from crobot_gym.model import _scalar
+
+#: A formula a kernel may call; called from Python it is the plain function.
+jitable = register_jitable
+
+
+def _sources_stamp() -> str:
+    """A digest of every source file of :mod:`crobot_gym.model`: a kernel compiles the formulas of
+    several of them, and numba's own cache stamp is the kernel's file alone."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
+_STAMP = _sources_stamp()
+
+
+def kernel(fn):
+    """``fn`` compiled as a batched kernel: nopython, NumPy's division rules, cached on disk (a
+    process after the first loads it) under a stamp of every file of the model, so that an edit
+    of a formula in another file than the kernel's recompiles it (numba's own stamp is the
+    modification time of the kernel's file; where its cache has not the expected layout, the
+    kernel is compiled in every process instead: slower to start, never stale)."""
+    dispatcher = njit(cache=True, error_model="numpy")(fn)
+    cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    if cache_file is not None and hasattr(cache_file, "_source_stamp"):
+        cache_file._source_stamp = _STAMP
+    else:  # pragma: no cover - another numba's cache layout
+        dispatcher = njit(cache=False, error_model="numpy")(fn)
+    return dispatcher
+
+
+def compiled_as(py_fn):
+    """Register the decorated function as what kernels run for ``py_fn`` (an ``overload`` whose
+    implementation does not depend on the argument types)."""
+
+    def register(impl):
+        def typer(*args, **kwargs):
+            return impl
+
+        typer.__signature__ = inspect.signature(impl)  # numba matches the two signatures
+        overload(py_fn, jit_options={"error_model": "numpy"})(typer)
+        return impl
+
+    return register
+
+
+@compiled_as(_scalar.cos)
+def _cos(x):
+    return math.cos(x)
+
+
+@compiled_as(_scalar.sin)
+def _sin(x):
+    return math.sin(x)
+
+
+@compiled_as(_scalar.sqrt)
+def _sqrt(x):
+    return math.sqrt(x)
+
+
+@compiled_as(_scalar.arccos_or_nan)
+def _arccos_or_nan(c):
+    return math.acos(c) if -1.0 <= c <= 1.0 else math.nan
+
+
+@compiled_as(_scalar.arctan2)
+def _arctan2(y, x):
+    return math.atan2(y, x)

@@ -1,0 +1,165 @@
+"""The compiled kernels are the model's Python source run by numba: bit for bit the same numbers.
+
+crobot_gym.model._jit compiles the model's formulas (written once, as plain functions) into
+batched kernels. Each kernel is checked here against the same formulas run by Python on NumPy
+arrays, with ``np.array_equal`` (no tolerance: the published tables were measured on the NumPy
+path, and a switching controller amplifies a last-bit difference into its cost), on every
+surface a kernel knows, a stack of a family's plants, and states far off the usual ones
+(huge speeds, a singular Jacobian, NaN), where the division rules must stay NumPy's.
+"""
+
+import numpy as np
+import pytest
+
+from crobot_gym.model import ArmParams, Circle, ConstrainedModel, Ellipse, UserSurface, Wall
+from crobot_gym.model.constrained import StackedModel, reduce_entries
+from crobot_gym.model.surfaces import kernel_surface
+
+SURFACES = {
+    "paper circle": Circle.paper(),
+    "offset circle": Circle(radius=0.9, centre=(0.6, 0.3)),
+    "mirror circle": Circle(radius=0.9, centre=(0.6, 0.3), elbow=-1),
+    "wall": Wall(normal=(0.0, -1.0), offset=-1.2),
+    "slanted wall": Wall(normal=(0.3, -1.0), offset=-1.0),
+    "ellipse": Ellipse(axes=(1.5, 1.2), centre=(0.1, -0.1), angle=0.4),
+}
+
+
+def _states(n=400, seed=0):
+    rng = np.random.default_rng(seed)
+    q1 = rng.uniform(-np.pi, np.pi, n)
+    qd1 = rng.normal(0.0, 3.0, n)
+    qd1[:5] = [1e150, -1e200, np.inf, np.nan, 0.0]  # overflow, non-finite and zero speeds
+    q1[5:8] = [np.nan, 1e3, -1e-300]
+    return q1, qd1
+
+
+def _python(model, q1, qd1):
+    """The model's formulas run by Python on arrays (the path a surface no kernel knows takes)."""
+    q2 = model.sigma(q1) if model._q2_fixed is None else model._q2_fixed
+    return reduce_entries(model._entries(q1, q2, qd1)[0], qd1)
+
+
+@pytest.mark.parametrize("name", list(SURFACES))
+def test_the_reduced_terms_kernel_gives_the_python_formulas_bits(name):
+    model = ConstrainedModel(ArmParams(m2=0.7, rotor_inertia=(0.01, 0.02)), SURFACES[name])
+    assert model._kernel_surface is not None
+    q1, qd1 = _states()
+    with np.errstate(all="ignore"):
+        compiled, python = model.reduced_terms(q1, qd1), _python(model, q1, qd1)
+    for j, (a, b) in enumerate(zip(compiled, python)):
+        assert np.array_equal(a, np.broadcast_to(b, q1.shape), equal_nan=True), (name, j)
+
+
+def test_a_stack_of_plants_gets_each_arms_own_constants_bit_for_bit():
+    models = [ConstrainedModel(ArmParams(m2=m, l2=l)) for m, l in ((0.5, 0.8), (0.9, 0.8), (0.5, 0.75))]
+    index = np.random.default_rng(1).integers(0, 3, 400)
+    stacked = StackedModel(models, index)
+    q1, qd1 = _states(seed=2)
+    with np.errstate(all="ignore"):
+        compiled, python = stacked.reduced_terms(q1, qd1), _python(stacked, q1, qd1)
+        each = [models[m].reduced_terms(q1[i:i + 1], qd1[i:i + 1]) for i, m in enumerate(index)]
+    for j, (a, b) in enumerate(zip(compiled, python)):
+        assert np.array_equal(a, b, equal_nan=True), j
+        assert np.array_equal(a, [t[j][0] for t in each], equal_nan=True), j
+
+
+def test_a_surface_no_kernel_knows_runs_the_same_formulas_in_python():
+    circle = Circle(radius=0.9, centre=(0.6, 0.3))
+    user = UserSurface(circle.phi, circle.grad, circle.hess_times, lambda arm, q1: circle.sigma(arm, q1))
+    assert kernel_surface(user) is None
+    q1, qd1 = _states()
+    with np.errstate(all="ignore"):
+        by_user = ConstrainedModel(ArmParams(), user).reduced_terms(q1, qd1)
+        by_kernel = ConstrainedModel(ArmParams(), circle).reduced_terms(q1, qd1)
+    for a, b in zip(by_user, by_kernel):
+        assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_one_arm_on_floats_stays_on_python_floats():
+    """The single env's fast path: floats in, Python floats out (no kernel call per evaluation)."""
+    model = ConstrainedModel(ArmParams(), SURFACES["offset circle"])
+    terms = model.reduced_terms(0.9, 0.3)
+    assert all(type(t) is float for t in terms)
+    batch = model.reduced_terms(np.array([0.9]), np.array([0.3]))
+    assert all(abs(a - b[0]) <= 1e-12 * max(1.0, abs(a)) for a, b in zip(terms, batch))  # the sum angle's rounding
+
+
+@pytest.mark.parametrize("name", ["offset circle", "mirror circle", "wall", "slanted wall"])
+def test_the_sigma_kernel_gives_the_python_formulas_bits(name):
+    surface, arm = SURFACES[name], ArmParams(l2=0.75)
+    model = ConstrainedModel(arm, surface)
+    assert model._kernel_sigma is not None
+    q1, _ = _states(2000, seed=3)
+    q1[8:12] = [np.inf, -np.inf, 4 * np.pi, -7.5]
+    with np.errstate(all="ignore"):
+        compiled, python = model.sigma(q1), surface.sigma(arm, q1)
+    assert np.isnan(compiled).any() and np.isfinite(compiled).sum() > 500  # out of reach and within it
+    assert np.array_equal(compiled, python, equal_nan=True)
+    assert np.array_equal(compiled[20:30], [surface.sigma(arm, float(v)) for v in q1[20:30]], equal_nan=True)
+
+
+def _terms_at_python(model, q, qd):
+    """terms_at by the same formulas run by Python on arrays (what a user surface gets)."""
+    from crobot_gym.model.arm import _cols
+    from crobot_gym.model.constrained import matrix_entries
+
+    e = model._entries(q[..., 0], q[..., 1], qd[..., 0], qd[..., 1])[0]
+    return _cols(*matrix_entries(e, qd[..., 0], qd[..., 1]))
+
+
+@pytest.mark.parametrize("name", list(SURFACES))
+def test_the_terms_at_kernel_gives_the_python_formulas_bits(name):
+    model = ConstrainedModel(ArmParams(m1=0.6, rotor_inertia=(0.01, 0.0)), SURFACES[name])
+    rng = np.random.default_rng(4)
+    q, qd = rng.uniform(-3, 3, (300, 2)), rng.normal(0, 2, (300, 2))
+    q[0], qd[1], qd[2] = [np.nan, 0.1], [1e200, -1e200], [np.inf, 0.0]
+    with np.errstate(all="ignore"):
+        t, python = model.terms_at(q, qd), _terms_at_python(model, q, qd)
+        one = model.terms_at(q[7], qd[7])  # one arm: the batch shape ()
+    compiled = np.concatenate([t.D.reshape(300, 4), t.B.reshape(300, 4), t.G, t.J.reshape(300, 2), t.L.reshape(300, 2),
+                               t.L_dot.reshape(300, 2), t.B1.reshape(300, 2)], axis=1)  # fmt: skip
+    assert np.array_equal(compiled, python, equal_nan=True)
+    assert one.D.shape == (2, 2) and one.J.shape == (1, 2) and one.L.shape == (2, 1) and one.G.shape == (2,)
+    assert np.array_equal(one.B1, t.B1[7]) and np.array_equal(one.D, t.D[7])
+    assert np.array_equal(t.L[:, 0, 0], np.ones(300)) and np.array_equal(t.L_dot[:, 0, 0], np.zeros(300))
+
+
+def test_a_kernels_disk_cache_is_stamped_with_every_model_file():
+    """An edit of a formula in arm.py or surfaces.py must recompile constrained.py's kernels: numba's
+    own stamp is the kernel's file only, so the kernels carry a digest of every model file."""
+    from crobot_gym.model import _jit
+    from crobot_gym.model.constrained import _reduced_terms_kernel
+
+    assert _reduced_terms_kernel._cache._cache_file._source_stamp == _jit._STAMP == _jit._sources_stamp()
+
+
+def _python_floats(fn, *args):
+    """``fn(*args)`` on Python floats, NaN where Python's float arithmetic raises (a kernel, like
+    NumPy, gives inf or NaN there; the single env treats both as a non-finite step)."""
+    try:
+        return fn(*args)
+    except (ZeroDivisionError, OverflowError, ValueError):
+        return None
+
+
+@pytest.mark.parametrize("name", list(SURFACES))
+def test_one_arm_on_floats_gets_the_python_float_formulas_bits(name):
+    """The single env's path: floats in, Python floats out, the arithmetic of the same formulas
+    run by Python on floats (math's functions, the sum angle's own cos and sin)."""
+    surface, arm = SURFACES[name], ArmParams(l2=0.75, rotor_inertia=(0.0, 0.01))
+    model = ConstrainedModel(arm, surface)
+    q1s, qd1s = _states(300, seed=5)
+    checked = 0
+    for q1, qd1 in zip(q1s.tolist(), qd1s.tolist()):
+        with np.errstate(all="ignore"):
+            terms = model.reduced_terms(q1, qd1)
+        assert all(type(t) is float for t in terms)
+        q2 = model._q2_fixed if model._q2_fixed is not None else _python_floats(surface.sigma, arm, q1)
+        python = None if q2 is None else _python_floats(lambda: reduce_entries(model._entries(q1, q2, qd1)[0], qd1))
+        if python is None:  # Python raised: the kernel's numbers are not all finite
+            assert not all(np.isfinite(terms))
+            continue
+        assert np.array_equal(terms, python, equal_nan=True), (q1, qd1)
+        checked += 1
+    assert checked > 150
