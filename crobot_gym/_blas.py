@@ -1,7 +1,7 @@
 """The BLAS kernels every published number was measured with, set before NumPy loads OpenBLAS.
 
 OpenBLAS picks its kernels by the CPU when it is loaded: SkylakeX's on a machine with AVX-512,
-Haswell's on the others (AMD's Zen uses those too). They round the n-link model's small matrix
+Haswell's on the others (AMD's Zen uses those too). They round the n-link controllers' small matrix
 products and solves differently, and a switching controller's episode on the three-link arm
 amplifies that into its cost (``fixed_vsc`` on ``wall3:test_nominal``: 233 001 ± 23 177 against
 233 065 ± 24 123 over 10 seeds). ``OPENBLAS_CORETYPE=Haswell`` asks for the Haswell kernels

@@ -11,6 +11,28 @@ def pytest_addoption(parser):
     parser.addoption("--run-slow", action="store_true", help="also run the tests marked slow (CI does)")
 
 
+def pytest_configure(config):
+    """Before the workers start, compile the model's kernels into numba's disk cache once, so that
+    the two workers and every subprocess a test starts load them (a few ms each) instead of each
+    compiling them on a clean clone (about 20 s of CPU each; crobot_gym/model/_jit.py)."""
+    if not hasattr(config, "workerinput"):
+        warm_the_kernel_cache()
+
+
+def warm_the_kernel_cache():
+    """A few steps of every kind of plant and controller call the package makes: the two-link
+    model on each surface (one arm and a batch), the three-link one, both engines."""
+    import numpy as np
+
+    from crobot_gym.evaluation import evaluate
+
+    scenarios = ["paper", "test_hard", "wall:test_hard", "offset_circle:test_hard", "wall3:paper", "wall3:test_hard"]
+    with np.errstate(all="ignore"):
+        for engine in ("batched", "serial"):
+            evaluate(["adaptive_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"], scenarios, seeds=[0],
+                     env_kwargs={"duration": 0.02}, engine=engine)  # fmt: skip
+
+
 #: The files that take longest, run first: with ``-n 2 --dist loadfile`` a file goes whole to one
 #: worker in collection order, so a long file collected last leaves the other worker idle while
 #: it runs. Within a file the order stays as written (test_docs.py's pages need it).

@@ -163,3 +163,59 @@ def test_one_arm_on_floats_gets_the_python_float_formulas_bits(name):
         assert np.array_equal(terms, python, equal_nan=True), (q1, qd1)
         checked += 1
     assert checked > 150
+
+
+# ------------------------------------------------------------------ the n-joint model
+from crobot_gym.model import planar  # noqa: E402
+from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel  # noqa: E402
+
+PLANAR_SURFACES = {"table": Wall.table(1.5), "slanted wall": Wall(normal=(0.3, -1.0), offset=-1.4),
+                   "ring": Circle(radius=1.2, centre=(0.2, 0.1))}  # fmt: skip
+
+
+def _planar_states(model, n=60, seed=6):
+    rng = np.random.default_rng(seed)
+    q1 = np.column_stack([rng.uniform(0.7, 1.3, n), rng.uniform(-0.7, -0.2, n)])
+    qd1 = rng.normal(0.0, 2.0, (n, 2))
+    qd1[0], q1[1] = [1e200, -1e200], [np.nan, 0.1]
+    q, qd = model.dependent_state(q1, qd1)
+    return q1, qd1, q, qd, rng.normal(0.0, 20.0, (n, 3))
+
+
+@pytest.mark.parametrize("name", list(PLANAR_SURFACES))
+def test_the_n_joint_kernels_give_the_python_run_of_their_functions_bits(name):
+    """The n-joint model's kernels are its per-arm functions compiled: the Python run of the same
+    functions (what an ellipse or a user surface gets) gives the same bits."""
+    model = PlanarConstrainedModel(PlanarArmParams.three_link(), PLANAR_SURFACES[name])
+    assert model._loops[2] is planar._forward_kernel
+    with np.errstate(all="ignore"):
+        q1, qd1, q, qd, u = _planar_states(model)
+        args = model._arm_args
+        compiled = [model._loops[0](*args, q, qd), model._loops[1](args[0], args[4], q1, qd1),
+                    model._loops[2](*args, q1, qd1, u), (model._loops[3](args[0], args[4], q1),)]  # fmt: skip
+        py = (*args[:4], model.surface)  # Python runs them with the surface itself
+        terms, state, forward, sigma = planar._PYTHON_LOOPS
+        python = [terms(*py, q, qd), state(py[0], py[4], q1, qd1), forward(*py, q1, qd1, u), (sigma(py[0], py[4], q1),)]
+    for c, p in zip(compiled, python):
+        for a, b in zip(c, p):
+            assert np.array_equal(a, b, equal_nan=True), name
+    assert np.isfinite(compiled[2][1]).sum() > 30  # most of the states reach the surface (the others give NaN)
+
+
+def test_an_ellipse_runs_the_n_joint_functions_in_python():
+    from crobot_gym.model import Ellipse
+
+    model = PlanarConstrainedModel(PlanarArmParams.three_link(), Ellipse(axes=(1.6, 1.3)))
+    assert model._loops is planar._PYTHON_LOOPS
+    qdd1, lam = model.forward(np.array([[1.0, -0.4]]), np.zeros((1, 2)), np.zeros((1, 3)))
+    assert qdd1.shape == (1, 2) and lam.shape == (1,) and np.isfinite(qdd1).all() and np.isfinite(lam).all()
+
+
+def test_the_small_solve_matches_numpy_and_gives_inf_not_an_exception_when_singular():
+    rng = np.random.default_rng(7)
+    for k in (1, 2, 3, 5):
+        A, b = rng.normal(size=(k, k)) + k * np.eye(k), rng.normal(size=k)
+        np.testing.assert_allclose(planar.solve_small(A, b), np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
+    with np.errstate(all="ignore"):
+        x = planar.solve_small(np.zeros((2, 2)), np.ones(2))
+    assert not np.isfinite(x).all()

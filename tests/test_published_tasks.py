@@ -44,3 +44,23 @@ def test_three_link_task_tables_reproduce_cell_for_cell(scenario):
     assert expand_names(["wall3:paper", "wall3:test"]) == THREE_LINK_SCENARIOS  # the command's five rows
     rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(TASK_BASELINES, [scenario], range(10)).records)}
     assert _check_mean_ci_tables(doc, rows, TASK_BASELINES, markers) == 3 * len(TASK_BASELINES)  # 5 x 15 = 75 cells
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("args", [[], ["--margin"]])
+def test_the_three_link_benchmark_tables_reproduce(capsys, monkeypatch, args):
+    """docs/tasks.md's two tables of benchmarks/three_link.py (every baseline on the three-link
+    paper scenario for 2 s; test_medium's force loop with one perturbation removed at a time),
+    every row as the command prints it."""
+    import sys
+
+    sys.path.insert(0, str(ROOT))
+    from benchmarks import three_link
+
+    doc = (ROOT / "docs" / "tasks.md").read_text()
+    assert "python benchmarks/three_link.py" + "".join(" " + a for a in args) in doc
+    monkeypatch.setattr(sys, "argv", ["three_link.py", *args])
+    three_link.main()
+    rows = [ln.strip() for ln in capsys.readouterr().out.splitlines() if ln.startswith("| ") and "---" not in ln]
+    published = {ln.strip() for ln in doc.splitlines() if ln.strip().startswith("| ")}
+    assert len(rows) == (6 if not args else 11) and [r for r in rows if r not in published] == []

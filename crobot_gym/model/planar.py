@@ -27,19 +27,31 @@ For ``n = 2`` this is the paper's arm (27), :class:`~crobot_gym.model.arm.TwoLin
 The two-link code stays the entry-by-entry one (the fast path of the envs); this module is the
 general form the controllers are written against, and the two agree to 1e-12
 (``tests/test_general_form.py``).
+
+**Written once, for one arm.** The model is a handful of functions of one arm's ``q`` (shape
+``(n,)``), with loops over the joints: :func:`arm_kinematics`, :func:`arm_dynamics`,
+:func:`last_joint`, :func:`constrained_terms`, :func:`manifold_state`, :func:`forward_of`.
+:class:`PlanarArm` and :class:`PlanarConstrainedModel` evaluate them for every arm of a batch in
+one call of a kernel that numba compiles from them (:mod:`crobot_gym.model._jit`) on a circle or
+a wall, or in a Python loop over the arms on another surface (the same functions, slower);
+``tests/test_jit.py`` checks that the two give the same bits. One compiled call replaces the
+hundred-odd ``einsum`` calls a batched RK4 step of the NumPy form made (docs/speed.md).
 """
 
 from __future__ import annotations
 
 import math
+import types
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from crobot_gym.model._jit import jitable, kernel
 from crobot_gym.model.constrained import ReducedTerms
 from crobot_gym.model.integrator import rk4_period
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.surfaces import Surface, wrap_angle
+from crobot_gym.model.surfaces import (Surface, kernel_last_link, last_link_angle, surface_grad, surface_hess_times,
+                                       wrap_angle)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -89,31 +101,348 @@ class PlanarArmParams:
         return cls()
 
 
+# ------------------------------------------------------------------ the model, once
+# Functions of one arm (``q`` of shape ``(n,)``) that Python runs as they are and numba compiles
+# into the batched kernels below (crobot_gym.model._jit): the model's one source.
+@kernel
+def arm_kinematics(l, q):
+    """``(cos th, sin th, p, J)`` of one arm: the absolute link directions ``th = cumsum(q)``, the
+    tips ``p`` ``(n, 2)`` and their Jacobians ``J`` ``(n, 2, n)``: column ``j`` of ``J_i`` is
+    ``sum_{a=j..i} l_a (-sin th_a, cos th_a)``."""
+    n = q.shape[0]
+    c, s, p, J = np.empty(n), np.empty(n), np.empty((n, 2)), np.zeros((n, 2, n))
+    th, x, y = 0.0, 0.0, 0.0
+    for a in range(n):
+        th += q[a]
+        c[a], s[a] = math.cos(th), math.sin(th)
+        x += l[a] * c[a]
+        y += l[a] * s[a]
+        p[a, 0], p[a, 1] = x, y
+    for i in range(n):
+        jx, jy = 0.0, 0.0
+        for j in range(i, -1, -1):
+            jx -= l[j] * s[j]
+            jy += l[j] * c[j]
+            J[i, 0, j], J[i, 1, j] = jx, jy
+    return c, s, p, J
+
+
+@kernel
+def arm_dynamics(l, mass, rotor, g, c, s, J, qd):
+    """``(J', D, B, G)`` of one arm from :func:`arm_kinematics`: ``J_i'`` along ``qd`` (each link's
+    term times its absolute angular velocity ``w_a``), ``D = sum m_i J_i^T J_i + diag(rotor)``,
+    ``B = sum m_i J_i^T J_i'`` (``D' - 2B`` skew) and ``G = -g sum m_i J_i^T e_y``."""
+    n = qd.shape[0]
+    Jd, D, B, G = np.zeros((n, 2, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros(n)
+    w = 0.0
+    for a in range(n):
+        w += qd[a]
+        for i in range(a, n):  # link a lies between joint j <= a and tip i >= a
+            for j in range(a + 1):
+                Jd[i, 0, j] -= l[a] * c[a] * w
+                Jd[i, 1, j] -= l[a] * s[a] * w
+    for i in range(n):
+        for j in range(n):
+            G[j] += mass[i] * J[i, 1, j]
+            for k in range(n):
+                D[j, k] += mass[i] * (J[i, 0, j] * J[i, 0, k] + J[i, 1, j] * J[i, 1, k])
+                B[j, k] += mass[i] * (J[i, 0, j] * Jd[i, 0, k] + J[i, 1, j] * Jd[i, 1, k])
+    for j in range(n):
+        D[j, j] += rotor[j]
+        G[j] *= -g
+    return Jd, D, B, G
+
+
+@kernel
+def last_joint(l, q1, surface):
+    """``q_n = sigma(q_1..q_k)`` of one arm: the chain up to the last joint puts it at ``e``, the
+    surface gives the last link's absolute angle from there; NaN out of reach."""
+    th, ex, ey = 0.0, 0.0, 0.0
+    for a in range(q1.shape[0]):
+        th += q1[a]
+        ex += l[a] * math.cos(th)
+        ey += l[a] * math.sin(th)
+    return wrap_angle(last_link_angle(surface, ex, ey, l[q1.shape[0]]) - th)
+
+
+@kernel
+def constraint_row(surface, p, J):
+    """``(x, y, gx, gy, Jc)``: the end-effector, the surface's gradient there and the constraint
+    Jacobian ``Jc = grad phi . dp/dq`` ``(n,)`` of one arm."""
+    n = J.shape[2]
+    x, y = p[n - 1, 0], p[n - 1, 1]
+    gx, gy = surface_grad(surface, x, y)
+    Jc = np.empty(n)
+    for j in range(n):
+        Jc[j] = gx * J[n - 1, 0, j] + gy * J[n - 1, 1, j]
+    return x, y, gx, gy, Jc
+
+
+@kernel
+def manifold_basis(Jc):
+    """``L = [I_k ; -J_f / J_n]`` ``(n, k)``: ``q' = L q1'`` keeps ``Jc q' = 0``."""
+    n = Jc.shape[0]
+    L = np.zeros((n, n - 1))
+    for c in range(n - 1):
+        L[c, c] = 1.0
+        L[n - 1, c] = -Jc[c] / Jc[n - 1]
+    return L
+
+
+@kernel
+def constrained_terms(l, mass, rotor, g, surface, q, qd):
+    """``(D, B, G, Jc, L, L', B1)`` of (6) for one arm at ``q, q'``, with ``B1 = D L' + B L``
+    and ``L' = [0 ; -(Jc' L) / J_n]``."""
+    n = q.shape[0]
+    c, s, p, J = arm_kinematics(l, q)
+    Jd, D, B, G = arm_dynamics(l, mass, rotor, g, c, s, J, qd)
+    x, y, gx, gy, Jc = constraint_row(surface, p, J)
+    L = manifold_basis(Jc)
+    pdx, pdy = 0.0, 0.0
+    for j in range(n):
+        pdx += J[n - 1, 0, j] * qd[j]
+        pdy += J[n - 1, 1, j] * qd[j]
+    hx, hy = surface_hess_times(surface, x, y, pdx, pdy)
+    L_dot = np.zeros((n, n - 1))
+    for col in range(n - 1):
+        acc = 0.0
+        for j in range(n):
+            Jcd = hx * J[n - 1, 0, j] + hy * J[n - 1, 1, j] + gx * Jd[n - 1, 0, j] + gy * Jd[n - 1, 1, j]
+            acc += Jcd * L[j, col]
+        L_dot[n - 1, col] = -acc / Jc[n - 1]
+    B1 = _mat_mul_add(D, L_dot, B, L)
+    return D, B, G, Jc, L, L_dot, B1
+
+
+@kernel
+def _mat_mul(A, X):
+    """``A X`` by loops (the same order in Python and in a kernel)."""
+    n, k = X.shape
+    out = np.zeros((A.shape[0], k))
+    for i in range(A.shape[0]):
+        for col in range(k):
+            acc = 0.0
+            for j in range(n):
+                acc += A[i, j] * X[j, col]
+            out[i, col] = acc
+    return out
+
+
+@kernel
+def _mat_mul_add(A, X, C, Y):
+    """``A X + C Y`` by loops."""
+    AX, CY = _mat_mul(A, X), _mat_mul(C, Y)
+    for i in range(AX.shape[0]):
+        for col in range(AX.shape[1]):
+            AX[i, col] += CY[i, col]
+    return AX
+
+
+@kernel
+def manifold_state(l, surface, q1, qd1):
+    """``(q, q')`` of every joint from the free joints' ``q1, q1'`` of one arm, and ``Jc`` there."""
+    k = q1.shape[0]
+    q = np.empty(k + 1)
+    for j in range(k):
+        q[j] = q1[j]
+    q[k] = last_joint(l, q1, surface)
+    _, _, p, J = arm_kinematics(l, q)
+    _, _, _, _, Jc = constraint_row(surface, p, J)
+    L = manifold_basis(Jc)
+    qd = np.empty(k + 1)
+    for j in range(k + 1):
+        acc = 0.0
+        for col in range(k):
+            acc += L[j, col] * qd1[col]
+        qd[j] = acc
+    return q, qd
+
+
+@kernel
+def forward_of(l, mass, rotor, g, surface, q1, qd1, u):
+    """``(q1'', lambda)`` of one arm on the manifold under the joint torques ``u``:
+    ``A q1'' = L^T (u - B1 q1' - G)``, ``A = L^T D L``, and
+    ``lambda = (Jc Jc^T)^-1 Jc (D L q1'' + B1 q1' + G - u)``."""
+    q, qd = manifold_state(l, surface, q1, qd1)
+    D, B, G, Jc, L, L_dot, B1 = constrained_terms(l, mass, rotor, g, surface, q, qd)
+    n, k = L.shape
+    cv = np.empty(n)  # B1 q1' + G
+    for j in range(n):
+        acc = G[j]
+        for col in range(k):
+            acc += B1[j, col] * qd1[col]
+        cv[j] = acc
+    DL = _mat_mul(D, L)
+    A, rhs = np.zeros((k, k)), np.zeros(k)
+    for a in range(k):
+        for j in range(n):
+            rhs[a] += L[j, a] * (u[j] - cv[j])
+            for b in range(k):
+                A[a, b] += L[j, a] * DL[j, b]
+    qdd1 = solve_small(A, rhs)
+    num, den = 0.0, 0.0
+    for j in range(n):
+        acc = cv[j] - u[j]
+        for col in range(k):
+            acc += DL[j, col] * qdd1[col]
+        num += Jc[j] * acc
+        den += Jc[j] * Jc[j]
+    return qdd1, num / den
+
+
+@kernel
+def solve_small(A, b):
+    """``A^-1 b`` by Gaussian elimination with partial pivoting (``A`` a few rows; a singular or
+    non-finite ``A`` gives inf or NaN, as the rest of the model does, not an exception)."""
+    k = b.shape[0]
+    M, x = np.empty((k, k)), np.empty(k)
+    for r in range(k):
+        x[r] = b[r]
+        for c2 in range(k):
+            M[r, c2] = A[r, c2]
+    for col in range(k):
+        piv = col
+        for r in range(col + 1, k):
+            if abs(M[r, col]) > abs(M[piv, col]):
+                piv = r
+        if piv != col:
+            for c2 in range(k):
+                M[col, c2], M[piv, c2] = M[piv, c2], M[col, c2]
+            x[col], x[piv] = x[piv], x[col]
+        for r in range(col + 1, k):
+            f = M[r, col] / M[col, col]
+            for c2 in range(col, k):
+                M[r, c2] -= f * M[col, c2]
+            x[r] -= f * x[col]
+    for r in range(k - 1, -1, -1):
+        acc = x[r]
+        for c2 in range(r + 1, k):
+            acc -= M[r, c2] * x[c2]
+        x[r] = acc / M[r, r]
+    return x
+
+
+# ---------------------------------------------------------------- batched kernels
+@kernel
+def _put(out, i, x):
+    """``out[i] = x`` by loops (a compiled slice assignment costs seconds to compile)."""
+    flat_out, flat_x = out.reshape(out.shape[0], -1), x.reshape(-1)
+    for j in range(flat_x.shape[0]):
+        flat_out[i, j] = flat_x[j]
+
+
+@kernel
+def _arm_kernel(l, mass, rotor, g, q, qd):
+    N, n = q.shape
+    p, J, Jd = np.empty((N, n, 2)), np.empty((N, n, 2, n)), np.empty((N, n, 2, n))
+    D, B, G = np.empty((N, n, n)), np.empty((N, n, n)), np.empty((N, n))
+    for i in range(N):
+        c, s, pi, Ji = arm_kinematics(l, q[i])
+        Jdi, Di, Bi, Gi = arm_dynamics(l, mass, rotor, g, c, s, Ji, qd[i])
+        for out, x in ((J, Ji), (Jd, Jdi)):
+            _put(out, i, x)
+        for out, x in ((p, pi), (D, Di), (B, Bi)):
+            _put(out, i, x)
+        _put(G, i, Gi)
+    return p, J, Jd, D, B, G
+
+
+def _terms_loop(l, mass, rotor, g, surface, q, qd):
+    N, n = q.shape
+    D, B, G, Jc = np.empty((N, n, n)), np.empty((N, n, n)), np.empty((N, n)), np.empty((N, n))
+    L, L_dot, B1 = np.empty((N, n, n - 1)), np.empty((N, n, n - 1)), np.empty((N, n, n - 1))
+    for i in range(N):
+        Di, Bi, Gi, Jci, Li, Ldi, B1i = constrained_terms(l, mass, rotor, g, surface, q[i], qd[i])
+        for out, x in ((D, Di), (B, Bi), (L, Li), (L_dot, Ldi), (B1, B1i)):
+            _put(out, i, x)
+        _put(G, i, Gi)
+        _put(Jc, i, Jci)
+    return D, B, G, Jc, L, L_dot, B1
+
+
+def _state_loop(l, surface, q1, qd1):
+    N, k = q1.shape
+    q, qd = np.empty((N, k + 1)), np.empty((N, k + 1))
+    for i in range(N):
+        qi, qdi = manifold_state(l, surface, q1[i], qd1[i])
+        _put(q, i, qi)
+        _put(qd, i, qdi)
+    return q, qd
+
+
+def _forward_loop(l, mass, rotor, g, surface, q1, qd1, u):
+    N, k = q1.shape
+    qdd1, lam = np.empty((N, k)), np.empty(N)
+    for i in range(N):
+        a, lm = forward_of(l, mass, rotor, g, surface, q1[i], qd1[i], u[i])
+        _put(qdd1, i, a)
+        lam[i] = lm
+    return qdd1, lam
+
+
+def _sigma_loop(l, surface, q1):
+    out = np.empty(q1.shape[0])
+    for i in range(q1.shape[0]):
+        out[i] = last_joint(l, q1[i], surface)
+    return out
+
+
+# The loops compiled, for the surfaces a kernel takes. For the others, the loops and every function
+# of one arm above run in Python: their twins, the same code objects with the compiled functions'
+# names bound to the twins (each function of one arm is a compiled function of its own, compiled
+# and cached on disk once for all the kernels that call it).
+_terms_kernel, _state_kernel = kernel(_terms_loop), kernel(_state_loop)
+_forward_kernel, _sigma_kernel = kernel(_forward_loop), kernel(_sigma_loop)
+_ONE_ARM = ("arm_kinematics", "arm_dynamics", "last_joint", "constraint_row", "manifold_basis", "constrained_terms",
+            "_mat_mul", "_mat_mul_add", "manifold_state", "forward_of", "solve_small", "_put")
+
+
+def _python_twins(names: tuple, loops: tuple) -> tuple:
+    """The Python run of ``loops`` and of the functions of ``names`` they call: each a new function
+    of the same code, whose globals name the twins instead of the compiled functions."""
+    scope = dict(globals())
+    for name in names:
+        fn = scope[name].py_func
+        scope[name] = types.FunctionType(fn.__code__, scope, name, fn.__defaults__)
+    return tuple(types.FunctionType(f.__code__, scope, f.__name__, f.__defaults__) for f in loops)
+
+
+_PYTHON_LOOPS = _python_twins(_ONE_ARM, (_terms_loop, _state_loop, _forward_loop, _sigma_loop))
+
+
+def _rows(x, width: int) -> tuple[np.ndarray, tuple]:
+    """``x`` as contiguous float rows ``(M, width)`` and its leading shape."""
+    x = np.asarray(x, dtype=float)
+    if x.shape[-1:] != (width,):
+        raise ValueError(f"expected a last axis of {width} joint values, got shape {x.shape}.")
+    return np.ascontiguousarray(x.reshape(-1, width)), x.shape[:-1]
+
+
 class PlanarArm:
     """Kinematics and dynamics of a :class:`PlanarArmParams` arm, in matrix form over batches
-    (``q`` of shape ``(..., n)``)."""
+    (``q`` of shape ``(..., n)``): each method evaluates :func:`arm_kinematics` and
+    :func:`arm_dynamics` for every arm of the batch in one compiled call."""
 
     def __init__(self, params: PlanarArmParams):
         self.params = params
         self.n = params.n
         self._l = np.asarray(params.lengths)
         self._m = np.asarray(params.masses)
-        self._rotor = np.diag(params.rotor_inertia)
-        n = self.n
-        i, a, j = np.ogrid[:n, :n, :n]
-        self._between = ((j <= a) & (a <= i)).astype(float)  # [i, a, j]: link a lies between joint j and tip i
+        self._rotor = np.asarray(params.rotor_inertia, dtype=float)
 
     def __repr__(self) -> str:
         return f"PlanarArm({self.params!r})"
 
-    def _link_directions(self, q):
-        th = np.cumsum(np.asarray(q, dtype=float), axis=-1)  # absolute link angles
-        return th, np.cos(th), np.sin(th)
+    def _evaluate(self, q, qd=None):
+        """``(p, J, J', D, B, G)`` at every arm of the batch, each with the batch's leading shape."""
+        rows, shape = _rows(q, self.n)
+        vel = np.zeros_like(rows) if qd is None else np.ascontiguousarray(np.broadcast_to(np.asarray(qd, dtype=float), shape + (self.n,)).reshape(-1, self.n))
+        out = _arm_kernel(self._l, self._m, self._rotor, float(self.params.g), rows, vel)
+        return tuple(x.reshape(shape + x.shape[1:]) for x in out)
 
     def points(self, q) -> np.ndarray:
         """Positions of the link tips, shape ``(..., n, 2)``; the last is the end-effector."""
-        _, c, s = self._link_directions(q)
-        return np.stack([np.cumsum(self._l * c, -1), np.cumsum(self._l * s, -1)], axis=-1)
+        return self._evaluate(q)[0]
 
     def forward_kinematics(self, q):
         """End-effector ``(x, y)`` [m]."""
@@ -121,57 +450,23 @@ class PlanarArm:
         return p[..., -1, 0], p[..., -1, 1]
 
     def point_jacobians(self, q) -> np.ndarray:
-        """``J_i = dp_i/dq`` for every tip, shape ``(..., n_points, 2, n)``: column ``j`` of
-        ``J_i`` is ``sum_{a=j..i} l_a (-sin th_a, cos th_a)`` (zero for ``j > i``)."""
-        _, c, s = self._link_directions(q)
-        return self._tip_sums(-self._l * s, self._l * c)
+        """``J_i = dp_i/dq`` for every tip, shape ``(..., n_points, 2, n)``."""
+        return self._evaluate(q)[1]
 
     def point_jacobians_dot(self, q, qd) -> np.ndarray:
-        """``d/dt J_i`` along ``qd``, shape as :meth:`point_jacobians` (each link's term times its
-        absolute angular velocity ``w_a``, the derivative of ``(-sin, cos)`` being ``-(cos, sin)``)."""
-        _, c, s = self._link_directions(q)
-        w = np.cumsum(np.asarray(qd, dtype=float), -1)  # absolute link angular velocities
-        return self._tip_sums(-self._l * c * w, -self._l * s * w)
-
-    def _tip_sums(self, lx, ly) -> np.ndarray:
-        """``out[..., i, :, j] = sum_{a=j..i} (lx_a, ly_a)``: each link's contribution summed over
-        the links between joint ``j`` and tip ``i``."""
-        M = self._between
-        return np.stack([np.einsum("...a,iaj->...ij", lx, M), np.einsum("...a,iaj->...ij", ly, M)], axis=-2)
-
-    def kinematics(self, q):
-        """``(cos th, sin th, J_i, p_i)``: the absolute link directions, every tip's Jacobian and
-        position, from one evaluation (what :meth:`dynamics` reuses)."""
-        _, c, s = self._link_directions(q)
-        lc, ls = self._l * c, self._l * s
-        return c, s, self._tip_sums(-ls, lc), np.stack([np.cumsum(lc, -1), np.cumsum(ls, -1)], axis=-1)
-
-    def dynamics(self, q, qd, kin=None):
-        """``(D, B, G, J_i, J_i')`` at ``q, q'`` from one evaluation of the link directions and
-        the tip Jacobians (what :meth:`inertia_matrix`, :meth:`coriolis_matrix`,
-        :meth:`gravity_vector`, :meth:`point_jacobians` and :meth:`point_jacobians_dot` give);
-        ``kin`` is :meth:`kinematics` at ``q`` if already computed."""
-        c, s, Ji, _ = self.kinematics(q) if kin is None else kin
-        w = np.cumsum(np.asarray(qd, dtype=float), -1)
-        l, m = self._l, self._m
-        Jd = self._tip_sums(-l * c * w, -l * s * w)
-        D = np.einsum("i,...iaj,...iak->...jk", m, Ji, Ji) + self._rotor
-        B = np.einsum("i,...iaj,...iak->...jk", m, Ji, Jd)
-        G = -self.params.g * np.einsum("i,...ij->...j", m, Ji[..., :, 1, :])
-        return D, B, G, Ji, Jd
+        """``d/dt J_i`` along ``qd``, shape as :meth:`point_jacobians`."""
+        return self._evaluate(q, qd)[2]
 
     def ee_jacobian(self, q) -> np.ndarray:
         """``dp/dq`` of the end-effector, shape ``(..., 2, n)``."""
         return self.point_jacobians(q)[..., -1, :, :]
 
     def inertia_matrix(self, q) -> np.ndarray:
-        Ji = self.point_jacobians(q)
-        return np.einsum("i,...iaj,...iak->...jk", self._m, Ji, Ji) + self._rotor
+        return self._evaluate(q)[3]
 
     def coriolis_matrix(self, q, qd) -> np.ndarray:
         """``B = sum_i m_i J_i^T J_i'`` (``D' - 2B`` skew)."""
-        Ji, Jd = self.point_jacobians(q), self.point_jacobians_dot(q, qd)
-        return np.einsum("i,...iaj,...iak->...jk", self._m, Ji, Jd)
+        return self._evaluate(q, qd)[4]
 
     def inertia_dot_matrix(self, q, qd) -> np.ndarray:
         B = self.coriolis_matrix(q, qd)
@@ -179,8 +474,7 @@ class PlanarArm:
 
     def gravity_vector(self, q) -> np.ndarray:
         """``G = -g sum_i m_i J_i^T e_y`` [N m] (gravity along +y)."""
-        Ji = self.point_jacobians(q)
-        return -self.params.g * np.einsum("i,...ij->...j", self._m, Ji[..., :, 1, :])
+        return self._evaluate(q)[5]
 
     def potential_energy(self, q):
         return -self.params.g * (self._m * self.points(q)[..., :, 1]).sum(-1)
@@ -199,7 +493,7 @@ class PlanarArm:
         column ``i`` (mass ``i``) is ``J_i^T (J_i a + J_i' v - g e_y)``, column ``n + j`` (rotor
         ``j``) is ``a_j e_j``. The link lengths are taken as known."""
         q, qd, v, a = (np.asarray(x, dtype=float) for x in (q, qd, v, a))
-        Ji, Jd = self.point_jacobians(q), self.point_jacobians_dot(q, qd)
+        _, Ji, Jd, *_ = self._evaluate(q, qd)
         acc = np.einsum("...iaj,...j->...ia", Ji, a) + np.einsum("...iaj,...j->...ia", Jd, v)
         acc[..., 1] -= self.params.g
         mass_cols = np.einsum("...iaj,...ia->...ji", Ji, acc)  # (..., n joints, n masses)
@@ -211,6 +505,11 @@ class PlanarConstrainedModel:
     """An ``n``-link planar arm whose end-effector is held on a surface: (1)-(6) in matrix
     form, the interface the controllers use (``n``, ``m``, ``k``, :meth:`terms_at`,
     :meth:`constraint_matrices`, ``arm.gravity_vector``, ``arm.regressor``), for any ``n >= 2``.
+
+    Every method evaluates the functions of one arm above (:func:`constrained_terms`,
+    :func:`forward_of`, :func:`manifold_state`, :func:`last_joint`) for every arm of the batch:
+    in one compiled call on a circle or a wall, in a Python loop over the arms on another surface
+    (an ellipse, a user surface: the same functions, slower).
 
     Args:
         params: the arm.
@@ -227,22 +526,31 @@ class PlanarConstrainedModel:
         self.surface = surface
         self.n = params.n
         self.k = self.n - 1
+        spec = kernel_last_link(surface)
+        if spec is None:  # the same functions, run by Python arm by arm
+            self._surface, self._loops = surface, _PYTHON_LOOPS
+        else:
+            self._surface, self._loops = spec, (_terms_kernel, _state_kernel, _forward_kernel, _sigma_kernel)
         q1 = np.zeros((721, self.k))  # joint 1 around, the other free joints straight
         q1[:, 0] = np.linspace(-np.pi, np.pi, 721)
-        if not np.isfinite(self.sigma(q1)).any():
+        with np.errstate(all="ignore"):
+            reach = self.sigma(q1)
+        if not np.isfinite(reach).any():
             raise ValueError(f"No configuration of {params!r} puts the end-effector on {surface!r}; move it within reach.")
 
     def __repr__(self) -> str:
         return f"PlanarConstrainedModel({self.params!r}, {self.surface!r})"
 
+    @property
+    def _arm_args(self):
+        a = self.arm
+        return a._l, a._m, a._rotor, float(self.params.g), self._surface
+
     # ---------------------------------------------------------------- constraint
     def sigma(self, q1):
         """The last joint ``q_n = sigma(q_1..q_k)`` [rad] (``q1`` of shape ``(..., k)``); NaN out of reach."""
-        q1 = np.asarray(q1, dtype=float)
-        q = np.concatenate([q1, np.zeros(q1.shape[:-1] + (1,))], -1)
-        tip = self.arm.points(q)[..., -2, :]  # the last joint, where the last link starts
-        beta = self.surface.last_link_angle(tip[..., 0], tip[..., 1], self.params.lengths[-1])
-        return wrap_angle(beta - q1.sum(-1))
+        rows, shape = _rows(q1, self.k)
+        return self._loops[3](self.arm._l, self._surface, rows).reshape(shape)
 
     def full(self, q1):
         """``q`` from the free joints: ``(..., k) -> (..., n)``."""
@@ -260,77 +568,38 @@ class PlanarConstrainedModel:
 
     def dependent_state(self, q1, qd1):
         """``(q, q')`` of every joint from the free joints' ``q1, q1'`` (shapes ``(..., k)``)."""
-        q = self.full(q1)
-        return q, np.einsum("...jc,...c->...j", self._L(self._jacobian(q)), np.asarray(qd1, dtype=float))
+        rows, shape = _rows(q1, self.k)
+        vel, _ = _rows(np.broadcast_to(np.asarray(qd1, dtype=float), shape + (self.k,)), self.k)
+        q, qd = self._loops[1](self.arm._l, self._surface, rows, vel)
+        return q.reshape(shape + (self.n,)), qd.reshape(shape + (self.n,))
 
     def constraint_matrices(self, q) -> tuple[np.ndarray, np.ndarray]:
         """``(J, L)`` at ``q`` of shape ``(..., n)``: ``(..., 1, n)``, ``(..., n, k)``."""
-        J = self._jacobian(q)
-        return J[..., None, :], self._L(J)
-
-    def _jacobian(self, q):
-        return self._at_tip(self.arm.kinematics(q))[4]
-
-    def _at_tip(self, kin):
-        """``(x, y, gx, gy, J)``: the end-effector, the surface's gradient there and the constraint
-        Jacobian ``J = grad phi . dp/dq``, from the arm's :meth:`~PlanarArm.kinematics`."""
-        x, y = kin[3][..., -1, 0], kin[3][..., -1, 1]
-        gx, gy = self.surface.grad(x, y)
-        P = kin[2][..., -1, :, :]
-        return x, y, gx, gy, np.asarray(gx)[..., None] * P[..., 0, :] + np.asarray(gy)[..., None] * P[..., 1, :]
-
-    def _L(self, J):
-        k = self.k
-        shape = J.shape[:-1]
-        L = np.zeros(shape + (self.n, k))
-        L[..., :k, :] = np.eye(k)
-        L[..., k, :] = -J[..., :k] / J[..., k:]
-        return L
+        t = self.terms_at(q, np.zeros(np.shape(q)))
+        return t.J, t.L
 
     def terms_at(self, q, qd) -> ReducedTerms:
         """Every term of (6) at a measured ``q, q'`` (shapes ``(..., n)``), as matrices."""
-        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-        kin = self.arm.kinematics(q)
-        return self._terms(q, qd, kin, *self._at_tip(kin))
-
-    def _terms(self, q, qd, kin, x, y, gx, gy, J) -> ReducedTerms:
-        """:meth:`terms_at`, given the arm's :meth:`~PlanarArm.kinematics` at ``q`` and
-        :meth:`_at_tip` of them."""
-        k = self.k
-        D, B, G, Ji, Jdi = self.arm.dynamics(q, qd, kin)
-        P, Pd = Ji[..., -1, :, :], Jdi[..., -1, :, :]
-        gx, gy = np.asarray(gx)[..., None], np.asarray(gy)[..., None]
-        L = self._L(J)
-        pd = np.einsum("...aj,...j->...a", P, qd)
-        hx, hy = self.surface.hess_times(x, y, pd[..., 0], pd[..., 1])
-        Jd = (np.asarray(hx)[..., None] * P[..., 0, :] + np.asarray(hy)[..., None] * P[..., 1, :]
-              + gx * Pd[..., 0, :] + gy * Pd[..., 1, :])  # fmt: skip
-        L_dot = np.zeros_like(L)
-        L_dot[..., k, :] = -np.einsum("...j,...jc->...c", Jd, L) / J[..., k:]
-        B1 = D @ L_dot + B @ L
-        return ReducedTerms(q=q, qd=qd, D=D, B=B, G=G, J=J[..., None, :], L=L, L_dot=L_dot, B1=B1)
+        q, qd = np.broadcast_arrays(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
+        rows, shape = _rows(q, self.n)
+        vel, _ = _rows(qd, self.n)
+        D, B, G, Jc, L, L_dot, B1 = (x.reshape(shape + x.shape[1:]) for x in self._loops[0](*self._arm_args, rows, vel))
+        return ReducedTerms(q=q, qd=qd, D=D, B=B, G=G, J=Jc[..., None, :], L=L, L_dot=L_dot, B1=B1)
 
     def forward(self, q1, qd1, u, torque_fn=None, t=0.0):
         """Reduced forward dynamics on the manifold: ``(q1'', lambda)`` from the free joints'
         ``q1, q1'`` (shapes ``(..., k)``) and the torques ``u`` (``(..., n)``).
         ``torque_fn(t, q, qd)`` (``q``, ``qd`` and its result one value per joint: the
         perturbations' plant torques) adds a state-dependent torque."""
-        q1, qd1, u = (np.asarray(x, dtype=float) for x in (q1, qd1, u))
-        q = self.full(q1)
-        kin = self.arm.kinematics(q)
-        tip = self._at_tip(kin)
-        J = tip[4]
-        qd = np.einsum("...jc,...c->...j", self._L(J), qd1)
+        rows, shape = _rows(q1, self.k)
+        vel, _ = _rows(np.broadcast_to(np.asarray(qd1, dtype=float), shape + (self.k,)), self.k)
+        u = np.broadcast_to(np.asarray(u, dtype=float), shape + (self.n,)).reshape(-1, self.n)
         if torque_fn is not None:
-            extra = torque_fn(t, tuple(np.moveaxis(q, -1, 0)), tuple(np.moveaxis(qd, -1, 0)))
-            u = u + np.stack(np.broadcast_arrays(*extra), -1)
-        t = self._terms(q, qd, kin, *tip)
-        c = np.einsum("...jc,...c->...j", t.B1, qd1) + t.G
-        A = np.swapaxes(t.L, -1, -2) @ t.D @ t.L
-        qdd1 = np.linalg.solve(A, np.einsum("...jc,...j->...c", t.L, u - c)[..., None])[..., 0]
-        DLq = np.einsum("...jk,...kc,...c->...j", t.D, t.L, qdd1)
-        lam = np.einsum("...j,...j->...", J, DLq + c - u) / np.einsum("...j,...j->...", J, J)
-        return qdd1, lam
+            q, qd = self.dependent_state(rows, vel)
+            extra = torque_fn(t, tuple(q.T), tuple(qd.T))
+            u = u + np.stack(np.broadcast_arrays(*extra), -1).reshape(-1, self.n)
+        qdd1, lam = self._loops[2](*self._arm_args, rows, vel, np.ascontiguousarray(u))
+        return qdd1.reshape(shape + (self.k,)), lam.reshape(shape)
 
 
 def integrate_reduced(model: PlanarConstrainedModel, q1, qd1, u, dt: float, n_substeps: int = 1, torque_fn=None,

@@ -259,10 +259,8 @@ class Circle(Surface):
 
     def last_link_angle(self, ex, ey, length):
         """Explicit: ``beta = atan2(e - c) + elbow acos((r^2 - |e - c|^2 - length^2) / (2 length |e - c|))``."""
-        dx, dy = ex - self.centre[0], ey - self.centre[1]
-        dist2 = dx * dx + dy * dy
-        cos_rel = (self.radius**2 - dist2 - length**2) / (2.0 * length * np.sqrt(dist2))
-        return xp.arctan2(dy, dx) + self.elbow * xp.arccos_or_nan(np.asarray(cos_rel, dtype=float))
+        ex, ey = np.asarray(ex, dtype=float), np.asarray(ey, dtype=float)
+        return circle_last_link_angle(self.centre[0], self.centre[1], self.radius**2, float(self.elbow), ex, ey, length)
 
     def distance(self, x, y):
         return xp.sqrt((x - self.centre[0]) ** 2 + (y - self.centre[1]) ** 2) - self.radius
@@ -355,8 +353,8 @@ class Wall(Surface):
 
     def last_link_angle(self, ex, ey, length):
         nx, ny = self.normal
-        k = (self.offset - (nx * ex + ny * ey)) / length
-        return math.atan2(ny, nx) + self.elbow * xp.arccos_or_nan(np.asarray(k, dtype=float))
+        ex, ey = np.asarray(ex, dtype=float), np.asarray(ey, dtype=float)
+        return wall_last_link_angle(nx, ny, self.offset, math.atan2(ny, nx), float(self.elbow), ex, ey, length)
 
     def distance(self, x, y):
         return self.phi(x, y)
@@ -529,6 +527,23 @@ def wall_sigma(k, q1):
     return wrap_angle(beta - q1)
 
 
+@jitable
+def circle_last_link_angle(cx, cy, r2, elbow, ex, ey, length):
+    """:meth:`Circle.last_link_angle`: the last link from ``e`` to the circle ``|p - c|^2 = r2``."""
+    dx, dy = ex - cx, ey - cy
+    dist2 = dx * dx + dy * dy
+    cos_rel = (r2 - dist2 - length * length) / (2.0 * length * xp.sqrt(dist2))
+    return xp.arctan2(dy, dx) + elbow * xp.arccos_or_nan(cos_rel)
+
+
+@jitable
+def wall_last_link_angle(nx, ny, offset, alpha, elbow, ex, ey, length):
+    """:meth:`Wall.last_link_angle`: the last link from ``e`` to the line ``n . p = offset``
+    (``alpha`` the normal's direction)."""
+    c = (offset - (nx * ex + ny * ey)) / length
+    return alpha + elbow * xp.arccos_or_nan(c)
+
+
 #: A kernel's surface kinds (:func:`kernel_surface`).
 CIRCLE, WALL, ELLIPSE = 0, 1, 2
 
@@ -537,9 +552,10 @@ def kernel_surface(surface: Surface) -> tuple[int, np.ndarray] | None:
     """``(kind, constants)``: the surface as a batched kernel takes it, None for a surface no kernel
     knows (a :class:`UserSurface`: its model runs in Python, on NumPy arrays)."""
     if type(surface) is Circle:
-        return CIRCLE, np.array([*surface.centre, surface.radius, surface.elbow], dtype=float)
+        return CIRCLE, np.array([*surface.centre, surface.radius, surface.elbow, surface.radius**2], dtype=float)
     if type(surface) is Wall:
-        return WALL, np.array([*surface.normal, surface.offset, surface.elbow], dtype=float)
+        nx, ny = surface.normal
+        return WALL, np.array([nx, ny, surface.offset, surface.elbow, math.atan2(ny, nx)], dtype=float)
     if type(surface) is Ellipse:
         c, s = math.cos(surface.angle), math.sin(surface.angle)
         return ELLIPSE, np.array([*surface.axes, *surface.centre, c, s, surface.elbow], dtype=float)
@@ -572,6 +588,26 @@ def sigma_one(q1, kind, k):
     """``sigma`` of :func:`kernel_sigma`'s surface for one arm on floats."""
     c = (k[0], k[1], k[2], k[3], k[4], k[5], k[6])
     return circle_sigma(c, q1) if kind == CIRCLE else wall_sigma(c, q1)
+
+
+def last_link_angle(surface, ex, ey, length):
+    """``surface.last_link_angle(ex, ey, length)``; in a kernel, by the surface's kind (a circle's
+    or a wall's: :func:`kernel_last_link` tells which surfaces a kernel can take)."""
+    return surface.last_link_angle(ex, ey, length)
+
+
+@compiled_as(last_link_angle)
+def _last_link_angle(surface, ex, ey, length):
+    kind, k = surface
+    if kind == CIRCLE:
+        return circle_last_link_angle(k[0], k[1], k[4], k[3], ex, ey, length)
+    return wall_last_link_angle(k[0], k[1], k[2], k[4], k[3], ex, ey, length)
+
+
+def kernel_last_link(surface: Surface) -> tuple[int, np.ndarray] | None:
+    """:func:`kernel_surface` of a surface whose last-link angle is explicit (a circle, a wall);
+    None for the others (an ellipse's is a numeric solve)."""
+    return kernel_surface(surface) if type(surface) in (Circle, Wall) else None
 
 
 def surface_grad(surface, x, y):
