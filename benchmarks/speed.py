@@ -1,7 +1,7 @@
 """Speed, measured side by side in one run: single envs, batched vs SyncVectorEnv, baselines,
 the evaluation engines and residual PPO training.
 
-    python benchmarks/speed.py [--quick] [--sections 1,2,3,4,5]
+    python benchmarks/speed.py [--quick] [--sections 1,2,3,4,5,6] [--targets]
 
 Prints medians over interleaved repeats and ratios; asserts nothing (shared, noisy machines:
 read the ratios). Sections:
@@ -18,7 +18,12 @@ read the ratios). Sections:
    end to end (collection plus PPO's update), DummyVecEnv of 8 ResidualWrapper envs (the path
    before the batched one) against ResidualVecEnv of 64 and 256 arms; then (5b) the two PPO
    recipes as their files give them, with torch on one and two threads: collection, update and
-   the update's share of the time.
+   the update's share of the time;
+6. the main job's first run after the install and its second: ``crobot-eval`` in a subprocess with
+   an empty numba cache (every kernel compiled) and again (every kernel loaded from the cache).
+
+``--targets`` prints issue 27's targets alone: sections 1 and 2 (4 000 and 2 000 steps, 3
+repeats) and section 3's gate lines (docs/speed.md, "Issue 27's targets").
 """
 
 from __future__ import annotations
@@ -70,8 +75,15 @@ def median_of(fn, repeats):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="fewer steps and repeats (a smoke run)")
-    p.add_argument("--sections", default="1,2,3,4,5", help="comma-separated sections to run (default: all)")
+    p.add_argument("--sections", default="1,2,3,4,5,6", help="comma-separated sections to run (default: all)")
+    p.add_argument("--targets", action="store_true", help="issue 27's targets alone (sections 1, 2 and the gate lines)")
     args = p.parse_args()
+    if args.targets:
+        print(f"machine: {platform.machine()}, Python {platform.python_version()}, NumPy {np.__version__}; medians of 3 repeats\n")
+        single_env_section(4000, 3)
+        vector_section(2000, 3)
+        gate_section(3)
+        return
     sections = {int(x) for x in args.sections.split(",")}
     steps, repeats = (2000, 1) if args.quick else (10000, 5)
     print(f"machine: {platform.machine()}, Python {platform.python_version()}, NumPy {np.__version__}; "
@@ -87,6 +99,28 @@ def main() -> None:
         evaluation_section(2 if args.quick else 10)
     if 5 in sections:
         training_section(1 if args.quick else 3)
+    if 6 in sections:
+        cold_start_section()
+
+
+def cold_start_section() -> None:
+    """The main job (``crobot-eval``, its defaults) in a fresh process, first with an empty numba
+    cache directory (the kernels compiled, as on the first run after the install), then again (the
+    kernels loaded from that cache)."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    print("\n6. the main job (crobot-eval) in a fresh process: wall time [s]")
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"))
+        for label in ("first run (kernels compiled)", "second run (kernels cached)"):
+            out = Path(tmp) / label.split()[0]
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "crobot_gym.cli", "--no-progress", "--out", str(out)], env=env,
+                           check=True, capture_output=True)  # fmt: skip
+            print(f"   {label:32s} {time.perf_counter() - t0:6.1f}")
 
 
 def single_env_section(steps: int, repeats: int) -> None:

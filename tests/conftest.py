@@ -20,17 +20,9 @@ def pytest_configure(config):
 
 
 def warm_the_kernel_cache():
-    """A few steps of every kind of plant and controller call the package makes: the two-link
-    model on each surface (one arm and a batch), the three-link one, both engines."""
-    import numpy as np
+    from crobot_gym.model import compile_kernels
 
-    from crobot_gym.evaluation import evaluate
-
-    scenarios = ["paper", "test_hard", "wall:test_hard", "offset_circle:test_hard", "wall3:paper", "wall3:test_hard"]
-    with np.errstate(all="ignore"):
-        for engine in ("batched", "serial"):
-            evaluate(["adaptive_vsc", "computed_torque", "regressor_adaptive", "pd_gravity"], scenarios, seeds=[0],
-                     env_kwargs={"duration": 0.02}, engine=engine)  # fmt: skip
+    compile_kernels()
 
 
 #: The files that take longest, run first: with ``-n 2 --dist loadfile`` a file goes whole to one

@@ -219,3 +219,30 @@ def test_the_small_solve_matches_numpy_and_gives_inf_not_an_exception_when_singu
     with np.errstate(all="ignore"):
         x = planar.solve_small(np.zeros((2, 2)), np.ones(2))
     assert not np.isfinite(x).all()
+
+
+def test_compile_kernels_compiles_the_one_version_of_each_kernel_the_package_calls():
+    """Each kernel has one compiled version (the methods pass contiguous, writable float64
+    arrays: a strided or read-only array would compile another), and compile_kernels compiles
+    it: episodes of every env and engine add none (what the suite's warm-up relies on)."""
+    import gymnasium as gym
+
+    from crobot_gym.evaluation import evaluate
+    from crobot_gym.model import compile_kernels, constrained, surfaces
+
+    def versions():
+        return {f"{m.__name__}.{n}": len(f.signatures) for m in (constrained, planar, surfaces) for n, f in vars(m).items()
+                if hasattr(f, "signatures") and hasattr(f, "py_func")}  # fmt: skip
+
+    compile_kernels()
+    before = versions()
+    assert before and max(before.values()) == 1  # (a function a cached kernel calls is loaded with it: 0)
+    with np.errstate(all="ignore"):
+        for engine in ("batched", "serial"):
+            evaluate(["computed_torque", "regressor_adaptive"], ["test_hard", "wall:test_hard", "wall3:test_hard"], seeds=[0],
+                     env_kwargs={"duration": 0.01}, engine=engine)  # fmt: skip
+        for env_id in ("ConstrainedArm-v0", "ConstrainedArmOffsetCircle-v0", "ConstrainedArm3Wall-v0"):
+            env, vec = gym.make(env_id), gym.make_vec(env_id, num_envs=3)
+            env.reset(seed=0), vec.reset(seed=0)
+            env.step(env.action_space.sample()), vec.step(vec.action_space.sample())
+    assert versions() == before

@@ -5,7 +5,35 @@ from crobot_gym.model.constrained import ConstrainedModel, ReducedTerms
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle, Ellipse, Surface, UserSurface, Wall, wrap_angle
 
+
+
+def compile_kernels() -> None:
+    """Compile every kernel of the model, or load it from numba's disk cache: each for the one set
+    of argument types the model calls it with (the methods pass contiguous float64 arrays). A
+    kernel compiles at its first call anyway; this pays it up front (the test suite does, before
+    its workers start: about 25 s on a clean machine, well under 1 s after)."""
+    import numpy as np
+
+    from crobot_gym.model.constrained import StackedModel
+    from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
+
+    two = ConstrainedModel(ArmParams(), Wall())
+    x = np.full(2, 0.9)
+    for model in (two, StackedModel([ConstrainedModel(ArmParams())], np.zeros(2, dtype=np.int64))):
+        terms = model.reduced_terms(x, x)
+        model.accelerate(terms, x, x)
+    two.reduced_terms(0.9, 0.3)
+    two.sigma(0.9)
+    two.terms_at(np.ones((2, 2)), np.ones((2, 2)))
+    three = PlanarConstrainedModel(PlanarArmParams.three_link(), Wall.table(1.5))
+    q1 = np.array([[0.96, -0.52], [1.0, -0.4]])
+    q, qd = three.dependent_state(q1, q1)
+    three.forward(q1, q1, np.zeros((2, 3)))
+    three.terms_at(q, qd)
+    three.arm.gravity_vector(q)
+
+
 __all__ = [
     "ArmParams", "Circle", "ConstrainedModel", "Ellipse", "ReducedTerms", "Surface", "TwoLinkArm", "UserSurface",
-    "Wall", "wrap_angle",
+    "Wall", "compile_kernels", "wrap_angle",
 ]  # fmt: skip

@@ -30,6 +30,7 @@ import inspect
 import math
 from pathlib import Path
 
+import numpy as np
 from numba import njit
 from numba.extending import overload, register_jitable
 
@@ -79,6 +80,15 @@ def compiled_as(py_fn):
         return impl
 
     return register
+
+
+def kernel_array(x):
+    """``x`` as a kernel takes it: a C-contiguous, writable float64 array. numba compiles a kernel
+    for each layout and for read-only arrays apart (a ``np.broadcast_to`` view is one): passing one
+    kind keeps each kernel at one compiled version, the one :func:`crobot_gym.model.compile_kernels`
+    compiles."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    return x if x.flags.writeable else x.copy()
 
 
 @compiled_as(_scalar.cos)

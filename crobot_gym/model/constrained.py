@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 
 from crobot_gym.model import _scalar as xp
-from crobot_gym.model._jit import jitable, kernel
+from crobot_gym.model._jit import jitable, kernel, kernel_array
 from crobot_gym.model.arm import (TwoLinkArm, _cols, _mat2, ee_jacobian_dot_of, ee_jacobian_of, forward_kinematics_of,
                                   float_trig, gravity_of, inertia_of, trig)  # fmt: skip
 from crobot_gym.model.params import ArmParams
@@ -229,7 +229,7 @@ class ConstrainedModel:
             if isinstance(q1, float):
                 return sigma_one(q1, *self._kernel_sigma)
             if _batch(q1):
-                return sigma_kernel(q1, *self._kernel_sigma)
+                return sigma_kernel(kernel_array(q1), *self._kernel_sigma)
         return self.surface.sigma(self.params, q1)
 
     def dependent_state(self, q1, qd1):
@@ -283,6 +283,7 @@ class ConstrainedModel:
                 q2 = self.sigma(q1) if self._q2_fixed is None else self._q2_fixed
                 return _reduced_terms_one(q1, q2, qd1, self._constants[0], *self._kernel_surface)
             if _batch(q1) and _batch(qd1) and q1.shape == qd1.shape:
+                q1, qd1 = kernel_array(q1), kernel_array(qd1)  # one compiled version per kernel
                 q2 = self.sigma(q1) if self._q2_fixed is None else self._q2_array
                 return _reduced_terms_kernel(q1, q2, qd1, self._constants, *self._kernel_surface)  # a (7, N) array
         q2 = self.sigma(q1) if self._q2_fixed is None else self._q2_fixed
@@ -295,7 +296,7 @@ class ConstrainedModel:
         if isinstance(terms, np.ndarray) and terms.ndim == 2 and _batch(u1) and _batch(u2):
             n = terms.shape[1]
             if u1.shape == u2.shape == (n,):
-                return tuple(_accelerate_kernel(terms, u1, u2))
+                return tuple(_accelerate_kernel(kernel_array(terms), kernel_array(u1), kernel_array(u2)))
         return accelerate(terms, u1, u2)
 
     def forward(self, q1, qd1, u1, u2):
@@ -337,8 +338,8 @@ class ConstrainedModel:
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         shape = np.broadcast_shapes(q.shape, qd.shape)[:-1]
         if self._kernel_surface is not None and q.shape == qd.shape and q.shape[-1:] == (2,):
-            m = _terms_at_kernel(np.ascontiguousarray(q.reshape(-1, 2)), np.ascontiguousarray(qd.reshape(-1, 2)),
-                                 self.arm.constants(), *self._kernel_surface)  # fmt: skip
+            m = _terms_at_kernel(kernel_array(q.reshape(-1, 2)), kernel_array(qd.reshape(-1, 2)), self.arm.constants(),
+                                 *self._kernel_surface)  # fmt: skip
         else:  # a surface no kernel knows: the same formulas on arrays
             e = self._entries(q[..., 0], q[..., 1], qd[..., 0], qd[..., 1])[0]
             m = _cols(*matrix_entries(e, qd[..., 0], qd[..., 1]))

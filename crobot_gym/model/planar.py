@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from crobot_gym.model._jit import jitable, kernel
+from crobot_gym.model._jit import jitable, kernel, kernel_array
 from crobot_gym.model.constrained import ReducedTerms
 from crobot_gym.model.integrator import rk4_period
 from crobot_gym.model.params import ArmParams
@@ -415,7 +415,7 @@ def _rows(x, width: int) -> tuple[np.ndarray, tuple]:
     x = np.asarray(x, dtype=float)
     if x.shape[-1:] != (width,):
         raise ValueError(f"expected a last axis of {width} joint values, got shape {x.shape}.")
-    return np.ascontiguousarray(x.reshape(-1, width)), x.shape[:-1]
+    return kernel_array(x.reshape(-1, width)), x.shape[:-1]
 
 
 class PlanarArm:
@@ -436,7 +436,7 @@ class PlanarArm:
     def _evaluate(self, q, qd=None):
         """``(p, J, J', D, B, G)`` at every arm of the batch, each with the batch's leading shape."""
         rows, shape = _rows(q, self.n)
-        vel = np.zeros_like(rows) if qd is None else np.ascontiguousarray(np.broadcast_to(np.asarray(qd, dtype=float), shape + (self.n,)).reshape(-1, self.n))
+        vel = np.zeros_like(rows) if qd is None else _rows(np.broadcast_to(np.asarray(qd, dtype=float), shape + (self.n,)), self.n)[0]
         out = _arm_kernel(self._l, self._m, self._rotor, float(self.params.g), rows, vel)
         return tuple(x.reshape(shape + x.shape[1:]) for x in out)
 
@@ -598,7 +598,7 @@ class PlanarConstrainedModel:
             q, qd = self.dependent_state(rows, vel)
             extra = torque_fn(t, tuple(q.T), tuple(qd.T))
             u = u + np.stack(np.broadcast_arrays(*extra), -1).reshape(-1, self.n)
-        qdd1, lam = self._loops[2](*self._arm_args, rows, vel, np.ascontiguousarray(u))
+        qdd1, lam = self._loops[2](*self._arm_args, rows, vel, kernel_array(u))
         return qdd1.reshape(shape + (self.k,)), lam.reshape(shape)
 
 
