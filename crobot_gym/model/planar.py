@@ -333,6 +333,7 @@ def _put(out, i, x):
 
 @kernel
 def _arm_kernel(l, mass, rotor, g, q, qd):
+    """:func:`arm_kinematics` and :func:`arm_dynamics` of every arm of a batch ``q, qd`` ``(N, n)``."""
     N, n = q.shape
     p, J, Jd = np.empty((N, n, 2)), np.empty((N, n, 2, n)), np.empty((N, n, 2, n))
     D, B, G = np.empty((N, n, n)), np.empty((N, n, n)), np.empty((N, n))
@@ -348,6 +349,7 @@ def _arm_kernel(l, mass, rotor, g, q, qd):
 
 
 def _terms_loop(l, mass, rotor, g, surface, q, qd):
+    """:func:`constrained_terms` of every arm of a batch."""
     N, n = q.shape
     D, B, G, Jc = np.empty((N, n, n)), np.empty((N, n, n)), np.empty((N, n)), np.empty((N, n))
     L, L_dot, B1 = np.empty((N, n, n - 1)), np.empty((N, n, n - 1)), np.empty((N, n, n - 1))
@@ -361,6 +363,7 @@ def _terms_loop(l, mass, rotor, g, surface, q, qd):
 
 
 def _state_loop(l, surface, q1, qd1):
+    """:func:`manifold_state` of every arm of a batch."""
     N, k = q1.shape
     q, qd = np.empty((N, k + 1)), np.empty((N, k + 1))
     for i in range(N):
@@ -371,6 +374,7 @@ def _state_loop(l, surface, q1, qd1):
 
 
 def _forward_loop(l, mass, rotor, g, surface, q1, qd1, u):
+    """:func:`forward_of` of every arm of a batch."""
     N, k = q1.shape
     qdd1, lam = np.empty((N, k)), np.empty(N)
     for i in range(N):
@@ -381,6 +385,7 @@ def _forward_loop(l, mass, rotor, g, surface, q1, qd1, u):
 
 
 def _sigma_loop(l, surface, q1):
+    """:func:`last_joint` of every arm of a batch."""
     out = np.empty(q1.shape[0])
     for i in range(q1.shape[0]):
         out[i] = last_joint(l, q1[i], surface)
