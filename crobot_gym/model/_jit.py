@@ -19,8 +19,10 @@ was most of a batched step: docs/speed.md).
 by operation: numba's default (no ``fastmath``) neither reassociates nor fuses a multiply and an
 add, ``math.cos`` and ``math.sin`` are the C library's, as NumPy's are (``tests/test_model.py``),
 and division by zero gives ``inf`` or NaN as in NumPy (``error_model="numpy"``).
-``tests/test_jit.py`` checks every kernel against its Python run bit for bit, and the pinned
-tables (``tests/test_published*.py``) did not move when the kernels came in.
+``tests/test_jit.py`` checks every kernel against its Python run bit for bit, and the two-link
+pinned tables (``tests/test_published*.py``) did not move when the kernels came in (the
+``n``-joint model's sums run in another order than its NumPy form's did: the three-link tables
+were re-measured, docs/tasks.md).
 """
 
 from __future__ import annotations

@@ -34,7 +34,7 @@ import numpy as np
 
 from crobot_gym.model import _scalar as xp
 from crobot_gym.model._jit import jitable, kernel, kernel_array
-from crobot_gym.model.arm import (TwoLinkArm, _cols, _mat2, ee_jacobian_dot_of, ee_jacobian_of, forward_kinematics_of,
+from crobot_gym.model.arm import (TwoLinkArm, _cols, ee_jacobian_dot_of, ee_jacobian_of, forward_kinematics_of,
                                   float_trig, gravity_of, inertia_of, trig)  # fmt: skip
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import (Circle, Surface, kernel_sigma, kernel_surface, sigma_kernel, sigma_one, surface_grad,

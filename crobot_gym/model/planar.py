@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from crobot_gym.model._jit import jitable, kernel, kernel_array
+from crobot_gym.model._jit import kernel, kernel_array
 from crobot_gym.model.constrained import ReducedTerms
 from crobot_gym.model.integrator import rk4_period
 from crobot_gym.model.params import ArmParams
