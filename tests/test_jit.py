@@ -165,6 +165,70 @@ def test_one_arm_on_floats_gets_the_python_float_formulas_bits(name):
     assert checked > 150
 
 
+# ------------------------------------------------------------------ a whole control period
+def _python_period(model, q1, qd1, u1, u2, t0, terms0=None):
+    """The period by the RK4 in Python, its stage the model's methods (the path a torque
+    perturbation or a surface no kernel knows takes)."""
+    from crobot_gym.model.constrained import _python_stage
+    from crobot_gym.model.integrator import rk4_period
+
+    return rk4_period(_python_stage, (model, u1, u2), q1, qd1, 0.002, 2, t0, terms0, terms0 is not None)
+
+
+@pytest.mark.parametrize("name", [n for n in SURFACES if n != "ellipse"])
+def test_the_period_kernel_gives_the_python_rk4s_bits(name):
+    """A whole control period in one compiled call (rk4_period compiled with the model's stage)
+    gives the Python RK4's bits, with and without the previous period's terms."""
+    model = ConstrainedModel(ArmParams(m2=0.7, rotor_inertia=(0.01, 0.02)), SURFACES[name])
+    assert model._period_args is not None
+    q1, qd1 = _states(seed=8)
+    rng = np.random.default_rng(9)
+    u1, u2, t0 = rng.normal(0, 20, q1.shape), rng.normal(0, 20, q1.shape), rng.uniform(0, 3, q1.shape)
+    with np.errstate(all="ignore"):
+        terms0 = model.reduced_terms(q1, qd1)
+        for cached in (None, terms0):
+            compiled = model.integrate(q1, qd1, u1, u2, 0.002, 2, None, t0, cached)
+            python = _python_period(model, q1, qd1, u1, u2, t0, cached)
+            for j, (a, b) in enumerate(zip(compiled, python)):
+                assert np.array_equal(a, np.broadcast_to(b, np.shape(a)), equal_nan=True), (name, j)
+    assert np.isfinite(compiled[2]).sum() > 100  # of 400: not only NaN equal to NaN (random states can be out of reach)
+
+
+def test_the_period_kernel_on_a_stack_and_on_one_arm_gives_the_python_bits():
+    """A family's stacked plants (each arm its own constants) and one arm on floats (the single
+    env: float_trig's arithmetic, Python floats out)."""
+    models = [ConstrainedModel(ArmParams(m2=m, l2=l)) for m, l in ((0.5, 0.8), (0.9, 0.8), (0.5, 0.75))]
+    index = np.random.default_rng(1).integers(0, 3, 200)
+    stacked = StackedModel(models, index)
+    q1, qd1 = _states(200, seed=10)
+    u = np.random.default_rng(11).normal(0, 20, (2, 200))
+    with np.errstate(all="ignore"):
+        compiled = stacked.integrate(q1, qd1, u[0], u[1], 0.002, 2, None, 0.5)
+        python = _python_period(stacked, q1, qd1, u[0], u[1], 0.5)
+    for a, b in zip(compiled, python):
+        assert np.array_equal(a, b, equal_nan=True)
+    model = ConstrainedModel(ArmParams(), SURFACES["slanted wall"])
+    for q, v in ((0.9, 0.3), (1.1, -2.0)):
+        terms = model.reduced_terms(q, v)
+        for t in (None, terms):
+            one = model.integrate(q, v, 3.0, -1.5, 0.002, 2, None, 0.25, t)
+            assert all(type(x) is float for x in one[:3]) and all(type(x) is float for x in one[3])
+            assert one == _python_period(model, q, v, 3.0, -1.5, 0.25, t)
+
+
+@pytest.mark.parametrize("name", ["paper circle", "offset circle", "wall", "slanted wall"])
+def test_the_residual_kernel_gives_the_python_formulas_bits(name):
+    model = ConstrainedModel(ArmParams(l2=0.75), SURFACES[name])
+    rng = np.random.default_rng(12)
+    q1, q2 = rng.uniform(-3, 3, 300), rng.uniform(-3, 3, 300)
+    q1[0] = np.nan
+    psi, scale = model.residual_and_force_scale(q1, q2)
+    x, y = model.arm.forward_kinematics(q1, q2)
+    gx, gy = model.surface.grad(x, y)
+    assert np.array_equal(psi, model.surface.phi(x, y), equal_nan=True)
+    assert np.array_equal(scale, np.sqrt(gx * gx + gy * gy), equal_nan=True)
+
+
 # ------------------------------------------------------------------ the n-joint model
 from crobot_gym.model import planar  # noqa: E402
 from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel  # noqa: E402
@@ -202,6 +266,30 @@ def test_the_n_joint_kernels_give_the_python_run_of_their_functions_bits(name):
     assert np.isfinite(compiled[2][1]).sum() > 30  # most of the states reach the surface (the others give NaN)
 
 
+@pytest.mark.parametrize("name", list(PLANAR_SURFACES))
+def test_the_n_joint_period_and_residual_kernels_give_the_python_bits(name):
+    """integrate_reduced's compiled period (rk4_period with planar_stage, arm by arm) against
+    the RK4 in Python over the batch; the residual kernel against the NumPy formulas."""
+    from crobot_gym.model.integrator import rk4_period
+
+    model = PlanarConstrainedModel(PlanarArmParams.three_link(), PLANAR_SURFACES[name])
+    with np.errstate(all="ignore"):
+        q1, qd1, _, _, u = _planar_states(model, seed=13)
+        t0 = np.random.default_rng(14).uniform(0, 2, len(q1))
+        compiled = planar.integrate_reduced(model, q1, qd1, u, 0.002, 2, None, t0)
+        stage = lambda data, t, x, v, cache, cached: (*model.forward(x, v, u, None, t), None)  # noqa: E731
+        python = rk4_period(stage, None, q1, qd1, 0.002, 2, t0, None, False)[:3]
+        q, _ = model.dependent_state(compiled[0], compiled[1])
+        psi, scale = model.residual_and_force_scale(q)
+        x, y = model.arm.forward_kinematics(q)
+        gx, gy = model.surface.grad(x, y)
+    for a, b in zip(compiled, python):
+        assert np.array_equal(a, b, equal_nan=True), name
+    assert np.isfinite(compiled[2]).sum() > 30
+    assert np.array_equal(psi, model.surface.phi(x, y), equal_nan=True)
+    assert np.array_equal(scale, np.sqrt(gx * gx + gy * gy), equal_nan=True)
+
+
 def test_an_ellipse_runs_the_n_joint_functions_in_python():
     from crobot_gym.model import Ellipse
 
@@ -236,7 +324,9 @@ def test_compile_kernels_compiles_the_one_version_of_each_kernel_the_package_cal
 
     compile_kernels()
     before = versions()
-    assert before and max(before.values()) == 1  # (a function a cached kernel calls is loaded with it: 0)
+    # (a function a cached kernel calls is loaded with it: 0; planar._put, which copies a row into
+    # arrays of 2, 3 and 4 dimensions, has a version per rank when compiled in this process)
+    assert before and max(v for k, v in before.items() if k != "crobot_gym.model.planar._put") == 1
     with np.errstate(all="ignore"):
         for engine in ("batched", "serial"):
             evaluate(["computed_torque", "regressor_adaptive"], ["test_hard", "wall:test_hard", "wall3:test_hard"], seeds=[0],

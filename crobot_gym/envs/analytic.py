@@ -10,33 +10,14 @@ sensor's reading (docs/reproducing-the-paper.md, "Every interpretation": sampled
 from __future__ import annotations
 
 from crobot_gym.model.constrained import ConstrainedModel
-from crobot_gym.model.integrator import rk4_period
 from crobot_gym.model.params import check_start
 
 
 def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int, torque_fn=None, t0: float = 0.0,
               terms0=None):  # fmt: skip
-    """One control period of the reduced model (6) under held torques, by ``n_substeps`` RK4 steps
-    (:func:`crobot_gym.model.integrator.rk4_period`, whose docstring gives the stage-time rule).
-
-    Works on floats (one arm) and on arrays (a batch). Returns ``(q1, q1', lambda, terms)`` at
-    the end of the period, ``terms`` being :meth:`ConstrainedModel.reduced_terms` there: passed
-    back as ``terms0`` for the next period, it saves the first stage's evaluation (the model is
-    linear in the torque). ``torque_fn(t, (q1, q2), (qd1, qd2))`` adds a state-dependent torque at
-    every stage.
-    """
-    terms_of, accelerate = model.reduced_terms, model.accelerate
-    if torque_fn is None:
-        def stage(t, q, v, terms):
-            terms = terms_of(q, v) if terms is None else terms
-            return (*accelerate(terms, u1, u2), terms)
-    else:
-        def stage(t, q, v, terms):
-            terms = terms_of(q, v) if terms is None else terms
-            J1, J2 = terms[0], terms[1]
-            a, b = torque_fn(t, (q, model.sigma(q)), (v, -J1 / J2 * v))
-            return (*accelerate(terms, u1 + a, u2 + b), terms)
-    return rk4_period(stage, q, v, dt, n_substeps, t0, terms0)
+    """One control period of the reduced model (6) under held torques: :meth:`ConstrainedModel.integrate`
+    (floats or arrays; ``(q1, q1', lambda, terms)``, ``terms`` to pass back as ``terms0``)."""
+    return model.integrate(q, v, u1, u2, dt, n_substeps, torque_fn, t0, terms0)
 
 
 #: Most RK4 substeps per control period (two are accurate to 1e-9 of the metrics already).

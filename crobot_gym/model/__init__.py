@@ -15,14 +15,17 @@ def compile_kernels() -> None:
     import numpy as np
 
     from crobot_gym.model.constrained import StackedModel
-    from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
+    from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel, integrate_reduced
 
     two = ConstrainedModel(ArmParams(), Wall())
     x = np.full(2, 0.9)
     for model in (two, StackedModel([ConstrainedModel(ArmParams())], np.zeros(2, dtype=np.int64))):
         terms = model.reduced_terms(x, x)
         model.accelerate(terms, x, x)
+        model.integrate(x, x, x, x, 0.002, 2, None, x, terms)
+        model.residual_and_force_scale(x, x)
     two.reduced_terms(0.9, 0.3)
+    two.integrate(0.9, 0.3, 1.0, 1.0, 0.002, 2)
     two.sigma(0.9)
     two.terms_at(np.ones((2, 2)), np.ones((2, 2)))
     three = PlanarConstrainedModel(PlanarArmParams.three_link(), Wall.table(1.5))
@@ -30,6 +33,8 @@ def compile_kernels() -> None:
     q, qd = three.dependent_state(q1, q1)
     three.forward(q1, q1, np.zeros((2, 3)))
     three.terms_at(q, qd)
+    three.residual_and_force_scale(q)
+    integrate_reduced(three, q1, q1, np.zeros((2, 3)), 0.002, 2, None, np.zeros(2))
     three.arm.gravity_vector(q)
 
 

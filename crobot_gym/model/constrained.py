@@ -36,9 +36,11 @@ from crobot_gym.model import _scalar as xp
 from crobot_gym.model._jit import jitable, kernel, kernel_array
 from crobot_gym.model.arm import (TwoLinkArm, _cols, ee_jacobian_dot_of, ee_jacobian_of, forward_kinematics_of,
                                   float_trig, gravity_of, inertia_of, trig)  # fmt: skip
+from crobot_gym.model.integrator import rk4_period
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.surfaces import (Circle, Surface, kernel_sigma, kernel_surface, sigma_kernel, sigma_one, surface_grad,
-                                       surface_hess_times)  # fmt: skip
+from crobot_gym.model.surfaces import (CIRCLE, WALL, Circle, Surface, circle_phi, circle_sigma, kernel_sigma, kernel_surface,
+                                       sigma_kernel, sigma_one, surface_grad, surface_hess_times, wall_phi,
+                                       wall_sigma)  # fmt: skip
 
 
 # ---------------------------------------------------------------------- the core
@@ -141,6 +143,73 @@ def _accelerate_kernel(terms, u1, u2):
     return out
 
 
+@jitable
+def manifold_stage(data, t, q1, qd1, cache, cached):
+    """One stage of :func:`~crobot_gym.model.integrator.rk4_period` for one arm on floats in a
+    kernel: :meth:`ConstrainedModel.forward` under the held torque, from :func:`entries_of`.
+
+    ``data`` is ``(k, surface, sigma_kind, sigma_constants, q2, u1, u2, one_arm)``: the arm's
+    constant groups, the kernel surface, the surface's :func:`~crobot_gym.model.surfaces.kernel_sigma`
+    (``sigma_kind < 0``: ``q2`` is fixed), the torques, and whether the trigonometry is the single
+    env's (:func:`~crobot_gym.model.arm.float_trig`) or a batch's (:func:`~crobot_gym.model.arm.trig`).
+    The cache is :func:`reduce_entries`' tuple."""
+    k, surface, sigma_kind, sigma_constants, q2, u1, u2, one_arm = data
+    if cached:
+        terms = cache
+    else:
+        if sigma_kind >= 0:
+            q2 = circle_sigma(sigma_constants, q1) if sigma_kind == CIRCLE else wall_sigma(sigma_constants, q1)
+        tr = float_trig(q1, q2) if one_arm else trig(q1, q2)
+        terms = reduce_entries(entries_of(k, tr, surface, qd1, 0.0, True)[0], qd1)
+    qdd1, lam = accelerate(terms, u1, u2)
+    return qdd1, lam, terms
+
+
+@kernel
+def _period_kernel(q1, qd1, u1, u2, dt, n_substeps, t0, constants, q2, kind, surface_constants, sigma_kind,
+                   sigma_constants, terms0, cached, one_arm):  # fmt: skip
+    """:func:`~crobot_gym.model.integrator.rk4_period` of :func:`manifold_stage` for a batch (one
+    arm: ``N = 1``): ``q1, qd1, u1, u2, t0`` of shape ``(N,)``; ``constants`` and ``q2`` one row per
+    arm or one for all; ``terms0`` the ``(7, N)`` terms at the start if ``cached``. Returns
+    ``(q1, q1', lambda)`` as a ``(3, N)`` array and the ``(7, N)`` terms at the end."""
+    n, per_arm, q2_each = q1.shape[0], constants.shape[0] > 1, q2.shape[0] > 1
+    out, terms_out = np.empty((3, n)), np.empty((7, n))
+    surface = (kind, surface_constants)
+    s = sigma_constants
+    sk = (s[0], s[1], s[2], s[3], s[4], s[5], s[6])
+    for i in range(n):
+        c = constants[i if per_arm else 0]
+        k = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8])
+        data = (k, surface, sigma_kind, sk, q2[i if q2_each else 0], u1[i], u2[i], one_arm)
+        j = i if cached else 0
+        cache = (terms0[0, j], terms0[1, j], terms0[2, j], terms0[3, j], terms0[4, j], terms0[5, j], terms0[6, j])
+        out[0, i], out[1, i], out[2, i], terms = rk4_period(manifold_stage, data, q1[i], qd1[i], dt, n_substeps, t0[i],
+                                                            cache, cached)  # fmt: skip
+        for m in range(7):
+            terms_out[m, i] = terms[m]
+    return out, terms_out
+
+
+@kernel
+def _residual_kernel(q1, q2, constants, kind, surface_constants, r2):
+    """:meth:`ConstrainedModel.residual_and_force_scale` on a circle or a wall for a batch: a
+    ``(2, N)`` array of ``psi`` and ``|grad phi|``; ``constants`` and ``r2`` (the circle's squared
+    radius: a stack's differ) one row per arm or one for all."""
+    n, per_arm, r2_each = q1.shape[0], constants.shape[0] > 1, r2.shape[0] > 1
+    out = np.empty((2, n))
+    surface, k = (kind, surface_constants), surface_constants
+    for i in range(n):
+        c = constants[i if per_arm else 0]
+        x, y = forward_kinematics_of(c[5], c[6], trig(q1[i], q2[i]))
+        gx, gy = surface_grad(surface, x, y)
+        if kind == CIRCLE:
+            out[0, i] = circle_phi(k[0], k[1], r2[i if r2_each else 0], x, y)
+        else:
+            out[0, i] = wall_phi(k[0], k[1], k[2], x, y)
+        out[1, i] = xp.sqrt(gx * gx + gy * gy)
+    return out
+
+
 @kernel
 def _terms_at_kernel(q, qd, k, kind, surface_constants):
     """:func:`matrix_entries` at measured states ``q, qd`` of shape ``(N, 2)``: ``(N, 18)``."""
@@ -154,6 +223,38 @@ def _terms_at_kernel(q, qd, k, kind, surface_constants):
         for j in range(18):
             out[i, j] = m[j]
     return out
+
+
+def _python_stage(data, t, q, v, terms, cached):
+    """:func:`~crobot_gym.model.integrator.rk4_period`'s stage in Python: ``data = (model, u1, u2)``."""
+    model, u1, u2 = data
+    terms = terms if cached else model.reduced_terms(q, v)
+    return (*model.accelerate(terms, u1, u2), terms)
+
+
+def _torque_stage(data, t, q, v, terms, cached):
+    """:func:`_python_stage` with the plant torques ``torque_fn(t, (q1, q2), (q1', q2'))`` added:
+    ``data = (model, u1, u2, torque_fn)``."""
+    model, u1, u2, torque_fn = data
+    terms = terms if cached else model.reduced_terms(q, v)
+    J1, J2 = terms[0], terms[1]
+    a, b = torque_fn(t, (q, model.sigma(q)), (v, -J1 / J2 * v))
+    return (*model.accelerate(terms, u1 + a, u2 + b), terms)
+
+
+#: The terms a period kernel reads when it has none (not read: ``cached`` is False).
+_NO_TERMS = np.zeros((7, 1))
+
+
+def _period_args(surface, q2_array, sigma) -> tuple | None:
+    """What :func:`_period_kernel` takes of a model after its constants: ``(q2, kind, surface
+    constants, sigma kind, sigma constants)``; None where ``sigma`` is neither fixed nor a
+    kernel's (an ellipse's numeric solve) or the surface no kernel's."""
+    if surface is None or (q2_array is None and sigma is None):
+        return None
+    if sigma is None:
+        return q2_array, *surface, -1, np.zeros(7)
+    return np.zeros(1), *surface, *sigma
 
 
 def _batch(x) -> bool:
@@ -214,10 +315,14 @@ class ConstrainedModel:
         self.surface.check_reachable(params)
         # A circle centred on joint 1 fixes q2 (the paper's case): the dynamics skip sigma.
         centred = isinstance(self.surface, Circle) and self.surface.centre == (0.0, 0.0)
-        self._q2_fixed = float(self.sigma(0.0)) if centred else None
+        self._q2_fixed = float(self.surface.sigma(params, 0.0)) if centred else None
         self._kernel_surface = kernel_surface(self.surface)  # None: the model runs in Python on arrays too
         self._constants = self.arm.constants()[None, :]
         self._q2_array = None if self._q2_fixed is None else np.array([self._q2_fixed])
+        self._period_args = _period_args(self._kernel_surface, self._q2_array, self._kernel_sigma)
+        # The residual kernel's r^2 (a wall's is not read), None where it does not apply (an ellipse).
+        kind = None if self._kernel_surface is None else self._kernel_surface[0]
+        self._residual_r2 = np.array([self.surface.radius**2 if kind == CIRCLE else 0.0]) if kind in (CIRCLE, WALL) else None
 
     def __repr__(self) -> str:
         return f"ConstrainedModel({self.params!r}, {self.surface!r})"
@@ -225,6 +330,8 @@ class ConstrainedModel:
     # ---------------------------------------------------------------- constraint
     def sigma(self, q1):
         """``q2 = sigma(q1)`` (4) [rad]."""
+        if self._q2_fixed is not None:  # the surface's own constant (Circle.sigma's centred case)
+            return self._q2_fixed if isinstance(q1, float) else np.full(np.shape(q1), self._q2_fixed)
         if self._kernel_sigma is not None:
             if isinstance(q1, float):
                 return sigma_one(q1, *self._kernel_sigma)
@@ -253,6 +360,9 @@ class ConstrainedModel:
     def residual_and_force_scale(self, q1, q2):
         """``(psi(q), |grad phi|)``: the constraint residual [m^2] and the normal force per unit
         multiplier [N per N/m], from one forward-kinematics evaluation."""
+        if self._residual_r2 is not None and _batch(q1) and _batch(q2) and q1.shape == q2.shape:
+            out = _residual_kernel(kernel_array(q1), kernel_array(q2), self._constants, *self._kernel_surface, self._residual_r2)
+            return out[0], out[1]
         x, y = self.arm.forward_kinematics(q1, q2)
         gx, gy = self.surface.grad(x, y)
         return self.surface.phi(x, y), xp.sqrt(gx * gx + gy * gy)
@@ -298,6 +408,36 @@ class ConstrainedModel:
             if u1.shape == u2.shape == (n,):
                 return tuple(_accelerate_kernel(kernel_array(terms), kernel_array(u1), kernel_array(u2)))
         return accelerate(terms, u1, u2)
+
+    def integrate(self, q1, qd1, u1, u2, dt: float, n_substeps: int, torque_fn=None, t0=0.0, terms0=None):
+        """One control period of (6) under held torques ``u1, u2`` [N m], by ``n_substeps`` RK4 steps
+        (:func:`~crobot_gym.model.integrator.rk4_period`, whose docstring gives the stage-time rule).
+
+        Works on floats (one arm) and on arrays (a batch). Returns ``(q1, q1', lambda, terms)`` at
+        the end of the period, ``terms`` being :meth:`reduced_terms` there: passed back as
+        ``terms0`` for the next period, it saves the first stage's evaluation (the model is linear
+        in the torque). ``torque_fn(t, (q1, q2), (qd1, qd2))`` adds a state-dependent torque at
+        every stage. Without one, on a surface a kernel knows, the whole period is one compiled
+        call (:func:`_period_kernel`: the same functions, the same bits).
+        """
+        if torque_fn is None and self._period_args is not None:
+            if isinstance(q1, float) and isinstance(qd1, float) and isinstance(u1, float) and isinstance(u2, float):
+                one = np.array([q1, qd1, u1, u2, t0])  # one arm: the single env's arithmetic (float_trig)
+                t = np.array(terms0, dtype=np.float64).reshape(7, 1) if terms0 is not None else _NO_TERMS
+                out, terms = _period_kernel(one[0:1], one[1:2], one[2:3], one[3:4], dt, n_substeps, one[4:5],
+                                            self._constants, *self._period_args, t, terms0 is not None, True)  # fmt: skip
+                return float(out[0, 0]), float(out[1, 0]), float(out[2, 0]), tuple(terms[:, 0].tolist())
+            if _batch(q1) and _batch(qd1) and _batch(u1) and _batch(u2) and q1.shape == qd1.shape == u1.shape == u2.shape:
+                n = q1.shape[0]
+                cached = terms0 is not None
+                if not (_batch(t0) and t0.shape == (n,)):
+                    t0 = np.full(n, t0, dtype=np.float64)
+                out, terms = _period_kernel(kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2), dt,
+                                            n_substeps, kernel_array(t0), self._constants, *self._period_args,
+                                            kernel_array(terms0) if cached else _NO_TERMS, cached, False)  # fmt: skip
+                return out[0], out[1], out[2], terms
+        stage, data = (_python_stage, (self, u1, u2)) if torque_fn is None else (_torque_stage, (self, u1, u2, torque_fn))
+        return rk4_period(stage, data, q1, qd1, dt, n_substeps, t0, terms0, terms0 is not None)
 
     def forward(self, q1, qd1, u1, u2):
         """Reduced forward dynamics of the plant on the manifold.
@@ -373,11 +513,13 @@ class StackedModel:
         self.arm, self.surface = arm, models[0].surface  # grad and Hessian of a circle depend on its centre only
         self._q2_fixed = q2 = np.array([m._q2_fixed for m in models])[index]
         arm._fixed_q2_trig = (q2, np.cos(q2), np.sin(q2))
-        self._r2 = np.array([m.surface.radius**2 for m in models])[index]  # what Circle.phi subtracts
+        self._r2 = kernel_array(np.array([m.surface.radius**2 for m in models])[index])  # what Circle.phi subtracts
         self.index = np.array(index, copy=True)
         self._kernel_surface = kernel_surface(self.surface)
         self._constants = np.array([m.arm.constants() for m in models])[index]
         self._q2_array = q2
+        self._kernel_sigma = None  # q2 is fixed per arm
+        self._period_args = _period_args(self._kernel_surface, kernel_array(q2), None)
 
     @staticmethod
     def stackable(models) -> bool:
@@ -389,13 +531,16 @@ class StackedModel:
 
     def residual_and_force_scale(self, q1, q2):
         """:meth:`ConstrainedModel.residual_and_force_scale`, each arm on its own plant's circle."""
+        if _batch(q1) and _batch(q2) and q1.shape == q2.shape == self._r2.shape:
+            out = _residual_kernel(kernel_array(q1), kernel_array(q2), self._constants, *self._kernel_surface, self._r2)
+            return out[0], out[1]
         x, y = self.arm.forward_kinematics(q1, q2)
         gx, gy = self.surface.grad(x, y)
-        dx, dy = x - self.surface.centre[0], y - self.surface.centre[1]
-        return dx * dx + dy * dy - self._r2, np.sqrt(gx * gx + gy * gy)
+        return circle_phi(self.surface.centre[0], self.surface.centre[1], self._r2, x, y), np.sqrt(gx * gx + gy * gy)
 
     jacobian = ConstrainedModel.jacobian
     dependent_state = ConstrainedModel.dependent_state
     _entries = ConstrainedModel._entries
     reduced_terms = ConstrainedModel.reduced_terms
     accelerate = staticmethod(ConstrainedModel.accelerate)
+    integrate = ConstrainedModel.integrate

@@ -46,12 +46,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from crobot_gym.model._jit import kernel, kernel_array
+from crobot_gym.model._jit import jitable, kernel, kernel_array
 from crobot_gym.model.constrained import ReducedTerms
 from crobot_gym.model.integrator import rk4_period
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import (Surface, kernel_last_link, last_link_angle, surface_grad, surface_hess_times,
-                                       wrap_angle)  # fmt: skip
+                                       surface_phi, wrap_angle)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -392,6 +392,44 @@ def _sigma_loop(l, surface, q1):
     return out
 
 
+@jitable
+def planar_stage(data, t, q1, qd1, cache, cached):
+    """One stage of :func:`~crobot_gym.model.integrator.rk4_period` for one arm in a kernel:
+    :func:`forward_of` under the held torque, ``data = (l, mass, rotor, g, surface, u)`` (no cache:
+    the ``n``-joint model has none to pass on)."""
+    l, mass, rotor, g, surface, u = data
+    qdd1, lam = forward_of(l, mass, rotor, g, surface, q1, qd1, u)
+    return qdd1, lam, cache
+
+
+@kernel
+def _period_kernel(l, mass, rotor, g, surface, q1, qd1, u, dt, n_substeps, t0):
+    """:func:`~crobot_gym.model.integrator.rk4_period` of :func:`planar_stage` for every arm of a
+    batch: ``(q1, q1', lambda)`` at the end of the period."""
+    N, k = q1.shape
+    q_out, v_out, lam = np.empty((N, k)), np.empty((N, k)), np.empty(N)
+    for i in range(N):
+        q, v, lm, _ = rk4_period(planar_stage, (l, mass, rotor, g, surface, u[i]), q1[i], qd1[i], dt, n_substeps, t0[i],
+                                 0.0, False)  # fmt: skip
+        _put(q_out, i, q)
+        _put(v_out, i, v)
+        lam[i] = lm
+    return q_out, v_out, lam
+
+
+@kernel
+def _residual_kernel(l, surface, q):
+    """``(psi, |grad phi|)`` at the end-effector of every arm of a batch ``q`` ``(N, n)``, as ``(2, N)``."""
+    out = np.empty((2, q.shape[0]))
+    for i in range(q.shape[0]):
+        p = arm_kinematics(l, q[i])[2]
+        x, y = p[p.shape[0] - 1, 0], p[p.shape[0] - 1, 1]
+        gx, gy = surface_grad(surface, x, y)
+        out[0, i] = surface_phi(surface, x, y)
+        out[1, i] = math.sqrt(gx * gx + gy * gy)
+    return out
+
+
 # The loops compiled, for the surfaces a kernel takes. For the others, the loops and every function
 # of one arm above run in Python: their twins, the same code objects with the compiled functions'
 # names bound to the twins (each function of one arm is a compiled function of its own, compiled
@@ -421,6 +459,14 @@ def _rows(x, width: int) -> tuple[np.ndarray, tuple]:
     if x.shape[-1:] != (width,):
         raise ValueError(f"expected a last axis of {width} joint values, got shape {x.shape}.")
     return kernel_array(x.reshape(-1, width)), x.shape[:-1]
+
+
+def _rows_of_shape(x, shape: tuple, width: int) -> np.ndarray:
+    """``x`` broadcast to ``shape + (width,)``, as contiguous float rows ``(M, width)``."""
+    x = np.asarray(x, dtype=float)
+    if x.shape != shape + (width,):
+        x = np.broadcast_to(x, shape + (width,))
+    return kernel_array(x.reshape(-1, width))
 
 
 class PlanarArm:
@@ -567,6 +613,10 @@ class PlanarConstrainedModel:
 
     def residual_and_force_scale(self, q):
         """``(psi(q), |grad phi|)``: the constraint residual and the normal force per unit multiplier."""
+        if self._loops[0] is _terms_kernel:
+            rows, shape = _rows(q, self.n)
+            out = _residual_kernel(self.arm._l, self._surface, rows)
+            return out[0].reshape(shape), out[1].reshape(shape)
         x, y = self.arm.forward_kinematics(q)
         gx, gy = self.surface.grad(x, y)
         return self.surface.phi(x, y), np.sqrt(gx * gx + gy * gy)
@@ -574,7 +624,7 @@ class PlanarConstrainedModel:
     def dependent_state(self, q1, qd1):
         """``(q, q')`` of every joint from the free joints' ``q1, q1'`` (shapes ``(..., k)``)."""
         rows, shape = _rows(q1, self.k)
-        vel, _ = _rows(np.broadcast_to(np.asarray(qd1, dtype=float), shape + (self.k,)), self.k)
+        vel = _rows_of_shape(qd1, shape, self.k)
         q, qd = self._loops[1](self.arm._l, self._surface, rows, vel)
         return q.reshape(shape + (self.n,)), qd.reshape(shape + (self.n,))
 
@@ -597,8 +647,8 @@ class PlanarConstrainedModel:
         ``torque_fn(t, q, qd)`` (``q``, ``qd`` and its result one value per joint: the
         perturbations' plant torques) adds a state-dependent torque."""
         rows, shape = _rows(q1, self.k)
-        vel, _ = _rows(np.broadcast_to(np.asarray(qd1, dtype=float), shape + (self.k,)), self.k)
-        u = np.broadcast_to(np.asarray(u, dtype=float), shape + (self.n,)).reshape(-1, self.n)
+        vel = _rows_of_shape(qd1, shape, self.k)
+        u = _rows_of_shape(u, shape, self.n)
         if torque_fn is not None:
             q, qd = self.dependent_state(rows, vel)
             extra = torque_fn(t, tuple(q.T), tuple(qd.T))
@@ -616,8 +666,17 @@ def integrate_reduced(model: PlanarConstrainedModel, q1, qd1, u, dt: float, n_su
     sensor). ``torque_fn(t, q, qd)`` adds the plant torques at every stage (``t0`` a float or one
     time per arm)."""
 
-    def stage(t, x, v, cache):
+    if torque_fn is None and model._loops[0] is _terms_kernel:  # the whole period in one compiled call
+        rows, shape = _rows(q1, model.k)
+        t = np.asarray(t0, dtype=float)
+        t = kernel_array((t if t.shape == shape else np.broadcast_to(t, shape)).reshape(-1))
+        q, v, lam = _period_kernel(*model._arm_args, rows, _rows_of_shape(qd1, shape, model.k), _rows_of_shape(u, shape, model.n),
+                                   dt, n_substeps, t)  # fmt: skip
+        return q.reshape(shape + (model.k,)), v.reshape(shape + (model.k,)), lam.reshape(shape)
+
+    def stage(data, t, x, v, cache, cached):
         return (*model.forward(x, v, u, torque_fn, t), None)
 
-    q1, qd1, lam, _ = rk4_period(stage, np.asarray(q1, dtype=float), np.asarray(qd1, dtype=float), dt, n_substeps, t0)
+    q1, qd1, lam, _ = rk4_period(stage, None, np.asarray(q1, dtype=float), np.asarray(qd1, dtype=float), dt, n_substeps,
+                                 t0, None, False)  # fmt: skip
     return q1, qd1, lam

@@ -227,8 +227,7 @@ class Circle(Surface):
     # --------------------------------------------------------------- geometry
     def phi(self, x, y):
         """Constraint value [m^2]."""
-        dx, dy = x - self.centre[0], y - self.centre[1]
-        return dx * dx + dy * dy - self.radius**2
+        return circle_phi(self.centre[0], self.centre[1], self.radius**2, x, y)
 
     def grad(self, x, y):
         """``(d phi/dx, d phi/dy)`` [m]; points out of the circle."""
@@ -326,7 +325,7 @@ class Wall(Surface):
 
     def phi(self, x, y):
         """Signed distance from the line [m], positive on the arm's side."""
-        return self.normal[0] * x + self.normal[1] * y - self.offset
+        return wall_phi(self.normal[0], self.normal[1], self.offset, x, y)
 
     def grad(self, x, y):
         nx, ny = self.normal
@@ -389,15 +388,10 @@ class Ellipse(Surface):
         object.__setattr__(self, "angle", float(self.angle))
         _check_elbow("Ellipse", self.elbow)
 
-    def _frame(self, x, y):
-        c, s = math.cos(self.angle), math.sin(self.angle)
-        dx, dy = x - self.centre[0], y - self.centre[1]
-        return c * dx + s * dy, -s * dx + c * dy, c, s
-
     def phi(self, x, y):
         a, b = self.axes
-        u, v, _, _ = self._frame(x, y)
-        return (b / a) * u * u + (a / b) * v * v - a * b
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        return ellipse_phi(a, b, self.centre[0], self.centre[1], c, s, x, y)
 
     def grad(self, x, y):
         a, b = self.axes
@@ -477,6 +471,17 @@ class UserSurface(Surface):
 # (crobot_gym.model._jit); a kernel sees a surface as ``(kind, constants)``
 # (:func:`kernel_surface`).
 @jitable
+def circle_phi(cx, cy, r2, x, y):
+    dx, dy = x - cx, y - cy
+    return dx * dx + dy * dy - r2
+
+
+@jitable
+def wall_phi(nx, ny, offset, x, y):
+    return nx * x + ny * y - offset
+
+
+@jitable
 def circle_grad(cx, cy, x, y):
     return 2.0 * (x - cx), 2.0 * (y - cy)
 
@@ -489,6 +494,13 @@ def circle_hess_times(vx, vy):
 @jitable
 def wall_hess_times(vx, vy):
     return 0.0 * vx, 0.0 * vy
+
+
+@jitable
+def ellipse_phi(a, b, cx, cy, c, s, x, y):
+    dx, dy = x - cx, y - cy
+    u, v = c * dx + s * dy, -s * dx + c * dy
+    return (b / a) * u * u + (a / b) * v * v - a * b
 
 
 @jitable
@@ -610,6 +622,11 @@ def kernel_last_link(surface: Surface) -> tuple[int, np.ndarray] | None:
     return kernel_surface(surface) if type(surface) in (Circle, Wall) else None
 
 
+def surface_phi(surface, x, y):
+    """``surface.phi(x, y)``; in a kernel, by the surface's kind."""
+    return surface.phi(x, y)
+
+
 def surface_grad(surface, x, y):
     """``surface.grad(x, y)``; in a kernel, by the surface's kind."""
     return surface.grad(x, y)
@@ -618,6 +635,16 @@ def surface_grad(surface, x, y):
 def surface_hess_times(surface, x, y, vx, vy):
     """``surface.hess_times(x, y, vx, vy)``; in a kernel, by the surface's kind."""
     return surface.hess_times(x, y, vx, vy)
+
+
+@compiled_as(surface_phi)
+def _surface_phi(surface, x, y):
+    kind, k = surface
+    if kind == CIRCLE:
+        return circle_phi(k[0], k[1], k[4], x, y)
+    if kind == WALL:
+        return wall_phi(k[0], k[1], k[2], x, y)
+    return ellipse_phi(k[0], k[1], k[2], k[3], k[4], k[5], x, y)
 
 
 @compiled_as(surface_grad)
