@@ -93,8 +93,8 @@ def clip_command(u, limit: float):
         values = u.tolist()
         clipped = [min(max(x, -limit), limit) for x in values]
         return np.array(clipped, dtype=np.float64), clipped != values
-    command = np.clip(u, -limit, limit)
-    return command, np.any(command != u, axis=-1)
+    command = np.minimum(np.maximum(u, -limit), limit)  # np.clip's values, at a third of its cost on a small batch
+    return command, (command != u).any(axis=-1)
 
 
 def step_info(t, e_m, e_lam, lam, lam_d, scale, applied, command, saturated, psi, contact: dict,
@@ -163,8 +163,15 @@ def termination_code(finite, e_m, qd1, qd2, max_tracking_error: float, max_joint
         if not finite:
             return 1
         return 2 if track else 3 if speed else 4 if (terminate_on_contact_loss and not in_contact) else 0
-    lost = ~np.asarray(in_contact, dtype=bool) & terminate_on_contact_loss
-    return np.select([~finite, track, speed, lost], [1, 2, 3, 4], 0)
+    # The rules from the last to the first, each overwriting the ones after it (np.select's
+    # result, at a fifth of its cost on a small batch).
+    code = np.zeros(np.shape(e_m), dtype=np.int64)
+    if terminate_on_contact_loss:
+        code[~np.asarray(in_contact, dtype=bool)] = 4
+    code[speed] = 3
+    code[track] = 2
+    code[~np.asarray(finite, dtype=bool)] = 1
+    return code
 
 
 def check_seed(seed, where: str = "reset"):

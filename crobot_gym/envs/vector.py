@@ -156,6 +156,8 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         self._own_offset: int | None = None  # first row of the per-arm block
         self._autoreset = np.zeros(n, dtype=bool)
         self._needs_reset = True
+        self._all_arms = np.arange(n)  # ``live`` when every arm steps (read only)
+        self._all_arms.flags.writeable = False
 
     # ------------------------------------------------------------------ resets
     def _table_row(self, i: int, m: int, ref) -> int:
@@ -274,9 +276,10 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
             raise ResetNeeded("Cannot call env.step() before calling env.reset()")
         u = self._checked_actions(actions)
         resetting = self._autoreset.copy() if self.autoreset_mode == "next_step" else np.zeros(self.num_envs, bool)
-        live = np.flatnonzero(~resetting)
-        bad = live[~np.all(np.isfinite(u[live]), axis=1)]
-        if len(bad):
+        live = self._all_arms if not resetting.any() else np.flatnonzero(~resetting)
+        finite = np.isfinite(u).all(axis=1)
+        if not finite[live].all():
+            bad = live[~finite[live]]
             raise ValueError(f"actions must be finite joint torques [N m]; sub-envs {bad.tolist()} are not.")
         command, saturated = clip_command(u, self.task.torque_limit)
         applied = command.copy()
@@ -311,7 +314,7 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         rewards, terminated, truncated = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
         rewards[live] = r_track + r_force + r_torque
         r_term = np.zeros(len(live))
-        ending = np.flatnonzero((code != 0) & (self.k[live] < self.n_steps)) if task.charge_termination else ()
+        ending = np.flatnonzero((code != 0) & (self.k[live] < self.n_steps)) if task.charge_termination and code.any() else ()
         for j in ending:  # few arms end at once: the rest of each one's reference table
             i = live[j]
             lam_d_rest = self._refs[self._ref_index[i], self.k[i] + 1:, 3]
@@ -334,7 +337,7 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         n = self.num_envs
         infos: dict = {}
         step_mask = ~resetting
-        step_infos = {key: self._scatter(live, x) for key, x in info.items()}
+        step_infos = info if len(live) == n else {key: self._scatter(live, x) for key, x in info.items()}
         obs = self._observe()
         done = terminated | truncated
         if self.autoreset_mode == "same_step" and done.any():
@@ -348,8 +351,12 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
             infos["_final_info"] = done.copy()
             step_mask = ~done
             resetting = done
-        for key, val in step_infos.items():
-            if step_mask.any():
+        if step_mask.all() and not infos:  # every arm stepped (the usual step): _put's first case, key by key
+            masks = np.ones((len(step_infos), n), dtype=bool)  # one mask each, as SyncVectorEnv gives
+            for (key, val), mask in zip(step_infos.items(), masks):
+                infos[key], infos[f"_{key}"] = val, mask
+        elif step_mask.any():
+            for key, val in step_infos.items():
                 _put(infos, key, val, step_mask)
         if resetting.any():
             ids = np.flatnonzero(resetting)
@@ -434,21 +441,26 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
             cached = self._stacked = StackedModel(self.plants, member)
         return cached
 
-    def _advance(self, idx: np.ndarray, model, q, v, lm):
+    def _advance(self, idx: np.ndarray, model, q, v, lm, l2=None):
         """Arms ``idx`` to their state at the end of the period, ``(q1, q1', lambda)`` on
-        ``model``'s manifold; a non-finite one is rolled back to its last finite state, as the
+        ``model``'s manifold (``l2``: the lower entry of ``L`` there, from the integrator's
+        terms, if at hand); a non-finite one is rolled back to its last finite state, as the
         single env does. Returns the true measurement rows, which arms were finite, and their
         new step counts."""
-        with np.errstate(all="ignore"):
+        if l2 is None:
             s, vd2 = model.dependent_state(q, v)
-        ok = within_state_bound(q) & within_state_bound(s) & within_state_bound(v) & within_state_bound(vd2) & within_state_bound(lm)
+        else:  # dependent_state's q2' = -(J1/J2) q1', J and L of the same state
+            s, vd2 = model.sigma(q), l2 * v
+        rows = np.array((q, s, v, vd2, lm)).T  # (n, 5), a view of its transpose
+        ok = within_state_bound(rows).all(axis=1)
         if not ok.all():
             self._terms_ok[idx[~ok]] = False
             q, v, lm = np.where(ok, q, self.q1[idx]), np.where(ok, v, self.qd1[idx]), np.where(ok, lm, self.lam[idx])
             s, vd2 = model.dependent_state(q, v)
+            rows = np.array((q, s, v, vd2, lm)).T
         k = self.k[idx] + 1
         self.q1[idx], self.qd1[idx], self.lam[idx], self.k[idx] = q, v, lm, k
-        return np.column_stack([q, s, v, vd2, lm]), ok, k
+        return rows, ok, k
 
     @staticmethod
     def _physics_out(true, ok, psi, scale) -> dict:
@@ -456,6 +468,10 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
                 "scale": scale}  # fmt: skip
 
     def _physics(self, live, groups, applied):
+        with np.errstate(all="ignore"):  # a diverging arm overflows: it is rolled back (_advance)
+            return self._physics_in(live, groups, applied)
+
+    def _physics_in(self, live, groups, applied):
         ends = self._integrate(live, groups, applied)
         pos = np.empty(self.num_envs, dtype=np.int64)
         pos[live] = np.arange(len(live))
@@ -473,7 +489,8 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         psi, scale = np.zeros(len(live)), np.zeros(len(live))
         for m, idx in groups:
             j = pos[idx]
-            rows, ok[j], k = self._advance(idx, self.plants[m], ends[0][j], ends[1][j], ends[2][j])
+            l2 = None if ends[3] is None else ends[3][j]
+            rows, ok[j], k = self._advance(idx, self.plants[m], ends[0][j], ends[1][j], ends[2][j], l2)
             true[j] = rows
             psi[j], scale[j] = self.plants[m].residual_and_force_scale(rows[:, 0], rows[:, 1])
             self.meas[idx] = self._perts[m].sense(idx, k, rows)
@@ -483,38 +500,38 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         return ph["q1"] - ref[:, 0], {}
 
     def _integrate(self, live: np.ndarray, groups: list, applied: np.ndarray):
-        """One control period of the live arms: ``(q1, q1', lambda)`` in the order of ``live``.
+        """One control period of the live arms: ``(q1, q1', lambda, l2)`` in the order of ``live``,
+        ``l2`` the lower entry of ``L`` at the end (from the model's terms; None member by member).
         A family whose plants stack (circles centred on joint 1) is integrated in one call with
         per-arm constants, each member's plant torques on its own arms; otherwise member by member."""
         dt, n_sub = self.dt, self.n_substeps
         u1, u2 = applied[live, 0], applied[live, 1]
         k = self.k[live]
-        with np.errstate(all="ignore"):
-            if len(groups) == 1 or self._stackable:
-                if len(groups) == 1:
-                    m, idx = groups[0]
-                    model, torque_fn = self.plants[m], self._perts[m].torque_fn(idx)
-                else:
-                    pos = np.empty(self.num_envs, dtype=np.int64)
-                    pos[live] = np.arange(len(live))
-                    model = self._stacked_model(live)
-                    torque_fn = stacked_torque_fn([(self._perts[m], pos[idx], idx) for m, idx in groups], len(live))
-                # The model's terms at the end of the last step serve this step's first RK4 stage
-                # (what the single env does too), for arms whose state has not changed since.
-                terms0 = self._terms[:, live] if self._terms_ok[live].all() else None
-                q, v, lam, terms = integrate(model, self.q1[live], self.qd1[live], u1, u2, dt, n_sub, torque_fn, k * dt, terms0)
-                self._terms[:, live] = terms
-                self._terms_ok[live] = True
-                return q, v, lam
-            self._terms_ok[:] = False
-            out = [np.zeros(len(live)) for _ in range(3)]
-            pos = np.empty(self.num_envs, dtype=np.int64)
-            pos[live] = np.arange(len(live))
-            for m, idx in groups:
-                j = pos[idx]
-                res = integrate(self.plants[m], self.q1[idx], self.qd1[idx], u1[j], u2[j], dt, n_sub,
-                                self._perts[m].torque_fn(idx), k[j] * dt)  # fmt: skip
-                for o, r in zip(out, res[:3]):
-                    o[j] = r
-            return out
+        if len(groups) == 1 or self._stackable:
+            if len(groups) == 1:
+                m, idx = groups[0]
+                model, torque_fn = self.plants[m], self._perts[m].torque_fn(idx)
+            else:
+                pos = np.empty(self.num_envs, dtype=np.int64)
+                pos[live] = np.arange(len(live))
+                model = self._stacked_model(live)
+                torque_fn = stacked_torque_fn([(self._perts[m], pos[idx], idx) for m, idx in groups], len(live))
+            # The model's terms at the end of the last step serve this step's first RK4 stage
+            # (what the single env does too), for arms whose state has not changed since.
+            terms0 = self._terms[:, live] if self._terms_ok[live].all() else None
+            q, v, lam, terms = integrate(model, self.q1[live], self.qd1[live], u1, u2, dt, n_sub, torque_fn, k * dt, terms0)
+            self._terms[:, live] = terms
+            self._terms_ok[live] = True
+            return q, v, lam, self._terms[2, live]
+        self._terms_ok[:] = False
+        out = [np.zeros(len(live)) for _ in range(3)]
+        pos = np.empty(self.num_envs, dtype=np.int64)
+        pos[live] = np.arange(len(live))
+        for m, idx in groups:
+            j = pos[idx]
+            res = integrate(self.plants[m], self.q1[idx], self.qd1[idx], u1[j], u2[j], dt, n_sub,
+                            self._perts[m].torque_fn(idx), k[j] * dt)  # fmt: skip
+            for o, r in zip(out, res[:3]):
+                o[j] = r
+        return (*out, None)
 
