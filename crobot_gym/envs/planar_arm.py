@@ -141,7 +141,7 @@ class PlanarArmEnv(gym.Env):
         if isinstance(action, np.ma.MaskedArray) or u.shape != self.action_space.shape or u.dtype.kind not in "fiu":
             raise ValueError(f"action must be {self.action_space.shape[0]} real joint torques [N m] of shape "
                              f"{self.action_space.shape}, got {u.dtype} of shape {u.shape}.")  # fmt: skip
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             raise ValueError(f"action must be finite joint torques [N m], got {u.tolist()}.")
         self._arms._autoreset[:] = False  # one env: no autoreset (a step after the end warns, as ConstrainedArmEnv)
         obs, rew, term, trunc, infos = self._arms.step(u[None].astype(np.float64))
@@ -151,13 +151,7 @@ class PlanarArmEnv(gym.Env):
 
 def _one(infos: dict) -> dict:
     """Arm 0's info dict from the batched env's (plain Python scalars where they are scalars)."""
-    out = {}
-    for key, v in infos.items():
-        if key.startswith("_"):
-            continue
-        x = v[0]
-        out[key] = x.item() if isinstance(x, np.generic) else x
-    return out
+    return {key: v.item(0) if v.ndim == 1 else v[0] for key, v in infos.items() if key[0] != "_"}
 
 
 class ConstrainedArm3WallEnv(PlanarArmEnv):

@@ -4,7 +4,10 @@
   scenario members, their plants, timing, spaces, what controllers are told);
 - :func:`reward_terms`, :func:`termination_code` and :func:`observation`: the per-step
   reward, termination rule and observation. They run on floats (one arm) and on ``(N,)``
-  arrays (a batch), so both envs compute them with the same code.
+  arrays (a batch), so both envs compute them with the same code: the rules themselves
+  (:func:`reward_of`, :func:`termination_of`) are plain functions of one arm's floats, which
+  Python runs for the single env and numba compiles into one loop over a batch
+  (:func:`step_rules`), instead of a NumPy call per operation on small arrays.
 """
 
 from __future__ import annotations
@@ -16,7 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
+from crobot_gym.model._jit import jitable
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import ArmParams, is_real, quote
 from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
@@ -26,7 +31,6 @@ from crobot_gym.references import as_reference_spec
 from crobot_gym.scenarios import Scenario, put_on_task, resolve_members
 from crobot_gym.tasks import get_task
 
-#: ``info["termination"]`` by code: 0 is a running episode.
 #: The registered spec's ``max_episode_steps``: the paper scenario's episode, 5 s at 2 ms (every
 #: scenario of the suite has it). ``gym.make`` applies it as a ``TimeLimit``; the env also
 #: truncates at the end of its own reference, so the two agree unless ``duration`` or
@@ -36,6 +40,7 @@ MAX_EPISODE_STEPS = 2500
 #: TimeLimit applies).
 TIME_LIMIT_WARNING = "spec.max_episode_steps"
 
+#: ``info["termination"]`` by code: 0 is a running episode.
 TERMINATIONS = (None, "non_finite", "tracking_error", "joint_speed", "contact_lost", "simulator_warning")
 _RAD2DEG = 180.0 / math.pi
 #: Largest magnitude of a state value (angle, speed, multiplier) that a step keeps: a step past it
@@ -115,16 +120,22 @@ def step_info(t, e_m, e_lam, lam, lam_d, scale, applied, command, saturated, psi
     }  # fmt: skip
 
 
+@jitable
+def reward_of(w_tracking, w_force, w_torque, dt, e_m, e_lam, uu):
+    """The rule of :func:`reward_terms` for one arm: ``uu`` the sum of the squared torques."""
+    e_deg = e_m * _RAD2DEG
+    return -dt * w_tracking * (e_deg * e_deg), -dt * w_force * (e_lam * e_lam), -dt * w_torque * uu
+
+
 def reward_terms(w: RewardWeights, dt: float, e_m, e_lam, u1, u2, *more):
     """``(reward_tracking, reward_force, reward_torque)`` of one step: ``-dt`` times the weighted
     squares of the tracking error [deg] (with several free joints, the norm of their errors), the
     force error [N/m] and the applied torque [N m] (one value or array per joint: ``u1, u2`` and
     those of ``more`` joints)."""
-    e_deg = e_m * _RAD2DEG
     uu = u1 * u1 + u2 * u2
     for x in more:
         uu = uu + x * x
-    return -dt * w.tracking * (e_deg * e_deg), -dt * w.force * (e_lam * e_lam), -dt * w.torque * uu
+    return reward_of(w.tracking, w.force, w.torque, dt, e_m, e_lam, uu)
 
 
 def termination_rate(task: "Task") -> float:
@@ -157,21 +168,59 @@ def termination_code(finite, e_m, qd1, qd2, max_tracking_error: float, max_joint
     state, the tracking error past its bound, a joint speed past its bound, a lift-off if asked),
     from the true signals. Floats give an ``int``, arrays an ``int`` array. ``qd1, qd2`` are the two
     joints' speeds; an arm of more joints passes its largest ``|q_i'|`` and 0."""
-    track = abs(e_m) > max_tracking_error
-    speed = (abs(qd1) > max_joint_speed) | (abs(qd2) > max_joint_speed)
     if isinstance(e_m, float) or np.ndim(e_m) == 0:
-        if not finite:
-            return 1
-        return 2 if track else 3 if speed else 4 if (terminate_on_contact_loss and not in_contact) else 0
-    # The rules from the last to the first, each overwriting the ones after it (np.select's
-    # result, at a fifth of its cost on a small batch).
-    code = np.zeros(np.shape(e_m), dtype=np.int64)
-    if terminate_on_contact_loss:
-        code[~np.asarray(in_contact, dtype=bool)] = 4
-    code[speed] = 3
-    code[track] = 2
-    code[~np.asarray(finite, dtype=bool)] = 1
+        return termination_of(finite, e_m, qd1, qd2, max_tracking_error, max_joint_speed,
+                              terminate_on_contact_loss and not in_contact)  # fmt: skip
+    e_m = np.array(e_m, dtype=np.float64)
+    lost = np.array(np.broadcast_to(~np.asarray(in_contact, dtype=bool) & terminate_on_contact_loss, e_m.shape))
+    finite, qd1, qd2 = (np.array(np.broadcast_to(x, e_m.shape), dtype=t) for x, t in ((finite, bool), (qd1, float), (qd2, float)))
+    return _termination_kernel(finite, e_m, qd1, qd2, float(max_tracking_error), float(max_joint_speed), lost)
+
+
+@jitable
+def termination_of(finite, e_m, qd1, qd2, max_tracking_error, max_joint_speed, lost):
+    """The rule of :func:`termination_code` for one arm (``lost``: lift-off, and asked to end there)."""
+    if not finite:
+        return 1
+    if abs(e_m) > max_tracking_error:
+        return 2
+    if abs(qd1) > max_joint_speed or abs(qd2) > max_joint_speed:
+        return 3
+    return 4 if lost else 0
+
+
+@njit(cache=True)
+def _termination_kernel(finite, e_m, qd1, qd2, max_tracking_error, max_joint_speed, lost):
+    code = np.empty(e_m.shape[0], dtype=np.int64)
+    for i in range(e_m.shape[0]):
+        code[i] = termination_of(finite[i], e_m[i], qd1[i], qd2[i], max_tracking_error, max_joint_speed, lost[i])
     return code
+
+
+@njit(cache=True, error_model="numpy")
+def _rules_kernel(weights, dt, e_m, e_lam, u, finite, qd1, qd2, max_tracking_error, max_joint_speed):
+    n = e_m.shape[0]
+    terms, code = np.empty((3, n)), np.empty(n, dtype=np.int64)
+    for i in range(n):
+        uu = u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1]
+        for j in range(2, u.shape[1]):
+            uu = uu + u[i, j] * u[i, j]
+        terms[0, i], terms[1, i], terms[2, i] = reward_of(weights[0], weights[1], weights[2], dt, e_m[i], e_lam[i], uu)
+        code[i] = termination_of(finite[i], e_m[i], qd1[i], qd2[i], max_tracking_error, max_joint_speed, False)
+    return terms, code
+
+
+def step_rules(task: "Task", e_m, e_lam, u, finite, qd1, qd2):
+    """:func:`reward_terms` and :func:`termination_code` of a batch in one compiled loop:
+    ``(r_track, r_force, r_torque, code)`` for the arms' ``(N,)`` errors, torques ``u`` ``(N, n)``,
+    finiteness and speeds, always in contact (the analytic plant's constraint holds)."""
+    w = task.reward_weights
+    weights = np.array([w.tracking, w.force, w.torque])
+    as_f = np.ascontiguousarray
+    terms, code = _rules_kernel(weights, float(task.dt), as_f(e_m, dtype=np.float64), as_f(e_lam, dtype=np.float64),
+                                as_f(u, dtype=np.float64), as_f(finite, dtype=bool), as_f(qd1, dtype=np.float64),
+                                as_f(qd2, dtype=np.float64), float(task.max_tracking_error), float(task.max_joint_speed))  # fmt: skip
+    return terms[0], terms[1], terms[2], code
 
 
 def check_seed(seed, where: str = "reset"):

@@ -37,10 +37,9 @@ from crobot_gym.envs.task import (
     clip_command,
     make_task,
     observation,
-    reward_terms,
     step_info,
+    step_rules,
     termination_charge,
-    termination_code,
     time_limit_warning,
     within_state_bound,
 )
@@ -158,6 +157,7 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         self._needs_reset = True
         self._all_arms = np.arange(n)  # ``live`` when every arm steps (read only)
         self._all_arms.flags.writeable = False
+        self._mask_keys: dict = {}  # the infos' keys -> their masks' keys ("_t" for "t"...)
 
     # ------------------------------------------------------------------ resets
     def _table_row(self, i: int, m: int, ref) -> int:
@@ -277,10 +277,10 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         u = self._checked_actions(actions)
         resetting = self._autoreset.copy() if self.autoreset_mode == "next_step" else np.zeros(self.num_envs, bool)
         live = self._all_arms if not resetting.any() else np.flatnonzero(~resetting)
-        finite = np.isfinite(u).all(axis=1)
-        if not finite[live].all():
-            bad = live[~finite[live]]
-            raise ValueError(f"actions must be finite joint torques [N m]; sub-envs {bad.tolist()} are not.")
+        if not np.isfinite(u).all():  # an arm that resets this step may send anything
+            finite = np.isfinite(u[live]).all(axis=1)
+            if not finite.all():
+                raise ValueError(f"actions must be finite joint torques [N m]; sub-envs {live[~finite].tolist()} are not.")
         command, saturated = clip_command(u, self.task.torque_limit)
         applied = command.copy()
         groups = list(self._groups(live))
@@ -297,7 +297,7 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         if isinstance(actions, np.ma.MaskedArray):
             raise ValueError(f"actions must be a plain array of joint torques [N m] of shape ({n}, {nj}), not a masked array.")
         u = np.asarray(actions)
-        if u.shape != (n, nj) or not (np.issubdtype(u.dtype, np.floating) or np.issubdtype(u.dtype, np.integer)):
+        if u.shape != (n, nj) or u.dtype.kind not in "fiu":  # real floats or integers
             raise ValueError(f"actions must be real joint torques [N m] of shape ({n}, {nj}), got {u.dtype} of shape {u.shape}.")
         return u.astype(np.float64)
 
@@ -305,27 +305,29 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         """The live arms' reward (its terms and the termination's charge), termination, truncation
         and step info (:func:`~crobot_gym.envs.task.step_info`), from the physics' results ``ph``."""
         n, task, dt = self.num_envs, self.task, self.dt
-        ref = self._refs[self._ref_index[live], self.k[live]]
+        k = self.k[live]
+        ref = self._refs[self._ref_index[live], k]
         e_m, extra = self._tracking_error(ph, ref)
         lam, finite = ph["lam"], ph["finite"]
         e_lam = lam - ref[:, -1]
-        r_track, r_force, r_torque = reward_terms(task.reward_weights, dt, e_m, e_lam, *applied[live].T)
-        code = termination_code(finite, e_m, ph["qd1"], ph["qd2"], task.max_tracking_error, task.max_joint_speed)
-        rewards, terminated, truncated = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
-        rewards[live] = r_track + r_force + r_torque
+        r_track, r_force, r_torque, code = step_rules(task, e_m, e_lam, applied[live], finite, ph["qd1"], ph["qd2"])
         r_term = np.zeros(len(live))
-        ending = np.flatnonzero((code != 0) & (self.k[live] < self.n_steps)) if task.charge_termination and code.any() else ()
+        ending = np.flatnonzero((code != 0) & (k < self.n_steps)) if task.charge_termination and code.any() else ()
         for j in ending:  # few arms end at once: the rest of each one's reference table
             i = live[j]
             lam_d_rest = self._refs[self._ref_index[i], self.k[i] + 1:, 3]
             r_term[j] = termination_charge(task, int(self.k[i]), float(lam_d_rest @ lam_d_rest))
-        rewards[live] += r_term
-        terminated[live] = code != 0
-        truncated[live] = (code == 0) & (self.k[live] >= self.n_steps)
+        rewards_live, terminated_live = r_track + r_force + r_torque + r_term, code != 0
+        truncated_live = ~terminated_live & (k >= self.n_steps)
         if self.max_episode_steps is not None:  # as TimeLimit: truncated at the limit, terminated or not
-            truncated[live] |= self.k[live] >= self.max_episode_steps
+            truncated_live |= k >= self.max_episode_steps
+        if len(live) == n:
+            rewards, terminated, truncated = rewards_live, terminated_live, truncated_live
+        else:
+            rewards, terminated, truncated = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
+            rewards[live], terminated[live], truncated[live] = rewards_live, terminated_live, truncated_live
         contact = {"penetration": np.zeros(len(live)), "in_contact": np.ones(len(live), bool), **extra}
-        info = step_info(self.k[live] * dt, e_m, e_lam, lam, ref[:, -1], ph["scale"], applied[live], command[live],
+        info = step_info(k * dt, e_m, e_lam, lam, ref[:, -1], ph["scale"], applied[live], command[live],
                          saturated[live], ph["psi"], contact, (r_track, r_force, r_torque, r_term),
                          _TERMINATION_NAMES[code])  # fmt: skip
         return rewards, terminated, truncated, info
@@ -352,9 +354,10 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
             step_mask = ~done
             resetting = done
         if step_mask.all() and not infos:  # every arm stepped (the usual step): _put's first case, key by key
-            masks = np.ones((len(step_infos), n), dtype=bool)  # one mask each, as SyncVectorEnv gives
-            for (key, val), mask in zip(step_infos.items(), masks):
-                infos[key], infos[f"_{key}"] = val, mask
+            keys = tuple(step_infos)
+            mask_keys = self._mask_keys.get(keys) or self._mask_keys.setdefault(keys, tuple(f"_{key}" for key in keys))
+            infos.update(step_infos)
+            infos.update(zip(mask_keys, np.ones((len(keys), n), dtype=bool)))  # one mask each, as SyncVectorEnv gives
         elif step_mask.any():
             for key, val in step_infos.items():
                 _put(infos, key, val, step_mask)
@@ -473,6 +476,12 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
 
     def _physics_in(self, live, groups, applied):
         ends = self._integrate(live, groups, applied)
+        if len(groups) == 1:  # one member: its arms are the live ones, in their order
+            m, idx = groups[0]
+            plant = self.plants[m]
+            true, ok, k = self._advance(idx, plant, *ends)
+            self.meas[idx] = self._perts[m].sense(idx, k, true)
+            return self._physics_out(true, ok, *plant.residual_and_force_scale(true[:, 0], true[:, 1]))
         pos = np.empty(self.num_envs, dtype=np.int64)
         pos[live] = np.arange(len(live))
         if len(groups) > 1 and self._stackable:  # one call for all members' arms, each member's sensors on its own
