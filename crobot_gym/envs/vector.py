@@ -49,6 +49,7 @@ from crobot_gym.perturbations import EpisodePerturbations, stacked_torque_fn
 from crobot_gym.references import reference_table
 
 _TERMINATION_NAMES = np.array(TERMINATIONS, dtype=object)
+_ALL = slice(None)
 #: Largest per-arm reference table the batched env allocates [bytes] (8 bytes x 4 references x steps x arms).
 MAX_TABLE_BYTES = 2**30
 
@@ -268,6 +269,11 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
             if len(sel):
                 yield m, sel
 
+    def _rows(self, live: np.ndarray):
+        """What indexes the live arms' rows: a slice of all of them when every arm is live (a view,
+        not a copy: most steps), else ``live``."""
+        return _ALL if live is self._all_arms else live
+
     def _observe(self) -> np.ndarray:
         return observation(self.meas, self._refs[self._ref_index, self.k])
 
@@ -304,13 +310,13 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
     def _outcome(self, live, ph, applied, command, saturated):
         """The live arms' reward (its terms and the termination's charge), termination, truncation
         and step info (:func:`~crobot_gym.envs.task.step_info`), from the physics' results ``ph``."""
-        n, task, dt = self.num_envs, self.task, self.dt
-        k = self.k[live]
-        ref = self._refs[self._ref_index[live], k]
+        n, task, dt, sel = self.num_envs, self.task, self.dt, self._rows(live)
+        k = self.k[sel]
+        ref = self._refs[self._ref_index[sel], k]
         e_m, extra = self._tracking_error(ph, ref)
         lam, finite = ph["lam"], ph["finite"]
         e_lam = lam - ref[:, -1]
-        r_track, r_force, r_torque, code = step_rules(task, e_m, e_lam, applied[live], finite, ph["qd1"], ph["qd2"])
+        r_track, r_force, r_torque, code = step_rules(task, e_m, e_lam, applied[sel], finite, ph["qd1"], ph["qd2"])
         r_term = np.zeros(len(live))
         ending = np.flatnonzero((code != 0) & (k < self.n_steps)) if task.charge_termination and code.any() else ()
         for j in ending:  # few arms end at once: the rest of each one's reference table
@@ -327,8 +333,8 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
             rewards, terminated, truncated = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
             rewards[live], terminated[live], truncated[live] = rewards_live, terminated_live, truncated_live
         contact = {"penetration": np.zeros(len(live)), "in_contact": np.ones(len(live), bool), **extra}
-        info = step_info(k * dt, e_m, e_lam, lam, ref[:, -1], ph["scale"], applied[live], command[live],
-                         saturated[live], ph["psi"], contact, (r_track, r_force, r_torque, r_term),
+        info = step_info(k * dt, e_m, e_lam, lam, ref[:, -1], ph["scale"], applied[sel], command[sel],
+                         saturated[sel], ph["psi"], contact, (r_track, r_force, r_torque, r_term),
                          _TERMINATION_NAMES[code])  # fmt: skip
         return rewards, terminated, truncated, info
 
@@ -461,8 +467,9 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
             q, v, lm = np.where(ok, q, self.q1[idx]), np.where(ok, v, self.qd1[idx]), np.where(ok, lm, self.lam[idx])
             s, vd2 = model.dependent_state(q, v)
             rows = np.array((q, s, v, vd2, lm)).T
-        k = self.k[idx] + 1
-        self.q1[idx], self.qd1[idx], self.lam[idx], self.k[idx] = q, v, lm, k
+        sel = self._rows(idx)
+        k = self.k[sel] + 1
+        self.q1[sel], self.qd1[sel], self.lam[sel], self.k[sel] = q, v, lm, k
         return rows, ok, k
 
     @staticmethod
@@ -480,7 +487,7 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
             m, idx = groups[0]
             plant = self.plants[m]
             true, ok, k = self._advance(idx, plant, *ends)
-            self.meas[idx] = self._perts[m].sense(idx, k, true)
+            self.meas[self._rows(idx)] = self._perts[m].sense(idx, k, true)
             return self._physics_out(true, ok, *plant.residual_and_force_scale(true[:, 0], true[:, 1]))
         pos = np.empty(self.num_envs, dtype=np.int64)
         pos[live] = np.arange(len(live))
@@ -513,9 +520,9 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         ``l2`` the lower entry of ``L`` at the end (from the model's terms; None member by member).
         A family whose plants stack (circles centred on joint 1) is integrated in one call with
         per-arm constants, each member's plant torques on its own arms; otherwise member by member."""
-        dt, n_sub = self.dt, self.n_substeps
-        u1, u2 = applied[live, 0], applied[live, 1]
-        k = self.k[live]
+        dt, n_sub, sel = self.dt, self.n_substeps, self._rows(live)
+        u1, u2 = applied[sel, 0], applied[sel, 1]
+        k = self.k[sel]
         if len(groups) == 1 or self._stackable:
             if len(groups) == 1:
                 m, idx = groups[0]
@@ -527,11 +534,11 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
                 torque_fn = stacked_torque_fn([(self._perts[m], pos[idx], idx) for m, idx in groups], len(live))
             # The model's terms at the end of the last step serve this step's first RK4 stage
             # (what the single env does too), for arms whose state has not changed since.
-            terms0 = self._terms[:, live] if self._terms_ok[live].all() else None
-            q, v, lam, terms = integrate(model, self.q1[live], self.qd1[live], u1, u2, dt, n_sub, torque_fn, k * dt, terms0)
-            self._terms[:, live] = terms
-            self._terms_ok[live] = True
-            return q, v, lam, self._terms[2, live]
+            terms0 = self._terms[:, sel] if self._terms_ok[sel].all() else None
+            q, v, lam, terms = integrate(model, self.q1[sel], self.qd1[sel], u1, u2, dt, n_sub, torque_fn, k * dt, terms0)
+            self._terms[:, sel] = terms
+            self._terms_ok[sel] = True
+            return q, v, lam, np.asarray(terms[2])
         self._terms_ok[:] = False
         out = [np.zeros(len(live)) for _ in range(3)]
         pos = np.empty(self.num_envs, dtype=np.int64)
