@@ -159,6 +159,7 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         self._all_arms = np.arange(n)  # ``live`` when every arm steps (read only)
         self._all_arms.flags.writeable = False
         self._mask_keys: dict = {}  # the infos' keys -> their masks' keys ("_t" for "t"...)
+        self._episodes = 0  # episodes started (by any arm): what the step's kept draws depend on
 
     # ------------------------------------------------------------------ resets
     def _table_row(self, i: int, m: int, ref) -> int:
@@ -197,6 +198,7 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
 
     def _reset_arm(self, i: int, seed: int | None) -> None:
         """The single env's ``reset`` for arm ``i``, line for line, up to the batched sensing."""
+        self._episodes += 1
         if seed is not None:
             self._np_randoms[i], _ = seeding.np_random(seed)
         elif self._np_randoms[i] is None:
@@ -426,6 +428,7 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         n = self.num_envs
         self._stackable = StackedModel.stackable(self.plants)
         self._stacked: StackedModel | None = None  # the last live arms' stacked plants
+        self._torques_kept: tuple | None = None  # (episodes, live arms, their stacked plant torques)
         self.q1, self.qd1 = np.zeros(n), np.zeros(n)
         self._terms = np.zeros((7, n))  # ConstrainedModel.reduced_terms at (q1, qd1)
         self._terms_ok = np.zeros(n, dtype=bool)
@@ -449,6 +452,19 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         if cached is None or not np.array_equal(cached.index, member):
             cached = self._stacked = StackedModel(self.plants, member)
         return cached
+
+    def _stacked_torques(self, live: np.ndarray, groups: list):
+        """The plant torques of the live arms of several members as one function
+        (:func:`~crobot_gym.perturbations.stacked_torque_fn`), kept while the same arms run the
+        same episodes: it holds the arms' draws of their episodes (pulse times, noise sequences),
+        so a reset of any arm builds it anew."""
+        kept = self._torques_kept
+        if kept is None or kept[0] != self._episodes or not np.array_equal(kept[1], live):
+            pos = np.empty(self.num_envs, dtype=np.int64)
+            pos[live] = np.arange(len(live))
+            fn = stacked_torque_fn([(self._perts[m], pos[idx], idx) for m, idx in groups], len(live))
+            kept = self._torques_kept = (self._episodes, live.copy(), fn)
+        return kept[2]
 
     def _advance(self, idx: np.ndarray, model, q, v, lm, l2=None):
         """Arms ``idx`` to their state at the end of the period, ``(q1, q1', lambda)`` on
@@ -528,10 +544,7 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
                 m, idx = groups[0]
                 model, torque_fn = self.plants[m], self._perts[m].torque_fn(idx)
             else:
-                pos = np.empty(self.num_envs, dtype=np.int64)
-                pos[live] = np.arange(len(live))
-                model = self._stacked_model(live)
-                torque_fn = stacked_torque_fn([(self._perts[m], pos[idx], idx) for m, idx in groups], len(live))
+                model, torque_fn = self._stacked_model(live), self._stacked_torques(live, groups)
             # The model's terms at the end of the last step serve this step's first RK4 stage
             # (what the single env does too), for arms whose state has not changed since.
             terms0 = self._terms[:, sel] if self._terms_ok[sel].all() else None
