@@ -335,7 +335,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         e_lam = lam - lam_d
         r_track, r_force, r_torque = reward_terms(self.task.reward_weights, self.dt, e_m, e_lam, u1, u2)
         extra = backend.extra_info()
-        code = termination_code(finite, e_m, qd1, qd2, self.max_tracking_error, self.max_joint_speed,
+        code = termination_code(finite, e_m, max(abs(qd1), abs(qd2)), self.max_tracking_error, self.max_joint_speed,
                                 extra["in_contact"], self.terminate_on_contact_loss)  # fmt: skip
         if getattr(backend, "warning", None):  # MuJoCo zeroed the control or reset the state: the cause of any
             code = TERMINATIONS.index("simulator_warning")  # tracking or speed error that the reset then shows

@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from crobot_gym.envs.task import MAX_EPISODE_STEPS, check_seed, time_limit_warning, within_state_bound
-from crobot_gym.envs.vector import ArmVectorEnvBase
+from crobot_gym.envs.vector import ArmStep, ArmVectorEnvBase
 from crobot_gym.model.params import check_start
 from crobot_gym.model.planar import PlanarConstrainedModel, integrate_reduced
 
@@ -66,8 +66,8 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
         n_live, nj = len(live), self.n_joints
         pos = np.empty(self.num_envs, dtype=np.int64)
         pos[live] = np.arange(n_live)
-        out = {"q1": np.zeros((n_live, nj - 1)), "lam": np.zeros(n_live), "finite": np.ones(n_live, bool),
-               "qd1": np.zeros(n_live), "qd2": np.zeros(n_live), "psi": np.zeros(n_live), "scale": np.zeros(n_live)}  # fmt: skip
+        out = ArmStep(q1=np.zeros((n_live, nj - 1)), lam=np.zeros(n_live), finite=np.ones(n_live, bool),
+                      speed=np.zeros(n_live), psi=np.zeros(n_live), scale=np.zeros(n_live))  # fmt: skip
         for m, idx in groups:
             plant, pert = self.plants[m], self._perts[m]
             j, k = pos[idx], self.k[idx]
@@ -84,13 +84,12 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
             self.k[idx] = k + 1
             self.meas[idx] = pert.sense(idx, k + 1, np.column_stack([q, qd, lm]))
             psi, scale = plant.residual_and_force_scale(q)
-            out["q1"][j], out["lam"][j], out["finite"][j] = q1, lm, ok
-            # termination_code's speeds: the largest |q_i'| as qd1 (qd2 stays 0)
-            out["qd1"][j], out["psi"][j], out["scale"][j] = np.abs(qd).max(-1), psi, scale
+            out.q1[j], out.lam[j], out.finite[j] = q1, lm, ok
+            out.speed[j], out.psi[j], out.scale[j] = np.abs(qd).max(-1), psi, scale
         return out
 
     def _tracking_error(self, ph, ref):
-        e = ph["q1"] - ref[:, : self.n_joints - 1]
+        e = ph.q1 - ref[:, : self.n_joints - 1]
         return np.sqrt((e * e).sum(-1)), {"tracking_errors": e}
 
 

@@ -162,43 +162,43 @@ def termination_charge(task: "Task", k, lam_d_sq_tail):
     return float(charge) if np.ndim(charge) == 0 else charge
 
 
-def termination_code(finite, e_m, qd1, qd2, max_tracking_error: float, max_joint_speed: float, in_contact=True,
+def termination_code(finite, e_m, speed, max_tracking_error: float, max_joint_speed: float, in_contact=True,
                      terminate_on_contact_loss: bool = False):  # fmt: skip
     """Index into :data:`TERMINATIONS`: the first rule that fires, in its order (a non-finite
     state, the tracking error past its bound, a joint speed past its bound, a lift-off if asked),
-    from the true signals. Floats give an ``int``, arrays an ``int`` array. ``qd1, qd2`` are the two
-    joints' speeds; an arm of more joints passes its largest ``|q_i'|`` and 0."""
+    from the true signals. Floats give an ``int``, arrays an ``int`` array. ``speed`` is the
+    largest joint speed ``max_i |q_i'|`` (finite wherever the state is)."""
     if isinstance(e_m, float) or np.ndim(e_m) == 0:
-        return termination_of(finite, e_m, qd1, qd2, max_tracking_error, max_joint_speed,
+        return termination_of(finite, e_m, speed, max_tracking_error, max_joint_speed,
                               terminate_on_contact_loss and not in_contact)  # fmt: skip
     e_m = np.array(e_m, dtype=np.float64)
     lost = np.array(np.broadcast_to(~np.asarray(in_contact, dtype=bool) & terminate_on_contact_loss, e_m.shape))
-    finite, qd1, qd2 = (np.array(np.broadcast_to(x, e_m.shape), dtype=t) for x, t in ((finite, bool), (qd1, float), (qd2, float)))
-    return _termination_kernel(finite, e_m, qd1, qd2, float(max_tracking_error), float(max_joint_speed), lost)
+    finite, speed = (np.array(np.broadcast_to(x, e_m.shape), dtype=t) for x, t in ((finite, bool), (speed, float)))
+    return _termination_kernel(finite, e_m, speed, float(max_tracking_error), float(max_joint_speed), lost)
 
 
 @jitable
-def termination_of(finite, e_m, qd1, qd2, max_tracking_error, max_joint_speed, lost):
+def termination_of(finite, e_m, speed, max_tracking_error, max_joint_speed, lost):
     """The rule of :func:`termination_code` for one arm (``lost``: lift-off, and asked to end there)."""
     if not finite:
         return 1
     if abs(e_m) > max_tracking_error:
         return 2
-    if abs(qd1) > max_joint_speed or abs(qd2) > max_joint_speed:
+    if speed > max_joint_speed:
         return 3
     return 4 if lost else 0
 
 
 @njit(cache=True)
-def _termination_kernel(finite, e_m, qd1, qd2, max_tracking_error, max_joint_speed, lost):
+def _termination_kernel(finite, e_m, speed, max_tracking_error, max_joint_speed, lost):
     code = np.empty(e_m.shape[0], dtype=np.int64)
     for i in range(e_m.shape[0]):
-        code[i] = termination_of(finite[i], e_m[i], qd1[i], qd2[i], max_tracking_error, max_joint_speed, lost[i])
+        code[i] = termination_of(finite[i], e_m[i], speed[i], max_tracking_error, max_joint_speed, lost[i])
     return code
 
 
 @njit(cache=True, error_model="numpy")
-def _rules_kernel(weights, dt, e_m, e_lam, u, finite, qd1, qd2, max_tracking_error, max_joint_speed):
+def _rules_kernel(weights, dt, e_m, e_lam, u, finite, speed, max_tracking_error, max_joint_speed):
     n = e_m.shape[0]
     terms, code = np.empty((3, n)), np.empty(n, dtype=np.int64)
     for i in range(n):
@@ -206,20 +206,20 @@ def _rules_kernel(weights, dt, e_m, e_lam, u, finite, qd1, qd2, max_tracking_err
         for j in range(2, u.shape[1]):
             uu = uu + u[i, j] * u[i, j]
         terms[0, i], terms[1, i], terms[2, i] = reward_of(weights[0], weights[1], weights[2], dt, e_m[i], e_lam[i], uu)
-        code[i] = termination_of(finite[i], e_m[i], qd1[i], qd2[i], max_tracking_error, max_joint_speed, False)
+        code[i] = termination_of(finite[i], e_m[i], speed[i], max_tracking_error, max_joint_speed, False)
     return terms, code
 
 
-def step_rules(task: "Task", e_m, e_lam, u, finite, qd1, qd2):
+def step_rules(task: "Task", e_m, e_lam, u, finite, speed):
     """:func:`reward_terms` and :func:`termination_code` of a batch in one compiled loop:
     ``(r_track, r_force, r_torque, code)`` for the arms' ``(N,)`` errors, torques ``u`` ``(N, n)``,
-    finiteness and speeds, always in contact (the analytic plant's constraint holds)."""
+    finiteness and largest joint speeds, always in contact (the analytic plant's constraint holds)."""
     w = task.reward_weights
     weights = np.array([w.tracking, w.force, w.torque])
     as_f = np.ascontiguousarray
     terms, code = _rules_kernel(weights, float(task.dt), as_f(e_m, dtype=np.float64), as_f(e_lam, dtype=np.float64),
-                                as_f(u, dtype=np.float64), as_f(finite, dtype=bool), as_f(qd1, dtype=np.float64),
-                                as_f(qd2, dtype=np.float64), float(task.max_tracking_error), float(task.max_joint_speed))  # fmt: skip
+                                as_f(u, dtype=np.float64), as_f(finite, dtype=bool), as_f(speed, dtype=np.float64),
+                                float(task.max_tracking_error), float(task.max_joint_speed))  # fmt: skip
     return terms[0], terms[1], terms[2], code
 
 

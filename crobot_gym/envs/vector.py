@@ -24,6 +24,8 @@ Importing this module imports neither torch nor Stable-Baselines3; the SB3 adapt
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import gymnasium as gym
 import numpy as np
 from gymnasium.error import ResetNeeded
@@ -52,6 +54,17 @@ _TERMINATION_NAMES = np.array(TERMINATIONS, dtype=object)
 _ALL = slice(None)
 #: Largest per-arm reference table the batched env allocates [bytes] (8 bytes x 4 references x steps x arms).
 MAX_TABLE_BYTES = 2**30
+
+
+class ArmStep(NamedTuple):
+    """What a batched env's physics gives the step's rules: one row per live arm, in their order."""
+
+    q1: np.ndarray  #: the free joints' angles [rad], ``(N,)`` (one free joint) or ``(N, k)``
+    lam: np.ndarray  #: the multiplier at the period's end
+    finite: np.ndarray  #: bool: the step stayed within the state bound (else it was rolled back)
+    speed: np.ndarray  #: the largest joint speed ``max_i |q_i'|`` [rad/s]
+    psi: np.ndarray  #: the constraint residual
+    scale: np.ndarray  #: the normal force per unit multiplier
 
 
 def _put(infos: dict, key: str, values, mask: np.ndarray) -> None:
@@ -316,9 +329,9 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         k = self.k[sel]
         ref = self._refs[self._ref_index[sel], k]
         e_m, extra = self._tracking_error(ph, ref)
-        lam, finite = ph["lam"], ph["finite"]
+        lam, finite = ph.lam, ph.finite
         e_lam = lam - ref[:, -1]
-        r_track, r_force, r_torque, code = step_rules(task, e_m, e_lam, applied[sel], finite, ph["qd1"], ph["qd2"])
+        r_track, r_force, r_torque, code = step_rules(task, e_m, e_lam, applied[sel], finite, ph.speed)
         r_term = np.zeros(len(live))
         ending = np.flatnonzero((code != 0) & (k < self.n_steps)) if task.charge_termination and code.any() else ()
         for j in ending:  # few arms end at once: the rest of each one's reference table
@@ -335,8 +348,8 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
             rewards, terminated, truncated = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
             rewards[live], terminated[live], truncated[live] = rewards_live, terminated_live, truncated_live
         contact = {"penetration": np.zeros(len(live)), "in_contact": np.ones(len(live), bool), **extra}
-        info = step_info(k * dt, e_m, e_lam, lam, ref[:, -1], ph["scale"], applied[sel], command[sel],
-                         saturated[sel], ph["psi"], contact, (r_track, r_force, r_torque, r_term),
+        info = step_info(k * dt, e_m, e_lam, lam, ref[:, -1], ph.scale, applied[sel], command[sel],
+                         saturated[sel], ph.psi, contact, (r_track, r_force, r_torque, r_term),
                          _TERMINATION_NAMES[code])  # fmt: skip
         return rewards, terminated, truncated, info
 
@@ -402,14 +415,12 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         """The true measurement ``[q, q', lambda]`` of arms ``idx`` (member ``m``), ``(len(idx), 2 n + 1)``."""
         raise NotImplementedError
 
-    def _physics(self, live: np.ndarray, groups: list, applied: np.ndarray) -> dict:
+    def _physics(self, live: np.ndarray, groups: list, applied: np.ndarray) -> ArmStep:
         """One control period of the live arms under the applied torques: updates their state,
-        ``self.k`` and ``self.meas``; returns arrays in the order of ``live``: ``lam``, ``finite``,
-        the speeds ``qd1``, ``qd2`` for :func:`termination_code`, ``psi``, ``scale`` and what
-        :meth:`_tracking_error` needs."""
+        ``self.k`` and ``self.meas``; returns the :class:`ArmStep` of the live arms."""
         raise NotImplementedError
 
-    def _tracking_error(self, ph: dict, ref: np.ndarray):
+    def _tracking_error(self, ph: ArmStep, ref: np.ndarray):
         """``(e_m, extra infos)``: the tracking error of the live arms against their reference rows."""
         raise NotImplementedError
 
@@ -489,9 +500,9 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         return rows, ok, k
 
     @staticmethod
-    def _physics_out(true, ok, psi, scale) -> dict:
-        return {"q1": true[:, 0], "lam": true[:, 4], "finite": ok, "qd1": true[:, 2], "qd2": true[:, 3], "psi": psi,
-                "scale": scale}  # fmt: skip
+    def _physics_out(true, ok, psi, scale) -> ArmStep:
+        """The :class:`ArmStep` of the true measurement rows ``[q1, q2, q1', q2', lambda]``."""
+        return ArmStep(true[:, 0], true[:, 4], ok, np.maximum(np.abs(true[:, 2]), np.abs(true[:, 3])), psi, scale)
 
     def _physics(self, live, groups, applied):
         with np.errstate(all="ignore"):  # a diverging arm overflows: it is rolled back (_advance)
@@ -529,7 +540,7 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         return self._physics_out(true, ok, psi, scale)
 
     def _tracking_error(self, ph, ref):
-        return ph["q1"] - ref[:, 0], {}
+        return ph.q1 - ref[:, 0], {}
 
     def _integrate(self, live: np.ndarray, groups: list, applied: np.ndarray):
         """One control period of the live arms: ``(q1, q1', lambda, l2)`` in the order of ``live``,
