@@ -63,30 +63,40 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
         return np.column_stack([q, qd, self.lam[idx]])
 
     def _physics(self, live, groups, applied):
+        if len(groups) == 1:  # one member: its arms are the live ones, in their order
+            m, idx = groups[0]
+            return self._advance(m, idx, applied[self._rows(idx)])
         n_live, nj = len(live), self.n_joints
         pos = np.empty(self.num_envs, dtype=np.int64)
         pos[live] = np.arange(n_live)
         out = ArmStep(q1=np.zeros((n_live, nj - 1)), lam=np.zeros(n_live), finite=np.ones(n_live, bool),
                       speed=np.zeros(n_live), psi=np.zeros(n_live), scale=np.zeros(n_live))  # fmt: skip
         for m, idx in groups:
-            plant, pert = self.plants[m], self._perts[m]
-            j, k = pos[idx], self.k[idx]
-            with np.errstate(all="ignore"):
-                q1, v1, lm = integrate_reduced(plant, self.q1[idx], self.qd1[idx], applied[idx], self.dt, self.n_substeps,
-                                               pert.torque_fn(idx), k * self.dt)  # fmt: skip
-                q, qd = plant.dependent_state(q1, v1)
-            ok = within_state_bound(q).all(-1) & within_state_bound(qd).all(-1) & within_state_bound(lm)
-            if not ok.all():  # a non-finite step is rolled back to the last finite state
-                q1, v1 = np.where(ok[:, None], q1, self.q1[idx]), np.where(ok[:, None], v1, self.qd1[idx])
-                lm = np.where(ok, lm, self.lam[idx])
-                q, qd = plant.dependent_state(q1, v1)
-            self.q1[idx], self.qd1[idx], self.lam[idx] = q1, v1, lm
-            self.k[idx] = k + 1
-            self.meas[idx] = pert.sense(idx, k + 1, np.column_stack([q, qd, lm]))
-            psi, scale = plant.residual_and_force_scale(q)
-            out.q1[j], out.lam[j], out.finite[j] = q1, lm, ok
-            out.speed[j], out.psi[j], out.scale[j] = np.abs(qd).max(-1), psi, scale
+            j = pos[idx]
+            for field, x in zip(out, self._advance(m, idx, applied[idx])):
+                field[j] = x
         return out
+
+    def _advance(self, m, idx, applied) -> ArmStep:
+        """Member ``m``'s arms ``idx`` one control period on: their :class:`ArmStep`."""
+        plant, pert, sel = self.plants[m], self._perts[m], self._rows(idx)
+        k = self.k[sel].copy()  # (a view when sel is a slice: the step count is written below)
+        with np.errstate(all="ignore"):
+            q1, v1, lm = integrate_reduced(plant, self.q1[sel], self.qd1[sel], applied, self.dt, self.n_substeps,
+                                           pert.torque_fn(idx), k * self.dt)  # fmt: skip
+            q, qd = plant.dependent_state(q1, v1)
+            true = np.concatenate([q, qd, lm[:, None]], axis=1)
+            ok = within_state_bound(true).all(-1)
+            if not ok.all():  # a non-finite step is rolled back to the last finite state
+                q1, v1 = np.where(ok[:, None], q1, self.q1[sel]), np.where(ok[:, None], v1, self.qd1[sel])
+                lm = np.where(ok, lm, self.lam[sel])
+                q, qd = plant.dependent_state(q1, v1)
+                true = np.concatenate([q, qd, lm[:, None]], axis=1)
+        self.q1[sel], self.qd1[sel], self.lam[sel] = q1, v1, lm
+        self.k[sel] = k + 1
+        self.meas[sel] = pert.sense(idx, k + 1, true)
+        psi, scale = plant.residual_and_force_scale(q)
+        return ArmStep(q1, lm, ok, np.abs(qd).max(-1), psi, scale)
 
     def _tracking_error(self, ph, ref):
         e = ph.q1 - ref[:, : self.n_joints - 1]
