@@ -336,3 +336,30 @@ def test_compile_kernels_compiles_the_one_version_of_each_kernel_the_package_cal
             env.reset(seed=0), vec.reset(seed=0)
             env.step(env.action_space.sample()), vec.step(vec.action_space.sample())
     assert versions() == before
+
+
+# ------------------------------------------------------------------ the step's rules
+def test_the_step_rules_kernel_gives_the_single_envs_rules_bits():
+    """envs.task.step_rules (reward_of and termination_of compiled over a batch) against the
+    same rules run by Python on one arm's floats, as the single env runs them: every reward term
+    bit for bit and every termination code, across the bounds, with non-finite arms."""
+    from crobot_gym.envs.task import make_task, reward_terms, step_rules, termination_code
+
+    task = make_task(scenario="paper")
+    rng = np.random.default_rng(15)
+    n = 500
+    e_m = rng.normal(0.0, task.max_tracking_error, n)
+    e_lam = rng.normal(0.0, 30.0, n)
+    u = rng.normal(0.0, task.torque_limit, (n, 2))
+    speed = np.abs(rng.normal(0.0, task.max_joint_speed, n))
+    finite = rng.random(n) > 0.1
+    speed[:3], e_m[3:5] = task.max_joint_speed, [task.max_tracking_error, -task.max_tracking_error]  # on the bounds
+    r_track, r_force, r_torque, code = step_rules(task, e_m, e_lam, u, finite, speed)
+    for i in range(n):
+        one = reward_terms(task.reward_weights, task.dt, float(e_m[i]), float(e_lam[i]), float(u[i, 0]), float(u[i, 1]))
+        assert (r_track[i], r_force[i], r_torque[i]) == one, i
+        assert code[i] == termination_code(bool(finite[i]), float(e_m[i]), float(speed[i]), task.max_tracking_error,
+                                           task.max_joint_speed), i  # fmt: skip
+    assert set(code.tolist()) == {0, 1, 2, 3}  # every rule fired somewhere
+    arrays = termination_code(finite, e_m, speed, task.max_tracking_error, task.max_joint_speed)
+    assert np.array_equal(arrays, code)
