@@ -28,8 +28,9 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from crobot_gym.model import model_of
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
+from crobot_gym.model.planar import PlanarArmParams
 from crobot_gym.model.surfaces import Circle, Surface, Wall
 from crobot_gym.references import (
     ConstantForce,
@@ -73,10 +74,7 @@ class ArmTask:
             raise ValueError(f"ArmTask.name must be a non-empty string without {SEPARATOR!r}, got {self.name!r}.")
         if not isinstance(self.surface, Surface):
             raise ValueError(f"ArmTask.surface must be a Surface (Circle, Wall, Ellipse, UserSurface), got {self.surface!r}.")
-        if isinstance(self.plant, PlanarArmParams):
-            PlanarConstrainedModel(self.plant, self.surface)  # raises if no configuration reaches the surface
-        else:
-            self.surface.check_reachable(self.plant)
+        model_of(self.plant, self.surface)  # raises if no configuration reaches the surface
 
 
 CIRCLE = "circle"

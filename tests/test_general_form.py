@@ -203,3 +203,21 @@ def test_the_n_joint_integrator_is_the_two_link_one_under_time_varying_torques()
     # and the time dependence matters at this tolerance: the same torques read 1 ms late differ
     ql, _, _ = integrate_reduced(b, q1[:, None], qd1[:, None], u, 0.01, 4, torque, t0=0.301)
     assert np.abs(ql[:, 0] - qa).max() > 1e-8
+
+
+def test_both_arm_parameter_classes_share_one_interface_and_model_of_chooses_the_model():
+    """ArmParams and PlanarArmParams answer the same questions (n, lengths, masses, with_links),
+    so the perturbations and the env need no branch on the class; model_of picks the model."""
+    from crobot_gym.model import model_of
+
+    two = ArmParams(l1=0.9, m2=0.7, rotor_inertia=(0.01, 0.02))
+    as_planar = PlanarArmParams.from_two_link(two)
+    assert (two.n, two.lengths, two.masses) == (as_planar.n, as_planar.lengths, as_planar.masses) == (2, (0.9, 0.8), (0.5, 0.7))
+    for change in ({"masses": (0.6, 0.9)}, {"lengths": (1.1, 0.7)}, {"rotor_inertia": (0.0, 0.3)}):
+        assert PlanarArmParams.from_two_link(two.with_links(**change)) == as_planar.with_links(**change), change
+    three = PlanarArmParams.three_link().with_links(masses=(0.5, 0.5, 0.9))
+    assert three.masses == (0.5, 0.5, 0.9) and three.lengths == PlanarArmParams.three_link().lengths
+    assert type(model_of(two)) is ConstrainedModel
+    assert type(model_of(three, Wall.table(1.5))) is PlanarConstrainedModel
+    with pytest.raises(ValueError):
+        model_of(PlanarArmParams.three_link(), Wall.table(9.0))  # out of reach

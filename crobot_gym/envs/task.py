@@ -21,10 +21,10 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
+from crobot_gym.model import model_of
 from crobot_gym.model._jit import jitable
-from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import ArmParams, is_real, quote
-from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
+from crobot_gym.model.planar import PlanarArmParams
 from crobot_gym.model.surfaces import SURFACES, Surface
 from crobot_gym.policy import ControlContext, observation_size
 from crobot_gym.references import as_reference_spec
@@ -309,7 +309,7 @@ def arm_joints(scenario="paper", task=None, params=None, **_) -> int:
         params = get_task(task).plant
     if params is None:
         params = resolve_members(scenario)[0].plant
-    return params.n if isinstance(params, PlanarArmParams) else 2
+    return params.n
 
 
 def is_planar(**kwargs) -> bool:
@@ -331,15 +331,6 @@ def as_surface(value, name: str = "surface"):
         return as_dataclass(SURFACES[kind], fields, name)
     raise ValueError(f"{name} must be a Surface (Circle, Wall, Ellipse, UserSurface) or a mapping of its fields, "
                      f"got {type(value).__name__} {value!r}.")  # fmt: skip
-
-
-def model_of(params, surface):
-    """The constrained model of an arm on a surface: the two-link :class:`ConstrainedModel` (the
-    paper's arm, entry by entry) for :class:`ArmParams`, the matrix-form
-    :class:`~crobot_gym.model.planar.PlanarConstrainedModel` for :class:`PlanarArmParams`."""
-    if isinstance(params, PlanarArmParams):
-        return PlanarConstrainedModel(params, surface)
-    return ConstrainedModel(params, surface)
 
 
 _SHARED = ("nominal", "nominal_surface", "surface", "control_period", "torque_limit", "duration")

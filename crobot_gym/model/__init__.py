@@ -7,6 +7,19 @@ from crobot_gym.model.surfaces import Circle, Ellipse, Surface, UserSurface, Wal
 
 
 
+def model_of(params, surface: Surface | None = None):
+    """The constrained model of an arm on a surface, the one place it is chosen by the arm: the
+    two-link :class:`ConstrainedModel` (entry by entry, with the single env's scalar path) for
+    :class:`ArmParams`, the ``n``-joint :class:`~crobot_gym.model.planar.PlanarConstrainedModel`
+    for a :class:`~crobot_gym.model.planar.PlanarArmParams`. Both take the same arguments and
+    raise ``ValueError`` if the arm cannot reach the surface."""
+    if isinstance(params, ArmParams):
+        return ConstrainedModel(params, surface)
+    from crobot_gym.model.planar import PlanarConstrainedModel
+
+    return PlanarConstrainedModel(params, surface)
+
+
 def compile_kernels() -> None:
     """Compile every kernel of the model, or load it from numba's disk cache: each for the one set
     of argument types the model calls it with (the methods pass contiguous float64 arrays). A
@@ -40,5 +53,5 @@ def compile_kernels() -> None:
 
 __all__ = [
     "ArmParams", "Circle", "ConstrainedModel", "Ellipse", "ReducedTerms", "Surface", "TwoLinkArm", "UserSurface",
-    "Wall", "compile_kernels", "wrap_angle",
+    "Wall", "compile_kernels", "model_of", "wrap_angle",
 ]  # fmt: skip

@@ -81,6 +81,33 @@ class ArmParams:
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
 
+    # The interface it shares with PlanarArmParams (an arm of any number of links).
+    @property
+    def n(self) -> int:
+        """Joints: 2."""
+        return 2
+
+    @property
+    def lengths(self) -> tuple[float, float]:
+        """``(l1, l2)`` [m]."""
+        return (self.l1, self.l2)
+
+    @property
+    def masses(self) -> tuple[float, float]:
+        """``(m1, m2)`` [kg]."""
+        return (self.m1, self.m2)
+
+    def with_links(self, lengths=None, masses=None, rotor_inertia=None) -> ArmParams:
+        """A copy with the links' lengths, masses or rotor inertias replaced (one value per link)."""
+        ch: dict = {}
+        if lengths is not None:
+            ch.update(l1=lengths[0], l2=lengths[1])
+        if masses is not None:
+            ch.update(m1=masses[0], m2=masses[1])
+        if rotor_inertia is not None:
+            ch.update(rotor_inertia=tuple(rotor_inertia))
+        return self.replace(**ch)
+
 
 #: Largest ``|q1|`` [rad] an episode may start at (two turns): past a few turns the trigonometry
 #: loses its digits (-5.6e16 rad divided by zero at reset).

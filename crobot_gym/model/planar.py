@@ -87,7 +87,13 @@ class PlanarArmParams:
 
     @property
     def n(self) -> int:
+        """Joints: one per link."""
         return len(self.lengths)
+
+    def with_links(self, lengths=None, masses=None, rotor_inertia=None) -> PlanarArmParams:
+        """A copy with the links' lengths, masses or rotor inertias replaced (one value per link)."""
+        return PlanarArmParams(tuple(lengths or self.lengths), tuple(masses or self.masses), self.g,
+                               tuple(rotor_inertia or self.rotor_inertia))  # fmt: skip
 
     @classmethod
     def from_two_link(cls, p: ArmParams) -> PlanarArmParams:

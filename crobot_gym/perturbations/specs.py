@@ -11,7 +11,6 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.planar import PlanarArmParams
 from crobot_gym.model.surfaces import Surface
 from crobot_gym.perturbations.runtime import (
     Runtime,
@@ -63,29 +62,6 @@ class Perturbation:
         return f"{self.kind}({vals})"
 
 
-def _planar(params, masses=None, lengths=None, rotor=None):
-    """``params`` (two-link or planar) with its masses, lengths or rotor inertias replaced."""
-    if isinstance(params, ArmParams):
-        ch = {}
-        if masses is not None:
-            ch.update(m1=masses[0], m2=masses[1])
-        if lengths is not None:
-            ch.update(l1=lengths[0], l2=lengths[1])
-        if rotor is not None:
-            ch.update(rotor_inertia=tuple(rotor))
-        return params.replace(**ch)
-    return PlanarArmParams(tuple(lengths or params.lengths), tuple(masses or params.masses), params.g,
-                           tuple(rotor or params.rotor_inertia))  # fmt: skip
-
-
-def _masses(params) -> tuple[float, ...]:
-    return (params.m1, params.m2) if isinstance(params, ArmParams) else params.masses
-
-
-def _lengths(params) -> tuple[float, ...]:
-    return (params.l1, params.l2) if isinstance(params, ArmParams) else params.lengths
-
-
 def _nonneg(owner: str, **values) -> None:
     for k, v in values.items():
         if not (math.isfinite(v) and v >= 0):
@@ -103,8 +79,8 @@ class Payload(Perturbation):
         _nonneg("Payload", mass=self.mass)
 
     def plant(self, params):
-        m = _masses(params)
-        return _planar(params, masses=m[:-1] + (m[-1] + self.mass,))
+        m = params.masses
+        return params.with_links(masses=m[:-1] + (m[-1] + self.mass,))
 
 
 @dataclass(frozen=True)
@@ -116,9 +92,9 @@ class MassMismatch(Perturbation):
     kind = "mass_mismatch"
 
     def plant(self, params):
-        m = _masses(params)
+        m = params.masses
         scale = _per_joint((self.m1_scale, self.m2_scale), "MassMismatch scales", len(m))
-        return _planar(params, masses=tuple(a * b for a, b in zip(m, scale)))
+        return params.with_links(masses=tuple(a * b for a, b in zip(m, scale)))
 
 
 @dataclass(frozen=True)
@@ -130,9 +106,9 @@ class LengthMismatch(Perturbation):
     kind = "length_mismatch"
 
     def plant(self, params):
-        ls = _lengths(params)
+        ls = params.lengths
         scale = _per_joint((self.l1_scale, self.l2_scale), "LengthMismatch scales", len(ls))
-        return _planar(params, lengths=tuple(a * b for a, b in zip(ls, scale)))
+        return params.with_links(lengths=tuple(a * b for a, b in zip(ls, scale)))
 
 
 @dataclass(frozen=True)
@@ -145,7 +121,7 @@ class RotorInertia(Perturbation):
     def plant(self, params):
         r = tuple(params.rotor_inertia)
         j = _per_joint(self.inertia, "RotorInertia.inertia", len(r))
-        return _planar(params, rotor=tuple(a + b for a, b in zip(r, j)))
+        return params.with_links(rotor_inertia=tuple(a + b for a, b in zip(r, j)))
 
 
 @dataclass(frozen=True)
