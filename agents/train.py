@@ -523,13 +523,17 @@ def _learn(model, remaining: int, callbacks, env, cfg: dict, run: Path) -> None:
     normalisation and its replay buffer are saved for ``--resume``, then ``SystemExit(130)``."""
     import signal
 
+    from crobot_gym.model import is_interrupt
+
     def _sigterm(signum, frame):  # a scheduler's or timeout's SIGTERM saves like Ctrl-C
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, _sigterm)
     try:
         model.learn(remaining, callback=callbacks, reset_num_timesteps=False, tb_log_name="run")
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:  # (numba's SystemError when the signal came during a kernel call)
+        if not is_interrupt(exc):
+            raise
         model.save(run / "interrupted.zip")
         if bool(cfg["normalize"]):
             env.save(str(run / "vecnormalize.pkl"))

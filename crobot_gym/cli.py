@@ -39,6 +39,7 @@ from crobot_gym.evaluation import (
 from crobot_gym.evaluation.jobs import BACKEND_DESCRIPTIONS
 from crobot_gym.evaluation.registry import trained_words
 from crobot_gym.metrics import METRICS
+from crobot_gym.model import is_interrupt
 from crobot_gym.scenarios import expand_names, get_scenario, list_families, list_scenarios
 
 #: The CLI table's columns: the few a reader needs first (the README's paper table has the same);
@@ -351,7 +352,9 @@ def main(argv: list[str] | None = None) -> int:
     """``crobot-eval``: the exit status (0 done, 1 a failed check, 2 refused, 130 interrupted)."""
     try:
         return _main(argv)
-    except KeyboardInterrupt:  # before the run's own handler (imports, checks): nothing was written
+    except (KeyboardInterrupt, SystemError) as exc:  # before the run's own handler (imports, checks): nothing was written
+        if not is_interrupt(exc):
+            raise
         print("\ncrobot-eval: interrupted before any episode ran; nothing written", file=sys.stderr)
         return 130
 
@@ -516,7 +519,9 @@ def _run(args, policies, scenarios, seeds, backends, env_kwargs, out: Path, tota
         what = str(exc) or "out of memory: evaluate fewer seeds or scenarios at once"
         print(f"\ncrobot-eval: stopped after {len(done)} of {total} episodes, nothing written: {what}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:  # (numba's SystemError when the signal came during a kernel call)
+        if not is_interrupt(exc):
+            raise
         previous = {}  # signals stay ignored until the process ends: a late one cannot cut the save short
         if bar is not None:
             bar.close()

@@ -50,6 +50,64 @@ def test_unwritable_out_fails_before_any_episode(tmp_path, capsys):
     assert time.perf_counter() - t0 < 5  # no episode ran (the job takes far longer)
 
 
+def _numba_interrupt() -> SystemError:
+    """What numba raises when a signal handler's KeyboardInterrupt arrives while a kernel calls
+    back into Python: a SystemError caused by a SystemError caused by the interrupt (as a clean
+    clone's test_sigterm_saves_what_is_done met it)."""
+    try:
+        try:
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt as k:
+                raise SystemError("<function _numba_unpickle> returned a result with an exception set") from k
+        except SystemError as inner:
+            raise SystemError("CPUDispatcher(<function _period_kernel>) returned a result with an exception set") from inner
+    except SystemError as outer:
+        return outer
+
+
+def test_an_interrupt_is_told_from_other_errors_through_numbas_system_error():
+    from crobot_gym.model import is_interrupt
+
+    assert is_interrupt(KeyboardInterrupt()) and is_interrupt(_numba_interrupt())
+    assert not is_interrupt(SystemError("a real one")) and not is_interrupt(ValueError("x"))
+    try:
+        raise ValueError("during the interrupt's handling") from KeyboardInterrupt()
+    except ValueError as exc:
+        assert not is_interrupt(exc)  # another error raised while handling one is that error
+
+
+def test_an_interrupt_during_a_kernel_call_saves_what_is_done(tmp_path, monkeypatch):
+    """crobot-eval saves the finished episodes and exits 130 when the interrupt comes as numba's
+    SystemError, as it does for a KeyboardInterrupt (before, the run died with exit 1, unsaved)."""
+    import crobot_gym.cli as cli
+
+    real = cli.evaluate
+
+    def evaluate(*args, on_record=None, **kw):
+        real(["fixed_vsc"], ["paper"], [0], env_kwargs={"duration": 0.02}, on_record=on_record)
+        raise _numba_interrupt()
+
+    monkeypatch.setattr(cli, "evaluate", evaluate)
+    # An interrupted run leaves its handlers in place (its process ends): this one's are put back.
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    out = tmp_path / "out"
+    try:
+        assert main(["-c", "fixed_vsc", "--seeds", "3", "--no-progress", "--no-figures", "--out", str(out)]) == 130
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    records = json.loads((out / "metrics.json").read_text())
+    assert [(r["controller"], r["seed"]) for r in records] == [("fixed_vsc", 0)]
+
+    def failing(*args, **kw):
+        raise SystemError("not an interrupt")
+
+    monkeypatch.setattr(cli, "evaluate", failing)
+    with pytest.raises(SystemError, match="not an interrupt"):
+        main(["-c", "fixed_vsc", "--no-progress", "--no-figures", "--out", str(tmp_path / "other")])
+
+
 @pytest.mark.slow
 def test_sigterm_saves_what_is_done(tmp_path):
     out = tmp_path / "out"

@@ -1,5 +1,6 @@
 """Parameters, rigid-body dynamics, constraint surfaces and the reduced-order model."""
 
+from crobot_gym.model._jit import is_interrupt
 from crobot_gym.model.arm import TwoLinkArm
 from crobot_gym.model.constrained import ConstrainedModel, ReducedTerms
 from crobot_gym.model.params import ArmParams
@@ -53,5 +54,5 @@ def compile_kernels() -> None:
 
 __all__ = [
     "ArmParams", "Circle", "ConstrainedModel", "Ellipse", "ReducedTerms", "Surface", "TwoLinkArm", "UserSurface",
-    "Wall", "compile_kernels", "model_of", "wrap_angle",
+    "Wall", "compile_kernels", "is_interrupt", "model_of", "wrap_angle",
 ]  # fmt: skip

@@ -84,6 +84,22 @@ def compiled_as(py_fn):
     return register
 
 
+def is_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` is an interrupt (Ctrl-C, or a SIGTERM handler's ``KeyboardInterrupt``): the
+    ``KeyboardInterrupt`` itself, or the ``SystemError`` numba raises in its place when the signal
+    handler ran while a compiled kernel was calling back into Python (the interrupt is in the
+    error's chain of causes). A run that saves what finished on an interrupt tests with this."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        if not isinstance(exc, SystemError):
+            return False
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def kernel_array(x):
     """``x`` as a kernel takes it: a C-contiguous, writable float64 array. numba compiles a kernel
     for each layout and for read-only arrays apart (a ``np.broadcast_to`` view is one): passing one
