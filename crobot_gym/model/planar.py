@@ -199,11 +199,20 @@ def manifold_basis(Jc):
 def constrained_terms(l, mass, rotor, g, surface, q, qd):
     """``(D, B, G, Jc, L, L', B1)`` of (6) for one arm at ``q, q'``, with ``B1 = D L' + B L``
     and ``L' = [0 ; -(Jc' L) / J_n]``."""
-    n = q.shape[0]
-    c, s, p, J = arm_kinematics(l, q)
+    kin = arm_kinematics(l, q)
+    row = constraint_row(surface, kin[2], kin[3])
+    return terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, manifold_basis(row[4]))
+
+
+@kernel
+def terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, L):
+    """:func:`constrained_terms` from the kinematics at ``q`` already evaluated: ``kin`` of
+    :func:`arm_kinematics`, ``row`` of :func:`constraint_row` and ``L`` of :func:`manifold_basis`
+    (:func:`forward_of` has them from :func:`manifold_kinematics`)."""
+    n = qd.shape[0]
+    c, s, p, J = kin
+    x, y, gx, gy, Jc = row
     Jd, D, B, G = arm_dynamics(l, mass, rotor, g, c, s, J, qd)
-    x, y, gx, gy, Jc = constraint_row(surface, p, J)
-    L = manifold_basis(Jc)
     pdx, pdy = 0.0, 0.0
     for j in range(n):
         pdx += J[n - 1, 0, j] * qd[j]
@@ -245,22 +254,31 @@ def _mat_mul_add(A, X, C, Y):
 
 
 @kernel
-def manifold_state(l, surface, q1, qd1):
-    """``(q, q')`` of every joint from the free joints' ``q1, q1'`` of one arm, and ``Jc`` there."""
+def manifold_kinematics(l, surface, q1, qd1):
+    """``(q, q', kin, row, L)`` of one arm from the free joints' ``q1, q1'``: every joint's
+    ``q`` and ``q' = L q1'``, and the kinematics at ``q`` that gave them (:func:`arm_kinematics`,
+    :func:`constraint_row`, :func:`manifold_basis`), for :func:`terms_at_kinematics`."""
     k = q1.shape[0]
     q = np.empty(k + 1)
     for j in range(k):
         q[j] = q1[j]
     q[k] = last_joint(l, q1, surface)
-    _, _, p, J = arm_kinematics(l, q)
-    _, _, _, _, Jc = constraint_row(surface, p, J)
-    L = manifold_basis(Jc)
+    kin = arm_kinematics(l, q)
+    row = constraint_row(surface, kin[2], kin[3])
+    L = manifold_basis(row[4])
     qd = np.empty(k + 1)
     for j in range(k + 1):
         acc = 0.0
         for col in range(k):
             acc += L[j, col] * qd1[col]
         qd[j] = acc
+    return q, qd, kin, row, L
+
+
+@kernel
+def manifold_state(l, surface, q1, qd1):
+    """``(q, q')`` of every joint from the free joints' ``q1, q1'`` of one arm."""
+    q, qd, _, _, _ = manifold_kinematics(l, surface, q1, qd1)
     return q, qd
 
 
@@ -269,8 +287,8 @@ def forward_of(l, mass, rotor, g, surface, q1, qd1, u):
     """``(q1'', lambda)`` of one arm on the manifold under the joint torques ``u``:
     ``A q1'' = L^T (u - B1 q1' - G)``, ``A = L^T D L``, and
     ``lambda = (Jc Jc^T)^-1 Jc (D L q1'' + B1 q1' + G - u)``."""
-    q, qd = manifold_state(l, surface, q1, qd1)
-    D, B, G, Jc, L, L_dot, B1 = constrained_terms(l, mass, rotor, g, surface, q, qd)
+    q, qd, kin, row, L = manifold_kinematics(l, surface, q1, qd1)
+    D, B, G, Jc, L, L_dot, B1 = terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, L)
     n, k = L.shape
     cv = np.empty(n)  # B1 q1' + G
     for j in range(n):
@@ -443,7 +461,8 @@ def _residual_kernel(l, surface, q):
 _terms_kernel, _state_kernel = kernel(_terms_loop), kernel(_state_loop)
 _forward_kernel, _sigma_kernel = kernel(_forward_loop), kernel(_sigma_loop)
 _ONE_ARM = ("arm_kinematics", "arm_dynamics", "last_joint", "constraint_row", "manifold_basis", "constrained_terms",
-            "_mat_mul", "_mat_mul_add", "manifold_state", "forward_of", "solve_small", "_put")
+            "terms_at_kinematics", "_mat_mul", "_mat_mul_add", "manifold_kinematics", "manifold_state", "forward_of",
+            "solve_small", "_put")  # fmt: skip
 
 
 def _python_twins(names: tuple, loops: tuple) -> tuple:
