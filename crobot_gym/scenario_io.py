@@ -208,7 +208,18 @@ def read_yaml(path: str | Path, what: str = "file", loader=None):
     # libyaml's parser where PyYAML has it: a 1 MiB list took 16 s to read in Python, 2.3 s so
     default = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
     too_deep = f"{path}: the {what} is nested too deep to read (at most {YAML_MAX_DEPTH} levels)."
+    too_many = (f"{path}: the {what} expands to more than {YAML_MAX_VALUES} values (YAML aliases?); "
+                "write it out plainly.")  # fmt: skip
+    nodes = (yaml.ScalarEvent, yaml.SequenceStartEvent, yaml.MappingStartEvent, yaml.AliasEvent)
     try:
+        # Its nodes counted on the parser's events first: a file of more values than the bound is
+        # refused before PyYAML builds them (200 000 scalars took 0.4 s to build, to be refused
+        # after); the count of the data below, aliases followed, is at least this one.
+        count = 0
+        for event in yaml.parse(text, Loader=loader or default):
+            count += isinstance(event, nodes)
+            if count > YAML_MAX_VALUES:
+                raise ValueError(too_many)
         data = yaml.load(text, Loader=loader or default)  # noqa: S506 - a safe loader
     except RecursionError:  # Python's parser
         raise ValueError(too_deep) from None
@@ -221,8 +232,7 @@ def read_yaml(path: str | Path, what: str = "file", loader=None):
     def walk(x, depth):
         budget[0] -= 1
         if budget[0] < 0:
-            raise ValueError(f"{path}: the {what} expands to more than {YAML_MAX_VALUES} values (YAML aliases?); "
-                             "write it out plainly.")  # fmt: skip
+            raise ValueError(too_many)
         if depth > YAML_MAX_DEPTH:
             raise ValueError(f"{path}: the {what} is nested more than {YAML_MAX_DEPTH} levels deep.")
         if isinstance(x, dict):

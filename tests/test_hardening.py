@@ -348,6 +348,31 @@ def test_a_zoo_config_is_read_within_the_yaml_bounds(tmp_path):
         read_zoo_yaml(tmp_path / "config.yml")
 
 
+def test_a_yaml_file_of_too_many_plain_values_is_refused_before_pyyaml_builds_them(tmp_path, monkeypatch):
+    """200 000 list items under the size bound: refused on the parser's count of its nodes, with
+    the message of the bound, without PyYAML building the data; one value under the bound loads."""
+    import yaml
+
+    from crobot_gym.scenario_io import YAML_MAX_VALUES, read_yaml
+
+    path = tmp_path / "sc.yaml"
+    path.write_text("episode_seeds: [" + ", ".join(["0"] * 200_000) + "]\n")
+
+    def no_build(*args, **kwargs):
+        raise AssertionError("yaml.load ran on a file the count refuses")
+
+    with monkeypatch.context() as m:
+        m.setattr(yaml, "load", no_build)
+        with pytest.raises(ValueError, match=f"expands to more than {YAML_MAX_VALUES} values"):
+            read_yaml(path, "scenario file")
+    # The count is of nodes (the mapping, its key, the list, its items), as the bound is after loading.
+    path.write_text("episode_seeds: [" + ", ".join(["0"] * (YAML_MAX_VALUES - 3)) + "]\n")
+    assert len(read_yaml(path)["episode_seeds"]) == YAML_MAX_VALUES - 3
+    path.write_text("episode_seeds: [" + ", ".join(["0"] * (YAML_MAX_VALUES - 2)) + "]\n")
+    with pytest.raises(ValueError, match="expands to more than"):
+        read_yaml(path)
+
+
 def test_references_are_bounded_so_that_rewards_stay_finite():
     from crobot_gym.references import ArrayReference, ConstantForce, PaperTrajectory, UserReference
 
