@@ -197,8 +197,6 @@ class _ObserverState:
             self.nu[indices] = self.mu[indices] = 0.0
 
     def __call__(self, obs) -> np.ndarray:
-        from crobot_gym.envs.analytic import integrate
-
         o = np.atleast_2d(np.asarray(obs, float))
         n = len(o)
         if self.prev is None:
@@ -209,7 +207,7 @@ class _ObserverState:
         else:
             q1, qd1, u, ok = self.prev
             with np.errstate(all="ignore"):
-                _, v, lam, _ = integrate(self.model, q1, qd1, u[:, 0], u[:, 1], self.dt, 2)
+                _, v, lam, _ = self.model.integrate(q1, qd1, u[:, 0], u[:, 1], self.dt, 2)
             nu = np.where(ok, (o[:, 2] - v) / self.dt, 0.0)
             mu = np.where(ok, o[:, 4] - lam, 0.0)
             nu, mu = np.nan_to_num(nu, nan=0.0), np.nan_to_num(mu, nan=0.0)
@@ -237,10 +235,8 @@ class _ObserverState:
     def _predict_one(self, q1: float, qd1: float, u1: float, u2: float) -> tuple[float, float]:
         """One arm's predicted ``(q1', lambda)``; NaN where the float arithmetic overflows (arrays
         give inf or NaN there, floats raise)."""
-        from crobot_gym.envs.analytic import integrate
-
         try:
-            _, v, lam, _ = integrate(self.model, q1, qd1, u1, u2, self.dt, 2)
+            _, v, lam, _ = self.model.integrate(q1, qd1, u1, u2, self.dt, 2)
         except (ZeroDivisionError, OverflowError, ValueError):
             return math.nan, math.nan
         return v, lam

@@ -754,7 +754,6 @@ def test_the_observer_gate_is_the_documented_filter_on_a_known_innovation():
     import math
 
     from agents.residual import ObserverGate
-    from crobot_gym.envs.analytic import integrate
 
     env = gym.make("ConstrainedArm-v0").unwrapped
     ctx = env.control_context
@@ -768,7 +767,7 @@ def test_the_observer_gate_is_the_documented_filter_on_a_known_innovation():
         assert rt(obs).item() == 0.0
         for k in range(1, 8):
             rt.applied(u)
-            q, v, lam, _ = integrate(model, obs[0], obs[2], -limit, u[1], dt, 2)
+            q, v, lam, _ = model.integrate(obs[0], obs[2], -limit, u[1], dt, 2)
             obs = obs.copy()
             obs[0], obs[2], obs[4] = q, v + nu * dt, lam + mu
             g = rt(obs).item()

@@ -182,10 +182,9 @@ def test_rotor_inertias_carry_into_the_general_form():
 
 
 def test_the_n_joint_integrator_is_the_two_link_one_under_time_varying_torques():
-    """integrate_reduced (n joints) and the analytic backend's integrate (two links) step the same
+    """integrate_reduced (n joints) and ConstrainedModel.integrate (two links) step the same
     rule: the same RK4 stages at the same times. Under a torque that varies fast in time and with
     the state, over several substeps from t0 = 0.3 s, the two give the same state and force to 1e-10."""
-    from crobot_gym.envs.analytic import integrate
     from crobot_gym.model.planar import integrate_reduced
 
     arm, surface = ArmParams.paper(), Circle.paper()
@@ -195,7 +194,7 @@ def test_the_n_joint_integrator_is_the_two_link_one_under_time_varying_torques()
         return 3.0 * np.sin(400.0 * t) + 0.5 * qd[0], 2.0 * np.cos(300.0 * t) - q[1]
 
     q1, qd1, u = np.array([0.4, -0.2]), np.array([0.7, -1.1]), np.array([[5.0, -2.0], [-3.0, 4.0]])
-    qa, va, la, _ = integrate(a, q1, qd1, u[:, 0], u[:, 1], 0.01, 4, torque, t0=0.3)
+    qa, va, la, _ = a.integrate(q1, qd1, u[:, 0], u[:, 1], 0.01, 4, torque, t0=0.3)
     qb, vb, lb = integrate_reduced(b, q1[:, None], qd1[:, None], u, 0.01, 4, torque, t0=0.3)
     assert_allclose(qb[:, 0], qa, atol=1e-10)
     assert_allclose(vb[:, 0], va, atol=1e-10)

@@ -13,13 +13,6 @@ from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import check_start
 
 
-def integrate(model: ConstrainedModel, q, v, u1, u2, dt: float, n_substeps: int, torque_fn=None, t0: float = 0.0,
-              terms0=None):  # fmt: skip
-    """One control period of the reduced model (6) under held torques: :meth:`ConstrainedModel.integrate`
-    (floats or arrays; ``(q1, q1', lambda, terms)``, ``terms`` to pass back as ``terms0``)."""
-    return model.integrate(q, v, u1, u2, dt, n_substeps, torque_fn, t0, terms0)
-
-
 #: Most RK4 substeps per control period (two are accurate to 1e-9 of the metrics already).
 MAX_SUBSTEPS = 100
 
@@ -63,7 +56,7 @@ class AnalyticBackend:
         ``torque_fn(t, (q1, q2), (qd1, qd2)) -> (tau1, tau2)``, if given, adds a state-dependent
         torque (friction, disturbances) evaluated at every RK4 stage.
         """
-        q, v, lam, self._terms = integrate(self.model, self.q1, self.qd1, u1, u2, self.dt, self.n_substeps,
+        q, v, lam, self._terms = self.model.integrate(self.q1, self.qd1, u1, u2, self.dt, self.n_substeps,
                                            torque_fn, self.t, self._terms)  # fmt: skip
         self.q1, self.qd1 = float(q), float(v)
         self._k += 1

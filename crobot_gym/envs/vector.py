@@ -32,7 +32,7 @@ from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector.utils import batch_space
 
-from crobot_gym.envs.analytic import MAX_SUBSTEPS, integrate
+from crobot_gym.envs.analytic import MAX_SUBSTEPS
 from crobot_gym.envs.task import (
     TERMINATIONS,
     check_seed,
@@ -559,7 +559,7 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
             # The model's terms at the end of the last step serve this step's first RK4 stage
             # (what the single env does too), for arms whose state has not changed since.
             terms0 = self._terms[:, sel] if self._terms_ok[sel].all() else None
-            q, v, lam, terms = integrate(model, self.q1[sel], self.qd1[sel], u1, u2, dt, n_sub, torque_fn, k * dt, terms0)
+            q, v, lam, terms = model.integrate(self.q1[sel], self.qd1[sel], u1, u2, dt, n_sub, torque_fn, k * dt, terms0)
             self._terms[:, sel] = terms
             self._terms_ok[sel] = True
             return q, v, lam, np.asarray(terms[2])
@@ -569,7 +569,7 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         pos[live] = np.arange(len(live))
         for m, idx in groups:
             j = pos[idx]
-            res = integrate(self.plants[m], self.q1[idx], self.qd1[idx], u1[j], u2[j], dt, n_sub,
+            res = self.plants[m].integrate(self.q1[idx], self.qd1[idx], u1[j], u2[j], dt, n_sub,
                             self._perts[m].torque_fn(idx), k[j] * dt)  # fmt: skip
             for o, r in zip(out, res[:3]):
                 o[j] = r
