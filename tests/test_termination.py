@@ -120,3 +120,24 @@ def test_the_charge_counts_the_remaining_steps_and_is_zero_when_none_remain():
     assert termination_charge(task, n - 1, 0.0) == pytest.approx(-dt * rate, rel=1e-12)
     assert termination_charge(task, 10, 400.0) == pytest.approx(-dt * ((n - 10) * rate + task.reward_weights.force * 400.0), rel=1e-12)
     np.testing.assert_allclose(termination_charge(task, np.array([n, n - 1]), np.zeros(2)), [0.0, -dt * rate], rtol=1e-12)
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_the_three_link_charge_sums_lambda_d(batched):
+    """Zero torque on the three-link table ends early too; its charge is the same rule, with the
+    remaining steps' ``lambda_d = 20 N`` (the last entry of the arm's 7 reference values, not its
+    fourth, which is joint 2's reference velocity) and three joints at the torque limit."""
+    env = gym.make_vec("ConstrainedArm3Wall-v0", num_envs=1) if batched else gym.make("ConstrainedArm3Wall-v0")
+    task = env.unwrapped.task if not batched else env.task
+    env.reset(seed=0)
+    while True:
+        _, r, terminated, truncated, info = env.step(np.zeros((1, 3)) if batched else np.zeros(3))
+        if np.any(terminated) or np.any(truncated):
+            break
+    assert np.all(terminated)
+    t, charge = (info["t"][0], info["reward_termination"][0]) if batched else (info["t"], info["reward_termination"])
+    left = task.n_steps - round(t / task.dt)
+    w = task.reward_weights
+    rate = w.tracking * 45.0**2 + 3 * w.torque * 150.0**2
+    assert termination_rate(task) == pytest.approx(rate) and left > 100
+    assert charge == pytest.approx(-task.dt * (left * rate + w.force * left * 20.0**2), rel=1e-12)

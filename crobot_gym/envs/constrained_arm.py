@@ -343,7 +343,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         truncated = termination is None and self._k >= self.n_steps
         r_term = 0.0
         if termination is not None and self.task.charge_termination and self._k < self.n_steps:
-            lam_d_rest = reference_table(self._ref, np.arange(self._k + 1, self.n_steps + 1) * self.dt)[:, 3]
+            lam_d_rest = reference_table(self._ref, np.arange(self._k + 1, self.n_steps + 1) * self.dt)[:, -1]
             r_term = termination_charge(self.task, self._k, float(lam_d_rest @ lam_d_rest))
         psi, scale = self.plant.residual_and_force_scale(q1, q2)
         info = step_info(t, e_m, e_lam, lam, lam_d, scale, applied, command, saturated, psi, extra,

@@ -336,7 +336,7 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         ending = np.flatnonzero((code != 0) & (k < self.n_steps)) if task.charge_termination and code.any() else ()
         for j in ending:  # few arms end at once: the rest of each one's reference table
             i = live[j]
-            lam_d_rest = self._refs[self._ref_index[i], self.k[i] + 1:, 3]
+            lam_d_rest = self._refs[self._ref_index[i], self.k[i] + 1:, -1]  # lambda_d: the last reference value
             r_term[j] = termination_charge(task, int(self.k[i]), float(lam_d_rest @ lam_d_rest))
         rewards_live, terminated_live = r_track + r_force + r_torque + r_term, code != 0
         truncated_live = ~terminated_live & (k >= self.n_steps)
