@@ -105,8 +105,12 @@ def test_misuse_raises_clearly():
         gym.make(ID, reference=Reference()).reset(seed=0)  # a one-joint reference for two free joints
     with pytest.raises(ValueError, match="ConstrainedArmVectorEnv runs the two-link arm"):
         crobot_gym.envs.vector.ConstrainedArmVectorEnv(2, task="wall3")
-    with pytest.raises(ValueError, match="ConstrainedArm-v0 runs the two-link arm.*ConstrainedArm3Wall-v0"):
-        gym.make("ConstrainedArm-v0", task="wall3")
+    # The single env runs every arm: ConstrainedArm-v0 given the three-link task is that arm (no rendering yet)
+    other = gym.make("ConstrainedArm-v0", task="wall3")
+    assert other.observation_space.shape == (14,)
+    np.testing.assert_array_equal(other.reset(seed=3)[0], gym.make(ID).reset(seed=3)[0])
+    with pytest.raises(ValueError, match="An arm of 3 links does not render yet"):
+        gym.make("ConstrainedArm-v0", task="wall3", render_mode="rgb_array")
     from agents.vec_env import ResidualVecEnv
 
     with pytest.raises(ValueError, match="Residual RL runs on the two-link tasks"):
@@ -147,7 +151,7 @@ def test_per_joint_values_extend_to_the_third_joint():
     assert P.RotorInertia((0.05, 0.01)).plant(three).rotor_inertia == (0.05, 0.01, 0.01)
     env = gym.make(ID, scenario="test")
     env.reset(seed=0)
-    assert env.unwrapped.plant is env.unwrapped._arms.plants[env.unwrapped.members.index(env.unwrapped.scenario)]
+    assert env.unwrapped.plant is env.unwrapped.task.plants[env.unwrapped.members.index(env.unwrapped.scenario)]
     env = gym.make(ID, scenario="hard")
     assert env.unwrapped.plant.params.masses == (0.75, 0.5, 0.8)  # m1 x 1.5, the payload of 0.5 kg on the last tip
     assert env.unwrapped.control_context.nominal.params == three  # controllers are told the nominal arm

@@ -9,14 +9,23 @@ sensor's reading (docs/reproducing-the-paper.md, "Every interpretation": sampled
 
 from __future__ import annotations
 
+import numpy as np
+
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import check_start
+from crobot_gym.model.planar import PlanarConstrainedModel, integrate_reduced
 
 
 #: Most RK4 substeps per control period (two are accurate to 1e-9 of the metrics already).
 MAX_SUBSTEPS = 100
 
 _EXTRA = {"penetration": 0.0, "in_contact": True}
+
+
+def check_substeps(n_substeps) -> None:
+    """``n_substeps`` an integer from 1 to :data:`MAX_SUBSTEPS`, or the ``ValueError`` that says so."""
+    if not (isinstance(n_substeps, int) and not isinstance(n_substeps, bool) and 1 <= n_substeps <= MAX_SUBSTEPS):
+        raise ValueError(f"n_substeps must be an integer from 1 to {MAX_SUBSTEPS}, got {n_substeps!r}.")
 
 
 class AnalyticBackend:
@@ -31,8 +40,7 @@ class AnalyticBackend:
     name = "analytic"
 
     def __init__(self, model: ConstrainedModel, control_period: float, n_substeps: int = 2):
-        if not (isinstance(n_substeps, int) and not isinstance(n_substeps, bool) and 1 <= n_substeps <= MAX_SUBSTEPS):
-            raise ValueError(f"n_substeps must be an integer from 1 to {MAX_SUBSTEPS}, got {n_substeps!r}.")
+        check_substeps(n_substeps)
         self.model = model
         self.dt = float(control_period)
         self.n_substeps = n_substeps
@@ -92,3 +100,66 @@ class AnalyticBackend:
     def qd(self) -> tuple[float, float]:
         """Joint velocities [rad/s]."""
         return self.qd1, float(self.model.dependent_state(self.q1, self.qd1)[1])
+
+
+#: The arm indices of a one-arm batch (read only): what the n-joint backend and the single env
+#: pass to the model and the perturbations, as the batched env passes its live arms.
+ONE_ARM = np.arange(1)
+ONE_ARM.flags.writeable = False
+
+
+class PlanarBackend:
+    """Integrates a :class:`~crobot_gym.model.planar.PlanarConstrainedModel` (an arm of ``n``
+    joints) over control periods: :class:`AnalyticBackend` for ``n`` joints. The state is the free
+    joints' ``(q1, q1')``, one row of the batched env's arrays, advanced by the same call
+    (:func:`~crobot_gym.model.planar.integrate_reduced`), so the single env and the batched one
+    give the same bits.
+
+    Args:
+        model: the plant.
+        control_period: torque hold time [s].
+        n_substeps: RK4 steps per control period.
+    """
+
+    name = "analytic"
+
+    def __init__(self, model: PlanarConstrainedModel, control_period: float, n_substeps: int = 2):
+        check_substeps(n_substeps)
+        self.model = model
+        self.dt = float(control_period)
+        self.n_substeps = n_substeps
+        self.q1, self.qd1 = np.zeros((1, model.k)), np.zeros((1, model.k))
+        self._k = 0
+
+    def reset(self, q1, qd1=0.0) -> None:
+        """Put the arm at the free joints' ``q1`` [rad] ``(k,)`` with velocities ``qd1`` [rad/s] on the surface."""
+        check_start(q1, self.model.sigma)
+        self.q1 = np.array(q1, dtype=float).reshape(1, self.model.k)
+        self.qd1 = np.broadcast_to(np.asarray(qd1, dtype=float), (1, self.model.k)).copy()
+        self._k = 0
+
+    def step(self, u, torque_fn=None) -> float:
+        """Advance one control period under the held torques ``u`` ``(n,)``; return lambda at its end.
+        ``torque_fn``: the perturbations' plant torques on :data:`ONE_ARM` (their ``torque_fn(idx)``)."""
+        self.q1, self.qd1, lam = integrate_reduced(self.model, self.q1, self.qd1, u[None], self.dt, self.n_substeps,
+                                                   torque_fn, np.array([self._k * self.dt]))  # fmt: skip
+        self._k += 1
+        return float(lam[0])
+
+    def get_state(self):
+        return self.q1, self.qd1, self._k
+
+    def set_state(self, state) -> None:
+        self.q1, self.qd1, self._k = state
+
+    def extra_info(self) -> dict:
+        """The exact constraint never penetrates nor lifts off (a shared dict: read, do not change)."""
+        return _EXTRA
+
+    def close(self) -> None:
+        pass
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, q')`` of every joint, ``(n,)`` each [rad, rad/s]."""
+        q, qd = self.model.dependent_state(self.q1, self.qd1)
+        return q[0], qd[0]

@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import EzPickle
 
-from crobot_gym.envs.analytic import AnalyticBackend
+from crobot_gym.envs.analytic import ONE_ARM, AnalyticBackend, PlanarBackend
 from crobot_gym.envs.task import (
     MAX_EPISODE_STEPS,
     TERMINATIONS,
@@ -27,6 +27,7 @@ from crobot_gym.envs.task import (
 )
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import ArmParams
+from crobot_gym.model.planar import PlanarConstrainedModel
 from crobot_gym.model.surfaces import Surface
 from crobot_gym.perturbations import EpisodePerturbations
 from crobot_gym.policy import OBS_NAMES
@@ -34,17 +35,24 @@ from crobot_gym.references import reference_table
 from crobot_gym.scenarios import Scenario
 
 BACKENDS = ("analytic", "mujoco")
+_COUNT = {2: "two"}  # the paper's arm's action in words
 
 
 def make_backend(name: str, plant: ConstrainedModel, control_period: float, *, n_substeps: int = 2,
                  surface_model: str = "bilateral", mujoco_params=None, torque_limit: float = 150.0):  # fmt: skip
-    """The simulation backend ``name`` for ``plant``: ``"analytic"`` or ``"mujoco"``."""
+    """The simulation backend ``name`` for ``plant``: ``"analytic"`` or ``"mujoco"`` (an arm of
+    more than two links, a :class:`PlanarConstrainedModel`: ``"analytic"`` only)."""
+    if isinstance(plant, PlanarConstrainedModel) and name == "mujoco":
+        raise ValueError("An arm of more than two links runs on the analytic backend only; its MuJoCo model "
+                         "(crobot_gym.envs.mujoco_backend.build_planar_mjcf) has no env yet.")  # fmt: skip
     if name == "analytic":
         if surface_model != "bilateral":
             raise ValueError(
                 f"surface_model={surface_model!r} needs backend='mujoco': the analytic backend is "
                 "the exact bilateral constraint."
             )
+        if isinstance(plant, PlanarConstrainedModel):
+            return PlanarBackend(plant, control_period, n_substeps)
         return AnalyticBackend(plant, control_period, n_substeps)
     if name == "mujoco":
         from crobot_gym.envs.mujoco_backend import MujocoBackend
@@ -54,7 +62,7 @@ def make_backend(name: str, plant: ConstrainedModel, control_period: float, *, n
 
 
 def _worlds(task, backend: str, n_substeps: int, surface_model: str, mujoco_params) -> list:
-    """Each member's ``(plant, backend, perturbations)`` of a two-link task: the backend built on
+    """Each member's ``(plant, backend, perturbations)`` of a task: the backend built on
     the member's plant, with its perturbations' MuJoCo changes (``mujoco_params`` a
     ``MujocoParams``, a mapping of its fields or None for the defaults)."""
     if backend == "mujoco":
@@ -70,7 +78,7 @@ def _worlds(task, backend: str, n_substeps: int, surface_model: str, mujoco_para
                 mj = pert.mujoco(mj)
         be = make_backend(backend, plant, sc.control_period, n_substeps=n_substeps, surface_model=surface_model,
                           mujoco_params=mj, torque_limit=sc.torque_limit)  # fmt: skip
-        return plant, be, EpisodePerturbations(sc.perturbations, 1, sc.control_period, sc.duration)
+        return plant, be, EpisodePerturbations(sc.perturbations, 1, sc.control_period, sc.duration, task.n_joints)
 
     return [world(m, p) for m, p in zip(task.members, task.plants)]
 
@@ -229,10 +237,11 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             reward_weights=reward_weights, max_tracking_error=max_tracking_error, max_joint_speed=max_joint_speed,
             terminate_on_contact_loss=terminate_on_contact_loss, charge_termination=charge_termination,
         )  # fmt: skip
-        if task.n_joints != 2:
-            raise ValueError(f"ConstrainedArm-v0 runs the two-link arm; an arm of {task.n_joints} joints runs in "
-                             "ConstrainedArm3Wall-v0 (crobot_gym.envs.planar_arm.PlanarArmEnv; crobot_gym.envs.env_id "
-                             "picks the id).")  # fmt: skip
+        self.n_joints = task.n_joints
+        self._planar = task.n_joints > 2  # an arm of n joints: PlanarBackend, a state of arrays
+        if self._planar and render_mode is not None:
+            raise ValueError(f"An arm of {task.n_joints} links does not render yet (render_mode must be None, got "
+                             f"{render_mode!r}).")  # fmt: skip
         self.members = task.members
         self.scenario = task.members[0]
         self.reward_weights = task.reward_weights
@@ -245,7 +254,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         self.control_context = task.control_context
         if self.n_steps > MAX_EPISODE_STEPS:
             gym.logger.warn(time_limit_warning(
-                "ConstrainedArm-v0", self.n_steps, MAX_EPISODE_STEPS, f"gym.make truncates it there unless given "
+                "ConstrainedArm3Wall-v0" if self._planar else "ConstrainedArm-v0", self.n_steps, MAX_EPISODE_STEPS, f"gym.make truncates it there unless given "
                 f"max_episode_steps={self.n_steps} (or -1: the env truncates at the end of its reference itself)."))  # fmt: skip
 
         self._worlds = _worlds(task, backend, n_substeps, surface_model, mujoco_params)
@@ -257,9 +266,10 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     def _clear_episode(self) -> None:
         """The per-episode state before the first ``reset()``."""
         self._ref = None
+        self._table = None  # an arm of n joints: its reference at every step, as the batched env's table
         self._k = 0
         self._done = False
-        self._meas = np.zeros(5)
+        self._meas = np.zeros(2 * self.n_joints + 1)
         self._lam_true = 0.0
         self._obs = np.zeros(len(OBS_NAMES))
         self._torque_fn = None
@@ -276,14 +286,17 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         rng, episode_seed = sc.episode_rng(seed, self.np_random)
         self._ref = sc.reference.sample(rng, sc.duration)
         self._pert.reset(0, rng)
-        self._torque_fn = self._pert.torque_fn(0)
-        q1 = sc.initial_q1 if sc.initial_q1 is not None else self._ref(0.0)[0]
-        self.backend.reset(q1, sc.initial_qd1)
         self._k = 0
         self._done = False
         self._lam_true = 0.0  # "the initial constraint force is assumed as f2 = 0"
-        self._meas = self._pert.sense(0, 0, self._true_measurement())
-        self._obs = observation(self._meas, self._ref(0.0))
+        if self._planar:
+            self._reset_joints(sc)
+        else:
+            self._torque_fn = self._pert.torque_fn(0)
+            q1 = sc.initial_q1 if sc.initial_q1 is not None else self._ref(0.0)[0]
+            self.backend.reset(q1, sc.initial_qd1)
+            self._meas = self._pert.sense(0, 0, self._true_measurement())
+        self._obs = observation(self._meas, self._reference(0))
         self._last_info = {"t": 0.0, "termination": None}
         if self.render_mode == "human":
             self.render()
@@ -292,21 +305,68 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     def step(self, action):
         if self._ref is None:
             raise RuntimeError("Call reset() before step().")
+        n = self.n_joints
         if isinstance(action, np.ma.MaskedArray):
-            raise ValueError("action must be a plain array of two joint torques [N m], not a masked array.")
+            raise ValueError(f"action must be a plain array of {_COUNT.get(n, n)} joint torques [N m], not a masked array.")
         if self._done:
             gym.logger.warn("step() called after the episode ended (terminated or truncated); call reset() first.")
         u = np.asarray(action)
-        if u.shape != (2,) or u.dtype.kind not in "fiu":
-            raise ValueError(f"action must be two real joint torques [N m] of shape (2,), got {u.dtype} of shape {u.shape}.")
-        a1, a2 = float(u[0]), float(u[1])
-        if not (math.isfinite(a1) and math.isfinite(a2)):
-            raise ValueError(f"action must be finite joint torques [N m], got {[a1, a2]}.")
+        if u.shape != (n,) or u.dtype.kind not in "fiu":
+            raise ValueError(f"action must be {_COUNT.get(n, n)} real joint torques [N m] of shape ({n},), got {u.dtype} "
+                             f"of shape {u.shape}.")  # fmt: skip
+        values = u.tolist()
+        if not all(map(math.isfinite, values)):
+            raise ValueError(f"action must be finite joint torques [N m], got {[float(x) for x in values]}.")
         command, saturated = clip_command(u, self.task.torque_limit)
+        if self._planar:
+            applied, q, qd, lam, finite = self._advance_joints(command)
+            ref = self._table[self._k]
+            e = q[: n - 1] - ref[: n - 1]
+            e_m, speed, more = math.sqrt((e * e).sum()), float(np.abs(qd).max()), {"tracking_errors": e}
+            torques = applied.tolist()
+            psi, scale = (float(x) for x in self.plant.residual_and_force_scale(q))
+        else:
+            applied, (q1, q2, qd1, qd2), lam, finite = self._advance(command)
+            ref = self._ref(self._k * self.dt)
+            e_m, speed, more = q1 - float(ref[0]), max(abs(qd1), abs(qd2)), None
+            torques = (float(applied[0]), float(applied[1]))
+            psi, scale = self.plant.residual_and_force_scale(q1, q2)
+        t = self._k * self.dt
+        obs = observation(self._meas, ref)
+        lam_d = float(ref[-1])
+        e_lam = lam - lam_d
+        r_track, r_force, r_torque = reward_terms(self.task.reward_weights, self.dt, e_m, e_lam, *torques)
+        extra = self.backend.extra_info() if more is None else {**self.backend.extra_info(), **more}
+        code = termination_code(finite, e_m, speed, self.max_tracking_error, self.max_joint_speed,
+                                extra["in_contact"], self.terminate_on_contact_loss)  # fmt: skip
+        backend = self.backend
+        if getattr(backend, "warning", None):  # MuJoCo zeroed the control or reset the state: the cause of any
+            code = TERMINATIONS.index("simulator_warning")  # tracking or speed error that the reset then shows
+        termination = TERMINATIONS[code]
+        truncated = termination is None and self._k >= self.n_steps
+        r_term = 0.0
+        if termination is not None and self.task.charge_termination and self._k < self.n_steps:
+            lam_d_rest = (self._table[self._k + 1:, -1] if self._planar else
+                          reference_table(self._ref, np.arange(self._k + 1, self.n_steps + 1) * self.dt)[:, -1])  # fmt: skip
+            r_term = termination_charge(self.task, self._k, float(lam_d_rest @ lam_d_rest))
+        info = step_info(t, e_m, e_lam, lam, lam_d, scale, applied, command, saturated, psi, extra,
+                         (r_track, r_force, r_torque, r_term), termination)  # fmt: skip
+        if getattr(backend, "warning", None):
+            info["simulator_warning"] = backend.warning
+        self._obs = obs
+        self._last_info = info
+        self._done = termination is not None or truncated
+        if self.render_mode == "human":
+            self.render()
+        return obs.copy(), r_track + r_force + r_torque + r_term, termination is not None, truncated, info
+
+    def _advance(self, command):
+        """The two-link arm one control period on under ``command``: ``(applied, (q1, q2, q1', q2'), lambda,
+        finite)``, Python floats; a non-finite state is rolled back to the last finite one. Updates the
+        step count and the measurement."""
         pert = self._pert
         applied = np.asarray(pert.actuate(0, self._k, command), dtype=np.float64) if pert.actuators else command
         u1, u2 = float(applied[0]), float(applied[1])
-
         backend = self.backend
         prev, prev_lam = backend.get_state(), self._lam_true
         try:
@@ -320,7 +380,6 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             # arithmetic overflowed, which ends the episode as a non-finite state does.
             finite = False
         self._k += 1
-        t = self._k * self.dt
         if not finite:
             backend.set_state(prev)
             lam = prev_lam
@@ -328,34 +387,54 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         self._lam_true = lam
         true = np.array([q1, q2, qd1, qd2, lam])
         self._meas = pert.sense(0, self._k, true) if pert.sensors else true
-        ref = self._ref(t)
-        obs = observation(self._meas, ref)
-        lam_d = float(ref[3])
-        e_m = q1 - float(ref[0])
-        e_lam = lam - lam_d
-        r_track, r_force, r_torque = reward_terms(self.task.reward_weights, self.dt, e_m, e_lam, u1, u2)
-        extra = backend.extra_info()
-        code = termination_code(finite, e_m, max(abs(qd1), abs(qd2)), self.max_tracking_error, self.max_joint_speed,
-                                extra["in_contact"], self.terminate_on_contact_loss)  # fmt: skip
-        if getattr(backend, "warning", None):  # MuJoCo zeroed the control or reset the state: the cause of any
-            code = TERMINATIONS.index("simulator_warning")  # tracking or speed error that the reset then shows
-        termination = TERMINATIONS[code]
-        truncated = termination is None and self._k >= self.n_steps
-        r_term = 0.0
-        if termination is not None and self.task.charge_termination and self._k < self.n_steps:
-            lam_d_rest = reference_table(self._ref, np.arange(self._k + 1, self.n_steps + 1) * self.dt)[:, -1]
-            r_term = termination_charge(self.task, self._k, float(lam_d_rest @ lam_d_rest))
-        psi, scale = self.plant.residual_and_force_scale(q1, q2)
-        info = step_info(t, e_m, e_lam, lam, lam_d, scale, applied, command, saturated, psi, extra,
-                         (r_track, r_force, r_torque, r_term), termination)  # fmt: skip
-        if getattr(backend, "warning", None):
-            info["simulator_warning"] = backend.warning
-        self._obs = obs
-        self._last_info = info
-        self._done = termination is not None or truncated
-        if self.render_mode == "human":
-            self.render()
-        return obs.copy(), r_track + r_force + r_torque + r_term, termination is not None, truncated, info
+        return applied, (q1, q2, qd1, qd2), lam, finite
+
+    def _advance_joints(self, command):
+        """:meth:`_advance` for an arm of ``n`` joints: ``(applied, q, q', lambda, finite)``, ``q`` and
+        ``q'`` ``(n,)``, by the batched env's calls on one arm (:data:`~crobot_gym.envs.analytic.ONE_ARM`)."""
+        pert, backend, k = self._pert, self.backend, self._k
+        applied = (np.asarray(pert.actuate(ONE_ARM, np.array([k]), command[None]), dtype=np.float64)[0]
+                   if pert.actuators else command)  # fmt: skip
+        prev, prev_lam = backend.get_state(), self._lam_true
+        with np.errstate(all="ignore"):
+            lam = backend.step(applied, pert.torque_fn(ONE_ARM))
+            q, qd = backend.joint_state()
+            true = np.concatenate([q, qd, [lam]])
+            finite = bool(within_state_bound(true).all())
+            if not finite:  # rolled back to the last finite state
+                backend.set_state(prev)
+                lam = prev_lam
+                q, qd = backend.joint_state()
+                true = np.concatenate([q, qd, [lam]])
+        self._k = k + 1
+        self._lam_true = lam
+        self._meas = pert.sense(ONE_ARM, np.array([k + 1]), true[None])[0] if pert.sensors else true
+        return applied, q, qd, lam, finite
+
+    def _reset_joints(self, sc) -> None:
+        """:meth:`reset`'s start for an arm of ``n`` joints: the reference's table (as the batched
+        env's, checked there), at rest on its reference, and the first measurement."""
+        k = self.n_joints - 1
+        if sc.initial_q1 is not None or sc.initial_qd1 != 0.0:
+            raise ValueError(
+                f"Scenario {sc.name!r} sets initial_q1/initial_qd1, the paper's one free joint; an arm of {k} free "
+                "joints starts at rest on its reference (leave them at None and 0)."
+            )
+        table = reference_table(self._ref, np.arange(self.n_steps + 1) * self.dt)
+        if table.shape[1] != 3 * k + 1:
+            raise ValueError(
+                f"The reference of {sc.name!r} gives {table.shape[1]} values per time; this arm has {k} free joint(s) "
+                f"and needs {3 * k + 1} (q1d, q1d', q1d'' per free joint and lambda_d): give a JointReference with "
+                "one trajectory per free joint."
+            )
+        self._table = table
+        self.backend.reset(table[0, :k], 0.0)
+        q, qd = self.backend.joint_state()
+        self._meas = self._pert.sense(ONE_ARM, np.zeros(1, dtype=np.int64), np.concatenate([q, qd, [0.0]])[None])[0]
+
+    def _reference(self, k: int):
+        """The reference at step ``k``: ``(q1d, q1d', q1d'', lambda_d)``, or an arm of ``n`` joints' ``3k + 1`` values."""
+        return self._table[k] if self._planar else self._ref(k * self.dt)
 
     def __deepcopy__(self, memo):
         """A copy in the same state (EzPickle's pickling would rebuild it unreset)."""
@@ -366,6 +445,8 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         return new
 
     def _true_measurement(self) -> np.ndarray:
+        if self._planar:
+            return np.concatenate([*self.backend.joint_state(), [self._lam_true]])
         return np.array([*self.backend.joint_state(), self._lam_true])
 
     # ---------------------------------------------------------------- rendering

@@ -9,9 +9,12 @@ with the analytic backend's rule (:func:`~crobot_gym.model.planar.integrate_redu
 draws, reference tables, reward, termination, infos and autoreset of
 :class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv` (:class:`ArmVectorEnvBase`), and the
 perturbation runtimes of the suite (:mod:`crobot_gym.perturbations`, per-joint values extended
-to the further joints). :class:`PlanarArmEnv` is one arm of it: the single env and the batched
-one run the same code, so ``SyncVectorEnv`` of single envs and the batched env agree (a test
-checks it on the suite's scenarios and families).
+to the further joints). The single env is :class:`~crobot_gym.envs.constrained_arm.ConstrainedArmEnv`,
+which runs an arm of any number of joints (:class:`PlanarArmEnv` is another name for it): for
+``n > 2`` its backend (:class:`~crobot_gym.envs.analytic.PlanarBackend`) advances one row of
+these arrays by the same calls, the model's one-period kernel among them, so ``SyncVectorEnv`` of
+single envs and the batched env give the same bits (a test checks it to 1e-9 on the suite's
+scenarios and families).
 
 What is not there (yet) for ``n > 2``: the MuJoCo backend (the three-link MJCF exists,
 :func:`crobot_gym.envs.mujoco_backend.build_planar_mjcf`, checked against this model), rendering,
@@ -20,10 +23,10 @@ and ``initial_q1`` (an episode starts at rest on its reference).
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 
-from crobot_gym.envs.task import MAX_EPISODE_STEPS, check_seed, time_limit_warning, within_state_bound
+from crobot_gym.envs.constrained_arm import ConstrainedArmEnv
+from crobot_gym.envs.task import within_state_bound
 from crobot_gym.envs.vector import ArmStep, ArmVectorEnvBase
 from crobot_gym.model.params import check_start
 from crobot_gym.model.planar import PlanarConstrainedModel, integrate_reduced
@@ -103,67 +106,13 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
         return np.sqrt((e * e).sum(-1)), {"tracking_errors": e}
 
 
-class PlanarArmEnv(gym.Env):
-    """One planar arm of ``n`` joints on a surface: one arm of :class:`PlanarArmVectorEnv`.
-
-    Takes the batched env's keyword arguments (those of ``ConstrainedArm-v0``: ``scenario``,
-    ``task``, ``params`` a :class:`~crobot_gym.model.planar.PlanarArmParams`, ``duration``,
-    ``reward_weights``...); see :class:`ConstrainedArm3WallEnv` for the registered task.
-    """
-
-    metadata = {"render_modes": [], "render_fps": 50}
-
-    def __init__(self, scenario="paper", *, render_mode: str | None = None, **kwargs):
-        if render_mode is not None:
-            raise ValueError(f"{type(self).__name__} does not render yet (render_mode must be None, got {render_mode!r}).")
-        if kwargs.get("backend", "analytic") != "analytic":
-            raise ValueError("An arm of more than two links runs on the analytic backend only; its MuJoCo model "
-                             "(crobot_gym.envs.mujoco_backend.build_planar_mjcf) has no env yet.")  # fmt: skip
-        self._arms = PlanarArmVectorEnv(1, scenario=scenario, **kwargs)
-        arms = self._arms
-        self.task, self.members, self.plant = arms.task, arms.members, arms.plant
-        self.scenario = self.members[0]
-        self.control_context = arms.control_context
-        self.dt, self.n_steps = arms.dt, arms.n_steps
-        self.action_space, self.observation_space = arms.single_action_space, arms.single_observation_space
-        self.render_mode = None
-        self._started = self._done = False
-        if self.n_steps > MAX_EPISODE_STEPS:
-            gym.logger.warn(time_limit_warning(arms.env_name, self.n_steps, MAX_EPISODE_STEPS,
-                                               f"pass max_episode_steps={self.n_steps} to gym.make."))  # fmt: skip
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=check_seed(seed))
-        obs, infos = self._arms.reset(seed=None if seed is None else [seed])
-        self._np_random = self._arms._np_randoms[0]
-        m = int(self._arms.member[0])
-        self.scenario, self.plant = self.members[m], self._arms.plants[m]
-        self._started, self._done = True, False
-        return obs[0].copy(), _one(infos)
-
-    def step(self, action):
-        if not self._started:
-            raise RuntimeError("Call reset() before step().")
-        if self._done:
-            gym.logger.warn("step() called after the episode ended (terminated or truncated); call reset() first.")
-        u = np.asarray(action)
-        if isinstance(action, np.ma.MaskedArray) or u.shape != self.action_space.shape or u.dtype.kind not in "fiu":
-            raise ValueError(f"action must be {self.action_space.shape[0]} real joint torques [N m] of shape "
-                             f"{self.action_space.shape}, got {u.dtype} of shape {u.shape}.")  # fmt: skip
-        if not np.isfinite(u).all():
-            raise ValueError(f"action must be finite joint torques [N m], got {u.tolist()}.")
-        self._arms._autoreset[:] = False  # one env: no autoreset (a step after the end warns, as ConstrainedArmEnv)
-        obs, rew, term, trunc, infos = self._arms.step(u[None].astype(np.float64))
-        self._done = bool(term[0] or trunc[0])
-        return obs[0].copy(), float(rew[0]), bool(term[0]), bool(trunc[0]), _one(infos)
+#: One arm of ``n`` joints: :class:`~crobot_gym.envs.constrained_arm.ConstrainedArmEnv`, which runs
+#: every arm (``task="wall3"`` or ``params`` a :class:`~crobot_gym.model.planar.PlanarArmParams`: the
+#: analytic backend, no rendering); see :class:`ConstrainedArm3WallEnv` for the registered task.
+PlanarArmEnv = ConstrainedArmEnv
 
 
-def _one(infos: dict) -> dict:
-    """Arm 0's info dict from the batched env's (plain Python scalars where they are scalars)."""
-    return {key: v.item(0) if v.ndim == 1 else v[0] for key, v in infos.items() if key[0] != "_"}
-
-
-class ConstrainedArm3WallEnv(PlanarArmEnv):
+class ConstrainedArm3WallEnv(ConstrainedArmEnv):
     """``ConstrainedArm3Wall-v0``: a three-link arm pressing on a table while its two free joints
     track a trajectory (the ``wall3`` task of :mod:`crobot_gym.tasks`).
 
@@ -223,6 +172,8 @@ class ConstrainedArm3WallEnv(PlanarArmEnv):
     ## Version History
     * v0: initial version (analytic backend).
     """
+
+    metadata = {"render_modes": [], "render_fps": 50}
 
     def __init__(self, scenario="paper", **kwargs):
         kwargs.setdefault("task", "wall3")
