@@ -128,8 +128,7 @@ def single_env_section(steps: int, repeats: int) -> None:
     cases = {
         "Pendulum-v1": ("Pendulum-v1", np.zeros(1, np.float32), {}),
         "ConstrainedArm-v0 analytic": ("ConstrainedArm-v0", np.zeros(2), {}),
-        # the three-link arm (issue 27 item 1: within 2x of the two-link env's step time); 20x
-        # fewer steps, it being that much slower
+        # the three-link arm (issue 27 item 1: within 2x of the two-link env's step time)
         "ConstrainedArm3Wall-v0 analytic": ("ConstrainedArm3Wall-v0", np.zeros(3), {}),
     }
     try:
@@ -142,7 +141,7 @@ def single_env_section(steps: int, repeats: int) -> None:
     rates = {k: [] for k in cases}
     for _ in range(repeats):  # interleaved
         for name, (env_id, a, kw) in cases.items():
-            rates[name].append(single_rate(env_id, steps // 20 if "3Wall" in name else steps, a, **kw))
+            rates[name].append(single_rate(env_id, steps, a, **kw))
     pend = statistics.median(rates["Pendulum-v1"])
     two = statistics.median(rates["ConstrainedArm-v0 analytic"])
     for name, r in rates.items():

@@ -290,6 +290,32 @@ def test_the_n_joint_period_and_residual_kernels_give_the_python_bits(name):
     assert np.array_equal(scale, np.sqrt(gx * gx + gy * gy), equal_nan=True)
 
 
+@pytest.mark.parametrize("name", list(PLANAR_SURFACES))
+def test_advance_reduced_gives_the_period_and_the_state_an_env_reads_there(name):
+    """advance_reduced's one kernel call: the period's end, every joint's state and the residual
+    there, the bits of integrate_reduced, dependent_state and residual_and_force_scale one by one;
+    the same for rows passed as they are (a batch's contiguous arrays), for one arm of shape
+    ``(k,)``, and through the Python RK4 (a plant torque)."""
+    model = PlanarConstrainedModel(PlanarArmParams.three_link(), PLANAR_SURFACES[name])
+    with np.errstate(all="ignore"):
+        q1, qd1, _, _, u = _planar_states(model, seed=15)
+        t0 = np.random.default_rng(16).uniform(0, 2, len(q1))
+        end = planar.advance_reduced(model, q1, qd1, u, 0.002, 2, None, t0)
+        three = planar.integrate_reduced(model, q1, qd1, u, 0.002, 2, None, t0)
+        q, qd = model.dependent_state(three[0], three[1])
+        by_one = (*three, q, qd, *model.residual_and_force_scale(q))
+        strided = planar.advance_reduced(model, q1[::-1][::-1], np.asfortranarray(qd1), u.tolist(), 0.002, 2, None, list(t0))
+        one = planar.advance_reduced(model, q1[3], qd1[3], u[3], 0.002, 2, None, t0[3])
+        torque = planar.advance_reduced(model, q1, qd1, u, 0.002, 2, lambda t, q, qd: (0.0, 0.0, 0.0), t0)
+    assert isinstance(end, planar.PeriodEnd) and end.q.shape == (len(q1), 3) and end.psi.shape == (len(q1),)
+    for field, a, b, c, d in zip(end._fields, end, by_one, strided, torque):
+        for x in (b, c, d):
+            assert np.array_equal(a, x, equal_nan=True), (name, field)
+    for a, b in zip(one, end):
+        assert np.array_equal(a, b[3], equal_nan=True)
+    assert np.isfinite(end.psi).sum() > 20  # not all NaN (the states out of reach are)
+
+
 def test_an_ellipse_runs_the_n_joint_functions_in_python():
     from crobot_gym.model import Ellipse
 

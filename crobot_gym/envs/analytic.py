@@ -13,7 +13,7 @@ import numpy as np
 
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import check_start
-from crobot_gym.model.planar import PlanarConstrainedModel, integrate_reduced
+from crobot_gym.model.planar import PeriodEnd, PlanarConstrainedModel, advance_reduced
 
 
 #: Most RK4 substeps per control period (two are accurate to 1e-9 of the metrics already).
@@ -112,7 +112,7 @@ class PlanarBackend:
     """Integrates a :class:`~crobot_gym.model.planar.PlanarConstrainedModel` (an arm of ``n``
     joints) over control periods: :class:`AnalyticBackend` for ``n`` joints. The state is the free
     joints' ``(q1, q1')``, one row of the batched env's arrays, advanced by the same call
-    (:func:`~crobot_gym.model.planar.integrate_reduced`), so the single env and the batched one
+    (:func:`~crobot_gym.model.planar.advance_reduced`), so the single env and the batched one
     give the same bits.
 
     Args:
@@ -130,6 +130,7 @@ class PlanarBackend:
         self.n_substeps = n_substeps
         self.q1, self.qd1 = np.zeros((1, model.k)), np.zeros((1, model.k))
         self._k = 0
+        self._end: PeriodEnd | None = None  # the last period's end, which joint_state and residual read
 
     def reset(self, q1, qd1=0.0) -> None:
         """Put the arm at the free joints' ``q1`` [rad] ``(k,)`` with velocities ``qd1`` [rad/s] on the surface."""
@@ -137,20 +138,23 @@ class PlanarBackend:
         self.q1 = np.array(q1, dtype=float).reshape(1, self.model.k)
         self.qd1 = np.broadcast_to(np.asarray(qd1, dtype=float), (1, self.model.k)).copy()
         self._k = 0
+        self._end = None
 
     def step(self, u, torque_fn=None) -> float:
         """Advance one control period under the held torques ``u`` ``(n,)``; return lambda at its end.
         ``torque_fn``: the perturbations' plant torques on :data:`ONE_ARM` (their ``torque_fn(idx)``)."""
-        self.q1, self.qd1, lam = integrate_reduced(self.model, self.q1, self.qd1, u[None], self.dt, self.n_substeps,
-                                                   torque_fn, np.array([self._k * self.dt]))  # fmt: skip
+        end = self._end = advance_reduced(self.model, self.q1, self.qd1, u[None], self.dt, self.n_substeps, torque_fn,
+                                          np.array([self._k * self.dt]))  # fmt: skip
+        self.q1, self.qd1 = end.q1, end.qd1
         self._k += 1
-        return float(lam[0])
+        return float(end.lam[0])
 
     def get_state(self):
         return self.q1, self.qd1, self._k
 
     def set_state(self, state) -> None:
         self.q1, self.qd1, self._k = state
+        self._end = None
 
     def extra_info(self) -> dict:
         """The exact constraint never penetrates nor lifts off (a shared dict: read, do not change)."""
@@ -161,5 +165,14 @@ class PlanarBackend:
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """``(q, q')`` of every joint, ``(n,)`` each [rad, rad/s]."""
+        if self._end is not None:
+            return self._end.q[0], self._end.qd[0]
         q, qd = self.model.dependent_state(self.q1, self.qd1)
         return q[0], qd[0]
+
+    def residual_and_force_scale(self) -> tuple[float, float]:
+        """``(psi, |grad phi|)`` at the arm's ``q`` (the plant's ``residual_and_force_scale``)."""
+        if self._end is not None:
+            return float(self._end.psi[0]), float(self._end.scale[0])
+        psi, scale = self.model.residual_and_force_scale(self.joint_state()[0])
+        return float(psi), float(scale)

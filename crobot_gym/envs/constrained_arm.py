@@ -266,7 +266,8 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     def _clear_episode(self) -> None:
         """The per-episode state before the first ``reset()``."""
         self._ref = None
-        self._table = None  # an arm of n joints: its reference at every step, as the batched env's table
+        self._table = self._table_of = None  # an arm of n joints: its reference at every step (the batched
+        # env's table) and the sampled reference it is of
         self._k = 0
         self._done = False
         self._meas = np.zeros(2 * self.n_joints + 1)
@@ -319,12 +320,12 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             raise ValueError(f"action must be finite joint torques [N m], got {[float(x) for x in values]}.")
         command, saturated = clip_command(u, self.task.torque_limit)
         if self._planar:
-            applied, q, qd, lam, finite = self._advance_joints(command)
+            applied, q, speed, lam, finite = self._advance_joints(command)
             ref = self._table[self._k]
             e = q[: n - 1] - ref[: n - 1]
-            e_m, speed, more = math.sqrt((e * e).sum()), float(np.abs(qd).max()), {"tracking_errors": e}
+            e_m, more = math.sqrt((e * e).sum()), {"tracking_errors": e}
             torques = applied.tolist()
-            psi, scale = (float(x) for x in self.plant.residual_and_force_scale(q))
+            psi, scale = self.backend.residual_and_force_scale()
         else:
             applied, (q1, q2, qd1, qd2), lam, finite = self._advance(command)
             ref = self._ref(self._k * self.dt)
@@ -390,8 +391,8 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         return applied, (q1, q2, qd1, qd2), lam, finite
 
     def _advance_joints(self, command):
-        """:meth:`_advance` for an arm of ``n`` joints: ``(applied, q, q', lambda, finite)``, ``q`` and
-        ``q'`` ``(n,)``, by the batched env's calls on one arm (:data:`~crobot_gym.envs.analytic.ONE_ARM`)."""
+        """:meth:`_advance` for an arm of ``n`` joints: ``(applied, q, largest joint speed, lambda, finite)``,
+        ``q`` ``(n,)``, by the batched env's calls on one arm (:data:`~crobot_gym.envs.analytic.ONE_ARM`)."""
         pert, backend, k = self._pert, self.backend, self._k
         applied = (np.asarray(pert.actuate(ONE_ARM, np.array([k]), command[None]), dtype=np.float64)[0]
                    if pert.actuators else command)  # fmt: skip
@@ -400,16 +401,18 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
             lam = backend.step(applied, pert.torque_fn(ONE_ARM))
             q, qd = backend.joint_state()
             true = np.concatenate([q, qd, [lam]])
-            finite = bool(within_state_bound(true).all())
+            values = true.tolist()
+            finite = all(map(within_state_bound, values))
             if not finite:  # rolled back to the last finite state
                 backend.set_state(prev)
                 lam = prev_lam
                 q, qd = backend.joint_state()
                 true = np.concatenate([q, qd, [lam]])
+                values = true.tolist()
         self._k = k + 1
         self._lam_true = lam
         self._meas = pert.sense(ONE_ARM, np.array([k + 1]), true[None])[0] if pert.sensors else true
-        return applied, q, qd, lam, finite
+        return applied, q, max(map(abs, values[self.n_joints : 2 * self.n_joints])), lam, finite
 
     def _reset_joints(self, sc) -> None:
         """:meth:`reset`'s start for an arm of ``n`` joints: the reference's table (as the batched
@@ -420,14 +423,17 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
                 f"Scenario {sc.name!r} sets initial_q1/initial_qd1, the paper's one free joint; an arm of {k} free "
                 "joints starts at rest on its reference (leave them at None and 0)."
             )
-        table = reference_table(self._ref, np.arange(self.n_steps + 1) * self.dt)
+        if self._table is not None and (self._table_of is self._ref or self._table_of == self._ref):
+            table = self._table  # a deterministic reference (the paper's) samples equal every episode
+        else:
+            table = reference_table(self._ref, np.arange(self.n_steps + 1) * self.dt)
         if table.shape[1] != 3 * k + 1:
             raise ValueError(
                 f"The reference of {sc.name!r} gives {table.shape[1]} values per time; this arm has {k} free joint(s) "
                 f"and needs {3 * k + 1} (q1d, q1d', q1d'' per free joint and lambda_d): give a JointReference with "
                 "one trajectory per free joint."
             )
-        self._table = table
+        self._table, self._table_of = table, self._ref
         self.backend.reset(table[0, :k], 0.0)
         q, qd = self.backend.joint_state()
         self._meas = self._pert.sense(ONE_ARM, np.zeros(1, dtype=np.int64), np.concatenate([q, qd, [0.0]])[None])[0]

@@ -3,7 +3,7 @@
 The paper's model for ``n`` joints and one constraint (:mod:`crobot_gym.model.planar`): the
 first ``k = n - 1`` joints are free, the last one is ``q_n = sigma(q_1..q_k)``. The state is the
 free joints' ``(q1, q1')`` (``(k,)`` each), integrated on the manifold by RK4 under held torques
-with the analytic backend's rule (:func:`~crobot_gym.model.planar.integrate_reduced`).
+with the analytic backend's rule (:func:`~crobot_gym.model.planar.advance_reduced`).
 
 :class:`PlanarArmVectorEnv` steps N arms in arrays; it shares the arguments, seeding, member
 draws, reference tables, reward, termination, infos and autoreset of
@@ -29,7 +29,7 @@ from crobot_gym.envs.constrained_arm import ConstrainedArmEnv
 from crobot_gym.envs.task import within_state_bound
 from crobot_gym.envs.vector import ArmStep, ArmVectorEnvBase
 from crobot_gym.model.params import check_start
-from crobot_gym.model.planar import PlanarConstrainedModel, integrate_reduced
+from crobot_gym.model.planar import PlanarConstrainedModel, advance_reduced
 
 
 class PlanarArmVectorEnv(ArmVectorEnvBase):
@@ -85,9 +85,8 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
         plant, pert, sel = self.plants[m], self._perts[m], self._rows(idx)
         k = self.k[sel].copy()  # (a view when sel is a slice: the step count is written below)
         with np.errstate(all="ignore"):
-            q1, v1, lm = integrate_reduced(plant, self.q1[sel], self.qd1[sel], applied, self.dt, self.n_substeps,
-                                           pert.torque_fn(idx), k * self.dt)  # fmt: skip
-            q, qd = plant.dependent_state(q1, v1)
+            q1, v1, lm, q, qd, psi, scale = advance_reduced(plant, self.q1[sel], self.qd1[sel], applied, self.dt,
+                                                            self.n_substeps, pert.torque_fn(idx), k * self.dt)  # fmt: skip
             true = np.concatenate([q, qd, lm[:, None]], axis=1)
             ok = within_state_bound(true).all(-1)
             if not ok.all():  # a non-finite step is rolled back to the last finite state
@@ -95,10 +94,10 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
                 lm = np.where(ok, lm, self.lam[sel])
                 q, qd = plant.dependent_state(q1, v1)
                 true = np.concatenate([q, qd, lm[:, None]], axis=1)
+                psi, scale = plant.residual_and_force_scale(q)
         self.q1[sel], self.qd1[sel], self.lam[sel] = q1, v1, lm
         self.k[sel] = k + 1
         self.meas[sel] = pert.sense(idx, k + 1, true)
-        psi, scale = plant.residual_and_force_scale(q)
         return ArmStep(q1, lm, ok, np.abs(qd).max(-1), psi, scale)
 
     def _tracking_error(self, ph, ref):

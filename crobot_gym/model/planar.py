@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 import types
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -429,16 +430,32 @@ def planar_stage(data, t, q1, qd1, cache, cached):
 @kernel
 def _period_kernel(l, mass, rotor, g, surface, q1, qd1, u, dt, n_substeps, t0):
     """:func:`~crobot_gym.model.integrator.rk4_period` of :func:`planar_stage` for every arm of a
-    batch: ``(q1, q1', lambda)`` at the end of the period."""
+    batch, and what an env reads at the end of the period: ``(q1, q1', lambda, q, q', psi, |grad
+    phi|)`` (every joint's state by :func:`manifold_state`, the residual and the force scale at
+    ``q`` as :func:`_residual_kernel` gives them)."""
     N, k = q1.shape
     q_out, v_out, lam = np.empty((N, k)), np.empty((N, k)), np.empty(N)
+    q_all, qd_all, res = np.empty((N, k + 1)), np.empty((N, k + 1)), np.empty((2, N))
     for i in range(N):
         q, v, lm, _ = rk4_period(planar_stage, (l, mass, rotor, g, surface, u[i]), q1[i], qd1[i], dt, n_substeps, t0[i],
                                  0.0, False)  # fmt: skip
         _put(q_out, i, q)
         _put(v_out, i, v)
         lam[i] = lm
-    return q_out, v_out, lam
+        qa, qda = manifold_state(l, surface, q, v)
+        _put(q_all, i, qa)
+        _put(qd_all, i, qda)
+        res[0, i], res[1, i] = _residual_of(l, surface, qa)
+    return q_out, v_out, lam, q_all, qd_all, res
+
+
+@kernel
+def _residual_of(l, surface, q):
+    """``(psi, |grad phi|)`` at the end-effector of one arm at ``q``."""
+    p = arm_kinematics(l, q)[2]
+    x, y = p[p.shape[0] - 1, 0], p[p.shape[0] - 1, 1]
+    gx, gy = surface_grad(surface, x, y)
+    return surface_phi(surface, x, y), math.sqrt(gx * gx + gy * gy)
 
 
 @kernel
@@ -446,11 +463,7 @@ def _residual_kernel(l, surface, q):
     """``(psi, |grad phi|)`` at the end-effector of every arm of a batch ``q`` ``(N, n)``, as ``(2, N)``."""
     out = np.empty((2, q.shape[0]))
     for i in range(q.shape[0]):
-        p = arm_kinematics(l, q[i])[2]
-        x, y = p[p.shape[0] - 1, 0], p[p.shape[0] - 1, 1]
-        gx, gy = surface_grad(surface, x, y)
-        out[0, i] = surface_phi(surface, x, y)
-        out[1, i] = math.sqrt(gx * gx + gy * gy)
+        out[0, i], out[1, i] = _residual_of(l, surface, q[i])
     return out
 
 
@@ -484,6 +497,17 @@ def _rows(x, width: int) -> tuple[np.ndarray, tuple]:
     if x.shape[-1:] != (width,):
         raise ValueError(f"expected a last axis of {width} joint values, got shape {x.shape}.")
     return kernel_array(x.reshape(-1, width)), x.shape[:-1]
+
+
+def _kernel_rows(q1, qd1, u, t0, k: int) -> bool:
+    """Whether ``q1, qd1`` ``(N, k)``, ``u`` ``(N, k + 1)`` and ``t0`` ``(N,)`` are already what a kernel
+    takes (:func:`~crobot_gym.model._jit.kernel_array`): C-contiguous, writable float64 arrays."""
+    arrays = (q1, qd1, u, t0)
+    if not all(type(x) is np.ndarray and x.dtype == np.float64 for x in arrays):
+        return False
+    N = q1.shape[0]
+    return (q1.shape == qd1.shape == (N, k) and u.shape == (N, k + 1) and t0.shape == (N,)
+            and all(x.flags.c_contiguous and x.flags.writeable for x in arrays))  # fmt: skip
 
 
 def _rows_of_shape(x, shape: tuple, width: int) -> np.ndarray:
@@ -682,26 +706,52 @@ class PlanarConstrainedModel:
         return qdd1.reshape(shape + (self.k,)), lam.reshape(shape)
 
 
-def integrate_reduced(model: PlanarConstrainedModel, q1, qd1, u, dt: float, n_substeps: int = 1, torque_fn=None,
-                      t0=0.0):  # fmt: skip
+class PeriodEnd(NamedTuple):
+    """What :func:`advance_reduced` gives at the end of a control period, one row per arm."""
+
+    q1: np.ndarray  #: the free joints ``(..., k)`` [rad]
+    qd1: np.ndarray  #: their velocities [rad/s]
+    lam: np.ndarray  #: the multiplier ``(...)``, read at the period's end (the sampled force sensor)
+    q: np.ndarray  #: every joint ``(..., n)``: ``q1`` and ``sigma(q1)``
+    qd: np.ndarray  #: every joint's velocity, ``L q1'``
+    psi: np.ndarray  #: the constraint residual at ``q``
+    scale: np.ndarray  #: ``|grad phi|`` at ``q``: the normal force per unit multiplier
+
+
+def advance_reduced(model: PlanarConstrainedModel, q1, qd1, u, dt: float, n_substeps: int = 1, torque_fn=None,
+                    t0=0.0) -> PeriodEnd:  # fmt: skip
     """One control period of the reduced model of ``model`` under the held torques ``u``, by
     ``n_substeps`` classical RK4 steps (:func:`crobot_gym.model.integrator.rk4_period`, the one
-    integrator of both models, whose docstring gives the stage-time rule): returns
-    ``(q1, q1', lambda)`` at the end of the period, ``lambda`` read there (the sampled force
-    sensor). ``torque_fn(t, q, qd)`` adds the plant torques at every stage (``t0`` a float or one
-    time per arm)."""
+    integrator of both models, whose docstring gives the stage-time rule), and the state an env
+    reads at its end (:class:`PeriodEnd`: :meth:`PlanarConstrainedModel.dependent_state` and
+    :meth:`~PlanarConstrainedModel.residual_and_force_scale` there, the same bits).
+    ``torque_fn(t, q, qd)`` adds the plant torques at every stage (``t0`` a float or one time per
+    arm). On a circle or a wall without plant torques, one compiled call."""
 
     if torque_fn is None and model._loops[0] is _terms_kernel:  # the whole period in one compiled call
-        rows, shape = _rows(q1, model.k)
-        t = np.asarray(t0, dtype=float)
-        t = kernel_array((t if t.shape == shape else np.broadcast_to(t, shape)).reshape(-1))
-        q, v, lam = _period_kernel(*model._arm_args, rows, _rows_of_shape(qd1, shape, model.k), _rows_of_shape(u, shape, model.n),
-                                   dt, n_substeps, t)  # fmt: skip
-        return q.reshape(shape + (model.k,)), v.reshape(shape + (model.k,)), lam.reshape(shape)
+        if _kernel_rows(q1, qd1, u, t0, model.k):  # a batch's rows as the kernel takes them: passed on as they are
+            shape, rows, t = q1.shape[:1], q1, t0
+        else:
+            rows, shape = _rows(q1, model.k)
+            t = np.asarray(t0, dtype=float)
+            t = kernel_array((t if t.shape == shape else np.broadcast_to(t, shape)).reshape(-1))
+            qd1, u = _rows_of_shape(qd1, shape, model.k), _rows_of_shape(u, shape, model.n)
+        q1, qd1, lam, q, qd, res = _period_kernel(*model._arm_args, rows, qd1, u, dt, n_substeps, t)
+        if shape != rows.shape[:1]:
+            q1, qd1, lam = q1.reshape(shape + (model.k,)), qd1.reshape(shape + (model.k,)), lam.reshape(shape)
+            q, qd = q.reshape(shape + (model.n,)), qd.reshape(shape + (model.n,))
+        return PeriodEnd(q1, qd1, lam, q, qd, res[0].reshape(shape), res[1].reshape(shape))
 
     def stage(data, t, x, v, cache, cached):
         return (*model.forward(x, v, u, torque_fn, t), None)
 
     q1, qd1, lam, _ = rk4_period(stage, None, np.asarray(q1, dtype=float), np.asarray(qd1, dtype=float), dt, n_substeps,
                                  t0, None, False)  # fmt: skip
-    return q1, qd1, lam
+    q, qd = model.dependent_state(q1, qd1)
+    return PeriodEnd(q1, qd1, lam, q, qd, *model.residual_and_force_scale(q))
+
+
+def integrate_reduced(model: PlanarConstrainedModel, q1, qd1, u, dt: float, n_substeps: int = 1, torque_fn=None,
+                      t0=0.0):  # fmt: skip
+    """``(q1, q1', lambda)`` at the end of one control period: :func:`advance_reduced`'s first three."""
+    return advance_reduced(model, q1, qd1, u, dt, n_substeps, torque_fn, t0)[:3]
