@@ -316,6 +316,48 @@ def test_advance_reduced_gives_the_period_and_the_state_an_env_reads_there(name)
     assert np.isfinite(end.psi).sum() > 20  # not all NaN (the states out of reach are)
 
 
+def test_a_stacked_n_joint_model_gives_each_arm_its_own_plants_bits():
+    """StackedPlanarModel: a family's plants (other masses, lengths, a moved table) in one call,
+    each arm the bits of its own plant alone, through the compiled period and the Python RK4 (a
+    plant torque), forward, dependent_state, sigma and the residual; a call with another number
+    of arms than it stacks is refused."""
+    from crobot_gym.model import Wall
+
+    three = PlanarArmParams.three_link()
+    plants = [PlanarConstrainedModel(three, Wall.table(1.5)),
+              PlanarConstrainedModel(three.with_links(masses=(0.6, 0.5, 0.8)), Wall.table(1.495)),
+              PlanarConstrainedModel(three.with_links(lengths=(1.1, 0.8, 0.6)), Wall.table(1.5))]  # fmt: skip
+    index = np.array([0, 2, 1, 1, 0, 2, 2])
+    stacked = planar.StackedPlanarModel(plants, index)
+    rng = np.random.default_rng(17)
+    q1 = np.column_stack([rng.uniform(0.8, 1.1, 7), rng.uniform(-0.6, -0.3, 7)])
+    qd1, u, t0 = rng.normal(0, 0.5, (7, 2)), rng.normal(0, 5, (7, 3)), rng.uniform(0, 2, 7)
+    torque = lambda t, q, qd: tuple(-0.1 * x for x in qd)  # noqa: E731
+    with np.errstate(all="ignore"):
+        for fn in (None, torque):
+            end = planar.advance_reduced(stacked, q1, qd1, u, 0.002, 2, fn, t0)
+            for i, m in enumerate(index):
+                alone = planar.advance_reduced(plants[m], q1[i : i + 1], qd1[i : i + 1], u[i : i + 1], 0.002, 2, fn,
+                                               t0[i : i + 1])  # fmt: skip
+                for field, a, b in zip(end._fields, end, alone):
+                    assert np.array_equal(a[i], b[0]), (fn, i, field)
+        q = stacked.dependent_state(q1, qd1)[0]
+        for i, m in enumerate(index):
+            assert np.array_equal(stacked.forward(q1, qd1, u)[1][i], plants[m].forward(q1[i], qd1[i], u[i])[1])
+            assert np.array_equal(stacked.sigma(q1)[i], plants[m].sigma(q1[i]))
+            assert np.array_equal(stacked.residual_and_force_scale(q)[0][i], plants[m].residual_and_force_scale(q[i])[0])
+    assert np.isfinite(end.lam).all()
+    with pytest.raises(ValueError, match="one row per arm"):
+        stacked.forward(q1[:3], qd1[:3], u[:3])
+    assert not planar.StackedPlanarModel.stackable(plants + [PlanarConstrainedModel(three, planar_circle())])
+
+
+def planar_circle():
+    from crobot_gym.model import Circle
+
+    return Circle(radius=1.3, centre=(0.0, 1.0))
+
+
 def test_an_ellipse_runs_the_n_joint_functions_in_python():
     from crobot_gym.model import Ellipse
 

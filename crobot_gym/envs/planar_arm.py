@@ -29,7 +29,7 @@ from crobot_gym.envs.constrained_arm import ConstrainedArmEnv
 from crobot_gym.envs.task import within_state_bound
 from crobot_gym.envs.vector import ArmStep, ArmVectorEnvBase
 from crobot_gym.model.params import check_start
-from crobot_gym.model.planar import PlanarConstrainedModel, advance_reduced
+from crobot_gym.model.planar import PlanarConstrainedModel, StackedPlanarModel, advance_reduced
 
 
 class PlanarArmVectorEnv(ArmVectorEnvBase):
@@ -41,6 +41,7 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
     """
 
     env_name = "ConstrainedArm3Wall-v0"
+    _stack = StackedPlanarModel
 
     def __init__(self, num_envs: int, autoreset_mode: str = "next_step", **kwargs):
         super().__init__(num_envs, autoreset_mode, **kwargs)
@@ -49,6 +50,7 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
                              "two-link arm runs in ConstrainedArmVectorEnv.")  # fmt: skip
         n, k = self.num_envs, self.n_joints - 1
         self.q1, self.qd1 = np.zeros((n, k)), np.zeros((n, k))
+        self._stackable = len(self.plants) > 1 and StackedPlanarModel.stackable(self.plants)
 
     def _start_arm(self, i, sc, m, ref0):
         k = self.n_joints - 1
@@ -68,37 +70,52 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
     def _physics(self, live, groups, applied):
         if len(groups) == 1:  # one member: its arms are the live ones, in their order
             m, idx = groups[0]
-            return self._advance(m, idx, applied[self._rows(idx)])
-        n_live, nj = len(live), self.n_joints
+            sel = self._rows(idx)
+            ph, true, k = self._advance(self.plants[m], self._perts[m].torque_fn(idx), idx, applied[sel])
+            self.meas[sel] = self._perts[m].sense(idx, k, true)
+            return ph
         pos = np.empty(self.num_envs, dtype=np.int64)
-        pos[live] = np.arange(n_live)
-        out = ArmStep(q1=np.zeros((n_live, nj - 1)), lam=np.zeros(n_live), finite=np.ones(n_live, bool),
-                      speed=np.zeros(n_live), psi=np.zeros(n_live), scale=np.zeros(n_live))  # fmt: skip
+        pos[live] = np.arange(len(live))
+        if self._stackable:  # one call for all members' arms, each member's sensors on its own
+            sel = self._rows(live)
+            ph, true, k = self._advance(self._stacked_model(live), self._stacked_torques(live, groups), live, applied[sel])
+            self.meas[sel] = true
+            for m, idx in groups:
+                if self._perts[m].sensors:
+                    j = pos[idx]
+                    self.meas[idx] = self._perts[m].sense(idx, k[j], true[j])
+            return ph
+        nj = self.n_joints
+        out = ArmStep(q1=np.zeros((len(live), nj - 1)), lam=np.zeros(len(live)), finite=np.ones(len(live), bool),
+                      speed=np.zeros(len(live)), psi=np.zeros(len(live)), scale=np.zeros(len(live)))  # fmt: skip
         for m, idx in groups:
             j = pos[idx]
-            for field, x in zip(out, self._advance(m, idx, applied[idx])):
+            ph, true, k = self._advance(self.plants[m], self._perts[m].torque_fn(idx), idx, applied[idx])
+            self.meas[idx] = self._perts[m].sense(idx, k, true)
+            for field, x in zip(out, ph):
                 field[j] = x
         return out
 
-    def _advance(self, m, idx, applied) -> ArmStep:
-        """Member ``m``'s arms ``idx`` one control period on: their :class:`ArmStep`."""
-        plant, pert, sel = self.plants[m], self._perts[m], self._rows(idx)
+    def _advance(self, model, torque_fn, idx, applied):
+        """Arms ``idx`` one control period on, on ``model`` (a member's plant or the members'
+        stacked) under ``torque_fn``: their :class:`ArmStep`, true measurement rows and new step
+        counts; a non-finite step is rolled back to the last finite state."""
+        sel = self._rows(idx)
         k = self.k[sel].copy()  # (a view when sel is a slice: the step count is written below)
         with np.errstate(all="ignore"):
-            q1, v1, lm, q, qd, psi, scale = advance_reduced(plant, self.q1[sel], self.qd1[sel], applied, self.dt,
-                                                            self.n_substeps, pert.torque_fn(idx), k * self.dt)  # fmt: skip
+            q1, v1, lm, q, qd, psi, scale = advance_reduced(model, self.q1[sel], self.qd1[sel], applied, self.dt,
+                                                            self.n_substeps, torque_fn, k * self.dt)  # fmt: skip
             true = np.concatenate([q, qd, lm[:, None]], axis=1)
             ok = within_state_bound(true).all(-1)
             if not ok.all():  # a non-finite step is rolled back to the last finite state
                 q1, v1 = np.where(ok[:, None], q1, self.q1[sel]), np.where(ok[:, None], v1, self.qd1[sel])
                 lm = np.where(ok, lm, self.lam[sel])
-                q, qd = plant.dependent_state(q1, v1)
+                q, qd = model.dependent_state(q1, v1)
                 true = np.concatenate([q, qd, lm[:, None]], axis=1)
-                psi, scale = plant.residual_and_force_scale(q)
+                psi, scale = model.residual_and_force_scale(q)
         self.q1[sel], self.qd1[sel], self.lam[sel] = q1, v1, lm
         self.k[sel] = k + 1
-        self.meas[sel] = pert.sense(idx, k + 1, true)
-        return ArmStep(q1, lm, ok, np.abs(qd).max(-1), psi, scale)
+        return ArmStep(q1, lm, ok, np.abs(qd).max(-1), psi, scale), true, k + 1
 
     def _tracking_error(self, ph, ref):
         e = ph.q1 - ref[:, : self.n_joints - 1]

@@ -106,6 +106,8 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
     #: The env's name in messages.
     env_name = "ConstrainedArm-v0"
+    #: What stacks a family's plants for one call over its arms (the subclass's model's).
+    _stack = StackedModel
 
     def __init__(self, num_envs: int, autoreset_mode: str = "next_step", *, n_substeps: int = 2,
                  backend: str = "analytic", render_mode: str | None = None, surface_model: str = "bilateral",
@@ -173,6 +175,8 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         self._all_arms.flags.writeable = False
         self._mask_keys: dict = {}  # the infos' keys -> their masks' keys ("_t" for "t"...)
         self._episodes = 0  # episodes started (by any arm): what the step's kept draws depend on
+        self._stacked = None  # the last live arms' stacked plants (self._stack)
+        self._torques_kept: tuple | None = None  # (episodes, live arms, their stacked plant torques)
 
     # ------------------------------------------------------------------ resets
     def _table_row(self, i: int, m: int, ref) -> int:
@@ -405,6 +409,27 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
     def close_extras(self, **kwargs):
         pass
 
+    def _stacked_model(self, live: np.ndarray):
+        """The family's plants stacked for the live arms (``self._stack``, kept while their members stay)."""
+        member = self.member[live]
+        cached = self._stacked
+        if cached is None or not np.array_equal(cached.index, member):
+            cached = self._stacked = self._stack(self.plants, member)
+        return cached
+
+    def _stacked_torques(self, live: np.ndarray, groups: list):
+        """The plant torques of the live arms of several members as one function
+        (:func:`~crobot_gym.perturbations.stacked_torque_fn`), kept while the same arms run the
+        same episodes: it holds the arms' draws of their episodes (pulse times, noise sequences),
+        so a reset of any arm builds it anew."""
+        kept = self._torques_kept
+        if kept is None or kept[0] != self._episodes or not np.array_equal(kept[1], live):
+            pos = np.empty(self.num_envs, dtype=np.int64)
+            pos[live] = np.arange(len(live))
+            fn = stacked_torque_fn([(self._perts[m], pos[idx], idx) for m, idx in groups], len(live))
+            kept = self._torques_kept = (self._episodes, live.copy(), fn)
+        return kept[2]
+
     # ------------------------------------------------------- what a subclass gives
     def _start_arm(self, i: int, sc, m: int, ref0: np.ndarray) -> None:
         """Put arm ``i`` (member ``m``, scenario ``sc``) at its initial state; ``ref0`` is its
@@ -438,8 +463,6 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
                              "crobot_gym.envs.planar_arm.PlanarArmVectorEnv (crobot_gym.envs.make_vector_env picks it).")  # fmt: skip
         n = self.num_envs
         self._stackable = StackedModel.stackable(self.plants)
-        self._stacked: StackedModel | None = None  # the last live arms' stacked plants
-        self._torques_kept: tuple | None = None  # (episodes, live arms, their stacked plant torques)
         self.q1, self.qd1 = np.zeros(n), np.zeros(n)
         self._terms = np.zeros((7, n))  # ConstrainedModel.reduced_terms at (q1, qd1)
         self._terms_ok = np.zeros(n, dtype=bool)
@@ -455,27 +478,6 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         q1, qd1 = self.q1[idx], self.qd1[idx]
         q2, qd2 = self.plants[m].dependent_state(q1, qd1)
         return np.column_stack([q1, q2, qd1, qd2, self.lam[idx]])
-
-    def _stacked_model(self, live: np.ndarray) -> StackedModel:
-        """The family's plants stacked for the live arms (kept while their members stay)."""
-        member = self.member[live]
-        cached = self._stacked
-        if cached is None or not np.array_equal(cached.index, member):
-            cached = self._stacked = StackedModel(self.plants, member)
-        return cached
-
-    def _stacked_torques(self, live: np.ndarray, groups: list):
-        """The plant torques of the live arms of several members as one function
-        (:func:`~crobot_gym.perturbations.stacked_torque_fn`), kept while the same arms run the
-        same episodes: it holds the arms' draws of their episodes (pulse times, noise sequences),
-        so a reset of any arm builds it anew."""
-        kept = self._torques_kept
-        if kept is None or kept[0] != self._episodes or not np.array_equal(kept[1], live):
-            pos = np.empty(self.num_envs, dtype=np.int64)
-            pos[live] = np.arange(len(live))
-            fn = stacked_torque_fn([(self._perts[m], pos[idx], idx) for m, idx in groups], len(live))
-            kept = self._torques_kept = (self._episodes, live.copy(), fn)
-        return kept[2]
 
     def _advance(self, idx: np.ndarray, model, q, v, lm, l2=None):
         """Arms ``idx`` to their state at the end of the period, ``(q1, q1', lambda)`` on

@@ -52,7 +52,7 @@ from crobot_gym.model.constrained import ReducedTerms
 from crobot_gym.model.integrator import rk4_period
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import (Surface, kernel_last_link, last_link_angle, surface_grad, surface_hess_times,
-                                       surface_phi, wrap_angle)  # fmt: skip
+                                       surface_of_arm, surface_phi, wrap_angle)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -373,13 +373,28 @@ def _arm_kernel(l, mass, rotor, g, q, qd):
     return p, J, Jd, D, B, G
 
 
+# The loops take the arm's constants as tables of rows (``l``, ``mass``, ``rotor`` ``(P, n)``, ``g``
+# ``(P,)``, and in a kernel the surface's ``(kind, (P, m))``): one row for one plant, or one per arm
+# for a family's plants stacked (StackedPlanarModel).
+@kernel
+def _plant_row(P, N, i):
+    """The row of arm ``i``'s constants in tables of ``P`` rows for a batch of ``N`` arms."""
+    if P == 1:
+        return 0
+    if P != N:
+        raise ValueError("a stacked model's constants have one row per arm: pass as many arms as it stacks")
+    return i
+
+
 def _terms_loop(l, mass, rotor, g, surface, q, qd):
     """:func:`constrained_terms` of every arm of a batch."""
     N, n = q.shape
     D, B, G, Jc = np.empty((N, n, n)), np.empty((N, n, n)), np.empty((N, n)), np.empty((N, n))
     L, L_dot, B1 = np.empty((N, n, n - 1)), np.empty((N, n, n - 1)), np.empty((N, n, n - 1))
     for i in range(N):
-        Di, Bi, Gi, Jci, Li, Ldi, B1i = constrained_terms(l, mass, rotor, g, surface, q[i], qd[i])
+        r = _plant_row(l.shape[0], N, i)
+        Di, Bi, Gi, Jci, Li, Ldi, B1i = constrained_terms(l[r], mass[r], rotor[r], g[r], surface_of_arm(surface, r), q[i],
+                                                          qd[i])  # fmt: skip
         for out, x in ((D, Di), (B, Bi), (L, Li), (L_dot, Ldi), (B1, B1i)):
             _put(out, i, x)
         _put(G, i, Gi)
@@ -392,7 +407,8 @@ def _state_loop(l, surface, q1, qd1):
     N, k = q1.shape
     q, qd = np.empty((N, k + 1)), np.empty((N, k + 1))
     for i in range(N):
-        qi, qdi = manifold_state(l, surface, q1[i], qd1[i])
+        r = _plant_row(l.shape[0], N, i)
+        qi, qdi = manifold_state(l[r], surface_of_arm(surface, r), q1[i], qd1[i])
         _put(q, i, qi)
         _put(qd, i, qdi)
     return q, qd
@@ -403,7 +419,8 @@ def _forward_loop(l, mass, rotor, g, surface, q1, qd1, u):
     N, k = q1.shape
     qdd1, lam = np.empty((N, k)), np.empty(N)
     for i in range(N):
-        a, lm = forward_of(l, mass, rotor, g, surface, q1[i], qd1[i], u[i])
+        r = _plant_row(l.shape[0], N, i)
+        a, lm = forward_of(l[r], mass[r], rotor[r], g[r], surface_of_arm(surface, r), q1[i], qd1[i], u[i])
         _put(qdd1, i, a)
         lam[i] = lm
     return qdd1, lam
@@ -413,7 +430,8 @@ def _sigma_loop(l, surface, q1):
     """:func:`last_joint` of every arm of a batch."""
     out = np.empty(q1.shape[0])
     for i in range(q1.shape[0]):
-        out[i] = last_joint(l, q1[i], surface)
+        r = _plant_row(l.shape[0], q1.shape[0], i)
+        out[i] = last_joint(l[r], q1[i], surface_of_arm(surface, r))
     return out
 
 
@@ -437,15 +455,17 @@ def _period_kernel(l, mass, rotor, g, surface, q1, qd1, u, dt, n_substeps, t0):
     q_out, v_out, lam = np.empty((N, k)), np.empty((N, k)), np.empty(N)
     q_all, qd_all, res = np.empty((N, k + 1)), np.empty((N, k + 1)), np.empty((2, N))
     for i in range(N):
-        q, v, lm, _ = rk4_period(planar_stage, (l, mass, rotor, g, surface, u[i]), q1[i], qd1[i], dt, n_substeps, t0[i],
-                                 0.0, False)  # fmt: skip
+        r = _plant_row(l.shape[0], N, i)
+        sr = surface_of_arm(surface, r)
+        q, v, lm, _ = rk4_period(planar_stage, (l[r], mass[r], rotor[r], g[r], sr, u[i]), q1[i], qd1[i], dt, n_substeps,
+                                 t0[i], 0.0, False)  # fmt: skip
         _put(q_out, i, q)
         _put(v_out, i, v)
         lam[i] = lm
-        qa, qda = manifold_state(l, surface, q, v)
+        qa, qda = manifold_state(l[r], sr, q, v)
         _put(q_all, i, qa)
         _put(qd_all, i, qda)
-        res[0, i], res[1, i] = _residual_of(l, surface, qa)
+        res[0, i], res[1, i] = _residual_of(l[r], sr, qa)
     return q_out, v_out, lam, q_all, qd_all, res
 
 
@@ -463,7 +483,8 @@ def _residual_kernel(l, surface, q):
     """``(psi, |grad phi|)`` at the end-effector of every arm of a batch ``q`` ``(N, n)``, as ``(2, N)``."""
     out = np.empty((2, q.shape[0]))
     for i in range(q.shape[0]):
-        out[0, i], out[1, i] = _residual_of(l, surface, q[i])
+        r = _plant_row(l.shape[0], q.shape[0], i)
+        out[0, i], out[1, i] = _residual_of(l[r], surface_of_arm(surface, r), q[i])
     return out
 
 
@@ -475,7 +496,7 @@ _terms_kernel, _state_kernel = kernel(_terms_loop), kernel(_state_loop)
 _forward_kernel, _sigma_kernel = kernel(_forward_loop), kernel(_sigma_loop)
 _ONE_ARM = ("arm_kinematics", "arm_dynamics", "last_joint", "constraint_row", "manifold_basis", "constrained_terms",
             "terms_at_kinematics", "_mat_mul", "_mat_mul_add", "manifold_kinematics", "manifold_state", "forward_of",
-            "solve_small", "_put")  # fmt: skip
+            "solve_small", "_put", "_plant_row")  # fmt: skip
 
 
 def _python_twins(names: tuple, loops: tuple) -> tuple:
@@ -630,7 +651,11 @@ class PlanarConstrainedModel:
         if spec is None:  # the same functions, run by Python arm by arm
             self._surface, self._loops = surface, _PYTHON_LOOPS
         else:
-            self._surface, self._loops = spec, (_terms_kernel, _state_kernel, _forward_kernel, _sigma_kernel)
+            self._surface = (spec[0], kernel_array(spec[1][None]))  # a table of one row, as the loops take
+            self._loops = (_terms_kernel, _state_kernel, _forward_kernel, _sigma_kernel)
+        a = self.arm
+        self._l_rows = a._l[None].astype(float)  # the loops' tables of the arm's constants: one row
+        self._arm_args = (self._l_rows, a._m[None].astype(float), a._rotor[None], np.array([float(params.g)]), self._surface)
         q1 = np.zeros((721, self.k))  # joint 1 around, the other free joints straight
         q1[:, 0] = np.linspace(-np.pi, np.pi, 721)
         with np.errstate(all="ignore"):
@@ -641,16 +666,11 @@ class PlanarConstrainedModel:
     def __repr__(self) -> str:
         return f"PlanarConstrainedModel({self.params!r}, {self.surface!r})"
 
-    @property
-    def _arm_args(self):
-        a = self.arm
-        return a._l, a._m, a._rotor, float(self.params.g), self._surface
-
     # ---------------------------------------------------------------- constraint
     def sigma(self, q1):
         """The last joint ``q_n = sigma(q_1..q_k)`` [rad] (``q1`` of shape ``(..., k)``); NaN out of reach."""
         rows, shape = _rows(q1, self.k)
-        return self._loops[3](self.arm._l, self._surface, rows).reshape(shape)
+        return self._loops[3](self._l_rows, self._surface, rows).reshape(shape)
 
     def full(self, q1):
         """``q`` from the free joints: ``(..., k) -> (..., n)``."""
@@ -664,7 +684,7 @@ class PlanarConstrainedModel:
         """``(psi(q), |grad phi|)``: the constraint residual and the normal force per unit multiplier."""
         if self._loops[0] is _terms_kernel:
             rows, shape = _rows(q, self.n)
-            out = _residual_kernel(self.arm._l, self._surface, rows)
+            out = _residual_kernel(self._l_rows, self._surface, rows)
             return out[0].reshape(shape), out[1].reshape(shape)
         x, y = self.arm.forward_kinematics(q)
         gx, gy = self.surface.grad(x, y)
@@ -674,7 +694,7 @@ class PlanarConstrainedModel:
         """``(q, q')`` of every joint from the free joints' ``q1, q1'`` (shapes ``(..., k)``)."""
         rows, shape = _rows(q1, self.k)
         vel = _rows_of_shape(qd1, shape, self.k)
-        q, qd = self._loops[1](self.arm._l, self._surface, rows, vel)
+        q, qd = self._loops[1](self._l_rows, self._surface, rows, vel)
         return q.reshape(shape + (self.n,)), qd.reshape(shape + (self.n,))
 
     def constraint_matrices(self, q) -> tuple[np.ndarray, np.ndarray]:
@@ -704,6 +724,53 @@ class PlanarConstrainedModel:
             u = u + np.stack(np.broadcast_arrays(*extra), -1).reshape(-1, self.n)
         qdd1, lam = self._loops[2](*self._arm_args, rows, vel, kernel_array(u))
         return qdd1.reshape(shape + (self.k,)), lam.reshape(shape)
+
+
+class StackedPlanarModel:
+    """Several ``n``-joint plants, each arm of a batch with its own (a family's members differ in
+    masses, payload, lengths, rotor inertia, the surface's place): the methods of
+    :class:`PlanarConstrainedModel` that an env steps with (``sigma``, ``dependent_state``,
+    ``residual_and_force_scale``, ``forward``, and :func:`advance_reduced` on it), the loops given
+    one row of the arm's constants per arm. Each arm runs its own plant's functions on its own
+    constants, so it gets the bits its plant gives it alone. Only on surfaces a kernel takes, of one
+    kind (circles, or walls).
+
+    Args:
+        models: the plants (:class:`PlanarConstrainedModel`).
+        index: the plant of each arm, shape ``(N,)``; the methods take exactly ``N`` arms.
+    """
+
+    m = 1
+
+    def __init__(self, models, index: np.ndarray):
+        if not self.stackable(models):
+            raise ValueError("StackedPlanarModel needs n-joint plants of one n, on circles or on walls.")
+        first = models[0]
+        self.n, self.k, self._loops = first.n, first.k, first._loops
+        self.surfaces = tuple(m.surface for m in models)
+        self.index = np.array(index, copy=True)
+        rows = [np.concatenate([m._arm_args[j] for m in models])[self.index] for j in range(4)]
+        self._l_rows = rows[0]
+        self._surface = (first._surface[0], np.concatenate([m._surface[1] for m in models])[self.index])
+        self._arm_args = (*rows, self._surface)
+
+    @staticmethod
+    def stackable(models) -> bool:
+        """Whether ``models`` stack: n-joint plants of one ``n`` on surfaces of one kind that a kernel takes."""
+        first = models[0]
+        return all(isinstance(m, PlanarConstrainedModel) and m.n == first.n and m._loops[0] is _terms_kernel
+                   and m._surface[0] == first._surface[0] and m._surface[1].shape == first._surface[1].shape
+                   for m in models)  # fmt: skip
+
+    sigma = PlanarConstrainedModel.sigma
+    dependent_state = PlanarConstrainedModel.dependent_state
+    forward = PlanarConstrainedModel.forward
+
+    def residual_and_force_scale(self, q):
+        """:meth:`PlanarConstrainedModel.residual_and_force_scale`, each arm on its own arm."""
+        rows, shape = _rows(q, self.n)
+        out = _residual_kernel(self._l_rows, self._surface, rows)
+        return out[0].reshape(shape), out[1].reshape(shape)
 
 
 class PeriodEnd(NamedTuple):

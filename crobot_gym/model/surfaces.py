@@ -667,6 +667,19 @@ def _surface_hess_times(surface, x, y, vx, vy):
     return ellipse_hess_times(k[0], k[1], k[4], k[5], vx, vy)
 
 
+def surface_of_arm(surface, r):
+    """The surface of the arm whose constants are row ``r``: ``surface`` itself, one for every
+    arm; in a kernel, row ``r`` of the table ``(kind, (P, m))`` of the surfaces' constants (one
+    row for one plant, one per arm for a family's plants stacked)."""
+    return surface
+
+
+@compiled_as(surface_of_arm)
+def _surface_of_arm(surface, r):
+    kind, k = surface
+    return kind, k[r]
+
+
 #: Surface types by the ``kind`` a scenario file names them with.
 SURFACES: dict[str, type] = {"circle": Circle, "wall": Wall, "ellipse": Ellipse}
 
