@@ -53,11 +53,12 @@ def single_rate(env_id: str, steps: int, action, **kw) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def vector_rate(n: int, mode: str | None, min_env_steps: int, scenario: str = "paper") -> float:
+def vector_rate(n: int, mode: str | None, min_env_steps: int, scenario: str = "paper",
+                env_id: str = "ConstrainedArm-v0") -> float:  # fmt: skip
     kw = {} if mode is None else {"vectorization_mode": mode}
-    env = gym.make_vec("ConstrainedArm-v0", num_envs=n, scenario=scenario, **kw)
+    env = gym.make_vec(env_id, num_envs=n, scenario=scenario, **kw)
     env.reset(seed=0)
-    a = np.zeros((n, 2))
+    a = np.zeros((n, env.single_action_space.shape[0]))
     env.step(a)  # warm-up
     steps = max(3, min_env_steps // n)
     t0 = time.perf_counter()
@@ -163,6 +164,13 @@ def vector_section(steps: int, repeats: int) -> None:
                       1 if n >= 1024 else repeats)  # fmt: skip
         per_step = f"   ({1e6 * n / b:.0f} us a batched step)" if n <= 16 else ""
         print(f"   {scenario:10s} {n:6d} {b:12.0f} {s:14.0f} {b / s:8.1f}{per_step}")
+    # issue 27 item 1: the three-link arm batched, its test family (a stacked n-link model) included,
+    # at the two-link arm's cost per arm-step
+    print("\n   the three-link arm batched (ConstrainedArm3Wall-v0) against the two-link arm, us per arm-step")
+    for scenario, n in (("paper", 64), ("test", 64)):
+        two = median_of(lambda: vector_rate(n, None, steps, scenario), repeats)
+        three = median_of(lambda: vector_rate(n, None, steps, scenario, "ConstrainedArm3Wall-v0"), repeats)
+        print(f"   {scenario:10s} {n:6d}   two-link {1e6 / two:7.1f}   three-link {1e6 / three:7.1f}   ratio {two / three:5.1f}")
 
 
 def baseline_section(repeats: int) -> None:

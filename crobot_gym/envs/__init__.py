@@ -1,8 +1,9 @@
 """Environments and their simulation backends.
 
-The paper's two-link arm runs in :class:`ConstrainedArmEnv` (and its batched
-:class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv`); arms of more links in
-:class:`~crobot_gym.envs.planar_arm.PlanarArmEnv` (:class:`~crobot_gym.envs.planar_arm.PlanarArmVectorEnv`).
+Every arm runs in :class:`ConstrainedArmEnv` (the paper's two links on Python floats, more links
+on :class:`~crobot_gym.envs.analytic.PlanarBackend`); batched, the two-link arm in
+:class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv` and arms of more links in
+:class:`~crobot_gym.envs.planar_arm.PlanarArmVectorEnv`.
 :func:`env_id` and :func:`make_vector_env` pick the right one from the env's keyword arguments.
 """
 
