@@ -93,6 +93,11 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     ``2 r lambda`` newtons pushing the end-effector out of the circle when ``lambda > 0``.
     Gravity acts along +y of the model frame, as in the paper.
 
+    The class runs every task's arm: given an arm of more links (``task="wall3"``, or ``params`` a
+    ``PlanarArmParams``) it is that arm's env, with ``ConstrainedArm3Wall-v0``'s spaces and rules
+    (:class:`~crobot_gym.envs.planar_arm.ConstrainedArm3WallEnv`, the analytic backend only, no
+    rendering yet).
+
     ## Action Space
     ``Box(-torque_limit, torque_limit, (2,), float32)``: the joint torques ``(u1, u2)`` [N m],
     held over one control period, an array of shape ``(2,)``. Actions outside the box are
