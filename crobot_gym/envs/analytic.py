@@ -28,8 +28,9 @@ def check_substeps(n_substeps) -> None:
         raise ValueError(f"n_substeps must be an integer from 1 to {MAX_SUBSTEPS}, got {n_substeps!r}.")
 
 
-class AnalyticBackend:
-    """Integrates a :class:`ConstrainedModel` (the plant) over control periods.
+class _Exact:
+    """What the analytic backends share: the plant, the control period and its RK4 substeps, and
+    the exact constraint's contact signals.
 
     Args:
         model: the plant.
@@ -39,15 +40,30 @@ class AnalyticBackend:
 
     name = "analytic"
 
-    def __init__(self, model: ConstrainedModel, control_period: float, n_substeps: int = 2):
+    def __init__(self, model, control_period: float, n_substeps: int = 2):
         check_substeps(n_substeps)
         self.model = model
         self.dt = float(control_period)
         self.n_substeps = n_substeps
+        self._k = 0
+
+    def extra_info(self) -> dict:
+        """The exact constraint never penetrates nor lifts off (a shared dict: read, do not change)."""
+        return _EXTRA
+
+    def close(self) -> None:
+        pass
+
+
+class AnalyticBackend(_Exact):
+    """Integrates a :class:`ConstrainedModel` (the plant) over control periods (the arguments are
+    :class:`_Exact`'s)."""
+
+    def __init__(self, model: ConstrainedModel, control_period: float, n_substeps: int = 2):
+        super().__init__(model, control_period, n_substeps)
         self.q1 = 0.0
         self.qd1 = 0.0
         self.t = 0.0
-        self._k = 0
         self._terms = None  # reduced_terms at (q1, qd1), from the last step
 
     def reset(self, q1: float, qd1: float) -> None:
@@ -79,13 +95,6 @@ class AnalyticBackend:
         self.t = self._k * self.dt
         self._terms = None
 
-    def extra_info(self) -> dict:
-        """The exact constraint never penetrates nor lifts off (a shared dict: read, do not change)."""
-        return _EXTRA
-
-    def close(self) -> None:
-        pass
-
     def joint_state(self) -> tuple[float, float, float, float]:
         """``(q1, q2, q1', q2')`` [rad, rad/s]."""
         q2, qd2 = self.model.dependent_state(self.q1, self.qd1)
@@ -108,28 +117,16 @@ ONE_ARM = np.arange(1)
 ONE_ARM.flags.writeable = False
 
 
-class PlanarBackend:
+class PlanarBackend(_Exact):
     """Integrates a :class:`~crobot_gym.model.planar.PlanarConstrainedModel` (an arm of ``n``
-    joints) over control periods: :class:`AnalyticBackend` for ``n`` joints. The state is the free
-    joints' ``(q1, q1')``, one row of the batched env's arrays, advanced by the same call
-    (:func:`~crobot_gym.model.planar.advance_reduced`), so the single env and the batched one
-    give the same bits.
-
-    Args:
-        model: the plant.
-        control_period: torque hold time [s].
-        n_substeps: RK4 steps per control period.
-    """
-
-    name = "analytic"
+    joints) over control periods: :class:`AnalyticBackend` for ``n`` joints (the arguments are
+    :class:`_Exact`'s). The state is the free joints' ``(q1, q1')``, one row of the batched env's
+    arrays, advanced by the same call (:func:`~crobot_gym.model.planar.advance_reduced`), so the
+    single env and the batched one give the same bits."""
 
     def __init__(self, model: PlanarConstrainedModel, control_period: float, n_substeps: int = 2):
-        check_substeps(n_substeps)
-        self.model = model
-        self.dt = float(control_period)
-        self.n_substeps = n_substeps
+        super().__init__(model, control_period, n_substeps)
         self.q1, self.qd1 = np.zeros((1, model.k)), np.zeros((1, model.k))
-        self._k = 0
         self._end: PeriodEnd | None = None  # the last period's end, which joint_state and residual read
 
     def reset(self, q1, qd1=0.0) -> None:
@@ -155,13 +152,6 @@ class PlanarBackend:
     def set_state(self, state) -> None:
         self.q1, self.qd1, self._k = state
         self._end = None
-
-    def extra_info(self) -> dict:
-        """The exact constraint never penetrates nor lifts off (a shared dict: read, do not change)."""
-        return _EXTRA
-
-    def close(self) -> None:
-        pass
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """``(q, q')`` of every joint, ``(n,)`` each [rad, rad/s]."""

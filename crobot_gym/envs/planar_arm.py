@@ -79,11 +79,7 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
         if self._stackable:  # one call for all members' arms, each member's sensors on its own
             sel = self._rows(live)
             ph, true, k = self._advance(self._stacked_model(live), self._stacked_torques(live, groups), live, applied[sel])
-            self.meas[sel] = true
-            for m, idx in groups:
-                if self._perts[m].sensors:
-                    j = pos[idx]
-                    self.meas[idx] = self._perts[m].sense(idx, k[j], true[j])
+            self._sense_stacked(live, groups, pos, k, true)
             return ph
         nj = self.n_joints
         out = ArmStep(q1=np.zeros((len(live), nj - 1)), lam=np.zeros(len(live)), finite=np.ones(len(live), bool),

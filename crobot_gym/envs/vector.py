@@ -430,6 +430,16 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
             kept = self._torques_kept = (self._episodes, live.copy(), fn)
         return kept[2]
 
+    def _sense_stacked(self, live: np.ndarray, groups: list, pos: np.ndarray, k: np.ndarray, true: np.ndarray) -> None:
+        """The measurements of the live arms stepped in one call (a family stacked): their true
+        state rows ``true``, each member with sensors on its own arms (``pos``: where each arm sits
+        among the live ones; ``k`` their new step counts)."""
+        self.meas[self._rows(live)] = true
+        for m, idx in groups:
+            if self._perts[m].sensors:
+                j = pos[idx]
+                self.meas[idx] = self._perts[m].sense(idx, k[j], true[j])
+
     # ------------------------------------------------------- what a subclass gives
     def _start_arm(self, i: int, sc, m: int, ref0: np.ndarray) -> None:
         """Put arm ``i`` (member ``m``, scenario ``sc``) at its initial state; ``ref0`` is its
@@ -523,13 +533,8 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         if len(groups) > 1 and self._stackable:  # one call for all members' arms, each member's sensors on its own
             model = self._stacked_model(live)
             true, ok, k = self._advance(live, model, *ends)
-            out = self._physics_out(true, ok, *model.residual_and_force_scale(true[:, 0], true[:, 1]))
-            self.meas[live] = true
-            for m, idx in groups:
-                if self._perts[m].sensors:
-                    j = pos[idx]
-                    self.meas[idx] = self._perts[m].sense(idx, k[j], true[j])
-            return out
+            self._sense_stacked(live, groups, pos, k, true)
+            return self._physics_out(true, ok, *model.residual_and_force_scale(true[:, 0], true[:, 1]))
         true, ok = np.zeros((len(live), 5)), np.ones(len(live), dtype=bool)
         psi, scale = np.zeros(len(live)), np.zeros(len(live))
         for m, idx in groups:
