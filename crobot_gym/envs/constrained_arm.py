@@ -401,19 +401,22 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         pert, backend, k = self._pert, self.backend, self._k
         applied = (np.asarray(pert.actuate(ONE_ARM, np.array([k]), command[None]), dtype=np.float64)[0]
                    if pert.actuators else command)  # fmt: skip
-        prev, prev_lam = backend.get_state(), self._lam_true
-        with np.errstate(all="ignore"):
-            lam = backend.step(applied, pert.torque_fn(ONE_ARM))
+        prev, prev_lam, torque_fn = backend.get_state(), self._lam_true, pert.torque_fn(ONE_ARM)
+        if torque_fn is None:  # the period in one kernel call: no NumPy arithmetic that could warn
+            lam = backend.step(applied)
+        else:  # the RK4 in NumPy: a diverging arm overflows, and is rolled back below
+            with np.errstate(all="ignore"):
+                lam = backend.step(applied, torque_fn)
+        q, qd = backend.joint_state()
+        true = np.concatenate([q, qd, [lam]])
+        values = true.tolist()
+        finite = all(map(within_state_bound, values))
+        if not finite:  # rolled back to the last finite state
+            backend.set_state(prev)
+            lam = prev_lam
             q, qd = backend.joint_state()
             true = np.concatenate([q, qd, [lam]])
             values = true.tolist()
-            finite = all(map(within_state_bound, values))
-            if not finite:  # rolled back to the last finite state
-                backend.set_state(prev)
-                lam = prev_lam
-                q, qd = backend.joint_state()
-                true = np.concatenate([q, qd, [lam]])
-                values = true.tolist()
         self._k = k + 1
         self._lam_true = lam
         self._meas = pert.sense(ONE_ARM, np.array([k + 1]), true[None])[0] if pert.sensors else true

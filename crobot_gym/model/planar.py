@@ -523,12 +523,11 @@ def _rows(x, width: int) -> tuple[np.ndarray, tuple]:
 def _kernel_rows(q1, qd1, u, t0, k: int) -> bool:
     """Whether ``q1, qd1`` ``(N, k)``, ``u`` ``(N, k + 1)`` and ``t0`` ``(N,)`` are already what a kernel
     takes (:func:`~crobot_gym.model._jit.kernel_array`): C-contiguous, writable float64 arrays."""
-    arrays = (q1, qd1, u, t0)
-    if not all(type(x) is np.ndarray and x.dtype == np.float64 for x in arrays):
-        return False
+    for x in (q1, qd1, u, t0):
+        if type(x) is not np.ndarray or x.dtype != np.float64 or not (x.flags.c_contiguous and x.flags.writeable):
+            return False
     N = q1.shape[0]
-    return (q1.shape == qd1.shape == (N, k) and u.shape == (N, k + 1) and t0.shape == (N,)
-            and all(x.flags.c_contiguous and x.flags.writeable for x in arrays))  # fmt: skip
+    return q1.shape == qd1.shape == (N, k) and u.shape == (N, k + 1) and t0.shape == (N,)
 
 
 def _rows_of_shape(x, shape: tuple, width: int) -> np.ndarray:
