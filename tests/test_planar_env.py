@@ -111,6 +111,9 @@ def test_misuse_raises_clearly():
     np.testing.assert_array_equal(other.reset(seed=3)[0], gym.make(ID).reset(seed=3)[0])
     with pytest.raises(ValueError, match="An arm of 3 links does not render yet"):
         gym.make("ConstrainedArm-v0", task="wall3", render_mode="rgb_array")
+    batched = gym.make_vec("ConstrainedArm-v0", num_envs=2, task="wall3")  # and batched, as make_vec's entry point picks
+    assert isinstance(batched, PlanarArmVectorEnv) and batched.single_observation_space.shape == (14,)
+    np.testing.assert_array_equal(batched.reset(seed=3)[0], gym.make_vec(ID, num_envs=2).reset(seed=3)[0])
     from agents.vec_env import ResidualVecEnv
 
     with pytest.raises(ValueError, match="Residual RL runs on the two-link tasks"):
