@@ -228,6 +228,32 @@ def test_a_non_finite_step_rolls_back_only_the_arm_that_overflowed():
     assert reward[1] == reward1[0] and not np.array_equal(v.q1[1], q0[1])
 
 
+def test_the_single_env_rolls_a_non_finite_step_back_as_the_batched_env():
+    """The single env of an arm of n joints (ConstrainedArmEnv on PlanarBackend) given the same
+    inf plant torque: the step ends as non_finite, back on the state and observation of before it,
+    with the batched env's observation, reward and info (a batch of one arm, the same calls); the
+    next reset starts a finite episode."""
+    from crobot_gym.scenarios import Scenario
+
+    sc = Scenario("push_arm0", perturbations=(_PushArm0(),))
+    single = gym.make(ID, scenario=sc, duration=0.1).unwrapped
+    batched = PlanarArmVectorEnv(1, task="wall3", scenario=sc, duration=0.1)
+    obs0, _ = single.reset(seed=0)
+    batched.reset(seed=0)
+    state0 = single.backend.get_state()
+    obs, reward, term, trunc, info = single.step(np.array([1.0, 0.0, 0.0]))
+    bobs, breward, bterm, _, binfo = batched.step(np.array([[1.0, 0.0, 0.0]]))
+    assert term and not trunc and info["termination"] == "non_finite" == binfo["termination"][0]
+    np.testing.assert_array_equal(single.backend.q1, state0[0])
+    np.testing.assert_array_equal(obs[:7], obs0[:7])  # q, q' and lambda as before the step
+    np.testing.assert_array_equal(obs, bobs[0])
+    assert reward == breward[0] and np.isfinite(reward)
+    for key in ("tracking_error", "constraint_residual", "normal_force", "reward_termination"):
+        assert info[key] == binfo[key][0], key
+    np.testing.assert_array_equal(info["tracking_errors"], binfo["tracking_errors"][0])
+    assert np.all(np.isfinite(single.reset(seed=1)[0]))
+
+
 def test_the_per_joint_tracking_errors_are_the_free_joints_errors():
     """info["tracking_errors"]: the free joints' errors (2,) [rad]; tracking_error is their norm."""
     env = gym.make(ID, scenario="test_hard", duration=0.1)
