@@ -18,6 +18,7 @@ from crobot_gym.envs.task import (
     clip_command,
     make_task,
     observation,
+    reference_rows,
     reward_terms,
     step_info,
     termination_charge,
@@ -434,13 +435,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         if self._table is not None and (self._table_of is self._ref or self._table_of == self._ref):
             table = self._table  # a deterministic reference (the paper's) samples equal every episode
         else:
-            table = reference_table(self._ref, np.arange(self.n_steps + 1) * self.dt)
-        if table.shape[1] != 3 * k + 1:
-            raise ValueError(
-                f"The reference of {sc.name!r} gives {table.shape[1]} values per time; this arm has {k} free joint(s) "
-                f"and needs {3 * k + 1} (q1d, q1d', q1d'' per free joint and lambda_d): give a JointReference with "
-                "one trajectory per free joint."
-            )
+            table = reference_rows(self._ref, np.arange(self.n_steps + 1) * self.dt, self.n_joints, sc.name)
         self._table, self._table_of = table, self._ref
         self.backend.reset(table[0, :k], 0.0)
         q, qd = self.backend.joint_state()
@@ -459,8 +454,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         return new
 
     def _true_measurement(self) -> np.ndarray:
-        if self._planar:
-            return np.concatenate([*self.backend.joint_state(), [self._lam_true]])
+        """The two-link arm's ``[q1, q2, q1', q2', lambda]``."""
         return np.array([*self.backend.joint_state(), self._lam_true])
 
     # ---------------------------------------------------------------- rendering

@@ -27,7 +27,7 @@ from crobot_gym.model.params import ArmParams, is_real, quote
 from crobot_gym.model.planar import PlanarArmParams
 from crobot_gym.model.surfaces import SURFACES, Surface
 from crobot_gym.policy import ControlContext, observation_size
-from crobot_gym.references import as_reference_spec
+from crobot_gym.references import as_reference_spec, reference_table
 from crobot_gym.scenarios import Scenario, put_on_task, resolve_members
 from crobot_gym.tasks import get_task
 
@@ -221,6 +221,21 @@ def step_rules(task: "Task", e_m, e_lam, u, finite, speed):
                                 as_f(u, dtype=np.float64), as_f(finite, dtype=bool), as_f(speed, dtype=np.float64),
                                 float(task.max_tracking_error), float(task.max_joint_speed))  # fmt: skip
     return terms[0], terms[1], terms[2], code
+
+
+def reference_rows(ref, times: np.ndarray, n_joints: int, name: str) -> np.ndarray:
+    """A sampled reference ``ref`` of scenario ``name`` at ``times``, as the envs' table ``(T, 3k + 1)``
+    (:func:`~crobot_gym.references.reference_table`), or the ``ValueError`` that says it does not fit
+    an arm of ``n_joints`` (``k = n_joints - 1`` free joints)."""
+    table = reference_table(ref, times)
+    k = n_joints - 1
+    if table.shape[1] != 3 * k + 1:
+        raise ValueError(
+            f"The reference of {name!r} gives {table.shape[1]} values per time; this arm has {k} free joint(s) and "
+            f"needs {3 * k + 1} (q1d, q1d', q1d'' per free joint and lambda_d): give a JointReference with one "
+            "trajectory per free joint."
+        )
+    return table
 
 
 def check_seed(seed, where: str = "reset"):

@@ -39,6 +39,7 @@ from crobot_gym.envs.task import (
     clip_command,
     make_task,
     observation,
+    reference_rows,
     step_info,
     step_rules,
     termination_charge,
@@ -48,7 +49,6 @@ from crobot_gym.envs.task import (
 from crobot_gym.model.constrained import StackedModel
 from crobot_gym.model.params import check_start
 from crobot_gym.perturbations import EpisodePerturbations, stacked_torque_fn
-from crobot_gym.references import reference_table
 
 _TERMINATION_NAMES = np.array(TERMINATIONS, dtype=object)
 _ALL = slice(None)
@@ -203,14 +203,7 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
                 self._own_offset = len(self._refs)
                 self._refs = np.concatenate([self._refs, np.zeros((self.num_envs, self.n_steps + 1, self._width))])
             row = self._own_offset + i
-        table = reference_table(ref, self._grid)
-        if table.shape[1] != self._width:
-            raise ValueError(
-                f"The reference of {self.members[m].name!r} gives {table.shape[1]} values per time; this arm has "
-                f"{self.n_joints - 1} free joint(s) and needs {self._width} (q1d, q1d', q1d'' per free joint and "
-                "lambda_d): give a JointReference with one trajectory per free joint."
-            )
-        self._refs[row] = table
+        self._refs[row] = reference_rows(ref, self._grid, self.n_joints, self.members[m].name)
         return row
 
     def _reset_arm(self, i: int, seed: int | None) -> None:

@@ -761,15 +761,12 @@ class StackedPlanarModel:
                    and m._surface[0] == first._surface[0] and m._surface[1].shape == first._surface[1].shape
                    for m in models)  # fmt: skip
 
+    # PlanarConstrainedModel's methods, on the stacked tables (their kernel branches: the plants stack
+    # only on surfaces a kernel takes)
     sigma = PlanarConstrainedModel.sigma
     dependent_state = PlanarConstrainedModel.dependent_state
     forward = PlanarConstrainedModel.forward
-
-    def residual_and_force_scale(self, q):
-        """:meth:`PlanarConstrainedModel.residual_and_force_scale`, each arm on its own arm."""
-        rows, shape = _rows(q, self.n)
-        out = _residual_kernel(self._l_rows, self._surface, rows)
-        return out[0].reshape(shape), out[1].reshape(shape)
+    residual_and_force_scale = PlanarConstrainedModel.residual_and_force_scale
 
 
 class PeriodEnd(NamedTuple):
