@@ -461,11 +461,11 @@ class _ControllerSettings:
 
 
 class ResidualWrapper(_ControllerSettings, gym.Wrapper):
-    """Training env of a residual policy on ``ConstrainedArm-v0``: its :class:`ResidualController`
+    """Training env of a residual policy on ``ConstrainedArm-v1``: its :class:`ResidualController`
     between the agent and the env.
 
     Args:
-        env: a ``ConstrainedArm-v0`` env.
+        env: a ``ConstrainedArm-v1`` env.
         base, scale, feature_scales, filter_time, gate: the :class:`ResidualController`'s.
 
     ``info`` gains ``base_torque`` and ``residual_torque`` (what is applied, after the gate); the

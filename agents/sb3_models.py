@@ -1,7 +1,7 @@
 """Models trained outside ``crobot-train``, scored like any controller: a plain SB3 model, an
 rl-zoo3 log folder, and the actor of either exported to weights.
 
-- **A plain SB3 model**, trained on the env itself (``PPO("MlpPolicy", "ConstrainedArm-v0")``,
+- **A plain SB3 model**, trained on the env itself (``PPO("MlpPolicy", "ConstrainedArm-v1")``,
   ``model.save("plain_ppo")``): it reads the env's observation and outputs the torque.
   :class:`ObservationPolicy` runs its deterministic actor as ``model.predict(obs,
   deterministic=True)`` does (PPO's mean clipped to the action box; SAC's and TD3's ``tanh``

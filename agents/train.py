@@ -15,7 +15,7 @@ from pathlib import Path
 
 import yaml
 
-ENV_ID = "ConstrainedArm-v0"
+ENV_ID = "ConstrainedArm-v1"
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 ALGOS = ("ppo", "sac", "td3")
 VEC_KINDS = ("batched", "dummy", "subproc")
@@ -26,11 +26,11 @@ VALIDATION_SEEDS = (0, 1)
 
 DESCRIPTION = """\
 Train a residual policy (a learned, bounded torque added to a scripted controller) with
-Stable-Baselines3 PPO, SAC or TD3 on ConstrainedArm-v0.
+Stable-Baselines3 PPO, SAC or TD3 on ConstrainedArm-v1.
 
 Hyperparameters come from rl-zoo3 files keyed by env id (agents/hyperparams/<algo>.yml, or
 --conf-file); the same files train with rl-zoo3:
-  python -m rl_zoo3.train --algo ppo --env ConstrainedArm-v0 --gym-packages crobot_gym \\
+  python -m rl_zoo3.train --algo ppo --env ConstrainedArm-v1 --gym-packages crobot_gym \\
       --conf-file agents/hyperparams/ppo.yml
 
 The run folder (--out) keeps config.yml (everything resolved), command.txt, residual.yml,
@@ -343,9 +343,9 @@ def make_env(cfg: dict, n_envs: int, seed: int):
         return VecMonitor(ResidualVecEnv(n_envs, seed=seed, **cfg["wrapper"], **cfg["env_kwargs"]))
     if vec not in VEC_KINDS:
         raise ValueError(f"vec must be one of {', '.join(VEC_KINDS)}, got {vec!r}.")
-    # No TimeLimit (max_episode_steps=-1): the env truncates at the end of its reference itself,
-    # whatever duration the configuration gives it.
-    return make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs={**cfg["env_kwargs"], "max_episode_steps": -1},
+    # No TimeLimit: the env truncates at the end of its reference itself, whatever duration the
+    # configuration gives it.
+    return make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=cfg["env_kwargs"],
                         wrapper_class=ResidualWrapper, wrapper_kwargs=cfg["wrapper"],
                         vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)  # fmt: skip
 

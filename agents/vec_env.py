@@ -1,4 +1,4 @@
-"""Stable-Baselines3 ``VecEnv`` s on the batched ``ConstrainedArm-v0``: training at array speed.
+"""Stable-Baselines3 ``VecEnv`` s on the batched ``ConstrainedArm-v1``: training at array speed.
 
 - :class:`SB3VecEnv`: the batched env as an SB3 ``VecEnv`` (torques as actions, the env's
   observations): plain RL on raw torques.

@@ -2,7 +2,7 @@
 and a regressor-based (Slotine-Li) adaptive law.
 
 Each is a factory ``f(context, gains=None) -> controller``; the controller maps an
-observation of ``ConstrainedArm-v0`` to joint torques and can be reset. They are registered with
+observation of ``ConstrainedArm-v1`` to joint torques and can be reset. They are registered with
 the evaluation as the ``crobot_gym.policies`` entry points of this distribution, and listed in
 :data:`CONTROLLERS`.
 """

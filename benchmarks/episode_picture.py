@@ -79,7 +79,7 @@ def main(argv=None) -> int:
         a.legend(fontsize=7, ncol=3, loc="best")
         if row == 2:
             a.set_xlabel("t [s]")
-    fig.suptitle("ConstrainedArm-v0, the paper scenario: track q1d along the circle while pressing on it with λ_d", fontsize=10)
+    fig.suptitle("ConstrainedArm-v1, the paper scenario: track q1d along the circle while pressing on it with λ_d", fontsize=10)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=90)

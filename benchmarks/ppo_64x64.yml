@@ -1,6 +1,6 @@
 # PPO with 64 envs x 64 steps (the same 4096-step rollout as agents/hyperparams/ppo.yml's 8 x 512):
 # the configuration docs/speed.md ("Training") compares for throughput and sample efficiency.
-ConstrainedArm-v0:
+ConstrainedArm-v1:
   n_envs: 64
   n_timesteps: !!float 1.2e6   # the shipped policies' budget
   policy: MlpPolicy

@@ -2,7 +2,7 @@
 # 10 epochs of minibatch 256, lr 3e-4. The shipped policies were trained with it (533 s for 1.2M steps);
 # benchmarks/ppo_recipes.py compares it with the fast recipe that replaced it.
 # Mappings only (no Python strings to eval).
-ConstrainedArm-v0:
+ConstrainedArm-v1:
   n_envs: 8                # crobot-train steps them as one batched env (--vec batched); see docs/speed.md on more envs
   n_timesteps: !!float 1.2e6   # the shipped policies' budget
   policy: MlpPolicy

@@ -2,7 +2,7 @@
 # tuned values, with a [64, 64] network and one update per 8 transitions, so that 1e6 transitions
 # (1.25e5 updates at about 150 a second) fit in half an hour of one core. Run with
 # crobot-train --algo sac --base none --scale 50 --conf-file benchmarks/sac_plain_1m.yml --timesteps 1000000
-ConstrainedArm-v0:
+ConstrainedArm-v1:
   n_envs: 8
   n_timesteps: !!float 1e6
   policy: MlpPolicy

@@ -2,7 +2,7 @@
 # with 8 batched envs and one gradient step per step of them (one update per 8 transitions), so
 # that 5 seeds x 4 methods fit in an hour of two cores: SAC's cost is its updates (60-150 a second
 # here), not the env. 1e5 transitions (the shipped SAC budget) = 1.2e4 updates a run.
-ConstrainedArm-v0:
+ConstrainedArm-v1:
   n_envs: 8
   n_timesteps: !!float 1e5
   policy: MlpPolicy

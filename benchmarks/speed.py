@@ -5,7 +5,7 @@ the evaluation engines and residual PPO training.
 
 Prints medians over interleaved repeats and ratios; asserts nothing (shared, noisy machines:
 read the ratios). Sections:
-1. single-env steps/s: Pendulum-v1, ConstrainedArm-v0 analytic and MuJoCo (bilateral, contact);
+1. single-env steps/s: Pendulum-v1, ConstrainedArm-v1 analytic and MuJoCo (bilateral, contact);
 2. vector env steps/s at N = 1, 64, 1024, 8192 on the paper scenario, and at N = 1024 on the
    test family: the batched env (gym.make_vec's default) against
    gym.make_vec(..., vectorization_mode="sync") of the single env;
@@ -54,7 +54,7 @@ def single_rate(env_id: str, steps: int, action, **kw) -> float:
 
 
 def vector_rate(n: int, mode: str | None, min_env_steps: int, scenario: str = "paper",
-                env_id: str = "ConstrainedArm-v0") -> float:  # fmt: skip
+                env_id: str = "ConstrainedArm-v1") -> float:  # fmt: skip
     kw = {} if mode is None else {"vectorization_mode": mode}
     env = gym.make_vec(env_id, num_envs=n, scenario=scenario, **kw)
     env.reset(seed=0)
@@ -128,15 +128,15 @@ def single_env_section(steps: int, repeats: int) -> None:
     print("1. single env, steps/s (gym.make, constant action)")
     cases = {
         "Pendulum-v1": ("Pendulum-v1", np.zeros(1, np.float32), {}),
-        "ConstrainedArm-v0 analytic": ("ConstrainedArm-v0", np.zeros(2), {}),
+        "ConstrainedArm-v1 analytic": ("ConstrainedArm-v1", np.zeros(2), {}),
         # the three-link arm (issue 27 item 1: within 2x of the two-link env's step time)
-        "ConstrainedArm3Wall-v0 analytic": ("ConstrainedArm3Wall-v0", np.zeros(3), {}),
+        "ConstrainedArm3Wall-v1 analytic": ("ConstrainedArm3Wall-v1", np.zeros(3), {}),
     }
     try:
         import mujoco  # noqa: F401
 
-        cases["ConstrainedArm-v0 mujoco bilateral"] = ("ConstrainedArm-v0", np.zeros(2), {"backend": "mujoco"})
-        cases["ConstrainedArm-v0 mujoco contact"] = ("ConstrainedArm-v0", np.zeros(2), {"backend": "mujoco", "surface_model": "contact"})
+        cases["ConstrainedArm-v1 mujoco bilateral"] = ("ConstrainedArm-v1", np.zeros(2), {"backend": "mujoco"})
+        cases["ConstrainedArm-v1 mujoco contact"] = ("ConstrainedArm-v1", np.zeros(2), {"backend": "mujoco", "surface_model": "contact"})
     except ImportError:
         print("   (mujoco not installed: MuJoCo rows skipped)")
     rates = {k: [] for k in cases}
@@ -144,7 +144,7 @@ def single_env_section(steps: int, repeats: int) -> None:
         for name, (env_id, a, kw) in cases.items():
             rates[name].append(single_rate(env_id, steps, a, **kw))
     pend = statistics.median(rates["Pendulum-v1"])
-    two = statistics.median(rates["ConstrainedArm-v0 analytic"])
+    two = statistics.median(rates["ConstrainedArm-v1 analytic"])
     for name, r in rates.items():
         m = statistics.median(r)
         extra = f"   step time x two-link {two / m:6.1f}" if "3Wall" in name else ""
@@ -166,10 +166,10 @@ def vector_section(steps: int, repeats: int) -> None:
         print(f"   {scenario:10s} {n:6d} {b:12.0f} {s:14.0f} {b / s:8.1f}{per_step}")
     # issue 27 item 1: the three-link arm batched, its test family (a stacked n-link model) included,
     # at the two-link arm's cost per arm-step
-    print("\n   the three-link arm batched (ConstrainedArm3Wall-v0) against the two-link arm, us per arm-step")
+    print("\n   the three-link arm batched (ConstrainedArm3Wall-v1) against the two-link arm, us per arm-step")
     for scenario, n in (("paper", 64), ("test", 64)):
         two = median_of(lambda: vector_rate(n, None, steps, scenario), repeats)
-        three = median_of(lambda: vector_rate(n, None, steps, scenario, "ConstrainedArm3Wall-v0"), repeats)
+        three = median_of(lambda: vector_rate(n, None, steps, scenario, "ConstrainedArm3Wall-v1"), repeats)
         print(f"   {scenario:10s} {n:6d}   two-link {1e6 / two:7.1f}   three-link {1e6 / three:7.1f}   ratio {two / three:5.1f}")
 
 
@@ -178,7 +178,7 @@ def baseline_section(repeats: int) -> None:
     from crobot_gym.evaluation import get_policy_factory
     from crobot_gym.rollout import run_episode
 
-    env = gym.make("ConstrainedArm-v0")
+    env = gym.make("ConstrainedArm-v1")
     ctx = env.unwrapped.control_context
     names = ("adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity")
     walls = {n: [] for n in names}
@@ -256,7 +256,7 @@ def gate_section(repeats: int, batch: int = 64, calls: int = 300) -> None:
     from crobot_gym.evaluation import get_policy_factory
     from crobot_gym.rollout import run_episode
 
-    env = gym.make("ConstrainedArm-v0", scenario="test_medium")
+    env = gym.make("ConstrainedArm-v1", scenario="test_medium")
     ctx = env.unwrapped.control_context
     r = run_episode(env, get_policy_factory("regressor_adaptive")(ctx), seed=0)
     obs = np.vstack([r.obs0[None], r.obs[:-1]])[:calls]
@@ -349,7 +349,7 @@ def training_section(rollouts: int) -> None:
     print(f"   {'path':34s} {'collect [steps/s]':>18s} {'update [s]':>11s} {'end to end [steps/s]':>21s}")
     rates = {}
     cases = {
-        "DummyVecEnv, 8 envs x 512 steps": (lambda: make_vec_env("ConstrainedArm-v0", n_envs=8, seed=0, env_kwargs={"scenario": "train"},
+        "DummyVecEnv, 8 envs x 512 steps": (lambda: make_vec_env("ConstrainedArm-v1", n_envs=8, seed=0, env_kwargs={"scenario": "train"},
                                                                  wrapper_class=ResidualWrapper, wrapper_kwargs=wk), 512),
         "ResidualVecEnv, 64 arms x 64 steps": (lambda: VecMonitor(ResidualVecEnv(64, seed=0, scenario="train", **wk)), 64),
         "ResidualVecEnv, 256 arms x 16 steps": (lambda: VecMonitor(ResidualVecEnv(256, seed=0, scenario="train", **wk)), 16),

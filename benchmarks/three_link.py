@@ -1,5 +1,5 @@
 """Every baseline, in the general form the paper states, on the three-link arm pressing on a table
-(``ConstrainedArm3Wall-v0``: n = 3, two free joints), the paper scenario for 2 s, each controller
+(``ConstrainedArm3Wall-v1``: n = 3, two free joints), the paper scenario for 2 s, each controller
 given the exact nominal model. Prints tracking (the norm of the two free joints' errors) and force
 error RMS from 0.5 s on, and the largest torque.
 
@@ -24,7 +24,7 @@ def closed_loop(name: str, scenario: str = "paper", duration: float = 2.0, seed:
     three-link table, errors from :data:`SETTLE` on."""
     from baselines import CONTROLLERS
 
-    env = gym.make("ConstrainedArm3Wall-v0", scenario=scenario, duration=duration)
+    env = gym.make("ConstrainedArm3Wall-v1", scenario=scenario, duration=duration)
     ctrl = CONTROLLERS[name](env.unwrapped.control_context)
     obs, _ = env.reset(seed=seed)
     ctrl.reset()
@@ -54,7 +54,7 @@ def force_margin(controller: str = "regressor_adaptive", seed: int = 1) -> None:
     for drop in (None, *(p.kind for p in perts)):
         sc = Scenario("margin", reference=random_reference(), perturbations=tuple(p for p in perts if p.kind != drop),
                       episode_seeds=TEST_SEEDS)  # fmt: skip
-        env = gym.make("ConstrainedArm3Wall-v0", scenario=sc)
+        env = gym.make("ConstrainedArm3Wall-v1", scenario=sc)
         ctrl = CONTROLLERS[controller](env.unwrapped.control_context)
         obs, _ = env.reset(seed=seed)
         ctrl.reset()

@@ -20,7 +20,7 @@ scored by the mean episode return) and the report. Arguments are rl-zoo3's, pass
 ``--space zoo`` keeps rl-zoo3's own sampler; ``--report STORAGE STUDY`` prints a search's
 trials and its best parameters; ``--update-rate`` measures the updates per second::
 
-    python benchmarks/tune_offpolicy.py --algo sac --env ConstrainedArm-v0 --gym-packages crobot_gym --conf-file agents/hyperparams/sac.yml -optimize --n-trials 30 --n-timesteps 100000 --sampler tpe --pruner median --n-evaluations 5 --eval-episodes 5 --storage sqlite:///runs/tune_sac/study.db --study-name sac_train
+    python benchmarks/tune_offpolicy.py --algo sac --env ConstrainedArm-v1 --gym-packages crobot_gym --conf-file agents/hyperparams/sac.yml -optimize --n-trials 30 --n-timesteps 100000 --sampler tpe --pruner median --n-evaluations 5 --eval-episodes 5 --storage sqlite:///runs/tune_sac/study.db --study-name sac_train
 """
 
 from __future__ import annotations

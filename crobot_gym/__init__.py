@@ -1,12 +1,12 @@
 """crobot-gym: a benchmark of hybrid force/motion control of a constrained two-link arm.
 
-Importing the package registers ``ConstrainedArm-v0`` (the paper's task) and the other tasks'
-ids (``ConstrainedArmWall-v0``, ``ConstrainedArmOffsetCircle-v0``, the three-link
-``ConstrainedArm3Wall-v0``; :mod:`crobot_gym.tasks`)::
+Importing the package registers ``ConstrainedArm-v1`` (the paper's task) and the other tasks'
+ids (``ConstrainedArmWall-v1``, ``ConstrainedArmOffsetCircle-v1``, the three-link
+``ConstrainedArm3Wall-v1``; :mod:`crobot_gym.tasks`)::
 
     import gymnasium as gym
     import crobot_gym  # noqa: F401
-    env = gym.make("ConstrainedArm-v0")
+    env = gym.make("ConstrainedArm-v1")
 
 **The same numbers on every CPU.** OpenBLAS picks its kernels by the CPU, and the n-link model's
 small matrix products and solves (``@``, ``numpy.linalg.solve``) round differently on an
@@ -23,7 +23,7 @@ from gymnasium.envs.registration import register, registry
 
 from crobot_gym import suite as _suite  # noqa: F401  (registers the scenario suite)
 from crobot_gym.envs import ConstrainedArmEnv, RewardWeights
-from crobot_gym.envs.task import MAX_EPISODE_STEPS
+from crobot_gym.envs.legacy import MAX_EPISODE_STEPS, legacy_id
 from crobot_gym.model import ArmParams, Circle, ConstrainedModel, Ellipse, UserSurface, Wall
 from crobot_gym.policy import ControlContext, Policy, split_observation
 from crobot_gym.scenarios import Scenario, get_scenario, list_scenarios, register_scenario
@@ -31,14 +31,14 @@ from crobot_gym.scenarios import Scenario, get_scenario, list_scenarios, registe
 __version__ = "0.1.0"
 
 # The two-link ids' batched env is picked by the arm (crobot_gym.envs.make_vector_env), as their single
-# env runs any arm: gym.make_vec("ConstrainedArm-v0", task="wall3") is the three-link batched env.
+# env runs any arm: gym.make_vec("ConstrainedArm-v1", task="wall3") is the three-link batched env.
 _TWO_LINK = ("crobot_gym.envs.constrained_arm", "crobot_gym.envs:make_vector_env")
 _PLANAR = ("crobot_gym.envs.planar_arm", "crobot_gym.envs.planar_arm:ConstrainedArm3WallVectorEnv")
 
 
 def _env_ids() -> dict:
     """The registered ids, made from the task table (:mod:`crobot_gym.tasks`): each task's
-    ``env_id`` -> (its env class, named after the id: ``ConstrainedArmWall-v0`` ->
+    ``env_id`` -> (its env class, named after the id: ``ConstrainedArmWall-v1`` ->
     ``ConstrainedArmWallEnv``; the task, None for the paper's; the modules of the single and the
     batched env, by its arm)."""
     from crobot_gym.model.planar import PlanarArmParams
@@ -56,16 +56,15 @@ def _env_ids() -> dict:
 #: its task, and the modules of the single and the batched env).
 ENV_IDS = _env_ids()
 for _id, (_cls, _task, (_module, _vector)) in ENV_IDS.items():
+    _kwargs = {} if _task is None else {"task": _task}
     if _id not in registry:
-        # max_episode_steps is the paper episode's length (2500 steps), for tools that read the
-        # horizon from the spec; the env also truncates at the end of its reference itself.
-        register(
-            id=_id,
-            entry_point=f"{_module}:{_cls}",
-            vector_entry_point=_vector,
-            max_episode_steps=MAX_EPISODE_STEPS,
-            kwargs={} if _task is None else {"task": _task},
-        )
+        # No max_episode_steps: the env alone owns its horizon, truncating at the end of its
+        # reference (gym.make's max_episode_steps= still adds a TimeLimit where a caller wants one).
+        register(id=_id, entry_point=f"{_module}:{_cls}", vector_entry_point=_vector, kwargs=_kwargs)
+    if legacy_id(_id) not in registry:  # the deprecated -v0: the same env under a TimeLimit of 2500 steps
+        register(id=legacy_id(_id), entry_point=f"crobot_gym.envs.legacy:{_cls}",
+                 vector_entry_point=f"crobot_gym.envs.legacy:{_cls[:-3]}VectorEnv", max_episode_steps=MAX_EPISODE_STEPS,
+                 kwargs=_kwargs)  # fmt: skip
 
 __all__ = [
     "ArmParams", "Circle", "ConstrainedArmEnv", "ConstrainedModel", "ControlContext", "ENV_IDS", "Ellipse",

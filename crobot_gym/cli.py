@@ -68,7 +68,7 @@ def _task_names() -> list[str]:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="crobot-eval",
-        description="Run controllers x scenarios x seeds x backends on ConstrainedArm-v0, print a\n"
+        description="Run controllers x scenarios x seeds x backends on ConstrainedArm-v1, print a\n"
         "table of the metrics (mean ± 95% confidence interval over seeds) and write metrics.json,\n"
         "metrics.csv, leaderboard.md and figures. With no options: every baseline and shipped\n"
         "policy on the paper scenario, written to a new folder results/paper-<date>-<time>.",

@@ -1,6 +1,6 @@
 """The one interface every controller and policy implements, and what it may be told.
 
-A policy maps an observation of ``ConstrainedArm-v0`` to a torque and can be reset between
+A policy maps an observation of ``ConstrainedArm-v1`` to a torque and can be reset between
 episodes; scripted controllers (``baselines``) and trained agents (``agents``) both implement
 it, so one evaluation path scores them all. A policy may expose ``signals``: a dict of its
 internal signals after the last call (for logging and figures).

@@ -16,7 +16,7 @@ class Rollout:
 
     Attributes:
         t: time [s], shape ``(T,)``.
-        obs: observations after each step, ``(T, 9)`` (layout of ``ConstrainedArm-v0``; ``(T, 14)``
+        obs: observations after each step, ``(T, 9)`` (layout of ``ConstrainedArm-v1``; ``(T, 14)``
             on the three-link arm).
         u: applied torques [N m] (after clipping), ``(T, 2)`` (``(T, n)`` for ``n`` joints).
         reward: rewards, ``(T,)``.

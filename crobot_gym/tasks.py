@@ -12,12 +12,12 @@ circle, as it always was.
 =================  ==================================  ===============================================
 task               env id                              surface, references
 =================  ==================================  ===============================================
-``circle``         ``ConstrainedArm-v0``               the paper's circle centred on joint 1 (q2 fixed)
-``offset_circle``  ``ConstrainedArmOffsetCircle-v0``   a circle off joint 1: L(q1) varies; the paper's
+``circle``         ``ConstrainedArm-v1``               the paper's circle centred on joint 1 (q2 fixed)
+``offset_circle``  ``ConstrainedArmOffsetCircle-v1``   a circle off joint 1: L(q1) varies; the paper's
                                                        references
-``wall``           ``ConstrainedArmWall-v0``           a table 1.2 m below joint 1; its own references,
+``wall``           ``ConstrainedArmWall-v1``           a table 1.2 m below joint 1; its own references,
                                                        force in newtons
-``wall3``          ``ConstrainedArm3Wall-v0``          the three-link arm on a table 1.5 m below joint
+``wall3``          ``ConstrainedArm3Wall-v1``          the three-link arm on a table 1.5 m below joint
                                                        1: two free joints, their own references
 =================  ==================================  ===============================================
 """
@@ -136,18 +136,18 @@ def split_name(name: str) -> tuple[str | None, str]:
 
 
 register_task(CIRCLE, lambda: ArmTask(
-    CIRCLE, "ConstrainedArm-v0", Circle.paper(),
+    CIRCLE, "ConstrainedArm-v1", Circle.paper(),
     description="the paper's Sec. 4: a circle centred on joint 1 (q2 constant, L = [1 0]^T)"))  # fmt: skip
 register_task("offset_circle", lambda: ArmTask(
-    "offset_circle", "ConstrainedArmOffsetCircle-v0", OFFSET_CIRCLE,
+    "offset_circle", "ConstrainedArmOffsetCircle-v1", OFFSET_CIRCLE,
     description="a circle of radius 0.9 m about (0.6, 0.3) m: q2 = sigma(q1) and L(q1) vary; the paper's references"))  # fmt: skip
 register_task("wall", lambda: ArmTask(
-    "wall", "ConstrainedArmWall-v0", Wall.table(WALL_DEPTH),
+    "wall", "ConstrainedArmWall-v1", Wall.table(WALL_DEPTH),
     reference=Reference(WALL_TRAJECTORY, ConstantForce(WALL_FORCE)),
     random_reference=Reference(RandomTrajectory(q1_range=WALL_RANDOM_RANGE), RandomForce(value_range=WALL_RANDOM_FORCE)),
     description=f"a table {WALL_DEPTH} m below joint 1 (a straight wall): q1d 45 -> 100 deg, lambda_d = {WALL_FORCE:g} N"))  # fmt: skip
 register_task("wall3", lambda: ArmTask(
-    "wall3", "ConstrainedArm3Wall-v0", Wall.table(WALL3_DEPTH),
+    "wall3", "ConstrainedArm3Wall-v1", Wall.table(WALL3_DEPTH),
     reference=JointReference(WALL3_TRAJECTORIES, ConstantForce(WALL_FORCE)),
     random_reference=JointReference(
         (RandomTrajectory(q1_range=WALL3_RANDOM_RANGES[0]), RandomTrajectory(q1_range=WALL3_RANDOM_RANGES[1], min_move=WALL3_RANDOM_MOVE)),

@@ -37,11 +37,11 @@ class _Fixed:
 
 @pytest.mark.parametrize("base", ["adaptive_vsc", "computed_torque"])
 def test_zero_residual_reproduces_the_base_exactly(base):
-    ref_env = gym.make("ConstrainedArm-v0", scenario="medium")
+    ref_env = gym.make("ConstrainedArm-v1", scenario="medium")
     ctrl = CONTROLLERS[base](ref_env.unwrapped.control_context)
     obs, _ = ref_env.reset(seed=3)
     ctrl.reset()
-    env = ResidualWrapper(gym.make("ConstrainedArm-v0", scenario="medium"), base=base, scale=20.0)
+    env = ResidualWrapper(gym.make("ConstrainedArm-v1", scenario="medium"), base=base, scale=20.0)
     env.reset(seed=3)
     for _ in range(300):
         u = ctrl(obs)
@@ -58,7 +58,7 @@ def test_zero_residual_reproduces_the_base_exactly(base):
 
 
 def test_residual_scale_bound_holds():
-    env = ResidualWrapper(gym.make("ConstrainedArm-v0"), base="adaptive_vsc", scale=(7.0, 3.0))
+    env = ResidualWrapper(gym.make("ConstrainedArm-v1"), base="adaptive_vsc", scale=(7.0, 3.0))
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     for _ in range(200):
@@ -67,12 +67,12 @@ def test_residual_scale_bound_holds():
         if te or tr:
             break
     with pytest.raises(ValueError, match="residual scale must be a number or two numbers in"):
-        ResidualWrapper(gym.make("ConstrainedArm-v0"), scale=MAX_SCALE + 1)
+        ResidualWrapper(gym.make("ConstrainedArm-v1"), scale=MAX_SCALE + 1)
 
 
 def test_features_are_normalised_and_time_free():
     assert not any("t" == n or "time" in n for n in FEATURE_NAMES)
-    env = ResidualWrapper(gym.make("ConstrainedArm-v0", scenario="hard"), base="computed_torque")
+    env = ResidualWrapper(gym.make("ConstrainedArm-v1", scenario="hard"), base="computed_torque")
     from stable_baselines3.common.env_checker import check_env
 
     check_env(env, warn=False)
@@ -85,7 +85,7 @@ def test_features_are_normalised_and_time_free():
 
 
 def test_residual_filter_is_first_order():
-    env = ResidualWrapper(gym.make("ConstrainedArm-v0"), base="adaptive_vsc", scale=10.0, filter_time=0.01)
+    env = ResidualWrapper(gym.make("ConstrainedArm-v1"), base="adaptive_vsc", scale=10.0, filter_time=0.01)
     env.reset(seed=0)
     a = 1 - np.exp(-0.002 / 0.01)
     for k in range(10):
@@ -250,7 +250,7 @@ def test_rl_zoo3_trains_with_the_project_hyperparameter_file(tmp_path):
 
     doc = (ROOT / "docs" / "residual-rl.md").read_text()
     documented = " ".join(re.search(r"`(python -m rl_zoo3\.train[^`]*)`", doc).group(1).split())
-    assert documented == ("python -m rl_zoo3.train --algo ppo --env ConstrainedArm-v0 --gym-packages crobot_gym "
+    assert documented == ("python -m rl_zoo3.train --algo ppo --env ConstrainedArm-v1 --gym-packages crobot_gym "
                           "--conf-file agents/hyperparams/ppo.yml")  # fmt: skip
     cmd = [sys.executable, *shlex.split(documented)[1:],
            "-n", "512", "-f", str(tmp_path), "--eval-freq", "-1",
@@ -259,7 +259,7 @@ def test_rl_zoo3_trains_with_the_project_hyperparameter_file(tmp_path):
     env = {**os.environ, "CUDA_VISIBLE_DEVICES": ""}
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
-    (model,) = tmp_path.rglob("ConstrainedArm-v0.zip")
+    (model,) = tmp_path.rglob("ConstrainedArm-v1.zip")
     # crobot-eval scores the log folder as it is: a residual on adaptive_vsc, trained on the train family
     from agents.policies import load_policy_factory
     from crobot_gym.evaluation import evaluate
@@ -280,13 +280,13 @@ def test_rl_zoo3s_hyperparameter_search_runs_on_the_project_files(tmp_path, algo
     pytest.importorskip("rl_zoo3")
     small = ["learning_starts:100"]
     head = ["-m", "rl_zoo3.train"] if entry == "rl_zoo3" else [str(ROOT / "benchmarks" / "tune_offpolicy.py")]  # docs/offpolicy-search.md
-    cmd = [sys.executable, *head, "--algo", algo, "--env", "ConstrainedArm-v0", "--gym-packages", "crobot_gym",
+    cmd = [sys.executable, *head, "--algo", algo, "--env", "ConstrainedArm-v1", "--gym-packages", "crobot_gym",
            "--conf-file", str(ROOT / "agents" / "hyperparams" / f"{algo}.yml"), "-optimize", "--n-trials", "1",
            "--n-timesteps", "600", "--n-jobs", "1", "--sampler", "tpe", "--pruner", "median", "--eval-episodes", "1",
            "--n-evaluations", "1", "-f", str(tmp_path), "--hyperparams", *small]  # fmt: skip
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env={**os.environ, "CUDA_VISIBLE_DEVICES": ""}, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert "Number of finished trials:  1" in res.stdout and list(tmp_path.rglob("report_ConstrainedArm-v0_1-trials-600-tpe-median_*"))
+    assert "Number of finished trials:  1" in res.stdout and list(tmp_path.rglob("report_ConstrainedArm-v1_1-trials-600-tpe-median_*"))
 
 
 def test_batched_and_dummy_training_paths_learn_the_same_policy(tmp_path):
@@ -476,7 +476,7 @@ def test_linear_schedules_are_rl_zoo3s_and_threads_are_recorded(tmp_path):
     assert linear_schedule(1e-3)(0.25) == pytest.approx(sched(0.25))  # the same schedule as rl-zoo3's
     conf = tmp_path / "ppo.yml"
     hp = yaml.safe_load((ROOT / "agents" / "hyperparams" / "ppo.yml").read_text())
-    hp["ConstrainedArm-v0"].update(n_steps=32, batch_size=64, learning_rate="lin_3e-4",
+    hp["ConstrainedArm-v1"].update(n_steps=32, batch_size=64, learning_rate="lin_3e-4",
                                    env_kwargs={"scenario": "train", "duration": 0.2})  # short validations
     conf.write_text(yaml.safe_dump(hp))
     run = tmp_path / "run"
@@ -578,7 +578,7 @@ def test_the_residual_wrapper_applies_base_plus_the_filtered_residual():
     from agents.residual import FEATURE_CLIP, FEATURE_NAMES, FeatureScales, ResidualWrapper, residual_features
     from baselines import adaptive_vsc
 
-    env = ResidualWrapper(gym.make("ConstrainedArm-v0", scenario="easy"), base="adaptive_vsc", scale=(10.0, 5.0),
+    env = ResidualWrapper(gym.make("ConstrainedArm-v1", scenario="easy"), base="adaptive_vsc", scale=(10.0, 5.0),
                           feature_scales={"torque": 50.0})  # fmt: skip
     assert env.base_name == "adaptive_vsc" and env.filter_time == 0.02
     assert env.feature_scales == FeatureScales(torque=50.0)
@@ -619,7 +619,7 @@ def test_the_gate_shrinks_the_residual_where_the_base_is_right():
         with pytest.raises(ValueError, match="ResidualGate"):
             ResidualGate(**bad)
 
-    env = gym.make("ConstrainedArm-v0")
+    env = gym.make("ConstrainedArm-v1")
     ctx = env.unwrapped.control_context
     o, _ = env.reset(seed=0)
     pol = ResidualPolicy(_Fixed(), ctx, "computed_torque", 20.0, filter_time=0.0, gate={"angle_deg": 0.5, "force": 0.5})
@@ -646,7 +646,7 @@ def test_crobot_train_records_the_gate_and_evaluation_applies_it(tmp_path, capsy
     assert yaml.safe_load((run / "residual.yml").read_text())["gate"] == {"angle_deg": 0.5, "force": 0.5}
     from agents.policies import build_policy
 
-    env = gym.make("ConstrainedArm-v0")
+    env = gym.make("ConstrainedArm-v1")
     assert build_policy(str(run), env.unwrapped.control_context).gate.angle_deg == 0.5
 
 
@@ -673,7 +673,7 @@ def test_the_observer_gate_opens_on_a_perturbed_plant_and_keeps_the_bound():
     residual acts, never more than its bound; the gate's state restarts with each episode."""
     from agents.residual import ObserverGate, ResidualPolicy, as_gate, gate_config
 
-    env = gym.make("ConstrainedArm-v0", scenario="test_easy", max_episode_steps=-1)
+    env = gym.make("ConstrainedArm-v1", scenario="test_easy", max_episode_steps=-1)
     ctx = env.unwrapped.control_context
     pol = ResidualPolicy(_Fixed(), ctx, "regressor_adaptive", 20.0, gate=ObserverGate())
     base = CONTROLLERS["regressor_adaptive"](ctx)
@@ -706,7 +706,7 @@ def test_the_batched_residual_env_applies_the_observer_gate_as_the_wrapper_does(
     gate = {"kind": "observer"}
     kw = dict(scenario="test_medium", duration=0.1)
     batched = ResidualVecEnv(3, seed=4, base="regressor_adaptive", gate=gate, **kw)
-    dummy = DummyVecEnv([lambda: ResidualWrapper(gym.make("ConstrainedArm-v0", **kw), base="regressor_adaptive", gate=gate)
+    dummy = DummyVecEnv([lambda: ResidualWrapper(gym.make("ConstrainedArm-v1", **kw), base="regressor_adaptive", gate=gate)
                          for _ in range(3)])  # fmt: skip
     dummy.seed(4)
     np.testing.assert_allclose(batched.reset(), dummy.reset(), atol=1e-6)
@@ -729,7 +729,7 @@ def test_a_policy_runs_under_a_deployment_gate_and_the_shipped_one_records_both(
     folder = SHIPPED_DIR / "residual_regressor_adaptive_observer"
     cfg = yaml.safe_load((folder / "residual.yml").read_text())
     assert cfg["gate"]["accel"] > cfg["trained_gate"]["accel"] and cfg["trained_gate"]["kind"] == "observer"
-    ctx = gym.make("ConstrainedArm-v0", scenario="test_medium").unwrapped.control_context
+    ctx = gym.make("ConstrainedArm-v1", scenario="test_medium").unwrapped.control_context
     stored = build_policy(str(folder), ctx)
     assert stored.gate == ObserverGate(cfg["gate"]["accel"], cfg["gate"]["force"], cfg["gate"]["time_constant"])
     trained = build_policy(str(folder), ctx, deploy_gate=cfg["trained_gate"])
@@ -755,7 +755,7 @@ def test_the_observer_gate_is_the_documented_filter_on_a_known_innovation():
 
     from agents.residual import ObserverGate
 
-    env = gym.make("ConstrainedArm-v0").unwrapped
+    env = gym.make("ConstrainedArm-v1").unwrapped
     ctx = env.control_context
     model, dt, limit = ctx.nominal, ctx.control_period, ctx.torque_limit
     gate = ObserverGate(accel=0.5, force=0.2, time_constant=0.01)
@@ -783,7 +783,7 @@ def test_a_residual_policy_exposes_its_bases_signals_and_its_residual():
     """signals: the base's own (regressor_adaptive's s1, lambda_c, theta_hat, as the base alone
     gives them) and the residual torque actually added."""
 
-    env = gym.make("ConstrainedArm-v0", scenario="medium")
+    env = gym.make("ConstrainedArm-v1", scenario="medium")
     ctx = env.unwrapped.control_context
     obs, _ = env.reset(seed=0)
     pol = ResidualPolicy(_Fixed(0.5), ctx, "regressor_adaptive", 20.0, filter_time=0.0)
@@ -802,7 +802,7 @@ def test_feature_scales_given_as_a_mapping_equal_the_dataclass():
     as they take FeatureScales."""
     from agents.residual import FeatureScales
 
-    env = gym.make("ConstrainedArm-v0", scenario="medium")
+    env = gym.make("ConstrainedArm-v1", scenario="medium")
     ctx = env.unwrapped.control_context
     obs, _ = env.reset(seed=0)
     feats = []
@@ -813,7 +813,7 @@ def test_feature_scales_given_as_a_mapping_equal_the_dataclass():
         pol(obs)
         feats.append(model.feats)
     np.testing.assert_array_equal(feats[0], feats[1])
-    wrapped = ResidualWrapper(gym.make("ConstrainedArm-v0"), base="adaptive_vsc", feature_scales={"torque": 10.0})
+    wrapped = ResidualWrapper(gym.make("ConstrainedArm-v1"), base="adaptive_vsc", feature_scales={"torque": 10.0})
     assert wrapped.feature_scales == FeatureScales(torque=10.0)
 
 
@@ -822,7 +822,7 @@ def test_the_residual_policy_acts_deterministically_and_the_observer_resets_per_
     sample). The observer gate's reset(indices) clears only those arms' filter state."""
     from agents.residual import ObserverGate
 
-    env = gym.make("ConstrainedArm-v0", scenario="medium")
+    env = gym.make("ConstrainedArm-v1", scenario="medium")
     ctx = env.unwrapped.control_context
     obs, _ = env.reset(seed=0)
     model = _Fixed(0.0)

@@ -16,7 +16,7 @@ from crobot_gym.rollout import run_episode
 
 @pytest.fixture(scope="module")
 def paper_runs():
-    env = gym.make("ConstrainedArm-v0")
+    env = gym.make("ConstrainedArm-v1")
     ctx = env.unwrapped.control_context
     return env, {name: run_episode(env, f(ctx), seed=0) for name, f in CONTROLLERS.items()}
 
@@ -106,7 +106,7 @@ def test_modulation_shape():
 def test_controllers_use_only_the_nominal_model():
     """A plant/nominal mismatch changes the plant, not what the controller is told."""
     heavy = crobot_gym.ArmParams.paper().replace(m2=1.0)
-    env = gym.make("ConstrainedArm-v0", params=heavy)
+    env = gym.make("ConstrainedArm-v1", params=heavy)
     ctx = env.unwrapped.control_context
     assert ctx.nominal.params == crobot_gym.ArmParams.paper()
     assert env.unwrapped.plant.params == heavy
@@ -117,9 +117,9 @@ def test_bad_gains():
     with pytest.raises(ValueError, match="delta must be > 0"):
         VSCGains(delta=0.0)
     with pytest.raises(ValueError, match="adapt=False"):
-        fixed_vsc(gym.make("ConstrainedArm-v0").unwrapped.control_context, VSCGains())
+        fixed_vsc(gym.make("ConstrainedArm-v1").unwrapped.control_context, VSCGains())
     with pytest.raises(ValueError, match="gain K_d must be"):
-        adaptive_vsc(gym.make("ConstrainedArm-v0").unwrapped.control_context, VSCGains(K_d=(1.0, 2.0, 3.0)))
+        adaptive_vsc(gym.make("ConstrainedArm-v1").unwrapped.control_context, VSCGains(K_d=(1.0, 2.0, 3.0)))
 
 
 def test_unknown_names_list_the_known_ones():
@@ -174,13 +174,13 @@ def test_regressor_times_theta_is_the_model_torque():
 def test_regressor_adaptive_adapts_toward_a_heavier_plant():
     from baselines import regressor_adaptive
 
-    env = gym.make("ConstrainedArm-v0", scenario="payload")
+    env = gym.make("ConstrainedArm-v1", scenario="payload")
     ctrl = regressor_adaptive(env.unwrapped.control_context)
     assert ctrl.n_adapted == 7
     r = run_episode(env, ctrl, seed=0)
     theta = r.signals["theta_hat"]
     assert theta[-1][4] > theta[0][4] + 1.0  # m2 l2 g grows with the 0.5 kg payload
-    exact = run_episode(gym.make("ConstrainedArm-v0"), regressor_adaptive(env.unwrapped.control_context), seed=0)
+    exact = run_episode(gym.make("ConstrainedArm-v1"), regressor_adaptive(env.unwrapped.control_context), seed=0)
     assert compute_metrics(exact)["tracking_max_deg"] < 0.05  # starts at the exact model: as computed torque
 
 

@@ -51,7 +51,7 @@ def test_residual_vec_env_equals_dummy_vec_env_of_wrappers(scenario, base, bound
     n = 8
     kw = dict(scenario=scenario, duration=0.06, max_tracking_error=np.radians(bound))
     wk = dict(base=base, scale=20.0, filter_time=0.02, gate=gate)
-    d = make_vec_env("ConstrainedArm-v0", n_envs=n, seed=3, env_kwargs=kw, wrapper_class=ResidualWrapper, wrapper_kwargs=wk)
+    d = make_vec_env("ConstrainedArm-v1", n_envs=n, seed=3, env_kwargs=kw, wrapper_class=ResidualWrapper, wrapper_kwargs=wk)
     b = ResidualVecEnv(n, seed=3, **wk, **kw)
     np.testing.assert_allclose(b.reset(), d.reset(), atol=1e-6, rtol=0)  # float32 features: 1e-6 is their rounding
     rng = np.random.default_rng(0)

@@ -18,7 +18,7 @@ from crobot_gym.references import RampForce, RandomForce, SineForce, StepForce
 def test_a_non_finite_step_rolls_back_to_the_last_finite_state():
     """g = 1e30 overflows in the first step: the env ends it as non_finite, puts the plant back
     where it was before the step and returns that (finite) observation with a finite reward."""
-    env = gym.make("ConstrainedArm-v0", params=ArmParams.paper().replace(g=1e30), nominal_params=ArmParams.paper()).unwrapped
+    env = gym.make("ConstrainedArm-v1", params=ArmParams.paper().replace(g=1e30), nominal_params=ArmParams.paper()).unwrapped
     obs0, _ = env.reset(seed=0)
     before = env.backend.get_state()
     obs, reward, terminated, truncated, info = env.step(np.zeros(2))
@@ -29,7 +29,7 @@ def test_a_non_finite_step_rolls_back_to_the_last_finite_state():
 
 
 def test_joint_speed_past_the_limit_terminates_with_its_reason():
-    env = gym.make("ConstrainedArm-v0", max_joint_speed=0.5, max_tracking_error=math.radians(170)).unwrapped
+    env = gym.make("ConstrainedArm-v1", max_joint_speed=0.5, max_tracking_error=math.radians(170)).unwrapped
     env.reset(seed=0)
     for k in range(500):
         obs, _, terminated, _, info = env.step(np.array([150.0, 150.0]))
@@ -41,8 +41,8 @@ def test_joint_speed_past_the_limit_terminates_with_its_reason():
 
 def test_reward_weights_scale_each_term_and_bad_weights_raise():
     w = RewardWeights(tracking=2.0, force=0.5, torque=0.0)
-    base = gym.make("ConstrainedArm-v0").unwrapped
-    weighted = gym.make("ConstrainedArm-v0", reward_weights=w).unwrapped
+    base = gym.make("ConstrainedArm-v1").unwrapped
+    weighted = gym.make("ConstrainedArm-v1", reward_weights=w).unwrapped
     base.reset(seed=0)
     weighted.reset(seed=0)
     a = np.array([10.0, 20.0])
@@ -53,7 +53,7 @@ def test_reward_weights_scale_each_term_and_bad_weights_raise():
     assert i1["reward_force"] == pytest.approx(0.5 * i0["reward_force"], rel=1e-12)
     assert i1["reward_torque"] == 0.0 and i0["reward_torque"] < 0
     assert r1 == pytest.approx(2.0 * i0["reward_tracking"] + 0.5 * i0["reward_force"], rel=1e-12)
-    dict_w = gym.make("ConstrainedArm-v0", reward_weights={"tracking": 2.0, "force": 0.5, "torque": 0.0}).unwrapped
+    dict_w = gym.make("ConstrainedArm-v1", reward_weights={"tracking": 2.0, "force": 0.5, "torque": 0.0}).unwrapped
     assert dict_w.reward_weights == w
     for bad in ({"tracking": -1.0}, {"force": float("nan")}, {"torque": float("inf")}):
         with pytest.raises(ValueError, match="RewardWeights"):
@@ -65,10 +65,10 @@ def test_nominal_surface_is_what_controllers_are_told_and_the_plant_keeps_its_ow
 
     told = Circle(radius=1.40, centre=(0.05, 0.0))  # off joint 1: L(q1) differs from the true [1 0]
     sc = replace(get_scenario("paper"), name="told_other_circle", nominal_surface=told)
-    env = gym.make("ConstrainedArm-v0", scenario=sc).unwrapped
+    env = gym.make("ConstrainedArm-v1", scenario=sc).unwrapped
     assert env.control_context.nominal.surface == told
     assert env.plant.surface.radius == pytest.approx(math.sqrt(1.9178), abs=1e-4)
-    paper = gym.make("ConstrainedArm-v0").unwrapped
+    paper = gym.make("ConstrainedArm-v1").unwrapped
     assert paper.control_context.nominal.surface == paper.plant.surface  # None: the true surface
     from baselines import computed_torque
 
@@ -116,7 +116,7 @@ def test_human_rendering_runs_headless(monkeypatch):
     import matplotlib.pyplot as plt
 
     monkeypatch.setattr(plt, "pause", lambda s: shown.append(s))
-    env = gym.make("ConstrainedArm-v0", render_mode="human")
+    env = gym.make("ConstrainedArm-v1", render_mode="human")
     env.reset(seed=0)
     for _ in range(3):
         env.step(np.array([30.0, 0.0]))
@@ -169,7 +169,7 @@ def test_normal_force_is_lambda_times_the_gradient_norm():
     q2 = off.sigma(0.3)
     x, y = off.arm.forward_kinematics(0.3, q2)
     assert off.normal_force(0.3, q2, -2.0) == pytest.approx(-2.0 * 2 * math.hypot(x - 0.6, y - 0.3), rel=1e-12)
-    env = gym.make("ConstrainedArm-v0").unwrapped
+    env = gym.make("ConstrainedArm-v1").unwrapped
     env.reset(seed=0)
     obs, *_, info = env.step(np.array([10.0, 20.0]))
     assert info["normal_force"] == pytest.approx(env.plant.normal_force(obs[0], obs[1], info["lambda"]), rel=1e-12)
@@ -184,7 +184,7 @@ def test_backend_state_round_trips_and_a_deep_copy_continues_identically(backend
 
     if backend == "mujoco":
         pytest.importorskip("mujoco")
-    env = gym.make("ConstrainedArm-v0", backend=backend, scenario="easy").unwrapped
+    env = gym.make("ConstrainedArm-v1", backend=backend, scenario="easy").unwrapped
     env.reset(seed=1)
     for _ in range(5):
         env.step(np.array([5.0, 10.0]))
@@ -318,7 +318,7 @@ def test_the_drawing_puts_each_part_where_the_geometry_says():
     from baselines import CONTROLLERS
     from crobot_gym.envs import rendering as R
 
-    env = gym.make("ConstrainedArm-v0", render_mode="rgb_array").unwrapped
+    env = gym.make("ConstrainedArm-v1", render_mode="rgb_array").unwrapped
     obs, _ = env.reset(seed=0)
     ctrl = CONTROLLERS["computed_torque"](env.control_context)
     for _ in range(50):  # pressing with the reference's 20 N/m: a 40 cm arrow

@@ -1,4 +1,4 @@
-"""ConstrainedArm-v0 against the Gymnasium contract and its own spec."""
+"""ConstrainedArm-v1 against the Gymnasium contract and its own spec."""
 
 import math
 import pickle
@@ -29,9 +29,9 @@ def _check_no_unexpected(caught):
     assert not unexpected, unexpected
 
 
-@pytest.mark.parametrize("env_id, scenario", [("ConstrainedArm-v0", "paper"), ("ConstrainedArm-v0", "random_reference"),
-                                              ("ConstrainedArmWall-v0", "paper"), ("ConstrainedArmWall-v0", "train"),
-                                              ("ConstrainedArmOffsetCircle-v0", "paper"), ("ConstrainedArmOffsetCircle-v0", "test")])
+@pytest.mark.parametrize("env_id, scenario", [("ConstrainedArm-v1", "paper"), ("ConstrainedArm-v1", "random_reference"),
+                                              ("ConstrainedArmWall-v1", "paper"), ("ConstrainedArmWall-v1", "train"),
+                                              ("ConstrainedArmOffsetCircle-v1", "paper"), ("ConstrainedArmOffsetCircle-v1", "test")])
 def test_gymnasium_check_env(env_id, scenario):
     from gymnasium.utils.env_checker import check_env
 
@@ -42,7 +42,7 @@ def test_gymnasium_check_env(env_id, scenario):
     _check_no_unexpected(caught)
 
 
-@pytest.mark.parametrize("env_id", ["ConstrainedArm-v0", "ConstrainedArmWall-v0", "ConstrainedArmOffsetCircle-v0"])
+@pytest.mark.parametrize("env_id", ["ConstrainedArm-v1", "ConstrainedArmWall-v1", "ConstrainedArmOffsetCircle-v1"])
 def test_sb3_check_env(env_id):
     from stable_baselines3.common.env_checker import check_env
 
@@ -59,7 +59,7 @@ def test_the_checkers_give_exactly_the_documented_advice_and_rescale_action_answ
     from gymnasium.wrappers import RescaleAction
     from stable_baselines3.common.env_checker import check_env as sb3_check
 
-    for env_id in ("ConstrainedArm-v0", "ConstrainedArm3Wall-v0"):
+    for env_id in ("ConstrainedArm-v1", "ConstrainedArm3Wall-v1"):
         env = gym.make(env_id).unwrapped
         # float32 torques (SB3 advises it; a float64 box draws its "cast errors" advice), float64 observations
         assert env.action_space.dtype == np.float32 and env.observation_space.dtype == np.float64
@@ -95,13 +95,13 @@ def _rollout(env, seed, n=300):
 
 @pytest.mark.parametrize("scenario", ["paper", "random_reference"])
 def test_same_seed_same_rollout(scenario):
-    a = _rollout(gym.make("ConstrainedArm-v0", scenario=scenario), 7)
-    b = _rollout(gym.make("ConstrainedArm-v0", scenario=scenario), 7)
+    a = _rollout(gym.make("ConstrainedArm-v1", scenario=scenario), 7)
+    b = _rollout(gym.make("ConstrainedArm-v1", scenario=scenario), 7)
     assert np.array_equal(a, b)
 
 
 def test_random_reference_depends_on_seed():
-    env = gym.make("ConstrainedArm-v0", scenario="random_reference")
+    env = gym.make("ConstrainedArm-v1", scenario="random_reference")
     o1, _ = env.reset(seed=1)
     o2, _ = env.reset(seed=2)
     assert not np.array_equal(o1, o2)
@@ -125,7 +125,7 @@ def test_a_pickled_env_is_rebuilt_from_its_arguments_and_replays_the_same_episod
 
 
 def test_reward_is_sum_of_terms_and_info_is_consistent():
-    env = gym.make("ConstrainedArm-v0")
+    env = gym.make("ConstrainedArm-v1")
     obs, _ = env.reset(seed=0)
     assert obs[4] == 0.0  # measured lambda at reset, as in the paper
     assert_allclose(np.degrees(obs[:2]), [-90.0, 80.0])
@@ -150,7 +150,7 @@ def test_docstring_observation_table_matches_code():
 
 
 def test_truncates_at_the_end_of_the_reference():
-    env = gym.make("ConstrainedArm-v0", duration=0.05, control_period=0.005)
+    env = gym.make("ConstrainedArm-v1", duration=0.05, control_period=0.005)
     env.reset(seed=0)
     steps = 0
     while True:
@@ -162,7 +162,7 @@ def test_truncates_at_the_end_of_the_reference():
 
 
 def test_terminates_on_tracking_error_with_reason():
-    env = gym.make("ConstrainedArm-v0", max_tracking_error=math.radians(5))
+    env = gym.make("ConstrainedArm-v1", max_tracking_error=math.radians(5))
     env.reset(seed=0)
     for _ in range(2000):
         *_, te, tr, info = env.step(np.zeros(2))
@@ -173,7 +173,7 @@ def test_terminates_on_tracking_error_with_reason():
 
 
 def test_actions_are_clipped_and_flagged():
-    env = gym.make("ConstrainedArm-v0", torque_limit=10.0)
+    env = gym.make("ConstrainedArm-v1", torque_limit=10.0)
     env.reset(seed=0)
     *_, info = env.step(np.array([50.0, -3.0]))
     assert info["saturated"] and info["torque"].tolist() == [10.0, -3.0]
@@ -181,7 +181,7 @@ def test_actions_are_clipped_and_flagged():
 
 @pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf]])
 def test_non_finite_action_raises(bad):
-    env = gym.make("ConstrainedArm-v0")
+    env = gym.make("ConstrainedArm-v1")
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action must be finite"):
         env.step(np.array(bad))
@@ -200,11 +200,11 @@ def test_non_finite_action_raises(bad):
 )
 def test_bad_construction_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        gym.make("ConstrainedArm-v0", **kwargs)
+        gym.make("ConstrainedArm-v1", **kwargs)
 
 
 def test_render_rgb_array():
-    env = gym.make("ConstrainedArm-v0", render_mode="rgb_array")
+    env = gym.make("ConstrainedArm-v1", render_mode="rgb_array")
     env.reset(seed=0)
     env.step(np.zeros(2))
     frame = env.render()
@@ -236,12 +236,12 @@ def test_random_trajectory_respects_bounds():
 
 def test_user_and_array_references():
     fn = lambda t: (-1.0 + 0.1 * t, 0.1, 0.0, 8.0)  # noqa: E731
-    env = gym.make("ConstrainedArm-v0", reference=fn, duration=0.1)
+    env = gym.make("ConstrainedArm-v1", reference=fn, duration=0.1)
     obs, _ = env.reset(seed=0)
     assert obs[0] == pytest.approx(-1.0) and obs[8] == 8.0
     t = np.linspace(0, 1, 11)
     arr = ArrayReference(t, -1 + 0 * t, 0 * t, 0 * t, 5 + t)
-    env = gym.make("ConstrainedArm-v0", reference=arr, duration=0.5)
+    env = gym.make("ConstrainedArm-v1", reference=arr, duration=0.5)
     obs, _ = env.reset(seed=0)
     assert obs[8] == pytest.approx(5.0)
     with pytest.raises(ValueError, match="4 finite numbers"):
@@ -260,16 +260,16 @@ def test_bad_actions_numbers_and_overflow_give_clear_outcomes():
 
     from crobot_gym.model import ArmParams
 
-    env = gym.make("ConstrainedArm-v0", control_period=np.float32(0.002)).unwrapped
+    env = gym.make("ConstrainedArm-v1", control_period=np.float32(0.002)).unwrapped
     assert env.dt == pytest.approx(0.002)
     with pytest.raises(ValueError, match="positive finite number"):
-        gym.make("ConstrainedArm-v0", control_period=True)
+        gym.make("ConstrainedArm-v1", control_period=True)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="masked"):
         env.step(np.ma.masked_array([0.0, 0.0], mask=[True, False]))
     clone = copy.deepcopy(env)  # a copy in the same state, not an unreset env
     np.testing.assert_array_equal(clone.step(np.zeros(2))[0], env.step(np.zeros(2))[0])
-    short = gym.make("ConstrainedArm-v0", duration=0.004).unwrapped
+    short = gym.make("ConstrainedArm-v1", duration=0.004).unwrapped
     short.reset(seed=0)
     short.step(np.zeros(2))
     assert short.step(np.zeros(2))[3]  # truncated
@@ -277,7 +277,7 @@ def test_bad_actions_numbers_and_overflow_give_clear_outcomes():
         warnings.simplefilter("always")
         short.step(np.zeros(2))
     assert any("after the episode ended" in str(w.message) for w in caught)
-    huge = gym.make("ConstrainedArm-v0", params=ArmParams.paper().replace(g=1e30), nominal_params=ArmParams.paper()).unwrapped
+    huge = gym.make("ConstrainedArm-v1", params=ArmParams.paper().replace(g=1e30), nominal_params=ArmParams.paper()).unwrapped
     huge.reset(seed=0)
     *_, terminated, _, info = huge.step(np.zeros(2))
     assert terminated and info["termination"] == "non_finite" and np.all(np.isfinite(huge._obs))
@@ -287,7 +287,7 @@ def test_bad_actions_numbers_and_overflow_give_clear_outcomes():
 def test_actions_of_the_wrong_shape_or_type_raise(action):
     import gymnasium as gym
 
-    env = gym.make("ConstrainedArm-v0").unwrapped
+    env = gym.make("ConstrainedArm-v1").unwrapped
     env.reset(seed=0)
     with pytest.raises(ValueError, match="shape \\(2,\\)"):
         env.step(action)
@@ -311,4 +311,4 @@ def test_construction_errors_say_exactly_what_is_wrong(kwargs, message):
     import re
 
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
-        gym.make("ConstrainedArm-v0", **kwargs)
+        gym.make("ConstrainedArm-v1", **kwargs)

@@ -110,7 +110,7 @@ def test_three_link_reduced_model_against_the_full_dae():
 
 # Tracking (deg) and force (N) RMS bounds from 0.5 s to 2 s, about 3x the measured values
 # (one RK4 step per 2 ms period): computed torque 0.032 deg and 0.0024 N, the regressor law
-# The closed loop of ConstrainedArm3Wall-v0 on the paper scenario (2 s, errors from 0.5 s on), as
+# The closed loop of ConstrainedArm3Wall-v1 on the paper scenario (2 s, errors from 0.5 s on), as
 # docs/tasks.md publishes it (python benchmarks/three_link.py). Computed torque and the regressor law
 # have the exact nominal model: their errors are the sampled loop's. Tolerance 2 % of each value: a
 # broken gain, sign or model term moves these by far more, rounding by less than 1e-6 of them. The
@@ -124,7 +124,7 @@ PUBLISHED = {"computed_torque": (0.0447, 0.00244), "regressor_adaptive": (1.0e-0
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_every_controller_in_general_form_on_a_three_link_arm_on_a_wall(name):
-    """The baselines, unchanged, on the three-link arm (n = 3, k = 2) of ConstrainedArm3Wall-v0:
+    """The baselines, unchanged, on the three-link arm (n = 3, k = 2) of ConstrainedArm3Wall-v1:
     observations of 14, three torques, gains as k x k and n x n matrices. Each holds the arm on
     the table and tracks the two-joint reference with the published errors."""
     from benchmarks.three_link import closed_loop
@@ -155,7 +155,7 @@ def test_the_paper_numbers_are_unchanged_when_the_controllers_get_the_general_mo
     from crobot_gym.metrics import compute_metrics
     from crobot_gym.rollout import run_episode
 
-    env = gym.make("ConstrainedArm-v0")
+    env = gym.make("ConstrainedArm-v1")
     ctx = env.unwrapped.control_context
     general = ControlContext(PlanarConstrainedModel(ctx.nominal.params, ctx.nominal.surface), ctx.control_period, ctx.torque_limit)
     a = compute_metrics(run_episode(env, CONTROLLERS[name](ctx), seed=0))

@@ -60,11 +60,11 @@ ENV_KEYWORDS = [
 @pytest.mark.parametrize("kwargs, message", ENV_KEYWORDS)
 def test_a_bad_env_keyword_is_a_value_error_naming_it(kwargs, message):
     with pytest.raises(ValueError, match=re.escape(message)):
-        gym.make("ConstrainedArm-v0", **kwargs)
+        gym.make("ConstrainedArm-v1", **kwargs)
 
 
 def test_numpy_scalars_are_numbers_and_bools_are_not():
-    env = gym.make("ConstrainedArm-v0", params={"m1": np.float32(0.5)}, reward_weights={"tracking": np.float64(0.5)},
+    env = gym.make("ConstrainedArm-v1", params={"m1": np.float32(0.5)}, reward_weights={"tracking": np.float64(0.5)},
                    max_joint_speed=np.int64(40)).unwrapped  # fmt: skip
     assert env.task.max_joint_speed == 40.0 and math.isclose(env.task.plants[0].params.m1, 0.5)
 
@@ -164,7 +164,7 @@ def test_hyperparameter_and_policy_files_are_read_within_the_same_bounds(tmp_pat
     from crobot_gym.scenario_io import YAML_MAX_BYTES, read_yaml
 
     deep = tmp_path / "deep.yml"
-    deep.write_text("ConstrainedArm-v0:\n  n_envs: " + "[" * 3000 + "]" * 3000 + "\n")
+    deep.write_text("ConstrainedArm-v1:\n  n_envs: " + "[" * 3000 + "]" * 3000 + "\n")
     with pytest.raises(ValueError, match="hyperparameter file is nested too deep"):
         load_hyperparams(deep)
     big = tmp_path / "big.yml"
@@ -332,7 +332,7 @@ def test_a_hyperparameter_file_of_the_wrong_kinds_is_refused(tmp_path):
                           ("n_timesteps: -5", "n_timesteps must be a positive number"),
                           ("normalize: maybe", "normalize must be true, false or a mapping"),
                           ("policy_kwargs: 3", "policy_kwargs must be a mapping")]:  # fmt: skip
-        (tmp_path / "hp.yml").write_text(f"ConstrainedArm-v0:\n  {body}\n")
+        (tmp_path / "hp.yml").write_text(f"ConstrainedArm-v1:\n  {body}\n")
         with pytest.raises(ValueError, match=message):
             load_hyperparams(tmp_path / "hp.yml")
 
@@ -403,15 +403,15 @@ def test_mujoco_settings_are_checked_field_by_field():
                         (5, "mujoco_params must be a MujocoParams \\(or a mapping of its fields\\), got int 5"),
                         ({"timestep": 1e-9}, "is 2000000 MuJoCo time steps of 1e-09 s; at most 1000")]:  # fmt: skip
         with pytest.raises(ValueError, match=message):
-            gym.make("ConstrainedArm-v0", backend="mujoco", mujoco_params=mp)
-    gym.make("ConstrainedArm-v0", backend="mujoco", mujoco_params={"friction": 0.1}).reset(seed=0)  # a mapping of fields
+            gym.make("ConstrainedArm-v1", backend="mujoco", mujoco_params=mp)
+    gym.make("ConstrainedArm-v1", backend="mujoco", mujoco_params={"friction": 0.1}).reset(seed=0)  # a mapping of fields
 
 
 def test_a_mujoco_blow_up_ends_as_a_simulator_warning_not_a_tracking_error():
     """mjWARN_BADQACC resets MuJoCo's state; a tracking error the reset shows in the same step is
     its effect, so the warning names the termination (it said tracking_error)."""
     pytest.importorskip("mujoco")
-    env = gym.make("ConstrainedArm-v0", backend="mujoco", max_tracking_error=1e-12)  # any error ends the episode
+    env = gym.make("ConstrainedArm-v1", backend="mujoco", max_tracking_error=1e-12)  # any error ends the episode
     env.reset(seed=0)
     backend = env.unwrapped.backend
     step = backend.step
@@ -433,7 +433,7 @@ def test_a_mujoco_blow_up_ends_as_a_simulator_warning_not_a_tracking_error():
 def test_batched_and_single_envs_refuse_the_same_seeds_and_actions():
     from crobot_gym.envs import make_vector_env
 
-    single, three, venv = gym.make("ConstrainedArm-v0"), gym.make("ConstrainedArm3Wall-v0"), make_vector_env(2)
+    single, three, venv = gym.make("ConstrainedArm-v1"), gym.make("ConstrainedArm3Wall-v1"), make_vector_env(2)
     for reset in (single.reset, three.reset, venv.reset):
         for bad in (True, 1.5, -1, "0"):
             with pytest.raises(ValueError, match="seed must be None or a non-negative integer"):
@@ -472,11 +472,11 @@ def test_a_reference_that_starts_beyond_two_turns_is_refused_on_every_backend():
     from crobot_gym.envs import make_vector_env
     from crobot_gym.references import ConstantForce, JointReference, PaperTrajectory, Reference, WaypointTrajectory
 
-    makers = [lambda ref: gym.make("ConstrainedArm-v0", reference=ref), lambda ref: make_vector_env(2, reference=ref)]
+    makers = [lambda ref: gym.make("ConstrainedArm-v1", reference=ref), lambda ref: make_vector_env(2, reference=ref)]
     try:
         import mujoco  # noqa: F401
 
-        makers.append(lambda ref: gym.make("ConstrainedArm-v0", reference=ref, backend="mujoco"))
+        makers.append(lambda ref: gym.make("ConstrainedArm-v1", reference=ref, backend="mujoco"))
     except ImportError:
         pass
     for ref in (Reference(PaperTrajectory(start=1000.0), ConstantForce()),
@@ -486,7 +486,7 @@ def test_a_reference_that_starts_beyond_two_turns_is_refused_on_every_backend():
                 make(ref).reset(seed=0)
     three = JointReference((WaypointTrajectory(times=(0.0, 1.0), positions=(20.0, 1.0)), PaperTrajectory()), ConstantForce())
     with pytest.raises(ValueError, match=r"The initial angles q1 = \[1145.92, -90.0\] deg is beyond two turns"):
-        gym.make("ConstrainedArm3Wall-v0", reference=three).reset(seed=0)
+        gym.make("ConstrainedArm3Wall-v1", reference=three).reset(seed=0)
 
 
 def test_single_and_batched_agree_near_the_rim_of_the_workspace():
@@ -497,7 +497,7 @@ def test_single_and_batched_agree_near_the_rim_of_the_workspace():
     from crobot_gym.model.surfaces import Circle
 
     surf = Circle(radius=0.2001)
-    single, batched = gym.make("ConstrainedArm-v0", surface=surf), make_vector_env(1, surface=surf)
+    single, batched = gym.make("ConstrainedArm-v1", surface=surf), make_vector_env(1, surface=surf)
     o1, _ = single.reset(seed=0)
     o2, _ = batched.reset(seed=0)
     a = np.array([1.0, -2.0], dtype=np.float32)

@@ -399,7 +399,7 @@ def test_compile_kernels_compiles_the_one_version_of_each_kernel_the_package_cal
         for engine in ("batched", "serial"):
             evaluate(["computed_torque", "regressor_adaptive"], ["test_hard", "wall:test_hard", "wall3:test_hard"], seeds=[0],
                      env_kwargs={"duration": 0.01}, engine=engine)  # fmt: skip
-        for env_id in ("ConstrainedArm-v0", "ConstrainedArmOffsetCircle-v0", "ConstrainedArm3Wall-v0"):
+        for env_id in ("ConstrainedArm-v1", "ConstrainedArmOffsetCircle-v1", "ConstrainedArm3Wall-v1"):
             env, vec = gym.make(env_id), gym.make_vec(env_id, num_envs=3)
             env.reset(seed=0), vec.reset(seed=0)
             env.step(env.action_space.sample()), vec.step(vec.action_space.sample())

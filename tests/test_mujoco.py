@@ -54,7 +54,7 @@ def test_model_compiles_steps_without_warnings_and_matches_the_dataclasses(surfa
 
 
 def _replay(surface_model, torques):
-    env = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model=surface_model)
+    env = gym.make("ConstrainedArm-v1", backend="mujoco", surface_model=surface_model)
     env.reset(seed=0)
     obs = [env.step(u)[0] for u in torques]
     return np.array(obs), env
@@ -62,7 +62,7 @@ def _replay(surface_model, torques):
 
 @pytest.fixture(scope="module")
 def analytic_runs():
-    env = gym.make("ConstrainedArm-v0")
+    env = gym.make("ConstrainedArm-v1")
     ctx = env.unwrapped.control_context
     return {name: run_episode(env, f(ctx), seed=0) for name, f in CONTROLLERS.items()}
 
@@ -106,7 +106,7 @@ def assert_same_metrics(reference_run, scenario, backend, name, rel, abs_):
 
 
 def test_contact_lambda_nonnegative_and_lift_off_is_reported():
-    env = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact")
+    env = gym.make("ConstrainedArm-v1", backend="mujoco", surface_model="contact")
     env.reset(seed=0)
     ctrl = CONTROLLERS["fixed_vsc"](env.unwrapped.control_context)
     obs, _ = env.reset(seed=0)
@@ -123,7 +123,7 @@ def test_contact_lambda_nonnegative_and_lift_off_is_reported():
     assert not info["in_contact"] and obs[4] == 0.0 and info["penetration"] == 0.0
     assert not te and info["termination"] is None
 
-    env = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact", terminate_on_contact_loss=True)
+    env = gym.make("ConstrainedArm-v1", backend="mujoco", surface_model="contact", terminate_on_contact_loss=True)
     env.reset(seed=0)
     for _ in range(200):
         *_, te, tr, info = env.step(np.array([0.0, -30.0]))
@@ -135,7 +135,7 @@ def test_contact_lambda_nonnegative_and_lift_off_is_reported():
 @pytest.mark.parametrize("surface_model", ["bilateral", "contact"])
 def test_mujoco_determinism(surface_model):
     def run():
-        env = gym.make("ConstrainedArm-v0", scenario="random_reference", backend="mujoco", surface_model=surface_model)
+        env = gym.make("ConstrainedArm-v1", scenario="random_reference", backend="mujoco", surface_model=surface_model)
         obs, _ = env.reset(seed=11)
         rng = np.random.default_rng(0)
         out = [obs]
@@ -151,11 +151,11 @@ def test_gymnasium_check_env_on_mujoco():
 
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*(normalized|infinity).*")  # as in test_env.py
-        check_env(gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact").unwrapped, skip_render_check=True)
+        check_env(gym.make("ConstrainedArm-v1", backend="mujoco", surface_model="contact").unwrapped, skip_render_check=True)
 
 
 def test_render_falls_back_to_the_drawing_with_a_message(monkeypatch):
-    env = gym.make("ConstrainedArm-v0", backend="mujoco", render_mode="rgb_array")
+    env = gym.make("ConstrainedArm-v1", backend="mujoco", render_mode="rgb_array")
     env.reset(seed=0)
 
     def broken():
@@ -181,33 +181,33 @@ def test_missing_mujoco_gives_install_hint(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", fake_import)
     with pytest.raises(DependencyNotInstalled, match=r'^The MuJoCo backend needs the mujoco package: pip install -e "\.\[mujoco\]" in the '
                                                      r'crobot-gym folder \(the analytic backend, backend="analytic", works without it\)\.$'):
-        gym.make("ConstrainedArm-v0", backend="mujoco")
-    env = gym.make("ConstrainedArm-v0")  # the analytic backend does not need it
+        gym.make("ConstrainedArm-v1", backend="mujoco")
+    env = gym.make("ConstrainedArm-v1")  # the analytic backend does not need it
     env.reset(seed=0)
     env.step(np.zeros(2))
 
 
 def test_bad_mujoco_options():
     with pytest.raises(ValueError, match="whole number of MuJoCo time steps"):
-        gym.make("ConstrainedArm-v0", backend="mujoco", control_period=0.0021)
+        gym.make("ConstrainedArm-v1", backend="mujoco", control_period=0.0021)
     with pytest.raises(ValueError, match="surface_model must be one of"):
-        gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="soft")
+        gym.make("ConstrainedArm-v1", backend="mujoco", surface_model="soft")
     with pytest.raises(ValueError, match=r"^surface_model='contact' needs backend='mujoco': the analytic backend is the exact bilateral constraint\.$"):
-        gym.make("ConstrainedArm-v0", surface_model="contact")
+        gym.make("ConstrainedArm-v1", surface_model="contact")
     with pytest.raises(ValueError, match="Unknown backend"):
-        gym.make("ConstrainedArm-v0", backend="bullet")
+        gym.make("ConstrainedArm-v1", backend="bullet")
     with pytest.raises(ValueError, match="contact_stiffness"):
         MujocoParams(contact_stiffness=-1.0)
 
 
 def test_friction_option_runs_without_warnings():
-    env = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact",
+    env = gym.make("ConstrainedArm-v1", backend="mujoco", surface_model="contact",
                    mujoco_params=MujocoParams(friction=0.5))  # fmt: skip
     r = run_episode(env, CONTROLLERS["fixed_vsc"](env.unwrapped.control_context), seed=0, max_steps=500)
     assert 'condim="3"' in env.unwrapped.backend.xml
     assert np.all(r.obs[:, 4] >= 0) and _no_warnings(env.unwrapped.backend.data)
     # Friction along the surface resists the motion: the tracking error grows.
-    free = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact")
+    free = gym.make("ConstrainedArm-v1", backend="mujoco", surface_model="contact")
     r0 = run_episode(free, CONTROLLERS["fixed_vsc"](free.unwrapped.control_context), seed=0, max_steps=500)
     assert compute_metrics(r)["tracking_rms_deg"] > compute_metrics(r0)["tracking_rms_deg"]
 
@@ -247,7 +247,7 @@ def test_mujoco_warnings_end_the_episode_and_write_no_log_file(tmp_path, monkeyp
     from crobot_gym.scenarios import Scenario
 
     monkeypatch.chdir(tmp_path)
-    env = gym.make("ConstrainedArm-v0", backend="mujoco", scenario=Scenario("huge", perturbations=(_HugePlantTorque(),))).unwrapped
+    env = gym.make("ConstrainedArm-v1", backend="mujoco", scenario=Scenario("huge", perturbations=(_HugePlantTorque(),))).unwrapped
     env.reset(seed=0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -261,7 +261,7 @@ def test_contact_multiplier_with_friction_reads_the_whole_pyramid():
     pyramid's edge forces: lambda = F_n / |grad phi| and the contact flag follow it even when the
     first edge carries nothing (the old reading gave lambda = 0 and no contact there). Without
     friction lambda still equals the joint-space projection of qfrc_constraint."""
-    env = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact",
+    env = gym.make("ConstrainedArm-v1", backend="mujoco", surface_model="contact",
                    mujoco_params=MujocoParams(friction=0.5)).unwrapped  # fmt: skip
     obs, _ = env.reset(seed=0)
     ctrl = CONTROLLERS["fixed_vsc"](env.control_context)
@@ -278,7 +278,7 @@ def test_contact_multiplier_with_friction_reads_the_whole_pyramid():
         assert info["lambda"] == pytest.approx(normal / (2 * r), rel=1e-3, abs=1e-9)
         first_edge_empty += int(normal > 0 and edges[0][0] == 0.0)
     assert first_edge_empty > 0  # the case the old reading got wrong occurred
-    free = gym.make("ConstrainedArm-v0", backend="mujoco", surface_model="contact").unwrapped
+    free = gym.make("ConstrainedArm-v1", backend="mujoco", surface_model="contact").unwrapped
     obs, _ = free.reset(seed=0)
     ctrl = CONTROLLERS["fixed_vsc"](free.control_context)
     for _ in range(50):
@@ -316,7 +316,7 @@ def test_baselines_give_the_same_metrics_on_the_mujoco_wall(wall_analytic_runs, 
 
 @pytest.mark.parametrize("surface_model", ["bilateral", "contact"])
 def test_wall_mjcf_has_the_slider_or_the_table(surface_model):
-    env = gym.make("ConstrainedArmWall-v0", backend="mujoco", surface_model=surface_model)
+    env = gym.make("ConstrainedArmWall-v1", backend="mujoco", surface_model=surface_model)
     env.reset(seed=0)
     b = env.unwrapped.backend
     m = b.mjmodel
@@ -338,7 +338,7 @@ def test_other_surfaces_are_refused_by_mujoco_with_a_clear_error():
     from crobot_gym.model.surfaces import Ellipse
 
     with pytest.raises(ValueError, match="circles and walls"):
-        gym.make("ConstrainedArm-v0", backend="mujoco", surface=Ellipse(axes=(1.5, 1.2)))
+        gym.make("ConstrainedArm-v1", backend="mujoco", surface=Ellipse(axes=(1.5, 1.2)))
 
 
 @pytest.mark.parametrize("surface_model", ["bilateral", "contact"])
@@ -402,7 +402,7 @@ def test_the_three_link_mjcf_names_its_links_and_refuses_an_unknown_surface_mode
 
 @pytest.mark.parametrize("integrator", ["RK4", "implicitfast", "implicit", "Euler"])
 def test_each_mujoco_integrator_is_accepted_and_used(integrator):
-    env = gym.make("ConstrainedArm-v0", backend="mujoco", mujoco_params=MujocoParams(integrator=integrator), duration=0.02)
+    env = gym.make("ConstrainedArm-v1", backend="mujoco", mujoco_params=MujocoParams(integrator=integrator), duration=0.02)
     env.reset(seed=0)
     assert f'integrator="{integrator}"' in env.unwrapped.backend.xml
     assert env.unwrapped.backend.mjmodel.opt.integrator == getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
@@ -413,7 +413,7 @@ def test_each_mujoco_integrator_is_accepted_and_used(integrator):
 def test_the_wall_slider_starts_moving_with_the_end_effector():
     """Reset with the free joint moving: the slider's speed is the end-effector's speed along the
     table (MuJoCo's own velocity of the end-effector site), so the connect equality starts at rest."""
-    env = gym.make("ConstrainedArmWall-v0", backend="mujoco")
+    env = gym.make("ConstrainedArmWall-v1", backend="mujoco")
     env.reset(seed=0)
     b = env.unwrapped.backend
     b.reset(float(b.data.qpos[0]), 0.8)
@@ -426,7 +426,7 @@ def test_the_wall_slider_starts_moving_with_the_end_effector():
 def test_a_copied_mujoco_env_continues_identically_and_independently():
     import copy
 
-    env = gym.make("ConstrainedArm-v0", backend="mujoco").unwrapped
+    env = gym.make("ConstrainedArm-v1", backend="mujoco").unwrapped
     env.reset(seed=0)
     for _ in range(10):
         env.step(np.array([10.0, -5.0]))

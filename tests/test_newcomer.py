@@ -189,18 +189,16 @@ def test_help_names_every_task_and_fits_100_columns(monkeypatch):
 
 
 # --------------------------------------------------------------------------- the spec and info
-def test_the_registered_spec_states_the_paper_episode_length():
+def test_the_env_alone_owns_the_horizon():
+    """-v1 registers no max_episode_steps: no TimeLimit, the env truncates at the end of its reference."""
     from crobot_gym.envs.task import make_task
 
-    spec = gym.spec("ConstrainedArm-v0")
-    assert spec.max_episode_steps == make_task("paper").n_steps == 2500
-    env = gym.make("ConstrainedArm-v0")
-    assert env.spec.max_episode_steps == 2500
-
-
-def test_a_longer_episode_warns_about_the_time_limit_and_runs_with_its_own():
-    with pytest.warns(UserWarning, match="2510 steps, more than the 2500 .* max_episode_steps=2510"):
-        env = gym.make("ConstrainedArm-v0", duration=5.02, max_episode_steps=2510)
+    for ident in crobot_gym.ENV_IDS:
+        assert ident.endswith("-v1") and gym.spec(ident).max_episode_steps is None, ident
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no warning about a time limit, nor anything else
+        env = gym.make("ConstrainedArm-v1", duration=5.02)
+    assert "TimeLimit" not in str(env) and env.unwrapped.n_steps == 2510 == make_task(duration=5.02).n_steps
     from baselines import computed_torque
 
     ctrl = computed_torque(env.unwrapped.control_context)
@@ -213,25 +211,52 @@ def test_a_longer_episode_warns_about_the_time_limit_and_runs_with_its_own():
     assert steps == 2510
 
 
-def test_make_vec_truncates_at_the_spec_limit_as_sync_does():
+def test_the_v0_ids_are_the_same_env_under_the_old_time_limit_and_warn():
+    from crobot_gym.envs.legacy import legacy_id
+
+    for ident in crobot_gym.ENV_IDS:
+        old = legacy_id(ident)
+        assert gym.spec(old).max_episode_steps == 2500, old
+        with pytest.warns(UserWarning, match=f"{old} is deprecated: use {ident}"):
+            env = gym.make(old)
+        new = gym.make(ident)
+        assert type(env.unwrapped) is type(new.unwrapped) and "TimeLimit" in str(env)
+        a, b = env.reset(seed=3)[0], new.reset(seed=3)[0]
+        u = np.full(env.action_space.shape, 5.0)
+        for _ in range(3):
+            np.testing.assert_array_equal(a, b)
+            a, b = env.step(u)[0], new.step(u)[0]
+    # a longer episode warns that the TimeLimit cuts it, as -v0 always did, and runs with its own
+    with pytest.warns(UserWarning, match="2510 steps, more than the 2500 .* max_episode_steps=2510"):
+        env = gym.make("ConstrainedArm-v0", duration=5.02, max_episode_steps=2510)
+    assert env.spec.max_episode_steps == 2510
+    with pytest.warns(UserWarning, match="ConstrainedArmWall-v0 is deprecated"):
+        venv = gym.make_vec("ConstrainedArmWall-v0", num_envs=2)
+    assert venv.max_episode_steps == 2500 and venv.task.members[0].name == "wall:paper"
+    with pytest.warns(UserWarning, match="the arms are truncated there"):
+        venv = gym.make_vec("ConstrainedArm-v0", num_envs=2, duration=5.02)
+    assert venv.max_episode_steps == 2500 and venv.n_steps == 2510
+
+
+def test_make_vec_truncates_at_a_callers_limit_as_sync_does():
     kw = {"duration": 0.05}  # 25 steps
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        vec = gym.make_vec("ConstrainedArm-v0", num_envs=2, max_episode_steps=10, **kw)
-        sync = gym.make_vec("ConstrainedArm-v0", num_envs=2, vectorization_mode="sync", max_episode_steps=10, **kw)
+        vec = gym.make_vec("ConstrainedArm-v1", num_envs=2, max_episode_steps=10, **kw)
+        sync = gym.make_vec("ConstrainedArm-v1", num_envs=2, vectorization_mode="sync", max_episode_steps=10, **kw)
     for v in (vec, sync):
         v.reset(seed=0)
         truncs = [v.step(np.zeros((2, 2)))[3].copy() for _ in range(12)]
         assert [bool(t.all()) for t in truncs].index(True) == 9, type(v).__name__
     with pytest.raises(ValueError, match="max_episode_steps"):
-        gym.make_vec("ConstrainedArm-v0", num_envs=2, max_episode_steps=2.5)
+        gym.make_vec("ConstrainedArm-v1", num_envs=2, max_episode_steps=2.5)
 
 
 @pytest.mark.parametrize("kw", [{}, {"scenario": "hard"}, {"backend": "mujoco"}, {"backend": "mujoco", "surface_model": "contact"}])
 def test_info_values_have_one_type_each(kw):
     if kw.get("backend") == "mujoco":
         pytest.importorskip("mujoco")
-    env = gym.make("ConstrainedArm-v0", **kw)
+    env = gym.make("ConstrainedArm-v1", **kw)
     _, info0 = env.reset(seed=0)
     assert isinstance(info0["t"], float) and type(info0["t"]) is float
     for _ in range(3):

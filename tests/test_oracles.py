@@ -111,7 +111,7 @@ def test_reward_from_the_observation_with_the_documented_formula(scenario):
     from the observation after the step (q1 - q1d, lambda - lambda_d: exact sensors here) and the
     action, not from the env's info. Tolerance 1e-9 relative: floating-point order only. The
     tracking term in rad^2 would be off by (180/pi)^2 = 3283 times."""
-    env = gym.make("ConstrainedArm-v0", scenario=scenario)
+    env = gym.make("ConstrainedArm-v1", scenario=scenario)
     dt = env.unwrapped.dt
     obs, _ = env.reset(seed=0)
     rng = np.random.default_rng(0)

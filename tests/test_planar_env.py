@@ -1,4 +1,4 @@
-"""The three-link arm as an env (``ConstrainedArm3Wall-v0``, crobot_gym.envs.planar_arm): both
+"""The three-link arm as an env (``ConstrainedArm3Wall-v1``, crobot_gym.envs.planar_arm): both
 checkers, the batched env against SyncVectorEnv on the suite's scenarios and families, the
 perturbations on three joints, and the closed loop against the model."""
 
@@ -21,7 +21,7 @@ from crobot_gym.model.surfaces import Circle, Wall
 from crobot_gym.references import ConstantForce, JointReference, PaperTrajectory, Reference
 from crobot_gym.scenarios import Scenario
 
-ID = "ConstrainedArm3Wall-v0"
+ID = "ConstrainedArm3Wall-v1"
 # Every level, every single factor whose hook acts on the analytic backend, and both families.
 SCENARIOS = ["paper", "easy", "medium", "hard", "payload", "friction", "disturbance", "sensor_noise", "delay",
              "saturation", "radius_error", "test", "train"]  # fmt: skip
@@ -34,7 +34,7 @@ def test_the_id_is_registered_with_a_spec_and_the_task_family_lists_it():
     for section in ("## Action Space", "## Observation Space", "## Rewards", "## Episode End", "## Version History"):
         assert section in doc
     assert env.action_space.shape == (3,) and env.observation_space.shape == (14,)
-    assert env.spec.max_episode_steps == 2500
+    assert env.spec.max_episode_steps is None  # the env alone owns the horizon
     obs, info = env.reset(seed=0)
     assert info["scenario"] == "wall3:paper"
     np.testing.assert_allclose(np.degrees(obs[:2]), [55.0, -30.0])  # at rest on the reference
@@ -105,13 +105,13 @@ def test_misuse_raises_clearly():
         gym.make(ID, reference=Reference()).reset(seed=0)  # a one-joint reference for two free joints
     with pytest.raises(ValueError, match="ConstrainedArmVectorEnv runs the two-link arm"):
         crobot_gym.envs.vector.ConstrainedArmVectorEnv(2, task="wall3")
-    # The single env runs every arm: ConstrainedArm-v0 given the three-link task is that arm (no rendering yet)
-    other = gym.make("ConstrainedArm-v0", task="wall3")
+    # The single env runs every arm: ConstrainedArm-v1 given the three-link task is that arm (no rendering yet)
+    other = gym.make("ConstrainedArm-v1", task="wall3")
     assert other.observation_space.shape == (14,)
     np.testing.assert_array_equal(other.reset(seed=3)[0], gym.make(ID).reset(seed=3)[0])
     with pytest.raises(ValueError, match="An arm of 3 links does not render yet"):
-        gym.make("ConstrainedArm-v0", task="wall3", render_mode="rgb_array")
-    batched = gym.make_vec("ConstrainedArm-v0", num_envs=2, task="wall3")  # and batched, as make_vec's entry point picks
+        gym.make("ConstrainedArm-v1", task="wall3", render_mode="rgb_array")
+    batched = gym.make_vec("ConstrainedArm-v1", num_envs=2, task="wall3")  # and batched, as make_vec's entry point picks
     assert isinstance(batched, PlanarArmVectorEnv) and batched.single_observation_space.shape == (14,)
     np.testing.assert_array_equal(batched.reset(seed=3)[0], gym.make_vec(ID, num_envs=2).reset(seed=3)[0])
     from agents.vec_env import ResidualVecEnv

@@ -32,7 +32,7 @@ def test_a_recipe_file_trains_one_rollout_as_written(tmp_path, conf):
 def test_the_recipe_files_and_the_search_agree():
     """The shipped recipe is the best trial's parameters as docs/residual-rl.md prints them, the
     recipe benchmark's config names both files, and the search's space holds the shipped values."""
-    hp = yaml.safe_load((ROOT / "agents" / "hyperparams" / "ppo.yml").read_text())["ConstrainedArm-v0"]
+    hp = yaml.safe_load((ROOT / "agents" / "hyperparams" / "ppo.yml").read_text())["ConstrainedArm-v1"]
     shipped = {"n_envs": hp["n_envs"], "n_steps": hp["n_steps"], "batch_size": hp["batch_size"], "n_epochs": hp["n_epochs"],
                "gamma": hp["gamma"], "gae_lambda": hp["gae_lambda"], "clip_range": hp["clip_range"],
                "max_grad_norm": hp["max_grad_norm"], "log_std_init": hp["policy_kwargs"]["log_std_init"]}  # fmt: skip

@@ -23,14 +23,14 @@ from stable_baselines3 import PPO, SAC  # noqa: E402
 def plain_ppo(tmp_path_factory):
     """A plain PPO trained a few thousand steps the way SB3's docs do, saved as a zip."""
     folder = tmp_path_factory.mktemp("plain")
-    model = PPO("MlpPolicy", "ConstrainedArm-v0", n_steps=1024, batch_size=256, n_epochs=2, seed=0, device="cpu")
+    model = PPO("MlpPolicy", "ConstrainedArm-v1", n_steps=1024, batch_size=256, n_epochs=2, seed=0, device="cpu")
     model.learn(total_timesteps=2048)
     model.save(folder / "plain_ppo")
     return model, folder / "plain_ppo.zip"
 
 
 def _observations(n=64):
-    env = gym.make("ConstrainedArm-v0")
+    env = gym.make("ConstrainedArm-v1")
     obs, _ = env.reset(seed=3)
     rng = np.random.default_rng(0)
     return obs + rng.normal(0, [0.3, 0.3, 2, 2, 5, 0.3, 1, 5, 5], (n, 9)), env.unwrapped.control_context
@@ -54,7 +54,7 @@ def test_a_plain_ppo_acts_as_its_sb3_predict(plain_ppo):
 
 
 def test_a_plain_sac_scales_its_tanh_output_to_the_torque_box(tmp_path):
-    model = SAC("MlpPolicy", "ConstrainedArm-v0", learning_starts=10, policy_kwargs={"net_arch": [16, 16]}, seed=0, device="cpu")
+    model = SAC("MlpPolicy", "ConstrainedArm-v1", learning_starts=10, policy_kwargs={"net_arch": [16, 16]}, seed=0, device="cpu")
     model.learn(40)
     model.save(tmp_path / "sac")
     obs, context = _observations()
@@ -101,13 +101,13 @@ def test_the_exported_actor_scores_as_the_zip_did_with_no_pickle(plain_ppo, tmp_
 
 def _zoo_folder(root: Path, model, config: dict, vecnormalize=None) -> Path:
     """A log folder laid out as rl-zoo3 writes it (OrderedDict YAML, the final model as <env>.zip)."""
-    run = root / "logs" / "ppo" / "ConstrainedArm-v0_1"
-    (run / "ConstrainedArm-v0").mkdir(parents=True)
-    model.save(run / "ConstrainedArm-v0")
-    (run / "ConstrainedArm-v0" / "config.yml").write_text(yaml.dump(OrderedDict(sorted(config.items()))))
-    (run / "ConstrainedArm-v0" / "args.yml").write_text(yaml.dump(OrderedDict([("algo", "ppo"), ("env", "ConstrainedArm-v0")])))
+    run = root / "logs" / "ppo" / "ConstrainedArm-v1_1"
+    (run / "ConstrainedArm-v1").mkdir(parents=True)
+    model.save(run / "ConstrainedArm-v1")
+    (run / "ConstrainedArm-v1" / "config.yml").write_text(yaml.dump(OrderedDict(sorted(config.items()))))
+    (run / "ConstrainedArm-v1" / "args.yml").write_text(yaml.dump(OrderedDict([("algo", "ppo"), ("env", "ConstrainedArm-v1")])))
     if vecnormalize is not None:
-        with open(run / "ConstrainedArm-v0" / "vecnormalize.pkl", "wb") as f:
+        with open(run / "ConstrainedArm-v1" / "vecnormalize.pkl", "wb") as f:
             pickle.dump(vecnormalize, f)
     return run
 
@@ -117,7 +117,7 @@ def test_an_rl_zoo3_folder_that_normalised_observations_is_read_with_its_statist
     from stable_baselines3.common.vec_env import VecNormalize
 
     model, _ = plain_ppo
-    venv = VecNormalize(make_vec_env("ConstrainedArm-v0", n_envs=1), norm_obs=True, norm_reward=False)
+    venv = VecNormalize(make_vec_env("ConstrainedArm-v1", n_envs=1), norm_obs=True, norm_reward=False)
     venv.reset()
     for _ in range(50):
         venv.step(np.zeros((1, 2)))

@@ -20,7 +20,7 @@ PAPER = ArmParams.paper()
 
 def make(perts=(), **kw):
     sc = Scenario(name="t", perturbations=tuple(perts), **kw.pop("scenario_kw", {}))
-    return gym.make("ConstrainedArm-v0", scenario=sc, **kw)
+    return gym.make("ConstrainedArm-v1", scenario=sc, **kw)
 
 
 def run(env, actions, seed=0):
@@ -174,7 +174,7 @@ def test_suite_names_and_reproducibility():
     assert set(SINGLE_FACTOR) == {"payload", "friction", "disturbance", "sensor_noise", "delay", "saturation", "radius_error", "soft_contact"}
     assert expand_names(["all"])[0] == "paper" and len(expand_names(["all"])) == 13
     for name in ("hard", "test_medium"):
-        env = gym.make("ConstrainedArm-v0", scenario=name)
+        env = gym.make("ConstrainedArm-v1", scenario=name)
         a, _ = run(env, ACTIONS[:100], seed=2)
         b, _ = run(env, ACTIONS[:100], seed=2)
         assert np.array_equal(a, b)
@@ -188,7 +188,7 @@ def test_train_and_test_families_do_not_overlap():
         assert get_scenario(name).episode_seeds == TRAIN_SEEDS
     for name in fam["test"]:
         assert get_scenario(name).episode_seeds == TEST_SEEDS
-    env = gym.make("ConstrainedArm-v0", scenario="train")
+    env = gym.make("ConstrainedArm-v1", scenario="train")
     seen = set()
     env.reset(seed=0)
     for _ in range(40):  # as SB3 resets: without a seed after the first
@@ -196,8 +196,8 @@ def test_train_and_test_families_do_not_overlap():
         assert TRAIN_SEEDS[0] <= info["episode_seed"] < TRAIN_SEEDS[1]
         seen.add(info["scenario"])
     assert seen == set(fam["train"])
-    test_env = gym.make("ConstrainedArm-v0", scenario="test_nominal")
-    train_env = gym.make("ConstrainedArm-v0", scenario="train_nominal")
+    test_env = gym.make("ConstrainedArm-v1", scenario="test_nominal")
+    train_env = gym.make("ConstrainedArm-v1", scenario="train_nominal")
     for seed in range(5):
         o1, i1 = test_env.reset(seed=seed)
         o2, i2 = train_env.reset(seed=seed)
@@ -217,7 +217,7 @@ def test_family_members_must_share_what_controllers_are_told():
     register_scenario("odd_nominal", lambda: Scenario(name="odd_nominal", nominal=PAPER.replace(m2=2.0)), overwrite=True)
     register_family("odd_family", ("paper", "odd_nominal"), overwrite=True)
     with pytest.raises(ValueError, match="must share nominal"):
-        gym.make("ConstrainedArm-v0", scenario="odd_family")
+        gym.make("ConstrainedArm-v1", scenario="odd_family")
 
 
 # ------------------------------------------------------------ YAML

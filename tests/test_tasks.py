@@ -20,10 +20,10 @@ def test_every_task_has_an_id_a_docstring_and_the_paper_task_is_unchanged():
     for env_id in ids:
         env = gym.make(env_id)
         doc = type(env.unwrapped).__doc__
-        assert env_id in doc or env_id == "ConstrainedArm-v0"
+        assert env_id in doc or env_id == "ConstrainedArm-v1"
         assert "## Version History" in doc
     # the paper's id makes exactly the paper scenario, as before the task family
-    assert gym.make("ConstrainedArm-v0").unwrapped.scenario == get_scenario("paper")
+    assert gym.make("ConstrainedArm-v1").unwrapped.scenario == get_scenario("paper")
     assert get_scenario("circle:paper") == get_scenario("paper")
 
 
@@ -41,9 +41,9 @@ def test_names_on_a_task_expand_and_resolve():
 
 
 def test_the_task_keyword_equals_the_prefixed_name():
-    a = gym.make("ConstrainedArm-v0", scenario="paper", task="wall")
-    b = gym.make("ConstrainedArm-v0", scenario="wall:paper")
-    c = gym.make("ConstrainedArmWall-v0")
+    a = gym.make("ConstrainedArm-v1", scenario="paper", task="wall")
+    b = gym.make("ConstrainedArm-v1", scenario="wall:paper")
+    c = gym.make("ConstrainedArmWall-v1")
     oa, ob, oc = a.reset(seed=1)[0], b.reset(seed=1)[0], c.reset(seed=1)[0]
     np.testing.assert_array_equal(oa, ob)
     np.testing.assert_array_equal(oa, oc)
@@ -57,7 +57,7 @@ def test_what_cannot_be_put_on_a_task_is_refused_clearly():
     with pytest.raises(ValueError, match="reference of its own"):
         on_task(own_ref, "wall")
     with pytest.raises(ValueError, match="on the 'wall' task already"):
-        gym.make("ConstrainedArmWall-v0", scenario="wall:paper")
+        gym.make("ConstrainedArmWall-v1", scenario="wall:paper")
     with pytest.raises(ValueError, match="surface of its own"):
         on_task(Scenario(name="s", surface=Circle(1.2)), "wall")
     with pytest.raises(ValueError, match="without ':'"):
@@ -115,8 +115,8 @@ def test_a_surface_of_an_unknown_kind_in_a_file_is_named(tmp_path):
     with pytest.raises(ScenarioFileError, match="unknown kind 'sphere'; known kinds: circle, wall, ellipse"):
         load_scenario(path)
     with pytest.raises(ValueError, match="unknown kind 'sphere'"):
-        gym.make("ConstrainedArm-v0", surface={"kind": "sphere"})
-    env = gym.make("ConstrainedArmWall-v0", surface={"kind": "wall", "offset": -1.25})  # a mapping, as from a file
+        gym.make("ConstrainedArm-v1", surface={"kind": "sphere"})
+    env = gym.make("ConstrainedArmWall-v1", surface={"kind": "wall", "offset": -1.25})  # a mapping, as from a file
     assert env.unwrapped.plant.surface == Wall((0.0, -1.0), -1.25)
 
 
@@ -134,7 +134,7 @@ def test_crobot_eval_runs_the_tasks(tmp_path, capsys):
     assert "Unknown task 'moon'" in capsys.readouterr().err
     main(["--list"])
     listed = capsys.readouterr().out
-    assert "ConstrainedArmWall-v0" in listed and "tasks (--task NAME" in listed
+    assert "ConstrainedArmWall-v1" in listed and "tasks (--task NAME" in listed
 
 
 def test_default_rows_of_a_task_are_the_baselines_and_the_policies_made_for_it():

@@ -49,7 +49,7 @@ SCRIPTED = ["adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive"
 
 def _zero_torque_episode(**kwargs):
     """(return, last reward, terminated, last info) of zero torque on the paper scenario."""
-    env = gym.make("ConstrainedArm-v0", **kwargs)
+    env = gym.make("ConstrainedArm-v1", **kwargs)
     env.reset(seed=0)
     total = 0.0
     while True:
@@ -98,7 +98,7 @@ def _policies():
 
 
 def test_batched_env_charges_as_the_single_env():
-    venv = gym.make_vec("ConstrainedArm-v0", num_envs=3, duration=1.0)
+    venv = gym.make_vec("ConstrainedArm-v1", num_envs=3, duration=1.0)
     venv.reset(seed=[0, 1, 2])
     totals, done = np.zeros(3), np.zeros(3, bool)
     while not done.all():
@@ -127,7 +127,7 @@ def test_the_three_link_charge_sums_lambda_d(batched):
     """Zero torque on the three-link table ends early too; its charge is the same rule, with the
     remaining steps' ``lambda_d = 20 N`` (the last entry of the arm's 7 reference values, not its
     fourth, which is joint 2's reference velocity) and three joints at the torque limit."""
-    env = gym.make_vec("ConstrainedArm3Wall-v0", num_envs=1) if batched else gym.make("ConstrainedArm3Wall-v0")
+    env = gym.make_vec("ConstrainedArm3Wall-v1", num_envs=1) if batched else gym.make("ConstrainedArm3Wall-v1")
     task = env.unwrapped.task if not batched else env.task
     env.reset(seed=0)
     while True:

@@ -25,7 +25,7 @@ def _pair(scenario, n, mode="next_step", **kw):
     kw = dict(scenario=scenario, **kw)
     v = ConstrainedArmVectorEnv(n, autoreset_mode=mode, **kw)
     sync_mode = gym.vector.AutoresetMode.SAME_STEP if mode == "same_step" else gym.vector.AutoresetMode.NEXT_STEP
-    s = gym.make_vec("ConstrainedArm-v0", num_envs=n, vectorization_mode="sync", vector_kwargs={"autoreset_mode": sync_mode}, **kw)
+    s = gym.make_vec("ConstrainedArm-v1", num_envs=n, vectorization_mode="sync", vector_kwargs={"autoreset_mode": sync_mode}, **kw)
     return v, s
 
 
@@ -87,7 +87,7 @@ def test_batched_matches_sync_vector_env_on_the_other_tasks(scenario):
     assert ends > 8 and terminations > 0
 
 
-@pytest.mark.parametrize("env_id", ["ConstrainedArmWall-v0", "ConstrainedArmOffsetCircle-v0"])
+@pytest.mark.parametrize("env_id", ["ConstrainedArmWall-v1", "ConstrainedArmOffsetCircle-v1"])
 def test_the_task_ids_make_their_task_in_both_envs(env_id):
     """gym.make and gym.make_vec of a task's id run that task (its surface), batched or not."""
     single = gym.make(env_id)
@@ -120,7 +120,7 @@ def test_family_arms_draw_their_own_members_and_fixed_members_equal_the_member_e
     fixed = ConstrainedArmVectorEnv(2, scenario=["test_nominal", "test_hard"], arm_members=[1, 0], duration=0.02)
     obs, info = fixed.reset(seed=[5, 6])
     assert list(info["scenario"]) == ["test_hard", "test_nominal"]
-    single = gym.make("ConstrainedArm-v0", scenario="test_hard", duration=0.02)
+    single = gym.make("ConstrainedArm-v1", scenario="test_hard", duration=0.02)
     o, _ = single.reset(seed=5)
     np.testing.assert_allclose(obs[0], o, atol=TOL, rtol=0)
 
@@ -169,7 +169,7 @@ def test_misuse_raises_as_sync_vector_env_does():
 
 
 def test_make_vec_imports_neither_torch_nor_sb3():
-    code = ("import sys, gymnasium as gym, crobot_gym\nfor i in ('ConstrainedArm-v0', 'ConstrainedArm3Wall-v0'):\n"
+    code = ("import sys, gymnasium as gym, crobot_gym\nfor i in ('ConstrainedArm-v1', 'ConstrainedArm3Wall-v1'):\n"
             "    v = gym.make_vec(i, num_envs=4); v.reset(seed=0); v.step(v.action_space.sample())\n"
             "print(any(m in sys.modules for m in ('torch', 'stable_baselines3')))")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
@@ -325,7 +325,7 @@ def test_a_start_out_of_reach_is_named_as_in_the_single_env():
     from crobot_gym.scenarios import Scenario
 
     for env in (ConstrainedArmVectorEnv(2, task="wall", scenario=Scenario("s", initial_q1=3.0)),
-                gym.make("ConstrainedArmWall-v0", scenario=Scenario("s", initial_q1=3.0))):  # fmt: skip
+                gym.make("ConstrainedArmWall-v1", scenario=Scenario("s", initial_q1=3.0))):  # fmt: skip
         with pytest.raises(ValueError, match=r"^The initial angle q1 = 171.89 deg puts the end-effector out of reach of the "
                                              r"surface; start inside the reachable arc\.$"):  # fmt: skip
             env.reset(seed=0)

@@ -1,12 +1,12 @@
-# rl-zoo3 hyperparameters for ConstrainedArm-v0: residual PPO, the fast recipe.
+# rl-zoo3 hyperparameters for ConstrainedArm-v1: residual PPO, the fast recipe.
 # Used by crobot-train --algo ppo, and by
-#   python -m rl_zoo3.train --algo ppo --env ConstrainedArm-v0 --gym-packages crobot_gym --conf-file agents/hyperparams/ppo.yml
+#   python -m rl_zoo3.train --algo ppo --env ConstrainedArm-v1 --gym-packages crobot_gym --conf-file agents/hyperparams/ppo.yml
 # Mappings only (no Python strings to eval).
 # Found by benchmarks/tune_ppo_fast.py (Optuna, TPE + median pruning, 150 s of training a trial on
 # one core; docs/residual-rl.md, "Training in minutes"): 64 arms x 128 steps on the batched env,
 # 4 minibatches of 2048 x 5 epochs per rollout. About 1.4M steps in 150 s; the first recipe
 # (benchmarks/ppo_8x512.yml) took 533 s for 1.2M.
-ConstrainedArm-v0:
+ConstrainedArm-v1:
   n_envs: 64                 # crobot-train steps them as one batched env (--vec batched)
   n_timesteps: !!float 1.4e6   # about 150 s of training on one core of this machine
   policy: MlpPolicy

@@ -1,8 +1,8 @@
-# rl-zoo3 hyperparameters for ConstrainedArm-v0: residual SAC, tuned on the train family by rl-zoo3's
+# rl-zoo3 hyperparameters for ConstrainedArm-v1: residual SAC, tuned on the train family by rl-zoo3's
 # Optuna search (TPE, median pruner) in the cost-aware space of benchmarks/tune_offpolicy.py: the best
 # trial of the search in docs/offpolicy-search.md (its record, the budget and the command).
 # 8 batched envs, train_freq 1, gradient_steps 2: one update per 4 transitions.
-ConstrainedArm-v0:
+ConstrainedArm-v1:
   n_envs: 8
   n_timesteps: !!float 1e5
   policy: MlpPolicy

@@ -1,8 +1,8 @@
-# rl-zoo3 hyperparameters for ConstrainedArm-v0: residual TD3, tuned on the train family by rl-zoo3's
+# rl-zoo3 hyperparameters for ConstrainedArm-v1: residual TD3, tuned on the train family by rl-zoo3's
 # Optuna search (TPE, median pruner) in rl-zoo3's own TD3 space: trial 4 of the search in
 # docs/offpolicy-search.md (its record, the budget and the command). 8 envs, gradient_steps =
 # train_freq (rl-zoo3's sampler): one update per 8 transitions.
-ConstrainedArm-v0:
+ConstrainedArm-v1:
   n_envs: 8
   n_timesteps: !!float 1e5
   policy: MlpPolicy

@@ -13,9 +13,9 @@ from crobot_gym.envs.task import is_planar
 
 def env_id(**kwargs) -> str:
     """The Gymnasium id whose env runs these keyword arguments (``scenario``, ``task``,
-    ``params``): ``ConstrainedArm3Wall-v0`` for an arm of more than two links, else
-    ``ConstrainedArm-v0`` (whose ``task`` keyword covers the other two-link tasks)."""
-    return "ConstrainedArm3Wall-v0" if is_planar(**kwargs) else "ConstrainedArm-v0"
+    ``params``): ``ConstrainedArm3Wall-v1`` for an arm of more than two links, else
+    ``ConstrainedArm-v1`` (whose ``task`` keyword covers the other two-link tasks)."""
+    return "ConstrainedArm3Wall-v1" if is_planar(**kwargs) else "ConstrainedArm-v1"
 
 
 def make_vector_env(num_envs: int, autoreset_mode: str = "next_step", **kwargs):

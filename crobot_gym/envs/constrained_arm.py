@@ -1,4 +1,4 @@
-"""``ConstrainedArm-v0``: a two-link arm pressing on a circle while tracking a trajectory."""
+"""``ConstrainedArm-v1``: a two-link arm pressing on a circle while tracking a trajectory."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ from gymnasium.utils import EzPickle
 
 from crobot_gym.envs.analytic import ONE_ARM, AnalyticBackend, PlanarBackend
 from crobot_gym.envs.task import (
-    MAX_EPISODE_STEPS,
     TERMINATIONS,
     RewardWeights,
     check_seed,
@@ -23,7 +22,6 @@ from crobot_gym.envs.task import (
     step_info,
     termination_charge,
     termination_code,
-    time_limit_warning,
     within_state_bound,
 )
 from crobot_gym.model.constrained import ConstrainedModel
@@ -95,7 +93,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     Gravity acts along +y of the model frame, as in the paper.
 
     The class runs every task's arm: given an arm of more links (``task="wall3"``, or ``params`` a
-    ``PlanarArmParams``) it is that arm's env, with ``ConstrainedArm3Wall-v0``'s spaces and rules
+    ``PlanarArmParams``) it is that arm's env, with ``ConstrainedArm3Wall-v1``'s spaces and rules
     (:class:`~crobot_gym.envs.planar_arm.ConstrainedArm3WallEnv`, the analytic backend only, no
     rendering yet).
 
@@ -140,8 +138,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     paper scenario ``q = (-90, 80) deg``. Random references are drawn from ``np_random``.
 
     ## Episode End
-    Truncation when the reference ends (``duration`` seconds; see "Episode length" for the
-    registered ``TimeLimit``, which agrees with it by default). Termination, with ``info["termination"]`` saying why, when the tracking error
+    Truncation when the reference ends (``duration`` seconds; see "Episode length"). Termination, with ``info["termination"]`` saying why, when the tracking error
     exceeds ``max_tracking_error`` (``"tracking_error"``), a joint speed exceeds
     ``max_joint_speed`` (``"joint_speed"``), or the state stops being finite
     (``"non_finite"``: the last finite observation is returned; also where the arithmetic
@@ -165,7 +162,7 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     the steps a terminated episode will not live, 0 otherwise), ``termination``.
 
     ## Arguments
-    ``gym.make("ConstrainedArm-v0", scenario="paper", task=None, params=None, nominal_params=None,
+    ``gym.make("ConstrainedArm-v1", scenario="paper", task=None, params=None, nominal_params=None,
     surface=None, reference=None, duration=None, control_period=None, torque_limit=None,
     reward_weights=None, n_substeps=2, backend="analytic", surface_model="bilateral",
     mujoco_params=None, max_tracking_error=math.radians(45), max_joint_speed=50,
@@ -190,14 +187,18 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
     ``MUJOCO_GL=egl`` or ``osmesa``; without one, a warning and the 2-D drawing).
 
     ## Episode length
-    The registered spec has ``max_episode_steps = 2500`` (:data:`MAX_EPISODE_STEPS`, the paper
-    episode), so ``gym.make`` wraps the env in that ``TimeLimit``. The env itself truncates at
-    the end of its reference (``duration / control_period`` steps). For a longer episode pass
-    both: ``gym.make("ConstrainedArm-v0", duration=10, max_episode_steps=5000)``; the env warns
-    when its episode is longer than the registered limit.
+    The env alone ends its episode: it truncates at the end of its reference (``duration /
+    control_period`` steps, 2500 for the paper's 5 s at 2 ms), and ``-v1`` registers no
+    ``max_episode_steps``, so ``gym.make`` adds no ``TimeLimit``
+    (``gym.make("ConstrainedArm-v1", duration=10)`` runs 5000 steps). ``gym.make(...,
+    max_episode_steps=k)`` still adds Gymnasium's ``TimeLimit`` for a caller who wants a shorter
+    episode; ``env.unwrapped.n_steps`` is the episode's length.
 
     ## Version History
-    * v0: initial version (analytic and MuJoCo backends).
+    * v1: the registered spec has no ``max_episode_steps``: the env's own truncation at the end of
+      its reference is the only time limit. Everything else is v0's.
+    * v0 (deprecated, warns; :mod:`crobot_gym.envs.legacy`): initial version (analytic and MuJoCo
+      backends), registered with ``max_episode_steps = 2500`` as well.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -258,11 +259,6 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
         self.dt = task.dt
         self.n_steps = task.n_steps
         self.control_context = task.control_context
-        if self.n_steps > MAX_EPISODE_STEPS:
-            gym.logger.warn(time_limit_warning(
-                "ConstrainedArm3Wall-v0" if self._planar else "ConstrainedArm-v0", self.n_steps, MAX_EPISODE_STEPS, f"gym.make truncates it there unless given "
-                f"max_episode_steps={self.n_steps} (or -1: the env truncates at the end of its reference itself)."))  # fmt: skip
-
         self._worlds = _worlds(task, backend, n_substeps, surface_model, mujoco_params)
         self.plant, self.backend, self._pert = self._worlds[0]
         self.action_space = task.action_space
@@ -498,12 +494,12 @@ class ConstrainedArmEnv(gym.Env, EzPickle):
 
 
 class ConstrainedArmWallEnv(ConstrainedArmEnv):
-    """``ConstrainedArmWall-v0``: the two-link arm pressing down on a table while sliding along it.
+    """``ConstrainedArmWall-v1``: the two-link arm pressing down on a table while sliding along it.
 
-    ``ConstrainedArm-v0`` on the ``wall`` task of :mod:`crobot_gym.tasks` (``task="wall"``):
+    ``ConstrainedArm-v1`` on the ``wall`` task of :mod:`crobot_gym.tasks` (``task="wall"``):
     the surface is the straight line ``y = 1.2 m`` below joint 1 (gravity acts along +y),
     :class:`~crobot_gym.model.surfaces.Wall` with ``phi = n . p - offset``, ``n = (0, -1)``. What
-    differs from ``ConstrainedArm-v0``:
+    differs from ``ConstrainedArm-v1``:
 
     - **The reduced model is general**: ``q2 = sigma(q1)`` varies along the table and
       ``L(q1) = [1, -J1/J2]^T`` with it (its lower entry from -2.12 to -0.78 over the reference;
@@ -519,12 +515,13 @@ class ConstrainedArmWallEnv(ConstrainedArmEnv):
       ahead of the elbow).
 
     Action space, observation layout, reward, termination rules, infos and arguments are
-    ``ConstrainedArm-v0``'s (see :class:`ConstrainedArmEnv`); ``scenario`` names a scenario of the
+    ``ConstrainedArm-v1``'s (see :class:`ConstrainedArmEnv`); ``scenario`` names a scenario of the
     suite, which runs on the table (``"test"``: the test family on it). MuJoCo: the table as a
     bilateral equality (``surface_model="bilateral"``) or a rigid box it presses on (``"contact"``).
 
     ## Version History
-    * v0: initial version.
+    * v1: no registered ``max_episode_steps`` (see :class:`ConstrainedArmEnv`, "Episode length").
+    * v0 (deprecated, warns): initial version.
     """
 
     def __init__(self, scenario: str | Scenario = "paper", **kwargs):
@@ -533,9 +530,9 @@ class ConstrainedArmWallEnv(ConstrainedArmEnv):
 
 
 class ConstrainedArmOffsetCircleEnv(ConstrainedArmEnv):
-    """``ConstrainedArmOffsetCircle-v0``: the two-link arm on a circle that is not centred on joint 1.
+    """``ConstrainedArmOffsetCircle-v1``: the two-link arm on a circle that is not centred on joint 1.
 
-    ``ConstrainedArm-v0`` on the ``offset_circle`` task of :mod:`crobot_gym.tasks`
+    ``ConstrainedArm-v1`` on the ``offset_circle`` task of :mod:`crobot_gym.tasks`
     (``task="offset_circle"``): the circle of radius 0.9 m about ``(0.6, 0.3)`` m,
     ``phi = |p - c|^2 - r^2``. Joint 1 lies inside it, so every ``q1`` is reachable and the
     paper's references apply unchanged (``q1d`` of (34), ``lambda_d = 10 N/m``, normal force
@@ -545,10 +542,11 @@ class ConstrainedArmOffsetCircleEnv(ConstrainedArmEnv):
     act (on the paper's circle ``L = [1 0]^T`` and the reduced model is a pendulum). Starting
     state ``q = (-90, 120.4) deg``.
 
-    Everything else is ``ConstrainedArm-v0``'s (see :class:`ConstrainedArmEnv`).
+    Everything else is ``ConstrainedArm-v1``'s (see :class:`ConstrainedArmEnv`).
 
     ## Version History
-    * v0: initial version.
+    * v1: no registered ``max_episode_steps`` (see :class:`ConstrainedArmEnv`, "Episode length").
+    * v0 (deprecated, warns): initial version.
     """
 
     def __init__(self, scenario: str | Scenario = "paper", **kwargs):

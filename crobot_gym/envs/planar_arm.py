@@ -40,7 +40,7 @@ class PlanarArmVectorEnv(ArmVectorEnvBase):
     are ``(N, 2n + 2 + 3k)``, actions ``(N, n)``.
     """
 
-    env_name = "ConstrainedArm3Wall-v0"
+    env_name = "ConstrainedArm3Wall-v1"
     _stack = StackedPlanarModel
 
     def __init__(self, num_envs: int, autoreset_mode: str = "next_step", **kwargs):
@@ -125,7 +125,7 @@ PlanarArmEnv = ConstrainedArmEnv
 
 
 class ConstrainedArm3WallEnv(ConstrainedArmEnv):
-    """``ConstrainedArm3Wall-v0``: a three-link arm pressing on a table while its two free joints
+    """``ConstrainedArm3Wall-v1``: a three-link arm pressing on a table while its two free joints
     track a trajectory (the ``wall3`` task of :mod:`crobot_gym.tasks`).
 
     The arm is :meth:`PlanarArmParams.three_link <crobot_gym.model.planar.PlanarArmParams.three_link>`:
@@ -147,7 +147,7 @@ class ConstrainedArm3WallEnv(ConstrainedArmEnv):
     ``n = 3``, ``m = 1`` (``q, q', lambda``, then the free joints' references and ``lambda_d``).
 
     ## Rewards
-    ``ConstrainedArm-v0``'s, with the tracking error the norm of the two free joints' errors
+    ``ConstrainedArm-v1``'s, with the tracking error the norm of the two free joints' errors
     (``e_m = |q_free - q_free,d|`` in degrees) and ``|u|^2`` over three joints; a terminated
     episode pays for its remaining steps at the termination bound (``3 w_torque tau_max^2`` in the
     rate). Each term is in ``info``.
@@ -157,24 +157,24 @@ class ConstrainedArm3WallEnv(ConstrainedArmEnv):
     scenario ``q = (55, -30, 59.1) deg``.
 
     ## Episode End
-    ``ConstrainedArm-v0``'s rules: truncation at the end of the reference (5 s), termination when
+    ``ConstrainedArm-v1``'s rules: truncation at the end of the reference (5 s), termination when
     the error norm exceeds ``max_tracking_error`` (45 deg), a joint speed exceeds
     ``max_joint_speed``, or the state stops being finite (an arm driven to where link 3 stands
     normal to the table).
 
     ## Info
-    ``ConstrainedArm-v0``'s keys, with ``tracking_error`` the error norm [rad] and
+    ``ConstrainedArm-v1``'s keys, with ``tracking_error`` the error norm [rad] and
     ``tracking_errors`` the free joints' errors ``(2,)`` [rad]; ``torque``, ``torque_command``
     ``(3,)``.
 
     ## Arguments
-    ``ConstrainedArm-v0``'s keyword arguments except the MuJoCo ones, ``n_substeps`` included:
+    ``ConstrainedArm-v1``'s keyword arguments except the MuJoCo ones, ``n_substeps`` included:
     ``scenario`` (every scenario and family of the suite runs on the three-link table:
     ``"test"``, ``"test_hard"``), ``params`` (a ``PlanarArmParams``), ``nominal_params``,
     ``surface``, ``reference`` (a :class:`~crobot_gym.references.JointReference`), ``duration``,
     ``control_period``, ``torque_limit``, ``reward_weights``, ``max_tracking_error``,
     ``max_joint_speed``, ``charge_termination``. The analytic backend only; no rendering.
-    ``gym.make_vec("ConstrainedArm3Wall-v0", num_envs=N)`` gives the batched env.
+    ``gym.make_vec("ConstrainedArm3Wall-v1", num_envs=N)`` gives the batched env.
 
     ## References
     ``paper``: ``q1d = 55 + 12.5 (1 - cos 1.26 t)`` deg (55 -> 80), ``q2d = -30 + 5 (1 - cos 1.26 t)``
@@ -182,7 +182,8 @@ class ConstrainedArm3WallEnv(ConstrainedArmEnv):
     ``q1d`` in ``[55, 85]`` deg, ``q2d`` in ``[-35, -10]`` deg and forces in ``[10, 30]`` N.
 
     ## Version History
-    * v0: initial version (analytic backend).
+    * v1: no registered ``max_episode_steps`` (see :class:`ConstrainedArmEnv`, "Episode length").
+    * v0 (deprecated, warns): initial version (analytic backend).
     """
 
     metadata = {"render_modes": [], "render_fps": 50}
@@ -193,7 +194,7 @@ class ConstrainedArm3WallEnv(ConstrainedArmEnv):
 
 
 class ConstrainedArm3WallVectorEnv(PlanarArmVectorEnv):
-    """The batched ``ConstrainedArm3Wall-v0`` (what ``gym.make_vec`` makes): :class:`PlanarArmVectorEnv` on ``wall3``."""
+    """The batched ``ConstrainedArm3Wall-v1`` (what ``gym.make_vec`` makes): :class:`PlanarArmVectorEnv` on ``wall3``."""
 
     def __init__(self, num_envs: int, autoreset_mode: str = "next_step", **kwargs):
         kwargs.setdefault("task", "wall3")

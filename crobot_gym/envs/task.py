@@ -1,4 +1,4 @@
-"""What the single and the batched ``ConstrainedArm-v0`` share, written once.
+"""What the single and the batched ``ConstrainedArm-v1`` share, written once.
 
 - :func:`make_task`: the keyword arguments of the env resolved into a :class:`Task` (the
   scenario members, their plants, timing, spaces, what controllers are told);
@@ -30,15 +30,6 @@ from crobot_gym.policy import ControlContext, observation_size
 from crobot_gym.references import as_reference_spec, reference_table
 from crobot_gym.scenarios import Scenario, put_on_task, resolve_members
 from crobot_gym.tasks import get_task
-
-#: The registered spec's ``max_episode_steps``: the paper scenario's episode, 5 s at 2 ms (every
-#: scenario of the suite has it). ``gym.make`` applies it as a ``TimeLimit``; the env also
-#: truncates at the end of its own reference, so the two agree unless ``duration`` or
-#: ``control_period`` make the episode longer.
-MAX_EPISODE_STEPS = 2500
-#: Words of the warnings that an episode is longer than that limit (to filter them where no
-#: TimeLimit applies).
-TIME_LIMIT_WARNING = "spec.max_episode_steps"
 
 #: ``info["termination"]`` by code: 0 is a running episode.
 TERMINATIONS = (None, "non_finite", "tracking_error", "joint_speed", "contact_lost", "simulator_warning")
@@ -81,13 +72,6 @@ class RewardWeights:
             v = getattr(self, k)
             if not (is_real(v) and math.isfinite(v) and 0 <= v <= MAX_REWARD_WEIGHT):
                 raise ValueError(f"RewardWeights.{k} must be a number in [0, {MAX_REWARD_WEIGHT:g}], got {v!r}.")
-
-
-def time_limit_warning(env_name: str, n_steps: int, limit: int, fix: str) -> str:
-    """The warning that an episode of ``n_steps`` is longer than the TimeLimit of ``limit`` steps
-    that will cut it (``fix``: how to lift it). It contains :data:`TIME_LIMIT_WARNING`."""
-    return (f"{env_name}: this episode has {n_steps} steps, more than the {limit} of the TimeLimit "
-            f"({TIME_LIMIT_WARNING}); {fix}")  # fmt: skip
 
 
 def clip_command(u, limit: float):
@@ -259,7 +243,7 @@ def observation(meas, ref) -> np.ndarray:
 
 @dataclass
 class Task:
-    """A resolved ``ConstrainedArm-v0`` configuration (what both envs are built from).
+    """A resolved ``ConstrainedArm-v1`` configuration (what both envs are built from).
 
     Attributes:
         members: the scenarios an episode is drawn from (one unless a family).

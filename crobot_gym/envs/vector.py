@@ -1,6 +1,6 @@
-"""A batched ``ConstrainedArm-v0``: N arms stepped at once in NumPy, no Python loop over envs.
+"""A batched ``ConstrainedArm-v1``: N arms stepped at once in NumPy, no Python loop over envs.
 
-``gym.make_vec("ConstrainedArm-v0", num_envs=1024)`` returns :class:`ConstrainedArmVectorEnv`
+``gym.make_vec("ConstrainedArm-v1", num_envs=1024)`` returns :class:`ConstrainedArmVectorEnv`
 (the env's ``vector_entry_point``). It takes the single env's keyword arguments and gives the
 same observations, rewards, terminations, truncations, infos and resets as ``SyncVectorEnv`` of
 N single envs (sub-env ``i`` seeded ``seed + i``; Gymnasium's next-step autoreset by default,
@@ -43,7 +43,6 @@ from crobot_gym.envs.task import (
     step_info,
     step_rules,
     termination_charge,
-    time_limit_warning,
     within_state_bound,
 )
 from crobot_gym.model.constrained import StackedModel
@@ -105,7 +104,7 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
     #: The env's name in messages.
-    env_name = "ConstrainedArm-v0"
+    env_name = "ConstrainedArm-v1"
     #: What stacks a family's plants for one call over its arms (the subclass's model's).
     _stack = StackedModel
 
@@ -139,16 +138,13 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         self.plant = self.plants[0]
         self.n_joints = task.n_joints
         self.dt, self.n_steps, self.n_substeps = task.dt, task.n_steps, n_substeps
-        # gym.make_vec passes the spec's max_episode_steps: each arm is truncated there as a
-        # TimeLimit truncates each env of SyncVectorEnv (-1 or None: at the end of the reference only).
+        # A caller's max_episode_steps (gym.make_vec passes it; -v0's spec did, 2500): each arm is
+        # truncated there as Gymnasium's TimeLimit truncates each env of SyncVectorEnv (-1 or None: no
+        # limit but the env's own, the end of its reference).
         if max_episode_steps is not None and not (isinstance(max_episode_steps, (int, np.integer))
                                                   and not isinstance(max_episode_steps, bool)):
             raise ValueError(f"max_episode_steps must be an integer (or -1 or None for no limit), got {max_episode_steps!r}.")
         self.max_episode_steps = None if max_episode_steps is None or max_episode_steps < 0 else int(max_episode_steps)
-        if self.max_episode_steps is not None and self.n_steps > self.max_episode_steps:
-            gym.logger.warn(time_limit_warning(
-                self.env_name, self.n_steps, self.max_episode_steps, f"the arms are truncated there unless gym.make_vec "
-                f"is given max_episode_steps={self.n_steps} (or -1)."))  # fmt: skip
         if arm_members is not None:
             arm_members = np.asarray(arm_members)
             if arm_members.shape != (n,) or arm_members.dtype.kind not in "iu" or not (

@@ -3,13 +3,11 @@ seed of one policy on one scenario at once on the batched env (:func:`run_batch`
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import gymnasium as gym
 
 from crobot_gym.envs import env_id, make_vector_env
-from crobot_gym.envs.task import TIME_LIMIT_WARNING
 from crobot_gym.evaluation.registry import get_policy_factory
 from crobot_gym.metrics import compute_metrics
 from crobot_gym.rollout import Rollout, run_batched_episodes, run_episode
@@ -32,17 +30,15 @@ BATCHED_BACKENDS = ("analytic",)
 
 
 def make_env(scenario, backend: str = "analytic", **env_kwargs) -> gym.Env:
-    """``gym.make("ConstrainedArm-v0")`` (``ConstrainedArm3Wall-v0`` for a three-link scenario)
+    """``gym.make("ConstrainedArm-v1")`` (``ConstrainedArm3Wall-v1`` for a three-link scenario)
     for a scenario (name or object) and an evaluation backend name: ``analytic``, ``mujoco``
     (bilateral equality), ``mujoco_contact`` (drum)."""
     if backend not in BACKENDS:
         raise ValueError(f"Unknown backend {backend!r}; known backends: {', '.join(BACKENDS)}.")
     ident = env_id(scenario=scenario, **env_kwargs)
-    if ident != "ConstrainedArm-v0":
+    if ident != "ConstrainedArm-v1":
         env_kwargs = {"task": None, **env_kwargs}  # the scenario names its task ("wall3:test_hard")
-    with warnings.catch_warnings():  # no TimeLimit here: the env truncates at the end of its reference
-        warnings.filterwarnings("ignore", message=f".*{TIME_LIMIT_WARNING}")
-        return gym.make(ident, max_episode_steps=-1, scenario=scenario, **BACKENDS[backend], **env_kwargs)
+    return gym.make(ident, scenario=scenario, **BACKENDS[backend], **env_kwargs)
 
 
 @dataclass(frozen=True)
