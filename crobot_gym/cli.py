@@ -20,6 +20,7 @@ from gymnasium.error import DependencyNotInstalled
 from crobot_gym.evaluation import (
     BACKENDS,
     ENGINES,
+    EpisodeRecord,
     MAX_SEEDS,
     default_policies,
     describe_policy,
@@ -172,7 +173,7 @@ def _atomic_write(path: Path, text: str) -> None:
         raise
 
 
-def _write(out: Path, records: list[dict]) -> None:
+def _write(out: Path, records: list[EpisodeRecord]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     clean = [{k: _strict(v) for k, v in r.items()} for r in records]
     _atomic_write(out / "metrics.json", json.dumps(clean, indent=1, allow_nan=False))
@@ -563,8 +564,8 @@ def _write_results(args, argv, out: Path, result, policies: dict, names: list[st
     tracks = trajectories(result.rollouts)
     if tracks:
         _atomic_write(out / "trajectories.json", json.dumps(tracks, allow_nan=False))
-    clean = json.loads((out / "metrics.json").read_text())
-    _atomic_write(out / REPORT, render([ReportRun(out, clean, prov, tracks, out.name)], f"crobot-gym results: {out.name}"))
+    records = [EpisodeRecord.from_dict(r) for r in json.loads((out / "metrics.json").read_text())]  # what crobot-report reads
+    _atomic_write(out / REPORT, render([ReportRun(out, records, prov, tracks, out.name)], f"crobot-gym results: {out.name}"))
     written = [out / "metrics.json", out / "metrics.csv", out / "leaderboard.md", out / REPORT]
     if not args.no_figures:
         from crobot_gym.plotting import paper_figures, summary_figure

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from crobot_gym.evaluation.records import REQUIRED, EpisodeRecord
 from crobot_gym.evaluation.tables import column_format, force_units, is_deterministic
 
 #: The leaderboard's columns: ``(record key, heading, unit)``; ``None`` for the force unit, which
@@ -126,7 +127,7 @@ class Run:
     """One results folder: its records, provenance and trajectories (either may be missing)."""
 
     folder: Path
-    records: list[dict]
+    records: list[EpisodeRecord]
     provenance: dict = field(default_factory=dict)
     trajectories: dict = field(default_factory=dict)
     label: str = ""
@@ -148,9 +149,9 @@ def load_run(folder: str | Path) -> Run:
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise ValueError(f"{f} is not valid JSON ({str(exc)[:80]}).") from None
     records = parts["metrics.json"]
-    need = {"controller", "scenario", "seed", "backend", "cost"}
-    if not isinstance(records, list) or not records or not all(isinstance(r, dict) and need <= set(r) for r in records):
-        raise ValueError(f"{path} holds no episode records (each needs {', '.join(sorted(need))}).")
+    if not isinstance(records, list) or not records or not all(isinstance(r, dict) and set(REQUIRED) <= set(r) for r in records):
+        raise ValueError(f"{path} holds no episode records (each needs {', '.join(sorted(REQUIRED))}).")
+    records = [EpisodeRecord.from_dict(r, f"{path}, record {i}") for i, r in enumerate(records)]
     return Run(folder, records, parts.get("run.json") or {}, parts.get("trajectories.json") or {}, folder.name)
 
 

@@ -512,7 +512,7 @@ def test_single_and_batched_agree_near_the_rim_of_the_workspace():
 
 def test_records_carry_their_force_unit_so_a_wall_from_a_file_says_newtons():
     """tables.force_units looked scenarios up by name and fell back to N/m: a wall loaded from a
-    file (not registered under its name) was labelled N/m. Records now carry the unit."""
+    file (not registered under its name) was labelled N/m. Records (EpisodeRecord) now carry the unit."""
     import dataclasses
 
     from crobot_gym.evaluation import evaluate, leaderboard, summarize
@@ -523,6 +523,43 @@ def test_records_carry_their_force_unit_so_a_wall_from_a_file_says_newtons():
     assert [(r["scenario"], r["force_unit"]) for r in recs] == [("my_wall", "N"), ("paper", "N/m")]
     assert "## Force error RMS [N; N/m]" in leaderboard(summarize(recs))
     assert "## Force error RMS [N]" in leaderboard(summarize(recs[:1]))
+
+
+def test_records_are_typed_and_read_back_from_their_file_unchanged():
+    """An EpisodeRecord: attributes, a read-only mapping in file order, the JSON round trip (an
+    undefined metric as null), and a clear error for a file line that is no record."""
+    import json
+    import math
+
+    from crobot_gym.evaluation import EpisodeRecord, evaluate, summarize
+    from crobot_gym.evaluation.records import UNKNOWN_UNIT
+    from crobot_gym.evaluation.tables import force_units
+    from crobot_gym.metrics import METRICS
+
+    (rec,) = evaluate(["fixed_vsc"], ["wall:paper"], [0], env_kwargs={"duration": 0.2}).records
+    assert isinstance(rec, EpisodeRecord) and rec.force_unit == rec["force_unit"] == "N" and rec.steps == 100
+    assert list(rec) == ["controller", "scenario", "seed", "backend", *METRICS, "compute_us_per_step", "steps",
+                         "terminated", "termination", "force_unit", "off_task"]  # fmt: skip
+    with pytest.raises(TypeError):
+        rec["cost"] = 0.0  # read-only
+    line = json.loads(json.dumps(rec.to_dict()))
+    assert EpisodeRecord.from_dict(line) == rec == line
+    line["force_max"] = None  # what metrics.json holds for an undefined metric
+    assert math.isnan(EpisodeRecord.from_dict(line)["force_max"])
+    with pytest.raises(ValueError, match="record 3 is not an episode record: it has no seed, cost"):
+        EpisodeRecord.from_dict({"controller": "a", "scenario": "paper", "backend": "analytic"}, "record 3")
+    # a file from before force_unit: its registered scenario's unit, or one that says it is not known
+    old = {k: v for k, v in rec.items() if k != "force_unit"}
+    assert EpisodeRecord.from_dict(old).force_unit == "N"
+    assert EpisodeRecord.from_dict({**old, "scenario": "my_wall"}).force_unit == UNKNOWN_UNIT
+    with pytest.raises(ValueError, match="force_unit must be a non-empty string"):
+        EpisodeRecord("a", "paper", 0, "analytic", {"cost": 1.0}, "")
+    with pytest.raises(ValueError, match="named like the record's fields: \\['seed'\\]"):
+        EpisodeRecord("a", "paper", 0, "analytic", {"seed": 1.0}, "N")
+    # the tables read the unit from the rows, and refuse a row without one
+    assert force_units(summarize([rec])) == "N"
+    with pytest.raises(ValueError, match="has no force_unit"):
+        force_units([{"controller": "a", "scenario": "my_wall"}])
 
 
 def test_a_pool_from_a_piped_script_is_refused_not_respawned_for_ever(monkeypatch):

@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 from crobot_gym.evaluation.engines import ENGINES, run_local, run_pool, run_ray, runner
+from crobot_gym.evaluation.records import EpisodeRecord
 from crobot_gym.evaluation.jobs import BACKENDS, BATCHED_BACKENDS, Job, make_env, run_batch, run_job
 from crobot_gym.evaluation.registry import (
     ENTRY_POINT_GROUP,
@@ -39,10 +40,10 @@ from crobot_gym.rollout import Rollout
 
 @dataclass
 class EvaluationResult:
-    """Records (one dict per policy x scenario x seed x backend, in a fixed order) and, if
-    kept, the rollouts keyed by ``(policy, scenario, seed, backend)``."""
+    """Records (one :class:`EpisodeRecord` per policy x scenario x seed x backend, in a fixed
+    order) and, if kept, the rollouts keyed by ``(policy, scenario, seed, backend)``."""
 
-    records: list[dict] = field(default_factory=list)
+    records: list[EpisodeRecord] = field(default_factory=list)
     rollouts: dict[tuple[str, str, int, str], Rollout] = field(default_factory=dict)
 
 
@@ -54,7 +55,7 @@ def evaluate(
     backend: str | Sequence[str] = "analytic",
     env_kwargs: dict | None = None,
     keep_rollouts: bool | str = False,
-    on_record: Callable[[dict], None] | None = None,
+    on_record: Callable[[EpisodeRecord], None] | None = None,
     engine: str = "batched",
     workers: int = 1,
     ray_address: str | None = None,
@@ -90,10 +91,11 @@ def evaluate(
 
     Returns:
         An :class:`EvaluationResult`; records are in the same order however they were run:
-        backend, scenario, policy, seed. Each holds ``controller``, ``scenario``, ``seed``,
-        ``backend``, every metric of :data:`crobot_gym.metrics.METRICS`,
+        backend, scenario, policy, seed. Each is an :class:`EpisodeRecord`: ``controller``,
+        ``scenario``, ``seed``, ``backend``, every metric of :data:`crobot_gym.metrics.METRICS`,
         ``compute_us_per_step``, ``steps``, ``terminated``, ``termination``, ``force_unit`` (of the force
-        metrics on the scenario's surface: ``N/m`` on a circle, ``N`` on a wall) and ``off_task``.
+        metrics on the scenario's surface: ``N/m`` on a circle, ``N`` on a wall) and ``off_task``,
+        as attributes and as the keys of a read-only mapping (``record["cost"]``).
     """
     if ray_address is not None and engine == "batched":
         engine = "ray"
@@ -112,8 +114,7 @@ def evaluate(
     outputs: list = [None] * len(jobs)
 
     def done(i, out):
-        for rec, _ in out:
-            rec["off_task"] = (rec["controller"], rec["scenario"]) in away
+        out = [(rec.with_off_task((rec.controller, rec.scenario) in away), r) for rec, r in out]
         outputs[i] = out
         if on_record is not None:
             for rec, _ in out:
@@ -181,7 +182,7 @@ def _in_order(outputs: list, backends: list, scenarios: list, factories: dict, s
     for rec, rollout in pairs:
         result.records.append(rec)
         if rollout is not None:
-            result.rollouts[(rec["controller"], rec["scenario"], rec["seed"], rec["backend"])] = rollout
+            result.rollouts[(rec.controller, rec.scenario, rec.seed, rec.backend)] = rollout
     return result
 
 
@@ -263,7 +264,7 @@ _TASK_KEYS = ("params", "nominal_params", "surface", "reference", "duration", "c
 
 
 __all__ = [
-    "BACKENDS", "BATCHED_BACKENDS", "ENGINES", "ENTRY_POINT_GROUP", "EvaluationResult", "Job", "PolicyFactory",
+    "BACKENDS", "BATCHED_BACKENDS", "ENGINES", "ENTRY_POINT_GROUP", "EpisodeRecord", "EvaluationResult", "Job", "PolicyFactory",
     "confidence_halfwidth", "default_policies", "describe_policy", "evaluate", "format_table", "get_policy_factory",
     "leaderboard", "list_policies", "MAX_BATCH_ARMS", "MAX_SEEDS", "load_policy_path", "make_env", "missing_requirements", "off_task_message", "off_task_pairs", "pivot_table", "register_policy", "run_batch",
     "run_job", "summarize", "unique_scenarios",

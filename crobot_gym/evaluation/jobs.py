@@ -11,6 +11,7 @@ from crobot_gym.envs import env_id, make_vector_env
 from crobot_gym.evaluation.registry import get_policy_factory
 from crobot_gym.metrics import compute_metrics
 from crobot_gym.rollout import Rollout, run_batched_episodes, run_episode
+from crobot_gym.evaluation.records import EpisodeRecord
 from crobot_gym.scenarios import force_unit
 
 #: Backend names of the evaluation: ``name -> gym.make keywords``.
@@ -71,13 +72,10 @@ class Job:
                     yield name, factory, sc, seed, keep
 
 
-def _record(name: str, scenario, seed: int, backend: str, r: Rollout, unit: str | None = None) -> dict:
-    rec = {"controller": name, "scenario": scenario if isinstance(scenario, str) else scenario.name,
-           "seed": seed, "backend": backend}  # fmt: skip
-    rec.update(compute_metrics(r))
-    rec.update(compute_us_per_step=float(r.compute_us_per_step), steps=r.steps, terminated=r.terminated, termination=r.termination,
-               force_unit=unit or force_unit(scenario))  # fmt: skip
-    return rec
+def _record(name: str, scenario, seed: int, backend: str, r: Rollout, unit: str | None = None) -> EpisodeRecord:
+    return EpisodeRecord(name, scenario if isinstance(scenario, str) else scenario.name, seed, backend, compute_metrics(r),
+                         unit or force_unit(scenario), compute_us_per_step=float(r.compute_us_per_step), steps=r.steps,
+                         terminated=r.terminated, termination=r.termination)  # fmt: skip
 
 
 #: BLAS threads while a job runs its episodes. A learned policy's layers are small matrix products
@@ -106,7 +104,7 @@ def _factory(name: str, factory):
 
 
 @_blas_threads
-def run_job(job: Job) -> list[tuple[dict, Rollout | None]]:
+def run_job(job: Job) -> list[tuple[EpisodeRecord, Rollout | None]]:
     """Run the job's episodes one at a time on the single env (one env per scenario)."""
     out, envs = [], {}
     try:
@@ -124,7 +122,7 @@ def run_job(job: Job) -> list[tuple[dict, Rollout | None]]:
 
 
 @_blas_threads
-def run_batch(job: Job) -> list[tuple[dict, Rollout | None]]:
+def run_batch(job: Job) -> list[tuple[EpisodeRecord, Rollout | None]]:
     """Run all the job's episodes at once on one batched env: arm by arm, policy x scenario x
     seed, each policy acting on its block of arms (a policy that takes batches serves its whole
     block). The scenarios must share what controllers are told and the timing (the evaluation

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -19,10 +19,11 @@ def confidence_halfwidth(values: np.ndarray, level: float = 0.95) -> float:
     return float(t.ppf(0.5 + level / 2, n - 1) * np.std(values, ddof=1) / np.sqrt(n))
 
 
-def summarize(records: list[dict], metrics: Sequence[str] | None = None) -> list[dict]:
+def summarize(records: Sequence[Mapping], metrics: Sequence[str] | None = None) -> list[dict]:
     """Per (scenario, controller, backend): mean, sample standard deviation (``_std``) and
     95% confidence half-width (``_ci95``, Student t) over seeds;
-    ``off_task`` when the policy ran on a task it was not trained for."""
+    ``off_task`` when the policy ran on a task it was not trained for, and the records'
+    ``force_unit`` (:class:`~crobot_gym.evaluation.records.EpisodeRecord`, or dicts with its keys)."""
     metrics = list(metrics or [*METRICS, "compute_us_per_step"])
     groups: dict[tuple[str, str, str], list[dict]] = {}
     for r in records:
@@ -32,7 +33,7 @@ def summarize(records: list[dict], metrics: Sequence[str] | None = None) -> list
         row = {"scenario": scenario, "controller": controller, "backend": backend, "n": len(recs),
                "terminated": sum(bool(r["terminated"]) for r in recs),
                "off_task": any(bool(r.get("off_task")) for r in recs)}  # fmt: skip
-        if recs[0].get("force_unit"):
+        if recs[0].get("force_unit"):  # every EpisodeRecord has it
             row["force_unit"] = recs[0]["force_unit"]
         for m in metrics:
             vals = np.array([r[m] for r in recs], dtype=float)

@@ -109,17 +109,16 @@ def _interval(row: dict, metric: str, fmt, plain: bool) -> str:
 
 def force_units(rows: list[dict]) -> str:
     """The unit of the force errors of these rows: ``lambda``'s on their scenarios' surfaces
-    (``N/m`` on circles, ``N`` on walls, both named when the rows mix them), as their records
-    carry it (``force_unit``); rows of older records, without it, look their scenario up by name
-    (a scenario not registered under its name counts as a circle's)."""
-    from crobot_gym.scenarios import force_unit
-
+    (``N/m`` on circles, ``N`` on walls, both named when the rows mix them), as their records carry
+    it (``force_unit``: :func:`summarize` copies it from the
+    :class:`~crobot_gym.evaluation.records.EpisodeRecord`\\ s). ``ValueError`` for a row without one."""
     units: dict[str, None] = {}
     for r in rows:
-        if r.get("force_unit"):
-            units[r["force_unit"]] = None
-            continue
-        units[force_unit(r["scenario"], default="N/m")] = None
+        if not r.get("force_unit"):
+            raise ValueError(f"The row of {r.get('controller')!r} on {r.get('scenario')!r} has no force_unit: summarize "
+                             "EpisodeRecords (crobot_gym.evaluation.evaluate's, or EpisodeRecord.from_dict of a file's), "
+                             "or give each row the unit of its surface's lambda.")  # fmt: skip
+        units[r["force_unit"]] = None
     return "; ".join(units) or "N/m"
 
 
