@@ -538,6 +538,7 @@ def test_records_are_typed_and_read_back_from_their_file_unchanged():
 
     (rec,) = evaluate(["fixed_vsc"], ["wall:paper"], [0], env_kwargs={"duration": 0.2}).records
     assert isinstance(rec, EpisodeRecord) and rec.force_unit == rec["force_unit"] == "N" and rec.steps == 100
+    assert rec.cost == rec["cost"] == rec.metrics["cost"] and not hasattr(rec, "no_such_metric")
     assert list(rec) == ["controller", "scenario", "seed", "backend", *METRICS, "compute_us_per_step", "steps",
                          "terminated", "termination", "force_unit", "off_task"]  # fmt: skip
     with pytest.raises(TypeError):

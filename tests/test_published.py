@@ -13,7 +13,7 @@ from crobot_gym.evaluation import evaluate
 _EVALUATED: dict = {}
 
 
-def _evaluated(names, scenarios, seeds) -> list[dict]:
+def _evaluated(names, scenarios, seeds) -> list:
     """``evaluate(names, scenarios, seeds, off_task=True).records``, each (controller, scenario)
     run once per test run of this file and reused (an episode is the same alone or beside
     others: the batched engine steps every arm on its own)."""
@@ -133,7 +133,7 @@ def test_residual_rl_paired_table_reproduces(tmp_path, capsys):
     doc = ROOT / "docs" / "residual-rl.md"
     assert "python benchmarks/paired.py results/test/metrics.json" in doc.read_text()
     header, _ = _table_after(doc, MEAN_CI_MARKERS[0][0])
-    (tmp_path / "metrics.json").write_text(json.dumps(_evaluated(header[1:], ["test"], range(10))))
+    (tmp_path / "metrics.json").write_text(json.dumps([r.to_dict() for r in _evaluated(header[1:], ["test"], range(10))]))
     paired.main(str(tmp_path / "metrics.json"))
     printed = capsys.readouterr().out.strip().splitlines()
     lines = doc.read_text().splitlines()

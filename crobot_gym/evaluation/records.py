@@ -66,6 +66,13 @@ class EpisodeRecord(Mapping):
         if clash:
             raise ValueError(f"EpisodeRecord.metrics may not be named like the record's fields: {sorted(clash)}.")
 
+    def __getattr__(self, name: str):  # a metric as an attribute: record.cost
+        if name != "metrics" and not name.startswith("__"):
+            metrics = self.__dict__.get("metrics")
+            if metrics is not None and name in metrics:
+                return metrics[name]
+        raise AttributeError(f"EpisodeRecord has no field or metric {name!r}")
+
     # ------------------------------------------------------------------ the mapping of its keys
     def __getitem__(self, key: str):
         if key in self.metrics:
