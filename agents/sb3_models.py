@@ -280,10 +280,12 @@ class Loaded:
 
 
 def _env_task(env_id: str | None) -> str | None:
+    """The task of an env id (its deprecated ``-v0`` too: a model trained on it ran the same env)."""
+    from crobot_gym.envs.legacy import legacy_id
     from crobot_gym.tasks import get_task, list_tasks
 
     for name in list_tasks():
-        if get_task(name).env_id == env_id:
+        if env_id in (get_task(name).env_id, legacy_id(get_task(name).env_id)):
             return name
     return None
 

@@ -11,6 +11,7 @@ import os
 import shlex
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import yaml
@@ -50,11 +51,17 @@ examples:
 
 
 def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict:
-    """The block for ``env_id`` of an rl-zoo3 hyperparameter file."""
+    """The block for ``env_id`` of an rl-zoo3 hyperparameter file (a file keyed by the id's
+    deprecated ``-v0``, the same env, is read with a warning)."""
+    from crobot_gym.envs.legacy import legacy_id
     from crobot_gym.scenario_io import read_yaml
 
     path = Path(path)
     data = read_yaml(path, "hyperparameter file")
+    if isinstance(data, dict) and env_id not in data and legacy_id(env_id) in data:
+        warnings.warn(f"{path}: its block is keyed by the deprecated {legacy_id(env_id)}; read as {env_id} (the same env "
+                      f"without the registered TimeLimit). Rename the key to {env_id}.", stacklevel=2)  # fmt: skip
+        env_id = legacy_id(env_id)
     if not isinstance(data, dict) or env_id not in data or not isinstance(data[env_id], dict):
         raise ValueError(f"{path}: no hyperparameters for {env_id!r} (an rl-zoo3 file keyed by env id).")
     hp = copy.deepcopy(data[env_id])

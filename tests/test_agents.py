@@ -125,6 +125,20 @@ def _small_cfg(tmp_path, timesteps):
             "eval_freq": 128, "checkpoint_freq": 128}  # fmt: skip
 
 
+def test_files_of_the_v0_ids_still_read_as_their_env(tmp_path):
+    """A hyperparameter file keyed by a -v0 id (warned, read as its -v1) and a model trained on a
+    -v0 id (its task is the id's) still work: the -v0 ids are the same envs."""
+    from agents.sb3_models import _env_task
+    from agents.train import load_hyperparams
+
+    assert [_env_task(i) for i in ("ConstrainedArmWall-v0", "ConstrainedArmWall-v1", "ConstrainedArm-v0", "X-v0")] == [
+        "wall", "wall", "circle", None]  # fmt: skip
+    old = tmp_path / "ppo.yml"
+    old.write_text((ROOT / "agents" / "hyperparams" / "ppo.yml").read_text().replace("ConstrainedArm-v1:", "ConstrainedArm-v0:"))
+    with pytest.warns(UserWarning, match="keyed by the deprecated ConstrainedArm-v0; read as ConstrainedArm-v1"):
+        assert load_hyperparams(old) == load_hyperparams(ROOT / "agents" / "hyperparams" / "ppo.yml")
+
+
 def test_checkpoint_resume_and_evaluation_callback(tmp_path):
     from agents.train import train
 
