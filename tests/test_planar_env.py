@@ -103,8 +103,9 @@ def test_misuse_raises_clearly():
         gym.make(ID, scenario=Scenario("s", initial_q1=0.5), task="wall3").reset(seed=0)
     with pytest.raises(ValueError, match="needs 7 .*JointReference"):
         gym.make(ID, reference=Reference()).reset(seed=0)  # a one-joint reference for two free joints
-    with pytest.raises(ValueError, match="ConstrainedArmVectorEnv runs the two-link arm"):
-        crobot_gym.envs.vector.ConstrainedArmVectorEnv(2, task="wall3")
+    # One batched env runs every arm too: the class itself, given the three-link task
+    direct = crobot_gym.envs.vector.ConstrainedArmVectorEnv(2, task="wall3")
+    np.testing.assert_array_equal(direct.reset(seed=3)[0], gym.make_vec(ID, num_envs=2).reset(seed=3)[0])
     # The single env runs every arm: ConstrainedArm-v1 given the three-link task is that arm (no rendering yet)
     other = gym.make("ConstrainedArm-v1", task="wall3")
     assert other.observation_space.shape == (14,)
@@ -276,9 +277,8 @@ def test_the_registered_three_link_envs_default_to_the_wall3_task():
 
 
 def test_the_planar_env_and_model_name_what_they_cannot_take():
-    with pytest.raises(ValueError, match=r"^PlanarArmVectorEnv runs arms given as PlanarArmParams \(task='wall3'\); the paper's "
-                                         r"two-link arm runs in ConstrainedArmVectorEnv\.$"):  # fmt: skip
-        PlanarArmVectorEnv(2, task="wall")
+    assert PlanarArmVectorEnv is crobot_gym.envs.vector.ConstrainedArmVectorEnv  # one batched env: any arm
+    assert PlanarArmVectorEnv(2, task="wall").single_observation_space.shape == (9,)
     with pytest.raises(ValueError, match=r"^No configuration of PlanarArmParams\(.*\) puts the end-effector on "
                                          r"Circle\(radius=5.0, .*\); move it within reach\.$"):  # fmt: skip
         PlanarConstrainedModel(PlanarArmParams.three_link(), Circle(5.0, (9.0, 0.0)))

@@ -1,10 +1,10 @@
 """Environments and their simulation backends.
 
 Every arm runs in :class:`ConstrainedArmEnv` (the paper's two links on Python floats, more links
-on :class:`~crobot_gym.envs.analytic.PlanarBackend`); batched, the two-link arm in
-:class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv` and arms of more links in
-:class:`~crobot_gym.envs.planar_arm.PlanarArmVectorEnv`.
-:func:`env_id` and :func:`make_vector_env` pick the right one from the env's keyword arguments.
+on :class:`~crobot_gym.envs.analytic.PlanarBackend`) and, batched, in
+:class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv` (the two links on ``(N,)`` arrays, more
+on ``(N, k)``). :func:`env_id` gives the id of the arm the env's keyword arguments make, and
+:func:`make_vector_env` is the batched env behind ``gym.make_vec``.
 """
 
 from crobot_gym.envs.constrained_arm import ConstrainedArmEnv, RewardWeights
@@ -19,13 +19,11 @@ def env_id(**kwargs) -> str:
 
 
 def make_vector_env(num_envs: int, autoreset_mode: str = "next_step", **kwargs):
-    """The batched env for these keyword arguments: :class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv`
-    for the two-link arm, :class:`~crobot_gym.envs.planar_arm.PlanarArmVectorEnv` for more links."""
-    if is_planar(**kwargs):
-        from crobot_gym.envs.planar_arm import PlanarArmVectorEnv as cls
-    else:
-        from crobot_gym.envs.vector import ConstrainedArmVectorEnv as cls
-    return cls(num_envs, autoreset_mode, **kwargs)
+    """The batched env for these keyword arguments, any arm
+    (:class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv`): the two-link ids' vector entry point."""
+    from crobot_gym.envs.vector import ConstrainedArmVectorEnv
+
+    return ConstrainedArmVectorEnv(num_envs, autoreset_mode, **kwargs)
 
 
 __all__ = ["ConstrainedArmEnv", "RewardWeights", "env_id", "make_vector_env"]

@@ -1,20 +1,18 @@
-"""Constrained planar arms of ``n`` joints: the three-link arm on a table, batched and single.
+"""Constrained planar arms of ``n`` joints: the three-link arm on a table, its ids' env classes.
 
 The paper's model for ``n`` joints and one constraint (:mod:`crobot_gym.model.planar`): the
 first ``k = n - 1`` joints are free, the last one is ``q_n = sigma(q_1..q_k)``. The state is the
 free joints' ``(q1, q1')`` (``(k,)`` each), integrated on the manifold by RK4 under held torques
 with the analytic backend's rule (:func:`~crobot_gym.model.planar.advance_reduced`).
 
-:class:`PlanarArmVectorEnv` steps N arms in arrays; it shares the arguments, seeding, member
-draws, reference tables, reward, termination, infos and autoreset of
-:class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv` (:class:`ArmVectorEnvBase`), and the
-perturbation runtimes of the suite (:mod:`crobot_gym.perturbations`, per-joint values extended
-to the further joints). The single env is :class:`~crobot_gym.envs.constrained_arm.ConstrainedArmEnv`,
-which runs an arm of any number of joints (:class:`PlanarArmEnv` is another name for it): for
-``n > 2`` its backend (:class:`~crobot_gym.envs.analytic.PlanarBackend`) advances one row of
-these arrays by the same calls, the model's one-period kernel among them, so ``SyncVectorEnv`` of
-single envs and the batched env give the same bits (a test checks it to 1e-9 on the suite's
-scenarios and families).
+One single env and one batched env run every arm:
+:class:`~crobot_gym.envs.constrained_arm.ConstrainedArmEnv` (:data:`PlanarArmEnv` is another name
+for it) and :class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv` (:data:`PlanarArmVectorEnv`).
+For ``n > 2`` the single env's backend (:class:`~crobot_gym.envs.analytic.PlanarBackend`)
+advances one row of the batched env's arrays by the same calls, the model's one-period kernel
+among them, so ``SyncVectorEnv`` of single envs and the batched env give the same bits (a test
+checks it to 1e-9 on the suite's scenarios and families). This module holds the registered
+three-link task's classes.
 
 What is not there (yet) for ``n > 2``: the MuJoCo backend (the three-link MJCF exists,
 :func:`crobot_gym.envs.mujoco_backend.build_planar_mjcf`, checked against this model), rendering,
@@ -23,99 +21,12 @@ and ``initial_q1`` (an episode starts at rest on its reference).
 
 from __future__ import annotations
 
-import numpy as np
-
 from crobot_gym.envs.constrained_arm import ConstrainedArmEnv
-from crobot_gym.envs.task import within_state_bound
-from crobot_gym.envs.vector import ArmStep, ArmVectorEnvBase
-from crobot_gym.model.params import check_start
-from crobot_gym.model.planar import PlanarConstrainedModel, StackedPlanarModel, advance_reduced
+from crobot_gym.envs.vector import ConstrainedArmVectorEnv
 
-
-class PlanarArmVectorEnv(ArmVectorEnvBase):
-    """N planar arms of ``n`` joints on a surface, in arrays (see the module docstring).
-
-    Takes :class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv`'s arguments; the task's arm
-    must be a :class:`~crobot_gym.model.planar.PlanarArmParams` (``task="wall3"``). Observations
-    are ``(N, 2n + 2 + 3k)``, actions ``(N, n)``.
-    """
-
-    env_name = "ConstrainedArm3Wall-v1"
-    _stack = StackedPlanarModel
-
-    def __init__(self, num_envs: int, autoreset_mode: str = "next_step", **kwargs):
-        super().__init__(num_envs, autoreset_mode, **kwargs)
-        if not all(isinstance(p, PlanarConstrainedModel) for p in self.plants):
-            raise ValueError("PlanarArmVectorEnv runs arms given as PlanarArmParams (task='wall3'); the paper's "
-                             "two-link arm runs in ConstrainedArmVectorEnv.")  # fmt: skip
-        n, k = self.num_envs, self.n_joints - 1
-        self.q1, self.qd1 = np.zeros((n, k)), np.zeros((n, k))
-        self._stackable = len(self.plants) > 1 and StackedPlanarModel.stackable(self.plants)
-
-    def _start_arm(self, i, sc, m, ref0):
-        k = self.n_joints - 1
-        if sc.initial_q1 is not None or sc.initial_qd1 != 0.0:
-            raise ValueError(
-                f"Scenario {sc.name!r} sets initial_q1/initial_qd1, the paper's one free joint; an arm of {k} free "
-                "joints starts at rest on its reference (leave them at None and 0)."
-            )
-        q1 = ref0[:k]
-        check_start(q1, self.plants[m].sigma)
-        self.q1[i], self.qd1[i] = q1, 0.0
-
-    def _true(self, idx, m):
-        q, qd = self.plants[m].dependent_state(self.q1[idx], self.qd1[idx])
-        return np.column_stack([q, qd, self.lam[idx]])
-
-    def _physics(self, live, groups, applied):
-        if len(groups) == 1:  # one member: its arms are the live ones, in their order
-            m, idx = groups[0]
-            sel = self._rows(idx)
-            ph, true, k = self._advance(self.plants[m], self._perts[m].torque_fn(idx), idx, applied[sel])
-            self.meas[sel] = self._perts[m].sense(idx, k, true)
-            return ph
-        pos = np.empty(self.num_envs, dtype=np.int64)
-        pos[live] = np.arange(len(live))
-        if self._stackable:  # one call for all members' arms, each member's sensors on its own
-            sel = self._rows(live)
-            ph, true, k = self._advance(self._stacked_model(live), self._stacked_torques(live, groups), live, applied[sel])
-            self._sense_stacked(live, groups, pos, k, true)
-            return ph
-        nj = self.n_joints
-        out = ArmStep(q1=np.zeros((len(live), nj - 1)), lam=np.zeros(len(live)), finite=np.ones(len(live), bool),
-                      speed=np.zeros(len(live)), psi=np.zeros(len(live)), scale=np.zeros(len(live)))  # fmt: skip
-        for m, idx in groups:
-            j = pos[idx]
-            ph, true, k = self._advance(self.plants[m], self._perts[m].torque_fn(idx), idx, applied[idx])
-            self.meas[idx] = self._perts[m].sense(idx, k, true)
-            for field, x in zip(out, ph):
-                field[j] = x
-        return out
-
-    def _advance(self, model, torque_fn, idx, applied):
-        """Arms ``idx`` one control period on, on ``model`` (a member's plant or the members'
-        stacked) under ``torque_fn``: their :class:`ArmStep`, true measurement rows and new step
-        counts; a non-finite step is rolled back to the last finite state."""
-        sel = self._rows(idx)
-        k = self.k[sel].copy()  # (a view when sel is a slice: the step count is written below)
-        with np.errstate(all="ignore"):
-            q1, v1, lm, q, qd, psi, scale = advance_reduced(model, self.q1[sel], self.qd1[sel], applied, self.dt,
-                                                            self.n_substeps, torque_fn, k * self.dt)  # fmt: skip
-            true = np.concatenate([q, qd, lm[:, None]], axis=1)
-            ok = within_state_bound(true).all(-1)
-            if not ok.all():  # a non-finite step is rolled back to the last finite state
-                q1, v1 = np.where(ok[:, None], q1, self.q1[sel]), np.where(ok[:, None], v1, self.qd1[sel])
-                lm = np.where(ok, lm, self.lam[sel])
-                q, qd = model.dependent_state(q1, v1)
-                true = np.concatenate([q, qd, lm[:, None]], axis=1)
-                psi, scale = model.residual_and_force_scale(q)
-        self.q1[sel], self.qd1[sel], self.lam[sel] = q1, v1, lm
-        self.k[sel] = k + 1
-        return ArmStep(q1, lm, ok, np.abs(qd).max(-1), psi, scale), true, k + 1
-
-    def _tracking_error(self, ph, ref):
-        e = ph.q1 - ref[:, : self.n_joints - 1]
-        return np.sqrt((e * e).sum(-1)), {"tracking_errors": e}
+#: N arms of ``n`` joints in arrays: :class:`~crobot_gym.envs.vector.ConstrainedArmVectorEnv`, the one
+#: batched env, which runs every arm (its ``n``-joint physics for more than two links).
+PlanarArmVectorEnv = ConstrainedArmVectorEnv
 
 
 #: One arm of ``n`` joints: :class:`~crobot_gym.envs.constrained_arm.ConstrainedArmEnv`, which runs
@@ -193,8 +104,8 @@ class ConstrainedArm3WallEnv(ConstrainedArmEnv):
         super().__init__(scenario, **kwargs)
 
 
-class ConstrainedArm3WallVectorEnv(PlanarArmVectorEnv):
-    """The batched ``ConstrainedArm3Wall-v1`` (what ``gym.make_vec`` makes): :class:`PlanarArmVectorEnv` on ``wall3``."""
+class ConstrainedArm3WallVectorEnv(ConstrainedArmVectorEnv):
+    """The batched ``ConstrainedArm3Wall-v1`` (what ``gym.make_vec`` makes): the batched env on ``wall3``."""
 
     def __init__(self, num_envs: int, autoreset_mode: str = "next_step", **kwargs):
         kwargs.setdefault("task", "wall3")

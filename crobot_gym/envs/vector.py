@@ -1,4 +1,4 @@
-"""A batched ``ConstrainedArm-v1``: N arms stepped at once in NumPy, no Python loop over envs.
+"""The batched env of every arm: N arms stepped at once in arrays, no Python loop over envs.
 
 ``gym.make_vec("ConstrainedArm-v1", num_envs=1024)`` returns :class:`ConstrainedArmVectorEnv`
 (the env's ``vector_entry_point``). It takes the single env's keyword arguments and gives the
@@ -8,7 +8,8 @@ or same-step), to floating-point rounding (a test checks every scenario and fami
 suite). The same code computes both: the model's entry-wise formulas, the RK4 integrator, the
 perturbation runtimes (:mod:`crobot_gym.perturbations`) and the reward, termination and
 observation of :mod:`crobot_gym.envs.task` run on ``(N,)`` arrays here and on floats in the
-single env.
+single env. An arm of more than two links (``ConstrainedArm3Wall-v1``) runs in the same class, on
+the ``n``-joint model (see :class:`ConstrainedArmVectorEnv`).
 
 Every scenario runs batched: plant, actuator, torque and sensor perturbations, and families
 (each arm draws its own member at every reset, from its own ``np_random``, and its own episode
@@ -46,6 +47,7 @@ from crobot_gym.envs.task import (
     within_state_bound,
 )
 from crobot_gym.model.constrained import StackedModel
+from crobot_gym.model.planar import StackedPlanarModel, advance_reduced
 from crobot_gym.model.params import check_start
 from crobot_gym.perturbations import EpisodePerturbations, stacked_torque_fn
 
@@ -82,12 +84,21 @@ def _put(infos: dict, key: str, values, mask: np.ndarray) -> None:
     infos[key], infos[f"_{key}"] = arr, mask.copy()
 
 
-class ArmVectorEnvBase(gym.vector.VectorEnv):
-    """What every batched arm env shares: the arguments, seeding, member draws, reference
-    tables, the step's torque handling, reward, termination, infos and autoreset, the way
-    ``SyncVectorEnv`` gives them. A subclass holds the arm's state: :meth:`_start_arm` puts arm
-    ``i`` at its initial state, :meth:`_true` gives the true measurements, :meth:`_physics`
-    advances the live arms one control period.
+class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
+    """N arms in arrays, of any number of joints: the batched
+    :class:`~crobot_gym.envs.ConstrainedArmEnv`, with its arguments, seeding, member draws,
+    reference tables, torque handling, reward, termination, infos and autoreset, the way
+    ``SyncVectorEnv`` gives them.
+
+    The arm's physics is one of two, chosen by the arm, as in the single env: the paper's two
+    links keep the free joint's ``q1, q1'`` as ``(N,)`` arrays and step on the entry-wise model
+    (one call for a family whose plants stack, :class:`~crobot_gym.model.constrained.StackedModel`);
+    an arm of ``n`` joints (``task="wall3"``, or ``params`` a
+    :class:`~crobot_gym.model.planar.PlanarArmParams`) keeps its ``k = n - 1`` free joints as
+    ``(N, k)`` arrays and steps on the ``n``-joint model's one-period kernel
+    (:func:`~crobot_gym.model.planar.advance_reduced`; a family stacked in
+    :class:`~crobot_gym.model.planar.StackedPlanarModel`). Observations are ``(N, 2n + 2 + 3k)``,
+    actions ``(N, n)``.
 
     Args:
         num_envs: number of arms N.
@@ -103,10 +114,6 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
     """
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
-    #: The env's name in messages.
-    env_name = "ConstrainedArm-v1"
-    #: What stacks a family's plants for one call over its arms (the subclass's model's).
-    _stack = StackedModel
 
     def __init__(self, num_envs: int, autoreset_mode: str = "next_step", *, n_substeps: int = 2,
                  backend: str = "analytic", render_mode: str | None = None, surface_model: str = "bilateral",
@@ -173,6 +180,19 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
         self._episodes = 0  # episodes started (by any arm): what the step's kept draws depend on
         self._stacked = None  # the last live arms' stacked plants (self._stack)
         self._torques_kept: tuple | None = None  # (episodes, live arms, their stacked plant torques)
+        # The arm's state and physics, chosen by the arm as in the single env: the paper's two links
+        # on (N,) arrays and the entry-wise model, or n joints on (N, k) arrays and the n-joint model.
+        self._joints = self.n_joints > 2
+        self._stack = StackedPlanarModel if self._joints else StackedModel  # a family's plants for one call
+        if self._joints:
+            k = self.n_joints - 1
+            self.q1, self.qd1 = np.zeros((n, k)), np.zeros((n, k))
+            self._stackable = len(self.plants) > 1 and StackedPlanarModel.stackable(self.plants)
+        else:
+            self._stackable = StackedModel.stackable(self.plants)
+            self.q1, self.qd1 = np.zeros(n), np.zeros(n)
+            self._terms = np.zeros((7, n))  # ConstrainedModel.reduced_terms at (q1, qd1)
+            self._terms_ok = np.zeros(n, dtype=bool)
 
     # ------------------------------------------------------------------ resets
     def _table_row(self, i: int, m: int, ref) -> int:
@@ -429,55 +449,43 @@ class ArmVectorEnvBase(gym.vector.VectorEnv):
                 j = pos[idx]
                 self.meas[idx] = self._perts[m].sense(idx, k[j], true[j])
 
-    # ------------------------------------------------------- what a subclass gives
+    # ------------------------------------------------------- the arm's physics
     def _start_arm(self, i: int, sc, m: int, ref0: np.ndarray) -> None:
         """Put arm ``i`` (member ``m``, scenario ``sc``) at its initial state; ``ref0`` is its
         reference at ``t = 0``."""
-        raise NotImplementedError
-
-    def _true(self, idx: np.ndarray, m: int) -> np.ndarray:
-        """The true measurement ``[q, q', lambda]`` of arms ``idx`` (member ``m``), ``(len(idx), 2 n + 1)``."""
-        raise NotImplementedError
-
-    def _physics(self, live: np.ndarray, groups: list, applied: np.ndarray) -> ArmStep:
-        """One control period of the live arms under the applied torques: updates their state,
-        ``self.k`` and ``self.meas``; returns the :class:`ArmStep` of the live arms."""
-        raise NotImplementedError
-
-    def _tracking_error(self, ph: ArmStep, ref: np.ndarray):
-        """``(e_m, extra infos)``: the tracking error of the live arms against their reference rows."""
-        raise NotImplementedError
-
-
-class ConstrainedArmVectorEnv(ArmVectorEnvBase):
-    """N copies of :class:`~crobot_gym.envs.ConstrainedArmEnv` in arrays: the two-link arm's
-    state (the free joint's ``q1, q1'`` as ``(N,)`` arrays) and step (the entry-wise model, RK4,
-    one call for a family whose plants stack). Arguments: :class:`ArmVectorEnvBase`'s.
-    """
-
-    def __init__(self, num_envs: int, autoreset_mode: str = "next_step", **kwargs):
-        super().__init__(num_envs, autoreset_mode, **kwargs)
-        if self.n_joints != 2:
-            raise ValueError(f"ConstrainedArmVectorEnv runs the two-link arm; an arm of {self.n_joints} joints runs in "
-                             "crobot_gym.envs.planar_arm.PlanarArmVectorEnv (crobot_gym.envs.make_vector_env picks it).")  # fmt: skip
-        n = self.num_envs
-        self._stackable = StackedModel.stackable(self.plants)
-        self.q1, self.qd1 = np.zeros(n), np.zeros(n)
-        self._terms = np.zeros((7, n))  # ConstrainedModel.reduced_terms at (q1, qd1)
-        self._terms_ok = np.zeros(n, dtype=bool)
-
-    def _start_arm(self, i, sc, m, ref0):
+        if self._joints:
+            return self._start_joints(i, sc, m, ref0)
         q1 = sc.initial_q1 if sc.initial_q1 is not None else ref0[0]
         check_start(float(q1), self.plants[m].sigma)
         self.q1[i], self.qd1[i] = q1, sc.initial_qd1
         self._terms_ok[i] = False
 
     def _true(self, idx: np.ndarray, m: int) -> np.ndarray:
-        """The true measurement ``[q1, q2, q1', q2', lambda]`` of arms ``idx`` (member ``m``)."""
+        """The true measurement ``[q, q', lambda]`` of arms ``idx`` (member ``m``), ``(len(idx), 2 n + 1)``."""
+        if self._joints:
+            q, qd = self.plants[m].dependent_state(self.q1[idx], self.qd1[idx])
+            return np.column_stack([q, qd, self.lam[idx]])
         q1, qd1 = self.q1[idx], self.qd1[idx]
         q2, qd2 = self.plants[m].dependent_state(q1, qd1)
         return np.column_stack([q1, q2, qd1, qd2, self.lam[idx]])
 
+    def _physics(self, live: np.ndarray, groups: list, applied: np.ndarray) -> ArmStep:
+        """One control period of the live arms under the applied torques: updates their state,
+        ``self.k`` and ``self.meas``; returns the :class:`ArmStep` of the live arms."""
+        if self._joints:
+            return self._physics_joints(live, groups, applied)
+        with np.errstate(all="ignore"):  # a diverging arm overflows: it is rolled back (_advance)
+            return self._physics_in(live, groups, applied)
+
+    def _tracking_error(self, ph: ArmStep, ref: np.ndarray):
+        """``(e_m, extra infos)``: the tracking error of the live arms against their reference rows
+        (signed for one free joint; the norm of the free joints' errors, and each, for more)."""
+        if self._joints:
+            e = ph.q1 - ref[:, : self.n_joints - 1]
+            return np.sqrt((e * e).sum(-1)), {"tracking_errors": e}
+        return ph.q1 - ref[:, 0], {}
+
+    # ------------------------------------------------------- two links
     def _advance(self, idx: np.ndarray, model, q, v, lm, l2=None):
         """Arms ``idx`` to their state at the end of the period, ``(q1, q1', lambda)`` on
         ``model``'s manifold (``l2``: the lower entry of ``L`` there, from the integrator's
@@ -505,11 +513,8 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
         """The :class:`ArmStep` of the true measurement rows ``[q1, q2, q1', q2', lambda]``."""
         return ArmStep(true[:, 0], true[:, 4], ok, np.maximum(np.abs(true[:, 2]), np.abs(true[:, 3])), psi, scale)
 
-    def _physics(self, live, groups, applied):
-        with np.errstate(all="ignore"):  # a diverging arm overflows: it is rolled back (_advance)
-            return self._physics_in(live, groups, applied)
-
     def _physics_in(self, live, groups, applied):
+        """:meth:`_physics` for two links: a member's arms, a stacked family or member by member."""
         ends = self._integrate(live, groups, applied)
         if len(groups) == 1:  # one member: its arms are the live ones, in their order
             m, idx = groups[0]
@@ -534,9 +539,6 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
             psi[j], scale[j] = self.plants[m].residual_and_force_scale(rows[:, 0], rows[:, 1])
             self.meas[idx] = self._perts[m].sense(idx, k, rows)
         return self._physics_out(true, ok, psi, scale)
-
-    def _tracking_error(self, ph, ref):
-        return ph.q1 - ref[:, 0], {}
 
     def _integrate(self, live: np.ndarray, groups: list, applied: np.ndarray):
         """One control period of the live arms: ``(q1, q1', lambda, l2)`` in the order of ``live``,
@@ -571,3 +573,62 @@ class ConstrainedArmVectorEnv(ArmVectorEnvBase):
                 o[j] = r
         return (*out, None)
 
+    # ------------------------------------------------------- n joints
+    def _start_joints(self, i, sc, m, ref0):
+        """:meth:`_start_arm` for ``n`` joints: at rest on the reference."""
+        k = self.n_joints - 1
+        if sc.initial_q1 is not None or sc.initial_qd1 != 0.0:
+            raise ValueError(
+                f"Scenario {sc.name!r} sets initial_q1/initial_qd1, the paper's one free joint; an arm of {k} free "
+                "joints starts at rest on its reference (leave them at None and 0)."
+            )
+        q1 = ref0[:k]
+        check_start(q1, self.plants[m].sigma)
+        self.q1[i], self.qd1[i] = q1, 0.0
+
+    def _physics_joints(self, live, groups, applied):
+        """:meth:`_physics` for ``n`` joints: a member's arms, a stacked family or member by member."""
+        if len(groups) == 1:  # one member: its arms are the live ones, in their order
+            m, idx = groups[0]
+            sel = self._rows(idx)
+            ph, true, k = self._advance_joints(self.plants[m], self._perts[m].torque_fn(idx), idx, applied[sel])
+            self.meas[sel] = self._perts[m].sense(idx, k, true)
+            return ph
+        pos = np.empty(self.num_envs, dtype=np.int64)
+        pos[live] = np.arange(len(live))
+        if self._stackable:  # one call for all members' arms, each member's sensors on its own
+            sel = self._rows(live)
+            ph, true, k = self._advance_joints(self._stacked_model(live), self._stacked_torques(live, groups), live, applied[sel])
+            self._sense_stacked(live, groups, pos, k, true)
+            return ph
+        nj = self.n_joints
+        out = ArmStep(q1=np.zeros((len(live), nj - 1)), lam=np.zeros(len(live)), finite=np.ones(len(live), bool),
+                      speed=np.zeros(len(live)), psi=np.zeros(len(live)), scale=np.zeros(len(live)))  # fmt: skip
+        for m, idx in groups:
+            j = pos[idx]
+            ph, true, k = self._advance_joints(self.plants[m], self._perts[m].torque_fn(idx), idx, applied[idx])
+            self.meas[idx] = self._perts[m].sense(idx, k, true)
+            for field, x in zip(out, ph):
+                field[j] = x
+        return out
+
+    def _advance_joints(self, model, torque_fn, idx, applied):
+        """Arms ``idx`` one control period on, on ``model`` (a member's plant or the members'
+        stacked) under ``torque_fn``: their :class:`ArmStep`, true measurement rows and new step
+        counts; a non-finite step is rolled back to the last finite state."""
+        sel = self._rows(idx)
+        k = self.k[sel].copy()  # (a view when sel is a slice: the step count is written below)
+        with np.errstate(all="ignore"):
+            q1, v1, lm, q, qd, psi, scale = advance_reduced(model, self.q1[sel], self.qd1[sel], applied, self.dt,
+                                                            self.n_substeps, torque_fn, k * self.dt)  # fmt: skip
+            true = np.concatenate([q, qd, lm[:, None]], axis=1)
+            ok = within_state_bound(true).all(-1)
+            if not ok.all():  # a non-finite step is rolled back to the last finite state
+                q1, v1 = np.where(ok[:, None], q1, self.q1[sel]), np.where(ok[:, None], v1, self.qd1[sel])
+                lm = np.where(ok, lm, self.lam[sel])
+                q, qd = model.dependent_state(q1, v1)
+                true = np.concatenate([q, qd, lm[:, None]], axis=1)
+                psi, scale = model.residual_and_force_scale(q)
+        self.q1[sel], self.qd1[sel], self.lam[sel] = q1, v1, lm
+        self.k[sel] = k + 1
+        return ArmStep(q1, lm, ok, np.abs(qd).max(-1), psi, scale), true, k + 1
