@@ -4,7 +4,7 @@ given the exact nominal model. Prints tracking (the norm of the two free joints'
 error RMS from 0.5 s on, and the largest torque.
 
     python benchmarks/three_link.py
-    python benchmarks/three_link.py --margin   # test_medium's force loop, one perturbation removed at a time
+    python benchmarks/three_link.py --margin   # test_medium's force loop, one perturbation removed at a time (batched)
 """
 
 from __future__ import annotations
@@ -43,29 +43,23 @@ def closed_loop(name: str, scenario: str = "paper", duration: float = 2.0, seed:
 def force_margin(controller: str = "regressor_adaptive", seed: int = 1) -> None:
     """``test_medium``'s perturbations on the three-link table (its random reference, episode
     seed ``seed``), all of them and each one removed: how long the episode lives, why it ends, the
-    force error RMS."""
-    from baselines import CONTROLLERS
+    force error RMS over the episode. The variants run as one batch (the evaluation's batched
+    engine, each variant an arm: the single env's episodes to 1e-9)."""
+    from crobot_gym.evaluation import evaluate
     from crobot_gym.references import random_reference
-    from crobot_gym.scenarios import Scenario
+    from crobot_gym.scenarios import Scenario, on_task
     from crobot_gym.suite import LEVELS, TEST_SEEDS
 
     perts = LEVELS["medium"]
+    labels = ["all", *(f"all but {p.kind}" for p in perts)]
+    variants = [on_task(Scenario(f"margin_{i}", reference=random_reference(), episode_seeds=TEST_SEEDS,
+                                 perturbations=tuple(p for p in perts if p.kind != drop)), "wall3")
+                for i, drop in enumerate((None, *(p.kind for p in perts)))]  # fmt: skip
+    result = evaluate([controller], variants, [seed], keep_rollouts=True)
     print(f"| test_medium, seed {seed}, {controller} | lives [s] | termination | force RMS [N] |\n|---|---|---|---|")
-    for drop in (None, *(p.kind for p in perts)):
-        sc = Scenario("margin", reference=random_reference(), perturbations=tuple(p for p in perts if p.kind != drop),
-                      episode_seeds=TEST_SEEDS)  # fmt: skip
-        env = gym.make("ConstrainedArm3Wall-v1", scenario=sc)
-        ctrl = CONTROLLERS[controller](env.unwrapped.control_context)
-        obs, _ = env.reset(seed=seed)
-        ctrl.reset()
-        ferr = []
-        while True:
-            obs, _, terminated, truncated, info = env.step(ctrl(obs))
-            ferr.append(info["force_error"])
-            if terminated or truncated:
-                break
-        label = "all" if drop is None else f"all but {drop}"
-        print(f"| {label} | {info['t']:.3f} | {info['termination']} | {np.sqrt(np.mean(np.square(ferr))):.3g} |")
+    for label, sc in zip(labels, variants):
+        r = result.rollouts[(controller, sc.name, seed, "analytic")]
+        print(f"| {label} | {r.t[-1]:.3f} | {r.termination} | {np.sqrt(np.mean(np.square(r.force_error))):.3g} |")
 
 
 def main() -> None:

@@ -57,7 +57,7 @@ RULES: tuple[tuple[str, str, str], ...] = (
     ("never", r"benchmarks/tune_ppo_fast\.py", "the search itself, an hour of both cores (--report reads its study: runs/, not in the repository)"),
     ("never", r"benchmarks/ppo_recipes\.py --train", "trains 10 runs: half an hour of both cores"),
     ("never", r"benchmarks/ppo_recipes\.py", "needs the recipes' runs (runs/recipes, not in the repository)"),
-    ("slow", r"benchmarks/three_link\.py", "10 s of three-link episodes (40 s with --margin)"),
+    ("slow", r"benchmarks/three_link\.py", "10 s of three-link episodes (about as long with --margin, batched)"),
     ("slow", r"benchmarks/episode_picture\.py$", "redraws the README's figure in docs/figures (tests/test_docs.py draws it elsewhere)"),
     ("slow", r"benchmarks/report_picture\.py$", "redraws the results page's picture in docs/figures with Chromium (tests/test_report.py checks the page)"),
     ("slow", r"tests/fuzz\.py --episodes \d+", "minutes of fuzzing (37 for 10 000 episodes)"),
