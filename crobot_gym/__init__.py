@@ -30,8 +30,8 @@ from crobot_gym.scenarios import Scenario, get_scenario, list_scenarios, registe
 
 __version__ = "0.1.0"
 
-# The two-link ids' batched env is picked by the arm (crobot_gym.envs.make_vector_env), as their single
-# env runs any arm: gym.make_vec("ConstrainedArm-v1", task="wall3") is the three-link batched env.
+# One single env and one batched env run every arm: gym.make_vec("ConstrainedArm-v1", task="wall3") is
+# the three-link batched env; the wall3 id's classes only default the task.
 _TWO_LINK = ("crobot_gym.envs.constrained_arm", "crobot_gym.envs:make_vector_env")
 _PLANAR = ("crobot_gym.envs.planar_arm", "crobot_gym.envs.planar_arm:ConstrainedArm3WallVectorEnv")
 

@@ -20,12 +20,8 @@ MAX_EPISODE_STEPS = 2500
 #: Words of the ``-v0`` ids' warnings that an episode is longer than that limit (to filter them).
 TIME_LIMIT_WARNING = "spec.max_episode_steps"
 
-#: The version of the registered ids (``ConstrainedArm-v1``); :func:`legacy_id` gives the old one.
-VERSION = 1
-
-
 def legacy_id(env_id: str) -> str:
-    """``"ConstrainedArm-v1" -> "ConstrainedArm-v0"``."""
+    """The deprecated id of a registered one: ``"ConstrainedArm-v1" -> "ConstrainedArm-v0"``."""
     return env_id.rsplit("-v", 1)[0] + "-v0"
 
 

@@ -18,8 +18,8 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 from crobot_gym.evaluation.engines import ENGINES, run_local, run_pool, run_ray, runner
-from crobot_gym.evaluation.records import EpisodeRecord
 from crobot_gym.evaluation.jobs import BACKENDS, BATCHED_BACKENDS, Job, make_env, run_batch, run_job
+from crobot_gym.evaluation.records import EpisodeRecord
 from crobot_gym.evaluation.registry import (
     ENTRY_POINT_GROUP,
     PolicyFactory,
