@@ -47,7 +47,7 @@ from crobot_gym.envs.task import (
     within_state_bound,
 )
 from crobot_gym.model.constrained import StackedModel
-from crobot_gym.model.planar import StackedPlanarModel, advance_reduced
+from crobot_gym.model.planar import StackedPlanarModel
 from crobot_gym.model.params import check_start
 from crobot_gym.perturbations import EpisodePerturbations, stacked_torque_fn
 
@@ -90,13 +90,13 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
     reference tables, torque handling, reward, termination, infos and autoreset, the way
     ``SyncVectorEnv`` gives them.
 
-    The arm's physics is one of two, chosen by the arm, as in the single env: the paper's two
-    links keep the free joint's ``q1, q1'`` as ``(N,)`` arrays and step on the entry-wise model
-    (one call for a family whose plants stack, :class:`~crobot_gym.model.constrained.StackedModel`);
-    an arm of ``n`` joints (``task="wall3"``, or ``params`` a
-    :class:`~crobot_gym.model.planar.PlanarArmParams`) keeps its ``k = n - 1`` free joints as
-    ``(N, k)`` arrays and steps on the ``n``-joint model's one-period kernel
-    (:func:`~crobot_gym.model.planar.advance_reduced`; a family stacked in
+    Every arm steps through its model's one period call (``model.advance``): the paper's two
+    links keep the free joint's ``q1, q1'`` as ``(N,)`` arrays on the entry-wise model, which
+    carries its last terms into the next period (a family whose plants stack in one call:
+    :class:`~crobot_gym.model.constrained.StackedModel`); an arm of ``n`` joints
+    (``task="wall3"``, or ``params`` a :class:`~crobot_gym.model.planar.PlanarArmParams`) keeps its
+    ``k = n - 1`` free joints as ``(N, k)`` arrays on the ``n``-joint model's one-period kernel
+    (:func:`~crobot_gym.model.planar.advance_reduced`; a family in
     :class:`~crobot_gym.model.planar.StackedPlanarModel`). Observations are ``(N, 2n + 2 + 3k)``,
     actions ``(N, n)``.
 
@@ -176,7 +176,8 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         self._needs_reset = True
         self._all_arms = np.arange(n)  # ``live`` when every arm steps (read only)
         self._all_arms.flags.writeable = False
-        self._mask_keys: dict = {}  # the infos' keys -> their masks' keys ("_t" for "t"...)
+        self._mask_keys: dict = {}  # the infos' keys -> their masks' keys ("_t" for "t"...) and all-True masks to copy
+        self._trues = np.ones(n, dtype=bool)  # copied where an info is True for every arm (a copy is cheaper than np.ones)
         self._episodes = 0  # episodes started (by any arm): what the step's kept draws depend on
         self._stacked = None  # the last live arms' stacked plants (self._stack)
         self._torques_kept: tuple | None = None  # (episodes, live arms, their stacked plant torques)
@@ -188,6 +189,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             k = self.n_joints - 1
             self.q1, self.qd1 = np.zeros((n, k)), np.zeros((n, k))
             self._stackable = len(self.plants) > 1 and StackedPlanarModel.stackable(self.plants)
+            self._terms = None  # the n-joint model carries nothing from one period to the next
         else:
             self._stackable = StackedModel.stackable(self.plants)
             self.q1, self.qd1 = np.zeros(n), np.zeros(n)
@@ -360,7 +362,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         else:
             rewards, terminated, truncated = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
             rewards[live], terminated[live], truncated[live] = rewards_live, terminated_live, truncated_live
-        contact = {"penetration": np.zeros(len(live)), "in_contact": np.ones(len(live), bool), **extra}
+        contact = {"penetration": np.zeros(len(live)), "in_contact": self._trues[: len(live)].copy(), **extra}
         info = step_info(k * dt, e_m, e_lam, lam, ref[:, -1], ph.scale, applied[sel], command[sel],
                          saturated[sel], ph.psi, contact, (r_track, r_force, r_torque, r_term),
                          _TERMINATION_NAMES[code])  # fmt: skip
@@ -389,9 +391,11 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             resetting = done
         if step_mask.all() and not infos:  # every arm stepped (the usual step): _put's first case, key by key
             keys = tuple(step_infos)
-            mask_keys = self._mask_keys.get(keys) or self._mask_keys.setdefault(keys, tuple(f"_{key}" for key in keys))
+            kept = self._mask_keys.get(keys)
+            if kept is None:
+                kept = self._mask_keys[keys] = (tuple(f"_{key}" for key in keys), np.ones((len(keys), n), dtype=bool))
             infos.update(step_infos)
-            infos.update(zip(mask_keys, np.ones((len(keys), n), dtype=bool)))  # one mask each, as SyncVectorEnv gives
+            infos.update(zip(kept[0], kept[1].copy()))  # one mask each, as SyncVectorEnv gives (fresh arrays)
         elif step_mask.any():
             for key, val in step_infos.items():
                 _put(infos, key, val, step_mask)
@@ -471,11 +475,66 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
 
     def _physics(self, live: np.ndarray, groups: list, applied: np.ndarray) -> ArmStep:
         """One control period of the live arms under the applied torques: updates their state,
-        ``self.k`` and ``self.meas``; returns the :class:`ArmStep` of the live arms."""
-        if self._joints:
-            return self._physics_joints(live, groups, applied)
+        ``self.k`` and ``self.meas``; returns the :class:`ArmStep` of the live arms. A member's arms,
+        or a family whose plants stack, step in one call of the model (the last period's carry
+        passed on: the two-link model's terms); otherwise member by member."""
         with np.errstate(all="ignore"):  # a diverging arm overflows: it is rolled back (_advance)
-            return self._physics_in(live, groups, applied)
+            if len(groups) == 1:  # one member: its arms are the live ones, in their order
+                m, idx = groups[0]
+                sel = self._rows(idx)
+                ph, true, k = self._advance(self.plants[m], self._perts[m].torque_fn(idx), idx, applied[sel], True)
+                self.meas[sel] = self._perts[m].sense(idx, k, true)
+                return ph
+            pos = np.empty(self.num_envs, dtype=np.int64)
+            pos[live] = np.arange(len(live))
+            if self._stackable:  # one call for all members' arms, each member's sensors on its own
+                sel = self._rows(live)
+                model, torque_fn = self._stacked_model(live), self._stacked_torques(live, groups)
+                ph, true, k = self._advance(model, torque_fn, live, applied[sel], True)
+                self._sense_stacked(live, groups, pos, k, true)
+                return ph
+            if self._terms is not None:
+                self._terms_ok[:] = False  # member by member: no carry
+            out = ArmStep(q1=np.zeros((len(live),) + self.q1.shape[1:]), lam=np.zeros(len(live)),
+                          finite=np.ones(len(live), bool), speed=np.zeros(len(live)), psi=np.zeros(len(live)),
+                          scale=np.zeros(len(live)))  # fmt: skip
+            for m, idx in groups:
+                j = pos[idx]
+                ph, true, k = self._advance(self.plants[m], self._perts[m].torque_fn(idx), idx, applied[idx], False)
+                self.meas[idx] = self._perts[m].sense(idx, k, true)
+                for field, x in zip(out, ph):
+                    field[j] = x
+            return out
+
+    def _advance(self, model, torque_fn, idx, applied, carry: bool) -> tuple[ArmStep, np.ndarray, np.ndarray]:
+        """Arms ``idx`` one control period on, on ``model`` (a member's plant or the members'
+        stacked) under ``torque_fn`` (``model.advance``: either model's period, the same call):
+        their :class:`ArmStep`, true measurement rows ``[q, q', lambda]`` and new step counts. With
+        ``carry`` the two-link model's terms of the last period start this one, for arms whose
+        state has not changed since. A non-finite step is rolled back to the last finite state, as
+        the single env does."""
+        sel = self._rows(idx)
+        k = self.k[sel]
+        t0, k = k * self.dt, k + 1  # the new step counts, a new array (written below)
+        kept = self._terms is not None and carry
+        terms0 = self._terms[:, sel] if kept and self._terms_ok[sel].all() else None
+        end, terms = model.advance(self.q1[sel], self.qd1[sel], applied, self.dt, self.n_substeps, torque_fn, t0, terms0)
+        if kept:
+            self._terms[:, sel] = terms
+            self._terms_ok[sel] = True
+        q1, v1, lm, q, qd, psi, scale = end
+        true = np.concatenate([q, qd, lm[:, None]], axis=1)
+        ok = within_state_bound(true).all(-1)
+        if not ok.all():  # a non-finite step is rolled back to the last finite state
+            if self._terms is not None:
+                self._terms_ok[idx[~ok]] = False
+            rows_ok = ok if q1.ndim == 1 else ok[:, None]
+            q1, v1 = np.where(rows_ok, q1, self.q1[sel]), np.where(rows_ok, v1, self.qd1[sel])
+            lm = np.where(ok, lm, self.lam[sel])
+            q, qd, psi, scale = model.state_at(q1, v1)
+            true = np.concatenate([q, qd, lm[:, None]], axis=1)
+        self.q1[sel], self.qd1[sel], self.lam[sel], self.k[sel] = q1, v1, lm, k
+        return ArmStep(q1, lm, ok, np.abs(qd).max(-1), psi, scale), true, k
 
     def _tracking_error(self, ph: ArmStep, ref: np.ndarray):
         """``(e_m, extra infos)``: the tracking error of the live arms against their reference rows
@@ -485,95 +544,6 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             return np.sqrt((e * e).sum(-1)), {"tracking_errors": e}
         return ph.q1 - ref[:, 0], {}
 
-    # ------------------------------------------------------- two links
-    def _advance(self, idx: np.ndarray, model, q, v, lm, l2=None):
-        """Arms ``idx`` to their state at the end of the period, ``(q1, q1', lambda)`` on
-        ``model``'s manifold (``l2``: the lower entry of ``L`` there, from the integrator's
-        terms, if at hand); a non-finite one is rolled back to its last finite state, as the
-        single env does. Returns the true measurement rows, which arms were finite, and their
-        new step counts."""
-        if l2 is None:
-            s, vd2 = model.dependent_state(q, v)
-        else:  # dependent_state's q2' = -(J1/J2) q1', J and L of the same state
-            s, vd2 = model.sigma(q), l2 * v
-        rows = np.array((q, s, v, vd2, lm)).T  # (n, 5), a view of its transpose
-        ok = within_state_bound(rows).all(axis=1)
-        if not ok.all():
-            self._terms_ok[idx[~ok]] = False
-            q, v, lm = np.where(ok, q, self.q1[idx]), np.where(ok, v, self.qd1[idx]), np.where(ok, lm, self.lam[idx])
-            s, vd2 = model.dependent_state(q, v)
-            rows = np.array((q, s, v, vd2, lm)).T
-        sel = self._rows(idx)
-        k = self.k[sel] + 1
-        self.q1[sel], self.qd1[sel], self.lam[sel], self.k[sel] = q, v, lm, k
-        return rows, ok, k
-
-    @staticmethod
-    def _physics_out(true, ok, psi, scale) -> ArmStep:
-        """The :class:`ArmStep` of the true measurement rows ``[q1, q2, q1', q2', lambda]``."""
-        return ArmStep(true[:, 0], true[:, 4], ok, np.maximum(np.abs(true[:, 2]), np.abs(true[:, 3])), psi, scale)
-
-    def _physics_in(self, live, groups, applied):
-        """:meth:`_physics` for two links: a member's arms, a stacked family or member by member."""
-        ends = self._integrate(live, groups, applied)
-        if len(groups) == 1:  # one member: its arms are the live ones, in their order
-            m, idx = groups[0]
-            plant = self.plants[m]
-            true, ok, k = self._advance(idx, plant, *ends)
-            self.meas[self._rows(idx)] = self._perts[m].sense(idx, k, true)
-            return self._physics_out(true, ok, *plant.residual_and_force_scale(true[:, 0], true[:, 1]))
-        pos = np.empty(self.num_envs, dtype=np.int64)
-        pos[live] = np.arange(len(live))
-        if len(groups) > 1 and self._stackable:  # one call for all members' arms, each member's sensors on its own
-            model = self._stacked_model(live)
-            true, ok, k = self._advance(live, model, *ends)
-            self._sense_stacked(live, groups, pos, k, true)
-            return self._physics_out(true, ok, *model.residual_and_force_scale(true[:, 0], true[:, 1]))
-        true, ok = np.zeros((len(live), 5)), np.ones(len(live), dtype=bool)
-        psi, scale = np.zeros(len(live)), np.zeros(len(live))
-        for m, idx in groups:
-            j = pos[idx]
-            l2 = None if ends[3] is None else ends[3][j]
-            rows, ok[j], k = self._advance(idx, self.plants[m], ends[0][j], ends[1][j], ends[2][j], l2)
-            true[j] = rows
-            psi[j], scale[j] = self.plants[m].residual_and_force_scale(rows[:, 0], rows[:, 1])
-            self.meas[idx] = self._perts[m].sense(idx, k, rows)
-        return self._physics_out(true, ok, psi, scale)
-
-    def _integrate(self, live: np.ndarray, groups: list, applied: np.ndarray):
-        """One control period of the live arms: ``(q1, q1', lambda, l2)`` in the order of ``live``,
-        ``l2`` the lower entry of ``L`` at the end (from the model's terms; None member by member).
-        A family whose plants stack (circles centred on joint 1) is integrated in one call with
-        per-arm constants, each member's plant torques on its own arms; otherwise member by member."""
-        dt, n_sub, sel = self.dt, self.n_substeps, self._rows(live)
-        u1, u2 = applied[sel, 0], applied[sel, 1]
-        k = self.k[sel]
-        if len(groups) == 1 or self._stackable:
-            if len(groups) == 1:
-                m, idx = groups[0]
-                model, torque_fn = self.plants[m], self._perts[m].torque_fn(idx)
-            else:
-                model, torque_fn = self._stacked_model(live), self._stacked_torques(live, groups)
-            # The model's terms at the end of the last step serve this step's first RK4 stage
-            # (what the single env does too), for arms whose state has not changed since.
-            terms0 = self._terms[:, sel] if self._terms_ok[sel].all() else None
-            q, v, lam, terms = model.integrate(self.q1[sel], self.qd1[sel], u1, u2, dt, n_sub, torque_fn, k * dt, terms0)
-            self._terms[:, sel] = terms
-            self._terms_ok[sel] = True
-            return q, v, lam, np.asarray(terms[2])
-        self._terms_ok[:] = False
-        out = [np.zeros(len(live)) for _ in range(3)]
-        pos = np.empty(self.num_envs, dtype=np.int64)
-        pos[live] = np.arange(len(live))
-        for m, idx in groups:
-            j = pos[idx]
-            res = self.plants[m].integrate(self.q1[idx], self.qd1[idx], u1[j], u2[j], dt, n_sub,
-                            self._perts[m].torque_fn(idx), k[j] * dt)  # fmt: skip
-            for o, r in zip(out, res[:3]):
-                o[j] = r
-        return (*out, None)
-
-    # ------------------------------------------------------- n joints
     def _start_joints(self, i, sc, m, ref0):
         """:meth:`_start_arm` for ``n`` joints: at rest on the reference."""
         k = self.n_joints - 1
@@ -585,50 +555,3 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         q1 = ref0[:k]
         check_start(q1, self.plants[m].sigma)
         self.q1[i], self.qd1[i] = q1, 0.0
-
-    def _physics_joints(self, live, groups, applied):
-        """:meth:`_physics` for ``n`` joints: a member's arms, a stacked family or member by member."""
-        if len(groups) == 1:  # one member: its arms are the live ones, in their order
-            m, idx = groups[0]
-            sel = self._rows(idx)
-            ph, true, k = self._advance_joints(self.plants[m], self._perts[m].torque_fn(idx), idx, applied[sel])
-            self.meas[sel] = self._perts[m].sense(idx, k, true)
-            return ph
-        pos = np.empty(self.num_envs, dtype=np.int64)
-        pos[live] = np.arange(len(live))
-        if self._stackable:  # one call for all members' arms, each member's sensors on its own
-            sel = self._rows(live)
-            ph, true, k = self._advance_joints(self._stacked_model(live), self._stacked_torques(live, groups), live, applied[sel])
-            self._sense_stacked(live, groups, pos, k, true)
-            return ph
-        nj = self.n_joints
-        out = ArmStep(q1=np.zeros((len(live), nj - 1)), lam=np.zeros(len(live)), finite=np.ones(len(live), bool),
-                      speed=np.zeros(len(live)), psi=np.zeros(len(live)), scale=np.zeros(len(live)))  # fmt: skip
-        for m, idx in groups:
-            j = pos[idx]
-            ph, true, k = self._advance_joints(self.plants[m], self._perts[m].torque_fn(idx), idx, applied[idx])
-            self.meas[idx] = self._perts[m].sense(idx, k, true)
-            for field, x in zip(out, ph):
-                field[j] = x
-        return out
-
-    def _advance_joints(self, model, torque_fn, idx, applied):
-        """Arms ``idx`` one control period on, on ``model`` (a member's plant or the members'
-        stacked) under ``torque_fn``: their :class:`ArmStep`, true measurement rows and new step
-        counts; a non-finite step is rolled back to the last finite state."""
-        sel = self._rows(idx)
-        k = self.k[sel].copy()  # (a view when sel is a slice: the step count is written below)
-        with np.errstate(all="ignore"):
-            q1, v1, lm, q, qd, psi, scale = advance_reduced(model, self.q1[sel], self.qd1[sel], applied, self.dt,
-                                                            self.n_substeps, torque_fn, k * self.dt)  # fmt: skip
-            true = np.concatenate([q, qd, lm[:, None]], axis=1)
-            ok = within_state_bound(true).all(-1)
-            if not ok.all():  # a non-finite step is rolled back to the last finite state
-                q1, v1 = np.where(ok[:, None], q1, self.q1[sel]), np.where(ok[:, None], v1, self.qd1[sel])
-                lm = np.where(ok, lm, self.lam[sel])
-                q, qd = model.dependent_state(q1, v1)
-                true = np.concatenate([q, qd, lm[:, None]], axis=1)
-                psi, scale = model.residual_and_force_scale(q)
-        self.q1[sel], self.qd1[sel], self.lam[sel] = q1, v1, lm
-        self.k[sel] = k + 1
-        return ArmStep(q1, lm, ok, np.abs(qd).max(-1), psi, scale), true, k + 1

@@ -36,7 +36,7 @@ from crobot_gym.model import _scalar as xp
 from crobot_gym.model._jit import jitable, kernel, kernel_array
 from crobot_gym.model.arm import (TwoLinkArm, _cols, ee_jacobian_dot_of, ee_jacobian_of, forward_kinematics_of,
                                   float_trig, gravity_of, inertia_of, trig)  # fmt: skip
-from crobot_gym.model.integrator import rk4_period
+from crobot_gym.model.integrator import PeriodEnd, rk4_period
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import (CIRCLE, WALL, Circle, Surface, circle_phi, circle_sigma, kernel_sigma, kernel_surface,
                                        sigma_kernel, sigma_one, surface_grad, surface_hess_times, wall_phi,
@@ -439,6 +439,25 @@ class ConstrainedModel:
         stage, data = (_python_stage, (self, u1, u2)) if torque_fn is None else (_torque_stage, (self, u1, u2, torque_fn))
         return rk4_period(stage, data, q1, qd1, dt, n_substeps, t0, terms0, terms0 is not None)
 
+    def advance(self, q1, qd1, u, dt: float, n_substeps: int = 1, torque_fn=None, t0=0.0, carry=None):
+        """One control period of a batch of arms (``q1, q1'`` of shape ``(N,)``, torques ``u`` of
+        shape ``(N, 2)``) by :meth:`integrate`, and what an env reads at its end: ``(PeriodEnd,
+        terms)``, the call both models answer (:meth:`PlanarConstrainedModel.advance
+        <crobot_gym.model.planar.PlanarConstrainedModel.advance>`). ``carry``: the ``terms`` of the
+        last period, passed back while the arms' state is the one it ended with (``terms0``)."""
+        q, v, lam, terms = self.integrate(q1, qd1, u[:, 0], u[:, 1], dt, n_substeps, torque_fn, t0, carry)
+        # dependent_state's q2 and q2' = -(J1/J2) q1', from the integrator's L at the same state
+        s, vd2 = self.sigma(q), np.asarray(terms[2]) * v
+        psi, scale = self.residual_and_force_scale(q, s)
+        rows = np.array((q, s, v, vd2)).T  # (N, 4): q and q' are views of one array
+        return PeriodEnd(q, v, lam, rows[:, :2], rows[:, 2:], psi, scale), terms
+
+    def state_at(self, q1, qd1):
+        """``(q, q', psi, |grad phi|)`` of a batch's free joint state (``(N,)`` each): what
+        :class:`~crobot_gym.model.integrator.PeriodEnd` holds of it."""
+        q2, qd2 = self.dependent_state(q1, qd1)
+        return (np.column_stack((q1, q2)), np.column_stack((qd1, qd2)), *self.residual_and_force_scale(q1, q2))
+
     def forward(self, q1, qd1, u1, u2):
         """Reduced forward dynamics of the plant on the manifold.
 
@@ -544,3 +563,5 @@ class StackedModel:
     reduced_terms = ConstrainedModel.reduced_terms
     accelerate = staticmethod(ConstrainedModel.accelerate)
     integrate = ConstrainedModel.integrate
+    advance = ConstrainedModel.advance
+    state_at = ConstrainedModel.state_at

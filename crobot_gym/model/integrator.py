@@ -25,6 +25,7 @@ compiled stage (:func:`crobot_gym.model.constrained.manifold_stage`), so the RK4
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 from crobot_gym.model._jit import jitable
 
@@ -68,3 +69,16 @@ def rk4_period(stage: Stage, data, q, v, dt: float, n_substeps: int, t0, cache, 
         q, v = q + h * (v + h * (a1 + a2 + a3) / 6.0), v + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
     _, lam, cache = stage(data, t0 + dt - 1e-9 * h, q, v, cache, False)
     return q, v, lam, cache
+
+
+class PeriodEnd(NamedTuple):
+    """What a model's ``advance`` gives at the end of a control period, one row per arm (both
+    models: :func:`crobot_gym.model.planar.advance_reduced`, ``ConstrainedModel.advance``)."""
+
+    q1: object  #: the free joints ``(..., k)`` [rad]
+    qd1: object  #: their velocities [rad/s]
+    lam: object  #: the multiplier ``(...)``, read at the period's end (the sampled force sensor)
+    q: object  #: every joint ``(..., n)``: ``q1`` and ``sigma(q1)``
+    qd: object  #: every joint's velocity, ``L q1'``
+    psi: object  #: the constraint residual at ``q``
+    scale: object  #: ``|grad phi|`` at ``q``: the normal force per unit multiplier

@@ -43,13 +43,12 @@ from __future__ import annotations
 import math
 import types
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 
 from crobot_gym.model._jit import jitable, kernel, kernel_array
 from crobot_gym.model.constrained import ReducedTerms
-from crobot_gym.model.integrator import rk4_period
+from crobot_gym.model.integrator import PeriodEnd, rk4_period
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import (Surface, kernel_last_link, last_link_angle, surface_grad, surface_hess_times,
                                        surface_of_arm, surface_phi, wrap_angle)  # fmt: skip
@@ -724,6 +723,17 @@ class PlanarConstrainedModel:
         qdd1, lam = self._loops[2](*self._arm_args, rows, vel, kernel_array(u))
         return qdd1.reshape(shape + (self.k,)), lam.reshape(shape)
 
+    def advance(self, q1, qd1, u, dt: float, n_substeps: int = 1, torque_fn=None, t0=0.0, carry=None):
+        """``(PeriodEnd, None)``: :func:`advance_reduced` on this model, in the period call both models
+        answer (:meth:`ConstrainedModel.advance <crobot_gym.model.constrained.ConstrainedModel.advance>`;
+        nothing is carried to the next period)."""
+        return advance_reduced(self, q1, qd1, u, dt, n_substeps, torque_fn, t0), None
+
+    def state_at(self, q1, qd1):
+        """``(q, q', psi, |grad phi|)`` of the free joints' state: what :class:`PeriodEnd` holds of it."""
+        q, qd = self.dependent_state(q1, qd1)
+        return (q, qd, *self.residual_and_force_scale(q))
+
 
 class StackedPlanarModel:
     """Several ``n``-joint plants, each arm of a batch with its own (a family's members differ in
@@ -767,18 +777,8 @@ class StackedPlanarModel:
     dependent_state = PlanarConstrainedModel.dependent_state
     forward = PlanarConstrainedModel.forward
     residual_and_force_scale = PlanarConstrainedModel.residual_and_force_scale
-
-
-class PeriodEnd(NamedTuple):
-    """What :func:`advance_reduced` gives at the end of a control period, one row per arm."""
-
-    q1: np.ndarray  #: the free joints ``(..., k)`` [rad]
-    qd1: np.ndarray  #: their velocities [rad/s]
-    lam: np.ndarray  #: the multiplier ``(...)``, read at the period's end (the sampled force sensor)
-    q: np.ndarray  #: every joint ``(..., n)``: ``q1`` and ``sigma(q1)``
-    qd: np.ndarray  #: every joint's velocity, ``L q1'``
-    psi: np.ndarray  #: the constraint residual at ``q``
-    scale: np.ndarray  #: ``|grad phi|`` at ``q``: the normal force per unit multiplier
+    advance = PlanarConstrainedModel.advance
+    state_at = PlanarConstrainedModel.state_at
 
 
 def advance_reduced(model: PlanarConstrainedModel, q1, qd1, u, dt: float, n_substeps: int = 1, torque_fn=None,
