@@ -220,3 +220,40 @@ def test_both_arm_parameter_classes_share_one_interface_and_model_of_chooses_the
     assert type(model_of(three, Wall.table(1.5))) is PlanarConstrainedModel
     with pytest.raises(ValueError):
         model_of(PlanarArmParams.three_link(), Wall.table(9.0))  # out of reach
+
+
+@pytest.mark.parametrize("task", ["circle", "offset_circle", "wall", "wall3"])
+def test_both_models_answer_one_period_call_with_their_own_bits(task):
+    """model.advance (what the batched env steps every arm with) gives each model's own period
+    and end state bit for bit: the two-link model's integrate with dependent_state's q2 and q2'
+    (taken from the integrator's L: equal to the bit), the n-joint model's advance_reduced; its
+    carry passed back gives the same next period; state_at is the end state of any state."""
+    from crobot_gym.model import model_of
+    from crobot_gym.model.planar import advance_reduced
+    from crobot_gym.tasks import get_task
+
+    t = get_task(task)
+    model = model_of(t.plant, t.surface)
+    rng = np.random.default_rng(3)
+    n, k = 64, model.n - 1
+    q0 = np.array(t.reference.sample(rng, 1.0)(0.0)[0] if k == 1 else [np.radians(55.0), np.radians(-30.0)])
+    q1 = q0 + rng.uniform(-0.2, 0.2, (n,) if k == 1 else (n, k))
+    qd1 = rng.normal(0.0, 1.0, q1.shape)
+    u = rng.normal(0.0, 10.0, (n, model.n))
+    t0 = np.full(n, 0.5)
+    end, carry = model.advance(q1, qd1, u, 0.002, 2, None, t0)
+    if k == 1:
+        q, v, lam, terms = model.integrate(q1, qd1, u[:, 0], u[:, 1], 0.002, 2, None, t0)
+        q2, qd2 = model.dependent_state(q, v)
+        expected = (q, v, lam, np.column_stack((q, q2)), np.column_stack((v, qd2)), *model.residual_and_force_scale(q, q2))
+        nxt, _ = model.advance(end.q1, end.qd1, u, 0.002, 2, None, t0 + 0.002, carry)
+        alone = model.integrate(end.q1, end.qd1, u[:, 0], u[:, 1], 0.002, 2, None, t0 + 0.002)
+        for a, b in zip(nxt[:3], alone[:3]):
+            np.testing.assert_array_equal(a, b)
+    else:
+        assert carry is None
+        expected = advance_reduced(model, q1, qd1, u, 0.002, 2, None, t0)
+    for name, a, b in zip(end._fields, end, expected):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    for a, b in zip(model.state_at(end.q1, end.qd1), (end.q, end.qd, end.psi, end.scale)):
+        np.testing.assert_array_equal(a, b)
