@@ -556,16 +556,15 @@ def _write_results(args, argv, out: Path, result, policies: dict, names: list[st
         if row["terminated"]:
             print(f"note: {row['controller']} on {row['scenario']} ({row['backend']}): "
                   f"{row['terminated']} of {row['n']} episodes terminated early")  # fmt: skip
-    from crobot_gym.report import REPORT, provenance, render, trajectories
-    from crobot_gym.report import Run as ReportRun
+    from crobot_gym.report import REPORT, load_run, provenance, render, trajectories
 
     prov = provenance(argv if argv is not None else sys.argv[1:], seeds, backends, args.engine, args.workers, policies)
     _atomic_write(out / "run.json", json.dumps(prov, indent=1))
     tracks = trajectories(result.rollouts)
     if tracks:
         _atomic_write(out / "trajectories.json", json.dumps(tracks, allow_nan=False))
-    records = [EpisodeRecord.from_dict(r) for r in json.loads((out / "metrics.json").read_text())]  # what crobot-report reads
-    _atomic_write(out / REPORT, render([ReportRun(out, records, prov, tracks, out.name)], f"crobot-gym results: {out.name}"))
+    # the page of the folder as crobot-report reads it (its metrics.json, run.json and trajectories.json)
+    _atomic_write(out / REPORT, render([load_run(out)], f"crobot-gym results: {out.name}"))
     written = [out / "metrics.json", out / "metrics.csv", out / "leaderboard.md", out / REPORT]
     if not args.no_figures:
         from crobot_gym.plotting import paper_figures, summary_figure

@@ -313,7 +313,7 @@ def arm_joints(scenario="paper", task=None, params=None, **_) -> int:
 
 def is_planar(**kwargs) -> bool:
     """Whether these env keyword arguments make an arm of more than two links (a
-    :class:`PlanarArmParams` plant), run by :mod:`crobot_gym.envs.planar_arm`."""
+    :class:`PlanarArmParams` plant: the ``n``-joint model, the ``ConstrainedArm3Wall-v1`` id)."""
     return arm_joints(**kwargs) > 2
 
 

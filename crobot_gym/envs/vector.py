@@ -185,13 +185,12 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         # on (N,) arrays and the entry-wise model, or n joints on (N, k) arrays and the n-joint model.
         self._joints = self.n_joints > 2
         self._stack = StackedPlanarModel if self._joints else StackedModel  # a family's plants for one call
+        self._stackable = len(self.plants) > 1 and self._stack.stackable(self.plants)
         if self._joints:
             k = self.n_joints - 1
             self.q1, self.qd1 = np.zeros((n, k)), np.zeros((n, k))
-            self._stackable = len(self.plants) > 1 and StackedPlanarModel.stackable(self.plants)
             self._terms = None  # the n-joint model carries nothing from one period to the next
         else:
-            self._stackable = StackedModel.stackable(self.plants)
             self.q1, self.qd1 = np.zeros(n), np.zeros(n)
             self._terms = np.zeros((7, n))  # ConstrainedModel.reduced_terms at (q1, qd1)
             self._terms_ok = np.zeros(n, dtype=bool)
@@ -466,12 +465,8 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
 
     def _true(self, idx: np.ndarray, m: int) -> np.ndarray:
         """The true measurement ``[q, q', lambda]`` of arms ``idx`` (member ``m``), ``(len(idx), 2 n + 1)``."""
-        if self._joints:
-            q, qd = self.plants[m].dependent_state(self.q1[idx], self.qd1[idx])
-            return np.column_stack([q, qd, self.lam[idx]])
-        q1, qd1 = self.q1[idx], self.qd1[idx]
-        q2, qd2 = self.plants[m].dependent_state(q1, qd1)
-        return np.column_stack([q1, q2, qd1, qd2, self.lam[idx]])
+        q, qd, _, _ = self.plants[m].state_at(self.q1[idx], self.qd1[idx])
+        return np.column_stack([q, qd, self.lam[idx]])
 
     def _physics(self, live: np.ndarray, groups: list, applied: np.ndarray) -> ArmStep:
         """One control period of the live arms under the applied torques: updates their state,
