@@ -20,9 +20,13 @@ def pytest_configure(config):
 
 
 def warm_the_kernel_cache():
+    import numpy as np
+
     from crobot_gym.model import compile_kernels
+    from crobot_gym.perturbations.runtime import _first_order
 
     compile_kernels()
+    _first_order(np.zeros((2, 1)), 0.5, np.zeros((2, 1)))  # the noise's filter (its own cache file)
 
 
 #: The files that take longest, run first: with ``-n 2 --dist loadfile`` a file goes whole to one

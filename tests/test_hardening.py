@@ -574,3 +574,32 @@ def test_a_pool_from_a_piped_script_is_refused_not_respawned_for_ever(monkeypatc
     monkeypatch.setitem(sys.modules, "__main__", types.SimpleNamespace(__file__="<stdin>"))
     with pytest.raises(ValueError, match="'<stdin>', which is not a file they can read"):
         evaluate(["fixed_vsc"], ["paper"], range(2), workers=2, env_kwargs={"duration": 0.1})
+
+
+def test_the_confidence_interval_is_scipy_stats_t_and_a_summary_loads_neither_stats_nor_signal():
+    """summarize's 95% half-width takes its quantile from ``scipy.special.stdtrit``: the same bits
+    as ``scipy.stats.t.ppf`` (compared exactly for 2 to 80 seeds at three levels). Neither a summary
+    nor a noise's reset imports ``scipy.stats`` or ``scipy.signal`` (about 1 s of each small
+    ``crobot-eval`` run between them), checked in a fresh process."""
+    import subprocess
+    import sys
+
+    from scipy.stats import t
+
+    from crobot_gym.evaluation.statistics import confidence_halfwidth
+
+    rng = np.random.default_rng(0)
+    for n in range(2, 81):
+        x = rng.lognormal(1.0, 1.0, n)
+        for level in (0.9, 0.95, 0.99):
+            assert confidence_halfwidth(x, level) == float(t.ppf(0.5 + level / 2, n - 1) * np.std(x, ddof=1) / np.sqrt(n))
+    code = ("import sys, numpy as np\n"
+            "from crobot_gym.evaluation import summarize\n"
+            "from crobot_gym.perturbations import NoiseDisturbance\n"
+            "rows = summarize([{'scenario': 's', 'controller': 'c', 'backend': 'analytic', 'terminated': False, 'cost': c}\n"
+            "                  for c in (1.0, 2.0, 4.0)], ['cost'])\n"
+            "NoiseDisturbance((1.0, 0.5)).runtime(2, 0.002, 1.0).reset(1, np.random.default_rng(0))\n"
+            "print(rows[0]['cost_ci95'] > 0, sorted(m for m in ('scipy.stats', 'scipy.signal') if m in sys.modules))\n")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["True", "[]"], out.stdout

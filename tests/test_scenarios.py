@@ -161,6 +161,27 @@ def test_random_disturbances_follow_the_episode_seed():
     assert np.corrcoef(x[:-lag], x[lag:])[0, 1] == pytest.approx(math.exp(-1), abs=0.05)
 
 
+def test_the_noise_filter_gives_scipys_lfilter_bits():
+    """The noise's compiled first-order filter (``_first_order``) against the
+    ``scipy.signal.lfilter`` call it replaced, bit for bit (int64 views: a one-ulp change of a
+    sample fails), on 300 random sequences of 1 to 3 joints and the bandwidths of the suite."""
+    from scipy.signal import lfilter
+
+    from crobot_gym.perturbations.runtime import _first_order
+
+    rng = np.random.default_rng(0)
+    for trial in range(300):
+        n, d = int(rng.integers(2, 3000)), int(rng.integers(1, 4))
+        a = math.exp(-2 * math.pi * rng.uniform(0.5, 50.0) * 0.002) if trial % 2 else float(rng.uniform(0.0, 1.0))
+        w = rng.standard_normal((n, d)) * math.sqrt(1 - a * a)
+        x = np.empty((n, d))
+        x[0] = rng.standard_normal(d)
+        y = x.copy()
+        y[1:] = lfilter([1.0], [1.0, -a], w[1:], axis=0, zi=(a * y[0])[None, :])[0]
+        _first_order(x, a, w)
+        assert np.array_equal(x.view(np.int64), y.view(np.int64)), (trial, n, d, a)
+
+
 def test_contact_properties_reach_mujoco_only():
     pert = P.ContactProperties(stiffness=1234.0, damping=5.0, friction=0.3)
     env = make([pert], backend="mujoco", surface_model="contact").unwrapped

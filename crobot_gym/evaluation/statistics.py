@@ -10,13 +10,16 @@ from crobot_gym.metrics import METRICS
 
 
 def confidence_halfwidth(values: np.ndarray, level: float = 0.95) -> float:
-    """Half-width of the Student-t confidence interval of the mean (0 for one value)."""
+    """Half-width of the Student-t confidence interval of the mean (0 for one value). The quantile
+    is ``scipy.special.stdtrit``, the function ``scipy.stats.t.ppf`` returns (the same bits): the
+    import of ``scipy.stats`` took 1.0-1.8 s, a third of a small ``crobot-eval`` run, and
+    ``scipy.special`` 0.1 s."""
     n = len(values)
     if n < 2:
         return 0.0
-    from scipy.stats import t
+    from scipy.special import stdtrit
 
-    return float(t.ppf(0.5 + level / 2, n - 1) * np.std(values, ddof=1) / np.sqrt(n))
+    return float(stdtrit(n - 1, 0.5 + level / 2) * np.std(values, ddof=1) / np.sqrt(n))
 
 
 def summarize(records: Sequence[Mapping], metrics: Sequence[str] | None = None) -> list[dict]:

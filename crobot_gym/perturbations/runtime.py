@@ -10,6 +10,7 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
 from crobot_gym.perturbations.batching import _summed
 
@@ -231,13 +232,10 @@ class _Noise(Runtime):
 
     def reset(self, i, rng):
         n, a, d = self.len, self.a, self.joints
-        from scipy.signal import lfilter
-
         w = rng.standard_normal((n, d)) * math.sqrt(1 - a * a)  # stationary unit variance
         x = np.empty((n, d))
         x[0] = rng.standard_normal(d)
-        # x[j] = a x[j-1] + w[j], as a first-order recursive filter from x[0] (the same sums)
-        x[1:] = lfilter([1.0], [1.0, -a], w[1:], axis=0, zi=(a * x[0])[None, :])[0]
+        _first_order(x, a, w)
         self.seq[i] = x * self.s
 
     def torque(self, idx, t, q, qd):
@@ -269,6 +267,17 @@ class _Noise(Runtime):
             return out
 
         return torque
+
+
+@njit(cache=True)
+def _first_order(x, a, w):
+    """``x[j] = a x[j-1] + w[j]`` for ``j >= 1``, in place from ``x[0]``: the noise's first-order
+    filter, compiled. The same bits as ``scipy.signal.lfilter([1], [1, -a], w[1:], zi=a x[0])``,
+    which this replaced (``tests/test_hardening.py``): that import took about 1 s of every process
+    that drew a noise (``scipy.signal`` loads ``scipy.stats``), more than its episodes' filters."""
+    for j in range(1, x.shape[0]):
+        for k in range(x.shape[1]):
+            x[j, k] = a * x[j - 1, k] + w[j, k]
 
 
 class _Saturation(Runtime):
