@@ -20,9 +20,12 @@ def _evaluated(names, scenarios, seeds) -> list:
     from crobot_gym.scenarios import expand_names
 
     flat, seeds = expand_names(list(scenarios)), tuple(seeds)
-    missing = [n for n in names if any((n, sc, seeds) not in _EVALUATED for sc in flat)]
-    if missing:
-        for r in evaluate(missing, flat, seeds, off_task=True).records:
+    wanted: dict = {}  # the scenarios not run yet -> the names not run on them, one evaluation each
+    for n in names:
+        if todo := tuple(sc for sc in flat if (n, sc, seeds) not in _EVALUATED):
+            wanted.setdefault(todo, []).append(n)
+    for todo, missing in wanted.items():
+        for r in evaluate(missing, list(todo), seeds, off_task=True).records:
             _EVALUATED.setdefault((r["controller"], r["scenario"], seeds), []).append(r)
     return [r for sc in flat for n in names for r in _EVALUATED[(n, sc, seeds)]]
 
@@ -243,8 +246,10 @@ def check_task_row(scenario: str) -> int:
     """docs/tasks.md's first tables (cost, tracking, force; mean and 95% CI over 10 seeds), every
     cell: 9 controllers and policies x the 15 rows of its documented command (crobot-eval -t
     circle -t offset_circle -t wall -s paper -s test --seeds 10 --off-task), re-measured to the
-    printed digits, one scenario a test (a scenario's episodes are the same alone or beside the
-    others)."""
+    printed digits, one scenario a test. The first test of a task evaluates its five rows at once
+    and the others read theirs (:func:`_evaluated`): a scenario's episodes are the same alone or
+    beside the others, and one batch of 450 arms costs half of five of 90 (27 s against 5 x 14 s
+    alone, 2026-12-22)."""
     from crobot_gym.evaluation import summarize
 
     doc = ROOT / "docs" / "tasks.md"
@@ -252,7 +257,10 @@ def check_task_row(scenario: str) -> int:
     header, table = _table_after(doc, "### Episode cost")
     names = header[1:]
     assert len(names) == 9 and [c[0] for c in table] == TASK_SCENARIOS
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(_evaluated(names, [scenario], range(10)))}
+    task = scenario.split(":")[0] if ":" in scenario else ""
+    same_task = [s for s in TASK_SCENARIOS if (s.split(":")[0] if ":" in s else "") == task]
+    records = [r for r in _evaluated(names, same_task, range(10)) if r["scenario"] == scenario]
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(records)}
     assert _check_mean_ci_tables(doc, rows, names) == 3 * len(names)
     for marker, _ in MEAN_CI_MARKERS:  # a cell is labelled (off task) exactly where the policy ran off its task
         _, table = _table_after(doc, marker)

@@ -4,10 +4,9 @@ the three-link arm's. Apart from tests/test_published.py, whose helpers they use
 files' evaluations run on two pytest-xdist workers."""
 
 import pytest
-from test_published import ROOT, TASK_BASELINES, TASK_SCENARIOS, _check_mean_ci_tables, _table_after, check_task_row
+from test_published import ROOT, TASK_BASELINES, TASK_SCENARIOS, _check_mean_ci_tables, _evaluated, _table_after, check_task_row
 
 import crobot_gym  # noqa: F401
-from crobot_gym.evaluation import evaluate
 
 
 @pytest.mark.slow
@@ -26,9 +25,10 @@ THREE_LINK_SCENARIOS = ["wall3:paper", "wall3:test_nominal", "wall3:test_easy", 
 def test_three_link_task_tables_reproduce_cell_for_cell(scenario):
     """docs/tasks.md's three-link tables, every cell (cost, tracking, force; 5 baselines x the paper
     scenario and the 4 test members; mean and 95% CI over 10 seeds), against the evaluation of
-    its documented command (crobot-eval -t wall3 -s paper -s test --seeds 10), a scenario a test
-    (a scenario's episodes are the same alone or beside the others: the batched engine runs every
-    arm on its own; the 15 cells of 2026-12-15 that had moved were stale, not order-dependent). To the printed digits, as every
+    its documented command (crobot-eval -t wall3 -s paper -s test --seeds 10), a scenario a test,
+    the first evaluating the five rows at once as the command does (a scenario's episodes are the
+    same alone or beside the others: the batched engine runs every arm on its own; the 15 cells of
+    2026-12-15 that had moved were stale, not order-dependent). To the printed digits, as every
     published table; the unstable episodes (costs of 1e4 to 2e5) are deterministic too (the same
     on either engine), so they are pinned as well. A broken per-joint perturbation, reference or
     model term of the n-joint env moves these."""
@@ -42,7 +42,8 @@ def test_three_link_task_tables_reproduce_cell_for_cell(scenario):
     header, _ = _table_after(doc, markers[0][0])
     assert sorted(header[1:]) == sorted(TASK_BASELINES)
     assert expand_names(["wall3:paper", "wall3:test"]) == THREE_LINK_SCENARIOS  # the command's five rows
-    rows = {(r["scenario"], r["controller"]): r for r in summarize(evaluate(TASK_BASELINES, [scenario], range(10)).records)}
+    records = [r for r in _evaluated(TASK_BASELINES, THREE_LINK_SCENARIOS, range(10)) if r["scenario"] == scenario]
+    rows = {(r["scenario"], r["controller"]): r for r in summarize(records)}
     assert _check_mean_ci_tables(doc, rows, TASK_BASELINES, markers) == 3 * len(TASK_BASELINES)  # 5 x 15 = 75 cells
 
 
