@@ -29,12 +29,16 @@ CASES = {
 def main() -> None:
     print("| variant | tracking_rms_deg | tracking_final_deg | force_max [N/m] | final rho_hat |")
     print("|---|---|---|---|---|")
-    for name, (gains, duration) in CASES.items():
-        res = evaluate({name: partial(adaptive_vsc, gains=gains)}, env_kwargs={"duration": duration}, keep_rollouts=True)
-        rec = res.records[0]
-        rho = res.rollouts[(name, "paper", 0, "analytic")].signals["rho_hat"][-1]
-        print(f"| {name} | {rec['tracking_rms_deg']:.3f} | {rec['tracking_final_deg']:.3f} | "
-              f"{rec['force_max']:.3f} | ({rho[0]:.2f}, {rho[1]:.2f}, {rho[2]:.2f}) |")  # fmt: skip
+    lines = {}
+    for duration in dict.fromkeys(d for _, d in CASES.values()):  # the variants of one length: one batch
+        cases = {name: partial(adaptive_vsc, gains=gains) for name, (gains, d) in CASES.items() if d == duration}
+        res = evaluate(cases, env_kwargs={"duration": duration}, keep_rollouts=True)
+        for rec in res.records:
+            name = rec["controller"]
+            rho = res.rollouts[(name, "paper", 0, "analytic")].signals["rho_hat"][-1]
+            lines[name] = (f"| {name} | {rec['tracking_rms_deg']:.3f} | {rec['tracking_final_deg']:.3f} | "
+                           f"{rec['force_max']:.3f} | ({rho[0]:.2f}, {rho[1]:.2f}, {rho[2]:.2f}) |")  # fmt: skip
+    print("\n".join(lines[name] for name in CASES))
 
 
 if __name__ == "__main__":
