@@ -171,8 +171,24 @@ def extract(pages=PAGES) -> tuple[list[Command], dict[str, dict[str, str]]]:
     return commands, files
 
 
+def _long_options() -> dict[str, str]:
+    """``crobot-eval``'s short options and their long names (``-t`` -> ``--task``)."""
+    from crobot_gym.cli import build_parser
+
+    return {o: a.option_strings[0] for a in build_parser()._actions for o in a.option_strings[1:] if a.option_strings[0].startswith("--")}
+
+
 def _key(c: Command) -> str:
-    return c.text if c.kind == "python" else re.sub(r"\s+#.*$", "", c.text).strip()
+    """What a command runs, for telling two spellings of one apart: its text without a trailing
+    comment, and ``crobot-eval``'s short options as their long ones (``crobot-eval -t wall`` is
+    ``crobot-eval --task wall``)."""
+    if c.kind == "python":
+        return c.text
+    text = re.sub(r"\s+#.*$", "", c.text).strip()
+    if text.startswith("crobot-eval ") and "|" not in text and ";" not in text and "&" not in text:
+        longs = _long_options()
+        text = " ".join(longs.get(w, w) for w in text.split())
+    return text
 
 
 def unique(commands: list[Command]) -> list[Command]:
