@@ -240,6 +240,37 @@ def test_stacked_plant_torques_match_the_members_with_orders_repeats_and_user_to
     assert len(set(v.member)) > 2 and ends > 8 and terminations > 0
 
 
+def test_each_stacked_torque_is_its_members_torque_bit_for_bit():
+    """Each built-in kind's one-pass torque over a batch of arms from two members
+    (``Runtime.stacked``, one array operation per term over every joint) against each member's
+    own ``torque`` on its arms, bit for bit (int64 views), at 200 random times and states:
+    friction, steps, noise, and pulses that overlap with opposite signs (the first one wins)."""
+    from crobot_gym.perturbations import ImpulseDisturbance, JointFriction, NoiseDisturbance, StepDisturbance
+
+    rng = np.random.default_rng(5)
+    kinds = [(JointFriction((0.3, 0.1), (0.4, 0.7)), JointFriction(0.2, 0.05, smoothing=0.02)),
+             (StepDisturbance((2.0, -1.0), 0.01, 0.03), StepDisturbance((0.5, 4.0), 0.02)),
+             (NoiseDisturbance((0.8, 0.2)), NoiseDisturbance((0.5, 0.5), 10.0)),
+             (ImpulseDisturbance((6.0, 1.0), 0.01, count=4), ImpulseDisturbance((3.0, 2.0), 0.02, times=(0.01, 0.015, 0.02)))]  # fmt: skip
+    for pa, pb in kinds:
+        ra, rb = pa.runtime(3, 0.002, 0.05), pb.runtime(2, 0.002, 0.05)
+        for rt in (ra, rb):
+            for i in range(rt.n):
+                rt.reset(i, np.random.default_rng(int(rng.integers(1 << 30))))
+        if isinstance(pa, ImpulseDisturbance):  # pulses that overlap with opposite signs
+            ra.start[0], ra.sign[0] = (0.010, 0.015, 0.030, 0.040), (1.0, -1.0, -1.0, 1.0)
+        pos_a, pos_b = np.array([0, 2, 4]), np.array([1, 3])  # the batch's arms: a, b, a, b, a
+        fn = type(ra).stacked([(ra, pos_a, np.arange(3)), (rb, pos_b, np.arange(2))], 5)
+        for _ in range(200):
+            t = rng.uniform(0.0, 0.05, 5)
+            q, qd = tuple(rng.normal(0, 1, (2, 5))), tuple(rng.normal(0, 3, (2, 5)))
+            got = np.asarray(fn(t, q, qd), dtype=np.float64)
+            for rt, pos in ((ra, pos_a), (rb, pos_b)):
+                want = np.asarray(rt.torque(np.arange(len(pos)), t[pos], tuple(x[pos] for x in q), tuple(x[pos] for x in qd)),
+                                  dtype=np.float64)  # fmt: skip
+                assert np.array_equal(got[:, pos].view(np.int64), want.view(np.int64)), (type(rt).__name__, t[pos])
+
+
 class _NanPush(crobot_gym.perturbations.Perturbation):
     """A plant torque that turns NaN on joint 1 from t = 10 ms: the step that meets it is
     non-finite. A subclass sets another ``value`` and ``start``, or ``arm`` (one arm alone, on

@@ -15,16 +15,22 @@ def _summed(timed: list, state: list, joints: int):
 
     def total(t, q, qd):
         if last[0] is not t:
-            acc = [0.0] * joints
+            acc = 0.0
             for fn in timed:
-                acc = [a + x for a, x in zip(acc, fn(t, q, qd))]
+                acc = acc + _rows(fn(t, q, qd))
             last[0], last[1] = t, acc
         acc = last[1]
         for fn in state:
-            acc = [a + x for a, x in zip(acc, fn(t, q, qd))]
+            acc = acc + _rows(fn(t, q, qd))
         return acc
 
     return total
+
+
+def _rows(x):
+    """A torque function's value as one ``(joints, n)`` array (the built-in stacked ones give one;
+    a user's may give a sequence of rows): its rows are summed elementwise, the same sums row by row."""
+    return x if isinstance(x, np.ndarray) else np.asarray(x, dtype=np.float64)
 
 
 def stacked_torque_fn(members: list, n: int):

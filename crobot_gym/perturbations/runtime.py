@@ -139,7 +139,13 @@ class _Friction(Runtime):
             for d, (bd, cd) in enumerate(rt.bc):
                 b[d, j], c[d, j] = bd, cd
             v[j] = rt.v
-        return lambda t, q, qd: [-bd * w - cd * np.tanh(w / v) for bd, cd, w in zip(b, c, qd)]
+        minus_b = -b  # torque()'s -b w - c tanh(w / v), every joint in one array operation each
+
+        def torque(t, q, qd):
+            w = np.asarray(qd, dtype=np.float64)
+            return minus_b * w - c * np.tanh(w / v)
+
+        return torque
 
 
 class _Step(Runtime):
@@ -163,8 +169,7 @@ class _Step(Runtime):
             t0[j], t1[j] = rt.t0, rt.t1
 
         def torque(t, q, qd):
-            on = (t0 <= t) & (t < t1)
-            return [np.where(on, ad, 0.0) for ad in a]
+            return np.where((t0 <= t) & (t < t1), a, 0.0)  # (joints, n)
 
         return torque
 
@@ -209,12 +214,12 @@ class _Impulse(Runtime):
             a[:, j] = np.asarray(rt.a)[:, None]
             w[j] = rt.p.width
         ends = start + w[:, None]
+        arms = np.arange(n)
 
         def torque(t, q, qd):
-            sgn = np.zeros(n)
-            for p in range(count - 1, -1, -1):  # as torque(): where pulses overlap, the first one wins
-                sgn = np.where((start[:, p] <= t) & (t < ends[:, p]), sign[:, p], sgn)
-            return [sgn * ad for ad in a]
+            on = (start <= t[:, None]) & (t[:, None] < ends)  # (n, pulses)
+            first = on.argmax(axis=1)  # as torque(): where pulses overlap, the first one wins
+            return a * np.where(on[arms, first], sign[arms, first], 0.0)  # (joints, n)
 
         return torque
 
@@ -258,7 +263,7 @@ class _Noise(Runtime):
 
         def torque(t, q, qd):
             k = np.minimum((t / dt + 1e-9).astype(np.int64), top)
-            if held[0] is not None and np.array_equal(k, held[0]):
+            if held[0] is not None and (k == held[0]).all():  # k and held[0]: (n,) each
                 return held[1]  # stages of one control period share a sample
             out = np.zeros((joints, n))
             for rt, j, idx in parts:  # each member's sequences where they are
