@@ -23,7 +23,8 @@ read the ratios). Sections:
    an empty numba cache (every kernel compiled) and again (every kernel loaded from the cache).
 
 ``--targets`` prints issue 27's targets alone: sections 1 and 2 (4 000 and 2 000 steps, 3
-repeats) and section 3's gate lines (docs/speed.md, "Issue 27's targets").
+repeats; section 2 ends with the test family's plant torques per RK4 stage) and section 3's gate
+lines (docs/speed.md, "Issue 27's targets").
 """
 
 from __future__ import annotations
@@ -83,6 +84,7 @@ def main() -> None:
         print(f"machine: {platform.machine()}, Python {platform.python_version()}, NumPy {np.__version__}; medians of 3 repeats\n")
         single_env_section(4000, 3)
         vector_section(2000, 3)
+        plant_torque_section(3)
         gate_section(3)
         return
     sections = {int(x) for x in args.sections.split(",")}
@@ -94,6 +96,7 @@ def main() -> None:
         single_env_section(steps, repeats)
     if 2 in sections:
         vector_section(steps, repeats)
+        plant_torque_section(repeats)
     if 3 in sections:
         baseline_section(repeats)
     if 4 in sections:
@@ -245,6 +248,34 @@ def policy_cost_section(env, ctx, repeats: int, batch: int = 64) -> None:
         one, many = (statistics.median(cost[name][k]) for k in ("one", "batch"))
         b_one, b_many = (statistics.median(cost[base][k]) for k in ("one", "batch"))
         print(f"   {name:38s} {one:8.1f} {one / b_one:7.2f} {many:8.2f} {many / b_many:7.2f}   (base {base}: {b_one:.1f}, {b_many:.2f})")
+
+
+def plant_torque_section(repeats: int, n: int = 16, calls: int = 4000) -> None:
+    """The test family's plant torques (friction, steps, pulses, noise) on ``n`` arms, as the
+    batched env's RK4 calls them at each stage (the function ``perturbations.stacked_torque_fn``
+    gives): us per call at a new stage time (the time-only terms computed) and at the time of the
+    call before (the state's terms alone). Of the 9 stages of a control period (two RK4 substeps
+    and the force sensor) 7 fall at a new time: the N = 16 line above spends about 7 x the first
+    plus 2 x the second of its step here."""
+    env = gym.make_vec("ConstrainedArm-v1", num_envs=n, scenario="test").unwrapped
+    env.reset(seed=0)
+    env.step(np.zeros((n, 2)))
+    live = env._all_arms
+    fn = env._stacked_torques(live, list(env._groups(live)))
+    rng = np.random.default_rng(0)
+    q, qd = tuple(rng.normal(0.0, 1.0, (2, n))), tuple(rng.normal(0.0, 3.0, (2, n)))
+    times = [np.full(n, 0.01 * i) for i in range(50)]  # 5 control periods apart: a new noise sample each
+
+    def per_call(new_time: bool) -> float:
+        t0 = time.perf_counter()
+        for i in range(calls):
+            fn(times[i % 50] if new_time else times[0], q, qd)
+        return 1e6 * (time.perf_counter() - t0) / calls
+
+    new = statistics.median(per_call(True) for _ in range(repeats))
+    same = statistics.median(per_call(False) for _ in range(repeats))
+    print(f"\n   the test family's plant torques on {n} arms, us per RK4 stage: at a new time {new:6.1f}, "
+          f"at the same time {same:6.1f} (a control period: 7 x {new:.0f} + 2 x {same:.0f} = {7 * new + 2 * same:.0f})")
 
 
 def gate_section(repeats: int, batch: int = 64, calls: int = 300) -> None:
