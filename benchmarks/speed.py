@@ -255,8 +255,9 @@ def plant_torque_section(repeats: int, n: int = 16, calls: int = 4000) -> None:
     batched env's RK4 calls them at each stage (the function ``perturbations.stacked_torque_fn``
     gives): us per call at a new stage time (the time-only terms computed) and at the time of the
     call before (the state's terms alone). Of the 9 stages of a control period (two RK4 substeps
-    and the force sensor) 7 fall at a new time: the N = 16 line above spends about 7 x the first
-    plus 2 x the second of its step here."""
+    and the force sensor) 7 fall at a new time, so the N = 16 line above spends at most 7 x the
+    first plus 2 x the second of its step here (less: a period's stages share one noise sample,
+    and here every new time draws a new one)."""
     env = gym.make_vec("ConstrainedArm-v1", num_envs=n, scenario="test").unwrapped
     env.reset(seed=0)
     env.step(np.zeros((n, 2)))
@@ -275,7 +276,7 @@ def plant_torque_section(repeats: int, n: int = 16, calls: int = 4000) -> None:
     new = statistics.median(per_call(True) for _ in range(repeats))
     same = statistics.median(per_call(False) for _ in range(repeats))
     print(f"\n   the test family's plant torques on {n} arms, us per RK4 stage: at a new time {new:6.1f}, "
-          f"at the same time {same:6.1f} (a control period: 7 x {new:.0f} + 2 x {same:.0f} = {7 * new + 2 * same:.0f})")
+          f"at the same time {same:6.1f} (a control period: at most 7 x {new:.0f} + 2 x {same:.0f} = {7 * new + 2 * same:.0f})")
 
 
 def gate_section(repeats: int, batch: int = 64, calls: int = 300) -> None:
