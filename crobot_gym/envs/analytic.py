@@ -13,7 +13,7 @@ import numpy as np
 
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import check_start
-from crobot_gym.model.planar import PeriodEnd, PlanarConstrainedModel, advance_reduced
+from crobot_gym.model.planar import PeriodEnd, PlanarConstrainedModel
 
 
 #: Most RK4 substeps per control period (two are accurate to 1e-9 of the metrics already).
@@ -121,7 +121,7 @@ class PlanarBackend(_Exact):
     """Integrates a :class:`~crobot_gym.model.planar.PlanarConstrainedModel` (an arm of ``n``
     joints) over control periods: :class:`AnalyticBackend` for ``n`` joints (the arguments are
     :class:`_Exact`'s). The state is the free joints' ``(q1, q1')``, one row of the batched env's
-    arrays, advanced by the same call (:func:`~crobot_gym.model.planar.advance_reduced`), so the
+    arrays, advanced by the same call (the model's ``advance``, which the batched env makes), so the
     single env and the batched one give the same bits."""
 
     def __init__(self, model: PlanarConstrainedModel, control_period: float, n_substeps: int = 2):
@@ -140,8 +140,9 @@ class PlanarBackend(_Exact):
     def step(self, u, torque_fn=None) -> float:
         """Advance one control period under the held torques ``u`` ``(n,)``; return lambda at its end.
         ``torque_fn``: the perturbations' plant torques on :data:`ONE_ARM` (their ``torque_fn(idx)``)."""
-        end = self._end = advance_reduced(self.model, self.q1, self.qd1, u[None], self.dt, self.n_substeps, torque_fn,
-                                          np.array([self._k * self.dt]))  # fmt: skip
+        end, _ = self.model.advance(self.q1, self.qd1, u[None], self.dt, self.n_substeps, torque_fn,
+                                    np.array([self._k * self.dt]))  # the batched env's period call (nothing carried)
+        self._end = end
         self.q1, self.qd1 = end.q1, end.qd1
         self._k += 1
         return float(end.lam[0])
