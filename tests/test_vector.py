@@ -271,6 +271,21 @@ def test_each_stacked_torque_is_its_members_torque_bit_for_bit():
                 assert np.array_equal(got[:, pos].view(np.int64), want.view(np.int64)), (type(rt).__name__, t[pos])
 
 
+def test_the_sum_of_torque_terms_is_the_row_by_row_sum_of_any_rows():
+    """The plant torques' sum (``batching._summed``) over terms that give a (joints, n) array,
+    rows of one shape, or (a user's runtime) a number beside arrays: each joint's row is the sum
+    of the terms' rows in order, time-only ones first, bit for bit."""
+    from crobot_gym.perturbations.batching import _summed
+
+    rng = np.random.default_rng(3)
+    rows = [rng.normal(size=(3, 4)) for _ in range(4)]
+    terms = [lambda t, q, qd: rows[0], lambda t, q, qd: tuple(rows[1]),
+             lambda t, q, qd: [rows[2][0], 0.25, rows[2][2]], lambda t, q, qd: (1.5, -2.0, 0.0)]  # fmt: skip
+    got = _summed(terms[:2], terms[2:])(np.zeros(4), None, None)
+    want = [0.0 + rows[0][j] + rows[1][j] + (0.25 if j == 1 else rows[2][j]) + (1.5, -2.0, 0.0)[j] for j in range(3)]
+    assert np.array_equal(np.asarray(got).view(np.int64), np.array(want).view(np.int64))
+
+
 class _NanPush(crobot_gym.perturbations.Perturbation):
     """A plant torque that turns NaN on joint 1 from t = 10 ms: the step that meets it is
     non-finite. A subclass sets another ``value`` and ``start``, or ``arm`` (one arm alone, on

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def _summed(timed: list, state: list, joints: int):
+def _summed(timed: list, state: list):
     """``(t, q, qd) -> torques``, the sum of the ``(t, q, qd) -> one torque per joint`` functions
     ``timed`` (time only: computed once per stage time, the integrator passing the same time
     object to the two midpoint stages of RK4) and ``state``, in that order."""
@@ -28,9 +28,17 @@ def _summed(timed: list, state: list, joints: int):
 
 
 def _rows(x):
-    """A torque function's value as one ``(joints, n)`` array (the built-in stacked ones give one;
-    a user's may give a sequence of rows): its rows are summed elementwise, the same sums row by row."""
-    return x if isinstance(x, np.ndarray) else np.asarray(x, dtype=np.float64)
+    """A torque function's value (one torque per joint) as one array, a row a joint: the built-in
+    stacked ones give one; a runtime's ``torque`` gives a sequence of rows, of one shape or (a user's)
+    numbers beside arrays, which are broadcast. The rows are summed elementwise: the same sums,
+    row by row, as a list of them."""
+    if isinstance(x, np.ndarray):
+        return x
+    try:
+        rows = np.asarray(x, dtype=np.float64)
+    except ValueError:  # rows of several shapes
+        return np.array(np.broadcast_arrays(*x), dtype=np.float64)
+    return rows[:, None] if rows.ndim == 1 else rows  # a number a joint: a row of one, for any arms
 
 
 def stacked_torque_fn(members: list, n: int):
@@ -55,8 +63,7 @@ def stacked_torque_fn(members: list, n: int):
     fns = [(cls.time_only, cls.stacked(parts, n)) for (cls, _), parts in slots.items()]
     if any(fn is None for _, fn in fns):
         return _scattered(members, n)
-    return _summed([fn for time_only, fn in fns if time_only], [fn for time_only, fn in fns if not time_only],
-                   members[0][0].joints)  # fmt: skip
+    return _summed([fn for time_only, fn in fns if time_only], [fn for time_only, fn in fns if not time_only])
 
 
 def _scattered(members: list, n: int):

@@ -278,7 +278,7 @@ class _Noise(Runtime):
 def _first_order(x, a, w):
     """``x[j] = a x[j-1] + w[j]`` for ``j >= 1``, in place from ``x[0]``: the noise's first-order
     filter, compiled. The same bits as ``scipy.signal.lfilter([1], [1, -a], w[1:], zi=a x[0])``,
-    which this replaced (``tests/test_hardening.py``): that import took about 1 s of every process
+    which this replaced (``tests/test_scenarios.py``): that import took about 1 s of every process
     that drew a noise (``scipy.signal`` loads ``scipy.stats``), more than its episodes' filters."""
     for j in range(1, x.shape[0]):
         for k in range(x.shape[1]):
@@ -443,5 +443,4 @@ class EpisodePerturbations:
 
             return total
 
-        return _summed([functools.partial(r.torque, idx) for r in timed], [functools.partial(r.torque, idx) for r in state],
-                       self.joints)  # fmt: skip
+        return _summed([functools.partial(r.torque, idx) for r in timed], [functools.partial(r.torque, idx) for r in state])
