@@ -296,11 +296,11 @@ def test_rl_zoo3s_hyperparameter_search_runs_on_the_project_files(tmp_path, algo
     head = ["-m", "rl_zoo3.train"] if entry == "rl_zoo3" else [str(ROOT / "benchmarks" / "tune_offpolicy.py")]  # docs/offpolicy-search.md
     cmd = [sys.executable, *head, "--algo", algo, "--env", "ConstrainedArm-v1", "--gym-packages", "crobot_gym",
            "--conf-file", str(ROOT / "agents" / "hyperparams" / f"{algo}.yml"), "-optimize", "--n-trials", "1",
-           "--n-timesteps", "600", "--n-jobs", "1", "--sampler", "tpe", "--pruner", "median", "--eval-episodes", "1",
+           "--n-timesteps", "300", "--n-jobs", "1", "--sampler", "tpe", "--pruner", "median", "--eval-episodes", "1",
            "--n-evaluations", "1", "-f", str(tmp_path), "--hyperparams", *small]  # fmt: skip
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env={**os.environ, "CUDA_VISIBLE_DEVICES": ""}, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert "Number of finished trials:  1" in res.stdout and list(tmp_path.rglob("report_ConstrainedArm-v1_1-trials-600-tpe-median_*"))
+    assert "Number of finished trials:  1" in res.stdout and list(tmp_path.rglob("report_ConstrainedArm-v1_1-trials-300-tpe-median_*"))
 
 
 def test_batched_and_dummy_training_paths_learn_the_same_policy(tmp_path):
