@@ -13,7 +13,8 @@ import numpy as np
 
 from crobot_gym.model.constrained import ConstrainedModel
 from crobot_gym.model.params import check_start
-from crobot_gym.model.planar import PeriodEnd, PlanarConstrainedModel
+from crobot_gym.model.integrator import PeriodEnd
+from crobot_gym.model.planar import PlanarConstrainedModel
 
 
 #: Most RK4 substeps per control period (two are accurate to 1e-9 of the metrics already).
