@@ -510,7 +510,7 @@ def _callbacks(cfg: dict, run: Path, progress: bool, label: str, verbose: int):
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
     from agents.callbacks import MetricsEvalCallback, ProgressCallback
-    from crobot_gym.scenarios import expand_names
+    from crobot_gym.episodes import expand_names
 
     val_scenarios = expand_names([cfg["env_kwargs"]["scenario"]])
     bar = ProgressCallback(cfg["timesteps"], label=label) if progress else None

@@ -37,9 +37,9 @@ def main() -> None:
     import yaml
 
     from agents.train import VALIDATION_SEEDS
+    from crobot_gym.episodes import expand_names
     from crobot_gym.evaluation import evaluate
     from crobot_gym.plotting import controller_styles
-    from crobot_gym.scenarios import expand_names
 
     metrics = ("cost", "tracking_rms_deg", "force_rms")
     names = [Path(r).name for r in args.runs]

@@ -37,8 +37,8 @@ def main(argv=None) -> int:
 
     from agents.policies import build_policy
     from agents.residual import ObserverGate, gate_config
+    from crobot_gym.episodes import expand_names
     from crobot_gym.evaluation import evaluate, get_policy_factory
-    from crobot_gym.scenarios import expand_names
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", default=str(ROOT / "benchmarks" / "rl_study.yml"))

@@ -132,8 +132,8 @@ def evaluate_all(cfg: dict, methods: dict[str, list[Path]]):
 
     from agents.policies import build_policy
     from agents.train import parse_gate
+    from crobot_gym.episodes import expand_names
     from crobot_gym.evaluation import evaluate, get_policy_factory, load_policy_path
-    from crobot_gym.scenarios import expand_names
 
     policies, groups = {}, {}
     for b in cfg["baselines"]:

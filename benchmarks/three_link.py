@@ -45,14 +45,14 @@ def force_margin(controller: str = "regressor_adaptive", seed: int = 1) -> None:
     seed ``seed``), all of them and each one removed: how long the episode lives, why it ends, the
     force error RMS over the episode. The variants run as one batch (the evaluation's batched
     engine, each variant an arm: the single env's episodes to 1e-9)."""
+    from crobot_gym.episodes import on_task
     from crobot_gym.evaluation import evaluate
-    from crobot_gym.references import random_reference
-    from crobot_gym.scenarios import Scenario, on_task
+    from crobot_gym.scenarios import TASK_RANDOM, Scenario
     from crobot_gym.suite import LEVELS, TEST_SEEDS
 
     perts = LEVELS["medium"]
     labels = ["all", *(f"all but {p.kind}" for p in perts)]
-    variants = [on_task(Scenario(f"margin_{i}", reference=random_reference(), episode_seeds=TEST_SEEDS,
+    variants = [on_task(Scenario(f"margin_{i}", reference=TASK_RANDOM, episode_seeds=TEST_SEEDS,
                                  perturbations=tuple(p for p in perts if p.kind != drop)), "wall3")
                 for i, drop in enumerate((None, *(p.kind for p in perts)))]  # fmt: skip
     result = evaluate([controller], variants, [seed], keep_rollouts=True)

@@ -79,7 +79,7 @@ def run_trial(params: dict, seed: int, out: Path, budget: float, every: float, r
 
     from agents.callbacks import MetricsEvalCallback
     from agents.train import VALIDATION_SEEDS, _normalize, make_env, parse_schedule
-    from crobot_gym.scenarios import expand_names
+    from crobot_gym.episodes import expand_names
 
     torch.set_num_threads(1)
     cfg = trial_config(params, seed, out)

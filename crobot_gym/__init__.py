@@ -24,9 +24,10 @@ from gymnasium.envs.registration import register, registry
 from crobot_gym import suite as _suite  # noqa: F401  (registers the scenario suite)
 from crobot_gym.envs import ConstrainedArmEnv, RewardWeights
 from crobot_gym.envs.legacy import MAX_EPISODE_STEPS, legacy_id
+from crobot_gym.episodes import get_scenario
 from crobot_gym.model import ArmParams, Circle, ConstrainedModel, Ellipse, UserSurface, Wall
 from crobot_gym.policy import ControlContext, Policy, split_observation
-from crobot_gym.scenarios import Scenario, get_scenario, list_scenarios, register_scenario
+from crobot_gym.scenarios import Scenario, list_scenarios, register_scenario
 
 __version__ = "0.1.0"
 

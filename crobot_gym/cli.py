@@ -17,11 +17,12 @@ from pathlib import Path
 
 from gymnasium.error import DependencyNotInstalled
 
+from crobot_gym.episodes import episode_name, expand_names, get_scenario
 from crobot_gym.evaluation import (
     BACKENDS,
     ENGINES,
-    EpisodeRecord,
     MAX_SEEDS,
+    EpisodeRecord,
     default_policies,
     describe_policy,
     evaluate,
@@ -41,7 +42,7 @@ from crobot_gym.evaluation.jobs import BACKEND_DESCRIPTIONS
 from crobot_gym.evaluation.registry import trained_words
 from crobot_gym.metrics import METRICS
 from crobot_gym.model import is_interrupt
-from crobot_gym.scenarios import expand_names, get_scenario, list_families, list_scenarios
+from crobot_gym.scenarios import list_families, list_scenarios
 
 #: The CLI table's columns: the few a reader needs first (the README's paper table has the same);
 #: every metric, with its interval, is in leaderboard.md, and every episode in metrics.csv.
@@ -332,8 +333,8 @@ def _interrupt_once(signum, frame):
 
 def _resolve_scenarios(values: list[str], tasks: list[str] | None = None) -> list:
     """Scenario names (families expanded) and scenarios loaded from files, on each task."""
+    from crobot_gym.episodes import on_task
     from crobot_gym.scenario_io import load_scenario
-    from crobot_gym.scenarios import on_task
     from crobot_gym.tasks import CIRCLE, get_task
 
     out: list = []
@@ -341,11 +342,9 @@ def _resolve_scenarios(values: list[str], tasks: list[str] | None = None) -> lis
         get_task(task)
         for v in values:
             if v.endswith((".yaml", ".yml")) or os.sep in v:
-                sc = load_scenario(v)
-                out.append(sc if task == CIRCLE else on_task(sc, task))
+                out.append(on_task(load_scenario(v), task))  # on the circle: the file's scenario as it is
             else:
-                name = v if task == CIRCLE else f"{task}:{v}"
-                out += [n for n in expand_names([name]) if n not in out]
+                out += [n for n in expand_names([episode_name(task, v)]) if n not in out]
     return out
 
 

@@ -121,7 +121,7 @@ def paper_figures(rollouts: dict[str, Rollout], out_dir: str | Path, scenario: s
     figs.per_controller("fig4_tracking_error", "Fig. 4: tracking error", "e_m = q1 - q1d [deg]",
                         lambda r: _with_t0(r, np.degrees(r.tracking_error), 0.0))  # fmt: skip
     if force_unit is None:  # the scenario's surface says it; N/m for one built in code and not registered
-        from crobot_gym.scenarios import force_unit as unit_of
+        from crobot_gym.episodes import force_unit as unit_of
 
         force_unit = unit_of(scenario, default="N/m")
     figs.per_controller("fig5_contact_force", "Fig. 5: contact force", f"lambda [{force_unit}]",

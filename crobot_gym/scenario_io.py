@@ -4,8 +4,8 @@ A file holds one scenario::
 
     name: heavy_payload
     plant: {m2: 1.0}                 # ArmParams fields; omitted ones keep the paper's values
-    nominal: {}                      # what controllers are told (default: the paper's arm)
-    surface: {radius: 1.3849}        # Circle fields (default: the paper's circle); or
+    nominal: {}                      # what controllers are told (default: the task's arm)
+    surface: {radius: 1.3849}        # Circle fields (default: the task's surface); or
                                      # {kind: wall, normal: [0, -1], offset: -1.2}, {kind: ellipse, ...}
     reference:                       # a name of crobot_gym.references.REFERENCES, or:
       trajectory: {type: paper}
@@ -15,6 +15,11 @@ A file holds one scenario::
       - {type: force_sensor, noise_std: 0.5}
     duration: 5.0
 
+A file without ``plant``, ``nominal``, ``surface`` and ``reference`` (or with the reference
+``paper`` or ``random``) leaves them to the task it runs on (``crobot-eval -t wall -s file.yml``):
+the paper's circle's by default, and on the ``wall`` task the wall's. A file with a part of its
+own runs on the paper's circle only (with a circle fit to its own arm, when it gives no surface).
+
 Every error names the file and the place in it that is wrong.
 """
 
@@ -23,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from crobot_gym.episodes import split_name, task_of
 from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import SURFACES, Circle
 from crobot_gym.perturbations import PERTURBATIONS
@@ -38,12 +44,16 @@ from crobot_gym.references import (
     StepForce,
     WaypointTrajectory,
 )  # fmt: skip
-from crobot_gym.scenarios import Scenario, list_families, task_of
-from crobot_gym.tasks import CIRCLE, split_name
+from crobot_gym.scenarios import TASK_RANDOM, Scenario, list_families
+from crobot_gym.tasks import CIRCLE
 
 TRAJECTORIES = {"paper": PaperTrajectory, "waypoints": WaypointTrajectory, "random": RandomTrajectory}
 FORCES = {"constant": ConstantForce, "steps": StepForce, "ramp": RampForce, "sine": SineForce, "random": RandomForce}
-_SCENARIO_FIELDS = {f.name for f in dataclasses.fields(Scenario)}
+#: What a file's scenario may say: a Scenario's fields but those that putting it on a task sets.
+_SCENARIO_FIELDS = {f.name for f in dataclasses.fields(Scenario)} - {"task", "variation"}
+#: The reference names that leave the reference to the task: on the paper's circle, the paper's
+#: and the seeded random one of crobot_gym.references.REFERENCES.
+_TASK_REFERENCES = {None: None, "paper": None, "random": TASK_RANDOM}
 
 
 class ScenarioFileError(ValueError):
@@ -112,10 +122,12 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
                 raise ScenarioFileError(f"{source}: {key}: unknown kind {str(kind)[:40]!r}; known kinds: {', '.join(SURFACES)}.")
             fields = {k: v for k, v in spec.items() if k != "kind"} if isinstance(spec, dict) else spec
             kw[key] = _build(SURFACES[kind], fields, key, source)
-    if "surface" not in kw:
-        kw["surface"] = Circle.paper(kw.get("plant", ArmParams.paper()))
-    ref = data.get("reference", "paper")
-    if isinstance(ref, str):
+    if "surface" not in kw and "plant" in kw:  # an arm of its own on the paper's circle for it
+        kw["surface"] = Circle.paper(kw["plant"])
+    ref = data.get("reference")
+    if ref is None or (isinstance(ref, str) and ref in _TASK_REFERENCES):  # the task's (on the circle: the paper's, the seeded random one)
+        kw["reference"] = _TASK_REFERENCES[ref]
+    elif isinstance(ref, str):
         if ref not in REFERENCES:
             raise ScenarioFileError(f"{source}: reference: unknown name {repr(ref)[:60]}; known: {', '.join(REFERENCES)}.")
         kw["reference"] = REFERENCES[ref]()
@@ -150,26 +162,38 @@ def _surface_fields(surface) -> dict:
     return {**({} if kind == "circle" else {"kind": kind}), **_fields(surface)}
 
 
-def scenario_to_dict(sc: Scenario) -> dict:
-    """Plain data for :func:`scenario_from_dict` (round-trips)."""
+def _reference_data(sc: Scenario):
     ref = sc.reference
+    if ref is None or ref == TASK_RANDOM:
+        return "paper" if ref is None else "random"
     if not isinstance(ref, Reference):
         raise ValueError(f"Scenario {sc.name!r}: only Reference(trajectory, force) references can be saved, not {type(ref).__name__}.")
     inv_t = {v: k for k, v in TRAJECTORIES.items()}
     inv_f = {v: k for k, v in FORCES.items()}
     if type(ref.trajectory) not in inv_t or type(ref.force) not in inv_f:
         raise ValueError(f"Scenario {sc.name!r}: the reference parts {type(ref.trajectory).__name__}, {type(ref.force).__name__} cannot be saved.")
-    out = {
-        "name": sc.name,
-        "description": sc.description,
-        "plant": _fields(sc.plant),
-        "nominal": _fields(sc.nominal),
-        "surface": _surface_fields(sc.surface),
-        "nominal_surface": None if sc.nominal_surface is None else _surface_fields(sc.nominal_surface),
-        "reference": {
-            "trajectory": {"type": inv_t[type(ref.trajectory)], **_fields(ref.trajectory)},
-            "force": {"type": inv_f[type(ref.force)], **_fields(ref.force)},
-        },
+    return {
+        "trajectory": {"type": inv_t[type(ref.trajectory)], **_fields(ref.trajectory)},
+        "force": {"type": inv_f[type(ref.force)], **_fields(ref.force)},
+    }
+
+
+def scenario_to_dict(sc: Scenario) -> dict:
+    """Plain data for :func:`scenario_from_dict` (round-trips). The parts a scenario leaves to
+    its task are left out (its reference is then ``paper`` or ``random``): a scenario on the
+    paper's circle is saved as the scenario it was (:attr:`~Scenario.variation`), which runs on any
+    task, and one on another task with that task's parts as its own."""
+    if sc.task == CIRCLE and sc.variation is not None:
+        sc = sc.variation
+    out = {"name": sc.name, "description": sc.description}
+    for key in ("plant", "nominal"):
+        if getattr(sc, key) is not None:
+            out[key] = _fields(getattr(sc, key))
+    for key in ("surface", "nominal_surface"):
+        if getattr(sc, key) is not None:
+            out[key] = _surface_fields(getattr(sc, key))
+    out.update({
+        "reference": _reference_data(sc),
         "perturbations": [{"type": p.kind, **_fields(p)} for p in sc.perturbations],
         "initial_q1": sc.initial_q1,
         "initial_qd1": sc.initial_qd1,
@@ -177,7 +201,7 @@ def scenario_to_dict(sc: Scenario) -> dict:
         "control_period": sc.control_period,
         "torque_limit": sc.torque_limit,
         "episode_seeds": None if sc.episode_seeds is None else list(sc.episode_seeds),
-    }
+    })  # fmt: skip
     return out
 
 

@@ -1,9 +1,12 @@
-"""Scenarios: what the plant really is, what controllers are told, and the task.
+"""Scenarios: what is perturbed, the timing and the seeds of an episode.
 
-A :class:`Scenario` bundles the plant's true parameters, the nominal parameters given to
-controllers, the surface, the reference, the initial state and the timing. Names resolve
-through one registry (:func:`get_scenario`), which later issues grow; users register their own
-with :func:`register_scenario`.
+A :class:`Scenario` bundles the perturbations (the plant's errors, friction, disturbances,
+sensors, actuators), the initial state, the timing and the episode seeds, over an arm, a surface
+and a reference: the paper's circle's unless the scenario is put on a task
+(:func:`crobot_gym.episodes.put_on_task`) or has its own (a YAML file's). This module knows
+nothing of tasks (:mod:`crobot_gym.tasks`); :mod:`crobot_gym.episodes` composes the two and reads
+the ``"task:scenario"`` names. Plain names resolve through one registry (:func:`registered`);
+users register their own with :func:`register_scenario`.
 """
 
 from __future__ import annotations
@@ -16,9 +19,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from crobot_gym.model.params import MAX_INITIAL_ANGLE, ArmParams, quote
-from crobot_gym.model.surfaces import Circle, Surface
-from crobot_gym.references import paper_reference, random_reference
-from crobot_gym.tasks import CIRCLE, SEPARATOR, ArmTask, get_task, split_name
+from crobot_gym.model.surfaces import Surface
+
+#: A scenario's ``reference`` that stands for its task's seeded random reference (the
+#: ``train`` and ``test`` families'); ``None`` stands for the task's reference.
+TASK_RANDOM = "random"
+#: What a task gives a scenario that has none of its own (:func:`crobot_gym.episodes.put_on_task`).
+TASK_PARTS = ("plant", "nominal", "surface", "nominal_surface", "reference")
 
 #: Longest episode a scenario may have [s]: an hour (1.8 M steps of 2 ms). A reference is
 #: sampled for the whole episode at reset, so an unbounded duration would never finish it.
@@ -33,17 +40,21 @@ MAX_TORQUE_LIMIT = 1e6
 
 @dataclass(frozen=True)
 class Scenario:
-    """One benchmark task.
+    """One scenario: the perturbations and timing of an episode, on an arm, a surface and a reference.
 
     Attributes:
         name: registry name.
-        plant: the arm's true parameters (what the simulator integrates): :class:`ArmParams`, or a
-            :class:`~crobot_gym.model.planar.PlanarArmParams` for an arm of more links (the
-            ``wall3`` task's).
-        nominal: the parameters controllers are given (equal to ``plant`` in ``paper``).
-        surface: the true constraint surface.
+        plant: the arm's true parameters (what the simulator integrates, before the
+            perturbations): ``None``, the task's arm (:mod:`crobot_gym.tasks`; the paper's on its
+            circle), or an arm of the scenario's own (an :class:`ArmParams`, or a
+            :class:`~crobot_gym.model.planar.PlanarArmParams` for more links), which keeps the
+            scenario off the other tasks.
+        nominal: the parameters controllers are given: ``None``, the task's arm, or its own.
+        surface: the true constraint surface: ``None``, the task's, or its own.
         nominal_surface: the surface controllers are given (``None``: the true one).
-        reference: reference spec (see :mod:`crobot_gym.references`).
+        reference: ``None``, the task's reference (the paper's on its circle); :data:`TASK_RANDOM`,
+            the task's seeded random one; or a reference spec of its own (see
+            :mod:`crobot_gym.references`).
         initial_q1: initial free joint angle [rad]; ``None`` starts on the reference,
             ``q1(0) = q1d(0)`` (the paper starts at -90 deg, which is ``q1d(0)``).
         initial_qd1: initial free joint velocity [rad/s] (``q2`` and ``q2'`` follow from the
@@ -58,14 +69,22 @@ class Scenario:
             ``np_random`` when reset without one), never outside ``[low, high)``. This is how
             the ``train`` and ``test`` families are kept apart. ``None``: the env's ``np_random``.
         description: one line for tables and ``--help``.
+        task: the task it is on (set by :func:`crobot_gym.episodes.put_on_task`, which fills the
+            task's parts in; ``None`` before, and for a scenario with parts of its own).
+        variation: the scenario as it was before it was put on its task (``None`` before): what
+            a scenario on the paper's circle brings to another task.
+
+    A scenario with ``None`` parts is not yet on a task: :func:`crobot_gym.episodes.get_scenario`
+    puts it on the paper's circle, ``"wall:<name>"`` on the wall, and an env puts the scenarios it
+    is given on its task.
     """
 
     name: str
-    plant: ArmParams = field(default_factory=ArmParams.paper)
-    nominal: ArmParams = field(default_factory=ArmParams.paper)
-    surface: Surface = field(default_factory=Circle.paper)
+    plant: ArmParams | None = None
+    nominal: ArmParams | None = None
+    surface: Surface | None = None
     nominal_surface: Surface | None = None
-    reference: object = field(default_factory=paper_reference)
+    reference: object = None
     initial_q1: float | None = None
     initial_qd1: float = 0.0
     duration: float = 5.0
@@ -74,12 +93,17 @@ class Scenario:
     perturbations: tuple = ()
     episode_seeds: tuple[int, int] | None = None
     description: str = ""
+    task: str | None = None
+    variation: Scenario | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.name, str) and self.name):
             raise ValueError(f"Scenario.name must be a non-empty string, got {quote(self.name)}.")
         if not isinstance(self.description, str):
             raise ValueError(f"Scenario.description must be a string, got {quote(self.description)}.")
+        if not (self.task is None or isinstance(self.task, str)) or not (self.variation is None or isinstance(self.variation, Scenario)):
+            raise ValueError(f"Scenario.task and Scenario.variation are set by crobot_gym.episodes.put_on_task (a task's name "
+                             f"and the scenario it was), got {quote(self.task)} and a {type(self.variation).__name__}.")  # fmt: skip
         for key in ("initial_q1", "initial_qd1"):
             v = getattr(self, key)
             if v is None and key == "initial_q1":
@@ -120,11 +144,31 @@ class Scenario:
             )
 
     def replace(self, **changes) -> Scenario:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again). On a scenario put on a task, a
+        change of the arm, the surface or the reference makes them its own: off the task."""
+        if self.variation is not None and "variation" not in changes and "task" not in changes:
+            if changes.keys() & set(TASK_PARTS):
+                changes = {"task": None, "variation": None, **changes}
+            else:  # the same change to what it brings to another task
+                kept = {k: v for k, v in changes.items() if k not in ("name", "description")}
+                changes = {"variation": self.variation.replace(**kept), **changes}
         return replace(self, **changes)
+
+    def own_parts(self) -> list[str]:
+        """The parts of a task this scenario has of its own (``plant``, ``surface``...): those
+        that keep it on the paper's circle, or on no task of the family."""
+        own = [k for k in TASK_PARTS if getattr(self, k) is not None]
+        return [k for k in own if not (k == "reference" and self.reference == TASK_RANDOM)]
+
+    def _on_a_task(self, what: str) -> None:
+        if self.plant is None or self.surface is None or self.reference is None or self.reference == TASK_RANDOM:
+            raise ValueError(f"Scenario {self.name!r} is not on a task yet, so it has no {what}: "
+                             f"crobot_gym.get_scenario(scenario) puts it on the paper's circle, "
+                             f"crobot_gym.episodes.on_task(scenario, task) on a task of crobot_gym.tasks.")  # fmt: skip
 
     def true_plant(self) -> ArmParams:
         """The plant's parameters after the perturbations (what the simulator integrates)."""
+        self._on_a_task("plant")
         params = self.plant
         for p in self.perturbations:
             params = p.plant(params)
@@ -132,6 +176,7 @@ class Scenario:
 
     def true_surface(self) -> Surface:
         """The true surface after the perturbations."""
+        self._on_a_task("surface")
         surface = self.surface
         for p in self.perturbations:
             surface = p.surface(surface)
@@ -182,149 +227,23 @@ def list_families() -> dict[str, tuple[str, ...]]:
     return dict(_FAMILIES)
 
 
-def _split(name):
-    task, rest = split_name(name)
-    if task is not None:
-        get_task(task)  # an unknown task raises, naming the known ones
-    return task, rest
-
-
-def _join(task, name: str) -> str:
-    return name if task is None else f"{task}{SEPARATOR}{name}"
-
-
-def expand_names(names) -> list[str]:
-    """Scenario names with families (``all``, ``train``, ``test``...) expanded to their
-    members, duplicates dropped, order kept. A task prefix carries over to the members
-    (``"wall:test"`` -> ``"wall:test_nominal"``, ...). Unknown names raise ``ValueError``."""
-    out: list[str] = []
-    for n in names:
-        task, rest = _split(n)
-        if rest in _FAMILIES:
-            members = [_join(task, m) for m in _FAMILIES[rest]]
-        else:
-            get_scenario(n)
-            members = [n]
-        out += [m for m in members if m not in out]
-    return out
-
-
-def resolve_members(name) -> list[Scenario]:
-    """A scenario, a scenario name, or a family name -> the list of scenarios it stands for.
-
-    An env made with a family picks one member per episode from its ``np_random``.
-    """
-    if isinstance(name, Scenario):
-        return [name]
-    if isinstance(name, (list, tuple)):
-        if not name:
-            raise ValueError("scenario is an empty list; give a scenario or family name, a Scenario, or a list of them.")
-        return [s for n in name for s in resolve_members(n)]
-    if not isinstance(name, str):
-        raise ValueError(f"scenario must be a name, a Scenario or a list of them, got a {type(name).__name__} "
-                         f"({str(name)[:40]}); a scenario given as a mapping is read by crobot_gym.scenario_io.scenario_from_dict.")  # fmt: skip
-    if isinstance(name, str):
-        task, rest = _split(name)
-        if rest in _FAMILIES:
-            return [get_scenario(_join(task, m)) for m in _FAMILIES[rest]]
-    return [get_scenario(name)]
-
-
-def get_scenario(name: str | Scenario) -> Scenario:
-    """Resolve a scenario name (a :class:`Scenario` passes through). ``"<task>:<name>"`` is the
-    scenario on a task of :mod:`crobot_gym.tasks` (``"wall:test_hard"``).
+def registered(name: str) -> Scenario:
+    """The registered scenario ``name`` (a plain name: ``"test_hard"``). A name on a task
+    (``"wall:test_hard"``) and a family are read by :func:`crobot_gym.episodes.get_scenario`.
 
     Raises:
         ValueError: for an unknown name, listing the known ones.
     """
-    if isinstance(name, Scenario):
-        return name
-    task, rest = _split(name) if isinstance(name, str) else (None, name)
-    if task is not None:
-        return on_task(get_scenario(rest), task)
     if name not in _REGISTRY:
         fam = f" Families: {', '.join(sorted(_FAMILIES))}." if _FAMILIES else ""
         raise ValueError(f"Unknown scenario {quote(name)}. Known scenarios: {', '.join(list_scenarios())}.{fam}")
     return _REGISTRY[name]()
 
 
-# ------------------------------------------------------------ scenarios on tasks
-# The one place where a task (crobot_gym.tasks: arm, surface, references) and a scenario
-# (perturbations, timing, seeds) are composed, and where "task:scenario" names are read.
-
-
-def put_on_task(task: ArmTask, scenario: Scenario) -> Scenario:
-    """``scenario`` on ``task``: its perturbations and timing, the task's arm, surface and
-    references. The paper's reference becomes the task's ``reference``, the seeded random one its
-    ``random_reference``; a scenario with a reference of its own, or a surface or arm of its own,
-    is refused (there is no telling what it means on another surface), and so is one on a task
-    already."""
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"put_on_task takes a Scenario, got {type(scenario).__name__}.")
-    if task.name == CIRCLE:
-        return scenario
-    done, _ = split_name(scenario.name)
-    if done is not None:
-        raise ValueError(f"Scenario {scenario.name!r} is on the {done!r} task already; name the plain scenario "
-                         f"({scenario.name.split(SEPARATOR, 1)[1]!r}) to put it on {task.name!r}.")  # fmt: skip
-    if scenario.surface != Circle.paper() or scenario.nominal_surface is not None:
-        raise ValueError(f"Scenario {scenario.name!r} has a surface of its own; only scenarios on the paper's "
-                         f"circle run on the {task.name!r} task.")  # fmt: skip
-    if scenario.plant != ArmParams.paper() or scenario.nominal != ArmParams.paper():  # perturbations apply to the task's arm
-        raise ValueError(f"Scenario {scenario.name!r} has an arm of its own; the {task.name!r} task sets the arm.")
-    if scenario.reference == paper_reference():
-        ref = task.reference
-    elif scenario.reference == random_reference():
-        ref = task.random_reference
-    else:
-        raise ValueError(
-            f"Scenario {scenario.name!r} has a reference of its own, made for the paper's circle; on the "
-            f"{task.name!r} task give the env reference=... (or use a scenario with the paper's or the random reference)."
-        )
-    return scenario.replace(name=f"{task.name}{SEPARATOR}{scenario.name}", plant=task.plant, nominal=task.plant,
-                            surface=task.surface, reference=ref,
-                            description=f"{task.name} task: {scenario.description}")  # fmt: skip
-
-
-def force_unit(scenario, default: str | None = None) -> str:
-    """The unit of ``lambda`` (and of the force metrics) on a scenario's surface: ``N/m`` on a
-    circle, ``N`` on a wall; read from the scenario itself (a name is looked up, and an unknown
-    one raises ``ValueError``, or gives ``default`` if one is given), so a wall loaded from a
-    file says N."""
-    try:
-        return get_scenario(scenario).surface.force_unit
-    except ValueError:
-        if default is None:
-            raise
-        return default
-
-
-def task_of(scenario) -> str | None:
-    """The task a scenario (or scenario name) runs on: its name's prefix (``"wall:test_hard"`` ->
-    ``"wall"``), ``"circle"`` for a plain scenario on the paper's circle and arm, and ``None``
-    for a scenario with a surface or an arm of its own (a YAML file's, say): no task of the family."""
-    name = scenario.name if isinstance(scenario, Scenario) else scenario
-    task, _ = split_name(name)
-    if task is not None:
-        return task
-    if not isinstance(scenario, Scenario):
-        scenario = get_scenario(scenario)
-    on_circle = scenario.surface == Circle.paper() and scenario.nominal_surface in (None, Circle.paper())
-    return CIRCLE if on_circle and scenario.plant == ArmParams.paper() and scenario.nominal == ArmParams.paper() else None
-
-
-def on_task(scenario, task):
-    """``scenario`` (a :class:`~crobot_gym.scenarios.Scenario` or a name) on ``task`` (a name or
-    an :class:`ArmTask`; ``None`` leaves it as it is)."""
-    sc = get_scenario(scenario)
-    return sc if task is None else put_on_task(get_task(task), sc)
-
-
 register_scenario(
     "paper",
     lambda: Scenario(
         name="paper",
-        reference=paper_reference(),
         description="Su & Stepanenko Sec. 4: exact nominal model, q1d of (34), lambda_d = 10 N/m",
     ),
 )
@@ -332,7 +251,7 @@ register_scenario(
     "random_reference",
     lambda: Scenario(
         name="random_reference",
-        reference=random_reference(),
+        reference=TASK_RANDOM,
         description="paper arm, seeded random smooth trajectory and force profile",
     ),
 )

@@ -23,8 +23,7 @@ from crobot_gym.perturbations import (
     Saturation,
     StepDisturbance,
 )  # fmt: skip
-from crobot_gym.references import REFERENCES
-from crobot_gym.scenarios import Scenario, register_family, register_scenario
+from crobot_gym.scenarios import TASK_RANDOM, Scenario, register_family, register_scenario
 
 #: Graded presets, in the spirit of realworldrl-suite's difficulty levels.
 LEVELS: dict[str, tuple] = {
@@ -91,7 +90,7 @@ def _register() -> None:
         register_scenario(
             name,
             lambda name=name, perts=perts: Scenario(
-                name=name, reference=REFERENCES["paper"](), perturbations=perts,
+                name=name, perturbations=perts,
                 description=", ".join(p.describe() for p in perts) or "no perturbation",
             ),
         )  # fmt: skip
@@ -102,7 +101,7 @@ def _register() -> None:
             register_scenario(
                 name,
                 lambda name=name, perts=perts, seeds=seeds: Scenario(
-                    name=name, reference=REFERENCES["random"](), perturbations=perts, episode_seeds=seeds,
+                    name=name, reference=TASK_RANDOM, perturbations=perts, episode_seeds=seeds,
                     description=f"random reference, {name.split('_')[1]} perturbations, episode seeds {seeds}",
                 ),
             )  # fmt: skip

@@ -5,7 +5,7 @@ end-effector is held on, the joint trajectory and the force it must track there.
 (:mod:`crobot_gym.scenarios`) is what is perturbed: the plant's errors, friction, disturbances,
 sensors and actuators. Every scenario of the suite runs on every task: ``"wall:test_hard"`` is the
 ``test_hard`` scenario with the wall task's surface and references
-(:func:`crobot_gym.scenarios.on_task`), and
+(:func:`crobot_gym.episodes.on_task`, the one module that composes the two), and
 ``"wall:test"`` the whole test family on the wall. A plain name (``"test_hard"``) is the paper's
 circle, as it always was.
 
@@ -43,7 +43,8 @@ from crobot_gym.references import (
     random_reference,
 )
 
-#: Separates the task from the scenario in a name: ``"wall:test_hard"``.
+#: Separates the task from the scenario in a name: ``"wall:test_hard"`` (read by
+#: :func:`crobot_gym.episodes.split_name`; a task's name may not hold it).
 SEPARATOR = ":"
 
 
@@ -125,14 +126,6 @@ def get_task(name: str | ArmTask) -> ArmTask:
     if name not in _TASKS:
         raise ValueError(f"Unknown task {name!r}. Known tasks: {', '.join(list_tasks())}.")
     return _TASKS[name]()
-
-
-def split_name(name: str) -> tuple[str | None, str]:
-    """``"wall:test_hard" -> ("wall", "test_hard")``; a plain name has no task (``None``)."""
-    if isinstance(name, str) and SEPARATOR in name:
-        task, rest = name.split(SEPARATOR, 1)
-        return task, rest
-    return None, name
 
 
 register_task(CIRCLE, lambda: ArmTask(

@@ -1,6 +1,6 @@
 """The layout's rules that no behaviour test sees (docs/architecture.md): the import graph of the
 project's modules has no circle, counting the imports inside functions (they hid the one between
-tasks and scenarios), and a task knows nothing of scenarios."""
+tasks and scenarios), and a task and a scenario know nothing of each other."""
 
 import ast
 from pathlib import Path
@@ -90,11 +90,34 @@ def test_the_import_graph_has_no_circle():
     assert find_cycle(graph) is None, " -> ".join(find_cycle(graph))
 
 
-def test_tasks_import_nothing_of_scenarios():
-    """Scenarios put themselves on tasks (crobot_gym.scenarios.put_on_task), one way."""
+def test_tasks_and_scenarios_import_nothing_of_each_other():
+    """A task (arm, surface, references) and a scenario (perturbations, timing, seeds) meet in
+    one module, crobot_gym.episodes, which imports both."""
     graph = import_graph()
-    assert "crobot_gym.tasks" in graph["crobot_gym.scenarios"]
-    assert not graph["crobot_gym.tasks"] & {"crobot_gym.scenarios", "crobot_gym.scenario_io", "crobot_gym.suite"}
+    scenario_side = {"crobot_gym.scenarios", "crobot_gym.scenario_io", "crobot_gym.suite", "crobot_gym.episodes"}
+    assert not graph["crobot_gym.tasks"] & scenario_side
+    assert not graph["crobot_gym.scenarios"] & {"crobot_gym.tasks", "crobot_gym.episodes"}
+    assert not graph["crobot_gym.suite"] & {"crobot_gym.tasks", "crobot_gym.episodes"}
+    assert {"crobot_gym.tasks", "crobot_gym.scenarios"} <= graph["crobot_gym.episodes"]
+
+
+def test_only_the_episodes_module_reads_task_scenario_names():
+    """``"wall:test_hard"`` is split in one place (crobot_gym.episodes.split_name): no other
+    module of the project uses the separator, or splits or builds a name on it itself."""
+    from crobot_gym.tasks import SEPARATOR
+
+    readers = []
+    for mod, path in _modules().items():
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            named = isinstance(node, ast.Name) and node.id == "SEPARATOR"
+            defines = isinstance(node, ast.FunctionDef) and node.name == "split_name"
+            if (named or defines) and mod not in ("crobot_gym.episodes", "crobot_gym.tasks"):
+                readers.append((mod, node.lineno))
+    assert readers == []
+    tasks = ast.parse((ROOT / "crobot_gym" / "tasks.py").read_text())
+    assert not [n for n in ast.walk(tasks) if isinstance(n, ast.FunctionDef) and n.name == "split_name"]
+    assert SEPARATOR == ":"
 
 
 def test_the_env_ids_are_the_task_tables():
@@ -113,8 +136,8 @@ def test_the_env_ids_are_the_task_tables():
 #: of docs/architecture.md). A name covers the module and everything under it.
 LAYERS = (
     ("crobot_gym.model",),
-    ("crobot_gym.references", "crobot_gym.perturbations", "crobot_gym.tasks", "crobot_gym.policy"),
-    ("crobot_gym.scenarios", "crobot_gym.scenario_io", "crobot_gym.suite"),
+    ("crobot_gym.references", "crobot_gym.perturbations", "crobot_gym.tasks", "crobot_gym.scenarios", "crobot_gym.policy"),
+    ("crobot_gym.episodes", "crobot_gym.scenario_io", "crobot_gym.suite"),
     ("crobot_gym.envs",),
     ("crobot_gym.rollout", "crobot_gym.metrics"),
     ("crobot_gym.evaluation", "crobot_gym.plotting"),

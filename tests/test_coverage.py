@@ -61,7 +61,7 @@ def test_reward_weights_scale_each_term_and_bad_weights_raise():
 
 
 def test_nominal_surface_is_what_controllers_are_told_and_the_plant_keeps_its_own():
-    from crobot_gym.scenarios import get_scenario
+    from crobot_gym.episodes import get_scenario
 
     told = Circle(radius=1.40, centre=(0.05, 0.0))  # off joint 1: L(q1) differs from the true [1 0]
     sc = replace(get_scenario("paper"), name="told_other_circle", nominal_surface=told)

@@ -515,8 +515,8 @@ def test_records_carry_their_force_unit_so_a_wall_from_a_file_says_newtons():
     file (not registered under its name) was labelled N/m. Records (EpisodeRecord) now carry the unit."""
     import dataclasses
 
+    from crobot_gym.episodes import get_scenario
     from crobot_gym.evaluation import evaluate, leaderboard, summarize
-    from crobot_gym.scenarios import get_scenario
 
     wall = dataclasses.replace(get_scenario("wall:paper"), name="my_wall", duration=0.1)
     recs = evaluate(["fixed_vsc"], [wall, "paper"], [0]).records

@@ -152,8 +152,9 @@ def test_list_describes_every_name_in_full_within_100_columns(capsys):
     """Every name with its whole description (never cut, no parenthesis dropped), wrapped under
     the description column; a name too long for its column has a line of its own."""
     from crobot_gym.cli import NAME_COLUMN
+    from crobot_gym.episodes import get_scenario
     from crobot_gym.evaluation import BACKENDS, describe_policy, list_policies
-    from crobot_gym.scenarios import get_scenario, list_families, list_scenarios
+    from crobot_gym.scenarios import list_families, list_scenarios
     from crobot_gym.tasks import get_task, list_tasks
 
     assert main(["--list"]) == 0

@@ -6,17 +6,17 @@ import json
 import pytest
 import yaml
 
+from crobot_gym.episodes import task_of
 from crobot_gym.evaluation import evaluate, get_policy_factory, leaderboard, summarize
 from crobot_gym.evaluation.tables import OFF_TASK, format_table, pivot_table
 from crobot_gym.scenario_io import training_task
-from crobot_gym.scenarios import task_of
 
 SHIPPED = {"residual_adaptive_vsc": "circle", "residual_computed_torque": "circle",
            "residual_regressor_adaptive_observer": "circle", "residual_wall_adaptive_vsc": "wall"}  # fmt: skip
 
 
 def test_the_task_of_a_scenario_and_of_a_training_scenario():
-    from crobot_gym.scenarios import get_scenario
+    from crobot_gym.episodes import get_scenario
 
     assert task_of("test_hard") == "circle" and task_of("wall:test_hard") == "wall" and task_of("wall3:paper") == "wall3"
     assert task_of(get_scenario("offset_circle:paper")) == "offset_circle"

@@ -17,7 +17,7 @@ def _evaluated(names, scenarios, seeds) -> list:
     """``evaluate(names, scenarios, seeds, off_task=True).records``, each (controller, scenario)
     run once per test run of this file and reused (an episode is the same alone or beside
     others: the batched engine steps every arm on its own)."""
-    from crobot_gym.scenarios import expand_names
+    from crobot_gym.episodes import expand_names
 
     flat, seeds = expand_names(list(scenarios)), tuple(seeds)
     wanted: dict = {}  # the scenarios not run yet -> the names not run on them, one evaluation each

@@ -32,8 +32,8 @@ def test_three_link_task_tables_reproduce_cell_for_cell(scenario):
     published table; the unstable episodes (costs of 1e4 to 2e5) are deterministic too (the same
     on either engine), so they are pinned as well. A broken per-joint perturbation, reference or
     model term of the n-joint env moves these."""
+    from crobot_gym.episodes import expand_names
     from crobot_gym.evaluation import summarize
-    from crobot_gym.scenarios import expand_names
 
     doc = ROOT / "docs" / "tasks.md"
     assert "crobot-eval -t wall3 -s paper -s test --seeds 10 --no-figures" in doc.read_text()

@@ -9,10 +9,11 @@ from numpy.testing import assert_allclose
 
 import crobot_gym  # noqa: F401
 from crobot_gym import perturbations as P
+from crobot_gym.episodes import expand_names, get_scenario, on_task
 from crobot_gym.evaluation import evaluate
 from crobot_gym.model import ArmParams, Circle
 from crobot_gym.scenario_io import ScenarioFileError, load_scenario, save_scenario, scenario_from_dict
-from crobot_gym.scenarios import Scenario, expand_names, get_scenario, list_families
+from crobot_gym.scenarios import Scenario, list_families
 from crobot_gym.suite import LEVELS, SINGLE_FACTOR, TEST_SEEDS, TRAIN_SEEDS
 
 PAPER = ArmParams.paper()
@@ -244,9 +245,21 @@ def test_family_members_must_share_what_controllers_are_told():
 # ------------------------------------------------------------ YAML
 @pytest.mark.parametrize("name", ["paper", "hard", "disturbance", "test_easy"])
 def test_yaml_round_trip(tmp_path, name):
+    """A scenario on the paper's circle is saved as the plain scenario (it leaves the arm, the
+    surface and the reference to its task), which reads back equal and goes on the circle as
+    before; on the wall it is the scenario's wall spec."""
     sc = get_scenario(name)
     back = load_scenario(save_scenario(sc, tmp_path / f"{name}.yaml"))
-    assert back == sc
+    assert back == sc.variation and back.own_parts() == [] and get_scenario(back) == sc
+    assert on_task(back, "wall") == get_scenario(f"wall:{name}")
+
+
+def test_yaml_round_trip_of_a_scenario_on_another_task_keeps_its_parts(tmp_path):
+    sc = get_scenario("wall:test_hard")
+    back = load_scenario(save_scenario(sc, tmp_path / "wall.yaml"))
+    assert back.own_parts() == ["plant", "nominal", "surface", "reference"] and back.name == "wall:test_hard"
+    on = get_scenario(back)
+    assert on.task is None and (on.plant, on.surface, on.reference, on.perturbations) == (sc.plant, sc.surface, sc.reference, sc.perturbations)
 
 
 @pytest.mark.parametrize(

@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 
 import crobot_gym
+from crobot_gym.episodes import expand_names, get_scenario, on_task
+from crobot_gym.model.params import ArmParams
 from crobot_gym.model.surfaces import Circle, Ellipse, Wall
 from crobot_gym.references import REFERENCES, reference_table
-from crobot_gym.scenarios import Scenario, expand_names, get_scenario, on_task
+from crobot_gym.scenarios import Scenario
 from crobot_gym.tasks import ArmTask, get_task, list_tasks
 
 
@@ -57,7 +59,11 @@ def test_what_cannot_be_put_on_a_task_is_refused_clearly():
     with pytest.raises(ValueError, match="reference of its own"):
         on_task(own_ref, "wall")
     with pytest.raises(ValueError, match="on the 'wall' task already"):
-        gym.make("ConstrainedArmWall-v1", scenario="wall:paper")
+        gym.make("ConstrainedArmOffsetCircle-v1", scenario="wall:paper")
+    with pytest.raises(ValueError, match="on the 'wall' task already"):
+        on_task("wall:paper", "wall3")
+    # on its own task again, a scenario is what it was: putting it there is idempotent
+    assert on_task("wall:paper", "wall") == get_scenario("wall:paper") == on_task(on_task("paper", "circle"), "wall")
     with pytest.raises(ValueError, match="surface of its own"):
         on_task(Scenario(name="s", surface=Circle(1.2)), "wall")
     with pytest.raises(ValueError, match="without ':'"):
@@ -146,3 +152,39 @@ def test_default_rows_of_a_task_are_the_baselines_and_the_policies_made_for_it()
     assert wall == baselines + ["residual_wall_adaptive_vsc"]
     assert default_policies(tasks=["offset_circle"]) == baselines
     assert default_policies(tasks=["circle", "wall"]) == circle + ["residual_wall_adaptive_vsc"]
+
+
+def test_a_scenario_leaves_the_arm_surface_and_reference_to_its_task():
+    """The suite's scenarios have no part of their own: put on a task, the task's parts are
+    filled in, and the scenario records the task and what it was."""
+    from crobot_gym.scenarios import TASK_RANDOM, list_scenarios, registered
+
+    for name in list_scenarios():
+        assert registered(name).own_parts() == [], name
+    assert registered("test_hard").reference == TASK_RANDOM and registered("hard").reference is None
+    wall = get_task("wall")
+    sc = get_scenario("wall:test_hard")
+    assert (sc.task, sc.plant, sc.nominal, sc.surface, sc.reference) == ("wall", wall.plant, wall.plant, wall.surface, wall.random_reference)
+    assert sc.variation == registered("test_hard") and get_scenario("wall:hard").reference == wall.reference
+    circle = get_scenario("test_hard")
+    assert circle.task == "circle" and circle.surface == Circle.paper() and circle.plant == circle.nominal == ArmParams.paper()
+    # a change of timing keeps it on its task (and goes with it to another); a part of its own takes it off
+    short = circle.replace(duration=1.0)
+    assert short.task == "circle" and on_task(short, "wall").duration == 1.0 and on_task(short, "wall").task == "wall"
+    heavy = circle.replace(plant=ArmParams(m2=2.0))
+    assert heavy.task is None and get_scenario(heavy) == heavy and get_scenario(heavy).task is None
+    with pytest.raises(ValueError, match="has an arm of its own"):
+        on_task(heavy, "wall")
+
+
+def test_a_scenario_with_a_part_of_its_own_runs_on_the_circle_only():
+    from crobot_gym.episodes import task_of
+
+    own = Scenario(name="heavy", plant=ArmParams(m2=0.8))
+    on = get_scenario(own)
+    assert on.task is None and task_of(own) is None and on.plant == ArmParams(m2=0.8)
+    assert on.surface == Circle.paper() and on.nominal == ArmParams.paper()  # the circle's other parts
+    assert task_of(Scenario(name="plain")) == "circle"
+    with pytest.raises(ValueError, match="is not on a task yet, so it has no plant"):
+        Scenario(name="plain").true_plant()
+    assert get_scenario(Scenario(name="plain")).true_plant() == ArmParams.paper()

@@ -10,8 +10,8 @@ import pytest
 
 import crobot_gym  # noqa: F401
 from crobot_gym.envs.task import make_task, termination_rate
+from crobot_gym.episodes import expand_names
 from crobot_gym.evaluation import evaluate, summarize
-from crobot_gym.scenarios import expand_names
 
 
 class Zero:

@@ -12,7 +12,7 @@ from gymnasium.error import ResetNeeded
 import crobot_gym
 import crobot_gym.tasks
 from crobot_gym.envs.vector import ConstrainedArmVectorEnv
-from crobot_gym.scenarios import expand_names
+from crobot_gym.episodes import expand_names
 
 SUITE = expand_names(["all", "train", "test"]) + ["train", "test"]  # every scenario, and the two families
 # Rounding: the batched arithmetic (addition formulas for the sum angle, array reductions) differs

@@ -498,7 +498,7 @@ def main(argv: list[str] | None = None) -> None:
     """
     import argparse
 
-    from crobot_gym.scenarios import get_scenario
+    from crobot_gym.episodes import get_scenario
 
     p = argparse.ArgumentParser(prog="python -m crobot_gym.envs.mujoco_backend", description=main.__doc__)
     p.add_argument("--scenario", default="paper", help="scenario whose plant parameters and surface to use")

@@ -21,6 +21,7 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
+from crobot_gym.episodes import put_on_task, resolve_members
 from crobot_gym.model import model_of
 from crobot_gym.model._jit import jitable
 from crobot_gym.model.params import ArmParams, is_real, quote
@@ -28,7 +29,7 @@ from crobot_gym.model.planar import PlanarArmParams
 from crobot_gym.model.surfaces import SURFACES, Surface
 from crobot_gym.policy import ControlContext, observation_size
 from crobot_gym.references import as_reference_spec, reference_table
-from crobot_gym.scenarios import Scenario, put_on_task, resolve_members
+from crobot_gym.scenarios import Scenario
 from crobot_gym.tasks import get_task
 
 #: ``info["termination"]`` by code: 0 is a running episode.

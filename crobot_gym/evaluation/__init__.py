@@ -221,7 +221,7 @@ def unique_scenarios(scenarios: Sequence) -> list:
     """The scenarios with families expanded (unknown names raise ``ValueError`` here, before
     anything runs), each once; two different scenarios of one name (two files, or a file named
     like a registered scenario) are refused, since their records would merge into one row."""
-    from crobot_gym.scenarios import expand_names
+    from crobot_gym.episodes import expand_names
 
     flat: list = []
     for s in scenarios:

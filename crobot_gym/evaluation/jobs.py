@@ -8,11 +8,11 @@ from dataclasses import dataclass
 import gymnasium as gym
 
 from crobot_gym.envs import env_id, make_vector_env
+from crobot_gym.episodes import force_unit
 from crobot_gym.evaluation.records import EpisodeRecord
 from crobot_gym.evaluation.registry import get_policy_factory
 from crobot_gym.metrics import compute_metrics
 from crobot_gym.rollout import Rollout, run_batched_episodes, run_episode
-from crobot_gym.scenarios import force_unit
 
 #: Backend names of the evaluation: ``name -> gym.make keywords``.
 BACKENDS = {

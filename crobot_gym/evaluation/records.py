@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 
-from crobot_gym.scenarios import force_unit as scenario_force_unit
+from crobot_gym.episodes import force_unit as scenario_force_unit
 
 #: A record's keys before its metrics, and after them (the metrics are those of
 #: :data:`crobot_gym.metrics.METRICS` the episode was scored with, in their order).

@@ -156,7 +156,7 @@ def off_task_pairs(factories: dict[str, PolicyFactory | None], scenarios) -> lis
     """``(policy, scenario, tasks it was made for, the scenario's task)`` for every pair of a
     policy with a ``tasks`` attribute (a factory, or ``None``: resolved by name) and a scenario
     (name or :class:`~crobot_gym.scenarios.Scenario`) on a task it was not made for."""
-    from crobot_gym.scenarios import task_of
+    from crobot_gym.episodes import task_of
 
     out = []
     for name, factory in factories.items():
