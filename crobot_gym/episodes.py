@@ -36,6 +36,12 @@ def _split(name):
     return task, rest
 
 
+def _task_and_name(name) -> tuple[ArmTask, str]:
+    """``"wall:test_hard"`` -> (the wall task, ``"test_hard"``); a plain name is on the circle."""
+    task, rest = split_name(name)
+    return get_task(CIRCLE if task is None else task), rest
+
+
 def _join(task, name: str) -> str:
     return name if task is None else f"{task}{SEPARATOR}{name}"
 
@@ -71,12 +77,9 @@ def resolve_members(name) -> list[Scenario]:
     if not isinstance(name, str):
         raise ValueError(f"scenario must be a name, a Scenario or a list of them, got a {type(name).__name__} "
                          f"({str(name)[:40]}); a scenario given as a mapping is read by crobot_gym.scenario_io.scenario_from_dict.")  # fmt: skip
-    if isinstance(name, str):
-        task, rest = _split(name)
-        families = list_families()
-        if rest in families:
-            return [get_scenario(_join(task, m)) for m in families[rest]]
-    return [get_scenario(name)]
+    task, rest = _task_and_name(name)
+    families = list_families()
+    return [put_on_task(task, registered(m)) for m in families.get(rest, (rest,))]
 
 
 def get_scenario(name: str | Scenario) -> Scenario:
@@ -89,8 +92,8 @@ def get_scenario(name: str | Scenario) -> Scenario:
     """
     if isinstance(name, Scenario):
         return name if name.variation is not None else put_on_task(get_task(CIRCLE), name)
-    task, rest = _split(name) if isinstance(name, str) else (None, name)
-    return put_on_task(get_task(CIRCLE if task is None else task), registered(rest))
+    task, rest = _task_and_name(name)
+    return put_on_task(task, registered(rest))
 
 
 def put_on_task(task: ArmTask, scenario: Scenario) -> Scenario:
