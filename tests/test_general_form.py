@@ -218,8 +218,31 @@ def test_both_arm_parameter_classes_share_one_interface_and_model_of_chooses_the
     assert three.masses == (0.5, 0.5, 0.9) and three.lengths == PlanarArmParams.three_link().lengths
     assert type(model_of(two)) is ConstrainedModel
     assert type(model_of(three, Wall.table(1.5))) is PlanarConstrainedModel
+    # an arm of two links takes the two-link fast path whichever class describes it
+    fast = model_of(as_planar, Wall.table(1.2))
+    assert type(fast) is ConstrainedModel and fast.params == two and as_planar.as_two_link() == two
+    with pytest.raises(ValueError, match="3 links, not two"):
+        three.as_two_link()
     with pytest.raises(ValueError):
         model_of(PlanarArmParams.three_link(), Wall.table(9.0))  # out of reach
+
+
+def test_a_two_link_arm_given_as_a_planar_arm_runs_the_paper_episode_bit_for_bit():
+    """gym.make(..., params=PlanarArmParams.from_two_link(...)) raised an obscure shape error (the
+    env took its two-link path, the model was the n-joint one); now it is the paper's episode."""
+    import gymnasium as gym
+
+    planar = PlanarArmParams.from_two_link(ArmParams.paper())
+    runs = []
+    for params in (None, planar):
+        env = gym.make("ConstrainedArm-v1", params=params, scenario="test_medium")
+        obs, _ = env.reset(seed=3)
+        out = [obs]
+        for k in range(200):
+            obs, reward, *_ = env.step(np.array([4.0 * np.sin(0.05 * k), -3.0]))
+            out += [obs, np.array([reward])]
+        runs.append(np.concatenate(out))
+    assert np.array_equal(runs[0].view(np.int64), runs[1].view(np.int64))
 
 
 @pytest.mark.parametrize("task", ["circle", "offset_circle", "wall", "wall3"])

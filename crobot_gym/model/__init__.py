@@ -10,14 +10,18 @@ from crobot_gym.model.surfaces import Circle, Ellipse, Surface, UserSurface, Wal
 
 def model_of(params, surface: Surface | None = None):
     """The constrained model of an arm on a surface, the one place it is chosen by the arm: the
-    two-link :class:`ConstrainedModel` (entry by entry, with the single env's scalar path) for
-    :class:`ArmParams`, the ``n``-joint :class:`~crobot_gym.model.planar.PlanarConstrainedModel`
-    for a :class:`~crobot_gym.model.planar.PlanarArmParams`. Both take the same arguments and
-    raise ``ValueError`` if the arm cannot reach the surface."""
+    ``n``-joint :class:`~crobot_gym.model.planar.PlanarConstrainedModel`, or for an arm of two
+    links (an :class:`ArmParams`, or a :class:`~crobot_gym.model.planar.PlanarArmParams` of two
+    links, taken as the same :class:`ArmParams`) its fast path, the two-link
+    :class:`ConstrainedModel` (entry by entry, with the single env's scalar path; the general
+    form's terms to 1e-12, tests/test_general_form.py). Both take the same arguments and raise
+    ``ValueError`` if the arm cannot reach the surface."""
     if isinstance(params, ArmParams):
         return ConstrainedModel(params, surface)
     from crobot_gym.model.planar import PlanarConstrainedModel
 
+    if params.n == 2:
+        return ConstrainedModel(params.as_two_link(), surface)
     return PlanarConstrainedModel(params, surface)
 
 

@@ -100,6 +100,14 @@ class PlanarArmParams:
         """The paper's two-link arm as a planar arm."""
         return cls((p.l1, p.l2), (p.m1, p.m2), p.g, p.rotor_inertia)
 
+    def as_two_link(self) -> ArmParams:
+        """An arm of two links as the paper's :class:`ArmParams` (the same arm: point masses at
+        the tips); :meth:`from_two_link` undoes it. Raises ``ValueError`` for more links."""
+        if self.n != 2:
+            raise ValueError(f"as_two_link: this arm has {self.n} links, not two.")
+        (l1, l2), (m1, m2) = self.lengths, self.masses
+        return ArmParams(l1=l1, l2=l2, m1=m1, m2=m2, g=self.g, rotor_inertia=tuple(self.rotor_inertia))
+
     @classmethod
     def three_link(cls) -> PlanarArmParams:
         """The three-link arm of the task family: the paper's two links (1 m, 0.8 m, 0.5 kg
