@@ -29,17 +29,11 @@ def episode_name(task: str | None, name: str) -> str:
     return _join(None if task == CIRCLE else task, name)
 
 
-def _split(name):
-    task, rest = split_name(name)
-    if task is not None:
-        get_task(task)  # an unknown task raises, naming the known ones
-    return task, rest
-
-
-def _task_and_name(name) -> tuple[ArmTask, str]:
-    """``"wall:test_hard"`` -> (the wall task, ``"test_hard"``); a plain name is on the circle."""
-    task, rest = split_name(name)
-    return get_task(CIRCLE if task is None else task), rest
+def _task_and_name(name) -> tuple[ArmTask, str, str | None]:
+    """``"wall:test_hard"`` -> (the wall task, ``"test_hard"``, its prefix ``"wall"``); a plain
+    name is on the circle, with no prefix. An unknown task raises, naming the known ones."""
+    prefix, rest = split_name(name)
+    return get_task(CIRCLE if prefix is None else prefix), rest, prefix
 
 
 def _join(task, name: str) -> str:
@@ -52,10 +46,10 @@ def expand_names(names) -> list[str]:
     (``"wall:test"`` -> ``"wall:test_nominal"``, ...). Unknown names raise ``ValueError``."""
     out: list[str] = []
     for n in names:
-        task, rest = _split(n)
+        _, rest, prefix = _task_and_name(n)
         families = list_families()
         if rest in families:
-            members = [_join(task, m) for m in families[rest]]
+            members = [_join(prefix, m) for m in families[rest]]
         else:
             get_scenario(n)
             members = [n]
@@ -77,7 +71,7 @@ def resolve_members(name) -> list[Scenario]:
     if not isinstance(name, str):
         raise ValueError(f"scenario must be a name, a Scenario or a list of them, got a {type(name).__name__} "
                          f"({str(name)[:40]}); a scenario given as a mapping is read by crobot_gym.scenario_io.scenario_from_dict.")  # fmt: skip
-    task, rest = _task_and_name(name)
+    task, rest, _ = _task_and_name(name)
     families = list_families()
     return [put_on_task(task, registered(m)) for m in families.get(rest, (rest,))]
 
@@ -92,7 +86,7 @@ def get_scenario(name: str | Scenario) -> Scenario:
     """
     if isinstance(name, Scenario):
         return name if name.variation is not None else put_on_task(get_task(CIRCLE), name)
-    task, rest = _task_and_name(name)
+    task, rest, _ = _task_and_name(name)
     return put_on_task(task, registered(rest))
 
 
@@ -130,8 +124,7 @@ def put_on_task(task: ArmTask, scenario: Scenario) -> Scenario:
         reference = task.reference
     elif reference == TASK_RANDOM:
         reference = task.random_reference
-    return Scenario.replace(
-        scenario,
+    return scenario.replace(
         name=episode_name(task.name, scenario.name),
         plant=task.plant if scenario.plant is None else scenario.plant,
         nominal=task.plant if scenario.nominal is None else scenario.nominal,
