@@ -8,7 +8,8 @@ read the ratios). Sections:
 1. single-env steps/s: Pendulum-v1, ConstrainedArm-v1 analytic and MuJoCo (bilateral, contact);
 2. vector env steps/s at N = 1, 64, 1024, 8192 on the paper scenario, and at N = 1024 on the
    test family: the batched env (gym.make_vec's default) against
-   gym.make_vec(..., vectorization_mode="sync") of the single env;
+   gym.make_vec(..., vectorization_mode="sync") of the single env; then us per arm-step of the
+   three-link arm against the two-link arm, and of each two-link task's test family;
 3. per baseline on the paper scenario: wall time of one episode, controller time per call
    (compute_us_per_step) and the number of adapted parameters; then each shipped residual
    policy's time per call against its base's, on one arm and per arm in a batch of 64;
@@ -174,6 +175,22 @@ def vector_section(steps: int, repeats: int) -> None:
         two = median_of(lambda: vector_rate(n, None, steps, scenario), repeats)
         three = median_of(lambda: vector_rate(n, None, steps, scenario, "ConstrainedArm3Wall-v1"), repeats)
         print(f"   {scenario:10s} {n:6d}   two-link {1e6 / two:7.1f}   three-link {1e6 / three:7.1f}   ratio {two / three:5.1f}")
+    task_family_section(steps, repeats)
+
+
+def task_family_section(steps: int, repeats: int, n: int = 64) -> None:
+    """The test family of each two-link task batched on ``n`` arms, us per arm-step against the
+    circle's: a wall's and an off-centre circle's family step their plants stacked, as the
+    circle's does (one call of the model for every member's arms)."""
+    print(f"\n   the test family of each two-link task batched, N = {n}: us per arm-step (x the circle's)")
+    ids = ("ConstrainedArm-v1", "ConstrainedArmWall-v1", "ConstrainedArmOffsetCircle-v1")
+    rates = {i: [] for i in ids}
+    for _ in range(repeats):  # interleaved
+        for i in ids:
+            rates[i].append(vector_rate(n, None, steps, "test", i))
+    circle = statistics.median(rates[ids[0]])
+    for i, r in rates.items():
+        print(f"   {i:32s} {1e6 / statistics.median(r):7.1f} ({circle / statistics.median(r):.2f})")
 
 
 def baseline_section(repeats: int) -> None:

@@ -216,6 +216,49 @@ def test_the_period_kernel_on_a_stack_and_on_one_arm_gives_the_python_bits():
             assert one == _python_period(model, q, v, 3.0, -1.5, 0.25, t)
 
 
+@pytest.mark.parametrize("surfaces", [
+    (Wall(normal=(0.3, -1.0), offset=-1.0), Wall(normal=(0.3, -1.0), offset=-1.01), Wall(normal=(0.3, -1.0), offset=-1.0)),
+    (Circle(radius=0.9, centre=(0.6, 0.3)), Circle(radius=0.905, centre=(0.6, 0.3)), Circle(radius=0.9, centre=(0.6, 0.3))),
+], ids=["walls", "offset circles"])  # fmt: skip
+def test_a_stack_off_the_centred_circle_gives_each_arm_its_own_plants_bits(surfaces):
+    """StackedModel on a wall's or an off-centre circle's family (other masses, lengths, the surface
+    moved along its normal): each arm gets the bits of its own plant alone, through the compiled
+    period and the Python RK4 (a plant torque), state_at, sigma and the residual; plants whose
+    surfaces have another kind or gradient, or that mix a centred circle in, do not stack."""
+    arms = (ArmParams(), ArmParams(m2=0.7), ArmParams(l2=0.75))
+    plants = [ConstrainedModel(a, s) for a, s in zip(arms, surfaces)]
+    index = np.array([0, 2, 1, 1, 0, 2, 2, 1])
+    stacked = StackedModel(plants, index)
+    rng = np.random.default_rng(19)
+    q1 = rng.uniform(0.9, 1.3, 8)
+    qd1, u, t0 = rng.normal(0, 0.5, 8), rng.normal(0, 5, (8, 2)), rng.uniform(0, 2, 8)
+    torque = lambda t, q, qd: (-0.1 * qd[0], -0.2 * qd[1] + 0.01 * q[1])  # noqa: E731
+    with np.errstate(all="ignore"):
+        for fn in (None, torque):
+            end, terms = stacked.advance(q1, qd1, u, 0.002, 2, fn, t0)
+            again, _ = stacked.advance(end.q1, end.qd1, u, 0.002, 2, fn, t0 + 0.002, terms)  # the carry
+            for i, m in enumerate(index):
+                one = slice(i, i + 1)
+                alone, t = plants[m].advance(q1[one], qd1[one], u[one], 0.002, 2, fn, t0[one])
+                next_alone, _ = plants[m].advance(alone.q1, alone.qd1, u[one], 0.002, 2, fn, t0[one] + 0.002, t)
+                for field, a, b, c, d in zip(end._fields, end, alone, again, next_alone):
+                    assert np.array_equal(a[i], b[0]) and np.array_equal(c[i], d[0]), (fn, i, field)
+        q, qd, psi, scale = stacked.state_at(q1, qd1)
+        for i, m in enumerate(index):
+            assert np.array_equal(stacked.sigma(q1)[i], plants[m].sigma(float(q1[i])))
+            for a, b in zip((q, qd, psi, scale), plants[m].state_at(q1[i : i + 1], qd1[i : i + 1])):
+                assert np.array_equal(a[i], b[0])
+    assert np.isfinite(end.lam).all()
+    assert len({float(stacked.sigma(np.full(8, 1.1))[i]) for i in range(8)}) == 3  # each arm its own sigma
+    with pytest.raises(ValueError, match="one angle per arm"):
+        stacked.sigma(q1[:3])
+    first = surfaces[0]
+    other = (Wall(normal=(0.0, -1.0), offset=-1.0) if isinstance(first, Wall) else Circle(radius=0.9, centre=(0.5, 0.3)))
+    for odd in (other, Circle.paper(), Ellipse(axes=(1.5, 1.2), centre=(0.1, -0.1), angle=0.4)):
+        assert not StackedModel.stackable(plants + [ConstrainedModel(ArmParams(), odd)])
+    assert StackedModel.stackable([ConstrainedModel(ArmParams(), Circle.paper()), ConstrainedModel(ArmParams(m2=0.6))])
+
+
 @pytest.mark.parametrize("name", ["paper circle", "offset circle", "wall", "slanted wall"])
 def test_the_residual_kernel_gives_the_python_formulas_bits(name):
     model = ConstrainedModel(ArmParams(l2=0.75), SURFACES[name])

@@ -93,7 +93,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
     Every arm steps through its model's one period call (``model.advance``): the paper's two
     links keep the free joint's ``q1, q1'`` as ``(N,)`` arrays on the entry-wise model, which
     carries its last terms into the next period (a family whose plants stack in one call:
-    :class:`~crobot_gym.model.constrained.StackedModel`); an arm of ``n`` joints
+    :class:`~crobot_gym.model.constrained.StackedModel`, the family of each built-in two-link task); an arm of ``n`` joints
     (``task="wall3"``, or ``params`` a :class:`~crobot_gym.model.planar.PlanarArmParams`) keeps its
     ``k = n - 1`` free joints as ``(N, k)`` arrays on the ``n``-joint model's one-period kernel
     (:func:`~crobot_gym.model.planar.advance_reduced`; a family in

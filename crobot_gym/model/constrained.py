@@ -149,9 +149,10 @@ def manifold_stage(data, t, q1, qd1, cache, cached):
     kernel: :meth:`ConstrainedModel.forward` under the held torque, from :func:`entries_of`.
 
     ``data`` is ``(k, surface, sigma_kind, sigma_constants, q2, u1, u2, one_arm)``: the arm's
-    constant groups, the kernel surface, the surface's :func:`~crobot_gym.model.surfaces.kernel_sigma`
-    (``sigma_kind < 0``: ``q2`` is fixed), the torques, and whether the trigonometry is the single
-    env's (:func:`~crobot_gym.model.arm.float_trig`) or a batch's (:func:`~crobot_gym.model.arm.trig`).
+    constant groups, the kernel surface, the arm's row of the surface's
+    :func:`~crobot_gym.model.surfaces.kernel_sigma` (``sigma_kind < 0``: ``q2`` is fixed), the
+    torques, and whether the trigonometry is the single env's
+    (:func:`~crobot_gym.model.arm.float_trig`) or a batch's (:func:`~crobot_gym.model.arm.trig`).
     The cache is :func:`reduce_entries`' tuple."""
     k, surface, sigma_kind, sigma_constants, q2, u1, u2, one_arm = data
     if cached:
@@ -169,17 +170,19 @@ def manifold_stage(data, t, q1, qd1, cache, cached):
 def _period_kernel(q1, qd1, u1, u2, dt, n_substeps, t0, constants, q2, kind, surface_constants, sigma_kind,
                    sigma_constants, terms0, cached, one_arm):  # fmt: skip
     """:func:`~crobot_gym.model.integrator.rk4_period` of :func:`manifold_stage` for a batch (one
-    arm: ``N = 1``): ``q1, qd1, u1, u2, t0`` of shape ``(N,)``; ``constants`` and ``q2`` one row per
-    arm or one for all; ``terms0`` the ``(7, N)`` terms at the start if ``cached``. Returns
+    arm: ``N = 1``): ``q1, qd1, u1, u2, t0`` of shape ``(N,)``; ``constants``, ``q2`` and
+    ``sigma_constants`` (``(P, 7)``) one row per arm or one for all (a family's plants stacked:
+    each arm its own); ``terms0`` the ``(7, N)`` terms at the start if ``cached``. Returns
     ``(q1, q1', lambda)`` as a ``(3, N)`` array and the ``(7, N)`` terms at the end."""
     n, per_arm, q2_each = q1.shape[0], constants.shape[0] > 1, q2.shape[0] > 1
+    sigma_each = sigma_constants.shape[0] > 1
     out, terms_out = np.empty((3, n)), np.empty((7, n))
     surface = (kind, surface_constants)
-    s = sigma_constants
-    sk = (s[0], s[1], s[2], s[3], s[4], s[5], s[6])
     for i in range(n):
         c = constants[i if per_arm else 0]
         k = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8])
+        s = sigma_constants[i if sigma_each else 0]
+        sk = (s[0], s[1], s[2], s[3], s[4], s[5], s[6])
         data = (k, surface, sigma_kind, sk, q2[i if q2_each else 0], u1[i], u2[i], one_arm)
         j = i if cached else 0
         cache = (terms0[0, j], terms0[1, j], terms0[2, j], terms0[3, j], terms0[4, j], terms0[5, j], terms0[6, j])
@@ -191,11 +194,12 @@ def _period_kernel(q1, qd1, u1, u2, dt, n_substeps, t0, constants, q2, kind, sur
 
 
 @kernel
-def _residual_kernel(q1, q2, constants, kind, surface_constants, r2):
+def _residual_kernel(q1, q2, constants, kind, surface_constants, level):
     """:meth:`ConstrainedModel.residual_and_force_scale` on a circle or a wall for a batch: a
-    ``(2, N)`` array of ``psi`` and ``|grad phi|``; ``constants`` and ``r2`` (the circle's squared
-    radius: a stack's differ) one row per arm or one for all."""
-    n, per_arm, r2_each = q1.shape[0], constants.shape[0] > 1, r2.shape[0] > 1
+    ``(2, N)`` array of ``psi`` and ``|grad phi|``; ``constants`` and ``level`` (what ``phi``
+    subtracts: the circle's squared radius, the wall's offset; a stack's differ) one row per arm
+    or one for all."""
+    n, per_arm, level_each = q1.shape[0], constants.shape[0] > 1, level.shape[0] > 1
     out = np.empty((2, n))
     surface, k = (kind, surface_constants), surface_constants
     for i in range(n):
@@ -203,9 +207,9 @@ def _residual_kernel(q1, q2, constants, kind, surface_constants, r2):
         x, y = forward_kinematics_of(c[5], c[6], trig(q1[i], q2[i]))
         gx, gy = surface_grad(surface, x, y)
         if kind == CIRCLE:
-            out[0, i] = circle_phi(k[0], k[1], r2[i if r2_each else 0], x, y)
+            out[0, i] = circle_phi(k[0], k[1], level[i if level_each else 0], x, y)
         else:
-            out[0, i] = wall_phi(k[0], k[1], k[2], x, y)
+            out[0, i] = wall_phi(k[0], k[1], level[i if level_each else 0], x, y)
         out[1, i] = xp.sqrt(gx * gx + gy * gy)
     return out
 
@@ -248,12 +252,13 @@ _NO_TERMS = np.zeros((7, 1))
 
 def _period_args(surface, q2_array, sigma) -> tuple | None:
     """What :func:`_period_kernel` takes of a model after its constants: ``(q2, kind, surface
-    constants, sigma kind, sigma constants)``; None where ``sigma`` is neither fixed nor a
-    kernel's (an ellipse's numeric solve) or the surface no kernel's."""
+    constants, sigma kind, sigma constants)`` (``sigma``: the kind and its ``(P, 7)`` rows);
+    None where ``sigma`` is neither fixed nor a kernel's (an ellipse's numeric solve) or the
+    surface no kernel's."""
     if surface is None or (q2_array is None and sigma is None):
         return None
     if sigma is None:
-        return q2_array, *surface, -1, np.zeros(7)
+        return q2_array, *surface, -1, np.zeros((1, 7))
     return np.zeros(1), *surface, *sigma
 
 
@@ -312,6 +317,8 @@ class ConstrainedModel:
         self.arm = TwoLinkArm(params)
         self.surface = surface if surface is not None else Circle.paper(params)
         self._kernel_sigma = kernel_sigma(self.surface, params)  # None: sigma runs in Python on arrays too
+        # the same as one row for every arm of a batch (what the batched kernels take)
+        self._sigma_rows = None if self._kernel_sigma is None else (self._kernel_sigma[0], self._kernel_sigma[1][None, :])
         self.surface.check_reachable(params)
         # A circle centred on joint 1 fixes q2 (the paper's case): the dynamics skip sigma.
         centred = isinstance(self.surface, Circle) and self.surface.centre == (0.0, 0.0)
@@ -319,10 +326,10 @@ class ConstrainedModel:
         self._kernel_surface = kernel_surface(self.surface)  # None: the model runs in Python on arrays too
         self._constants = self.arm.constants()[None, :]
         self._q2_array = None if self._q2_fixed is None else np.array([self._q2_fixed])
-        self._period_args = _period_args(self._kernel_surface, self._q2_array, self._kernel_sigma)
-        # The residual kernel's r^2 (a wall's is not read), None where it does not apply (an ellipse).
+        self._period_args = _period_args(self._kernel_surface, self._q2_array, self._sigma_rows)
+        # The residual kernel's level (a circle's r^2, a wall's offset), None where it does not apply (an ellipse).
         kind = None if self._kernel_surface is None else self._kernel_surface[0]
-        self._residual_r2 = np.array([self.surface.radius**2 if kind == CIRCLE else 0.0]) if kind in (CIRCLE, WALL) else None
+        self._level = np.array([self.surface.radius**2 if kind == CIRCLE else self.surface.offset]) if kind in (CIRCLE, WALL) else None
 
     def __repr__(self) -> str:
         return f"ConstrainedModel({self.params!r}, {self.surface!r})"
@@ -336,7 +343,7 @@ class ConstrainedModel:
             if isinstance(q1, float):
                 return sigma_one(q1, *self._kernel_sigma)
             if _batch(q1):
-                return sigma_kernel(kernel_array(q1), *self._kernel_sigma)
+                return sigma_kernel(kernel_array(q1), *self._sigma_rows)
         return self.surface.sigma(self.params, q1)
 
     def dependent_state(self, q1, qd1):
@@ -360,8 +367,8 @@ class ConstrainedModel:
     def residual_and_force_scale(self, q1, q2):
         """``(psi(q), |grad phi|)``: the constraint residual [m^2] and the normal force per unit
         multiplier [N per N/m], from one forward-kinematics evaluation."""
-        if self._residual_r2 is not None and _batch(q1) and _batch(q2) and q1.shape == q2.shape:
-            out = _residual_kernel(kernel_array(q1), kernel_array(q2), self._constants, *self._kernel_surface, self._residual_r2)
+        if self._level is not None and _batch(q1) and _batch(q2) and q1.shape == q2.shape:
+            out = _residual_kernel(kernel_array(q1), kernel_array(q2), self._constants, *self._kernel_surface, self._level)
             return out[0], out[1]
         x, y = self.arm.forward_kinematics(q1, q2)
         gx, gy = self.surface.grad(x, y)
@@ -511,51 +518,78 @@ class ConstrainedModel:
 class StackedModel:
     """Several plants of one shape, each arm of a batch with its own: the reduced dynamics of
     :class:`ConstrainedModel` with every constant gathered per arm (a family's members differ
-    in masses, payload, radius...). Only for circles centred on joint 1 (``q2`` fixed per
-    plant); elementwise the arithmetic is :class:`ConstrainedModel`'s, so each arm gets its own
-    plant's numbers exactly.
+    in masses, payload, radius, the wall's place...). The plants' surfaces are of one kind that a
+    kernel takes, with one gradient: circles of one centre (centred on joint 1, ``q2`` fixed per
+    plant, or all off it) or walls of one normal; where they differ (a circle's radius, a wall's
+    offset) and in their ``sigma``, each arm has its plant's own constants. Elementwise the
+    arithmetic is :class:`ConstrainedModel`'s, so each arm gets its own plant's numbers exactly.
 
     Args:
         models: the plants.
-        index: the plant of each arm, shape ``(N,)``.
+        index: the plant of each arm, shape ``(N,)``; the methods take exactly ``N`` arms.
     """
 
     _ARM_CONSTANTS = ("_a", "_b", "_c", "_g1", "_g2", "_l1", "_l2", "_j1", "_j2")
 
     def __init__(self, models, index: np.ndarray):
         if not self.stackable(models):
-            raise ValueError("StackedModel needs plants on circles centred on joint 1, with the same centre.")
+            raise ValueError("StackedModel needs two-link plants on circles of one centre (all centred on joint 1 or "
+                             "none) or on walls of one normal.")  # fmt: skip
+        first = models[0]
+        index = np.array(index, copy=True)
         arm = TwoLinkArm.__new__(TwoLinkArm)
         for k in self._ARM_CONSTANTS:
             setattr(arm, k, np.array([getattr(m.arm, k) for m in models])[index])
         arm.params = None
-        self.arm, self.surface = arm, models[0].surface  # grad and Hessian of a circle depend on its centre only
-        self._q2_fixed = q2 = np.array([m._q2_fixed for m in models])[index]
-        arm._fixed_q2_trig = (q2, np.cos(q2), np.sin(q2))
-        self._r2 = kernel_array(np.array([m.surface.radius**2 for m in models])[index])  # what Circle.phi subtracts
-        self.index = np.array(index, copy=True)
-        self._kernel_surface = kernel_surface(self.surface)
+        self.arm, self.index = arm, index
+        self.surface = first.surface  # its grad and Hessian are every plant's (one centre, or one normal)
+        self._kernel_surface = first._kernel_surface
         self._constants = np.array([m.arm.constants() for m in models])[index]
-        self._q2_array = q2
-        self._kernel_sigma = None  # q2 is fixed per arm
-        self._period_args = _period_args(self._kernel_surface, kernel_array(q2), None)
+        self._level = kernel_array(np.array([m._level[0] for m in models])[index])  # what each arm's phi subtracts
+        if first._q2_fixed is not None:  # circles centred on joint 1: q2 fixed per arm
+            self._q2_fixed = q2 = np.array([m._q2_fixed for m in models])[index]
+            arm._fixed_q2_trig = (q2, np.cos(q2), np.sin(q2))
+            self._q2_array, self._sigma_rows = q2, None
+        else:  # each arm's sigma from its plant's constants
+            self._q2_fixed = self._q2_array = arm._fixed_q2_trig = None
+            self._sigma_rows = (first._kernel_sigma[0], kernel_array(np.array([m._kernel_sigma[1] for m in models])[index]))
+        self._kernel_sigma = None  # no one-arm path: the methods take the N arms
+        self._period_args = _period_args(self._kernel_surface, self._q2_array, self._sigma_rows)
 
     @staticmethod
     def stackable(models) -> bool:
-        return all(m._q2_fixed is not None and m.surface.centre == models[0].surface.centre for m in models)
+        """Whether ``models`` stack: two-link plants on circles of one centre (all centred on joint 1
+        or none) or on walls of one normal (what :class:`StackedModel` takes)."""
+        first = models[0]
+
+        def shape(m):  # what the plants must share: the surface's kind and gradient, how sigma is had
+            if not isinstance(m, ConstrainedModel) or m._level is None:
+                return None
+            if m._q2_fixed is None and m._kernel_sigma is None:
+                return None
+            gradient = m.surface.centre if m._kernel_surface[0] == CIRCLE else m.surface.normal
+            return m._kernel_surface[0], gradient, m._q2_fixed is None
+
+        return shape(first) is not None and all(shape(m) == shape(first) for m in models)
 
     def sigma(self, q1):
-        q2 = self._q2_fixed
-        return q2 if np.shape(q1) == q2.shape else np.broadcast_to(q2, np.shape(q1))
+        if self._q2_fixed is not None:
+            q2 = self._q2_fixed
+            return q2 if np.shape(q1) == q2.shape else np.broadcast_to(q2, np.shape(q1))
+        if not (_batch(q1) and q1.shape == self.index.shape):
+            raise ValueError(f"StackedModel.sigma takes one angle per arm, shape {self.index.shape}; got {np.shape(q1)}.")
+        return sigma_kernel(kernel_array(q1), *self._sigma_rows)
 
     def residual_and_force_scale(self, q1, q2):
-        """:meth:`ConstrainedModel.residual_and_force_scale`, each arm on its own plant's circle."""
-        if _batch(q1) and _batch(q2) and q1.shape == q2.shape == self._r2.shape:
-            out = _residual_kernel(kernel_array(q1), kernel_array(q2), self._constants, *self._kernel_surface, self._r2)
+        """:meth:`ConstrainedModel.residual_and_force_scale`, each arm on its own plant's surface."""
+        if _batch(q1) and _batch(q2) and q1.shape == q2.shape == self._level.shape:
+            out = _residual_kernel(kernel_array(q1), kernel_array(q2), self._constants, *self._kernel_surface, self._level)
             return out[0], out[1]
         x, y = self.arm.forward_kinematics(q1, q2)
         gx, gy = self.surface.grad(x, y)
-        return circle_phi(self.surface.centre[0], self.surface.centre[1], self._r2, x, y), np.sqrt(gx * gx + gy * gy)
+        kind, k = self._kernel_surface
+        phi = circle_phi(k[0], k[1], self._level, x, y) if kind == CIRCLE else wall_phi(k[0], k[1], self._level, x, y)
+        return phi, np.sqrt(gx * gx + gy * gy)
 
     jacobian = ConstrainedModel.jacobian
     dependent_state = ConstrainedModel.dependent_state

@@ -586,11 +586,15 @@ def kernel_sigma(surface: Surface, arm: ArmParams) -> tuple[int, np.ndarray] | N
 
 
 @kernel
-def sigma_kernel(q1, kind, k):
-    """``sigma`` of :func:`kernel_sigma`'s surface for a batch ``q1`` of shape ``(N,)``."""
+def sigma_kernel(q1, kind, rows):
+    """``sigma`` of :func:`kernel_sigma`'s surfaces for a batch ``q1`` of shape ``(N,)``: ``rows``
+    their constants, one row for every arm (one plant) or one row per arm (a family's plants
+    stacked, each arm on its own surface)."""
     out = np.empty_like(q1)
-    c = (k[0], k[1], k[2], k[3], k[4], k[5], k[6])
+    each = rows.shape[0] > 1
     for i in range(q1.shape[0]):
+        k = rows[i if each else 0]
+        c = (k[0], k[1], k[2], k[3], k[4], k[5], k[6])
         out[i] = circle_sigma(c, q1[i]) if kind == CIRCLE else wall_sigma(c, q1[i])
     return out
 
