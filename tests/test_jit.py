@@ -125,6 +125,30 @@ def test_the_terms_at_kernel_gives_the_python_formulas_bits(name):
     assert np.array_equal(t.L[:, 0, 0], np.ones(300)) and np.array_equal(t.L_dot[:, 0, 0], np.zeros(300))
 
 
+@pytest.mark.parametrize("name", [n for n in SURFACES])
+def test_the_constraint_matrices_kernel_gives_the_python_formulas_bits(name):
+    """constraint_matrices (what the VSC laws read of the model) in one compiled call gives the
+    bits of the model's jacobian run by Python: on arrays for a batch, on NumPy floats for one
+    arm's ``(2,)`` state (float_trig's arithmetic, not the addition formulas')."""
+    model = ConstrainedModel(ArmParams(l2=0.75), SURFACES[name])
+    rng = np.random.default_rng(21)
+    q = rng.uniform(-3, 3, (300, 2))
+    q[0], q[1] = [np.nan, 0.1], [0.3, 0.0]  # NaN, and a singular J2 (q2 = 0 on the paper's circle)
+    with np.errstate(all="ignore"):
+        J, L = model.constraint_matrices(q)
+        J1, J2 = model.jacobian(q[:, 0], q[:, 1])
+        assert J.shape == (300, 1, 2) and L.shape == (300, 2, 1)
+        for a, b in ((J[:, 0, 0], J1), (J[:, 0, 1], J2), (L[:, 0, 0], np.ones(300)), (L[:, 1, 0], -J1 / J2)):
+            assert np.array_equal(a, b, equal_nan=True)
+        for i in range(2, 40):
+            J, L = model.constraint_matrices(q[i])
+            J1, J2 = model.jacobian(q[i, 0], q[i, 1])
+            assert J.shape == (1, 2) and L.shape == (2, 1)
+            assert (J[0, 0], J[0, 1], L[1, 0]) == (J1, J2, -J1 / J2)
+        grid = model.constraint_matrices(q[:12].reshape(3, 4, 2))
+        assert grid[0].shape == (3, 4, 1, 2) and np.array_equal(grid[1].reshape(12, 2), model.constraint_matrices(q[:12])[1].reshape(12, 2), equal_nan=True)
+
+
 def test_a_kernels_disk_cache_is_stamped_with_every_model_file():
     """An edit of a formula in arm.py or surfaces.py must recompile constrained.py's kernels: numba's
     own stamp is the kernel's file only, so the kernels carry a digest of every model file."""

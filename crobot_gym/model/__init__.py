@@ -46,6 +46,7 @@ def compile_kernels() -> None:
     two.integrate(0.9, 0.3, 1.0, 1.0, 0.002, 2)
     two.sigma(0.9)
     two.terms_at(np.ones((2, 2)), np.ones((2, 2)))
+    two.constraint_matrices(np.ones((2, 2)))
     three = PlanarConstrainedModel(PlanarArmParams.three_link(), Wall.table(1.5))
     q1 = np.array([[0.96, -0.52], [1.0, -0.4]])
     q, qd = three.dependent_state(q1, q1)

@@ -81,6 +81,15 @@ def entries_of(k, tr, surface, qd1, qd2, on_manifold):
 
 
 @jitable
+def jacobian_of(l1, l2, tr, surface):
+    """``(J1, J2)``, the entries of ``J = d psi/d q`` [m^2/rad], at :func:`~crobot_gym.model.arm.trig`'s ``tr``."""
+    x, y = forward_kinematics_of(l1, l2, tr)
+    gx, gy = surface_grad(surface, x, y)
+    x1, x2, y1, y2 = ee_jacobian_of(l1, l2, tr)
+    return gx * x1 + gy * y1, gx * x2 + gy * y2
+
+
+@jitable
 def reduce_entries(e, qd1):
     """:meth:`ConstrainedModel.reduced_terms` from :func:`entries_of`'s entries."""
     J1, J2, l2, _, d11, d12, d22, _, g1, g2, b1_1, b1_2 = e
@@ -212,6 +221,23 @@ def _residual_kernel(q1, q2, constants, kind, surface_constants, level):
             out[0, i] = wall_phi(k[0], k[1], level[i if level_each else 0], x, y)
         out[1, i] = xp.sqrt(gx * gx + gy * gy)
     return out
+
+
+@kernel
+def _constraint_kernel(q, k, kind, surface_constants, one_arm):
+    """:meth:`ConstrainedModel.constraint_matrices` at measured states ``q`` of shape ``(N, 2)``:
+    ``J`` of shape ``(N, 1, 2)`` and ``L`` of ``(N, 2, 1)``. ``one_arm``: one arm's state, whose
+    entries are floats to :func:`~crobot_gym.model.arm.trig` (:func:`~crobot_gym.model.arm.float_trig`'s
+    arithmetic); else a batch's."""
+    n = q.shape[0]
+    J, L = np.empty((n, 1, 2)), np.empty((n, 2, 1))
+    surface = (kind, surface_constants)
+    for i in range(n):
+        tr = float_trig(q[i, 0], q[i, 1]) if one_arm else trig(q[i, 0], q[i, 1])
+        J1, J2 = jacobian_of(k[5], k[6], tr, surface)
+        J[i, 0, 0], J[i, 0, 1] = J1, J2
+        L[i, 0, 0], L[i, 1, 0] = 1.0, -J1 / J2
+    return J, L
 
 
 @kernel
@@ -358,11 +384,7 @@ class ConstrainedModel:
 
     def jacobian(self, q1, q2):
         """Entries ``(J1, J2)`` of ``J = d psi/d q`` [m^2/rad]."""
-        tr = self.arm.trig(q1, q2)
-        x, y = self.arm.forward_kinematics(q1, q2, tr)
-        gx, gy = self.surface.grad(x, y)
-        x1, x2, y1, y2 = self.arm.ee_jacobian(q1, q2, tr)
-        return gx * x1 + gy * y1, gx * x2 + gy * y2
+        return jacobian_of(self.arm._l1, self.arm._l2, self.arm.trig(q1, q2), self.surface)
 
     def residual_and_force_scale(self, q1, q2):
         """``(psi(q), |grad phi|)``: the constraint residual [m^2] and the normal force per unit
@@ -485,9 +507,14 @@ class ConstrainedModel:
     def constraint_matrices(self, q) -> tuple[np.ndarray, np.ndarray]:
         """``(J, L)`` at a measured ``q`` of shape ``(..., 2)``: shapes ``(..., m, n)``, ``(..., n, k)``.
 
-        The kinematic part of (6) alone: all a regressor-free controller needs.
+        The kinematic part of (6) alone: all a regressor-free controller needs. On a surface a
+        kernel knows, one compiled call (:func:`_constraint_kernel`: the same formulas, the bits of
+        the Python run below).
         """
         q = np.asarray(q, dtype=float)
+        if self._kernel_surface is not None and q.shape[-1:] == (2,):
+            J, L = _constraint_kernel(kernel_array(q.reshape(-1, 2)), self._constants[0], *self._kernel_surface, q.ndim == 1)
+            return J.reshape(q.shape[:-1] + (1, 2)), L.reshape(q.shape[:-1] + (2, 1))
         J1, J2 = self.jacobian(q[..., 0], q[..., 1])
         shape = np.shape(J1)
         J, L = np.empty(shape + (1, 2)), np.empty(shape + (2, 1))
