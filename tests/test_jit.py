@@ -149,6 +149,34 @@ def test_the_constraint_matrices_kernel_gives_the_python_formulas_bits(name):
         assert grid[0].shape == (3, 4, 1, 2) and np.array_equal(grid[1].reshape(12, 2), model.constraint_matrices(q[:12])[1].reshape(12, 2), equal_nan=True)
 
 
+def test_the_regressor_kernel_gives_the_python_formulas_bits():
+    """TwoLinkArm.regressor in one compiled call (math's cos and sin) gives the bits of its
+    formulas run by NumPy on arrays, for a batch, a grid and one arm's (2,) state."""
+    from crobot_gym.model.arm import TwoLinkArm, _cols, regressor_entries
+
+    def python(q, qd, v, a):
+        c1, c2, s2, c12 = np.cos(q[..., 0]), np.cos(q[..., 1]), np.sin(q[..., 1]), np.cos(q[..., 0] + q[..., 1])
+        y = _cols(*regressor_entries(c1, c2, s2, c12, qd[..., 0], qd[..., 1], v[..., 0], v[..., 1], a[..., 0], a[..., 1]))
+        return y.reshape(y.shape[:-1] + (2, 7))
+
+    arm = TwoLinkArm(ArmParams())
+    rng = np.random.default_rng(22)
+    q, qd, v, a = rng.uniform(-4, 4, (300, 2)), rng.normal(0, 3, (300, 2)), rng.normal(0, 3, (300, 2)), rng.normal(0, 9, (300, 2))
+    q[0], qd[1], v[2] = [np.nan, 0.3], [1e200, -1e200], [np.inf, 0.0]
+    with np.errstate(all="ignore"):
+        Y = arm.regressor(q, qd, v, a)
+        assert Y.shape == (300, 2, 7) and np.array_equal(Y, python(q, qd, v, a), equal_nan=True)
+        grid = arm.regressor(*(x[:12].reshape(3, 4, 2) for x in (q, qd, v, a)))
+        assert grid.shape == (3, 4, 2, 7) and np.array_equal(grid.reshape(12, 2, 7), Y[:12], equal_nan=True)
+        for i in range(3, 30):
+            one = arm.regressor(q[i], qd[i], v[i], a[i])
+            assert one.shape == (2, 7) and np.array_equal(one, python(q[i], qd[i], v[i], a[i]))
+    s = slice(3, None)  # Y theta = D a + B v + G (floating-point order: 1e-9 of the torque's scale)
+    D, B, G = arm.inertia_matrix(q[s]), arm.coriolis_matrix(q[s], qd[s]), arm.gravity_vector(q[s])
+    torque = (D @ a[s][..., None])[..., 0] + (B @ v[s][..., None])[..., 0] + G
+    assert np.allclose(Y[s] @ arm.theta(), torque, rtol=1e-9, atol=1e-9 * np.abs(torque).max())
+
+
 def test_a_kernels_disk_cache_is_stamped_with_every_model_file():
     """An edit of a formula in arm.py or surfaces.py must recompile constrained.py's kernels: numba's
     own stamp is the kernel's file only, so the kernels carry a digest of every model file."""

@@ -47,6 +47,7 @@ def compile_kernels() -> None:
     two.sigma(0.9)
     two.terms_at(np.ones((2, 2)), np.ones((2, 2)))
     two.constraint_matrices(np.ones((2, 2)))
+    two.arm.regressor(np.ones((2, 2)), np.ones((2, 2)), np.ones((2, 2)), np.ones((2, 2)))
     three = PlanarConstrainedModel(PlanarArmParams.three_link(), Wall.table(1.5))
     q1 = np.array([[0.96, -0.52], [1.0, -0.4]])
     q, qd = three.dependent_state(q1, q1)

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from crobot_gym.model._jit import compiled_as, jitable
+from crobot_gym.model._jit import compiled_as, jitable, kernel, kernel_array
 from crobot_gym.model._scalar import cos, sin
 from crobot_gym.model.params import ArmParams
 
@@ -194,17 +194,19 @@ class TwoLinkArm:
         """``Y(q, q', v, a)``, shape ``(..., 2, 7)``, with ``Y theta = D(q) a + B(q, q') v + G(q)``.
 
         The Slotine-Li regressor of (27): ``v``, ``a`` are the reference velocity and
-        acceleration (``q_r'``, ``q_r''``) of a regressor-based adaptive law.
+        acceleration (``q_r'``, ``q_r''``) of a regressor-based adaptive law. Arguments of one
+        shape ``(..., 2)`` take one compiled call (:func:`_regressor_kernel`, the same formulas:
+        NumPy's ``cos`` and ``sin`` are the C library's, ``tests/test_model.py``).
         """
         q, qd, v, a = (np.asarray(x, dtype=float) for x in (q, qd, v, a))
+        if q.shape == qd.shape == v.shape == a.shape and q.shape[-1:] == (2,):
+            rows = [kernel_array(x.reshape(-1, 2)) for x in (q, qd, v, a)]
+            return _regressor_kernel(*rows).reshape(q.shape[:-1] + (2, 7))
         c1, c2, s2 = np.cos(q[..., 0]), np.cos(q[..., 1]), np.sin(q[..., 1])
         c12 = np.cos(q[..., 0] + q[..., 1])
-        a1, a2, v1, v2 = a[..., 0], a[..., 1], v[..., 0], v[..., 1]
-        qd1, qd2 = qd[..., 0], qd[..., 1]
-        z = np.zeros_like(c1)
-        row1 = [a1, a1 + a2, 2 * c2 * a1 + c2 * a2 - s2 * qd2 * v1 - s2 * (qd1 + qd2) * v2, -c1, -c12, a1, z]
-        row2 = [z, a1 + a2, c2 * a1 + s2 * qd1 * v1, z, -c12, z, a2]
-        return np.stack([np.stack(row1, axis=-1), np.stack(row2, axis=-1)], axis=-2)
+        e = regressor_entries(c1, c2, s2, c12, qd[..., 0], qd[..., 1], v[..., 0], v[..., 1], a[..., 0], a[..., 1])
+        y = _cols(*e)
+        return y.reshape(y.shape[:-1] + (2, 7))
 
     # -------------------------------------------------------------------- energy
     def kinetic_energy(self, q2, qd1, qd2):
@@ -234,4 +236,25 @@ def _cols(*xs) -> np.ndarray:
     out = np.empty(_shape(xs) + (len(xs),))
     for i, x in enumerate(xs):
         out[..., i] = x
+    return out
+
+
+@jitable
+def regressor_entries(c1, c2, s2, c12, qd1, qd2, v1, v2, a1, a2):
+    """The 14 entries of :meth:`TwoLinkArm.regressor`'s ``Y``, row by row, from ``cos q1, cos q2,
+    sin q2, cos(q1 + q2)``, the joint velocities ``q'``, and ``v``, ``a``."""
+    return (a1, a1 + a2, 2 * c2 * a1 + c2 * a2 - s2 * qd2 * v1 - s2 * (qd1 + qd2) * v2, -c1, -c12, a1, 0.0,
+            0.0, a1 + a2, c2 * a1 + s2 * qd1 * v1, 0.0, -c12, 0.0, a2)  # fmt: skip
+
+
+@kernel
+def _regressor_kernel(q, qd, v, a):
+    """:func:`regressor_entries` for rows ``q, q', v, a`` of shape ``(N, 2)``: ``(N, 14)``."""
+    n = q.shape[0]
+    out = np.empty((n, 14))
+    for i in range(n):
+        e = regressor_entries(math.cos(q[i, 0]), math.cos(q[i, 1]), math.sin(q[i, 1]), math.cos(q[i, 0] + q[i, 1]),
+                              qd[i, 0], qd[i, 1], v[i, 0], v[i, 1], a[i, 0], a[i, 1])  # fmt: skip
+        for j in range(14):
+            out[i, j] = e[j]
     return out
