@@ -271,6 +271,38 @@ def test_each_stacked_torque_is_its_members_torque_bit_for_bit():
                 assert np.array_equal(got[:, pos].view(np.int64), want.view(np.int64)), (type(rt).__name__, t[pos])
 
 
+@pytest.mark.parametrize("env_id", ["ConstrainedArm-v1", "ConstrainedArmWall-v1"])
+def test_a_familys_stacked_torques_are_each_members_own_sum_bit_for_bit(env_id):
+    """The test family's plant torques in one pass (the batched env's ``_stacked_torques``) give
+    each arm its member's own sum (``EpisodePerturbations.torque_fn``) bit for bit, at 3 000
+    times (half inside test_hard's pulses) and random states: each arm's terms summed in its
+    member's order (friction, then step, pulses, noise: test_easy lists the noise before the step
+    is seen), a kind its member lacks adding an exact 0. A family stepped in one call then gives
+    every arm the episode its member gives it alone (wall:test_hard's seed 3 moved by an ulp at a
+    pulse, t = 3.156 s, while the kinds took the order they were first seen in)."""
+    env = gym.make_vec(env_id, num_envs=8, scenario="test", arm_members=np.arange(8) % 4).unwrapped
+    env.reset(seed=3)
+    live = env._all_arms
+    groups = list(env._groups(live))
+    stacked = env._stacked_torques(live, groups)
+    own = [(idx, env._perts[m].torque_fn(idx)) for m, idx in groups]
+    hard = groups[3][1]
+    pulses = next(r for r in env._perts[3].torques if type(r).__name__ == "_Impulse")
+    rng = np.random.default_rng(8)
+    starts = pulses.start[hard].ravel()
+    times = np.concatenate([rng.uniform(0.0, 5.0, 1500), rng.choice(starts, 1500) + rng.uniform(0.0, pulses.p.width, 1500)])
+    for t in times:
+        at = np.full(8, t)
+        q, qd = tuple(rng.normal(0.9, 0.3, (2, 8))), tuple(rng.normal(0, 2, (2, 8)))
+        got = np.asarray(stacked(at, q, qd), dtype=np.float64)
+        for idx, fn in own:
+            if fn is None:  # a member without plant torques: its arms get exact zeros
+                assert not got[:, idx].any()
+                continue
+            want = np.asarray(fn(at[idx], tuple(x[idx] for x in q), tuple(x[idx] for x in qd)), dtype=np.float64)
+            assert np.array_equal(got[:, idx].view(np.int64), want.view(np.int64)), (t, idx)
+
+
 def test_the_sum_of_torque_terms_is_the_row_by_row_sum_of_any_rows():
     """The plant torques' sum (``batching._summed``) over terms that give a (joints, n) array,
     rows of one shape, or (a user's runtime) a number beside arrays: each joint's row is the sum

@@ -47,20 +47,31 @@ def stacked_torque_fn(members: list, n: int):
 
     ``members``: ``(perturbations, positions, idx)`` for each member present, its
     :class:`EpisodePerturbations`, where its arms sit in the batch and their arm indices. Each
-    arm gets its member's :meth:`EpisodePerturbations.torque_fn` values: the same terms,
-    summed in the same order where the members list them in one order (time-only ones first,
-    each computed once per stage time); arms of members without a term add 0. A runtime
-    without a stacked form (a user's perturbation) makes it run the members one by one.
+    arm gets its member's :meth:`EpisodePerturbations.torque_fn` values bit for bit: the same
+    terms, summed in the member's own order (time-only ones first, each computed once per stage
+    time), the kinds of all members in one order that keeps every member's (a kind a member
+    lacks adds an exact 0 on its arms); members that list two kinds in opposite orders, or a
+    runtime without a stacked form (a user's perturbation), make it run the members one by one.
     """
     slots: dict = {}  # (runtime class, its occurrence in the member) -> [(runtime, positions, idx)]
+    order: list = []  # the slots in an order that keeps each member's
+    lists = []
     for perts, j, idx in members:
         seen: dict = {}
+        keys = []
         for r in perts.torques:
             occ = seen[type(r)] = seen.get(type(r), -1) + 1
-            slots.setdefault((type(r), occ), []).append((r, j, idx))
+            key = (type(r), occ)
+            if key not in slots:  # right after the member's kind before it (first if none)
+                order.insert(order.index(keys[-1]) + 1 if keys else 0, key)
+            slots.setdefault(key, []).append((r, j, idx))
+            keys.append(key)
+        lists.append(keys)
     if not slots:
         return None
-    fns = [(cls.time_only, cls.stacked(parts, n)) for (cls, _), parts in slots.items()]
+    if any([k for k in order if k in keys] != keys for keys in lists):  # two members disagree on an order
+        return _scattered(members, n)
+    fns = [(key[0].time_only, key[0].stacked(slots[key], n)) for key in order]
     if any(fn is None for _, fn in fns):
         return _scattered(members, n)
     return _summed([fn for time_only, fn in fns if time_only], [fn for time_only, fn in fns if not time_only])
