@@ -529,11 +529,12 @@ class ConstrainedModel:
         ``q'``. This is what a controller given the nominal model evaluates.
         """
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-        shape = np.broadcast_shapes(q.shape, qd.shape)[:-1]
         if self._kernel_surface is not None and q.shape == qd.shape and q.shape[-1:] == (2,):
-            m = _terms_at_kernel(kernel_array(q.reshape(-1, 2)), kernel_array(qd.reshape(-1, 2)), self.arm.constants(),
+            shape = q.shape[:-1]
+            m = _terms_at_kernel(kernel_array(q.reshape(-1, 2)), kernel_array(qd.reshape(-1, 2)), self._constants[0],
                                  *self._kernel_surface)  # fmt: skip
         else:  # a surface no kernel knows: the same formulas on arrays
+            shape = np.broadcast_shapes(q.shape, qd.shape)[:-1]
             e = self._entries(q[..., 0], q[..., 1], qd[..., 0], qd[..., 1])[0]
             m = _cols(*matrix_entries(e, qd[..., 0], qd[..., 1]))
         m = m.reshape(shape + (18,))
