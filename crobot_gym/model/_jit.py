@@ -54,19 +54,30 @@ def _sources_stamp() -> str:
 _STAMP = _sources_stamp()
 
 
-def kernel(fn):
+def kernel(fn, **options):
     """``fn`` compiled as a batched kernel: nopython, NumPy's division rules, cached on disk (a
     process after the first loads it) under a stamp of every file of the model, so that an edit
     of a formula in another file than the kernel's recompiles it (numba's own stamp is the
     modification time of the kernel's file; where its cache has not the expected layout, the
-    kernel is compiled in every process instead: slower to start, never stale)."""
-    dispatcher = njit(cache=True, error_model="numpy")(fn)
+    kernel is compiled in every process instead: slower to start, never stale). ``options``:
+    more of numba's ``njit`` options (:func:`inlined`)."""
+    dispatcher = njit(cache=True, error_model="numpy", **options)(fn)
     cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
     if cache_file is not None and hasattr(cache_file, "_source_stamp"):
         cache_file._source_stamp = _STAMP
     else:  # pragma: no cover - another numba's cache layout
-        dispatcher = njit(cache=False, error_model="numpy")(fn)
+        dispatcher = njit(cache=False, error_model="numpy", **options)(fn)
     return dispatcher
+
+
+def inlined(fn):
+    """``fn`` compiled as :func:`kernel` compiles it, and inlined into every kernel that calls it
+    (numba's ``inline="always"``, on its intermediate representation: the same operations in the
+    same order, so the same bits, ``tests/test_jit.py``). For the small functions of one arm that
+    the ``n``-joint kernels call at every stage: a call from one compiled function to another
+    passes each array with its reference count, and those calls took about a quarter of the
+    ``n``-joint forward dynamics' time (docs/speed.md)."""
+    return kernel(fn, inline="always")
 
 
 def compiled_as(py_fn):

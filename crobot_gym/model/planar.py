@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from crobot_gym.model._jit import jitable, kernel, kernel_array
+from crobot_gym.model._jit import inlined, jitable, kernel, kernel_array
 from crobot_gym.model.constrained import ReducedTerms
 from crobot_gym.model.integrator import PeriodEnd, rk4_period
 from crobot_gym.model.params import ArmParams
@@ -118,7 +118,7 @@ class PlanarArmParams:
 # ------------------------------------------------------------------ the model, once
 # Functions of one arm (``q`` of shape ``(n,)``) that Python runs as they are and numba compiles
 # into the batched kernels below (crobot_gym.model._jit): the model's one source.
-@kernel
+@inlined
 def arm_kinematics(l, q):
     """``(cos th, sin th, p, J)`` of one arm: the absolute link directions ``th = cumsum(q)``, the
     tips ``p`` ``(n, 2)`` and their Jacobians ``J`` ``(n, 2, n)``: column ``j`` of ``J_i`` is
@@ -141,7 +141,7 @@ def arm_kinematics(l, q):
     return c, s, p, J
 
 
-@kernel
+@inlined
 def arm_dynamics(l, mass, rotor, g, c, s, J, qd):
     """``(J', D, B, G)`` of one arm from :func:`arm_kinematics`: ``J_i'`` along ``qd`` (each link's
     term times its absolute angular velocity ``w_a``), ``D = sum m_i J_i^T J_i + diag(rotor)``,
@@ -167,7 +167,7 @@ def arm_dynamics(l, mass, rotor, g, c, s, J, qd):
     return Jd, D, B, G
 
 
-@kernel
+@inlined
 def last_joint(l, q1, surface):
     """``q_n = sigma(q_1..q_k)`` of one arm: the chain up to the last joint puts it at ``e``, the
     surface gives the last link's absolute angle from there; NaN out of reach."""
@@ -179,7 +179,7 @@ def last_joint(l, q1, surface):
     return wrap_angle(last_link_angle(surface, ex, ey, l[q1.shape[0]]) - th)
 
 
-@kernel
+@inlined
 def constraint_row(surface, p, J):
     """``(x, y, gx, gy, Jc)``: the end-effector, the surface's gradient there and the constraint
     Jacobian ``Jc = grad phi . dp/dq`` ``(n,)`` of one arm."""
@@ -192,7 +192,7 @@ def constraint_row(surface, p, J):
     return x, y, gx, gy, Jc
 
 
-@kernel
+@inlined
 def manifold_basis(Jc):
     """``L = [I_k ; -J_f / J_n]`` ``(n, k)``: ``q' = L q1'`` keeps ``Jc q' = 0``."""
     n = Jc.shape[0]
@@ -212,7 +212,7 @@ def constrained_terms(l, mass, rotor, g, surface, q, qd):
     return terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, manifold_basis(row[4]))
 
 
-@kernel
+@inlined
 def terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, L):
     """:func:`constrained_terms` from the kinematics at ``q`` already evaluated: ``kin`` of
     :func:`arm_kinematics`, ``row`` of :func:`constraint_row` and ``L`` of :func:`manifold_basis`
@@ -237,7 +237,7 @@ def terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, L):
     return D, B, G, Jc, L, L_dot, B1
 
 
-@kernel
+@inlined
 def _mat_mul(A, X):
     """``A X`` by loops (the same order in Python and in a kernel)."""
     n, k = X.shape
@@ -251,7 +251,7 @@ def _mat_mul(A, X):
     return out
 
 
-@kernel
+@inlined
 def _mat_mul_add(A, X, C, Y):
     """``A X + C Y`` by loops."""
     AX, CY = _mat_mul(A, X), _mat_mul(C, Y)
@@ -261,7 +261,7 @@ def _mat_mul_add(A, X, C, Y):
     return AX
 
 
-@kernel
+@inlined
 def manifold_kinematics(l, surface, q1, qd1):
     """``(q, q', kin, row, L)`` of one arm from the free joints' ``q1, q1'``: every joint's
     ``q`` and ``q' = L q1'``, and the kinematics at ``q`` that gave them (:func:`arm_kinematics`,
@@ -322,7 +322,7 @@ def forward_of(l, mass, rotor, g, surface, q1, qd1, u):
     return qdd1, num / den
 
 
-@kernel
+@inlined
 def solve_small(A, b):
     """``A^-1 b`` by Gaussian elimination with partial pivoting (``A`` a few rows; a singular or
     non-finite ``A`` gives inf or NaN, as the rest of the model does, not an exception)."""
@@ -355,7 +355,7 @@ def solve_small(A, b):
 
 
 # ---------------------------------------------------------------- batched kernels
-@kernel
+@inlined
 def _put(out, i, x):
     """``out[i] = x`` by loops (a compiled slice assignment costs seconds to compile)."""
     flat_out, flat_x = out.reshape(out.shape[0], -1), x.reshape(-1)
@@ -383,7 +383,7 @@ def _arm_kernel(l, mass, rotor, g, q, qd):
 # The loops take the arm's constants as tables of rows (``l``, ``mass``, ``rotor`` ``(P, n)``, ``g``
 # ``(P,)``, and in a kernel the surface's ``(kind, (P, m))``): one row for one plant, or one per arm
 # for a family's plants stacked (StackedPlanarModel).
-@kernel
+@inlined
 def _plant_row(P, N, i):
     """The row of arm ``i``'s constants in tables of ``P`` rows for a batch of ``N`` arms."""
     if P == 1:
@@ -497,8 +497,9 @@ def _residual_kernel(l, surface, q):
 
 # The loops compiled, for the surfaces a kernel takes. For the others, the loops and every function
 # of one arm above run in Python: their twins, the same code objects with the compiled functions'
-# names bound to the twins (each function of one arm is a compiled function of its own, compiled
-# and cached on disk once for all the kernels that call it).
+# names bound to the twins. Each function of one arm is a compiled function of its own; the small
+# ones (``inlined``) are also inlined into the kernels that call them, and forward_of,
+# constrained_terms and manifold_state, called once per arm, are called.
 _terms_kernel, _state_kernel = kernel(_terms_loop), kernel(_state_loop)
 _forward_kernel, _sigma_kernel = kernel(_forward_loop), kernel(_sigma_loop)
 _ONE_ARM = ("arm_kinematics", "arm_dynamics", "last_joint", "constraint_row", "manifold_basis", "constrained_terms",
