@@ -124,7 +124,8 @@ def arm_kinematics(l, q):
     tips ``p`` ``(n, 2)`` and their Jacobians ``J`` ``(n, 2, n)``: column ``j`` of ``J_i`` is
     ``sum_{a=j..i} l_a (-sin th_a, cos th_a)``."""
     n = q.shape[0]
-    c, s, p, J = np.empty(n), np.empty(n), np.empty((n, 2)), np.zeros((n, 2, n))
+    buf = np.zeros(4 * n + 2 * n * n)  # one allocation for the four (a kernel's allocations cost more than its loops)
+    c, s, p, J = buf[0:n], buf[n : 2 * n], buf[2 * n : 4 * n].reshape((n, 2)), buf[4 * n :].reshape((n, 2, n))
     th, x, y = 0.0, 0.0, 0.0
     for a in range(n):
         th += q[a]
@@ -147,7 +148,9 @@ def arm_dynamics(l, mass, rotor, g, c, s, J, qd):
     term times its absolute angular velocity ``w_a``), ``D = sum m_i J_i^T J_i + diag(rotor)``,
     ``B = sum m_i J_i^T J_i'`` (``D' - 2B`` skew) and ``G = -g sum m_i J_i^T e_y``."""
     n = qd.shape[0]
-    Jd, D, B, G = np.zeros((n, 2, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros(n)
+    buf = np.zeros(4 * n * n + n)  # one allocation for the four
+    Jd, D = buf[0 : 2 * n * n].reshape((n, 2, n)), buf[2 * n * n : 3 * n * n].reshape((n, n))
+    B, G = buf[3 * n * n : 4 * n * n].reshape((n, n)), buf[4 * n * n :]
     w = 0.0
     for a in range(n):
         w += qd[a]
@@ -253,12 +256,18 @@ def _mat_mul(A, X):
 
 @inlined
 def _mat_mul_add(A, X, C, Y):
-    """``A X + C Y`` by loops."""
-    AX, CY = _mat_mul(A, X), _mat_mul(C, Y)
-    for i in range(AX.shape[0]):
-        for col in range(AX.shape[1]):
-            AX[i, col] += CY[i, col]
-    return AX
+    """``A X + C Y`` by loops: each product's sums as :func:`_mat_mul` runs them, then added."""
+    n, k = X.shape
+    out = np.empty((A.shape[0], k))
+    for i in range(A.shape[0]):
+        for col in range(k):
+            ax, cy = 0.0, 0.0
+            for j in range(n):
+                ax += A[i, j] * X[j, col]
+            for j in range(C.shape[1]):
+                cy += C[i, j] * Y[j, col]
+            out[i, col] = ax + cy
+    return out
 
 
 @inlined
@@ -267,14 +276,14 @@ def manifold_kinematics(l, surface, q1, qd1):
     ``q`` and ``q' = L q1'``, and the kinematics at ``q`` that gave them (:func:`arm_kinematics`,
     :func:`constraint_row`, :func:`manifold_basis`), for :func:`terms_at_kinematics`."""
     k = q1.shape[0]
-    q = np.empty(k + 1)
+    both = np.empty(2 * (k + 1))  # q and q' in one allocation
+    q, qd = both[0 : k + 1], both[k + 1 :]
     for j in range(k):
         q[j] = q1[j]
     q[k] = last_joint(l, q1, surface)
     kin = arm_kinematics(l, q)
     row = constraint_row(surface, kin[2], kin[3])
     L = manifold_basis(row[4])
-    qd = np.empty(k + 1)
     for j in range(k + 1):
         acc = 0.0
         for col in range(k):
@@ -298,14 +307,14 @@ def forward_of(l, mass, rotor, g, surface, q1, qd1, u):
     q, qd, kin, row, L = manifold_kinematics(l, surface, q1, qd1)
     D, B, G, Jc, L, L_dot, B1 = terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, L)
     n, k = L.shape
-    cv = np.empty(n)  # B1 q1' + G
+    buf = np.zeros(n + k * k + k)  # B1 q1' + G, A and the right-hand side in one allocation
+    cv, A, rhs = buf[0:n], buf[n : n + k * k].reshape((k, k)), buf[n + k * k :]
     for j in range(n):
         acc = G[j]
         for col in range(k):
             acc += B1[j, col] * qd1[col]
         cv[j] = acc
     DL = _mat_mul(D, L)
-    A, rhs = np.zeros((k, k)), np.zeros(k)
     for a in range(k):
         for j in range(n):
             rhs[a] += L[j, a] * (u[j] - cv[j])
@@ -327,7 +336,8 @@ def solve_small(A, b):
     """``A^-1 b`` by Gaussian elimination with partial pivoting (``A`` a few rows; a singular or
     non-finite ``A`` gives inf or NaN, as the rest of the model does, not an exception)."""
     k = b.shape[0]
-    M, x = np.empty((k, k)), np.empty(k)
+    buf = np.empty(k * k + k)  # M and x in one allocation
+    M, x = buf[0 : k * k].reshape((k, k)), buf[k * k :]
     for r in range(k):
         x[r] = b[r]
         for c2 in range(k):
