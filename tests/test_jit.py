@@ -146,7 +146,9 @@ def test_the_constraint_matrices_kernel_gives_the_python_formulas_bits(name):
             assert J.shape == (1, 2) and L.shape == (2, 1)
             assert (J[0, 0], J[0, 1], L[1, 0]) == (J1, J2, -J1 / J2)
         grid = model.constraint_matrices(q[:12].reshape(3, 4, 2))
-        assert grid[0].shape == (3, 4, 1, 2) and np.array_equal(grid[1].reshape(12, 2), model.constraint_matrices(q[:12])[1].reshape(12, 2), equal_nan=True)
+        assert grid[0].shape == (3, 4, 1, 2)
+        flat = model.constraint_matrices(q[:12])[1]
+        assert np.array_equal(grid[1].reshape(12, 2), flat.reshape(12, 2), equal_nan=True)
 
 
 def test_the_regressor_kernel_gives_the_python_formulas_bits():
@@ -156,12 +158,13 @@ def test_the_regressor_kernel_gives_the_python_formulas_bits():
 
     def python(q, qd, v, a):
         c1, c2, s2, c12 = np.cos(q[..., 0]), np.cos(q[..., 1]), np.sin(q[..., 1]), np.cos(q[..., 0] + q[..., 1])
-        y = _cols(*regressor_entries(c1, c2, s2, c12, qd[..., 0], qd[..., 1], v[..., 0], v[..., 1], a[..., 0], a[..., 1]))
+        y = _cols(*regressor_entries(c1, c2, s2, c12, *(x[..., j] for x in (qd, v, a) for j in (0, 1))))
         return y.reshape(y.shape[:-1] + (2, 7))
 
     arm = TwoLinkArm(ArmParams())
     rng = np.random.default_rng(22)
-    q, qd, v, a = rng.uniform(-4, 4, (300, 2)), rng.normal(0, 3, (300, 2)), rng.normal(0, 3, (300, 2)), rng.normal(0, 9, (300, 2))
+    q, qd = rng.uniform(-4, 4, (300, 2)), rng.normal(0, 3, (300, 2))
+    v, a = rng.normal(0, 3, (300, 2)), rng.normal(0, 9, (300, 2))
     q[0], qd[1], v[2] = [np.nan, 0.3], [1e200, -1e200], [np.inf, 0.0]
     with np.errstate(all="ignore"):
         Y = arm.regressor(q, qd, v, a)
@@ -269,8 +272,8 @@ def test_the_period_kernel_on_a_stack_and_on_one_arm_gives_the_python_bits():
 
 
 @pytest.mark.parametrize("surfaces", [
-    (Wall(normal=(0.3, -1.0), offset=-1.0), Wall(normal=(0.3, -1.0), offset=-1.01), Wall(normal=(0.3, -1.0), offset=-1.0)),
-    (Circle(radius=0.9, centre=(0.6, 0.3)), Circle(radius=0.905, centre=(0.6, 0.3)), Circle(radius=0.9, centre=(0.6, 0.3))),
+    tuple(Wall(normal=(0.3, -1.0), offset=d) for d in (-1.0, -1.01, -1.0)),
+    tuple(Circle(radius=r, centre=(0.6, 0.3)) for r in (0.9, 0.905, 0.9)),
 ], ids=["walls", "offset circles"])  # fmt: skip
 def test_a_stack_off_the_centred_circle_gives_each_arm_its_own_plants_bits(surfaces):
     """StackedModel on a wall's or an off-centre circle's family (other masses, lengths, the surface

@@ -344,7 +344,8 @@ class ConstrainedModel:
         self.surface = surface if surface is not None else Circle.paper(params)
         self._kernel_sigma = kernel_sigma(self.surface, params)  # None: sigma runs in Python on arrays too
         # the same as one row for every arm of a batch (what the batched kernels take)
-        self._sigma_rows = None if self._kernel_sigma is None else (self._kernel_sigma[0], self._kernel_sigma[1][None, :])
+        sigma = self._kernel_sigma
+        self._sigma_rows = None if sigma is None else (sigma[0], sigma[1][None, :])
         self.surface.check_reachable(params)
         # A circle centred on joint 1 fixes q2 (the paper's case): the dynamics skip sigma.
         centred = isinstance(self.surface, Circle) and self.surface.centre == (0.0, 0.0)
@@ -355,7 +356,8 @@ class ConstrainedModel:
         self._period_args = _period_args(self._kernel_surface, self._q2_array, self._sigma_rows)
         # The residual kernel's level (a circle's r^2, a wall's offset), None where it does not apply (an ellipse).
         kind = None if self._kernel_surface is None else self._kernel_surface[0]
-        self._level = np.array([self.surface.radius**2 if kind == CIRCLE else self.surface.offset]) if kind in (CIRCLE, WALL) else None
+        level = (self.surface.radius**2 if kind == CIRCLE else self.surface.offset) if kind in (CIRCLE, WALL) else None
+        self._level = None if level is None else np.array([level])
 
     def __repr__(self) -> str:
         return f"ConstrainedModel({self.params!r}, {self.surface!r})"
@@ -513,7 +515,8 @@ class ConstrainedModel:
         """
         q = np.asarray(q, dtype=float)
         if self._kernel_surface is not None and q.shape[-1:] == (2,):
-            J, L = _constraint_kernel(kernel_array(q.reshape(-1, 2)), self._constants[0], *self._kernel_surface, q.ndim == 1)
+            rows = kernel_array(q.reshape(-1, 2))
+            J, L = _constraint_kernel(rows, self._constants[0], *self._kernel_surface, q.ndim == 1)
             return J.reshape(q.shape[:-1] + (1, 2)), L.reshape(q.shape[:-1] + (2, 1))
         J1, J2 = self.jacobian(q[..., 0], q[..., 1])
         shape = np.shape(J1)
@@ -580,7 +583,8 @@ class StackedModel:
             self._q2_array, self._sigma_rows = q2, None
         else:  # each arm's sigma from its plant's constants
             self._q2_fixed = self._q2_array = arm._fixed_q2_trig = None
-            self._sigma_rows = (first._kernel_sigma[0], kernel_array(np.array([m._kernel_sigma[1] for m in models])[index]))
+            rows = np.array([m._kernel_sigma[1] for m in models])[index]
+            self._sigma_rows = (first._kernel_sigma[0], kernel_array(rows))
         self._kernel_sigma = None  # no one-arm path: the methods take the N arms
         self._period_args = _period_args(self._kernel_surface, self._q2_array, self._sigma_rows)
 
@@ -605,13 +609,15 @@ class StackedModel:
             q2 = self._q2_fixed
             return q2 if np.shape(q1) == q2.shape else np.broadcast_to(q2, np.shape(q1))
         if not (_batch(q1) and q1.shape == self.index.shape):
-            raise ValueError(f"StackedModel.sigma takes one angle per arm, shape {self.index.shape}; got {np.shape(q1)}.")
+            raise ValueError(f"StackedModel.sigma takes one angle per arm, shape {self.index.shape}; "
+                             f"got {np.shape(q1)}.")
         return sigma_kernel(kernel_array(q1), *self._sigma_rows)
 
     def residual_and_force_scale(self, q1, q2):
         """:meth:`ConstrainedModel.residual_and_force_scale`, each arm on its own plant's surface."""
         if _batch(q1) and _batch(q2) and q1.shape == q2.shape == self._level.shape:
-            out = _residual_kernel(kernel_array(q1), kernel_array(q2), self._constants, *self._kernel_surface, self._level)
+            out = _residual_kernel(kernel_array(q1), kernel_array(q2), self._constants, *self._kernel_surface,
+                                   self._level)  # fmt: skip
             return out[0], out[1]
         x, y = self.arm.forward_kinematics(q1, q2)
         gx, gy = self.surface.grad(x, y)
