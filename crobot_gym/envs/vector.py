@@ -52,6 +52,19 @@ from crobot_gym.model.params import check_start
 from crobot_gym.perturbations import EpisodePerturbations, stacked_torque_fn
 
 _TERMINATION_NAMES = np.array(TERMINATIONS, dtype=object)
+
+
+def _any(mask: np.ndarray) -> bool:
+    """``mask.any()`` for a step's few arms: ``np.count_nonzero`` costs a third of it (0.5 against
+    1.7 us on one arm), and a step asks this of its masks several times."""
+    return np.count_nonzero(mask) > 0
+
+
+def _all(mask: np.ndarray) -> bool:
+    """``mask.all()``, as :func:`_any`."""
+    return np.count_nonzero(mask) == mask.size
+
+
 _ALL = slice(None)
 #: Largest per-arm reference table the batched env allocates [bytes] (8 bytes x 4 references x steps x arms).
 MAX_TABLE_BYTES = 2**30
@@ -311,8 +324,8 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             raise ResetNeeded("Cannot call env.step() before calling env.reset()")
         u = self._checked_actions(actions)
         resetting = self._autoreset.copy() if self.autoreset_mode == "next_step" else np.zeros(self.num_envs, bool)
-        live = self._all_arms if not resetting.any() else np.flatnonzero(~resetting)
-        if not np.isfinite(u).all():  # an arm that resets this step may send anything
+        live = self._all_arms if not _any(resetting) else np.flatnonzero(~resetting)
+        if not _all(np.isfinite(u)):  # an arm that resets this step may send anything
             finite = np.isfinite(u[live]).all(axis=1)
             if not finite.all():
                 raise ValueError(f"actions must be finite joint torques [N m]; sub-envs {live[~finite].tolist()} are not.")
@@ -347,7 +360,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         e_lam = lam - ref[:, -1]
         r_track, r_force, r_torque, code = step_rules(task, e_m, e_lam, applied[sel], finite, ph.speed)
         r_term = np.zeros(len(live))
-        ending = np.flatnonzero((code != 0) & (k < self.n_steps)) if task.charge_termination and code.any() else ()
+        ending = np.flatnonzero((code != 0) & (k < self.n_steps)) if task.charge_termination and _any(code) else ()
         for j in ending:  # few arms end at once: the rest of each one's reference table
             i = live[j]
             lam_d_rest = self._refs[self._ref_index[i], self.k[i] + 1:, -1]  # lambda_d: the last reference value
@@ -377,7 +390,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         step_infos = info if len(live) == n else {key: self._scatter(live, x) for key, x in info.items()}
         obs = self._observe()
         done = terminated | truncated
-        if self.autoreset_mode == "same_step" and done.any():
+        if self.autoreset_mode == "same_step" and _any(done):
             infos["final_obs"] = np.full(n, None, dtype=object)
             for i in np.flatnonzero(done):
                 infos["final_obs"][i] = obs[i].copy()
@@ -388,17 +401,17 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             infos["_final_info"] = done.copy()
             step_mask = ~done
             resetting = done
-        if step_mask.all() and not infos:  # every arm stepped (the usual step): _put's first case, key by key
+        if _all(step_mask) and not infos:  # every arm stepped (the usual step): _put's first case, key by key
             keys = tuple(step_infos)
             kept = self._mask_keys.get(keys)
             if kept is None:
                 kept = self._mask_keys[keys] = (tuple(f"_{key}" for key in keys), np.ones((len(keys), n), dtype=bool))
             infos.update(step_infos)
             infos.update(zip(kept[0], kept[1].copy()))  # one mask each, as SyncVectorEnv gives (fresh arrays)
-        elif step_mask.any():
+        elif _any(step_mask):
             for key, val in step_infos.items():
                 _put(infos, key, val, step_mask)
-        if resetting.any():
+        if _any(resetting):
             ids = np.flatnonzero(resetting)
             self._reset_arms(ids, [None] * len(ids))
             self._reset_infos(infos, resetting)
@@ -512,7 +525,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         k = self.k[sel]
         t0, k = k * self.dt, k + 1  # the new step counts, a new array (written below)
         kept = self._terms is not None and carry
-        terms0 = self._terms[:, sel] if kept and self._terms_ok[sel].all() else None
+        terms0 = self._terms[:, sel] if kept and _all(self._terms_ok[sel]) else None
         end, terms = model.advance(self.q1[sel], self.qd1[sel], applied, self.dt, self.n_substeps, torque_fn, t0, terms0)
         if kept:
             self._terms[:, sel] = terms
@@ -520,7 +533,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         q1, v1, lm, q, qd, psi, scale = end
         true = np.concatenate([q, qd, lm[:, None]], axis=1)
         ok = within_state_bound(true).all(-1)
-        if not ok.all():  # a non-finite step is rolled back to the last finite state
+        if not _all(ok):  # a non-finite step is rolled back to the last finite state
             if self._terms is not None:
                 self._terms_ok[idx[~ok]] = False
             rows_ok = ok if q1.ndim == 1 else ok[:, None]
