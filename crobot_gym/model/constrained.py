@@ -177,15 +177,18 @@ def manifold_stage(data, t, q1, qd1, cache, cached):
 
 @kernel
 def _period_kernel(q1, qd1, u1, u2, dt, n_substeps, t0, constants, q2, kind, surface_constants, sigma_kind,
-                   sigma_constants, terms0, cached, one_arm):  # fmt: skip
+                   sigma_constants, level, terms0, cached, one_arm):  # fmt: skip
     """:func:`~crobot_gym.model.integrator.rk4_period` of :func:`manifold_stage` for a batch (one
-    arm: ``N = 1``): ``q1, qd1, u1, u2, t0`` of shape ``(N,)``; ``constants``, ``q2`` and
-    ``sigma_constants`` (``(P, 7)``) one row per arm or one for all (a family's plants stacked:
-    each arm its own); ``terms0`` the ``(7, N)`` terms at the start if ``cached``. Returns
-    ``(q1, q1', lambda)`` as a ``(3, N)`` array and the ``(7, N)`` terms at the end."""
+    arm: ``N = 1``): ``q1, qd1, u1, u2, t0`` of shape ``(N,)``; ``constants``, ``q2``,
+    ``sigma_constants`` (``(P, 7)``) and ``level`` (:func:`_residual_kernel`'s) one row per arm or
+    one for all (a family's plants stacked: each arm its own); ``terms0`` the ``(7, N)`` terms at
+    the start if ``cached``. Returns the ``(7, N)`` array of ``(q1, q2, q1', q2', lambda, psi,
+    |grad phi|)`` at the end (what :meth:`ConstrainedModel.advance` reads there, by the functions
+    of :meth:`~ConstrainedModel.sigma`, :meth:`~ConstrainedModel.advance`'s ``q2' = l2 q1'`` and
+    :func:`_residual_kernel`: the same bits) and the ``(7, N)`` terms there."""
     n, per_arm, q2_each = q1.shape[0], constants.shape[0] > 1, q2.shape[0] > 1
-    sigma_each = sigma_constants.shape[0] > 1
-    out, terms_out = np.empty((3, n)), np.empty((7, n))
+    sigma_each, level_each = sigma_constants.shape[0] > 1, level.shape[0] > 1
+    out, terms_out = np.empty((7, n)), np.empty((7, n))
     surface = (kind, surface_constants)
     for i in range(n):
         c = constants[i if per_arm else 0]
@@ -195,10 +198,20 @@ def _period_kernel(q1, qd1, u1, u2, dt, n_substeps, t0, constants, q2, kind, sur
         data = (k, surface, sigma_kind, sk, q2[i if q2_each else 0], u1[i], u2[i], one_arm)
         j = i if cached else 0
         cache = (terms0[0, j], terms0[1, j], terms0[2, j], terms0[3, j], terms0[4, j], terms0[5, j], terms0[6, j])
-        out[0, i], out[1, i], out[2, i], terms = rk4_period(manifold_stage, data, q1[i], qd1[i], dt, n_substeps, t0[i],
-                                                            cache, cached)  # fmt: skip
+        q, v, out[4, i], terms = rk4_period(manifold_stage, data, q1[i], qd1[i], dt, n_substeps, t0[i], cache, cached)
         for m in range(7):
             terms_out[m, i] = terms[m]
+        if sigma_kind >= 0:  # the end state: sigma, q2' = l2 q1', and the residual there
+            e = circle_sigma(sk, q) if sigma_kind == CIRCLE else wall_sigma(sk, q)
+        else:
+            e = q2[i if q2_each else 0]
+        out[0, i], out[1, i], out[2, i], out[3, i] = q, e, v, terms[2] * v
+        x, y = forward_kinematics_of(c[5], c[6], trig(q, e))
+        gx, gy = surface_grad(surface, x, y)
+        lv = level[i if level_each else 0]
+        out[5, i] = circle_phi(surface_constants[0], surface_constants[1], lv, x, y) if kind == CIRCLE else wall_phi(
+            surface_constants[0], surface_constants[1], lv, x, y)
+        out[6, i] = xp.sqrt(gx * gx + gy * gy)
     return out, terms_out
 
 
@@ -276,16 +289,16 @@ def _torque_stage(data, t, q, v, terms, cached):
 _NO_TERMS = np.zeros((7, 1))
 
 
-def _period_args(surface, q2_array, sigma) -> tuple | None:
+def _period_args(surface, q2_array, sigma, level) -> tuple | None:
     """What :func:`_period_kernel` takes of a model after its constants: ``(q2, kind, surface
-    constants, sigma kind, sigma constants)`` (``sigma``: the kind and its ``(P, 7)`` rows);
-    None where ``sigma`` is neither fixed nor a kernel's (an ellipse's numeric solve) or the
-    surface no kernel's."""
+    constants, sigma kind, sigma constants, level)`` (``sigma``: the kind and its ``(P, 7)``
+    rows); None where ``sigma`` is neither fixed nor a kernel's (an ellipse's numeric solve) or
+    the surface no kernel's."""
     if surface is None or (q2_array is None and sigma is None):
         return None
     if sigma is None:
-        return q2_array, *surface, -1, np.zeros((1, 7))
-    return np.zeros(1), *surface, *sigma
+        return q2_array, *surface, -1, np.zeros((1, 7)), level
+    return np.zeros(1), *surface, *sigma, level
 
 
 def _batch(x) -> bool:
@@ -353,11 +366,11 @@ class ConstrainedModel:
         self._kernel_surface = kernel_surface(self.surface)  # None: the model runs in Python on arrays too
         self._constants = self.arm.constants()[None, :]
         self._q2_array = None if self._q2_fixed is None else np.array([self._q2_fixed])
-        self._period_args = _period_args(self._kernel_surface, self._q2_array, self._sigma_rows)
         # The residual kernel's level (a circle's r^2, a wall's offset), None where it does not apply (an ellipse).
         kind = None if self._kernel_surface is None else self._kernel_surface[0]
         level = (self.surface.radius**2 if kind == CIRCLE else self.surface.offset) if kind in (CIRCLE, WALL) else None
         self._level = None if level is None else np.array([level])
+        self._period_args = _period_args(self._kernel_surface, self._q2_array, self._sigma_rows, self._level)
 
     def __repr__(self) -> str:
         return f"ConstrainedModel({self.params!r}, {self.surface!r})"
@@ -457,18 +470,26 @@ class ConstrainedModel:
                 t = np.array(terms0, dtype=np.float64).reshape(7, 1) if terms0 is not None else _NO_TERMS
                 out, terms = _period_kernel(one[0:1], one[1:2], one[2:3], one[3:4], dt, n_substeps, one[4:5],
                                             self._constants, *self._period_args, t, terms0 is not None, True)  # fmt: skip
-                return float(out[0, 0]), float(out[1, 0]), float(out[2, 0]), tuple(terms[:, 0].tolist())
-            if _batch(q1) and _batch(qd1) and _batch(u1) and _batch(u2) and q1.shape == qd1.shape == u1.shape == u2.shape:
-                n = q1.shape[0]
-                cached = terms0 is not None
-                if not (_batch(t0) and t0.shape == (n,)):
-                    t0 = np.full(n, t0, dtype=np.float64)
-                out, terms = _period_kernel(kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2), dt,
-                                            n_substeps, kernel_array(t0), self._constants, *self._period_args,
-                                            kernel_array(terms0) if cached else _NO_TERMS, cached, False)  # fmt: skip
-                return out[0], out[1], out[2], terms
+                return float(out[0, 0]), float(out[2, 0]), float(out[4, 0]), tuple(terms[:, 0].tolist())
+            end = self._period_end(q1, qd1, u1, u2, dt, n_substeps, t0, terms0)
+            if end is not None:
+                out, terms = end
+                return out[0], out[2], out[4], terms
         stage, data = (_python_stage, (self, u1, u2)) if torque_fn is None else (_torque_stage, (self, u1, u2, torque_fn))
         return rk4_period(stage, data, q1, qd1, dt, n_substeps, t0, terms0, terms0 is not None)
+
+    def _period_end(self, q1, qd1, u1, u2, dt, n_substeps, t0, terms0):
+        """:func:`_period_kernel` on a batch (its ``(7, N)`` end state and terms), or None where
+        the arguments are not a batch's arrays of one shape."""
+        if not (_batch(q1) and _batch(qd1) and _batch(u1) and _batch(u2) and q1.shape == qd1.shape == u1.shape == u2.shape):
+            return None
+        n = q1.shape[0]
+        cached = terms0 is not None
+        if not (_batch(t0) and t0.shape == (n,)):
+            t0 = np.full(n, t0, dtype=np.float64)
+        return _period_kernel(kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2), dt, n_substeps,
+                              kernel_array(t0), self._constants, *self._period_args,
+                              kernel_array(terms0) if cached else _NO_TERMS, cached, False)  # fmt: skip
 
     def advance(self, q1, qd1, u, dt: float, n_substeps: int = 1, torque_fn=None, t0=0.0, carry=None):
         """One control period of a batch of arms (``q1, q1'`` of shape ``(N,)``, torques ``u`` of
@@ -476,6 +497,12 @@ class ConstrainedModel:
         terms)``, the call both models answer (:meth:`PlanarConstrainedModel.advance
         <crobot_gym.model.planar.PlanarConstrainedModel.advance>`). ``carry``: the ``terms`` of the
         last period, passed back while the arms' state is the one it ended with (``terms0``)."""
+        end = None if torque_fn is not None or self._period_args is None else self._period_end(
+            q1, qd1, u[:, 0], u[:, 1], dt, n_substeps, t0, carry)
+        if end is not None:  # the whole period and its end state in one compiled call
+            out, terms = end
+            rows = out[0:4].T  # (N, 4): q and q' are views of one array
+            return PeriodEnd(out[0], out[2], out[4], rows[:, :2], rows[:, 2:], out[5], out[6]), terms
         q, v, lam, terms = self.integrate(q1, qd1, u[:, 0], u[:, 1], dt, n_substeps, torque_fn, t0, carry)
         # dependent_state's q2 and q2' = -(J1/J2) q1', from the integrator's L at the same state
         s, vd2 = self.sigma(q), np.asarray(terms[2]) * v
@@ -586,7 +613,7 @@ class StackedModel:
             rows = np.array([m._kernel_sigma[1] for m in models])[index]
             self._sigma_rows = (first._kernel_sigma[0], kernel_array(rows))
         self._kernel_sigma = None  # no one-arm path: the methods take the N arms
-        self._period_args = _period_args(self._kernel_surface, self._q2_array, self._sigma_rows)
+        self._period_args = _period_args(self._kernel_surface, self._q2_array, self._sigma_rows, self._level)
 
     @staticmethod
     def stackable(models) -> bool:
@@ -631,5 +658,6 @@ class StackedModel:
     reduced_terms = ConstrainedModel.reduced_terms
     accelerate = staticmethod(ConstrainedModel.accelerate)
     integrate = ConstrainedModel.integrate
+    _period_end = ConstrainedModel._period_end
     advance = ConstrainedModel.advance
     state_at = ConstrainedModel.state_at
