@@ -481,7 +481,9 @@ class ConstrainedModel:
     def _period_end(self, q1, qd1, u1, u2, dt, n_substeps, t0, terms0):
         """:func:`_period_kernel` on a batch (its ``(7, N)`` end state and terms), or None where
         the arguments are not a batch's arrays of one shape."""
-        if not (_batch(q1) and _batch(qd1) and _batch(u1) and _batch(u2) and q1.shape == qd1.shape == u1.shape == u2.shape):
+        if not (_batch(q1) and _batch(qd1) and _batch(u1) and _batch(u2)):
+            return None
+        if not q1.shape == qd1.shape == u1.shape == u2.shape:
             return None
         n = q1.shape[0]
         cached = terms0 is not None
