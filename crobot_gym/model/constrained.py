@@ -38,9 +38,8 @@ from crobot_gym.model.arm import (TwoLinkArm, _cols, ee_jacobian_dot_of, ee_jaco
                                   float_trig, gravity_of, inertia_of, trig)  # fmt: skip
 from crobot_gym.model.integrator import PeriodEnd, rk4_period
 from crobot_gym.model.params import ArmParams
-from crobot_gym.model.surfaces import (CIRCLE, WALL, Circle, Surface, circle_phi, circle_sigma, kernel_sigma, kernel_surface,
-                                       sigma_kernel, sigma_one, surface_grad, surface_hess_times, wall_phi,
-                                       wall_sigma)  # fmt: skip
+from crobot_gym.model.surfaces import (CIRCLE, WALL, Circle, Surface, circle_phi, kernel_sigma, kernel_surface, sigma_kernel,
+                                       sigma_of, sigma_one, surface_grad, surface_hess_times, wall_phi)  # fmt: skip
 
 
 # ---------------------------------------------------------------------- the core
@@ -168,7 +167,7 @@ def manifold_stage(data, t, q1, qd1, cache, cached):
         terms = cache
     else:
         if sigma_kind >= 0:
-            q2 = circle_sigma(sigma_constants, q1) if sigma_kind == CIRCLE else wall_sigma(sigma_constants, q1)
+            q2 = sigma_of(sigma_kind, sigma_constants, q1)
         tr = float_trig(q1, q2) if one_arm else trig(q1, q2)
         terms = reduce_entries(entries_of(k, tr, surface, qd1, 0.0, True)[0], qd1)
     qdd1, lam = accelerate(terms, u1, u2)
@@ -183,9 +182,9 @@ def _period_kernel(q1, qd1, u1, u2, dt, n_substeps, t0, constants, q2, kind, sur
     ``sigma_constants`` (``(P, 7)``) and ``level`` (:func:`_residual_kernel`'s) one row per arm or
     one for all (a family's plants stacked: each arm its own); ``terms0`` the ``(7, N)`` terms at
     the start if ``cached``. Returns the ``(7, N)`` array of ``(q1, q2, q1', q2', lambda, psi,
-    |grad phi|)`` at the end (what :meth:`ConstrainedModel.advance` reads there, by the functions
-    of :meth:`~ConstrainedModel.sigma`, :meth:`~ConstrainedModel.advance`'s ``q2' = l2 q1'`` and
-    :func:`_residual_kernel`: the same bits) and the ``(7, N)`` terms there."""
+    |grad phi|)`` at the end (what :meth:`ConstrainedModel.advance` reads there: ``sigma_of``,
+    ``q2' = l2 q1'`` and :func:`residual_of`, the functions of its other path) and the ``(7, N)``
+    terms there."""
     n, per_arm, q2_each = q1.shape[0], constants.shape[0] > 1, q2.shape[0] > 1
     sigma_each, level_each = sigma_constants.shape[0] > 1, level.shape[0] > 1
     out, terms_out = np.empty((7, n)), np.empty((7, n))
@@ -201,18 +200,21 @@ def _period_kernel(q1, qd1, u1, u2, dt, n_substeps, t0, constants, q2, kind, sur
         q, v, out[4, i], terms = rk4_period(manifold_stage, data, q1[i], qd1[i], dt, n_substeps, t0[i], cache, cached)
         for m in range(7):
             terms_out[m, i] = terms[m]
-        if sigma_kind >= 0:  # the end state: sigma, q2' = l2 q1', and the residual there
-            e = circle_sigma(sk, q) if sigma_kind == CIRCLE else wall_sigma(sk, q)
-        else:
-            e = q2[i if q2_each else 0]
+        e = sigma_of(sigma_kind, sk, q) if sigma_kind >= 0 else q2[i if q2_each else 0]  # the end state
         out[0, i], out[1, i], out[2, i], out[3, i] = q, e, v, terms[2] * v
-        x, y = forward_kinematics_of(c[5], c[6], trig(q, e))
-        gx, gy = surface_grad(surface, x, y)
-        lv = level[i if level_each else 0]
-        out[5, i] = circle_phi(surface_constants[0], surface_constants[1], lv, x, y) if kind == CIRCLE else wall_phi(
-            surface_constants[0], surface_constants[1], lv, x, y)
-        out[6, i] = xp.sqrt(gx * gx + gy * gy)
+        out[5, i], out[6, i] = residual_of(c, surface, level[i if level_each else 0], q, e)
     return out, terms_out
+
+
+@jitable
+def residual_of(c, surface, level, q1, q2):
+    """``(psi, |grad phi|)`` of one arm (``c`` its constant groups) at ``(q1, q2)`` on a kernel's
+    circle or wall, ``level`` what its ``phi`` subtracts (a circle's ``r^2``, a wall's offset)."""
+    kind, k = surface
+    x, y = forward_kinematics_of(c[5], c[6], trig(q1, q2))
+    gx, gy = surface_grad(surface, x, y)
+    psi = circle_phi(k[0], k[1], level, x, y) if kind == CIRCLE else wall_phi(k[0], k[1], level, x, y)
+    return psi, xp.sqrt(gx * gx + gy * gy)
 
 
 @kernel
@@ -223,16 +225,10 @@ def _residual_kernel(q1, q2, constants, kind, surface_constants, level):
     or one for all."""
     n, per_arm, level_each = q1.shape[0], constants.shape[0] > 1, level.shape[0] > 1
     out = np.empty((2, n))
-    surface, k = (kind, surface_constants), surface_constants
+    surface = (kind, surface_constants)
     for i in range(n):
-        c = constants[i if per_arm else 0]
-        x, y = forward_kinematics_of(c[5], c[6], trig(q1[i], q2[i]))
-        gx, gy = surface_grad(surface, x, y)
-        if kind == CIRCLE:
-            out[0, i] = circle_phi(k[0], k[1], level[i if level_each else 0], x, y)
-        else:
-            out[0, i] = wall_phi(k[0], k[1], level[i if level_each else 0], x, y)
-        out[1, i] = xp.sqrt(gx * gx + gy * gy)
+        c, lv = constants[i if per_arm else 0], level[i if level_each else 0]
+        out[0, i], out[1, i] = residual_of(c, surface, lv, q1[i], q2[i])
     return out
 
 
@@ -614,7 +610,6 @@ class StackedModel:
             self._q2_fixed = self._q2_array = arm._fixed_q2_trig = None
             rows = np.array([m._kernel_sigma[1] for m in models])[index]
             self._sigma_rows = (first._kernel_sigma[0], kernel_array(rows))
-        self._kernel_sigma = None  # no one-arm path: the methods take the N arms
         self._period_args = _period_args(self._kernel_surface, self._q2_array, self._sigma_rows, self._level)
 
     @staticmethod

@@ -585,6 +585,12 @@ def kernel_sigma(surface: Surface, arm: ArmParams) -> tuple[int, np.ndarray] | N
     return None
 
 
+@jitable
+def sigma_of(kind, k, q1):
+    """``sigma`` at ``q1`` of a :func:`kernel_sigma` surface of ``kind``, ``k`` its constants as a tuple."""
+    return circle_sigma(k, q1) if kind == CIRCLE else wall_sigma(k, q1)
+
+
 @kernel
 def sigma_kernel(q1, kind, rows):
     """``sigma`` of :func:`kernel_sigma`'s surfaces for a batch ``q1`` of shape ``(N,)``: ``rows``
@@ -595,7 +601,7 @@ def sigma_kernel(q1, kind, rows):
     for i in range(q1.shape[0]):
         k = rows[i if each else 0]
         c = (k[0], k[1], k[2], k[3], k[4], k[5], k[6])
-        out[i] = circle_sigma(c, q1[i]) if kind == CIRCLE else wall_sigma(c, q1[i])
+        out[i] = sigma_of(kind, c, q1[i])
     return out
 
 
@@ -603,7 +609,7 @@ def sigma_kernel(q1, kind, rows):
 def sigma_one(q1, kind, k):
     """``sigma`` of :func:`kernel_sigma`'s surface for one arm on floats."""
     c = (k[0], k[1], k[2], k[3], k[4], k[5], k[6])
-    return circle_sigma(c, q1) if kind == CIRCLE else wall_sigma(c, q1)
+    return sigma_of(kind, c, q1)
 
 
 def last_link_angle(surface, ex, ey, length):
