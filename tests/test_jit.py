@@ -8,6 +8,8 @@ surface a kernel knows, a stack of a family's plants, and states far off the usu
 (huge speeds, a singular Jacobian, NaN), where the division rules must stay NumPy's.
 """
 
+import math
+
 import numpy as np
 import pytest
 
@@ -505,27 +507,47 @@ def test_compile_kernels_compiles_the_one_version_of_each_kernel_the_package_cal
 
 
 # ------------------------------------------------------------------ the step's rules
-def test_the_step_rules_kernel_gives_the_single_envs_rules_bits():
-    """envs.task.step_rules (reward_of and termination_of compiled over a batch) against the
-    same rules run by Python on one arm's floats, as the single env runs them: every reward term
-    bit for bit and every termination code, across the bounds, with non-finite arms."""
-    from crobot_gym.envs.task import make_task, reward_terms, step_rules, termination_code
+def test_the_step_outcome_kernel_gives_the_single_envs_rules_bits():
+    """envs.task.step_outcome (reward_of and termination_of compiled over a batch, with the infos
+    computed from them) against the same rules run by Python on one arm's floats, as the single
+    env runs them: every reward term, the reward and the info values bit for bit and every
+    termination code, across the bounds, with non-finite arms; the truncation at the horizon and
+    at a step limit."""
+    from crobot_gym.envs.task import OUTCOME_ROWS, make_task, reward_terms, step_info, step_outcome, termination_code
 
     task = make_task(scenario="paper")
     rng = np.random.default_rng(15)
     n = 500
     e_m = rng.normal(0.0, task.max_tracking_error, n)
-    e_lam = rng.normal(0.0, 30.0, n)
+    lam, lam_d, scale = rng.normal(0.0, 30.0, n), rng.normal(0.0, 30.0, n), rng.uniform(0.5, 3.0, n)
     u = rng.normal(0.0, task.torque_limit, (n, 2))
     speed = np.abs(rng.normal(0.0, task.max_joint_speed, n))
     finite = rng.random(n) > 0.1
+    k = rng.integers(task.n_steps - 3, task.n_steps + 2, n)
     speed[:3], e_m[3:5] = task.max_joint_speed, [task.max_tracking_error, -task.max_tracking_error]  # on the bounds
-    r_track, r_force, r_torque, code = step_rules(task, e_m, e_lam, u, finite, speed)
+    e_m[5], u[5], lam[5], lam_d[5] = 0.0, 0.0, 1.0, 1.0  # every term -0.0: the reward +0.0, as the single env sums it
+    e_lam = lam - lam_d
+    out = step_outcome(task, e_m, lam, lam_d, scale, u, finite, speed, k)
+    rows = dict(zip(OUTCOME_ROWS, out.rows))
     for i in range(n):
-        one = reward_terms(task.reward_weights, task.dt, float(e_m[i]), float(e_lam[i]), float(u[i, 0]), float(u[i, 1]))
-        assert (r_track[i], r_force[i], r_torque[i]) == one, i
-        assert code[i] == termination_code(bool(finite[i]), float(e_m[i]), float(speed[i]), task.max_tracking_error,
-                                           task.max_joint_speed), i  # fmt: skip
-    assert set(code.tolist()) == {0, 1, 2, 3}  # every rule fired somewhere
+        one = reward_terms(task.reward_weights, task.dt, float(e_m[i]), float(lam[i] - lam_d[i]), float(u[i, 0]),
+                           float(u[i, 1]))  # fmt: skip
+        assert (rows["reward_tracking"][i], rows["reward_force"][i], rows["reward_torque"][i]) == one, i
+        reward = one[0] + one[1] + one[2] + 0.0
+        assert rows["reward"][i] == reward and math.copysign(1.0, rows["reward"][i]) == math.copysign(1.0, reward), i
+        code = termination_code(bool(finite[i]), float(e_m[i]), float(speed[i]), task.max_tracking_error,
+                                task.max_joint_speed)  # fmt: skip
+        assert out.code[i] == code and out.terminated[i] == (code != 0), i
+        assert out.truncated[i] == (code == 0 and k[i] >= task.n_steps), i
+        info = step_info(int(k[i]) * task.dt, float(e_m[i]), float(e_lam[i]), float(lam[i]), float(lam_d[i]), float(scale[i]),
+                         None, None, None, None, {}, one + (0.0,), None)  # fmt: skip
+        for key in ("t", "tracking_error", "tracking_error_deg", "force_error", "lambda_d", "normal_force",
+                    "normal_force_d", "reward_termination"):  # fmt: skip
+            assert rows[key][i] == info[key], (i, key)
+    assert rows["reward"][5] == 0.0 and math.copysign(1.0, rows["reward"][5]) == 1.0
+    assert set(out.code.tolist()) == {0, 1, 2, 3}  # every rule fired somewhere
+    assert 0 < out.truncated.sum() < n
     arrays = termination_code(finite, e_m, speed, task.max_tracking_error, task.max_joint_speed)
-    assert np.array_equal(arrays, code)
+    assert np.array_equal(arrays, out.code)
+    limited = step_outcome(task, e_m, lam, lam_d, scale, u, finite, speed, k, max_episode_steps=task.n_steps - 2)
+    assert np.array_equal(limited.truncated, k >= task.n_steps - 2)  # as TimeLimit: terminated or not

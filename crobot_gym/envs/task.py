@@ -7,15 +7,18 @@
   arrays (a batch), so both envs compute them with the same code: the rules themselves
   (:func:`reward_of`, :func:`termination_of`) are plain functions of one arm's floats, which
   Python runs for the single env and numba compiles into one loop over a batch
-  (:func:`step_rules`), instead of a NumPy call per operation on small arrays.
+  (:func:`step_outcome`, with the infos computed from them), instead of a NumPy call per
+  operation on small arrays.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -48,7 +51,40 @@ MAX_TRACKING_BOUND = 1e6
 
 def within_state_bound(x):
     """``|x| <= MAX_STATE`` (False for inf and NaN): a float gives a bool, an array its elements'."""
-    return abs(x) <= MAX_STATE
+    return within_bound(x, MAX_STATE)
+
+
+@jitable
+def within_bound(x, bound):
+    """``|x| <= bound``: :func:`within_state_bound` with the bound given (as a kernel takes it)."""
+    return abs(x) <= bound
+
+
+@njit(cache=True, error_model="numpy")
+def _true_rows_kernel(q, qd, lam, bound):
+    n, j = q.shape
+    true, ok, speed = np.empty((n, 2 * j + 1)), np.empty(n, dtype=np.bool_), np.empty(n)
+    for i in range(n):
+        inside, top = within_bound(lam[i], bound), 0.0
+        for a in range(j):
+            true[i, a], true[i, j + a] = q[i, a], qd[i, a]
+            inside = inside and within_bound(q[i, a], bound) and within_bound(qd[i, a], bound)
+            w = abs(qd[i, a])
+            if w > top or w != w:  # NaN wins, as in NumPy's max
+                top = w
+        true[i, 2 * j] = lam[i]
+        ok[i], speed[i] = inside, top
+    return true, ok, speed
+
+
+def true_rows(q, qd, lam):
+    """``(true, ok, speed)`` of a batch's state at a period's end, in one compiled loop: the true
+    measurement rows ``[q, q', lambda]`` ``(N, 2 n + 1)``, whether each is within the state bound
+    (:func:`within_state_bound`, every entry) and the largest joint speed ``max_i |q_i'|`` (NaN
+    where a speed is NaN: the arm is then outside the bound)."""
+    as_f = np.ascontiguousarray
+    return _true_rows_kernel(as_f(q, dtype=np.float64), as_f(qd, dtype=np.float64), as_f(lam, dtype=np.float64),
+                             float(MAX_STATE))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -83,8 +119,26 @@ def clip_command(u, limit: float):
         values = u.tolist()
         clipped = [min(max(x, -limit), limit) for x in values]
         return np.array(clipped, dtype=np.float64), clipped != values
+    if u.ndim == 2 and u.dtype == np.float64:  # a batch's torques: one compiled loop
+        return _clip_kernel(np.ascontiguousarray(u), float(limit))
     command = np.minimum(np.maximum(u, -limit), limit)  # np.clip's values, at a third of its cost on a small batch
     return command, (command != u).any(axis=-1)
+
+
+@njit(cache=True, error_model="numpy")
+def _clip_kernel(u, limit):
+    """:func:`clip_command` of ``(N, n)`` torques, with ``np.minimum(np.maximum(u, -limit), limit)``'s
+    values (NaN stays NaN, -0.0 stays -0.0) and ``(command != u).any(axis=-1)``."""
+    n, j = u.shape
+    command, saturated = np.empty((n, j)), np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        for a in range(j):
+            x = u[i, a]
+            c = x if x != x else (-limit if x < -limit else (limit if x > limit else x))
+            command[i, a] = c
+            if c != x:
+                saturated[i] = True
+    return command, saturated
 
 
 def step_info(t, e_m, e_lam, lam, lam_d, scale, applied, command, saturated, psi, contact: dict,
@@ -95,10 +149,19 @@ def step_info(t, e_m, e_lam, lam, lam_d, scale, applied, command, saturated, psi
     ``command`` the torques sent to the plant and asked for, ``psi`` the constraint residual,
     ``contact`` the backend's contact signals (``penetration``, ``in_contact``...), ``rewards``
     ``(tracking, force, torque, termination)``."""
+    return info_of(t, e_m, e_m * _RAD2DEG, e_lam, lam, lam_d, scale * lam, scale * lam_d, applied, command, saturated,
+                   psi, contact, rewards, termination)  # fmt: skip
+
+
+def info_of(t, e_m, e_deg, e_lam, lam, lam_d, normal, normal_d, applied, command, saturated, psi, contact: dict,
+            rewards: tuple, termination) -> dict:  # fmt: skip
+    """:func:`step_info` with what it computes given (``e_deg`` the tracking error in degrees,
+    ``normal`` and ``normal_d`` the normal force and its reference): the batched env has them from
+    :func:`step_outcome`."""
     r_track, r_force, r_torque, r_term = rewards
     return {
-        "t": t, "tracking_error": e_m, "tracking_error_deg": e_m * _RAD2DEG, "force_error": e_lam, "lambda": lam,
-        "lambda_d": lam_d, "normal_force": scale * lam, "normal_force_d": scale * lam_d, "torque": applied,
+        "t": t, "tracking_error": e_m, "tracking_error_deg": e_deg, "force_error": e_lam, "lambda": lam,
+        "lambda_d": lam_d, "normal_force": normal, "normal_force_d": normal_d, "torque": applied,
         "torque_command": command, "saturated": saturated, "constraint_residual": psi, **contact,
         "reward_tracking": r_track, "reward_force": r_force, "reward_torque": r_torque, "reward_termination": r_term,
         "termination": termination,
@@ -182,30 +245,72 @@ def _termination_kernel(finite, e_m, speed, max_tracking_error, max_joint_speed,
     return code
 
 
+class StepOutcome(NamedTuple):
+    """What :func:`step_outcome` gives for a batch of arms: ``rows`` ``(12, N)``, one row of each
+    of :data:`OUTCOME_ROWS` (each row a fresh array of the step), the termination codes and the
+    termination and truncation masks."""
+
+    rows: np.ndarray
+    code: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+
+
+#: The rows of :attr:`StepOutcome.rows`, in order: the step's time, the tracking error [rad] and
+#: [deg], the force error, ``lambda_d``, the normal force and its reference, the reward terms and
+#: the reward (``reward_termination`` 0: an ending arm's charge is added after, as the reward is
+#: summed: ``tracking + force + torque + termination``).
+OUTCOME_ROWS = ("t", "tracking_error", "tracking_error_deg", "force_error", "lambda_d", "normal_force",
+                "normal_force_d", "reward_tracking", "reward_force", "reward_torque", "reward_termination", "reward")  # fmt: skip
+
+
 @njit(cache=True, error_model="numpy")
-def _rules_kernel(weights, dt, e_m, e_lam, u, finite, speed, max_tracking_error, max_joint_speed):
+def _outcome_kernel(weights, dt, e_m, lam, lam_d, scale, u, finite, speed, k, max_tracking_error, max_joint_speed,
+                    n_steps, max_steps):  # fmt: skip
     n = e_m.shape[0]
-    terms, code = np.empty((3, n)), np.empty(n, dtype=np.int64)
+    rows, code = np.empty((12, n)), np.empty(n, dtype=np.int64)
+    terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
     for i in range(n):
         uu = u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1]
         for j in range(2, u.shape[1]):
             uu = uu + u[i, j] * u[i, j]
-        terms[0, i], terms[1, i], terms[2, i] = reward_of(weights[0], weights[1], weights[2], dt, e_m[i], e_lam[i], uu)
-        code[i] = termination_of(finite[i], e_m[i], speed[i], max_tracking_error, max_joint_speed, False)
-    return terms, code
+        e_lam = lam[i] - lam_d[i]
+        r_track, r_force, r_torque = reward_of(weights[0], weights[1], weights[2], dt, e_m[i], e_lam, uu)
+        c = termination_of(finite[i], e_m[i], speed[i], max_tracking_error, max_joint_speed, False)
+        rows[0, i], rows[1, i], rows[2, i], rows[3, i] = k[i] * dt, e_m[i], e_m[i] * _RAD2DEG, e_lam
+        rows[4, i], rows[5, i], rows[6, i] = lam_d[i], scale[i] * lam[i], scale[i] * lam_d[i]
+        rows[7, i], rows[8, i], rows[9, i], rows[10, i] = r_track, r_force, r_torque, 0.0
+        rows[11, i] = r_track + r_force + r_torque + 0.0  # + reward_termination: adding 0.0 makes -0.0 +0.0
+        code[i] = c
+        terminated[i] = c != 0
+        truncated[i] = (c == 0 and k[i] >= n_steps) or (max_steps >= 0 and k[i] >= max_steps)
+    return rows, code, terminated, truncated
 
 
-def step_rules(task: "Task", e_m, e_lam, u, finite, speed):
-    """:func:`reward_terms` and :func:`termination_code` of a batch in one compiled loop:
-    ``(r_track, r_force, r_torque, code)`` for the arms' ``(N,)`` errors, torques ``u`` ``(N, n)``,
-    finiteness and largest joint speeds, always in contact (the analytic plant's constraint holds)."""
-    w = task.reward_weights
-    weights = np.array([w.tracking, w.force, w.torque])
+@functools.lru_cache(maxsize=64)
+def _weights(w: RewardWeights) -> np.ndarray:
+    """A task's reward weights as the kernels take them, ``[tracking, force, torque]`` (read-only)."""
+    out = np.array([w.tracking, w.force, w.torque])
+    out.flags.writeable = False
+    return out
+
+
+def step_outcome(task: "Task", e_m, lam, lam_d, scale, u, finite, speed, k, max_episode_steps=None) -> StepOutcome:
+    """A batch's step after its physics, in one compiled loop: the reward terms
+    (:func:`reward_of`), the termination code (:func:`termination_of`), the truncation and the
+    infos computed from them (:data:`OUTCOME_ROWS`), for the arms' ``(N,)`` tracking errors,
+    multipliers and their references, force scales, torques ``u`` ``(N, n)``, finiteness,
+    largest joint speeds and new step counts ``k``, always in contact (the analytic plant's
+    constraint holds). An arm is truncated when it did not terminate and ``k`` reached the
+    horizon, or (terminated or not, as ``TimeLimit``) ``k`` reached ``max_episode_steps``."""
+    weights = _weights(task.reward_weights)
     as_f = np.ascontiguousarray
-    terms, code = _rules_kernel(weights, float(task.dt), as_f(e_m, dtype=np.float64), as_f(e_lam, dtype=np.float64),
-                                as_f(u, dtype=np.float64), as_f(finite, dtype=bool), as_f(speed, dtype=np.float64),
-                                float(task.max_tracking_error), float(task.max_joint_speed))  # fmt: skip
-    return terms[0], terms[1], terms[2], code
+    out = _outcome_kernel(weights, float(task.dt), as_f(e_m, dtype=np.float64), as_f(lam, dtype=np.float64),
+                          as_f(lam_d, dtype=np.float64), as_f(scale, dtype=np.float64), as_f(u, dtype=np.float64),
+                          as_f(finite, dtype=bool), as_f(speed, dtype=np.float64), as_f(k, dtype=np.int64),
+                          float(task.max_tracking_error), float(task.max_joint_speed), int(task.n_steps),
+                          -1 if max_episode_steps is None else int(max_episode_steps))  # fmt: skip
+    return StepOutcome(*out)
 
 
 def reference_rows(ref, times: np.ndarray, n_joints: int, name: str) -> np.ndarray:

@@ -40,11 +40,11 @@ from crobot_gym.envs.task import (
     clip_command,
     make_task,
     observation,
+    info_of,
     reference_rows,
-    step_info,
-    step_rules,
+    step_outcome,
     termination_charge,
-    within_state_bound,
+    true_rows,
 )
 from crobot_gym.model.constrained import StackedModel
 from crobot_gym.model.planar import StackedPlanarModel
@@ -351,33 +351,31 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
 
     def _outcome(self, live, ph, applied, command, saturated):
         """The live arms' reward (its terms and the termination's charge), termination, truncation
-        and step info (:func:`~crobot_gym.envs.task.step_info`), from the physics' results ``ph``."""
-        n, task, dt, sel = self.num_envs, self.task, self.dt, self._rows(live)
+        and step info (:func:`~crobot_gym.envs.task.step_info`), from the physics' results ``ph``:
+        the rules and what the infos compute from them in one compiled call
+        (:func:`~crobot_gym.envs.task.step_outcome`)."""
+        n, task, sel = self.num_envs, self.task, self._rows(live)
         k = self.k[sel]
         ref = self._refs[self._ref_index[sel], k]
         e_m, extra = self._tracking_error(ph, ref)
-        lam, finite = ph.lam, ph.finite
-        e_lam = lam - ref[:, -1]
-        r_track, r_force, r_torque, code = step_rules(task, e_m, e_lam, applied[sel], finite, ph.speed)
-        r_term = np.zeros(len(live))
-        ending = np.flatnonzero((code != 0) & (k < self.n_steps)) if task.charge_termination and _any(code) else ()
-        for j in ending:  # few arms end at once: the rest of each one's reference table
-            i = live[j]
-            lam_d_rest = self._refs[self._ref_index[i], self.k[i] + 1:, -1]  # lambda_d: the last reference value
-            r_term[j] = termination_charge(task, int(self.k[i]), float(lam_d_rest @ lam_d_rest))
-        rewards_live, terminated_live = r_track + r_force + r_torque + r_term, code != 0
-        truncated_live = ~terminated_live & (k >= self.n_steps)
-        if self.max_episode_steps is not None:  # as TimeLimit: truncated at the limit, terminated or not
-            truncated_live |= k >= self.max_episode_steps
+        lam = ph.lam
+        rows, code, terminated_live, truncated_live = step_outcome(task, e_m, lam, ref[:, -1], ph.scale, applied[sel],
+                                                                   ph.finite, ph.speed, k, self.max_episode_steps)  # fmt: skip
+        t, e_m, e_deg, e_lam, lam_d, normal, normal_d, r_track, r_force, r_torque, r_term, rewards_live = rows
+        if task.charge_termination and _any(code):
+            for j in np.flatnonzero(terminated_live & (k < self.n_steps)):  # few arms end at once: the rest of each one's reference table
+                i = live[j]
+                lam_d_rest = self._refs[self._ref_index[i], self.k[i] + 1:, -1]  # lambda_d: the last reference value
+                r_term[j] = termination_charge(task, int(self.k[i]), float(lam_d_rest @ lam_d_rest))
+                rewards_live[j] = r_track[j] + r_force[j] + r_torque[j] + r_term[j]
         if len(live) == n:
             rewards, terminated, truncated = rewards_live, terminated_live, truncated_live
         else:
             rewards, terminated, truncated = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
             rewards[live], terminated[live], truncated[live] = rewards_live, terminated_live, truncated_live
         contact = {"penetration": np.zeros(len(live)), "in_contact": self._trues[: len(live)].copy(), **extra}
-        info = step_info(k * dt, e_m, e_lam, lam, ref[:, -1], ph.scale, applied[sel], command[sel],
-                         saturated[sel], ph.psi, contact, (r_track, r_force, r_torque, r_term),
-                         _TERMINATION_NAMES[code])  # fmt: skip
+        info = info_of(t, e_m, e_deg, e_lam, lam, lam_d, normal, normal_d, applied[sel], command[sel], saturated[sel],
+                       ph.psi, contact, (r_track, r_force, r_torque, r_term), _TERMINATION_NAMES[code])  # fmt: skip
         return rewards, terminated, truncated, info
 
     def _finish(self, live, resetting, rewards, terminated, truncated, info):
@@ -531,8 +529,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             self._terms[:, sel] = terms
             self._terms_ok[sel] = True
         q1, v1, lm, q, qd, psi, scale = end
-        true = np.concatenate([q, qd, lm[:, None]], axis=1)
-        ok = within_state_bound(true).all(-1)
+        true, ok, speed = true_rows(q, qd, lm)
         if not _all(ok):  # a non-finite step is rolled back to the last finite state
             if self._terms is not None:
                 self._terms_ok[idx[~ok]] = False
@@ -540,9 +537,9 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             q1, v1 = np.where(rows_ok, q1, self.q1[sel]), np.where(rows_ok, v1, self.qd1[sel])
             lm = np.where(ok, lm, self.lam[sel])
             q, qd, psi, scale = model.state_at(q1, v1)
-            true = np.concatenate([q, qd, lm[:, None]], axis=1)
+            true, _, speed = true_rows(q, qd, lm)
         self.q1[sel], self.qd1[sel], self.lam[sel], self.k[sel] = q1, v1, lm, k
-        return ArmStep(q1, lm, ok, np.abs(qd).max(-1), psi, scale), true, k
+        return ArmStep(q1, lm, ok, speed, psi, scale), true, k
 
     def _tracking_error(self, ph: ArmStep, ref: np.ndarray):
         """``(e_m, extra infos)``: the tracking error of the live arms against their reference rows
