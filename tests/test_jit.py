@@ -539,8 +539,8 @@ def test_the_step_outcome_kernel_gives_the_single_envs_rules_bits():
                                 task.max_joint_speed)  # fmt: skip
         assert out.code[i] == code and out.terminated[i] == (code != 0), i
         assert out.truncated[i] == (code == 0 and k[i] >= task.n_steps), i
-        info = step_info(int(k[i]) * task.dt, float(e_m[i]), float(e_lam[i]), float(lam[i]), float(lam_d[i]), float(scale[i]),
-                         None, None, None, None, {}, one + (0.0,), None)  # fmt: skip
+        info = step_info(int(k[i]) * task.dt, float(e_m[i]), float(e_lam[i]), float(lam[i]), float(lam_d[i]),
+                         float(scale[i]), None, None, None, None, {}, one + (0.0,), None)  # fmt: skip
         for key in ("t", "tracking_error", "tracking_error_deg", "force_error", "lambda_d", "normal_force",
                     "normal_force_d", "reward_termination"):  # fmt: skip
             assert rows[key][i] == info[key], (i, key)

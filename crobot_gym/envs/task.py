@@ -261,7 +261,8 @@ class StepOutcome(NamedTuple):
 #: the reward (``reward_termination`` 0: an ending arm's charge is added after, as the reward is
 #: summed: ``tracking + force + torque + termination``).
 OUTCOME_ROWS = ("t", "tracking_error", "tracking_error_deg", "force_error", "lambda_d", "normal_force",
-                "normal_force_d", "reward_tracking", "reward_force", "reward_torque", "reward_termination", "reward")  # fmt: skip
+                "normal_force_d",
+                "reward_tracking", "reward_force", "reward_torque", "reward_termination", "reward")  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")

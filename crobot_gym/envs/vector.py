@@ -359,11 +359,13 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         ref = self._refs[self._ref_index[sel], k]
         e_m, extra = self._tracking_error(ph, ref)
         lam = ph.lam
-        rows, code, terminated_live, truncated_live = step_outcome(task, e_m, lam, ref[:, -1], ph.scale, applied[sel],
-                                                                   ph.finite, ph.speed, k, self.max_episode_steps)  # fmt: skip
+        out = step_outcome(task, e_m, lam, ref[:, -1], ph.scale, applied[sel], ph.finite, ph.speed, k,
+                           self.max_episode_steps)  # fmt: skip
+        rows, code, terminated_live, truncated_live = out
         t, e_m, e_deg, e_lam, lam_d, normal, normal_d, r_track, r_force, r_torque, r_term, rewards_live = rows
         if task.charge_termination and _any(code):
-            for j in np.flatnonzero(terminated_live & (k < self.n_steps)):  # few arms end at once: the rest of each one's reference table
+            for j in np.flatnonzero(terminated_live & (k < self.n_steps)):  # few arms end at once: the rest of
+                # each one's reference table
                 i = live[j]
                 lam_d_rest = self._refs[self._ref_index[i], self.k[i] + 1:, -1]  # lambda_d: the last reference value
                 r_term[j] = termination_charge(task, int(self.k[i]), float(lam_d_rest @ lam_d_rest))
