@@ -169,7 +169,7 @@ class _Step(Runtime):
             t0[j], t1[j] = rt.t0, rt.t1
 
         def torque(t, q, qd):
-            return np.where((t0 <= t) & (t < t1), a, 0.0)  # (joints, n)
+            return _step_kernel(t, a, t0, t1)  # (joints, n)
 
         return torque
 
@@ -214,12 +214,9 @@ class _Impulse(Runtime):
             a[:, j] = np.asarray(rt.a)[:, None]
             w[j] = rt.p.width
         ends = start + w[:, None]
-        arms = np.arange(n)
 
         def torque(t, q, qd):
-            on = (start <= t[:, None]) & (t[:, None] < ends)  # (n, pulses)
-            first = on.argmax(axis=1)  # as torque(): where pulses overlap, the first one wins
-            return a * np.where(on[arms, first], sign[arms, first], 0.0)  # (joints, n)
+            return _pulse_kernel(t, start, ends, sign, a)  # (joints, n)
 
         return torque
 
@@ -262,8 +259,8 @@ class _Noise(Runtime):
         held: list = [None, None]  # the last sample indices and their values
 
         def torque(t, q, qd):
-            k = np.minimum((t / dt + 1e-9).astype(np.int64), top)
-            if held[0] is not None and (k == held[0]).all():  # k and held[0]: (n,) each
+            k, same = _noise_index(t, dt, top, held[0] if held[0] is not None else top[:0])
+            if same:  # k and held[0]: (n,) each
                 return held[1]  # stages of one control period share a sample
             out = np.zeros((joints, n))
             for rt, j, idx in parts:  # each member's sequences where they are
@@ -272,6 +269,49 @@ class _Noise(Runtime):
             return out
 
         return torque
+
+
+# The stacked forms' loops over the arms, compiled: each the same comparisons and products as the
+# NumPy expression it replaced (docs/speed.md), which cost a few us a call on a few arms, at every
+# new stage time of the integrator (7 of the 9 stages of a control period).
+@njit(cache=True, error_model="numpy")
+def _step_kernel(t, a, t0, t1):
+    """``np.where((t0 <= t) & (t < t1), a, 0.0)``: the step's ``(joints, n)`` torques at ``t`` ``(n,)``."""
+    out = np.empty(a.shape)
+    for i in range(a.shape[1]):
+        on = t0[i] <= t[i] and t[i] < t1[i]
+        for d in range(a.shape[0]):
+            out[d, i] = a[d, i] if on else 0.0
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _pulse_kernel(t, start, ends, sign, a):
+    """The pulses' ``(joints, n)`` torques at ``t`` ``(n,)``: ``a`` times the sign of the first pulse
+    on (``start <= t < ends``; where pulses overlap, the first one wins, as :meth:`_Impulse.torque`),
+    0 where none is (``a * 0.0``: -0.0 for a negative ``a``, as NumPy's product gave)."""
+    out = np.empty(a.shape)
+    for i in range(start.shape[0]):
+        s = 0.0
+        for p in range(start.shape[1]):
+            if start[i, p] <= t[i] and t[i] < ends[i, p]:
+                s = sign[i, p]
+                break
+        for d in range(a.shape[0]):
+            out[d, i] = a[d, i] * s
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _noise_index(t, dt, top, held):
+    """``(k, same)``: each arm's sample index at ``t``, ``min(int(t / dt + 1e-9), top)``, and
+    whether it is ``held``, the indices of the last call (an empty ``held``: no last call)."""
+    k = np.empty(t.shape[0], dtype=np.int64)
+    same = held.shape[0] == t.shape[0]
+    for i in range(t.shape[0]):
+        k[i] = min(np.int64(t[i] / dt + 1e-9), top[i])
+        same = same and k[i] == held[i]
+    return k, same
 
 
 @njit(cache=True)
