@@ -192,6 +192,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         self._mask_keys: dict = {}  # the infos' keys -> their masks' keys ("_t" for "t"...) and all-True masks to copy
         self._trues = np.ones(n, dtype=bool)  # copied where an info is True for every arm (a copy is cheaper than np.ones)
         self._episodes = 0  # episodes started (by any arm): what the step's kept draws depend on
+        self._groups_kept = None  # (episodes, the members' groups of all arms): see _live_groups
         self._stacked = None  # the last live arms' stacked plants (self._stack)
         self._torques_kept: tuple | None = None  # (episodes, live arms, their stacked plant torques)
         # The arm's state and physics, chosen by the arm as in the single env: the paper's two links
@@ -311,6 +312,16 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             if len(sel):
                 yield m, sel
 
+    def _live_groups(self, live: np.ndarray) -> list:
+        """``list(self._groups(live))``, kept while every arm is live and no episode has started
+        (an arm's member is drawn when its episode starts)."""
+        if live is not self._all_arms:
+            return list(self._groups(live))
+        kept = self._groups_kept
+        if kept is None or kept[0] != self._episodes:
+            kept = self._groups_kept = (self._episodes, list(self._groups(live)))
+        return kept[1]
+
     def _rows(self, live: np.ndarray):
         """What indexes the live arms' rows: a slice of all of them when every arm is live (a view,
         not a copy: most steps), else ``live``."""
@@ -331,7 +342,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
                 raise ValueError(f"actions must be finite joint torques [N m]; sub-envs {live[~finite].tolist()} are not.")
         command, saturated = clip_command(u, self.task.torque_limit)
         applied = command.copy()
-        groups = list(self._groups(live))
+        groups = self._live_groups(live)
         for m, idx in groups:
             if self._perts[m].actuators:
                 applied[idx] = np.asarray(self._perts[m].actuate(idx, self.k[idx], command[idx]), dtype=np.float64)

@@ -89,12 +89,29 @@ class NormalStream:
             p = self.pos[idx]
             self.pos[idx] = p + 1
             return self.buf[idx, p]
-        pos = self.pos[idx]
-        for i in idx[pos >= self.chunk]:
-            self._refill(i)
-        pos = self.pos[idx]
-        self.pos[idx] = pos + 1
-        return self.buf[idx, pos]
+        out, ok = _draw_kernel(self.buf, self.pos, idx)
+        if not ok:  # an arm's chunk is used up (every chunk steps): refill those, then draw
+            for i in idx[self.pos[idx] >= self.chunk]:
+                self._refill(i)
+            out, ok = _draw_kernel(self.buf, self.pos, idx)
+        return out
+
+
+@njit(cache=True)
+def _draw_kernel(buf, pos, idx):
+    """``(buf[idx, pos[idx]], True)`` with ``pos[idx]`` advanced, in one compiled loop, or
+    ``(empty, False)``, nothing drawn, when an arm of ``idx`` has no sample left in its chunk."""
+    chunk, d = buf.shape[1], buf.shape[2]
+    for i in idx:
+        if pos[i] >= chunk:
+            return np.empty((0, d)), False
+    out = np.empty((idx.shape[0], d))
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        for c in range(d):
+            out[r, c] = buf[i, pos[i], c]
+        pos[i] += 1
+    return out, True
 
 
 def _per_joint(value, name: str, joints: int = 2) -> tuple[float, ...]:
@@ -370,12 +387,31 @@ class _Force(Runtime):
             self.noise.reset(i, rng)
 
     def sense(self, idx, k, m):
+        if isinstance(idx, np.ndarray) and m.ndim == 2:  # a batch's arms: one compiled loop, the same arithmetic
+            z = self.noise.draw(idx) if self.noise is not None else m[:0]
+            return _force_kernel(self.filt, idx, np.ascontiguousarray(m, dtype=np.float64), self.alpha, self.p.bias,
+                                 self.p.noise_std, z, self.noise is not None)  # fmt: skip
         f = self.filt[idx]
         f = f + self.alpha * (m[..., -1] - f)  # lambda, the last entry
         self.filt[idx] = f
         m = m.copy()
         m[..., -1] = f + self.p.bias + (self.p.noise_std * self.noise.draw(idx)[..., 0] if self.noise is not None else 0.0)
         return m
+
+
+@njit(cache=True, error_model="numpy")
+def _force_kernel(filt, idx, m, alpha, bias, std, z, noisy):
+    """:meth:`_Force.sense` on a batch's rows ``m``: the filter on lambda (the last entry), the
+    bias and ``std`` times the first column of the draws ``z`` (if ``noisy``), on a copy of ``m``."""
+    out = m.copy()
+    last = m.shape[1] - 1
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        f = filt[i]
+        f = f + alpha * (m[r, last] - f)
+        filt[i] = f
+        out[r, last] = f + bias + (std * z[r, 0] if noisy else 0.0)
+    return out
 
 
 class _Encoder(Runtime):
@@ -406,8 +442,27 @@ class _Delay(Runtime):
 
     def sense(self, idx, k, m):
         n = self.len
+        if isinstance(idx, np.ndarray) and m.ndim == 2:  # a batch's arms: one compiled loop
+            return _delay_kernel(self.buf, idx, np.asarray(k, dtype=np.int64), np.ascontiguousarray(m, dtype=np.float64))
         self.buf[idx, k % n] = m
         return self.buf[idx, np.where(k >= n - 1, (k - (n - 1)) % n, 0)].copy()
+
+
+@njit(cache=True)
+def _delay_kernel(buf, idx, k, m):
+    """:meth:`_Delay.sense` on a batch's rows: each arm's row written at slot ``k mod len`` and
+    the one ``len - 1`` steps behind read (slot 0 until then), a copy."""
+    n, width = buf.shape[1], buf.shape[2]
+    out = np.empty((idx.shape[0], width))
+    for r in range(idx.shape[0]):
+        i, kr = idx[r], k[r]
+        w = kr % n
+        for c in range(width):
+            buf[i, w, c] = m[r, c]
+        s = (kr - (n - 1)) % n if kr >= n - 1 else 0
+        for c in range(width):
+            out[r, c] = buf[i, s, c]
+    return out
 
 
 class EpisodePerturbations:
