@@ -20,13 +20,11 @@ def pytest_configure(config):
 
 
 def warm_the_kernel_cache():
-    import numpy as np
-
+    from crobot_gym import perturbations
     from crobot_gym.model import compile_kernels
-    from crobot_gym.perturbations.runtime import _first_order
 
     compile_kernels()
-    _first_order(np.zeros((2, 1)), 0.5, np.zeros((2, 1)))  # the noise's filter (its own cache file)
+    perturbations.compile_kernels()  # the plant torques' (crobot_gym/perturbations/compiled.py), the noise's filter
 
 
 #: The files that take longest, run first: with ``-n 2 --dist loadfile`` a file goes whole to one

@@ -483,14 +483,17 @@ def test_compile_kernels_compiles_the_one_version_of_each_kernel_the_package_cal
     it: episodes of every env and engine add none (what the suite's warm-up relies on)."""
     import gymnasium as gym
 
+    from crobot_gym import perturbations
     from crobot_gym.evaluation import evaluate
     from crobot_gym.model import compile_kernels, constrained, surfaces
+    from crobot_gym.perturbations import compiled, runtime
 
     def versions():
-        return {f"{m.__name__}.{n}": len(f.signatures) for m in (constrained, planar, surfaces) for n, f in vars(m).items()
-                if hasattr(f, "signatures") and hasattr(f, "py_func")}  # fmt: skip
+        return {f"{m.__name__}.{n}": len(f.signatures) for m in (constrained, planar, surfaces, compiled, runtime)
+                for n, f in vars(m).items() if hasattr(f, "signatures") and hasattr(f, "py_func")}  # fmt: skip
 
     compile_kernels()
+    perturbations.compile_kernels()
     before = versions()
     # (a function a cached kernel calls is loaded with it: 0; planar._put, which copies a row into
     # arrays of 2, 3 and 4 dimensions, has a version per rank when compiled in this process)
@@ -551,3 +554,40 @@ def test_the_step_outcome_kernel_gives_the_single_envs_rules_bits():
     assert np.array_equal(arrays, out.code)
     limited = step_outcome(task, e_m, lam, lam_d, scale, u, finite, speed, k, max_episode_steps=task.n_steps - 2)
     assert np.array_equal(limited.truncated, k >= task.n_steps - 2)  # as TimeLimit: terminated or not
+
+
+# ------------------------------------------------------------------ the plant torques' period
+@pytest.mark.parametrize("env_id", ["ConstrainedArm-v1", "ConstrainedArmWall-v1", "ConstrainedArmOffsetCircle-v1"])
+def test_the_compiled_torque_period_gives_the_python_integrations_bits(env_id):
+    """A control period under the test family's plant torques in one compiled call
+    (crobot_gym.perturbations.compiled, the stacked torques' ``period``) against the integrator
+    run by Python with the same torque function (``rk4_period`` of ``_torque_stage``, what a
+    function without a plan gets): the end state and the terms bit for bit, at 600 periods of
+    random states, torques and start times (half inside test_hard's pulses), with and without
+    the last period's terms; every member's arms (friction, step, pulses and noise, in each
+    member's order) on a circle centred on joint 1, a wall and an off-centre circle."""
+    import gymnasium as gym
+
+    env = gym.make_vec(env_id, num_envs=8, scenario="test", arm_members=np.arange(8) % 4).unwrapped
+    env.reset(seed=5)
+    live = env._all_arms
+    groups = list(env._groups(live))
+    model, fn = env._stacked_model(live), env._stacked_torques(live, groups)
+    assert fn.period is not None
+    python = lambda t, q, qd: fn(t, q, qd)  # noqa: E731 - the same torques without the plan: the Python integration
+    pulses = next(r for r in env._perts[3].torques if type(r).__name__ == "_Impulse")
+    rng = np.random.default_rng(11)
+    starts = pulses.start[groups[3][1]].ravel()
+    inside = (rng.choice(starts, 300) + rng.uniform(0.0, pulses.p.width, 300)) / env.dt
+    steps = np.concatenate([rng.integers(0, env.n_steps, 300), inside.astype(int)])
+    terms = None
+    for k in steps:
+        q1, qd1 = env.q1 + rng.normal(0.0, 0.05, 8), rng.normal(0.0, 1.5, 8)
+        u = rng.normal(0.0, 20.0, (8, 2))
+        t0 = np.full(8, k * env.dt)
+        got, got_terms = model.advance(q1, qd1, u, env.dt, env.n_substeps, fn, t0, terms)
+        want, want_terms = model.advance(q1, qd1, u, env.dt, env.n_substeps, python, t0, terms)
+        for a, b in zip(got, want):
+            assert np.array_equal(np.asarray(a).view(np.int64), np.asarray(b).view(np.int64)), k
+        assert np.array_equal(np.asarray(got_terms).view(np.int64), np.asarray(want_terms).view(np.int64)), k
+        terms = got_terms if rng.random() < 0.5 else None

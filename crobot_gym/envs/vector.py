@@ -501,7 +501,8 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             if len(groups) == 1:  # one member: its arms are the live ones, in their order
                 m, idx = groups[0]
                 sel = self._rows(idx)
-                ph, true, k = self._advance(self.plants[m], self._perts[m].torque_fn(idx), idx, applied[sel], True)
+                torque_fn = self._stacked_torques(live, groups) if self._perts[m].torques else None  # its own sums
+                ph, true, k = self._advance(self.plants[m], torque_fn, idx, applied[sel], True)
                 self.meas[sel] = self._perts[m].sense(idx, k, true)
                 return ph
             pos = np.empty(self.num_envs, dtype=np.int64)

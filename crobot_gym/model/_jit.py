@@ -43,11 +43,15 @@ jitable = register_jitable
 
 
 def _sources_stamp() -> str:
-    """A digest of every source file of :mod:`crobot_gym.model`: a kernel compiles the formulas of
-    several of them, and numba's own cache stamp is the kernel's file alone."""
+    """A digest of every source file of :mod:`crobot_gym.model` and :mod:`crobot_gym.perturbations`
+    (whose kernels compile the plant torques' formulas with the model's): a kernel compiles the
+    formulas of several of them, and numba's own cache stamp is the kernel's file alone (its
+    index key, the kernel's own bytecode: a change in a function it calls, in its file or another,
+    would load the stale version)."""
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    package = Path(__file__).parent.parent
+    for path in sorted([*(package / "model").glob("*.py"), *(package / "perturbations").glob("*.py")]):
+        digest.update(path.parent.name.encode() + b"/" + path.name.encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()
 
 

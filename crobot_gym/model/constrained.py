@@ -197,13 +197,24 @@ def _period_kernel(q1, qd1, u1, u2, dt, n_substeps, t0, constants, q2, kind, sur
         data = (k, surface, sigma_kind, sk, q2[i if q2_each else 0], u1[i], u2[i], one_arm)
         j = i if cached else 0
         cache = (terms0[0, j], terms0[1, j], terms0[2, j], terms0[3, j], terms0[4, j], terms0[5, j], terms0[6, j])
-        q, v, out[4, i], terms = rk4_period(manifold_stage, data, q1[i], qd1[i], dt, n_substeps, t0[i], cache, cached)
+        q, v, lam, terms = rk4_period(manifold_stage, data, q1[i], qd1[i], dt, n_substeps, t0[i], cache, cached)
         for m in range(7):
             terms_out[m, i] = terms[m]
-        e = sigma_of(sigma_kind, sk, q) if sigma_kind >= 0 else q2[i if q2_each else 0]  # the end state
-        out[0, i], out[1, i], out[2, i], out[3, i] = q, e, v, terms[2] * v
-        out[5, i], out[6, i] = residual_of(c, surface, level[i if level_each else 0], q, e)
+        end_state_of(out, i, q, v, lam, terms[2], c, surface, sigma_kind, s, q2[i if q2_each else 0],
+                     level[i if level_each else 0])  # fmt: skip
     return out, terms_out
+
+
+@jitable
+def end_state_of(out, i, q1, qd1, lam, l2, c, surface, sigma_kind, sigma_constants, q2, level):
+    """Column ``i`` of a period kernel's ``(7, N)`` end state: ``(q1, q2, q1', q2', lambda, psi,
+    |grad phi|)`` of one arm at the period's end (``q2 = sigma(q1)`` by its row of constants, or
+    the fixed ``q2``; ``q2' = l2 q1'`` with ``l2`` the last stage's; :func:`residual_of`), what
+    :meth:`ConstrainedModel.advance` reads there by these functions on its other path."""
+    s = sigma_constants
+    e = sigma_of(sigma_kind, (s[0], s[1], s[2], s[3], s[4], s[5], s[6]), q1) if sigma_kind >= 0 else q2
+    out[0, i], out[1, i], out[2, i], out[3, i], out[4, i] = q1, e, qd1, l2 * qd1, lam
+    out[5, i], out[6, i] = residual_of(c, surface, level, q1, e)
 
 
 @jitable
@@ -495,8 +506,12 @@ class ConstrainedModel:
         terms)``, the call both models answer (:meth:`PlanarConstrainedModel.advance
         <crobot_gym.model.planar.PlanarConstrainedModel.advance>`). ``carry``: the ``terms`` of the
         last period, passed back while the arms' state is the one it ended with (``terms0``)."""
-        end = None if torque_fn is not None or self._period_args is None else self._period_end(
-            q1, qd1, u[:, 0], u[:, 1], dt, n_substeps, t0, carry)
+        end = None
+        if self._period_args is not None:  # a kernel's surface: the period in one call, with the plant torques
+            if torque_fn is None:  # or under a plan of built-in ones (crobot_gym.perturbations.compiled)
+                end = self._period_end(q1, qd1, u[:, 0], u[:, 1], dt, n_substeps, t0, carry)
+            elif getattr(torque_fn, "period", None) is not None:
+                end = torque_fn.period(self, q1, qd1, u[:, 0], u[:, 1], dt, n_substeps, t0, carry)
         if end is not None:  # the whole period and its end state in one compiled call
             out, terms = end
             rows = out[0:4].T  # (N, 4): q and q' are views of one array

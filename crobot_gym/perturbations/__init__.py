@@ -32,7 +32,8 @@ The env composes them in the order given. Metrics and rewards use the true signa
 
 The package is split by layer: :mod:`~crobot_gym.perturbations.specs` (the dataclasses),
 :mod:`~crobot_gym.perturbations.runtime` (their per-episode state) and
-:mod:`~crobot_gym.perturbations.batching` (a batch of arms from several members at once).
+:mod:`~crobot_gym.perturbations.batching` (a batch of arms from several members at once) and
+:mod:`~crobot_gym.perturbations.compiled` (the built-in plant torques in one compiled period).
 """
 
 from crobot_gym.perturbations import specs
@@ -40,4 +41,31 @@ from crobot_gym.perturbations.batching import stacked_torque_fn
 from crobot_gym.perturbations.runtime import EpisodePerturbations, NormalStream, Runtime
 from crobot_gym.perturbations.specs import *  # noqa: F403 - every spec, as specs.__all__ lists them
 
-__all__ = [*specs.__all__, "EpisodePerturbations", "NormalStream", "Runtime", "stacked_torque_fn"]
+__all__ = [*specs.__all__, "EpisodePerturbations", "NormalStream", "Runtime", "compile_kernels", "stacked_torque_fn"]
+
+
+def compile_kernels() -> None:
+    """Compile the plant torques' kernels (or load them from numba's disk cache) for the one set of
+    argument types each is called with, as :func:`crobot_gym.model.compile_kernels` does for the
+    model's: a period of two arms under every built-in kind of plant torque
+    (:func:`~crobot_gym.perturbations.compiled.torque_period`, the stacked forms' loops) and the
+    noise's filter."""
+    import numpy as np
+
+    from crobot_gym.model import ArmParams, ConstrainedModel, Wall
+
+    kinds = [specs.JointFriction(), specs.StepDisturbance(), specs.ImpulseDisturbance(), specs.NoiseDisturbance()]
+    perts = EpisodePerturbations(kinds, 2)
+    for i in range(2):
+        perts.reset(i, np.random.default_rng(i))
+    arms, x = np.arange(2), np.full(2, 0.9)
+    fn = stacked_torque_fn([(perts, arms, arms)], 2)
+    model = ConstrainedModel(ArmParams(), Wall())
+    _, terms = fn.period(model, x, x, x, x, 0.002, 2, x, None)
+    fn.period(model, x, x, x, x, 0.002, 2, x, terms)
+    fn(x, (x, x), (x, x))  # the stacked forms' own loops, as the Python integration calls them
+    sensors = EpisodePerturbations([specs.ForceSensor(noise_std=0.1), specs.EncoderNoise(), specs.Delay()], 2)
+    for i in range(2):
+        sensors.reset(i, np.random.default_rng(i))
+    sensors.sense(arms, np.zeros(2, dtype=np.int64), np.zeros((2, 5)))
+

@@ -4,7 +4,11 @@ Below the per-episode runtimes (:mod:`crobot_gym.perturbations.runtime`), above 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
+
+from crobot_gym.perturbations.compiled import plan_of, torque_period
 
 
 def _summed(timed: list, state: list):
@@ -74,7 +78,12 @@ def stacked_torque_fn(members: list, n: int):
     fns = [(key[0].time_only, key[0].stacked(slots[key], n)) for key in order]
     if any(fn is None for _, fn in fns):
         return _scattered(members, n)
-    return _summed([fn for time_only, fn in fns if time_only], [fn for time_only, fn in fns if not time_only])
+    fns = [x for x in fns if x[0]] + [x for x in fns if not x[0]]  # the summing order: time-only ones first
+    total = _summed([fn for timed, fn in fns if timed], [fn for timed, fn in fns if not timed])
+    plan = plan_of(fns, n) if members[0][0].joints == 2 else None
+    if plan is not None:  # every kind a built-in one, once: the period in one compiled call (ConstrainedModel.advance)
+        total.period = functools.partial(torque_period, plan)
+    return total
 
 
 def _scattered(members: list, n: int):

@@ -10,9 +10,10 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
 
+from crobot_gym.model._jit import kernel, kernel_array
 from crobot_gym.perturbations.batching import _summed
+from crobot_gym.perturbations.compiled import noise_index, pulse_sign, step_on
 
 if TYPE_CHECKING:
     from crobot_gym.perturbations.specs import (
@@ -89,15 +90,24 @@ class NormalStream:
             p = self.pos[idx]
             self.pos[idx] = p + 1
             return self.buf[idx, p]
-        out, ok = _draw_kernel(self.buf, self.pos, idx)
+        arms = kernel_index(idx)
+        out, ok = _draw_kernel(self.buf, self.pos, arms)
         if not ok:  # an arm's chunk is used up (every chunk steps): refill those, then draw
-            for i in idx[self.pos[idx] >= self.chunk]:
+            for i in arms[self.pos[arms] >= self.chunk]:
                 self._refill(i)
-            out, ok = _draw_kernel(self.buf, self.pos, idx)
+            out, ok = _draw_kernel(self.buf, self.pos, arms)
         return out
 
 
-@njit(cache=True)
+def kernel_index(idx) -> np.ndarray:
+    """Arm indices as the kernels here take them: a C-contiguous, writable int64 array (the batched
+    env's array of all its arms is read-only, which would compile a kernel a second time)."""
+    if type(idx) is np.ndarray and idx.dtype == np.int64 and idx.flags.c_contiguous and idx.flags.writeable:
+        return idx
+    return np.array(idx, dtype=np.int64)
+
+
+@kernel
 def _draw_kernel(buf, pos, idx):
     """``(buf[idx, pos[idx]], True)`` with ``pos[idx]`` advanced, in one compiled loop, or
     ``(empty, False)``, nothing drawn, when an arm of ``idx`` has no sample left in its chunk."""
@@ -162,6 +172,7 @@ class _Friction(Runtime):
             w = np.asarray(qd, dtype=np.float64)
             return minus_b * w - c * np.tanh(w / v)
 
+        torque.plan = ("friction", minus_b, c, v)  # what crobot_gym.perturbations.compiled takes
         return torque
 
 
@@ -188,6 +199,7 @@ class _Step(Runtime):
         def torque(t, q, qd):
             return _step_kernel(t, a, t0, t1)  # (joints, n)
 
+        torque.plan = ("step", a, t0, t1)
         return torque
 
 
@@ -235,6 +247,7 @@ class _Impulse(Runtime):
         def torque(t, q, qd):
             return _pulse_kernel(t, start, ends, sign, a)  # (joints, n)
 
+        torque.plan = ("pulses", start, ends, sign, a)
         return torque
 
 
@@ -285,53 +298,50 @@ class _Noise(Runtime):
             held[0], held[1] = k, out
             return out
 
+        torque.plan = ("noise", [(rt.seq, j, idx) for rt, j, idx in parts], dt, top)
         return torque
 
 
 # The stacked forms' loops over the arms, compiled: each the same comparisons and products as the
 # NumPy expression it replaced (docs/speed.md), which cost a few us a call on a few arms, at every
 # new stage time of the integrator (7 of the 9 stages of a control period).
-@njit(cache=True, error_model="numpy")
+@kernel
 def _step_kernel(t, a, t0, t1):
     """``np.where((t0 <= t) & (t < t1), a, 0.0)``: the step's ``(joints, n)`` torques at ``t`` ``(n,)``."""
     out = np.empty(a.shape)
     for i in range(a.shape[1]):
-        on = t0[i] <= t[i] and t[i] < t1[i]
+        on = step_on(t[i], t0[i], t1[i])
         for d in range(a.shape[0]):
             out[d, i] = a[d, i] if on else 0.0
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _pulse_kernel(t, start, ends, sign, a):
     """The pulses' ``(joints, n)`` torques at ``t`` ``(n,)``: ``a`` times the sign of the first pulse
     on (``start <= t < ends``; where pulses overlap, the first one wins, as :meth:`_Impulse.torque`),
     0 where none is (``a * 0.0``: -0.0 for a negative ``a``, as NumPy's product gave)."""
     out = np.empty(a.shape)
     for i in range(start.shape[0]):
-        s = 0.0
-        for p in range(start.shape[1]):
-            if start[i, p] <= t[i] and t[i] < ends[i, p]:
-                s = sign[i, p]
-                break
+        s = pulse_sign(t[i], start[i], ends[i], sign[i])
         for d in range(a.shape[0]):
             out[d, i] = a[d, i] * s
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _noise_index(t, dt, top, held):
     """``(k, same)``: each arm's sample index at ``t``, ``min(int(t / dt + 1e-9), top)``, and
     whether it is ``held``, the indices of the last call (an empty ``held``: no last call)."""
     k = np.empty(t.shape[0], dtype=np.int64)
     same = held.shape[0] == t.shape[0]
     for i in range(t.shape[0]):
-        k[i] = min(np.int64(t[i] / dt + 1e-9), top[i])
+        k[i] = noise_index(t[i], dt, top[i])
         same = same and k[i] == held[i]
     return k, same
 
 
-@njit(cache=True)
+@kernel
 def _first_order(x, a, w):
     """``x[j] = a x[j-1] + w[j]`` for ``j >= 1``, in place from ``x[0]``: the noise's first-order
     filter, compiled. The same bits as ``scipy.signal.lfilter([1], [1, -a], w[1:], zi=a x[0])``,
@@ -389,7 +399,7 @@ class _Force(Runtime):
     def sense(self, idx, k, m):
         if isinstance(idx, np.ndarray) and m.ndim == 2:  # a batch's arms: one compiled loop, the same arithmetic
             z = self.noise.draw(idx) if self.noise is not None else m[:0]
-            return _force_kernel(self.filt, idx, np.ascontiguousarray(m, dtype=np.float64), self.alpha, self.p.bias,
+            return _force_kernel(self.filt, kernel_index(idx), kernel_array(m), self.alpha, self.p.bias,
                                  self.p.noise_std, z, self.noise is not None)  # fmt: skip
         f = self.filt[idx]
         f = f + self.alpha * (m[..., -1] - f)  # lambda, the last entry
@@ -399,7 +409,7 @@ class _Force(Runtime):
         return m
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _force_kernel(filt, idx, m, alpha, bias, std, z, noisy):
     """:meth:`_Force.sense` on a batch's rows ``m``: the filter on lambda (the last entry), the
     bias and ``std`` times the first column of the draws ``z`` (if ``noisy``), on a copy of ``m``."""
@@ -443,12 +453,12 @@ class _Delay(Runtime):
     def sense(self, idx, k, m):
         n = self.len
         if isinstance(idx, np.ndarray) and m.ndim == 2:  # a batch's arms: one compiled loop
-            return _delay_kernel(self.buf, idx, np.asarray(k, dtype=np.int64), np.ascontiguousarray(m, dtype=np.float64))
+            return _delay_kernel(self.buf, kernel_index(idx), kernel_index(k), kernel_array(m))
         self.buf[idx, k % n] = m
         return self.buf[idx, np.where(k >= n - 1, (k - (n - 1)) % n, 0)].copy()
 
 
-@njit(cache=True)
+@kernel
 def _delay_kernel(buf, idx, k, m):
     """:meth:`_Delay.sense` on a batch's rows: each arm's row written at slot ``k mod len`` and
     the one ``len - 1`` steps behind read (slot 0 until then), a copy."""

@@ -1,0 +1,198 @@
+"""The built-in plant torques (friction, step, pulses, noise) in a compiled control period.
+
+A family's plant torques on a batch of two-link arms (:func:`~crobot_gym.perturbations.batching.stacked_torque_fn`)
+are each kind's stacked form, summed in the members' order. Where every kind is a built-in one and
+appears once per member, the stacked function also carries a :class:`TorquePlan`: each kind's
+per-arm constants as arrays, which :func:`torque_period` hands, with the model's constants, to one
+compiled call for the whole period (:func:`~crobot_gym.model.integrator.rk4_period` of
+:func:`torque_stage`, the integrator written once). The terms are the formulas below, which the
+stacked forms' own loops call too (:mod:`crobot_gym.perturbations.runtime`), summed in the same
+order, and the friction's ``tanh`` is NumPy's, called on the same ``(2, N)`` array from inside the
+kernel (numba's ``objmode``): NumPy's ``tanh`` is not the C library's, which a compiled ``tanh``
+would call. So a period gives the bits of the Python integration it replaces
+(``tests/test_jit.py``), at about a tenth of its cost on a few arms (docs/speed.md).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from crobot_gym.model._jit import jitable, kernel, kernel_array
+from crobot_gym.model.constrained import _accelerate_kernel, _reduced_terms_kernel, end_state_of
+from crobot_gym.model.integrator import rk4_period
+from crobot_gym.model.surfaces import sigma_kernel
+
+#: The codes of the time-only kinds in :attr:`TorquePlan.order`.
+STEP, PULSES, NOISE = 1, 2, 3
+
+
+# ------------------------------------------------------------------ the terms, for one arm
+@jitable
+def step_on(t, t0, t1):
+    """Whether a step disturbance of ``[t0, t1)`` acts at ``t``."""
+    return t0 <= t and t < t1
+
+
+@jitable
+def pulse_sign(t, start, ends, sign):
+    """The sign of the first pulse on at ``t`` (``start <= t < ends``; where pulses overlap, the
+    first one wins), 0.0 where none is; ``start``, ``ends``, ``sign``: one arm's pulses."""
+    for p in range(start.shape[0]):
+        if start[p] <= t and t < ends[p]:
+            return sign[p]
+    return 0.0
+
+
+@jitable
+def noise_index(t, dt, top):
+    """The noise sample at ``t``: ``min(int(t / dt + 1e-9), top)``."""
+    return min(np.int64(t / dt + 1e-9), top)
+
+
+# ------------------------------------------------------------------ the plan
+class TorquePlan(NamedTuple):
+    """Each built-in kind's per-arm constants for :func:`torque_stage` (arrays over the batch's
+    ``n`` arms, zero-size for a kind no member has): ``order``, the time-only kinds' codes in the
+    order they are summed; ``friction``, whether the friction (the one state-dependent kind) is
+    added after them."""
+
+    order: np.ndarray  #: (kinds,) int64: STEP, PULSES, NOISE in summing order
+    friction: bool
+    minus_b: np.ndarray  #: (2, n) minus the viscous coefficients
+    coulomb: np.ndarray  #: (2, n)
+    smoothing: np.ndarray  #: (n,)
+    step_torque: np.ndarray  #: (2, n)
+    step_start: np.ndarray  #: (n,)
+    step_end: np.ndarray  #: (n,)
+    pulse_start: np.ndarray  #: (n, pulses)
+    pulse_end: np.ndarray  #: (n, pulses)
+    pulse_sign: np.ndarray  #: (n, pulses)
+    pulse_torque: np.ndarray  #: (2, n)
+    noise_seqs: object  #: a numba typed List of the noise members' ``(arms, samples, 2)`` sequences
+    noise_member: np.ndarray  #: (n,) int64: the arm's member in ``noise_seqs`` (-1: no noise)
+    noise_row: np.ndarray  #: (n,) int64: the arm's row in its member's sequences
+    noise_top: np.ndarray  #: (n,) int64: the arm's last sample
+    noise_dt: float
+
+
+def plan_of(kinds: list, n: int) -> TorquePlan | None:
+    """The plan of a stacked function's kinds, ``[(time_only, stacked torque)]`` in their summing
+    order (time-only ones first), or None where one is not a built-in kind's or a kind appears twice."""
+    plans = [getattr(fn, "plan", None) for _, fn in kinds]
+    names = [p[0] for p in plans if p is not None]
+    if len(names) != len(plans) or len(set(names)) != len(names):
+        return None
+    given = {p[0]: p[1:] for p in plans}
+    empty2, empty1, emptyp = np.zeros((2, 0)), np.zeros(0), np.zeros((0, 0))
+    minus_b, coulomb, smoothing = given.get("friction", (empty2, empty2, empty1))
+    sa, s0, s1 = given.get("step", (empty2, empty1, empty1))
+    ps, pe, psg, pa = given.get("pulses", (emptyp, emptyp, emptyp, empty2))
+    seqs = numba.typed.List.empty_list(numba.types.float64[:, :, ::1])
+    member, row, top = np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+    dt = 1.0
+    if "noise" in given:
+        parts, dt, top = given["noise"]
+        for m, (seq, j, idx) in enumerate(parts):
+            seqs.append(kernel_array(seq))
+            member[j], row[j] = m, idx
+    codes = {"step": STEP, "pulses": PULSES, "noise": NOISE}
+    order = np.array([codes[p[0]] for p in plans if p[0] in codes], dtype=np.int64)
+    f = [kernel_array(np.asarray(x, dtype=np.float64)) for x in (minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa)]
+    return TorquePlan(order, "friction" in given, *f, seqs, member, row, np.array(top, dtype=np.int64), float(dt))
+
+
+# ------------------------------------------------------------------ the period
+@jitable
+def torque_stage(data, t, q1, qd1, cache, cached):
+    """One stage of :func:`~crobot_gym.model.integrator.rk4_period` for a batch of two-link arms
+    (``q1, qd1, t`` of shape ``(N,)``) under the held torques and the plan's plant torques: the
+    model's reduced terms (:func:`~crobot_gym.model.constrained.reduce_entries`, the cache), the
+    time-only torques summed in the plan's order from 0.0, the friction at ``(q1', q2')`` added,
+    and :func:`~crobot_gym.model.constrained.accelerate` under ``u + tau``."""
+    (constants, q2, kind, surface_constants, sigma_kind, sigma_rows, u1, u2, order, friction, minus_b, coulomb,
+     smoothing, sa, s0, s1, ps, pe, psg, pa, seqs, member, row, top, ndt) = data  # fmt: skip
+    n = q1.shape[0]
+    if cached:
+        terms = cache
+    else:
+        q2n = sigma_kernel(q1, sigma_kind, sigma_rows) if sigma_kind >= 0 else q2
+        terms = _reduced_terms_kernel(q1, q2n, qd1, constants, kind, surface_constants)
+    tau = np.zeros((2, n))
+    for code in order:
+        for i in range(n):
+            if code == STEP:
+                on = step_on(t[i], s0[i], s1[i])
+                x0, x1 = (sa[0, i], sa[1, i]) if on else (0.0, 0.0)
+            elif code == PULSES:
+                s = pulse_sign(t[i], ps[i], pe[i], psg[i])
+                x0, x1 = pa[0, i] * s, pa[1, i] * s
+            elif member[i] < 0:  # NOISE, on an arm of a member without it
+                x0, x1 = 0.0, 0.0
+            else:
+                seq, k = seqs[member[i]], noise_index(t[i], ndt, top[i])
+                x0, x1 = seq[row[i], k, 0], seq[row[i], k, 1]
+            tau[0, i] = tau[0, i] + x0
+            tau[1, i] = tau[1, i] + x1
+    if friction:
+        w, x = np.empty((2, n)), np.empty((2, n))
+        for i in range(n):
+            w[0, i], w[1, i] = qd1[i], -terms[0, i] / terms[1, i] * qd1[i]  # q2' = -(J1 / J2) q1'
+            x[0, i], x[1, i] = w[0, i] / smoothing[i], w[1, i] / smoothing[i]
+        with numba.objmode(th="float64[:, ::1]"):
+            th = np.ascontiguousarray(np.tanh(x))  # NumPy's tanh, as the friction's stacked form
+        for i in range(n):
+            for d in range(2):
+                tau[d, i] = tau[d, i] + (minus_b[d, i] * w[d, i] - coulomb[d, i] * th[d, i])
+    a, b = np.empty(n), np.empty(n)
+    for i in range(n):
+        a[i], b[i] = u1[i] + tau[0, i], u2[i] + tau[1, i]
+    out = _accelerate_kernel(terms, a, b)
+    return out[0], out[1], terms
+
+
+@kernel
+def _torque_period_kernel(q1, qd1, u1, u2, dt, n_substeps, t0, constants, q2, kind, surface_constants, sigma_kind,
+                          sigma_rows, level, terms0, cached, order, friction, minus_b, coulomb, smoothing, sa, s0, s1,
+                          ps, pe, psg, pa, seqs, member, row, top, ndt):  # fmt: skip
+    """:func:`~crobot_gym.model.integrator.rk4_period` of :func:`torque_stage` for a batch: the
+    ``(7, N)`` end state of :func:`~crobot_gym.model.constrained.end_state_of` and the ``(7, N)``
+    terms there, as the model's period kernel gives them."""
+    data = (constants, q2, kind, surface_constants, sigma_kind, sigma_rows, u1, u2, order, friction, minus_b, coulomb,
+            smoothing, sa, s0, s1, ps, pe, psg, pa, seqs, member, row, top, ndt)  # fmt: skip
+    q, v, lam, terms = rk4_period(torque_stage, data, q1, qd1, dt, n_substeps, t0, terms0, cached)
+    n = q.shape[0]
+    out = np.empty((7, n))
+    per_arm, q2_each = constants.shape[0] > 1, q2.shape[0] > 1
+    sigma_each, level_each = sigma_rows.shape[0] > 1, level.shape[0] > 1
+    for i in range(n):
+        end_state_of(out, i, q[i], v[i], lam[i], terms[2, i], constants[i if per_arm else 0], (kind, surface_constants),
+                     sigma_kind, sigma_rows[i if sigma_each else 0], q2[i if q2_each else 0],
+                     level[i if level_each else 0])  # fmt: skip
+    return out, terms
+
+
+def torque_period(plan: TorquePlan, model, q1, qd1, u1, u2, dt, n_substeps, t0, terms0):
+    """One control period of ``model`` (a two-link :class:`~crobot_gym.model.constrained.ConstrainedModel`
+    or :class:`~crobot_gym.model.constrained.StackedModel` on a kernel's surface) under ``plan``'s
+    plant torques in one compiled call: ``(end state, terms)`` as ``model._period_end`` gives them,
+    or None where the arguments are not a batch's arrays the kernel takes (the caller then
+    integrates in Python)."""
+    args = model._period_args
+    n = plan.noise_member.shape[0]
+    if args is None:
+        return None
+    for x in (q1, qd1, u1, u2, t0):
+        if not (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.shape == (n,)):
+            return None
+    cached = terms0 is not None
+    return _torque_period_kernel(kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2), float(dt),
+                                 int(n_substeps), kernel_array(t0), model._constants, *args,
+                                 kernel_array(terms0) if cached else _NO_TERMS, cached, *plan)  # fmt: skip
+
+
+#: The terms the kernel reads when it has none (not read: ``cached`` is False).
+_NO_TERMS = np.zeros((7, 1))
+
