@@ -182,13 +182,23 @@ def test_the_regressor_kernel_gives_the_python_formulas_bits():
     assert np.allclose(Y[s] @ arm.theta(), torque, rtol=1e-9, atol=1e-9 * np.abs(torque).max())
 
 
-def test_a_kernels_disk_cache_is_stamped_with_every_model_file():
-    """An edit of a formula in arm.py or surfaces.py must recompile constrained.py's kernels: numba's
-    own stamp is the kernel's file only, so the kernels carry a digest of every model file."""
+def test_a_kernels_disk_cache_is_stamped_with_every_model_file(monkeypatch):
+    """An edit of a formula in arm.py or surfaces.py must recompile constrained.py's kernels, and
+    one in the model or the perturbations the plant torques' period kernels: numba's own stamp is
+    the kernel's file only, so the kernels carry a digest of every model and perturbations file."""
     from crobot_gym.model import _jit
     from crobot_gym.model.constrained import _reduced_terms_kernel
+    from crobot_gym.perturbations import compiled, runtime
 
     assert _reduced_terms_kernel._cache._cache_file._source_stamp == _jit._STAMP == _jit._sources_stamp()
+    for k in (compiled._torque_period_kernel, compiled._planar_torque_period_kernel, runtime._pulse_kernel):
+        assert k._cache._cache_file._source_stamp == _jit._STAMP
+    read = _jit.Path.read_bytes
+    for name in ("model/arm.py", "perturbations/compiled.py", "perturbations/runtime.py"):  # an edit of each moves it
+        with monkeypatch.context() as m:
+            edited = lambda p, name=name: read(p) + (b"#" if p.as_posix().endswith(name) else b"")  # noqa: E731
+            m.setattr(_jit.Path, "read_bytes", edited)
+            assert _jit._sources_stamp() != _jit._STAMP, name
 
 
 def _python_floats(fn, *args):
@@ -557,7 +567,8 @@ def test_the_step_outcome_kernel_gives_the_single_envs_rules_bits():
 
 
 # ------------------------------------------------------------------ the plant torques' period
-@pytest.mark.parametrize("env_id", ["ConstrainedArm-v1", "ConstrainedArmWall-v1", "ConstrainedArmOffsetCircle-v1"])
+@pytest.mark.parametrize("env_id", ["ConstrainedArm-v1", "ConstrainedArmWall-v1", "ConstrainedArmOffsetCircle-v1",
+                                    "ConstrainedArm3Wall-v1"])  # fmt: skip
 def test_the_compiled_torque_period_gives_the_python_integrations_bits(env_id):
     """A control period under the test family's plant torques in one compiled call
     (crobot_gym.perturbations.compiled, the stacked torques' ``period``) against the integrator
@@ -565,7 +576,8 @@ def test_the_compiled_torque_period_gives_the_python_integrations_bits(env_id):
     function without a plan gets): the end state and the terms bit for bit, at 600 periods of
     random states, torques and start times (half inside test_hard's pulses), with and without
     the last period's terms; every member's arms (friction, step, pulses and noise, in each
-    member's order) on a circle centred on joint 1, a wall and an off-centre circle."""
+    member's order) on a circle centred on joint 1, a wall and an off-centre circle, and the
+    three-link arm's family on its table (the n-joint model's period)."""
     import gymnasium as gym
 
     env = gym.make_vec(env_id, num_envs=8, scenario="test", arm_members=np.arange(8) % 4).unwrapped
@@ -573,7 +585,8 @@ def test_the_compiled_torque_period_gives_the_python_integrations_bits(env_id):
     live = env._all_arms
     groups = list(env._groups(live))
     model, fn = env._stacked_model(live), env._stacked_torques(live, groups)
-    assert fn.period is not None
+    joints = env.n_joints
+    assert fn.planar_period is not None and (joints == 3 or fn.period is not None)
     python = lambda t, q, qd: fn(t, q, qd)  # noqa: E731 - the same torques without the plan: the Python integration
     pulses = next(r for r in env._perts[3].torques if type(r).__name__ == "_Impulse")
     rng = np.random.default_rng(11)
@@ -582,12 +595,17 @@ def test_the_compiled_torque_period_gives_the_python_integrations_bits(env_id):
     steps = np.concatenate([rng.integers(0, env.n_steps, 300), inside.astype(int)])
     terms = None
     for k in steps:
-        q1, qd1 = env.q1 + rng.normal(0.0, 0.05, 8), rng.normal(0.0, 1.5, 8)
-        u = rng.normal(0.0, 20.0, (8, 2))
+        q1, qd1 = env.q1 + rng.normal(0.0, 0.05, env.q1.shape), rng.normal(0.0, 1.5, env.q1.shape)
+        u = rng.normal(0.0, 20.0, (8, joints))
         t0 = np.full(8, k * env.dt)
         got, got_terms = model.advance(q1, qd1, u, env.dt, env.n_substeps, fn, t0, terms)
         want, want_terms = model.advance(q1, qd1, u, env.dt, env.n_substeps, python, t0, terms)
         for a, b in zip(got, want):
             assert np.array_equal(np.asarray(a).view(np.int64), np.asarray(b).view(np.int64)), k
-        assert np.array_equal(np.asarray(got_terms).view(np.int64), np.asarray(want_terms).view(np.int64)), k
+        if joints == 2:  # (the n-joint model carries no terms)
+            assert np.array_equal(np.asarray(got_terms).view(np.int64), np.asarray(want_terms).view(np.int64)), k
         terms = got_terms if rng.random() < 0.5 else None
+    if joints == 3:
+        from crobot_gym.perturbations import compiled
+
+        assert len(compiled._planar_torque_period_kernel.signatures) == 1  # it ran the compiled period

@@ -824,6 +824,13 @@ def advance_reduced(model: PlanarConstrainedModel, q1, qd1, u, dt: float, n_subs
             q, qd = q.reshape(shape + (model.n,)), qd.reshape(shape + (model.n,))
         return PeriodEnd(q1, qd1, lam, q, qd, res[0].reshape(shape), res[1].reshape(shape))
 
+    period = getattr(torque_fn, "planar_period", None)
+    if period is not None and model._loops[0] is _terms_kernel:  # the built-in plant torques: one compiled call
+        end = period(model, q1, qd1, u, dt, n_substeps, t0)  # (crobot_gym.perturbations.compiled)
+        if end is not None:
+            q1, qd1, lam, q, qd, res = end
+            return PeriodEnd(q1, qd1, lam, q, qd, res[0], res[1])
+
     def stage(data, t, x, v, cache, cached):
         return (*model.forward(x, v, u, torque_fn, t), None)
 

@@ -64,6 +64,14 @@ def compile_kernels() -> None:
     _, terms = fn.period(model, x, x, x, x, 0.002, 2, x, None)
     fn.period(model, x, x, x, x, 0.002, 2, x, terms)
     fn(x, (x, x), (x, x))  # the stacked forms' own loops, as the Python integration calls them
+    from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
+
+    three = EpisodePerturbations(kinds, 2, joints=3)
+    for i in range(2):
+        three.reset(i, np.random.default_rng(i))
+    q1 = np.array([[0.96, -0.52], [1.0, -0.4]])
+    planar = PlanarConstrainedModel(PlanarArmParams.three_link(), Wall.table(1.5))
+    stacked_torque_fn([(three, arms, arms)], 2).planar_period(planar, q1, q1, np.zeros((2, 3)), 0.002, 2, x)
     sensors = EpisodePerturbations([specs.ForceSensor(noise_std=0.1), specs.EncoderNoise(), specs.Delay()], 2)
     for i in range(2):
         sensors.reset(i, np.random.default_rng(i))

@@ -8,7 +8,7 @@ import functools
 
 import numpy as np
 
-from crobot_gym.perturbations.compiled import plan_of, torque_period
+from crobot_gym.perturbations.compiled import planar_torque_period, plan_of, torque_period
 
 
 def _summed(timed: list, state: list):
@@ -80,9 +80,12 @@ def stacked_torque_fn(members: list, n: int):
         return _scattered(members, n)
     fns = [x for x in fns if x[0]] + [x for x in fns if not x[0]]  # the summing order: time-only ones first
     total = _summed([fn for timed, fn in fns if timed], [fn for timed, fn in fns if not timed])
-    plan = plan_of(fns, n) if members[0][0].joints == 2 else None
-    if plan is not None:  # every kind a built-in one, once: the period in one compiled call (ConstrainedModel.advance)
-        total.period = functools.partial(torque_period, plan)
+    joints = members[0][0].joints
+    plan = plan_of(fns, n, joints)
+    if plan is not None:  # every kind a built-in one, once: the period in one compiled call (the models' advance)
+        if joints == 2:
+            total.period = functools.partial(torque_period, plan)
+        total.planar_period = functools.partial(planar_torque_period, plan)
     return total
 
 

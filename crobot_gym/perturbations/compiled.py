@@ -23,6 +23,7 @@ import numpy as np
 from crobot_gym.model._jit import jitable, kernel, kernel_array
 from crobot_gym.model.constrained import _accelerate_kernel, _reduced_terms_kernel, end_state_of
 from crobot_gym.model.integrator import rk4_period
+from crobot_gym.model.planar import _forward_kernel, _residual_kernel, _state_kernel
 from crobot_gym.model.surfaces import sigma_kernel
 
 #: The codes of the time-only kinds in :attr:`TorquePlan.order`.
@@ -78,7 +79,7 @@ class TorquePlan(NamedTuple):
     noise_dt: float
 
 
-def plan_of(kinds: list, n: int) -> TorquePlan | None:
+def plan_of(kinds: list, n: int, joints: int = 2) -> TorquePlan | None:
     """The plan of a stacked function's kinds, ``[(time_only, stacked torque)]`` in their summing
     order (time-only ones first), or None where one is not a built-in kind's or a kind appears twice."""
     plans = [getattr(fn, "plan", None) for _, fn in kinds]
@@ -86,7 +87,7 @@ def plan_of(kinds: list, n: int) -> TorquePlan | None:
     if len(names) != len(plans) or len(set(names)) != len(names):
         return None
     given = {p[0]: p[1:] for p in plans}
-    empty2, empty1, emptyp = np.zeros((2, 0)), np.zeros(0), np.zeros((0, 0))
+    empty2, empty1, emptyp = np.zeros((joints, 0)), np.zeros(0), np.zeros((0, 0))
     minus_b, coulomb, smoothing = given.get("friction", (empty2, empty2, empty1))
     sa, s0, s1 = given.get("step", (empty2, empty1, empty1))
     ps, pe, psg, pa = given.get("pulses", (emptyp, emptyp, emptyp, empty2))
@@ -106,6 +107,49 @@ def plan_of(kinds: list, n: int) -> TorquePlan | None:
 
 # ------------------------------------------------------------------ the period
 @jitable
+def timed_torques(t, joints, order, sa, s0, s1, ps, pe, psg, pa, seqs, member, row, top, ndt):
+    """The time-only plant torques ``(joints, N)`` at the stage times ``t`` ``(N,)``, summed kind by
+    kind in ``order`` from 0.0 (a kind an arm's member lacks adds its exact 0.0), as
+    :func:`~crobot_gym.perturbations.batching.stacked_torque_fn` sums them."""
+    n = t.shape[0]
+    tau = np.zeros((joints, n))
+    for code in order:
+        for i in range(n):
+            if code == STEP:
+                on = step_on(t[i], s0[i], s1[i])
+                for d in range(joints):
+                    tau[d, i] = tau[d, i] + (sa[d, i] if on else 0.0)
+            elif code == PULSES:
+                s = pulse_sign(t[i], ps[i], pe[i], psg[i])
+                for d in range(joints):
+                    tau[d, i] = tau[d, i] + pa[d, i] * s
+            elif member[i] < 0:  # NOISE, on an arm of a member without it
+                for d in range(joints):
+                    tau[d, i] = tau[d, i] + 0.0
+            else:
+                seq, k = seqs[member[i]], noise_index(t[i], ndt, top[i])
+                for d in range(joints):
+                    tau[d, i] = tau[d, i] + seq[row[i], k, d]
+    return tau
+
+
+@jitable
+def add_friction(tau, w, minus_b, coulomb, smoothing):
+    """``tau += -b w - c tanh(w / smoothing)`` at the joint velocities ``w`` ``(joints, N)``, the
+    ``tanh`` NumPy's on the ``(joints, N)`` array the friction's stacked form takes it of."""
+    joints, n = w.shape
+    x = np.empty((joints, n))
+    for d in range(joints):
+        for i in range(n):
+            x[d, i] = w[d, i] / smoothing[i]
+    with numba.objmode(th="float64[:, ::1]"):
+        th = np.ascontiguousarray(np.tanh(x))  # NumPy's tanh, as the friction's stacked form
+    for d in range(joints):
+        for i in range(n):
+            tau[d, i] = tau[d, i] + (minus_b[d, i] * w[d, i] - coulomb[d, i] * th[d, i])
+
+
+@jitable
 def torque_stage(data, t, q1, qd1, cache, cached):
     """One stage of :func:`~crobot_gym.model.integrator.rk4_period` for a batch of two-link arms
     (``q1, qd1, t`` of shape ``(N,)``) under the held torques and the plan's plant torques: the
@@ -120,32 +164,12 @@ def torque_stage(data, t, q1, qd1, cache, cached):
     else:
         q2n = sigma_kernel(q1, sigma_kind, sigma_rows) if sigma_kind >= 0 else q2
         terms = _reduced_terms_kernel(q1, q2n, qd1, constants, kind, surface_constants)
-    tau = np.zeros((2, n))
-    for code in order:
-        for i in range(n):
-            if code == STEP:
-                on = step_on(t[i], s0[i], s1[i])
-                x0, x1 = (sa[0, i], sa[1, i]) if on else (0.0, 0.0)
-            elif code == PULSES:
-                s = pulse_sign(t[i], ps[i], pe[i], psg[i])
-                x0, x1 = pa[0, i] * s, pa[1, i] * s
-            elif member[i] < 0:  # NOISE, on an arm of a member without it
-                x0, x1 = 0.0, 0.0
-            else:
-                seq, k = seqs[member[i]], noise_index(t[i], ndt, top[i])
-                x0, x1 = seq[row[i], k, 0], seq[row[i], k, 1]
-            tau[0, i] = tau[0, i] + x0
-            tau[1, i] = tau[1, i] + x1
+    tau = timed_torques(t, 2, order, sa, s0, s1, ps, pe, psg, pa, seqs, member, row, top, ndt)
     if friction:
-        w, x = np.empty((2, n)), np.empty((2, n))
+        w = np.empty((2, n))
         for i in range(n):
             w[0, i], w[1, i] = qd1[i], -terms[0, i] / terms[1, i] * qd1[i]  # q2' = -(J1 / J2) q1'
-            x[0, i], x[1, i] = w[0, i] / smoothing[i], w[1, i] / smoothing[i]
-        with numba.objmode(th="float64[:, ::1]"):
-            th = np.ascontiguousarray(np.tanh(x))  # NumPy's tanh, as the friction's stacked form
-        for i in range(n):
-            for d in range(2):
-                tau[d, i] = tau[d, i] + (minus_b[d, i] * w[d, i] - coulomb[d, i] * th[d, i])
+        add_friction(tau, w, minus_b, coulomb, smoothing)
     a, b = np.empty(n), np.empty(n)
     for i in range(n):
         a[i], b[i] = u1[i] + tau[0, i], u2[i] + tau[1, i]
@@ -195,4 +219,61 @@ def torque_period(plan: TorquePlan, model, q1, qd1, u1, u2, dt, n_substeps, t0, 
 
 #: The terms the kernel reads when it has none (not read: ``cached`` is False).
 _NO_TERMS = np.zeros((7, 1))
+
+
+@jitable
+def planar_torque_stage(data, t, q1, qd1, cache, cached):
+    """:func:`torque_stage` for a batch of ``n``-joint arms (``q1, qd1`` of shape ``(N, k)``):
+    every joint's state (:func:`~crobot_gym.model.planar.manifold_state`), the plant torques
+    there, and :func:`~crobot_gym.model.planar.forward_of` under ``u + tau`` (no cache: the
+    ``n``-joint model has none)."""
+    (l, mass, rotor, g, surface, u, order, friction, minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa, seqs,
+     member, row, top, ndt) = data  # fmt: skip
+    n, joints = u.shape
+    q, qd = _state_kernel(l, surface, q1, qd1)
+    tau = timed_torques(t, joints, order, sa, s0, s1, ps, pe, psg, pa, seqs, member, row, top, ndt)
+    if friction:
+        w = np.empty((joints, n))
+        for d in range(joints):
+            for i in range(n):
+                w[d, i] = qd[i, d]
+        add_friction(tau, w, minus_b, coulomb, smoothing)
+    uu = np.empty((n, joints))
+    for i in range(n):
+        for d in range(joints):
+            uu[i, d] = u[i, d] + tau[d, i]
+    qdd1, lam = _forward_kernel(l, mass, rotor, g, surface, q1, qd1, uu)
+    return qdd1, lam, cache
+
+
+@kernel
+def _planar_torque_period_kernel(l, mass, rotor, g, surface, q1, qd1, u, dt, n_substeps, t0, order, friction,
+                                 minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa, seqs, member, row, top,
+                                 ndt):  # fmt: skip
+    """:func:`~crobot_gym.model.integrator.rk4_period` of :func:`planar_torque_stage` for a batch,
+    and what an env reads at the end, as the ``n``-joint period kernel gives it: ``(q1, q1',
+    lambda, q, q', (psi, |grad phi|))``."""
+    data = (l, mass, rotor, g, surface, u, order, friction, minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa,
+            seqs, member, row, top, ndt)  # fmt: skip
+    q1, qd1, lam, _ = rk4_period(planar_torque_stage, data, q1, qd1, dt, n_substeps, t0, _NO_CACHE, False)
+    q, qd = _state_kernel(l, surface, q1, qd1)
+    return q1, qd1, lam, q, qd, _residual_kernel(l, surface, q)
+
+
+def planar_torque_period(plan: TorquePlan, model, q1, qd1, u, dt, n_substeps, t0):
+    """One control period of an ``n``-joint ``model`` (a :class:`~crobot_gym.model.planar.PlanarConstrainedModel`
+    or :class:`~crobot_gym.model.planar.StackedPlanarModel` on a kernel's surface) under ``plan``'s
+    plant torques in one compiled call: ``(q1, q1', lambda, q, q', (psi, |grad phi|))``, or None
+    where the arguments are not the ``(N, k)``, ``(N, n)`` and ``(N,)`` rows the kernel takes."""
+    n = plan.noise_member.shape[0]
+    if not (isinstance(u, np.ndarray) and u.shape == (n, model.n) and isinstance(t0, np.ndarray) and t0.shape == (n,)):
+        return None
+    if not (isinstance(q1, np.ndarray) and q1.shape == qd1.shape == (n, model.k)):
+        return None
+    return _planar_torque_period_kernel(*model._arm_args, kernel_array(q1), kernel_array(qd1), kernel_array(u),
+                                        float(dt), int(n_substeps), kernel_array(t0), *plan)  # fmt: skip
+
+
+#: What the ``n``-joint stage passes on as its cache (none: not read).
+_NO_CACHE = np.zeros((1, 1))
 
