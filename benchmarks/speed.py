@@ -267,33 +267,32 @@ def policy_cost_section(env, ctx, repeats: int, batch: int = 64) -> None:
         print(f"   {name:38s} {one:8.1f} {one / b_one:7.2f} {many:8.2f} {many / b_many:7.2f}   (base {base}: {b_one:.1f}, {b_many:.2f})")
 
 
-def plant_torque_section(repeats: int, n: int = 16, calls: int = 4000) -> None:
-    """The test family's plant torques (friction, steps, pulses, noise) on ``n`` arms, as the
-    batched env's RK4 calls them at each stage (the function ``perturbations.stacked_torque_fn``
-    gives): us per call at a new stage time (the time-only terms computed) and at the time of the
-    call before (the state's terms alone). Of the 9 stages of a control period (two RK4 substeps
-    and the force sensor) 7 fall at a new time, so the N = 16 line above spends at most 7 x the
-    first plus 2 x the second of its step here (less: a period's stages share one noise sample,
-    and here every new time draws a new one)."""
+def plant_torque_section(repeats: int, n: int = 16, calls: int = 2000) -> None:
+    """A control period of the test family's ``n`` arms under their plant torques (friction,
+    steps, pulses, noise: ``perturbations.stacked_torque_fn``), as the batched env advances it:
+    in one compiled call (``crobot_gym/perturbations/compiled.py``, what the env runs) and by the
+    integrator in Python with the same torque function (what a user's perturbation gets), us per
+    period."""
     env = gym.make_vec("ConstrainedArm-v1", num_envs=n, scenario="test").unwrapped
     env.reset(seed=0)
     env.step(np.zeros((n, 2)))
     live = env._all_arms
-    fn = env._stacked_torques(live, list(env._groups(live)))
+    model, fn = env._stacked_model(live), env._stacked_torques(live, list(env._groups(live)))
+    python = lambda t, q, qd: fn(t, q, qd)  # noqa: E731 - the same torques without the compiled period
     rng = np.random.default_rng(0)
-    q, qd = tuple(rng.normal(0.0, 1.0, (2, n))), tuple(rng.normal(0.0, 3.0, (2, n)))
-    times = [np.full(n, 0.01 * i) for i in range(50)]  # 5 control periods apart: a new noise sample each
+    q1, qd1, u = env.q1.copy(), rng.normal(0.0, 1.0, n), rng.normal(0.0, 5.0, (n, 2))
+    times = [np.full(n, 0.002 * i) for i in range(50)]
 
-    def per_call(new_time: bool) -> float:
+    def per_call(torques) -> float:
         t0 = time.perf_counter()
         for i in range(calls):
-            fn(times[i % 50] if new_time else times[0], q, qd)
+            model.advance(q1, qd1, u, env.dt, env.n_substeps, torques, times[i % 50], None)
         return 1e6 * (time.perf_counter() - t0) / calls
 
-    new = statistics.median(per_call(True) for _ in range(repeats))
-    same = statistics.median(per_call(False) for _ in range(repeats))
-    print(f"\n   the test family's plant torques on {n} arms, us per RK4 stage: at a new time {new:6.1f}, "
-          f"at the same time {same:6.1f} (a control period: at most 7 x {new:.0f} + 2 x {same:.0f} = {7 * new + 2 * same:.0f})")
+    compiled = statistics.median(per_call(fn) for _ in range(repeats))
+    in_python = statistics.median(per_call(python) for _ in range(repeats))
+    print(f"\n   a control period of the test family's {n} arms under their plant torques, us: compiled {compiled:6.1f}, "
+          f"the integrator in Python {in_python:6.1f} ({in_python / compiled:.1f}x)")
 
 
 def gate_section(repeats: int, batch: int = 64, calls: int = 300) -> None:

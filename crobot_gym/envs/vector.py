@@ -347,8 +347,9 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
             if self._perts[m].actuators:
                 applied[idx] = np.asarray(self._perts[m].actuate(idx, self.k[idx], command[idx]), dtype=np.float64)
         ph = self._physics(live, groups, applied)  # advances self.k and self.meas of the live arms
-        rewards, terminated, truncated, info = self._outcome(live, ph, applied, command, saturated)
-        return self._finish(live, resetting, rewards, terminated, truncated, info)
+        rewards, terminated, truncated, info, ref = self._outcome(live, ph, applied, command, saturated)
+        obs = observation(self.meas, ref) if len(live) == self.num_envs else self._observe()  # every arm's references
+        return self._finish(obs, live, resetting, rewards, terminated, truncated, info)
 
     def _checked_actions(self, actions) -> np.ndarray:
         """The actions as float64 ``(num_envs, n_joints)``, or the ``ValueError`` saying what they are."""
@@ -364,7 +365,8 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         """The live arms' reward (its terms and the termination's charge), termination, truncation
         and step info (:func:`~crobot_gym.envs.task.step_info`), from the physics' results ``ph``:
         the rules and what the infos compute from them in one compiled call
-        (:func:`~crobot_gym.envs.task.step_outcome`)."""
+        (:func:`~crobot_gym.envs.task.step_outcome`); and the live arms' reference rows at their
+        new step (the observation's, when every arm is live)."""
         n, task, sel = self.num_envs, self.task, self._rows(live)
         k = self.k[sel]
         ref = self._refs[self._ref_index[sel], k]
@@ -389,17 +391,16 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         contact = {"penetration": np.zeros(len(live)), "in_contact": self._trues[: len(live)].copy(), **extra}
         info = info_of(t, e_m, e_deg, e_lam, lam, lam_d, normal, normal_d, applied[sel], command[sel], saturated[sel],
                        ph.psi, contact, (r_track, r_force, r_torque, r_term), _TERMINATION_NAMES[code])  # fmt: skip
-        return rewards, terminated, truncated, info
+        return rewards, terminated, truncated, info, ref
 
-    def _finish(self, live, resetting, rewards, terminated, truncated, info):
-        """The step's observations and infos in ``SyncVectorEnv``'s layout, and the autoreset of
-        the arms whose episode ended (``next_step``: at the next call; ``same_step``: now, with
-        their final observation and info)."""
+    def _finish(self, obs, live, resetting, rewards, terminated, truncated, info):
+        """The step's observations (``obs``, each arm's at its new step) and infos in
+        ``SyncVectorEnv``'s layout, and the autoreset of the arms whose episode ended
+        (``next_step``: at the next call; ``same_step``: now, with their final observation and info)."""
         n = self.num_envs
         infos: dict = {}
         step_mask = ~resetting
         step_infos = info if len(live) == n else {key: self._scatter(live, x) for key, x in info.items()}
-        obs = self._observe()
         done = terminated | truncated
         if self.autoreset_mode == "same_step" and _any(done):
             infos["final_obs"] = np.full(n, None, dtype=object)
