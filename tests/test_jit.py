@@ -9,6 +9,7 @@ surface a kernel knows, a stack of a family's plants, and states far off the usu
 """
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -609,3 +610,39 @@ def test_the_compiled_torque_period_gives_the_python_integrations_bits(env_id):
         from crobot_gym.perturbations import compiled
 
         assert len(compiled._planar_torque_period_kernel.signatures) == 1  # it ran the compiled period
+
+
+def test_a_signal_during_the_torque_period_is_an_interrupt_after_it():
+    """The plant torques' period calls NumPy's tanh back in Python (numba's objmode), where a
+    pending signal handler would run: its KeyboardInterrupt came out of the kernel as a TypeError
+    ("add_friction expected 1 argument, got 0"; crobot-eval, signalled, then printed a traceback
+    instead of saving what was done). The kernel runs with the signals held, so the handler runs
+    as it returns: a signal 2 ms into a period of 20 000 arms (about 9 ms of callbacks apart) is a
+    KeyboardInterrupt, and the model's state is untouched (the period did not return)."""
+    import signal
+
+    from crobot_gym.perturbations import EpisodePerturbations, specs, stacked_torque_fn
+
+    n = 20_000
+    perts = EpisodePerturbations([specs.JointFriction()], n)
+    arms = np.arange(n)
+    fn = stacked_torque_fn([(perts, arms, arms)], n)
+    model = ConstrainedModel(ArmParams(), Wall())
+    x = np.full(n, 0.9)
+    fn.period(model, x, x, x, x, 0.002, 2, x, None)  # loaded, and timed below
+    t0 = time.perf_counter()
+    fn.period(model, x, x, x, x, 0.002, 2, x, None)
+    assert time.perf_counter() - t0 > 0.004, "the period is too short for the signal to fall inside it"
+
+    def interrupt(*_):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGALRM, interrupt)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            signal.setitimer(signal.ITIMER_REAL, 0.002)
+            fn.period(model, x, x, x, x, 0.002, 2, x, None)
+            time.sleep(1.0)  # (never reached: the handler ran as the period returned)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)

@@ -15,7 +15,15 @@ would call. So a period gives the bits of the Python integration it replaces
 
 from __future__ import annotations
 
+import signal
+import threading
 from typing import NamedTuple
+
+try:  # the C functions under the signal module's: its wrappers convert to enums, 4-6 us a call against 0.1-0.2
+    from _signal import getsignal as _getsignal
+    from _signal import signal as _setsignal
+except ImportError:  # pragma: no cover - another Python implementation
+    _getsignal, _setsignal = signal.getsignal, signal.signal
 
 import numba
 import numpy as np
@@ -91,18 +99,30 @@ def plan_of(kinds: list, n: int, joints: int = 2) -> TorquePlan | None:
     minus_b, coulomb, smoothing = given.get("friction", (empty2, empty2, empty1))
     sa, s0, s1 = given.get("step", (empty2, empty1, empty1))
     ps, pe, psg, pa = given.get("pulses", (emptyp, emptyp, emptyp, empty2))
-    seqs = numba.typed.List.empty_list(numba.types.float64[:, :, ::1])
+    seqs = _NO_SEQS
     member, row, top = np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     dt = 1.0
     if "noise" in given:
-        parts, dt, top = given["noise"]
-        for m, (seq, j, idx) in enumerate(parts):
-            seqs.append(kernel_array(seq))
+        parts, dt, top, seqs = given["noise"]
+        for m, (_, j, idx) in enumerate(parts):
             member[j], row[j] = m, idx
     codes = {"step": STEP, "pulses": PULSES, "noise": NOISE}
     order = np.array([codes[p[0]] for p in plans if p[0] in codes], dtype=np.int64)
     f = [kernel_array(np.asarray(x, dtype=np.float64)) for x in (minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa)]
     return TorquePlan(order, "friction" in given, *f, seqs, member, row, np.array(top, dtype=np.int64), float(dt))
+
+
+def typed_sequences(arrays) -> object:
+    """The noise members' sequences as the kernels take them, a numba typed List (each array as it
+    is: C-contiguous float64, updated in place at an arm's reset, so a list stays valid for as
+    long as its arrays live; building one costs about 50 us)."""
+    out = numba.typed.List.empty_list(numba.types.float64[:, :, ::1])
+    for a in arrays:
+        out.append(a)
+    return out
+
+
+_NO_SEQS = typed_sequences([])
 
 
 # ------------------------------------------------------------------ the period
@@ -212,13 +232,47 @@ def torque_period(plan: TorquePlan, model, q1, qd1, u1, u2, dt, n_substeps, t0, 
         if not (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.shape == (n,)):
             return None
     cached = terms0 is not None
-    return _torque_period_kernel(kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2), float(dt),
+    return _unsignalled(_torque_period_kernel, kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2), float(dt),
                                  int(n_substeps), kernel_array(t0), model._constants, *args,
                                  kernel_array(terms0) if cached else _NO_TERMS, cached, *plan)  # fmt: skip
 
 
 #: The terms the kernel reads when it has none (not read: ``cached`` is False).
 _NO_TERMS = np.zeros((7, 1))
+
+#: The signals whose Python handlers wait while a period kernel runs (those a run or a user may
+#: handle in Python: Ctrl-C, a job's SIGTERM, a timer).
+_DEFERRED = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGALRM", "SIGUSR1", "SIGUSR2")
+                  if hasattr(signal, name))  # fmt: skip
+
+
+def _unsignalled(kernel, *args):
+    """``kernel(*args)`` with the Python signal handlers deferred until it returns (in the main
+    thread, where Python runs them). The period kernels call NumPy's ``tanh`` back in Python
+    (``objmode``), where a pending handler runs: a ``KeyboardInterrupt`` raised there came out
+    of the kernel as a ``TypeError`` ("add_friction expected 1 argument, got 0": a signalled
+    ``crobot-eval`` printed a traceback instead of saving what was done). So each handler is
+    swapped for one that notes the signal, and the noted signals go to the real handlers as the
+    kernel returns: the step is interrupted before it changed the env. (Holding the signals with
+    ``pthread_sigmask`` is not enough: the OS delivers a process's signal to a thread that does
+    not hold it, numba's or BLAS's, and Python still runs the handler in the main thread.)"""
+    if threading.current_thread() is not threading.main_thread():
+        return kernel(*args)
+    noted: list = []
+    swapped = []
+    for sig in _DEFERRED:
+        handler = _getsignal(sig)
+        if callable(handler):
+            _setsignal(sig, lambda s, frame: noted.append((s, frame)))
+            swapped.append((sig, handler))
+    try:
+        return kernel(*args)
+    finally:
+        for sig, handler in swapped:
+            _setsignal(sig, handler)
+        handlers = dict(swapped)
+        for s, frame in noted:  # the first one that raises (a KeyboardInterrupt) ends the step
+            handlers[s](s, frame)
 
 
 @jitable
@@ -270,7 +324,7 @@ def planar_torque_period(plan: TorquePlan, model, q1, qd1, u, dt, n_substeps, t0
         return None
     if not (isinstance(q1, np.ndarray) and q1.shape == qd1.shape == (n, model.k)):
         return None
-    return _planar_torque_period_kernel(*model._arm_args, kernel_array(q1), kernel_array(qd1), kernel_array(u),
+    return _unsignalled(_planar_torque_period_kernel, *model._arm_args, kernel_array(q1), kernel_array(qd1), kernel_array(u),
                                         float(dt), int(n_substeps), kernel_array(t0), *plan)  # fmt: skip
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from crobot_gym.model._jit import kernel, kernel_array
 from crobot_gym.perturbations.batching import _summed
-from crobot_gym.perturbations.compiled import noise_index, pulse_sign, step_on
+from crobot_gym.perturbations.compiled import noise_index, pulse_sign, step_on, typed_sequences
 
 if TYPE_CHECKING:
     from crobot_gym.perturbations.specs import (
@@ -298,7 +298,14 @@ class _Noise(Runtime):
             held[0], held[1] = k, out
             return out
 
-        torque.plan = ("noise", [(rt.seq, j, idx) for rt, j, idx in parts], dt, top)
+        # the members' sequences as one typed List for the compiled period, kept by the first runtime
+        # (the arrays are updated in place at a reset; the entry holds its runtimes, so no id is reused)
+        runtimes = tuple(rt for rt, _, _ in parts)
+        kept = parts[0][0].__dict__.setdefault("_typed_sequences", {})
+        key = tuple(map(id, runtimes))
+        if key not in kept:
+            kept[key] = (runtimes, typed_sequences([rt.seq for rt in runtimes]))
+        torque.plan = ("noise", [(rt.seq, j, idx) for rt, j, idx in parts], dt, top, kept[key][1])
         return torque
 
 
