@@ -232,9 +232,9 @@ def torque_period(plan: TorquePlan, model, q1, qd1, u1, u2, dt, n_substeps, t0, 
         if not (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.shape == (n,)):
             return None
     cached = terms0 is not None
-    return _unsignalled(_torque_period_kernel, kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2), float(dt),
-                                 int(n_substeps), kernel_array(t0), model._constants, *args,
-                                 kernel_array(terms0) if cached else _NO_TERMS, cached, *plan)  # fmt: skip
+    return _unsignalled(_torque_period_kernel, kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2),
+                        float(dt), int(n_substeps), kernel_array(t0), model._constants, *args,
+                        kernel_array(terms0) if cached else _NO_TERMS, cached, *plan)  # fmt: skip
 
 
 #: The terms the kernel reads when it has none (not read: ``cached`` is False).
@@ -324,8 +324,8 @@ def planar_torque_period(plan: TorquePlan, model, q1, qd1, u, dt, n_substeps, t0
         return None
     if not (isinstance(q1, np.ndarray) and q1.shape == qd1.shape == (n, model.k)):
         return None
-    return _unsignalled(_planar_torque_period_kernel, *model._arm_args, kernel_array(q1), kernel_array(qd1), kernel_array(u),
-                                        float(dt), int(n_substeps), kernel_array(t0), *plan)  # fmt: skip
+    return _unsignalled(_planar_torque_period_kernel, *model._arm_args, kernel_array(q1), kernel_array(qd1),
+                        kernel_array(u), float(dt), int(n_substeps), kernel_array(t0), *plan)  # fmt: skip
 
 
 #: What the ``n``-joint stage passes on as its cache (none: not read).
