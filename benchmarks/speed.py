@@ -291,8 +291,8 @@ def plant_torque_section(repeats: int, n: int = 16, calls: int = 2000) -> None:
 
     compiled = statistics.median(per_call(fn) for _ in range(repeats))
     in_python = statistics.median(per_call(python) for _ in range(repeats))
-    print(f"\n   a control period of the test family's {n} arms under their plant torques, us: compiled {compiled:6.1f}, "
-          f"the integrator in Python {in_python:6.1f} ({in_python / compiled:.1f}x)")
+    print(f"\n   a control period of the test family's {n} arms under their plant torques, us: "
+          f"compiled {compiled:6.1f}, the integrator in Python {in_python:6.1f} ({in_python / compiled:.1f}x)")
 
 
 def gate_section(repeats: int, batch: int = 64, calls: int = 300) -> None:

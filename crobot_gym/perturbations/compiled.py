@@ -108,7 +108,8 @@ def plan_of(kinds: list, n: int, joints: int = 2) -> TorquePlan | None:
             member[j], row[j] = m, idx
     codes = {"step": STEP, "pulses": PULSES, "noise": NOISE}
     order = np.array([codes[p[0]] for p in plans if p[0] in codes], dtype=np.int64)
-    f = [kernel_array(np.asarray(x, dtype=np.float64)) for x in (minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa)]
+    f = [kernel_array(np.asarray(x, dtype=np.float64))
+         for x in (minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa)]  # fmt: skip
     return TorquePlan(order, "friction" in given, *f, seqs, member, row, np.array(top, dtype=np.int64), float(dt))
 
 
