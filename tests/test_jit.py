@@ -646,3 +646,21 @@ def test_a_signal_during_the_torque_period_is_an_interrupt_after_it():
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
+
+
+def test_the_batch_torque_clip_gives_numpys_values_and_says_whether_every_torque_is_finite():
+    """envs.task.clip_batch (the batched env's compiled clip) against the NumPy expressions it
+    replaced, ``np.minimum(np.maximum(u, -limit), limit)`` and ``(command != u).any(-1)``, bit for
+    bit: -0.0 stays -0.0, NaN stays NaN, inf is clipped; and its flag is ``np.isfinite(u).all()``."""
+    from crobot_gym.envs.task import clip_batch, clip_command
+
+    rng = np.random.default_rng(4)
+    u = rng.normal(0.0, 30.0, (400, 3))
+    u[:5] = [[-0.0, 0.0, 20.0], [-20.0, 20.0000001, -20.0000001], [np.inf, -np.inf, 0.0], [np.nan, 1.0, 2.0],
+             [-np.nan, np.nan, -0.0]]  # fmt: skip
+    for x, finite in ((u, False), (u[5:], True)):
+        command, saturated, flag = clip_batch(x, 20.0)
+        want = np.minimum(np.maximum(x, -20.0), 20.0)
+        assert np.array_equal(command.view(np.int64), want.view(np.int64)) and flag is finite
+        assert np.array_equal(saturated, (want != x).any(axis=-1))
+        assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(clip_command(x, 20.0), (want, saturated)))

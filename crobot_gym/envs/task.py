@@ -120,17 +120,25 @@ def clip_command(u, limit: float):
         clipped = [min(max(x, -limit), limit) for x in values]
         return np.array(clipped, dtype=np.float64), clipped != values
     if u.ndim == 2 and u.dtype == np.float64:  # a batch's torques: one compiled loop
-        return _clip_kernel(np.ascontiguousarray(u), float(limit))
+        return clip_batch(u, limit)[:2]
     command = np.minimum(np.maximum(u, -limit), limit)  # np.clip's values, at a third of its cost on a small batch
     return command, (command != u).any(axis=-1)
+
+
+def clip_batch(u: np.ndarray, limit: float):
+    """:func:`clip_command` of a batch's ``(N, n)`` float64 torques in one compiled loop, and whether
+    every torque is finite: ``(command, saturated, finite)``."""
+    return _clip_kernel(np.ascontiguousarray(u), float(limit))
 
 
 @njit(cache=True, error_model="numpy")
 def _clip_kernel(u, limit):
     """:func:`clip_command` of ``(N, n)`` torques, with ``np.minimum(np.maximum(u, -limit), limit)``'s
-    values (NaN stays NaN, -0.0 stays -0.0) and ``(command != u).any(axis=-1)``."""
+    values (NaN stays NaN, -0.0 stays -0.0) and ``(command != u).any(axis=-1)``, and whether every
+    torque is finite."""
     n, j = u.shape
     command, saturated = np.empty((n, j)), np.zeros(n, dtype=np.bool_)
+    finite = True
     for i in range(n):
         for a in range(j):
             x = u[i, a]
@@ -138,7 +146,8 @@ def _clip_kernel(u, limit):
             command[i, a] = c
             if c != x:
                 saturated[i] = True
-    return command, saturated
+            finite = finite and math.isfinite(x)
+    return command, saturated, finite
 
 
 def step_info(t, e_m, e_lam, lam, lam_d, scale, applied, command, saturated, psi, contact: dict,

@@ -37,7 +37,7 @@ from crobot_gym.envs.analytic import MAX_SUBSTEPS
 from crobot_gym.envs.task import (
     TERMINATIONS,
     check_seed,
-    clip_command,
+    clip_batch,
     make_task,
     observation,
     info_of,
@@ -336,11 +336,11 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         u = self._checked_actions(actions)
         resetting = self._autoreset.copy() if self.autoreset_mode == "next_step" else np.zeros(self.num_envs, bool)
         live = self._all_arms if not _any(resetting) else np.flatnonzero(~resetting)
-        if not _all(np.isfinite(u)):  # an arm that resets this step may send anything
+        command, saturated, all_finite = clip_batch(u, self.task.torque_limit)
+        if not all_finite:  # an arm that resets this step may send anything
             finite = np.isfinite(u[live]).all(axis=1)
             if not finite.all():
                 raise ValueError(f"actions must be finite joint torques [N m]; sub-envs {live[~finite].tolist()} are not.")
-        command, saturated = clip_command(u, self.task.torque_limit)
         applied = command.copy()
         groups = self._live_groups(live)
         for m, idx in groups:

@@ -261,6 +261,7 @@ class _Noise(Runtime):
         self.len = int(math.ceil(duration / dt)) + 2
         self.a = math.exp(-2 * math.pi * p.bandwidth * dt)
         self.seq = np.zeros((n, self.len, joints))
+        self.typed_sequences: dict = {}  # a stack's typed List of its members' seq (stacked), kept by its first runtime
 
     def reset(self, i, rng):
         n, a, d = self.len, self.a, self.joints
@@ -301,7 +302,7 @@ class _Noise(Runtime):
         # the members' sequences as one typed List for the compiled period, kept by the first runtime
         # (the arrays are updated in place at a reset; the entry holds its runtimes, so no id is reused)
         runtimes = tuple(rt for rt, _, _ in parts)
-        kept = parts[0][0].__dict__.setdefault("_typed_sequences", {})
+        kept = parts[0][0].typed_sequences
         key = tuple(map(id, runtimes))
         if key not in kept:
             kept[key] = (runtimes, typed_sequences([rt.seq for rt in runtimes]))
