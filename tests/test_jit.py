@@ -664,3 +664,19 @@ def test_the_batch_torque_clip_gives_numpys_values_and_says_whether_every_torque
         assert np.array_equal(command.view(np.int64), want.view(np.int64)) and flag is finite
         assert np.array_equal(saturated, (want != x).any(axis=-1))
         assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(clip_command(x, 20.0), (want, saturated)))
+
+
+def test_the_torque_period_takes_only_arms_its_plan_and_model_both_have():
+    """The compiled period reads its arrays unchecked (numba does not check bounds): arms that the
+    plan's and the model's rows do not both cover give None (the caller integrates in Python)."""
+    import gymnasium as gym
+
+    env = gym.make_vec("ConstrainedArm-v1", num_envs=8, scenario="test", arm_members=np.arange(8) % 4).unwrapped
+    env.reset(seed=5)
+    live = env._all_arms
+    fn = env._stacked_torques(live, list(env._groups(live)))
+    fewer = StackedModel(env.plants, np.arange(4))  # four arms' rows for a plan of eight
+    x = np.full(8, 0.9)
+    assert fn.period(fewer, x, x, x, x, env.dt, env.n_substeps, x, None) is None
+    assert fn.period(env._stacked_model(live), x[:4], x[:4], x[:4], x[:4], env.dt, env.n_substeps, x[:4], None) is None
+    assert fn.period(env._stacked_model(live), x, x, x, x, env.dt, env.n_substeps, x, None) is not None

@@ -227,7 +227,7 @@ def torque_period(plan: TorquePlan, model, q1, qd1, u1, u2, dt, n_substeps, t0, 
     integrates in Python)."""
     args = model._period_args
     n = plan.noise_member.shape[0]
-    if args is None:
+    if args is None or model._constants.shape[0] not in (1, n):  # (a stacked model has one row per arm)
         return None
     for x in (q1, qd1, u1, u2, t0):
         if not (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.shape == (n,)):
