@@ -363,7 +363,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
 
     def _outcome(self, live, ph, applied, command, saturated):
         """The live arms' reward (its terms and the termination's charge), termination, truncation
-        and step info (:func:`~crobot_gym.envs.task.step_info`), from the physics' results ``ph``:
+        and step info (:func:`~crobot_gym.envs.task.info_of`), from the physics' results ``ph``:
         the rules and what the infos compute from them in one compiled call
         (:func:`~crobot_gym.envs.task.step_outcome`); and the live arms' reference rows at their
         new step (the observation's, when every arm is live)."""
@@ -376,9 +376,8 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
                            self.max_episode_steps)  # fmt: skip
         rows, code, terminated_live, truncated_live = out
         t, e_m, e_deg, e_lam, lam_d, normal, normal_d, r_track, r_force, r_torque, r_term, rewards_live = rows
-        if task.charge_termination and _any(code):
-            for j in np.flatnonzero(terminated_live & (k < self.n_steps)):  # few arms end at once: the rest of
-                # each one's reference table
+        if task.charge_termination and _any(code):  # few arms end at once: the rest of each one's reference table
+            for j in np.flatnonzero(terminated_live & (k < self.n_steps)):
                 i = live[j]
                 lam_d_rest = self._refs[self._ref_index[i], self.k[i] + 1:, -1]  # lambda_d: the last reference value
                 r_term[j] = termination_charge(task, int(self.k[i]), float(lam_d_rest @ lam_d_rest))

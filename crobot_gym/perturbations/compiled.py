@@ -63,24 +63,25 @@ def noise_index(t, dt, top):
 
 # ------------------------------------------------------------------ the plan
 class TorquePlan(NamedTuple):
-    """Each built-in kind's per-arm constants for :func:`torque_stage` (arrays over the batch's
-    ``n`` arms, zero-size for a kind no member has): ``order``, the time-only kinds' codes in the
-    order they are summed; ``friction``, whether the friction (the one state-dependent kind) is
-    added after them."""
+    """Each built-in kind's per-arm constants for :func:`torque_stage` and
+    :func:`planar_torque_stage` (arrays over the batch's ``n`` arms and the arm's joints,
+    zero-size for a kind no member has): ``order``, the time-only kinds' codes in the order they
+    are summed; ``friction``, whether the friction (the one state-dependent kind) is added after
+    them. The kernels take its fields in this order."""
 
     order: np.ndarray  #: (kinds,) int64: STEP, PULSES, NOISE in summing order
     friction: bool
-    minus_b: np.ndarray  #: (2, n) minus the viscous coefficients
-    coulomb: np.ndarray  #: (2, n)
+    minus_b: np.ndarray  #: (joints, n) minus the viscous coefficients
+    coulomb: np.ndarray  #: (joints, n)
     smoothing: np.ndarray  #: (n,)
-    step_torque: np.ndarray  #: (2, n)
+    step_torque: np.ndarray  #: (joints, n)
     step_start: np.ndarray  #: (n,)
     step_end: np.ndarray  #: (n,)
     pulse_start: np.ndarray  #: (n, pulses)
     pulse_end: np.ndarray  #: (n, pulses)
     pulse_sign: np.ndarray  #: (n, pulses)
-    pulse_torque: np.ndarray  #: (2, n)
-    noise_seqs: object  #: a numba typed List of the noise members' ``(arms, samples, 2)`` sequences
+    pulse_torque: np.ndarray  #: (joints, n)
+    noise_seqs: object  #: a numba typed List of the noise members' ``(arms, samples, joints)`` sequences
     noise_member: np.ndarray  #: (n,) int64: the arm's member in ``noise_seqs`` (-1: no noise)
     noise_row: np.ndarray  #: (n,) int64: the arm's row in its member's sequences
     noise_top: np.ndarray  #: (n,) int64: the arm's last sample
@@ -104,7 +105,7 @@ def plan_of(kinds: list, n: int, joints: int = 2) -> TorquePlan | None:
     dt = 1.0
     if "noise" in given:
         parts, dt, top, seqs = given["noise"]
-        for m, (_, j, idx) in enumerate(parts):
+        for m, (j, idx) in enumerate(parts):  # each member's arms: where they sit, their rows
             member[j], row[j] = m, idx
     codes = {"step": STEP, "pulses": PULSES, "noise": NOISE}
     order = np.array([codes[p[0]] for p in plans if p[0] in codes], dtype=np.int64)

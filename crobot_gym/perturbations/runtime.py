@@ -306,7 +306,7 @@ class _Noise(Runtime):
         key = tuple(map(id, runtimes))
         if key not in kept:
             kept[key] = (runtimes, typed_sequences([rt.seq for rt in runtimes]))
-        torque.plan = ("noise", [(rt.seq, j, idx) for rt, j, idx in parts], dt, top, kept[key][1])
+        torque.plan = ("noise", [(j, idx) for _, j, idx in parts], dt, top, kept[key][1])
         return torque
 
 
