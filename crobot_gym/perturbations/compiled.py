@@ -15,6 +15,7 @@ would call. So a period gives the bits of the Python integration it replaces
 
 from __future__ import annotations
 
+import functools
 import signal
 import threading
 from typing import NamedTuple
@@ -100,7 +101,7 @@ def plan_of(kinds: list, n: int, joints: int = 2) -> TorquePlan | None:
     minus_b, coulomb, smoothing = given.get("friction", (empty2, empty2, empty1))
     sa, s0, s1 = given.get("step", (empty2, empty1, empty1))
     ps, pe, psg, pa = given.get("pulses", (emptyp, emptyp, emptyp, empty2))
-    seqs = _NO_SEQS
+    seqs = _no_sequences()
     member, row, top = np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     dt = 1.0
     if "noise" in given:
@@ -117,14 +118,31 @@ def plan_of(kinds: list, n: int, joints: int = 2) -> TorquePlan | None:
 def typed_sequences(arrays) -> object:
     """The noise members' sequences as the kernels take them, a numba typed List (each array as it
     is: C-contiguous float64, updated in place at an arm's reset, so a list stays valid for as
-    long as its arrays live; building one costs about 50 us)."""
-    out = numba.typed.List.empty_list(numba.types.float64[:, :, ::1])
+    long as its arrays live; building one costs a few us an array). The list is made and filled
+    by two cached kernels: numba's own ``List.empty_list`` and ``append`` compile the list's
+    methods in every process that makes its first list (0.5-0.6 s)."""
+    out = _empty_sequences()
     for a in arrays:
-        out.append(a)
+        _append_sequence(out, a)
     return out
 
 
-_NO_SEQS = typed_sequences([])
+@kernel
+def _empty_sequences():
+    """An empty typed List of the noise's sequences (see :func:`typed_sequences`)."""
+    return numba.typed.List.empty_list(numba.types.float64[:, :, ::1])
+
+
+@kernel
+def _append_sequence(seqs, a):
+    """``seqs.append(a)`` in a kernel (see :func:`typed_sequences`)."""
+    seqs.append(a)
+
+
+@functools.cache
+def _no_sequences() -> object:
+    """The empty typed List of a plan without noise, made at its first use, not at import."""
+    return typed_sequences([])
 
 
 # ------------------------------------------------------------------ the period
