@@ -520,6 +520,28 @@ def test_compile_kernels_compiles_the_one_version_of_each_kernel_the_package_cal
     assert versions() == before
 
 
+IMPORT_PROBE = """
+import sys, crobot_gym, crobot_gym.cli
+from crobot_gym.model import constrained, planar, surfaces
+from crobot_gym.perturbations import compiled, runtime
+loaded = [f"{m.__name__}.{n}" for m in (constrained, planar, surfaces, compiled, runtime)
+          for n, f in vars(m).items() if hasattr(f, "py_func") and f.signatures]
+print(loaded, compiled._no_sequences.cache_info().currsize)
+"""
+
+
+def test_importing_the_package_loads_no_kernel_and_makes_no_typed_list():
+    """Importing crobot_gym (and the CLI) loads no kernel: the first costs 0.3-0.5 s of numba's
+    start-up, which a process that runs no episode (``--help``, ``--list``, crobot-report) would
+    pay for nothing. The three-link task's reach check runs in Python until the kernel is loaded,
+    and the empty noise list is made at its first use."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", IMPORT_PROBE], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["[]", "0"], out
+
+
 # ------------------------------------------------------------------ the step's rules
 def test_the_step_outcome_kernel_gives_the_single_envs_rules_bits():
     """envs.task.step_outcome (reward_of and termination_of compiled over a batch, with the infos
