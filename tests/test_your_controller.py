@@ -39,6 +39,22 @@ def test_module_names_resolve_too():
     assert get_policy_factory("baselines.template:my_pd").__doc__.startswith("PD + gravity")
 
 
+def test_a_plugin_on_a_new_path_is_seen_though_the_names_are_read_once(tmp_path, monkeypatch):
+    """The registry reads the installed entry points once per sys.path (6 ms a read): a plugin's
+    distribution that a new path entry brings is listed and resolves."""
+    from crobot_gym.evaluation.registry import list_policies
+
+    before = list_policies()
+    assert "my_plugin_pd" not in before and list_policies() == before  # read again from the cache
+    dist = tmp_path / "my_plugin-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: my-plugin\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text("[crobot_gym.policies]\nmy_plugin_pd = baselines.template:my_pd\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert list_policies() == sorted(before + ["my_plugin_pd"])
+    assert get_policy_factory("my_plugin_pd").__doc__.startswith("PD + gravity")
+
+
 @pytest.mark.parametrize("spec, message", [
     ("nope.py:my_pd", "there is no file nope.py"),
     (f"{TEMPLATE}:nope", "has no callable 'nope' .a factory f.context. -> controller.; it defines MyPD, my_pd"),

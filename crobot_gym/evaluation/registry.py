@@ -22,8 +22,10 @@ it was trained on (``"the circle task's train family"``), for that message.
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import os
+import sys
 from collections.abc import Callable
 from importlib.metadata import entry_points
 
@@ -44,7 +46,15 @@ def register_policy(name: str, factory: PolicyFactory, *, overwrite: bool = Fals
 
 
 def _entry_points() -> dict:
-    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+    return {ep.name: ep for ep in _group(ENTRY_POINT_GROUP, tuple(sys.path))}
+
+
+@functools.lru_cache(maxsize=8)
+def _group(group: str, path: tuple) -> tuple:
+    """The installed entry points of ``group``, read once for each ``sys.path`` (``path``):
+    :func:`importlib.metadata.entry_points` reads every installed distribution's metadata, 6 ms
+    a call here, and an evaluation resolves its policies' names tens of times."""
+    return tuple(entry_points(group=group))
 
 
 def list_policies() -> list[str]:
@@ -201,7 +211,7 @@ def load_policy_path(path: str, trust_pickle: bool = False) -> tuple[str, Policy
     The name is the factory's ``name`` attribute if the loader sets one (the residual loader
     names a run's policy by folder, file and step count), else the folder's (or file's) name. ``trust_pickle`` lets a loader read a file that
     is unpickled when loaded (an SB3 zip), which can run code: only for trusted files."""
-    loaders = list(entry_points(group=LOADER_GROUP))
+    loaders = list(_group(LOADER_GROUP, tuple(sys.path)))
     if not loaders:
         raise ValueError(f"No policy loader is installed to read {path}: install the rl extra (pip install -e \".[rl]\" in the crobot-gym folder).")
     errors = []
