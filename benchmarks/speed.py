@@ -21,7 +21,9 @@ read the ratios). Sections:
    recipes as their files give them, with torch on one and two threads: collection, update and
    the update's share of the time;
 6. the main job's first run after the install and its second: ``crobot-eval`` in a subprocess with
-   an empty numba cache (every kernel compiled) and again (every kernel loaded from the cache).
+   an empty numba cache (every kernel compiled) and again (every kernel loaded from the cache);
+   then the start-up of a process that runs no episode: ``import crobot_gym``, ``crobot-eval
+   --help`` and ``--list`` (medians of 5).
 
 ``--targets`` prints issue 27's targets alone: sections 1 and 2 (4 000 and 2 000 steps, 3
 repeats; section 2 ends with the test family's plant torques per RK4 stage) and section 3's gate
@@ -117,7 +119,7 @@ def cold_start_section() -> None:
     import sys
     import tempfile
 
-    print("\n6. the main job (crobot-eval) in a fresh process: wall time [s]")
+    print("\n6. the main job (crobot-eval) in a fresh process, then the start-up alone: wall time [s]")
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"))
         for label in ("first run (kernels compiled)", "second run (kernels cached)"):
@@ -126,6 +128,17 @@ def cold_start_section() -> None:
             subprocess.run([sys.executable, "-m", "crobot_gym.cli", "--no-progress", "--out", str(out)], env=env,
                            check=True, capture_output=True)  # fmt: skip
             print(f"   {label:32s} {time.perf_counter() - t0:6.1f}")
+        # the start-up that a process running no episode pays (kernels cached), medians of 5
+        commands = {"python -c 'import crobot_gym'": ["-c", "import crobot_gym"],
+                    "crobot-eval --help": ["-m", "crobot_gym.cli", "--help"],
+                    "crobot-eval --list": ["-m", "crobot_gym.cli", "--list"]}  # fmt: skip
+        for label, args in commands.items():
+            walls = []
+            for _ in range(5):
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, *args], env=env, check=True, capture_output=True)
+                walls.append(time.perf_counter() - t0)
+            print(f"   {label:32s} {statistics.median(walls):6.2f}")
 
 
 def single_env_section(steps: int, repeats: int) -> None:
