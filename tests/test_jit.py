@@ -590,9 +590,29 @@ def test_the_step_outcome_kernel_gives_the_single_envs_rules_bits():
 
 
 # ------------------------------------------------------------------ the plant torques' period
-@pytest.mark.parametrize("env_id", ["ConstrainedArm-v1", "ConstrainedArmWall-v1", "ConstrainedArmOffsetCircle-v1",
-                                    "ConstrainedArm3Wall-v1"])  # fmt: skip
-def test_the_compiled_torque_period_gives_the_python_integrations_bits(env_id):
+def test_numpys_own_tanh_loop_is_found_and_checked():
+    """The friction's tanh in the kernels is NumPy's own loop, by its address in the ufunc's table
+    (crobot_gym.model._ufunc): found here (CPython, 64 bits), and giving np.tanh's bits on
+    arguments the probe did not see; a ufunc of two arguments, or a loop it lacks, gives 0 (the
+    kernels then call np.tanh back in Python)."""
+    from crobot_gym.model._ufunc import _probe, loop_of
+
+    address = loop_of(np.tanh)
+    assert address != 0
+    x = np.random.default_rng(3).normal(0.0, 10.0, (3, 1001))
+    out = np.empty_like(x)
+    _probe(address, x, out)
+    assert out.tobytes() == np.tanh(x).tobytes()
+    assert loop_of(np.add) == 0 and loop_of(np.tanh, "q->q") == 0
+    assert loop_of(np.sin) not in (0, address)  # another ufunc's own loop
+
+
+TANH_PATHS = [("ConstrainedArm-v1", "loop"), ("ConstrainedArmWall-v1", "loop"), ("ConstrainedArmOffsetCircle-v1", "loop"),
+              ("ConstrainedArm3Wall-v1", "loop"), ("ConstrainedArmWall-v1", "objmode"), ("ConstrainedArm3Wall-v1", "objmode")]
+
+
+@pytest.mark.parametrize("env_id, tanh", TANH_PATHS)
+def test_the_compiled_torque_period_gives_the_python_integrations_bits(env_id, tanh, monkeypatch):
     """A control period under the test family's plant torques in one compiled call
     (crobot_gym.perturbations.compiled, the stacked torques' ``period``) against the integrator
     run by Python with the same torque function (``rk4_period`` of ``_torque_stage``, what a
@@ -600,8 +620,15 @@ def test_the_compiled_torque_period_gives_the_python_integrations_bits(env_id):
     random states, torques and start times (half inside test_hard's pulses), with and without
     the last period's terms; every member's arms (friction, step, pulses and noise, in each
     member's order) on a circle centred on joint 1, a wall and an off-centre circle, and the
-    three-link arm's family on its table (the n-joint model's period)."""
+    three-link arm's family on its table (the n-joint model's period). The friction's tanh both
+    ways: NumPy's loop called from the kernel, and np.tanh called back in Python (where the loop
+    is not had)."""
     import gymnasium as gym
+
+    from crobot_gym.perturbations import compiled
+
+    if tanh == "objmode":
+        monkeypatch.setattr(compiled, "tanh_loop", lambda: 0)
 
     env = gym.make_vec(env_id, num_envs=8, scenario="test", arm_members=np.arange(8) % 4).unwrapped
     env.reset(seed=5)
@@ -629,21 +656,24 @@ def test_the_compiled_torque_period_gives_the_python_integrations_bits(env_id):
             assert np.array_equal(np.asarray(got_terms).view(np.int64), np.asarray(want_terms).view(np.int64)), k
         terms = got_terms if rng.random() < 0.5 else None
     if joints == 3:
-        from crobot_gym.perturbations import compiled
-
         assert len(compiled._planar_torque_period_kernel.signatures) == 1  # it ran the compiled period
 
 
-def test_a_signal_during_the_torque_period_is_an_interrupt_after_it():
-    """The plant torques' period calls NumPy's tanh back in Python (numba's objmode), where a
-    pending signal handler would run: its KeyboardInterrupt came out of the kernel as a TypeError
-    ("add_friction expected 1 argument, got 0"; crobot-eval, signalled, then printed a traceback
-    instead of saving what was done). The kernel runs with the signals held, so the handler runs
-    as it returns: a signal 2 ms into a period of 20 000 arms (about 9 ms of callbacks apart) is a
+@pytest.mark.parametrize("tanh", ["loop", "objmode"])
+def test_a_signal_during_the_torque_period_is_an_interrupt_after_it(tanh, monkeypatch):
+    """Python code runs during a period kernel's call: numba's reading of its arguments, and
+    np.tanh called back (numba's objmode) where NumPy's loop is not had. A pending signal
+    handler would run there, and its KeyboardInterrupt came out of the kernel as a SystemError
+    or a TypeError ("add_friction expected 1 argument, got 0"; crobot-eval, signalled, then
+    printed a traceback instead of saving what was done). The kernel runs with the signals held,
+    so the handler runs as it returns: a signal 2 ms into a period of 20 000 arms is a
     KeyboardInterrupt, and the model's state is untouched (the period did not return)."""
     import signal
 
-    from crobot_gym.perturbations import EpisodePerturbations, specs, stacked_torque_fn
+    from crobot_gym.perturbations import EpisodePerturbations, compiled, specs, stacked_torque_fn
+
+    if tanh == "objmode":
+        monkeypatch.setattr(compiled, "tanh_loop", lambda: 0)
 
     n = 20_000
     perts = EpisodePerturbations([specs.JointFriction()], n)

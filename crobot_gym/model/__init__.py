@@ -54,6 +54,7 @@ def compile_kernels() -> None:
     three.forward(q1, q1, np.zeros((2, 3)))
     three.terms_at(q, qd)
     three.residual_and_force_scale(q)
+    three.sigma(q1)
     integrate_reduced(three, q1, q1, np.zeros((2, 3)), 0.002, 2, None, np.zeros(2))
     three.arm.gravity_vector(q)
 

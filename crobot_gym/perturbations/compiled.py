@@ -7,9 +7,10 @@ per-arm constants as arrays, which :func:`torque_period` hands, with the model's
 compiled call for the whole period (:func:`~crobot_gym.model.integrator.rk4_period` of
 :func:`torque_stage`, the integrator written once). The terms are the formulas below, which the
 stacked forms' own loops call too (:mod:`crobot_gym.perturbations.runtime`), summed in the same
-order, and the friction's ``tanh`` is NumPy's, called on the same ``(2, N)`` array from inside the
-kernel (numba's ``objmode``): NumPy's ``tanh`` is not the C library's, which a compiled ``tanh``
-would call. So a period gives the bits of the Python integration it replaces
+order, and the friction's ``tanh`` is NumPy's on the same ``(2, N)`` array: its own loop, called
+from the kernel (:mod:`crobot_gym.model._ufunc`), or ``np.tanh`` called back in Python (numba's
+``objmode``) where that loop is not had. NumPy's ``tanh`` is not the C library's, which a
+compiled ``tanh`` would call. So a period gives the bits of the Python integration it replaces
 (``tests/test_jit.py``), at about a tenth of its cost on a few arms (docs/speed.md).
 """
 
@@ -30,6 +31,7 @@ import numba
 import numpy as np
 
 from crobot_gym.model._jit import jitable, kernel, kernel_array
+from crobot_gym.model._ufunc import call_loop, loop_of
 from crobot_gym.model.constrained import _accelerate_kernel, _reduced_terms_kernel, end_state_of
 from crobot_gym.model.integrator import rk4_period
 from crobot_gym.model.planar import _forward_kernel, _residual_kernel, _state_kernel
@@ -174,16 +176,25 @@ def timed_torques(t, joints, order, sa, s0, s1, ps, pe, psg, pa, seqs, member, r
 
 
 @jitable
-def add_friction(tau, w, minus_b, coulomb, smoothing):
+def add_friction(tau, w, minus_b, coulomb, smoothing, tanh):
     """``tau += -b w - c tanh(w / smoothing)`` at the joint velocities ``w`` ``(joints, N)``, the
-    ``tanh`` NumPy's on the ``(joints, N)`` array the friction's stacked form takes it of."""
+    ``tanh`` NumPy's on the ``(joints, N)`` array the friction's stacked form takes it of: its
+    loop at the address ``tanh`` (:func:`tanh_loop`), or, where that is 0, ``np.tanh`` called
+    back in Python (numba's ``objmode``: the same bits, about 3 us a call)."""
     joints, n = w.shape
     x = np.empty((joints, n))
     for d in range(joints):
         for i in range(n):
             x[d, i] = w[d, i] / smoothing[i]
-    with numba.objmode(th="float64[:, ::1]"):
-        th = np.ascontiguousarray(np.tanh(x))  # NumPy's tanh, as the friction's stacked form
+    th = np.empty((joints, n))
+    if tanh != 0:
+        call_loop(tanh, x, th)
+    else:
+        with numba.objmode(back="float64[:, ::1]"):
+            back = np.ascontiguousarray(np.tanh(x))
+        for d in range(joints):
+            for i in range(n):
+                th[d, i] = back[d, i]
     for d in range(joints):
         for i in range(n):
             tau[d, i] = tau[d, i] + (minus_b[d, i] * w[d, i] - coulomb[d, i] * th[d, i])
@@ -196,7 +207,7 @@ def torque_stage(data, t, q1, qd1, cache, cached):
     model's reduced terms (:func:`~crobot_gym.model.constrained.reduce_entries`, the cache), the
     time-only torques summed in the plan's order from 0.0, the friction at ``(q1', q2')`` added,
     and :func:`~crobot_gym.model.constrained.accelerate` under ``u + tau``."""
-    (constants, q2, kind, surface_constants, sigma_kind, sigma_rows, u1, u2, order, friction, minus_b, coulomb,
+    (constants, q2, kind, surface_constants, sigma_kind, sigma_rows, u1, u2, tanh, order, friction, minus_b, coulomb,
      smoothing, sa, s0, s1, ps, pe, psg, pa, seqs, member, row, top, ndt) = data  # fmt: skip
     n = q1.shape[0]
     if cached:
@@ -209,7 +220,7 @@ def torque_stage(data, t, q1, qd1, cache, cached):
         w = np.empty((2, n))
         for i in range(n):
             w[0, i], w[1, i] = qd1[i], -terms[0, i] / terms[1, i] * qd1[i]  # q2' = -(J1 / J2) q1'
-        add_friction(tau, w, minus_b, coulomb, smoothing)
+        add_friction(tau, w, minus_b, coulomb, smoothing, tanh)
     a, b = np.empty(n), np.empty(n)
     for i in range(n):
         a[i], b[i] = u1[i] + tau[0, i], u2[i] + tau[1, i]
@@ -219,13 +230,13 @@ def torque_stage(data, t, q1, qd1, cache, cached):
 
 @kernel
 def _torque_period_kernel(q1, qd1, u1, u2, dt, n_substeps, t0, constants, q2, kind, surface_constants, sigma_kind,
-                          sigma_rows, level, terms0, cached, order, friction, minus_b, coulomb, smoothing, sa, s0, s1,
-                          ps, pe, psg, pa, seqs, member, row, top, ndt):  # fmt: skip
+                          sigma_rows, level, terms0, cached, tanh, order, friction, minus_b, coulomb, smoothing, sa,
+                          s0, s1, ps, pe, psg, pa, seqs, member, row, top, ndt):  # fmt: skip
     """:func:`~crobot_gym.model.integrator.rk4_period` of :func:`torque_stage` for a batch: the
     ``(7, N)`` end state of :func:`~crobot_gym.model.constrained.end_state_of` and the ``(7, N)``
     terms there, as the model's period kernel gives them."""
-    data = (constants, q2, kind, surface_constants, sigma_kind, sigma_rows, u1, u2, order, friction, minus_b, coulomb,
-            smoothing, sa, s0, s1, ps, pe, psg, pa, seqs, member, row, top, ndt)  # fmt: skip
+    data = (constants, q2, kind, surface_constants, sigma_kind, sigma_rows, u1, u2, tanh, order, friction, minus_b,
+            coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa, seqs, member, row, top, ndt)  # fmt: skip
     q, v, lam, terms = rk4_period(torque_stage, data, q1, qd1, dt, n_substeps, t0, terms0, cached)
     n = q.shape[0]
     out = np.empty((7, n))
@@ -251,10 +262,17 @@ def torque_period(plan: TorquePlan, model, q1, qd1, u1, u2, dt, n_substeps, t0, 
     for x in (q1, qd1, u1, u2, t0):
         if not (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.shape == (n,)):
             return None
-    cached = terms0 is not None
+    cached, tanh = terms0 is not None, tanh_loop()
     return _unsignalled(_torque_period_kernel, kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2),
                         float(dt), int(n_substeps), kernel_array(t0), model._constants, *args,
-                        kernel_array(terms0) if cached else _NO_TERMS, cached, *plan)  # fmt: skip
+                        kernel_array(terms0) if cached else _NO_TERMS, cached, np.uint64(tanh), *plan)  # fmt: skip
+
+
+def tanh_loop() -> int:
+    """The address of NumPy's float64 ``tanh`` loop for the kernels (:func:`crobot_gym.model._ufunc.loop_of`:
+    checked to give ``np.tanh``'s bits), or 0 (they then call ``np.tanh`` back in Python)."""
+    return loop_of(np.tanh)
+
 
 
 #: The terms the kernel reads when it has none (not read: ``cached`` is False).
@@ -268,10 +286,12 @@ _DEFERRED = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHU
 
 def _unsignalled(kernel, *args):
     """``kernel(*args)`` with the Python signal handlers deferred until it returns (in the main
-    thread, where Python runs them). The period kernels call NumPy's ``tanh`` back in Python
-    (``objmode``), where a pending handler runs: a ``KeyboardInterrupt`` raised there came out
-    of the kernel as a ``TypeError`` ("add_friction expected 1 argument, got 0": a signalled
-    ``crobot-eval`` printed a traceback instead of saving what was done). So each handler is
+    thread, where Python runs them). A pending handler runs wherever Python code runs during the
+    call: in numba's reading of the arguments (a typed List's type is found by Python code), where
+    its ``KeyboardInterrupt`` comes out as a ``SystemError`` ("returned a result with an exception
+    set"), and in the ``objmode`` call of ``np.tanh`` where NumPy's loop is not had
+    (:func:`tanh_loop`), where it came out as a ``TypeError`` ("add_friction expected 1 argument,
+    got 0": a signalled ``crobot-eval`` printed a traceback instead of saving what was done). So each handler is
     swapped for one that notes the signal, and the noted signals go to the real handlers as the
     kernel returns: the step is interrupted before it changed the env. (Holding the signals with
     ``pthread_sigmask`` is not enough: the OS delivers a process's signal to a thread that does
@@ -301,8 +321,8 @@ def planar_torque_stage(data, t, q1, qd1, cache, cached):
     every joint's state (:func:`~crobot_gym.model.planar.manifold_state`), the plant torques
     there, and :func:`~crobot_gym.model.planar.forward_of` under ``u + tau`` (no cache: the
     ``n``-joint model has none)."""
-    (l, mass, rotor, g, surface, u, order, friction, minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa, seqs,
-     member, row, top, ndt) = data  # fmt: skip
+    (l, mass, rotor, g, surface, u, tanh, order, friction, minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa,
+     seqs, member, row, top, ndt) = data  # fmt: skip
     n, joints = u.shape
     q, qd = _state_kernel(l, surface, q1, qd1)
     tau = timed_torques(t, joints, order, sa, s0, s1, ps, pe, psg, pa, seqs, member, row, top, ndt)
@@ -311,7 +331,7 @@ def planar_torque_stage(data, t, q1, qd1, cache, cached):
         for d in range(joints):
             for i in range(n):
                 w[d, i] = qd[i, d]
-        add_friction(tau, w, minus_b, coulomb, smoothing)
+        add_friction(tau, w, minus_b, coulomb, smoothing, tanh)
     uu = np.empty((n, joints))
     for i in range(n):
         for d in range(joints):
@@ -321,14 +341,14 @@ def planar_torque_stage(data, t, q1, qd1, cache, cached):
 
 
 @kernel
-def _planar_torque_period_kernel(l, mass, rotor, g, surface, q1, qd1, u, dt, n_substeps, t0, order, friction,
+def _planar_torque_period_kernel(l, mass, rotor, g, surface, q1, qd1, u, dt, n_substeps, t0, tanh, order, friction,
                                  minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa, seqs, member, row, top,
                                  ndt):  # fmt: skip
     """:func:`~crobot_gym.model.integrator.rk4_period` of :func:`planar_torque_stage` for a batch,
     and what an env reads at the end, as the ``n``-joint period kernel gives it: ``(q1, q1',
     lambda, q, q', (psi, |grad phi|))``."""
-    data = (l, mass, rotor, g, surface, u, order, friction, minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg, pa,
-            seqs, member, row, top, ndt)  # fmt: skip
+    data = (l, mass, rotor, g, surface, u, tanh, order, friction, minus_b, coulomb, smoothing, sa, s0, s1, ps, pe, psg,
+            pa, seqs, member, row, top, ndt)  # fmt: skip
     q1, qd1, lam, _ = rk4_period(planar_torque_stage, data, q1, qd1, dt, n_substeps, t0, _NO_CACHE, False)
     q, qd = _state_kernel(l, surface, q1, qd1)
     return q1, qd1, lam, q, qd, _residual_kernel(l, surface, q)
@@ -345,7 +365,8 @@ def planar_torque_period(plan: TorquePlan, model, q1, qd1, u, dt, n_substeps, t0
     if not (isinstance(q1, np.ndarray) and q1.shape == qd1.shape == (n, model.k)):
         return None
     return _unsignalled(_planar_torque_period_kernel, *model._arm_args, kernel_array(q1), kernel_array(qd1),
-                        kernel_array(u), float(dt), int(n_substeps), kernel_array(t0), *plan)  # fmt: skip
+                        kernel_array(u), float(dt), int(n_substeps), kernel_array(t0), np.uint64(tanh_loop()),
+                        *plan)  # fmt: skip
 
 
 #: What the ``n``-joint stage passes on as its cache (none: not read).
