@@ -14,7 +14,8 @@ read the ratios). Sections:
    (compute_us_per_step) and the number of adapted parameters; then each shipped residual
    policy's time per call against its base's, on one arm and per arm in a batch of 64;
 4. the docs' test-family evaluation (every baseline and shipped policy, --scenario test
-   --seeds 10): wall time of the batched engine against the serial one, one process each;
+   --seeds 10): wall time of the batched engine against the serial one, one process each; then
+   the same for the five baselines on 4 seeds (80 episodes);
 5. residual PPO (base adaptive_vsc, train family): env steps/s while collecting rollouts and
    end to end (collection plus PPO's update), DummyVecEnv of 8 ResidualWrapper envs (the path
    before the batched one) against ResidualVecEnv of 64 and 256 arms; then (5b) the two PPO
@@ -373,6 +374,9 @@ def blas_section(repeats: int, batch: int = 50, width: int = 256) -> None:
     print(f"   {threads} BLAS threads (its default) {a:10.1f}   {BLAS_THREADS} (the evaluation's) {b:10.1f}   ratio {a / b:6.2f}")
 
 
+BASELINES = ("adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity")
+
+
 def evaluation_section(seeds: int) -> None:
     from crobot_gym.evaluation import default_policies, evaluate
 
@@ -381,12 +385,14 @@ def evaluation_section(seeds: int) -> None:
     walls = {}
     for engine in ("batched", "serial"):  # warm-up: imports and first-call costs are not the engine's
         evaluate(names, ["test"], range(2), engine=engine, env_kwargs={"duration": 0.01})
-    for engine in ("batched", "serial"):
-        t0 = time.perf_counter()
-        recs = evaluate(names, ["test"], range(seeds), engine=engine).records
-        walls[engine] = time.perf_counter() - t0
-        print(f"   {engine:8s} {len(recs)} episodes in {walls[engine]:7.1f} s")
-    print(f"   batched engine / serial engine speed-up: {walls['serial'] / walls['batched']:.1f}x")
+    # then issue 27 item 2's smaller job: the five baselines x the test family x 4 seeds (80 episodes)
+    for label, (ctrls, n_seeds) in {"": (names, seeds), " (five baselines, 4 seeds)": (BASELINES, 4)}.items():
+        for engine in ("batched", "serial"):
+            t0 = time.perf_counter()
+            recs = evaluate(list(ctrls), ["test"], range(n_seeds), engine=engine).records
+            walls[engine] = time.perf_counter() - t0
+            print(f"   {engine:8s} {len(recs)} episodes in {walls[engine]:7.1f} s{label}")
+        print(f"   batched engine / serial engine speed-up: {walls['serial'] / walls['batched']:.1f}x")
 
 
 def training_section(rollouts: int) -> None:
