@@ -594,8 +594,8 @@ def test_numpys_own_tanh_loop_is_found_and_checked():
     """The friction's tanh in the kernels is NumPy's own loop, by its address in the ufunc's table
     (crobot_gym.model._ufunc): found here (CPython, 64 bits), and giving np.tanh's bits on
     arguments the probe did not see; a ufunc of two arguments, or a loop it lacks, gives 0 (the
-    kernels then call np.tanh back in Python)."""
-    from crobot_gym.model._ufunc import _probe, loop_of
+    kernels then call np.tanh back in Python), and a loop that gives other bits fails the probe."""
+    from crobot_gym.model._ufunc import _gives_the_ufuncs_bits, _probe, loop_of
 
     address = loop_of(np.tanh)
     assert address != 0
@@ -603,8 +603,9 @@ def test_numpys_own_tanh_loop_is_found_and_checked():
     out = np.empty_like(x)
     _probe(address, x, out)
     assert out.tobytes() == np.tanh(x).tobytes()
-    assert loop_of(np.add) == 0 and loop_of(np.tanh, "q->q") == 0
-    assert loop_of(np.sin) not in (0, address)  # another ufunc's own loop
+    assert loop_of(np.add, "dd->d") == 0 and loop_of(np.tanh, "q->q") == 0
+    sin = loop_of(np.sin)
+    assert sin not in (0, address) and not _gives_the_ufuncs_bits(np.tanh, sin)
 
 
 TANH_PATHS = [("ConstrainedArm-v1", "loop"), ("ConstrainedArmWall-v1", "loop"), ("ConstrainedArmOffsetCircle-v1", "loop"),
