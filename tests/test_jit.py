@@ -590,11 +590,12 @@ def test_the_step_outcome_kernel_gives_the_single_envs_rules_bits():
 
 
 # ------------------------------------------------------------------ the plant torques' period
-def test_numpys_own_tanh_loop_is_found_and_checked():
+def test_numpys_own_tanh_loop_is_found_and_checked(monkeypatch):
     """The friction's tanh in the kernels is NumPy's own loop, by its address in the ufunc's table
     (crobot_gym.model._ufunc): found here (CPython, 64 bits), and giving np.tanh's bits on
     arguments the probe did not see; a ufunc of two arguments, or a loop it lacks, gives 0 (the
-    kernels then call np.tanh back in Python), and a loop that gives other bits fails the probe."""
+    kernels then call np.tanh back in Python), as does a debug build of CPython (whose objects' header
+    is longer), and a loop that gives other bits fails the probe."""
     from crobot_gym.model._ufunc import _gives_the_ufuncs_bits, _probe, loop_of
 
     address = loop_of(np.tanh)
@@ -606,6 +607,10 @@ def test_numpys_own_tanh_loop_is_found_and_checked():
     assert loop_of(np.add, "dd->d") == 0 and loop_of(np.tanh, "q->q") == 0
     sin = loop_of(np.sin)
     assert sin not in (0, address) and not _gives_the_ufuncs_bits(np.tanh, sin)
+    import sys
+
+    monkeypatch.setattr(sys, "gettotalrefcount", lambda: 0, raising=False)  # a debug build: other offsets
+    assert loop_of.__wrapped__(np.tanh) == 0
 
 
 TANH_PATHS = [("ConstrainedArm-v1", "loop"), ("ConstrainedArmWall-v1", "loop"), ("ConstrainedArmOffsetCircle-v1", "loop"),

@@ -26,7 +26,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-#: Byte offsets in CPython's ``PyUFuncObject`` on a 64-bit build: ``PyObject_HEAD`` (16 bytes),
+#: Byte offsets in CPython's ``PyUFuncObject`` on a 64-bit release build: ``PyObject_HEAD`` (16 bytes),
 #: then ``int nin, nout, nargs, identity``, ``functions`` and ``data`` (pointers), ``int ntypes``.
 _NIN, _NOUT, _FUNCTIONS, _DATA, _NTYPES = 16, 20, 32, 40, 48
 
@@ -37,6 +37,8 @@ def loop_of(ufunc: np.ufunc, signature: str = "d->d") -> int:
     give ``ufunc``'s bits on a probe, or 0 where it cannot be had or checked (the caller then
     calls ``ufunc`` itself)."""
     if sys.maxsize != 2**63 - 1 or sys.implementation.name != "cpython" or signature not in ufunc.types:
+        return 0
+    if hasattr(sys, "gettotalrefcount"):  # a debug build of CPython: a longer PyObject_HEAD, other offsets
         return 0
     base = id(ufunc)
 
