@@ -42,6 +42,7 @@ from crobot_gym.evaluation.jobs import BACKEND_DESCRIPTIONS
 from crobot_gym.evaluation.registry import trained_words
 from crobot_gym.metrics import METRICS
 from crobot_gym.model import is_interrupt
+from crobot_gym.model._jit import start as start_numba
 from crobot_gym.scenarios import list_families, list_scenarios
 
 #: The CLI table's columns: the few a reader needs first (the README's paper table has the same);
@@ -381,6 +382,7 @@ def _main(argv: list[str] | None) -> int:
     names = [s if isinstance(s, str) else s.name for s in scenarios]
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     backends = args.backend or ["analytic"]
+    start_numba()  # its start-up before the run takes the signals (crobot_gym.model._jit.start)
     out = _out_dir(args, names)
     lock = _lock_out(out)
     problem = lock if isinstance(lock, str) else _check_out(out, args.force)

@@ -108,6 +108,32 @@ def test_an_interrupt_during_a_kernel_call_saves_what_is_done(tmp_path, monkeypa
         main(["-c", "fixed_vsc", "--no-progress", "--no-figures", "--out", str(tmp_path / "other")])
 
 
+STARTED_PROBE = """
+import sys
+from crobot_gym import cli
+from crobot_gym.model import _jit
+
+def lock(out, _lock=cli._lock_out):
+    print("numba started before --out:", bool(_jit._start_kernel.signatures), flush=True)
+    return _lock(out)
+
+cli._lock_out = lock
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_crobot_eval_starts_numba_before_it_creates_its_folder_and_takes_the_signals(tmp_path):
+    """numba's start-up (its runtime compiled by LLVM, which calls back into Python) comes before
+    crobot-eval creates --out and takes Ctrl-C and SIGTERM: a signal inside those callbacks is
+    printed and lost, and the run went on to its end (tests/fuzz.py's signal case, a SIGINT 0, 0.01,
+    0.03 or 0.06 s after --out appeared, 20 times each: 10 of the 80 when numba started inside the
+    run, none with its start moved first)."""
+    args = [sys.executable, "-c", STARTED_PROBE, "-c", "pd_gravity", "--duration", "0.01", "--no-figures",
+            "--no-progress", "--out", str(tmp_path / "out")]  # fmt: skip
+    out = subprocess.run(args, capture_output=True, text=True, check=True, cwd=tmp_path).stdout
+    assert "numba started before --out: True" in out, out
+
+
 @pytest.mark.slow
 def test_sigterm_saves_what_is_done(tmp_path):
     out = tmp_path / "out"

@@ -32,7 +32,10 @@ def compile_kernels() -> None:
     its workers start: about 25 s on a clean machine, well under 1 s after)."""
     import numpy as np
 
+    from crobot_gym.model._jit import start
     from crobot_gym.model.constrained import StackedModel
+
+    start()
     from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel, integrate_reduced
 
     two = ConstrainedModel(ArmParams(), Wall())

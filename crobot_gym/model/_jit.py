@@ -115,6 +115,21 @@ def is_interrupt(exc: BaseException) -> bool:
     return False
 
 
+@kernel
+def _start_kernel(n):
+    """The smallest kernel that allocates (so numba's runtime is loaded with it): :func:`start`."""
+    return np.zeros(n)
+
+
+def start() -> None:
+    """Start numba in this process: load one kernel, and with it numba's own start-up (its runtime,
+    compiled by LLVM, 0.3-0.5 s). LLVM calls back into Python while it compiles, where a signal's
+    ``KeyboardInterrupt`` is printed and lost (the run went on to its end after a Ctrl-C).
+    ``crobot-eval`` calls this before it creates its folder and takes Ctrl-C and SIGTERM, so that
+    the window is not inside the run."""
+    _start_kernel(1)
+
+
 def kernel_array(x):
     """``x`` as a kernel takes it: a C-contiguous, writable float64 array. numba compiles a kernel
     for each layout and for read-only arrays apart (a ``np.broadcast_to`` view is one): passing one
