@@ -34,9 +34,9 @@ def compile_kernels() -> None:
 
     from crobot_gym.model._jit import start
     from crobot_gym.model.constrained import StackedModel
+    from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel, integrate_reduced
 
     start()
-    from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel, integrate_reduced
 
     two = ConstrainedModel(ArmParams(), Wall())
     x = np.full(2, 0.9)

@@ -4,8 +4,8 @@ A kernel's ``np.tanh`` is the C library's ``tanh``, a few ulps off NumPy's own l
 its own), and a table with friction would move by it. So the plant torques' kernels called
 NumPy's ``tanh`` back in Python (numba's ``objmode``): about 3 us a call, 9 calls a control
 period. :func:`call_loop` calls the loop NumPy itself runs instead, by its address in the
-ufunc's table of loops (``PyUFuncObject.functions``, a field of NumPy's C API since 1.0): about
-0.6 us for 32 values, and no Python runs inside the kernel.
+ufunc's table of loops (``PyUFuncObject.functions``, a field of NumPy's C API since 1.0), and no
+Python runs inside the kernel (the test family's period of 16 arms: 102 -> 63 us, docs/speed.md).
 
 :func:`loop_of` checks the address before a kernel gets it: the ufunc's struct reads as a ufunc
 of one argument with the ``ntypes`` loops Python sees, the loop's extra data is NULL (the loops
@@ -25,6 +25,8 @@ from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
+
+from crobot_gym.model._jit import kernel
 
 #: Byte offsets in CPython's ``PyUFuncObject`` on a 64-bit release build: ``PyObject_HEAD`` (16 bytes),
 #: then ``int nin, nout, nargs, identity``, ``functions`` and ``data`` (pointers), ``int ntypes``.
@@ -98,16 +100,10 @@ def call_loop(typingctx, address, x, out):
     return types.void(types.uint64, x, out), codegen
 
 
+@kernel
 def _probe_kernel(address, x, out):
     call_loop(address, x, out)
 
 
-@functools.cache
-def _compiled_probe():
-    from crobot_gym.model._jit import kernel
-
-    return kernel(_probe_kernel)
-
-
 def _probe(address: int, x: np.ndarray, out: np.ndarray) -> None:
-    _compiled_probe()(np.uint64(address), x, out)
+    _probe_kernel(np.uint64(address), x, out)

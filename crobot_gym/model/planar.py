@@ -677,9 +677,9 @@ class PlanarConstrainedModel:
         q1[:, 0] = np.linspace(-np.pi, np.pi, 721)
         # Compiled once the process has the kernel loaded; until then in Python (7 ms, the same bits),
         # so that importing crobot_gym (the three-link task's model) does not load it (0.3-0.5 s).
-        sigma = self._loops[3] if getattr(self._loops[3], "signatures", None) else _PYTHON_LOOPS[3]
+        loaded = getattr(self._loops[3], "signatures", None)
         with np.errstate(all="ignore"):
-            reach = sigma(self._l_rows, self._surface if sigma is self._loops[3] else surface, q1)
+            reach = self.sigma(q1) if loaded else _PYTHON_LOOPS[3](self._l_rows, surface, q1)
         if not np.isfinite(reach).any():
             raise ValueError(f"No configuration of {params!r} puts the end-effector on {surface!r}; move it within reach.")
 

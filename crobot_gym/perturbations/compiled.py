@@ -120,7 +120,7 @@ def plan_of(kinds: list, n: int, joints: int = 2) -> TorquePlan | None:
 def typed_sequences(arrays) -> object:
     """The noise members' sequences as the kernels take them, a numba typed List (each array as it
     is: C-contiguous float64, updated in place at an arm's reset, so a list stays valid for as
-    long as its arrays live; building one costs a few us an array). The list is made and filled
+    long as its arrays live; building one costs about 5 us and 2-3 us an array). The list is made and filled
     by two cached kernels: numba's own ``List.empty_list`` and ``append`` compile the list's
     methods in every process that makes its first list (0.5-0.6 s)."""
     out = _empty_sequences()
