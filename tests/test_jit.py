@@ -542,6 +542,41 @@ def test_importing_the_package_loads_no_kernel_and_makes_no_typed_list():
     assert out.split() == ["[]", "0"], out
 
 
+START_PROBE = """
+import signal, sys, time
+from crobot_gym.model import _jit
+
+def interrupt(s, f):
+    raise KeyboardInterrupt
+
+signal.signal(signal.SIGALRM, interrupt)
+t0 = time.perf_counter()
+signal.setitimer(signal.ITIMER_REAL, float(sys.argv[1]))
+try:
+    _jit.start()
+    time.sleep(2.0)  # a signal that came after the start-up ends this sleep
+    print("not interrupted")
+except KeyboardInterrupt:
+    print("interrupted", f"{time.perf_counter() - t0:.3f}", bool(_jit._start_kernel.signatures))
+"""
+
+
+@pytest.mark.parametrize("delay", [0.005, 0.05])
+def test_a_signal_while_numba_starts_is_an_interrupt_once_it_has_started(delay):
+    """A signal while numba starts (``crobot_gym.model._jit.start``: its runtime compiled by LLVM,
+    and the loading of the first kernel, which calls back into Python) waits until the start-up
+    is done: the interrupt comes then, with the kernel loaded. Before, its handler ran inside the
+    start-up, which it broke off with the kernel not loaded (here, a ``SIGALRM`` 5 or 50 ms in),
+    or inside one of LLVM's callbacks, where it was printed and lost."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", START_PROBE, str(delay)], capture_output=True, text=True, timeout=60)
+    words = out.stdout.split()
+    assert out.returncode == 0 and words[:1] == ["interrupted"], (out.stdout, out.stderr[-2000:])
+    assert words[2] == "True", f"interrupted {words[1]} s in, before the kernel was loaded"
+
+
 # ------------------------------------------------------------------ the step's rules
 def test_the_step_outcome_kernel_gives_the_single_envs_rules_bits():
     """envs.task.step_outcome (reward_of and termination_of compiled over a batch, with the infos

@@ -30,6 +30,8 @@ from __future__ import annotations
 import hashlib
 import inspect
 import math
+import signal
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +39,12 @@ from numba import njit
 from numba.extending import overload, register_jitable
 
 from crobot_gym.model import _scalar
+
+try:  # the C functions under the signal module's: its wrappers convert to enums, 4-6 us a call against 0.1-0.2
+    from _signal import getsignal as _getsignal
+    from _signal import signal as _setsignal
+except ImportError:  # pragma: no cover - another Python implementation
+    _getsignal, _setsignal = signal.getsignal, signal.signal
 
 #: A formula a kernel may call; called from Python it is the plain function.
 jitable = register_jitable
@@ -124,10 +132,50 @@ def _start_kernel(n):
 def start() -> None:
     """Start numba in this process: load one kernel, and with it numba's own start-up (its runtime,
     compiled by LLVM, 0.3-0.5 s). LLVM calls back into Python while it compiles, where a signal's
-    ``KeyboardInterrupt`` is printed and lost (the run went on to its end after a Ctrl-C).
+    ``KeyboardInterrupt`` was printed and lost (the run went on to its end after a Ctrl-C): the
+    kernel loads in :func:`unsignalled`, so a signal's handler runs as the start-up ends.
     ``crobot-eval`` calls this before it creates its folder and takes Ctrl-C and SIGTERM, so that
-    the window is not inside the run."""
-    _start_kernel(1)
+    numba starts outside the run."""
+    unsignalled(_start_kernel, 1)
+
+
+#: The signals whose Python handlers wait while a kernel runs in :func:`unsignalled` (those a run
+#: or a user may handle in Python: Ctrl-C, a job's SIGTERM, a timer).
+_DEFERRED = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGALRM", "SIGUSR1", "SIGUSR2")
+                  if hasattr(signal, name))  # fmt: skip
+
+
+def unsignalled(kernel, *args):
+    """``kernel(*args)`` with the Python signal handlers deferred until it returns (in the main
+    thread, where Python runs them). A pending handler runs wherever Python code runs during the
+    call: in numba's reading of the arguments (a typed List's type is found by Python code), where
+    its ``KeyboardInterrupt`` comes out as a ``SystemError`` ("returned a result with an exception
+    set"), in the ``objmode`` call of ``np.tanh`` where NumPy's loop is not had
+    (:func:`crobot_gym.perturbations.compiled.tanh_loop`), where it came out as a ``TypeError``
+    ("add_friction expected 1 argument, got 0": a signalled ``crobot-eval`` printed a traceback
+    instead of saving what was done), and in LLVM's callbacks while numba starts (:func:`start`),
+    where it was printed and lost. So each handler is swapped for one that notes the signal, and
+    the noted signals go to the real handlers as the kernel returns: a period is interrupted
+    before it changed the env. (Holding the signals with
+    ``pthread_sigmask`` is not enough: the OS delivers a process's signal to a thread that does
+    not hold it, numba's or BLAS's, and Python still runs the handler in the main thread.)"""
+    if threading.current_thread() is not threading.main_thread():
+        return kernel(*args)
+    noted: list = []
+    swapped = []
+    for sig in _DEFERRED:
+        handler = _getsignal(sig)
+        if callable(handler):
+            _setsignal(sig, lambda s, frame: noted.append((s, frame)))
+            swapped.append((sig, handler))
+    try:
+        return kernel(*args)
+    finally:
+        for sig, handler in swapped:
+            _setsignal(sig, handler)
+        handlers = dict(swapped)
+        for s, frame in noted:  # the first one that raises (a KeyboardInterrupt) ends the step
+            handlers[s](s, frame)
 
 
 def kernel_array(x):

@@ -17,20 +17,12 @@ compiled ``tanh`` would call. So a period gives the bits of the Python integrati
 from __future__ import annotations
 
 import functools
-import signal
-import threading
 from typing import NamedTuple
-
-try:  # the C functions under the signal module's: its wrappers convert to enums, 4-6 us a call against 0.1-0.2
-    from _signal import getsignal as _getsignal
-    from _signal import signal as _setsignal
-except ImportError:  # pragma: no cover - another Python implementation
-    _getsignal, _setsignal = signal.getsignal, signal.signal
 
 import numba
 import numpy as np
 
-from crobot_gym.model._jit import jitable, kernel, kernel_array
+from crobot_gym.model._jit import jitable, kernel, kernel_array, unsignalled
 from crobot_gym.model._ufunc import call_loop, loop_of
 from crobot_gym.model.constrained import _accelerate_kernel, _reduced_terms_kernel, end_state_of
 from crobot_gym.model.integrator import rk4_period
@@ -263,7 +255,7 @@ def torque_period(plan: TorquePlan, model, q1, qd1, u1, u2, dt, n_substeps, t0, 
         if not (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.shape == (n,)):
             return None
     cached, tanh = terms0 is not None, tanh_loop()
-    return _unsignalled(_torque_period_kernel, kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2),
+    return unsignalled(_torque_period_kernel, kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2),
                         float(dt), int(n_substeps), kernel_array(t0), model._constants, *args,
                         kernel_array(terms0) if cached else _NO_TERMS, cached, np.uint64(tanh), *plan)  # fmt: skip
 
@@ -277,43 +269,6 @@ def tanh_loop() -> int:
 
 #: The terms the kernel reads when it has none (not read: ``cached`` is False).
 _NO_TERMS = np.zeros((7, 1))
-
-#: The signals whose Python handlers wait while a period kernel runs (those a run or a user may
-#: handle in Python: Ctrl-C, a job's SIGTERM, a timer).
-_DEFERRED = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGALRM", "SIGUSR1", "SIGUSR2")
-                  if hasattr(signal, name))  # fmt: skip
-
-
-def _unsignalled(kernel, *args):
-    """``kernel(*args)`` with the Python signal handlers deferred until it returns (in the main
-    thread, where Python runs them). A pending handler runs wherever Python code runs during the
-    call: in numba's reading of the arguments (a typed List's type is found by Python code), where
-    its ``KeyboardInterrupt`` comes out as a ``SystemError`` ("returned a result with an exception
-    set"), and in the ``objmode`` call of ``np.tanh`` where NumPy's loop is not had
-    (:func:`tanh_loop`), where it came out as a ``TypeError`` ("add_friction expected 1 argument,
-    got 0": a signalled ``crobot-eval`` printed a traceback instead of saving what was done). So each handler is
-    swapped for one that notes the signal, and the noted signals go to the real handlers as the
-    kernel returns: the step is interrupted before it changed the env. (Holding the signals with
-    ``pthread_sigmask`` is not enough: the OS delivers a process's signal to a thread that does
-    not hold it, numba's or BLAS's, and Python still runs the handler in the main thread.)"""
-    if threading.current_thread() is not threading.main_thread():
-        return kernel(*args)
-    noted: list = []
-    swapped = []
-    for sig in _DEFERRED:
-        handler = _getsignal(sig)
-        if callable(handler):
-            _setsignal(sig, lambda s, frame: noted.append((s, frame)))
-            swapped.append((sig, handler))
-    try:
-        return kernel(*args)
-    finally:
-        for sig, handler in swapped:
-            _setsignal(sig, handler)
-        handlers = dict(swapped)
-        for s, frame in noted:  # the first one that raises (a KeyboardInterrupt) ends the step
-            handlers[s](s, frame)
-
 
 @jitable
 def planar_torque_stage(data, t, q1, qd1, cache, cached):
@@ -364,7 +319,7 @@ def planar_torque_period(plan: TorquePlan, model, q1, qd1, u, dt, n_substeps, t0
         return None
     if not (isinstance(q1, np.ndarray) and q1.shape == qd1.shape == (n, model.k)):
         return None
-    return _unsignalled(_planar_torque_period_kernel, *model._arm_args, kernel_array(q1), kernel_array(qd1),
+    return unsignalled(_planar_torque_period_kernel, *model._arm_args, kernel_array(q1), kernel_array(qd1),
                         kernel_array(u), float(dt), int(n_substeps), kernel_array(t0), np.uint64(tanh_loop()),
                         *plan)  # fmt: skip
 
