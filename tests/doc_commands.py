@@ -6,7 +6,10 @@
     python tests/doc_commands.py --run setup  # the README's install one-liners, in a fresh clone
 
 ``tests/test_docs.py`` runs the ``fast`` ones on every test run, so a documented line that stops
-working fails the suite. Each command is classified by the first rule of :data:`RULES` that
+working fails the suite. There, a line that runs one of the project's programs or ``python`` with
+plain arguments, and every Python block, runs in a process forked from a server that has loaded
+the package (``tests/preload.py``: 85 s for the file against 131 s with a new process a command,
+side by side on 2026-12-22); ``CROBOT_DOCS_SUBPROCESS=1`` runs each in a new process. Each command is classified by the first rule of :data:`RULES` that
 matches it; a command no rule knows is ``fast``. Fast and slow commands of one page run in order in
 one scratch folder (so a page's ``results/test`` is there for the page's next command), which
 holds links to the repository's ``agents``, ``benchmarks`` and ``tests`` folders, the page's
@@ -23,6 +26,8 @@ import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+
+import preload
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = ("README.md", *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "docs").glob("*.md")))
@@ -213,18 +218,52 @@ def scratch(page: str, files: dict[str, dict[str, str]], where: Path) -> Path:
     return where
 
 
-def run(cmd: Command, cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess:
+def _environment() -> dict[str, str]:
+    return {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+            "MPLBACKEND": "Agg", "CUDA_VISIBLE_DEVICES": ""}  # fmt: skip
+
+
+def run(cmd: Command, cwd: Path, timeout: float = 600, *, preloaded: bool = False) -> subprocess.CompletedProcess:
     """Run one command in ``cwd`` with this interpreter's environment (its ``bin`` first on the
-    path, so ``crobot-eval`` and ``python`` are this install's). A Python block runs as a file."""
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
-           "MPLBACKEND": "Agg", "CUDA_VISIBLE_DEVICES": ""}  # fmt: skip
+    path, so ``crobot-eval`` and ``python`` are this install's). A Python block runs as a file.
+
+    ``preloaded``: a command that is one of this project's programs with plain arguments (no
+    pipe, redirection, variable or glob; :func:`in_process_argv`), or a Python block, runs in a
+    process forked from a server that has imported the package and loaded its kernels
+    (:mod:`preload`), as the program's own entry point would run it; the others, and every
+    command when ``CROBOT_DOCS_SUBPROCESS=1`` is set, in a new process as written."""
+    if preloaded and os.environ.get("CROBOT_DOCS_SUBPROCESS") != "1":
+        if cmd.kind == "python":
+            script = cwd / f"_block_{cmd.line}.py"
+            script.write_text(cmd.text)
+            return preload.run(["python", str(script)], cwd, _environment(), timeout)
+        if (argv := in_process_argv(cmd.text)) is not None:
+            return preload.run(argv, cwd, _environment(), timeout)
     if cmd.kind == "python":
         script = cwd / f"_block_{cmd.line}.py"
         script.write_text(cmd.text)
         args = [sys.executable, str(script)]
     else:
         args = ["bash", "-c", f"set -eo pipefail; {cmd.text}"]
-    return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(args, cwd=cwd, env=_environment(), capture_output=True, text=True, timeout=timeout)
+
+
+#: What bash would do to a command line beyond splitting it into words: such a line runs in bash.
+_SHELL = re.compile(r"[|;&<>$`*?~(){}\[\]!]")
+
+
+def in_process_argv(text: str) -> list[str] | None:
+    """``text``'s words if :func:`preload.run` runs them (one of :data:`preload.PROGRAMS`) and bash
+    would pass them as they are (quotes and a trailing comment are fine), else ``None``."""
+    import shlex
+
+    try:
+        words = shlex.split(text, comments=True)
+    except ValueError:
+        return None
+    if not preload.runnable(words) or _SHELL.search(re.sub(r"\s+#.*$", "", text)):
+        return None
+    return words
 
 
 def capped(c: Command, cap: int) -> Command:

@@ -96,10 +96,31 @@ def runnable(argv: list[str]) -> bool:
     return _script(argv[0]).is_file()
 
 
-def run(argv: list[str], cwd: Path, env: dict[str, str], timeout: float) -> subprocess.CompletedProcess:
-    """``argv`` (:func:`runnable`) run in ``cwd`` with ``env`` by a child of the server."""
+@functools.cache
+def _server():
+    """multiprocessing's forkserver context, its server started with ``tests/preloaded.py`` loaded.
+    Python 3.11's server does not read the ``sys.path`` it is given, and leaves out a preloaded
+    module it cannot import without a word: it starts with this folder on ``PYTHONPATH`` (its
+    children set their own ``sys.path`` and environment), and a child checks what it has."""
+    from multiprocessing import forkserver
+
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["preloaded"])
+    before = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).parent), *([before] if before else [])])
+    try:
+        forkserver.ensure_running()
+    finally:
+        if before is None:
+            del os.environ["PYTHONPATH"]
+        else:
+            os.environ["PYTHONPATH"] = before
+    return ctx
+
+
+def run(argv: list[str], cwd: Path, env: dict[str, str], timeout: float) -> subprocess.CompletedProcess:
+    """``argv`` (:func:`runnable`) run in ``cwd`` with ``env`` by a child of the server."""
+    ctx = _server()
     out, err = Path(cwd) / ".stdout", Path(cwd) / ".stderr"
     p = ctx.Process(target=_child, args=(argv, str(cwd), env, str(out), str(err), _fresh_sys_path()))
     p.start()
@@ -129,3 +150,6 @@ def warm() -> None:
 
     model.compile_kernels()  # loads them from numba's disk cache (tests/conftest.py filled it)
     perturbations.compile_kernels()
+    import gc
+
+    gc.freeze()

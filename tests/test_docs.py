@@ -25,7 +25,7 @@ def test_documented_command_runs(cmd, workdirs, tmp_path_factory):
         workdirs[cmd.page] = scratch(cmd.page, FILES, tmp_path_factory.mktemp(re.sub(r"\W", "_", cmd.page)))
     if "mujoco" in cmd.text:
         pytest.importorskip("mujoco")
-    res = run(cmd, workdirs[cmd.page], timeout=120)
+    res = run(cmd, workdirs[cmd.page], timeout=120, preloaded=True)
     assert res.returncode == 0, f"{cmd.id} failed:\n{cmd.text}\n--- stderr ---\n{res.stderr[-3000:]}"
 
 
@@ -63,3 +63,49 @@ def test_the_readme_quotes_the_study_summary_as_written():
     assert "## Summary\n\n" in study, "docs/rl-study.md has no summary: regenerate it with python benchmarks/rl_study.py"
     table = study.split("## Summary\n\n")[1].split("\n\n")[0]
     assert table.count("\n") >= 10 and table in (root / "README.md").read_text()
+
+
+def test_a_preloaded_command_runs_as_in_a_new_process(tmp_path):
+    """tests/preload.py's children run a documented command as a new process would: the same
+    output and exit code (0, 2 with the CLI's message for a bad argument, 1 with the traceback of
+    an exception), the command's folder, its environment, and ``sys.argv`` and ``sys.path`` as
+    the interpreter sets them; and they start with the package and its kernels loaded."""
+    import json
+    import subprocess
+
+    import preload
+    from doc_commands import _environment
+
+    env = {**_environment(), "CROBOT_PRELOAD_PROBE": "1"}
+    for argv in (["crobot-eval", "--list"], ["crobot-eval", "--seeds", "x"], ["crobot-report", "nothing"]):
+        forked = preload.run(argv, tmp_path, env, timeout=60)
+        new = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
+        assert (forked.returncode, forked.stdout, forked.stderr) == (new.returncode, new.stdout, new.stderr), argv
+    assert forked.returncode == 2 and "no metrics.json" in forked.stderr
+    code = ("import json, os, sys; print(json.dumps([os.getcwd(), sys.argv, sys.path,"
+            " os.environ.get('CROBOT_PRELOAD_PROBE'), '__mp_main__' in sys.modules, 'pytest' in sys.modules]))")
+    (tmp_path / "probe.py").write_text(code)
+    for argv in (["python", "probe.py", "a b"], ["python", "-c", code, "a b"]):
+        forked = preload.run(argv, tmp_path, env, timeout=60)
+        new = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
+        assert forked.returncode == new.returncode == 0, forked.stderr
+        seen = json.loads(new.stdout)
+        assert seen[:2] == [str(tmp_path), ["probe.py", "a b"] if argv[1] == "probe.py" else ["-c", "a b"]]
+        assert json.loads(forked.stdout) == seen and seen[3:] == ["1", False, False]
+    boom = preload.run(["python", "-c", "raise RuntimeError('boom')"], tmp_path, env, timeout=60)
+    assert boom.returncode == 1 and "RuntimeError: boom" in boom.stderr
+    # and the server has loaded the package and its kernels (a preload it cannot import is left out without a word)
+    probe = "import sys; from crobot_gym.perturbations import compiled; print(bool(compiled._torque_period_kernel.signatures))"
+    assert preload.run(["python", "-c", probe], tmp_path, env, timeout=60).stdout.split() == ["True"]
+
+
+def test_only_plain_program_lines_run_preloaded():
+    """A line with a pipe, a redirection, a variable, a glob or a program that is not the
+    project's runs in bash as written."""
+    from doc_commands import in_process_argv
+
+    assert in_process_argv("crobot-eval -t wall  # a comment") == ["crobot-eval", "-t", "wall"]
+    assert in_process_argv("python -c 'import crobot_gym'") == ["python", "-c", "import crobot_gym"]
+    for line in ("crobot-eval --list | head", "python -m x > out", "crobot-eval --out $HOME", "python benchmarks/*.py",
+                 "ls results", "python -u x.py", "crobot-eval -c a; crobot-eval -c b", "python", "crobot-eval 'open"):
+        assert in_process_argv(line) is None, line
