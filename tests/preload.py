@@ -2,13 +2,15 @@
 
 A new process that runs ``crobot-eval`` spends 1.5-2 s before its first episode: Python, the
 package's imports (NumPy, gymnasium, numba, SciPy, matplotlib: 1.3 s), numba's start-up and the
-loads of its kernels from the disk cache. ``tests/test_docs.py`` runs some forty documented
-commands, each in its own process.
+loads of its kernels from the disk cache; one that runs rl-zoo3 spends 3 s importing it.
+``tests/test_docs.py`` runs some forty documented commands and ``tests/test_agents.py`` four
+rl-zoo3 command lines, each in its own process.
 
 The server is multiprocessing's ``forkserver``, started once by the first :func:`run` of a test
 process. Before it forks any child it imports ``tests/preloaded.py``, which calls :func:`warm`: it
-loads the package, the CLI, the report and pyplot, and every kernel, so that a command's process
-starts with all of that done. A child then runs the command as its program would:
+loads the package, the CLI, the report, pyplot, SB3 (and torch) and rl-zoo3's ``train``, and
+every kernel, so that a command's process starts with all of that done. A child then runs the
+command as its program would:
 
 - ``python FILE ARGS``, ``python -m MODULE ARGS``, ``python -c CODE``: the file or code as the
   interpreter runs it, as ``__main__``, with its ``sys.argv`` and ``sys.path``;
@@ -19,10 +21,11 @@ in the command's folder, with its environment, its output in files, exiting with
 code (an uncaught exception prints its traceback and exits 1, as in a new process).
 
 What the children share with the server, and a new process would not have: the modules it
-imported, with their import-time state (this module imports nothing else and calls nothing
-that registers a scenario, a family or a policy), and the environment of their import
-(``MPLBACKEND=Agg`` and the ``OPENBLAS_CORETYPE`` that ``crobot_gym`` sets, as every documented
-command gets). ``CROBOT_DOCS_SUBPROCESS=1`` runs every command in a new process instead.
+imported, with their import-time state (the package's registries as importing it leaves them:
+:func:`warm` registers no scenario, family or policy; gymnasium's registry with the envs those
+imports register; the loaded kernels), and the environment of those imports (``MPLBACKEND=Agg``
+and the ``OPENBLAS_CORETYPE`` that ``crobot_gym`` sets, as every documented command gets).
+``CROBOT_DOCS_SUBPROCESS=1`` runs every command of ``tests/test_docs.py`` in a new process instead.
 """
 
 from __future__ import annotations
@@ -142,10 +145,11 @@ def warm() -> None:
 
     for name in ("matplotlib.pyplot", "crobot_gym.cli", "crobot_gym.report", "crobot_gym.evaluation"):
         importlib.import_module(name)
-    try:  # and torch: importing them starts no thread pool, so the children fork safely
-        importlib.import_module("stable_baselines3")
-    except ImportError:  # an install without the training extra: its commands import it themselves
-        pass
+    for name in ("stable_baselines3", "rl_zoo3.train"):  # and torch: importing them starts no thread pool,
+        try:  # so the children fork safely
+            importlib.import_module(name)
+        except ImportError:  # an install without the training extras: its commands import them themselves
+            pass
     from crobot_gym import model, perturbations
 
     model.compile_kernels()  # loads them from numba's disk cache (tests/conftest.py filled it)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import preload  # rl-zoo3's command lines run in a process forked with it loaded (tests/preload.py)
 import pytest
 import yaml
 
@@ -270,8 +271,7 @@ def test_rl_zoo3_trains_with_the_project_hyperparameter_file(tmp_path):
            "-n", "512", "-f", str(tmp_path), "--eval-freq", "-1",
            "--hyperparams", "n_envs:1", "n_steps:256", "batch_size:64", "n_epochs:1"]  # fmt: skip
     cmd[cmd.index("agents/hyperparams/ppo.yml")] = str(ROOT / "agents" / "hyperparams" / "ppo.yml")
-    env = {**os.environ, "CUDA_VISIBLE_DEVICES": ""}
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    res = preload.run(["python", *cmd[1:]], tmp_path, {**os.environ, "CUDA_VISIBLE_DEVICES": ""}, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
     (model,) = tmp_path.rglob("ConstrainedArm-v1.zip")
     # crobot-eval scores the log folder as it is: a residual on adaptive_vsc, trained on the train family
@@ -298,7 +298,7 @@ def test_rl_zoo3s_hyperparameter_search_runs_on_the_project_files(tmp_path, algo
            "--conf-file", str(ROOT / "agents" / "hyperparams" / f"{algo}.yml"), "-optimize", "--n-trials", "1",
            "--n-timesteps", "300", "--n-jobs", "1", "--sampler", "tpe", "--pruner", "median", "--eval-episodes", "1",
            "--n-evaluations", "1", "-f", str(tmp_path), "--hyperparams", *small]  # fmt: skip
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env={**os.environ, "CUDA_VISIBLE_DEVICES": ""}, cwd=tmp_path)
+    res = preload.run(["python", *cmd[1:]], tmp_path, {**os.environ, "CUDA_VISIBLE_DEVICES": ""}, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
     assert "Number of finished trials:  1" in res.stdout and list(tmp_path.rglob("report_ConstrainedArm-v1_1-trials-300-tpe-median_*"))
 
