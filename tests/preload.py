@@ -36,6 +36,7 @@ import multiprocessing
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 #: The project's programs (pyproject.toml's ``[project.scripts]``) and the interpreter.
@@ -124,18 +125,16 @@ def _server():
 def run(argv: list[str], cwd: Path, env: dict[str, str], timeout: float) -> subprocess.CompletedProcess:
     """``argv`` (:func:`runnable`) run in ``cwd`` with ``env`` by a child of the server."""
     ctx = _server()
-    out, err = Path(cwd) / ".stdout", Path(cwd) / ".stderr"
-    p = ctx.Process(target=_child, args=(argv, str(cwd), env, str(out), str(err), _fresh_sys_path()))
-    p.start()
-    p.join(timeout)
-    if p.exitcode is None:
-        p.kill()
-        p.join()
-        raise subprocess.TimeoutExpired(argv, timeout)
-    stdout, stderr = out.read_text(errors="replace"), err.read_text(errors="replace")
-    out.unlink()
-    err.unlink()
-    return subprocess.CompletedProcess(argv, p.exitcode, stdout, stderr)
+    with tempfile.TemporaryDirectory(prefix="preload-") as d:  # the output beside, not in, the command's folder
+        out, err = Path(d) / "stdout", Path(d) / "stderr"
+        p = ctx.Process(target=_child, args=(argv, str(cwd), env, str(out), str(err), _fresh_sys_path()))
+        p.start()
+        p.join(timeout)
+        if p.exitcode is None:
+            p.kill()
+            p.join()
+            raise subprocess.TimeoutExpired(argv, timeout)
+        return subprocess.CompletedProcess(argv, p.exitcode, out.read_text(errors="replace"), err.read_text(errors="replace"))
 
 
 def warm() -> None:

@@ -82,7 +82,7 @@ def test_a_preloaded_command_runs_as_in_a_new_process(tmp_path):
         new = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
         assert (forked.returncode, forked.stdout, forked.stderr) == (new.returncode, new.stdout, new.stderr), argv
     assert forked.returncode == 2 and "no metrics.json" in forked.stderr
-    code = ("import json, os, sys; print(json.dumps([os.getcwd(), sys.argv, sys.path,"
+    code = ("import json, os, sys; print(json.dumps([os.getcwd(), sys.argv, sys.path, sorted(os.listdir()),"
             " os.environ.get('CROBOT_PRELOAD_PROBE'), '__mp_main__' in sys.modules, 'pytest' in sys.modules]))")
     (tmp_path / "probe.py").write_text(code)
     for argv in (["python", "probe.py", "a b"], ["python", "-c", code, "a b"]):
@@ -91,7 +91,7 @@ def test_a_preloaded_command_runs_as_in_a_new_process(tmp_path):
         assert forked.returncode == new.returncode == 0, forked.stderr
         seen = json.loads(new.stdout)
         assert seen[:2] == [str(tmp_path), ["probe.py", "a b"] if argv[1] == "probe.py" else ["-c", "a b"]]
-        assert json.loads(forked.stdout) == seen and seen[3:] == ["1", False, False]
+        assert json.loads(forked.stdout) == seen and seen[3:] == [["probe.py"], "1", False, False]
     boom = preload.run(["python", "-c", "raise RuntimeError('boom')"], tmp_path, env, timeout=60)
     assert boom.returncode == 1 and "RuntimeError: boom" in boom.stderr
     # and the server has loaded the package and its kernels (a preload it cannot import is left out without a word)
