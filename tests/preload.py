@@ -134,7 +134,8 @@ def run(argv: list[str], cwd: Path, env: dict[str, str], timeout: float) -> subp
             p.kill()
             p.join()
             raise subprocess.TimeoutExpired(argv, timeout)
-        return subprocess.CompletedProcess(argv, p.exitcode, out.read_text(errors="replace"), err.read_text(errors="replace"))
+        stdout, stderr = out.read_text(errors="replace"), err.read_text(errors="replace")
+    return subprocess.CompletedProcess(argv, p.exitcode, stdout, stderr)
 
 
 def warm() -> None:

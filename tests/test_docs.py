@@ -95,7 +95,7 @@ def test_a_preloaded_command_runs_as_in_a_new_process(tmp_path):
     boom = preload.run(["python", "-c", "raise RuntimeError('boom')"], tmp_path, env, timeout=60)
     assert boom.returncode == 1 and "RuntimeError: boom" in boom.stderr
     # and the server has loaded the package and its kernels (a preload it cannot import is left out without a word)
-    probe = "import sys; from crobot_gym.perturbations import compiled; print(bool(compiled._torque_period_kernel.signatures))"
+    probe = "from crobot_gym.perturbations import compiled; print(bool(compiled._torque_period_kernel.signatures))"
     assert preload.run(["python", "-c", probe], tmp_path, env, timeout=60).stdout.split() == ["True"]
 
 
