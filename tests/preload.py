@@ -18,7 +18,9 @@ command as its program would:
   interpreter's ``bin``, run so;
 
 in the command's folder, with its environment, its output in files, exiting with the program's
-code (an uncaught exception prints its traceback and exits 1, as in a new process).
+code (an uncaught exception prints its traceback and exits 1, as in a new process). One thing a
+child does not do at its end: run ``atexit`` handlers (multiprocessing ends it with ``os._exit``,
+after flushing stdout and stderr); the project registers none.
 
 What the children share with the server, and a new process would not have: the modules it
 imported, with their import-time state (the package's registries as importing it leaves them:
@@ -105,7 +107,8 @@ def _server():
     """multiprocessing's forkserver context, its server started with ``tests/preloaded.py`` loaded.
     Python 3.11's server does not read the ``sys.path`` it is given, and leaves out a preloaded
     module it cannot import without a word: it starts with this folder on ``PYTHONPATH`` (its
-    children set their own ``sys.path`` and environment), and a child checks what it has."""
+    children set their own ``sys.path`` and environment), and ``tests/test_docs.py`` checks that a
+    child has the kernels loaded."""
     from multiprocessing import forkserver
 
     ctx = multiprocessing.get_context("forkserver")
