@@ -9,11 +9,12 @@
 working fails the suite. There, a line that runs one of the project's programs or ``python`` with
 plain arguments, and every Python block, runs in a process forked from a server that has loaded
 the package (``tests/preload.py``: 85 s for the file against 131 s with a new process a command,
-side by side on 2026-12-22); ``CROBOT_DOCS_SUBPROCESS=1`` runs each in a new process. Each command is classified by the first rule of :data:`RULES` that
-matches it; a command no rule knows is ``fast``. Fast and slow commands of one page run in order in
-one scratch folder (so a page's ``results/test`` is there for the page's next command), which
-holds links to the repository's ``agents``, ``benchmarks`` and ``tests`` folders, the page's
-``file=NAME`` blocks (```` ```yaml file=my_scenario.yaml ````) as files, and nothing else.
+side by side on 2026-12-22); ``CROBOT_DOCS_SUBPROCESS=1`` runs each in a new process. Each command
+is classified by the first rule of :data:`RULES` that matches it; a command no rule knows is
+``fast``. Fast and slow commands of one page run in order in one scratch folder (so a page's
+``results/test`` is there for the page's next command), which holds links to the repository's
+``agents``, ``benchmarks`` and ``tests`` folders, the page's ``file=NAME`` blocks (```` ```yaml
+file=my_scenario.yaml ````) as files, and nothing else.
 """
 
 from __future__ import annotations
@@ -230,21 +231,17 @@ def run(cmd: Command, cwd: Path, timeout: float = 600, *, preloaded: bool = Fals
     ``preloaded``: a command that is one of this project's programs with plain arguments (no
     pipe, redirection, variable or glob; :func:`in_process_argv`), or a Python block, runs in a
     process forked from a server that has imported the package and loaded its kernels
-    (:mod:`preload`), as the program's own entry point would run it; the others, and every
-    command when ``CROBOT_DOCS_SUBPROCESS=1`` is set, in a new process as written."""
-    if preloaded and os.environ.get("CROBOT_DOCS_SUBPROCESS") != "1":
-        if cmd.kind == "python":
-            script = cwd / f"_block_{cmd.line}.py"
-            script.write_text(cmd.text)
-            return preload.run(["python", str(script)], cwd, _environment(), timeout)
-        if (argv := in_process_argv(cmd.text)) is not None:
-            return preload.run(argv, cwd, _environment(), timeout)
+    (:mod:`preload`), as a new process would run it; the others, and every command when
+    ``CROBOT_DOCS_SUBPROCESS=1`` is set, in a new process as written."""
     if cmd.kind == "python":
         script = cwd / f"_block_{cmd.line}.py"
         script.write_text(cmd.text)
-        args = [sys.executable, str(script)]
+        argv = ["python", str(script)]
     else:
-        args = ["bash", "-c", f"set -eo pipefail; {cmd.text}"]
+        argv = in_process_argv(cmd.text)
+    if preloaded and argv is not None and os.environ.get("CROBOT_DOCS_SUBPROCESS") != "1":
+        return preload.run(argv, cwd, _environment(), timeout)
+    args = [sys.executable, *argv[1:]] if cmd.kind == "python" else ["bash", "-c", f"set -eo pipefail; {cmd.text}"]
     return subprocess.run(args, cwd=cwd, env=_environment(), capture_output=True, text=True, timeout=timeout)
 
 
