@@ -561,13 +561,15 @@ except KeyboardInterrupt:
 """
 
 
-@pytest.mark.parametrize("delay", [0.005, 0.05])
+@pytest.mark.parametrize("delay", [0.05, 0.15])
 def test_a_signal_while_numba_starts_is_an_interrupt_once_it_has_started(delay):
     """A signal while numba starts (``crobot_gym.model._jit.start``: its runtime compiled by LLVM,
     and the loading of the first kernel, which calls back into Python) waits until the start-up
     is done: the interrupt comes then, with the kernel loaded. Before, its handler ran inside the
-    start-up, which it broke off with the kernel not loaded (here, a ``SIGALRM`` 5 or 50 ms in),
-    or inside one of LLVM's callbacks, where it was printed and lost."""
+    start-up, which it broke off with the kernel not loaded (here, a ``SIGALRM`` 50 or 150 ms in:
+    the start-up takes 0.3-0.5 s, and the alarm must not fall before ``unsignalled`` has swapped
+    the handlers, a few us after it is set), or inside one of LLVM's callbacks, where it was
+    printed and lost."""
     import subprocess
     import sys
 
