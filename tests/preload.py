@@ -125,8 +125,17 @@ def _server():
     return ctx
 
 
+#: Whether this platform has multiprocessing's forkserver (POSIX); without it :func:`run` starts
+#: a new process for each command.
+AVAILABLE = "forkserver" in multiprocessing.get_all_start_methods()
+
+
 def run(argv: list[str], cwd: Path, env: dict[str, str], timeout: float) -> subprocess.CompletedProcess:
-    """``argv`` (:func:`runnable`) run in ``cwd`` with ``env`` by a child of the server."""
+    """``argv`` (:func:`runnable`) run in ``cwd`` with ``env`` by a child of the server (in a new
+    process where there is no forkserver: :data:`AVAILABLE`)."""
+    if not AVAILABLE:
+        program = sys.executable if argv[0] in ("python", "python3") else argv[0]
+        return subprocess.run([program, *argv[1:]], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
     ctx = _server()
     with tempfile.TemporaryDirectory(prefix="preload-") as d:  # the output beside, not in, the command's folder
         out, err = Path(d) / "stdout", Path(d) / "stderr"

@@ -94,6 +94,8 @@ def test_a_preloaded_command_runs_as_in_a_new_process(tmp_path):
         assert json.loads(forked.stdout) == seen and seen[3:] == [["probe.py"], "1", False, False]
     boom = preload.run(["python", "-c", "raise RuntimeError('boom')"], tmp_path, env, timeout=60)
     assert boom.returncode == 1 and "RuntimeError: boom" in boom.stderr
+    if not preload.AVAILABLE:  # no forkserver here: every command ran in a new process
+        return
     # and the server has loaded the package and its kernels (a preload it cannot import is left out without a word)
     probe = "from crobot_gym.perturbations import compiled; print(bool(compiled._torque_period_kernel.signatures))"
     assert preload.run(["python", "-c", probe], tmp_path, env, timeout=60).stdout.split() == ["True"]
