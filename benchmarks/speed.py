@@ -11,7 +11,7 @@ read the ratios). Sections:
    gym.make_vec(..., vectorization_mode="sync") of the single env; then us per arm-step of the
    three-link arm against the two-link arm, and of each two-link task's test family;
 3. per baseline on the paper scenario: wall time of one episode, controller time per call
-   (compute_us_per_step) and the number of adapted parameters; then each shipped residual
+   (compute_us_per_step) on one arm and on 16, and the number of adapted parameters; then each shipped residual
    policy's time per call against its base's, on one arm and per arm in a batch of 64;
 4. the docs' test-family evaluation (every baseline and shipped policy, --scenario test
    --seeds 10): wall time of the batched engine against the serial one, one process each; then
@@ -207,6 +207,11 @@ def task_family_section(steps: int, repeats: int, n: int = 64) -> None:
         print(f"   {i:32s} {1e6 / statistics.median(r):7.1f} ({circle / statistics.median(r):.2f})")
 
 
+#: Section 3's batch: the arms the batched engine gives one controller in issue 27's 80-episode job
+#: (section 4: the test family's 4 members x 4 seeds).
+BATCH = 16
+
+
 def baseline_section(repeats: int) -> None:
     print("\n3. baselines on the paper scenario (one 5 s episode, 2500 steps each)")
     from crobot_gym.evaluation import get_policy_factory
@@ -217,27 +222,31 @@ def baseline_section(repeats: int) -> None:
     names = ("adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity")
     walls = {n: [] for n in names}
     calls = {n: [] for n in names}
-    observations = {}
+    batched = {n: [] for n in names}
     for _ in range(repeats):
-        for name in names:  # interleaved: episode wall time, then the controller alone
+        for name in names:  # interleaved: episode wall time, then the controller alone, on one arm and on BATCH
             ctrl = get_policy_factory(name)(ctx)
             t0 = time.perf_counter()
             r = run_episode(env, ctrl, seed=0)
             walls[name].append(time.perf_counter() - t0)
-            observations[name] = np.vstack([r.obs0[None], r.obs[:-1]])  # what the controller saw
-            ctrl.reset()
-            obs = observations[name]
-            t0 = time.perf_counter()
-            for o in obs:
-                ctrl(o)
-            calls[name].append(1e6 * (time.perf_counter() - t0) / len(obs))
+            obs = np.vstack([r.obs0[None], r.obs[:-1]])  # what the controller saw
+            for rows, out in ((obs, calls[name]), (np.repeat(obs[:, None], BATCH, axis=1), batched[name])):
+                ctrl.reset()
+                t0 = time.perf_counter()
+                for o in rows:
+                    ctrl(o)
+                out.append(1e6 * (time.perf_counter() - t0) / len(rows))
     n_adapted = {"adaptive_vsc": 3, "regressor_adaptive": get_policy_factory("regressor_adaptive")(ctx).n_adapted}
     ref = statistics.median(calls["adaptive_vsc"])
-    print("   controller time per call: the controller alone, replaying the observations of its own episode")
-    print(f"   {'controller':20s} {'episode [s]':>12s} {'us/call':>9s} {'vs adaptive_vsc':>16s} {'adapted params':>15s}")
+    print("   controller time per call: the controller alone, replaying the observations of its own episode, on one arm")
+    print(f"   and on {BATCH} arms at once (as the batched engine calls it in section 4's 80 episodes); per-arm gain:")
+    print(f"   {BATCH} calls on one arm against one call on {BATCH} arms")
+    print(f"   {'controller':20s} {'episode [s]':>12s} {'us/call':>9s} {'vs adaptive_vsc':>16s} {'adapted params':>15s}"
+          f" {f'N={BATCH} us/call':>15s} {'per-arm gain':>13s}")  # fmt: skip
     for name in names:
-        us = statistics.median(calls[name])
-        print(f"   {name:20s} {statistics.median(walls[name]):12.2f} {us:9.1f} {us / ref:16.2f} {n_adapted.get(name, 0):15d}")
+        us, many = statistics.median(calls[name]), statistics.median(batched[name])
+        print(f"   {name:20s} {statistics.median(walls[name]):12.2f} {us:9.1f} {us / ref:16.2f} {n_adapted.get(name, 0):15d}"
+              f" {many:15.1f} {BATCH * us / many:12.1f}x")  # fmt: skip
     from threadpoolctl import threadpool_limits
 
     from crobot_gym.evaluation.jobs import BLAS_THREADS
