@@ -238,14 +238,16 @@ def baseline_section(repeats: int) -> None:
                 out.append(1e6 * (time.perf_counter() - t0) / len(rows))
     n_adapted = {"adaptive_vsc": 3, "regressor_adaptive": get_policy_factory("regressor_adaptive")(ctx).n_adapted}
     ref = statistics.median(calls["adaptive_vsc"])
-    print("   controller time per call: the controller alone, replaying the observations of its own episode, on one arm")
+    print("   controller time per call: the controller alone, replaying the observations of its own episode,")
+    print("   on one arm")
     print(f"   and on {BATCH} arms at once (as the batched engine calls it in section 4's 80 episodes); per-arm gain:")
     print(f"   {BATCH} calls on one arm against one call on {BATCH} arms")
     print(f"   {'controller':20s} {'episode [s]':>12s} {'us/call':>9s} {'vs adaptive_vsc':>16s} {'adapted params':>15s}"
           f" {f'N={BATCH} us/call':>15s} {'per-arm gain':>13s}")  # fmt: skip
     for name in names:
         us, many = statistics.median(calls[name]), statistics.median(batched[name])
-        print(f"   {name:20s} {statistics.median(walls[name]):12.2f} {us:9.1f} {us / ref:16.2f} {n_adapted.get(name, 0):15d}"
+        wall = statistics.median(walls[name])
+        print(f"   {name:20s} {wall:12.2f} {us:9.1f} {us / ref:16.2f} {n_adapted.get(name, 0):15d}"
               f" {many:15.1f} {BATCH * us / many:12.1f}x")  # fmt: skip
     from threadpoolctl import threadpool_limits
 
