@@ -239,9 +239,8 @@ def baseline_section(repeats: int) -> None:
     n_adapted = {"adaptive_vsc": 3, "regressor_adaptive": get_policy_factory("regressor_adaptive")(ctx).n_adapted}
     ref = statistics.median(calls["adaptive_vsc"])
     print("   controller time per call: the controller alone, replaying the observations of its own episode,")
-    print("   on one arm")
-    print(f"   and on {BATCH} arms at once (as the batched engine calls it in section 4's 80 episodes); per-arm gain:")
-    print(f"   {BATCH} calls on one arm against one call on {BATCH} arms")
+    print(f"   on one arm and on {BATCH} arms at once (as the batched engine calls it in section 4's 80 episodes);")
+    print(f"   per-arm gain: {BATCH} calls on one arm against one call on {BATCH} arms")
     print(f"   {'controller':20s} {'episode [s]':>12s} {'us/call':>9s} {'vs adaptive_vsc':>16s} {'adapted params':>15s}"
           f" {f'N={BATCH} us/call':>15s} {'per-arm gain':>13s}")  # fmt: skip
     for name in names:
