@@ -11,8 +11,9 @@ read the ratios). Sections:
    gym.make_vec(..., vectorization_mode="sync") of the single env; then us per arm-step of the
    three-link arm against the two-link arm, and of each two-link task's test family;
 3. per baseline on the paper scenario: wall time of one episode, controller time per call
-   (compute_us_per_step) on one arm and on 16, and the number of adapted parameters; then each shipped residual
-   policy's time per call against its base's, on one arm and per arm in a batch of 64;
+   (compute_us_per_step) on one arm and on 16, and the number of adapted parameters; then each
+   shipped residual policy's time per call against its base's, on one arm and per arm in a batch
+   of 64;
 4. the docs' test-family evaluation (every baseline and shipped policy, --scenario test
    --seeds 10): wall time of the batched engine against the serial one, one process each; then
    the same for the five baselines on 4 seeds (80 episodes);
@@ -207,6 +208,8 @@ def task_family_section(steps: int, repeats: int, n: int = 64) -> None:
         print(f"   {i:32s} {1e6 / statistics.median(r):7.1f} ({circle / statistics.median(r):.2f})")
 
 
+BASELINES = ("adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity")
+
 #: Section 3's batch: the arms the batched engine gives one controller in issue 27's 80-episode job
 #: (section 4: the test family's 4 members x 4 seeds).
 BATCH = 16
@@ -219,7 +222,7 @@ def baseline_section(repeats: int) -> None:
 
     env = gym.make("ConstrainedArm-v1")
     ctx = env.unwrapped.control_context
-    names = ("adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity")
+    names = BASELINES
     walls = {n: [] for n in names}
     calls = {n: [] for n in names}
     batched = {n: [] for n in names}
@@ -382,9 +385,6 @@ def blas_section(repeats: int, batch: int = 50, width: int = 256) -> None:
     a, b = statistics.median(own), statistics.median(limited)
     print(f"\n   BLAS threads: an actor of two {width}-wide layers on {batch} arms, us/call")
     print(f"   {threads} BLAS threads (its default) {a:10.1f}   {BLAS_THREADS} (the evaluation's) {b:10.1f}   ratio {a / b:6.2f}")
-
-
-BASELINES = ("adaptive_vsc", "fixed_vsc", "computed_torque", "regressor_adaptive", "pd_gravity")
 
 
 def evaluation_section(seeds: int) -> None:

@@ -75,9 +75,9 @@ def _child(argv: list[str], cwd: str, env: dict[str, str], out: str, err: str, s
     sys.modules.pop("__mp_main__", None)  # multiprocessing's name for the server's main module
     main = types.ModuleType("__main__")
     sys.modules["__main__"] = main
-    program, args = argv[0], argv[1:]
-    if program not in ("python", "python3"):  # a console script runs as the file it is: python bin/<program> ARGS
-        program, args = sys.executable, [str(_script(program)), *args]
+    args = argv[1:]
+    if argv[0] not in ("python", "python3"):  # a console script runs as the file it is: python bin/<program> ARGS
+        args = [str(_script(argv[0])), *args]
     if args[0] == "-c":
         sys.argv, sys.path[:] = ["-c", *args[2:]], ["", *sys_path]
         exec(compile(args[1], "<string>", "exec"), main.__dict__)

@@ -131,9 +131,10 @@ def _start_kernel(n):
 
 def start() -> None:
     """Start numba in this process: load one kernel, and with it numba's own start-up (its runtime,
-    compiled by LLVM, 0.3-0.5 s). LLVM calls back into Python while it compiles, where a signal's
-    ``KeyboardInterrupt`` was printed and lost (the run went on to its end after a Ctrl-C): the
-    kernel loads in :func:`unsignalled`, so a signal's handler runs as the start-up ends.
+    compiled by LLVM, 0.3-0.5 s). A signal's handler that ran inside it broke the start-up off,
+    the kernel not loaded, or, inside one of LLVM's callbacks into Python, was printed and lost
+    (the run went on to its end after a Ctrl-C): the kernel loads in :func:`unsignalled`, so a
+    signal's handler runs as the start-up ends.
     ``crobot-eval`` calls this before it creates its folder and takes Ctrl-C and SIGTERM, so that
     numba starts outside the run."""
     unsignalled(_start_kernel, 1)
@@ -156,9 +157,9 @@ def unsignalled(kernel, *args):
     instead of saving what was done), and in LLVM's callbacks while numba starts (:func:`start`),
     where it was printed and lost. So each handler is swapped for one that notes the signal, and
     the noted signals go to the real handlers as the kernel returns: a period is interrupted
-    before it changed the env. (Holding the signals with
-    ``pthread_sigmask`` is not enough: the OS delivers a process's signal to a thread that does
-    not hold it, numba's or BLAS's, and Python still runs the handler in the main thread.)"""
+    before it changed the env. (Holding the signals with ``pthread_sigmask`` is not enough: the
+    OS delivers a process's signal to a thread that does not hold it, numba's or BLAS's, and
+    Python still runs the handler in the main thread.)"""
     if threading.current_thread() is not threading.main_thread():
         return kernel(*args)
     noted: list = []

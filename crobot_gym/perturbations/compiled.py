@@ -256,8 +256,8 @@ def torque_period(plan: TorquePlan, model, q1, qd1, u1, u2, dt, n_substeps, t0, 
             return None
     cached, tanh = terms0 is not None, tanh_loop()
     return unsignalled(_torque_period_kernel, kernel_array(q1), kernel_array(qd1), kernel_array(u1), kernel_array(u2),
-                        float(dt), int(n_substeps), kernel_array(t0), model._constants, *args,
-                        kernel_array(terms0) if cached else _NO_TERMS, cached, np.uint64(tanh), *plan)  # fmt: skip
+                       float(dt), int(n_substeps), kernel_array(t0), model._constants, *args,
+                       kernel_array(terms0) if cached else _NO_TERMS, cached, np.uint64(tanh), *plan)  # fmt: skip
 
 
 def tanh_loop() -> int:
@@ -266,9 +266,9 @@ def tanh_loop() -> int:
     return loop_of(np.tanh)
 
 
-
 #: The terms the kernel reads when it has none (not read: ``cached`` is False).
 _NO_TERMS = np.zeros((7, 1))
+
 
 @jitable
 def planar_torque_stage(data, t, q1, qd1, cache, cached):
@@ -320,8 +320,8 @@ def planar_torque_period(plan: TorquePlan, model, q1, qd1, u, dt, n_substeps, t0
     if not (isinstance(q1, np.ndarray) and q1.shape == qd1.shape == (n, model.k)):
         return None
     return unsignalled(_planar_torque_period_kernel, *model._arm_args, kernel_array(q1), kernel_array(qd1),
-                        kernel_array(u), float(dt), int(n_substeps), kernel_array(t0), np.uint64(tanh_loop()),
-                        *plan)  # fmt: skip
+                       kernel_array(u), float(dt), int(n_substeps), kernel_array(t0), np.uint64(tanh_loop()),
+                       *plan)  # fmt: skip
 
 
 #: What the ``n``-joint stage passes on as its cache (none: not read).
