@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import json
@@ -324,6 +325,20 @@ def _check(args) -> int:
     return 0 if all(r.ok for r in results) and results[-1].name == "speed" else 1
 
 
+@contextlib.contextmanager
+def _signals_interrupt():
+    """Ctrl-C and SIGTERM raise ``KeyboardInterrupt`` inside the block (:func:`_interrupt_once`).
+    The handlers before it are put back when it ends, unless a signal came: then every later one
+    stays ignored until the process ends, so that saving what was done is never cut short."""
+    previous = {s: signal.signal(s, _interrupt_once) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        if all(signal.getsignal(s) is _interrupt_once for s in previous):
+            for s, h in previous.items():
+                signal.signal(s, h)
+
+
 def _interrupt_once(signum, frame):
     """Ctrl-C or SIGTERM during a run: every later one is ignored (so that saving what finished
     is never itself interrupted), and the run stops with ``KeyboardInterrupt``."""
@@ -398,11 +413,21 @@ def _main(argv: list[str] | None) -> int:
                   "--off-task runs it on the others too", file=sys.stderr)  # fmt: skip
     total = (len(policies) * len(scenarios) - (0 if args.off_task else len(away))) * args.seeds * len(backends)
     t0 = time.perf_counter()
-    result = _run(args, policies, scenarios, seeds, backends, env_kwargs, out, total)
-    if isinstance(result, int):
-        return result
-    elapsed = time.perf_counter() - t0
-    written = _write_results(args, argv, out, result, policies, names, seeds, backends)
+    with _signals_interrupt():  # the run and the writing of its results: a signal in either saves the episodes
+        result = _run(args, policies, scenarios, seeds, backends, env_kwargs, out, total)
+        try:
+            if isinstance(result, int):
+                return result
+            elapsed = time.perf_counter() - t0
+            written = _write_results(args, argv, out, result, policies, names, seeds, backends)
+        except (KeyboardInterrupt, SystemError) as exc:
+            if not is_interrupt(exc):
+                raise
+            _write(out, result.records)  # again, whole: the signal may have cut it short (later ones are ignored)
+            print(f"\ninterrupted while writing the results: all {len(result.records)} episodes saved to "
+                  f"{out}/metrics.json (the leaderboard, page or figures may be missing; crobot-report {out} "
+                  "writes the page from it)", file=sys.stderr)  # fmt: skip
+            return 130
     files = [p.name for p in written]
     shown = files if len(files) <= 8 else [*files[:3], f"... {len(files) - 3} more"]
     print(f"\n{total} episodes in {elapsed:.1f} s; wrote to {out}/: " + ", ".join(shown))
@@ -492,7 +517,8 @@ def _out_dir(args, names: list[str]) -> Path:
 
 def _run(args, policies, scenarios, seeds, backends, env_kwargs, out: Path, total: int):
     """The evaluation with a progress bar: its result, or the exit status when it stopped (what
-    finished is saved on Ctrl-C or SIGTERM, whatever number of signals follow)."""
+    finished is saved on Ctrl-C or SIGTERM, whatever number of signals follow; the caller's
+    :func:`_signals_interrupt` makes them a ``KeyboardInterrupt``)."""
     bar = None
     if not args.no_progress:
         from tqdm import tqdm
@@ -506,7 +532,6 @@ def _run(args, policies, scenarios, seeds, backends, env_kwargs, out: Path, tota
             bar.set_postfix_str(f"{rec['controller']}/{rec['scenario']}/{rec['backend']}/seed {rec['seed']}")
             bar.update(1)
 
-    previous = {s: signal.signal(s, _interrupt_once) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         return evaluate(policies, scenarios, seeds, backend=backends, env_kwargs=env_kwargs,
                         keep_rollouts=False if args.no_figures else "first_seed", on_record=on_record,
@@ -524,15 +549,12 @@ def _run(args, policies, scenarios, seeds, backends, env_kwargs, out: Path, tota
     except (KeyboardInterrupt, SystemError) as exc:  # (numba's SystemError when the signal came during a kernel call)
         if not is_interrupt(exc):
             raise
-        previous = {}  # signals stay ignored until the process ends: a late one cannot cut the save short
         if bar is not None:
             bar.close()
-        _write(out, done)
+        _write(out, done)  # the signals are ignored now (_interrupt_once): a late one cannot cut the save short
         print(f"\ninterrupted: {len(done)} of {total} episodes saved to {out}/metrics.json", file=sys.stderr)
         return 130
     finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
         if bar is not None:
             bar.close()
 

@@ -108,6 +108,43 @@ def test_an_interrupt_during_a_kernel_call_saves_what_is_done(tmp_path, monkeypa
         main(["-c", "fixed_vsc", "--no-progress", "--no-figures", "--out", str(tmp_path / "other")])
 
 
+def test_a_signal_while_the_results_are_written_saves_every_episode(tmp_path, monkeypatch, capsys):
+    """A Ctrl-C after the last episode, while the figures are drawn: exit 130 with every episode
+    in metrics.json and a message that says so (before, the run's handlers were gone by then: a
+    Ctrl-C said "interrupted before any episode ran; nothing written" and a SIGTERM killed it)."""
+    from crobot_gym import plotting
+
+    def figures(*args, **kw):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)  # the handler runs within it, at the next bytecode
+        raise AssertionError("no interrupt")
+
+    monkeypatch.setattr(plotting, "paper_figures", figures)
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    out = tmp_path / "out"
+    try:
+        code = main(["-c", "fixed_vsc", "-c", "pd_gravity", "--seeds", "2", "--duration", "0.05", "--no-progress",
+                     "--out", str(out)])  # fmt: skip
+        ignored = [signal.getsignal(s) for s in handlers]  # a later signal cannot cut the save short
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    err = capsys.readouterr().err
+    assert code == 130 and "interrupted while writing the results: all 4 episodes saved" in err, err
+    assert ignored == [signal.SIG_IGN, signal.SIG_IGN]
+    records = json.loads((out / "metrics.json").read_text())
+    assert sorted((r["controller"], r["seed"]) for r in records) == [("fixed_vsc", 0), ("fixed_vsc", 1),
+                                                                   ("pd_gravity", 0), ("pd_gravity", 1)]  # fmt: skip
+
+
+def test_the_signal_handlers_are_put_back_after_a_run(tmp_path):
+    """A finished run (in-process, as a notebook calls ``main``) leaves Ctrl-C and SIGTERM as they were."""
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    assert main(["-c", "fixed_vsc", "--duration", "0.02", "--no-progress", "--no-figures", "--out",
+                 str(tmp_path / "out")]) == 0  # fmt: skip
+    assert {s: signal.getsignal(s) for s in handlers} == handlers
+
+
 STARTED_PROBE = """
 import sys
 from crobot_gym import cli
@@ -159,9 +196,11 @@ def test_sigterm_saves_what_is_done(tmp_path):
 ])  # fmt: skip
 def test_repeated_signals_exit_at_once_and_save_what_is_done(tmp_path, engine, sig, gap):
     """Three signals 10-300 ms apart (serial with two workers hung in 4 of 5 tries; batched gave a
-    traceback): exit 130 with what finished saved, no traceback, no hang."""
+    traceback): exit 130 with what finished saved, no traceback, no hang. 32 seeds: the batched run
+    lasts about 10 s on a quiet machine (with 4 it ended 3.8 s after --out appeared, just past the
+    signals)."""
     out = tmp_path / "out"
-    cmd = [str(Path(sys.executable).with_name("crobot-eval")), "--scenario", "test", "--seeds", "4", *engine,
+    cmd = [str(Path(sys.executable).with_name("crobot-eval")), "--scenario", "test", "--seeds", "32", *engine,
            "--no-progress", "--no-figures", "--out", str(out)]  # the console script users run  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.time() + 60
