@@ -72,7 +72,7 @@ def summary(lines: list[str], top: int = 10) -> list[str]:
 def pytest_terminal_summary(terminalreporter, config):
     if hasattr(config, "workerinput"):
         return
-    path = os.environ.get(_LOG)
+    path = os.environ[_LOG]
     with open(path) as f:
         lines = f.readlines()
     os.unlink(path)

@@ -1,5 +1,6 @@
 """benchmarks/figure_time.py, the pytest plugin that times the suite's figures: what it logs and sums."""
 
+import os
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -43,10 +44,11 @@ def test_configure_wraps_the_page_and_the_figures_and_a_worker_logs_where_the_co
 
     for module, name in figure_time.TIMED:  # put back after the test
         monkeypatch.setattr(sys.modules[module], name, getattr(sys.modules[module], name))
-    monkeypatch.delenv(figure_time._LOG, raising=False)
+    monkeypatch.setenv(figure_time._LOG, "")  # so that monkeypatch puts back its absence too
+    monkeypatch.delenv(figure_time._LOG)
     render = crobot_gym.report.render
     figure_time.pytest_configure(SimpleNamespace())  # the controller: makes the log, tells the workers
-    path = Path(figure_time.os.environ[figure_time._LOG])
+    path = Path(os.environ[figure_time._LOG])
     assert path.exists() and crobot_gym.report.render is not render
     assert crobot_gym.report.render.__wrapped__ is render and crobot_gym.report.render.log == str(path)
     assert all(getattr(sys.modules[m], n).log == str(path) for m, n in figure_time.TIMED)
