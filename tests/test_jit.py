@@ -579,6 +579,50 @@ def test_a_signal_while_numba_starts_is_an_interrupt_once_it_has_started(delay):
     assert words[2] == "True", f"interrupted {words[1]} s in, before the kernel was loaded"
 
 
+LOAD_PROBE = """
+import signal, sys, time
+from pathlib import Path
+from crobot_gym.model import _jit
+
+_jit.start()  # numba's own start-up first: what is timed below is one kernel's compiling
+sys.path.insert(0, sys.argv[2])
+Path(sys.argv[2], "probe_kernel.py").write_text(
+    "import numpy as np\\nfrom crobot_gym.model._jit import kernel\\n"
+    "@kernel\\ndef probe(x):\\n    return np.cos(x).sum() + np.sin(x).prod()\\n")
+from probe_kernel import probe
+
+def interrupt(s, f):
+    raise KeyboardInterrupt
+
+signal.signal(signal.SIGALRM, interrupt)
+t0 = time.perf_counter()
+signal.setitimer(signal.ITIMER_REAL, float(sys.argv[1]))
+try:
+    probe(__import__("numpy").ones(3))
+    time.sleep(2.0)
+    print("not interrupted")
+except KeyboardInterrupt:
+    print("interrupted", f"{time.perf_counter() - t0:.3f}", bool(probe.signatures))
+"""
+
+
+def test_a_signal_while_a_kernel_compiles_or_loads_is_an_interrupt_once_it_is_loaded(tmp_path):
+    """A signal while a kernel compiles or loads from numba's cache at its first call (LLVM's
+    calls) waits until the kernel is loaded: the interrupt comes then, before the kernel runs.
+    Before, its handler ran inside numba and LLVM, which it broke off with the kernel not loaded
+    (here: a ``SIGALRM`` 20 ms into a new kernel's compiling, which takes 0.1 s or more); in a
+    signalled ``crobot-eval``, a Ctrl-C raised inside llvmlite and the process died of a
+    segmentation fault."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", LOAD_PROBE, "0.02", str(tmp_path)], capture_output=True, text=True,
+                         check=False, timeout=120)  # fmt: skip
+    words = out.stdout.split()
+    assert out.returncode == 0 and words[:1] == ["interrupted"], (out.stdout, out.stderr[-2000:])
+    assert words[2] == "True", f"interrupted {words[1]} s in, before the kernel was loaded"
+
+
 # ------------------------------------------------------------------ the step's rules
 def test_the_step_outcome_kernel_gives_the_single_envs_rules_bits():
     """envs.task.step_outcome (reward_of and termination_of compiled over a batch, with the infos

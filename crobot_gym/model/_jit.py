@@ -72,13 +72,32 @@ def kernel(fn, **options):
     of a formula in another file than the kernel's recompiles it (numba's own stamp is the
     modification time of the kernel's file; where its cache has not the expected layout, the
     kernel is compiled in every process instead: slower to start, never stale). ``options``:
-    more of numba's ``njit`` options (:func:`inlined`)."""
+    more of numba's ``njit`` options (:func:`inlined`). Its compiling or loading, at its first call,
+    runs with the signal handlers deferred (:func:`_loaded_unsignalled`)."""
     dispatcher = njit(cache=True, error_model="numpy", **options)(fn)
     cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
     if cache_file is not None and hasattr(cache_file, "_source_stamp"):
         cache_file._source_stamp = _STAMP
     else:  # pragma: no cover - another numba's cache layout
         dispatcher = njit(cache=False, error_model="numpy", **options)(fn)
+    return _loaded_unsignalled(dispatcher)
+
+
+def _loaded_unsignalled(dispatcher):
+    """``dispatcher`` with its compiling or loading in :func:`unsignalled`: a signal that comes
+    while numba compiles the kernel or loads it from the disk cache (LLVM's calls, a few ms a
+    kernel, 10-20 of them in the first 0.1 s of a run) is handled as the load ends, before the
+    kernel runs. Before, a Ctrl-C there raised inside llvmlite and left numba's state broken: a
+    signalled ``crobot-eval`` died of a segmentation fault (test_fuzz's SIGINT 10 ms after
+    ``--out`` appeared, once in a clean clone's CI). numba's dispatcher calls its
+    ``_compile_for_args`` only when no compiled version fits the arguments, so a call of a loaded
+    kernel is unchanged."""
+    compile_for_args = dispatcher._compile_for_args
+
+    def compile_unsignalled(*args, **kws):
+        return unsignalled(lambda: compile_for_args(*args, **kws))
+
+    dispatcher._compile_for_args = compile_unsignalled
     return dispatcher
 
 
