@@ -542,10 +542,11 @@ def test_importing_the_package_loads_no_kernel_and_makes_no_typed_list():
     assert out.split() == ["[]", "0"], out
 
 
-START_PROBE = """
+ALARM_PROBE = """
 import signal, sys, time
+from pathlib import Path
 from crobot_gym.model import _jit
-
+{setup}
 def interrupt(s, f):
     raise KeyboardInterrupt
 
@@ -553,12 +554,34 @@ signal.signal(signal.SIGALRM, interrupt)
 t0 = time.perf_counter()
 signal.setitimer(signal.ITIMER_REAL, float(sys.argv[1]))
 try:
-    _jit.start()
-    time.sleep(2.0)  # a signal that came after the start-up ends this sleep
+    {call}
+    time.sleep(2.0)  # a signal that came after the call ends this sleep
     print("not interrupted")
 except KeyboardInterrupt:
-    print("interrupted", f"{time.perf_counter() - t0:.3f}", bool(_jit._start_kernel.signatures))
+    print("interrupted", f"{{time.perf_counter() - t0:.3f}}", bool({kernel}.signatures))
 """
+#: SIGALRM ``argv[1]`` s into numba's start-up: interrupted, and ``True`` if its kernel is loaded.
+START_PROBE = ALARM_PROBE.format(setup="", call="_jit.start()", kernel="_jit._start_kernel")
+#: SIGALRM ``argv[1]`` s into a new kernel's compiling (a module written in ``argv[2]``), numba started.
+LOAD_PROBE = ALARM_PROBE.format(setup="""
+_jit.start()  # numba's own start-up first: what is timed is one kernel's compiling
+sys.path.insert(0, sys.argv[2])
+Path(sys.argv[2], "probe_kernel.py").write_text(
+    "import numpy as np\\nfrom crobot_gym.model._jit import kernel\\n"
+    "@kernel\\ndef probe(x):\\n    return np.cos(x).sum() + np.sin(x).prod()\\n")
+from probe_kernel import probe
+""", call='probe(__import__("numpy").ones(3))', kernel="probe")
+
+
+def _assert_interrupted_once_loaded(*args: str) -> None:
+    """Run an alarm probe: it was interrupted, and only after its kernel was loaded."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", *args], capture_output=True, text=True, check=False, timeout=120)
+    words = out.stdout.split()
+    assert out.returncode == 0 and words[:1] == ["interrupted"], (out.stdout, out.stderr[-2000:])
+    assert words[2] == "True", f"interrupted {words[1]} s in, before the kernel was loaded"
 
 
 @pytest.mark.parametrize("delay", [0.05, 0.15])
@@ -570,40 +593,7 @@ def test_a_signal_while_numba_starts_is_an_interrupt_once_it_has_started(delay):
     the start-up takes 0.3-0.5 s, and the alarm must not fall before ``unsignalled`` has swapped
     the handlers, a few us after it is set), or inside one of LLVM's callbacks, where it was
     printed and lost."""
-    import subprocess
-    import sys
-
-    out = subprocess.run([sys.executable, "-c", START_PROBE, str(delay)], capture_output=True, text=True, timeout=60)
-    words = out.stdout.split()
-    assert out.returncode == 0 and words[:1] == ["interrupted"], (out.stdout, out.stderr[-2000:])
-    assert words[2] == "True", f"interrupted {words[1]} s in, before the kernel was loaded"
-
-
-LOAD_PROBE = """
-import signal, sys, time
-from pathlib import Path
-from crobot_gym.model import _jit
-
-_jit.start()  # numba's own start-up first: what is timed below is one kernel's compiling
-sys.path.insert(0, sys.argv[2])
-Path(sys.argv[2], "probe_kernel.py").write_text(
-    "import numpy as np\\nfrom crobot_gym.model._jit import kernel\\n"
-    "@kernel\\ndef probe(x):\\n    return np.cos(x).sum() + np.sin(x).prod()\\n")
-from probe_kernel import probe
-
-def interrupt(s, f):
-    raise KeyboardInterrupt
-
-signal.signal(signal.SIGALRM, interrupt)
-t0 = time.perf_counter()
-signal.setitimer(signal.ITIMER_REAL, float(sys.argv[1]))
-try:
-    probe(__import__("numpy").ones(3))
-    time.sleep(2.0)
-    print("not interrupted")
-except KeyboardInterrupt:
-    print("interrupted", f"{time.perf_counter() - t0:.3f}", bool(probe.signatures))
-"""
+    _assert_interrupted_once_loaded(START_PROBE, str(delay))
 
 
 def test_a_signal_while_a_kernel_compiles_or_loads_is_an_interrupt_once_it_is_loaded(tmp_path):
@@ -613,14 +603,7 @@ def test_a_signal_while_a_kernel_compiles_or_loads_is_an_interrupt_once_it_is_lo
     (here: a ``SIGALRM`` 20 ms into a new kernel's compiling, which takes 0.1 s or more); in a
     signalled ``crobot-eval``, a Ctrl-C raised inside llvmlite and the process died of a
     segmentation fault."""
-    import subprocess
-    import sys
-
-    out = subprocess.run([sys.executable, "-c", LOAD_PROBE, "0.02", str(tmp_path)], capture_output=True, text=True,
-                         check=False, timeout=120)  # fmt: skip
-    words = out.stdout.split()
-    assert out.returncode == 0 and words[:1] == ["interrupted"], (out.stdout, out.stderr[-2000:])
-    assert words[2] == "True", f"interrupted {words[1]} s in, before the kernel was loaded"
+    _assert_interrupted_once_loaded(LOAD_PROBE, "0.02", str(tmp_path))
 
 
 # ------------------------------------------------------------------ the step's rules
