@@ -210,8 +210,10 @@ def load_sb3(path: Path, algo: str | None = None):
     return MlpActor.from_sb3(model), algo, tuple(map(float, box.low)), tuple(map(float, box.high))
 
 
-class _ZooLoader(yaml.SafeLoader):
-    """YAML's safe loader plus the one Python tag rl-zoo3 writes (``OrderedDict``, as a list of pairs)."""
+class _ZooLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """YAML's safe loader plus the one Python tag rl-zoo3 writes (``OrderedDict``, as a list of pairs).
+    On libyaml's parser where PyYAML has it, as :func:`~crobot_gym.scenario_io.read_yaml`'s default:
+    Python's took 4 s to refuse a 3 000-deep nesting (at its recursion limit), libyaml 15 ms."""
 
 
 def _ordered_dict(loader, node):
