@@ -29,6 +29,21 @@ def _pair(scenario, n, mode="next_step", **kw):
     return v, s
 
 
+def _assert_close(x, y, err_msg="") -> None:
+    """``np.testing.assert_allclose(x, y, atol=TOL, rtol=0)``, which it calls (for its message)
+    only where a cheap check of the same rule does not pass: equal shapes, every pair within
+    ``TOL``, equal (infinities of one sign) or both NaN. The runs below compare about 130 000
+    arrays; assert_allclose took 75 us each, about half of this file's time (a cProfile of the
+    quick suite on 2026-12-25)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if x.shape == y.shape:
+        with np.errstate(invalid="ignore"):
+            ok = (np.abs(x - y) <= TOL) | (x == y) | (np.isnan(x) & np.isnan(y))
+        if ok.all():
+            return
+    np.testing.assert_allclose(x, y, atol=TOL, rtol=0, err_msg=err_msg)
+
+
 def _same_infos(a: dict, b: dict) -> None:
     assert set(a) == set(b)
     for key, y in b.items():
@@ -44,13 +59,13 @@ def _same_infos(a: dict, b: dict) -> None:
         else:
             assert x.dtype == y.dtype, key
             mask = b["_" + key]
-            np.testing.assert_allclose(x[mask].astype(float), y[mask].astype(float), atol=TOL, rtol=0, err_msg=key)
+            _assert_close(x[mask], y[mask], err_msg=key)
 
 
 def _run(v, s, steps, seed=3, low=-40, high=80):
     o1, i1 = v.reset(seed=seed)
     o2, i2 = s.reset(seed=seed)
-    np.testing.assert_allclose(o1, o2, atol=TOL, rtol=0)
+    _assert_close(o1, o2)
     _same_infos(i1, i2)
     rng = np.random.default_rng(1)
     ends = terminations = 0
@@ -58,11 +73,31 @@ def _run(v, s, steps, seed=3, low=-40, high=80):
         a = rng.uniform(low, high, (v.num_envs, v.single_action_space.shape[0]))  # strong enough that some episodes terminate
         r1, r2 = v.step(a), s.step(a)
         for x, y in zip(r1[:4], r2[:4]):
-            np.testing.assert_allclose(np.asarray(x, float), np.asarray(y, float), atol=TOL, rtol=0)
+            _assert_close(x, y)
         _same_infos(r1[4], r2[4])
         ends += int(np.sum(r1[2] | r1[3]))
         terminations += int(np.sum(r1[2]))
     return ends, terminations
+
+
+@pytest.mark.parametrize("x, y, same", [
+    ([1.0, np.nan, np.inf], [1.0 + 0.5 * TOL, np.nan, np.inf], True),
+    ([1.0], [1.0 + 2 * TOL], False),
+    ([np.nan], [0.0], False),
+    ([np.inf], [-np.inf], False),
+    ([np.inf], [1e308], False),
+    ([1.0, 1.0], [1.0], False),
+])  # fmt: skip
+def test_the_cheap_comparison_passes_and_fails_as_assert_allclose(x, y, same):
+    try:
+        np.testing.assert_allclose(x, y, atol=TOL, rtol=0)
+    except AssertionError:
+        assert not same
+        with pytest.raises(AssertionError):
+            _assert_close(x, y)
+    else:
+        assert same
+        _assert_close(x, y)
 
 
 @pytest.mark.parametrize("scenario", SUITE)
