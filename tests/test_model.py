@@ -83,6 +83,28 @@ def test_property_3_and_sigma_on_the_circle(name):
         assert_allclose(np.hypot(x - model.surface.centre[0], y - model.surface.centre[1]), model.surface.radius, atol=1e-12)
 
 
+def _parabola_phi_float64(x, y):  # a user's function that gives NumPy scalars for floats
+    return np.float64(_parabola_phi(x, y))
+
+
+@pytest.mark.parametrize("surface", [MODELS["ellipse"].surface, Ellipse((1.6, 1.2), (0.1, -0.2), 0.3, elbow=-1),
+                                     MODELS["parabola"].surface, Circle(1.2, (0.3, -0.4), elbow=-1),
+                                     UserSurface(_parabola_phi_float64, _parabola_grad, _parabola_hess, name="float64")])
+def test_the_numeric_solve_gives_a_float_the_bits_of_an_array(surface):
+    """The numeric solve on one point (floats, the single env's call) runs its Newton steps on
+    floats and on a batch on arrays: the same bits, NaN out of reach (4001 values of q1)."""
+    arm = ArmParams.paper()
+    q1 = np.concatenate([np.linspace(-np.pi, np.pi, 2001), np.random.default_rng(3).uniform(-np.pi, np.pi, 2000)])
+    batch = surface.solve_sigma(arm, q1)
+    one = np.array([surface.solve_sigma(arm, float(x)) for x in q1])
+    assert np.isfinite(batch).sum() > 2000
+    assert np.array_equal(one, batch, equal_nan=True)
+    ex, ey = 0.6 * q1, 0.4 * q1  # from the origin, where a link of 0.7 m reaches none of them, to 2.3 m out
+    batch = surface.last_link_angle(ex, ey, 0.7)
+    assert 500 < np.isfinite(batch).sum() < q1.size - 500
+    assert np.array_equal([surface.last_link_angle(float(a), float(b), 0.7) for a, b in zip(ex, ey)], batch, equal_nan=True)
+
+
 @pytest.mark.parametrize("surface", [Circle(radius=0.9, centre=(0.6, 0.3)), Circle(1.2, (0.3, -0.4), elbow=-1),
                                      Wall.table(1.2), Wall((-1.0, -0.5), -1.1, elbow=-1)])
 def test_explicit_sigma_equals_the_numeric_solve(surface):

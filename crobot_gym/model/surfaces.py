@@ -43,6 +43,25 @@ def wrap_angle(x):
     return (x + np.pi) % (2 * np.pi) - np.pi
 
 
+def _pick(cond, a, b):
+    """``np.where(cond, a, b)``, or for one ``bool`` (floats) the value it picks."""
+    return (a if cond else b) if isinstance(cond, (bool, np.bool_)) else np.where(cond, a, b)
+
+
+def _ratio(a, b):
+    """``a / b`` where ``b != 0``, else 0 (``np.where(b != 0, a / b, 0.0)``, floats or arrays)."""
+    if isinstance(b, float):
+        return a / b if b != 0 else 0.0
+    return np.where(b != 0, a / b, 0.0)
+
+
+def _sign(x):
+    """``np.sign``: -1, 0 or 1, NaN for NaN (a float for a float)."""
+    if isinstance(x, float):
+        return x if math.isnan(x) else 1.0 if x > 0 else -1.0 if x < 0 else 0.0
+    return np.sign(x)
+
+
 def _check_elbow(owner: str, elbow) -> None:
     if elbow not in (1, -1) or isinstance(elbow, bool):
         raise ValueError(f"{owner}.elbow must be +1 or -1 (which of the two arm configurations), got {elbow!r}.")
@@ -124,22 +143,24 @@ class Surface:
         lo, hi = beta[j], beta[j + 1]
         glo = np.take_along_axis(g, j[..., None], -1)[..., 0]
         ghi = np.take_along_axis(g, (j + 1)[..., None], -1)[..., 0]
+        if ex.ndim == 0:  # one point (the single env): the steps below on floats, the same bits, 3-5x faster
+            if not found:
+                return math.nan
+            ex, ey, lo, hi, glo, ghi = float(ex), float(ey), float(lo), float(hi), float(glo), float(ghi)
         with np.errstate(invalid="ignore", divide="ignore"):
-            b = np.where(glo != ghi, lo + (hi - lo) * glo / (glo - ghi), 0.5 * (lo + hi))
+            b = _pick(glo != ghi, lo + _ratio((hi - lo) * glo, glo - ghi), 0.5 * (lo + hi))
             for _ in range(SIGMA_NEWTON_STEPS):
-                cb, sb = np.cos(b), np.sin(b)
+                cb, sb = xp.cos(b), xp.sin(b)
                 px, py = ex + l2 * cb, ey + l2 * sb
                 val = self.phi(px, py)
                 gx, gy = self.grad(px, py)
                 slope = l2 * (gy * cb - gx * sb)
-                step = np.where(slope != 0, val / slope, 0.0)
-                nb = b - step
+                nb = b - _ratio(val, slope)
                 # keep the bracket: a Newton step out of it falls back to bisection
-                inside = (nb >= lo) & (nb <= hi)
-                b = np.where(inside, nb, 0.5 * (lo + hi))
-                side = np.sign(self.phi(ex + l2 * np.cos(b), ey + l2 * np.sin(b))) == np.sign(glo)
-                lo, hi = np.where(side, b, lo), np.where(side, hi, b)
-        return np.where(found, b, np.nan)
+                b = _pick((nb >= lo) & (nb <= hi), nb, 0.5 * (lo + hi))
+                side = _sign(self.phi(ex + l2 * xp.cos(b), ey + l2 * xp.sin(b))) == _sign(glo)
+                lo, hi = _pick(side, b, lo), _pick(side, hi, b)
+        return b if isinstance(b, float) else np.where(found, b, np.nan)
 
     def check_reachable(self, arm: ArmParams) -> None:
         """Raise ``ValueError`` if no configuration puts the end-effector on the surface."""
