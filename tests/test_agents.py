@@ -102,14 +102,15 @@ def test_tiny_learn_each_algo_and_base(tmp_path, algo, base):
     hp = load_hyperparams(ROOT / "agents" / "hyperparams" / f"{algo}.yml")
     kw = {k: v for k, v in hp.items() if k not in ("n_envs", "n_timesteps", "policy", "env_wrapper", "normalize", "env_kwargs")}
     kw.update({"n_steps": 64, "batch_size": 64, "n_epochs": 1} if algo == "ppo" else {"learning_starts": 50, "batch_size": 32})
-    cfg = {"algo": algo, "seed": 0, "out": str(tmp_path / "run"), "timesteps": 200 if algo != "ppo" else 256,
+    # off-policy: 50 steps of updates after learning_starts (SAC's file makes 2 updates a step)
+    cfg = {"algo": algo, "seed": 0, "out": str(tmp_path / "run"), "timesteps": 100 if algo != "ppo" else 256,
            "n_envs": 2 if algo == "ppo" else 1, "policy": "MlpPolicy",
            "env_kwargs": {"scenario": "train", "duration": 0.2},
            "wrapper": {"base": None if base == "none" else base, "scale": 20.0, "feature_scales": None, "filter_time": 0.02},
            "normalize": {"norm_obs": False, "norm_reward": True}, "algo_kwargs": kw,
            "eval_freq": 10**9, "checkpoint_freq": 10**9}  # fmt: skip
     model = train(cfg, progress=False, argv=[])
-    assert model.num_timesteps >= cfg["timesteps"]
+    assert model.num_timesteps >= cfg["timesteps"] and model._n_updates > 0  # SB3's count of gradient steps
     assert (tmp_path / "run" / "final_model.zip").is_file() and (tmp_path / "run" / "config.yml").is_file()
 
 

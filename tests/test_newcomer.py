@@ -27,7 +27,7 @@ def test_default_results_folders_never_collide(tmp_path):
 def test_default_run_writes_a_new_folder_and_a_used_out_needs_force(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     args = ["-c", "fixed_vsc", "--duration", "0.05", "--no-progress"]
-    assert main(args) == 0 and main(args) == 0
+    assert main([*args, "--no-figures"]) == 0 and main([*args, "--no-figures"]) == 0  # the folders' names
     folders = sorted(p.name for p in (tmp_path / "results").iterdir())
     assert len(folders) == 2 and all(re.fullmatch(r"paper-\d{8}-\d{6}(-\d+)?", f) for f in folders), folders
 
