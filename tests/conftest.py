@@ -17,6 +17,11 @@ def pytest_configure(config):
     compiling them on a clean clone (about 20 s of CPU each; crobot_gym/model/_jit.py)."""
     if not hasattr(config, "workerinput"):
         warm_the_kernel_cache()
+        # pytest-xdist 3.6+ puts the files in the order of their number of tests (its default
+        # --loadscope-reorder), which undid LONGEST_FIRST below: test_published_tasks.py, the
+        # longest in the whole suite, started at 118 s of 241 and the two workers ended 14 s apart
+        if hasattr(config.option, "loadscopereorder"):
+            config.option.loadscopereorder = False
 
 
 def warm_the_kernel_cache():
@@ -29,9 +34,11 @@ def warm_the_kernel_cache():
 
 #: The files that take longest, run first: with ``-n 2 --dist loadfile`` a file goes whole to one
 #: worker in collection order, so a long file collected last leaves the other worker idle while
-#: it runs. Within a file the order stays as written (test_docs.py's pages need it).
-LONGEST_FIRST = ("test_published_tasks.py", "test_published.py", "test_docs.py", "test_agents.py", "test_sb3_models.py",
-                 "test_recipes.py", "test_batched.py", "test_planar_env.py", "test_report.py", "test_fuzz.py")  # fmt: skip
+#: it runs. Within a file the order stays as written (test_docs.py's pages need it). By their
+#: times in a whole-suite run (``--junitxml``, 2026-12-25): test_docs.py 64 s down to test_jit.py 8.
+LONGEST_FIRST = ("test_docs.py", "test_agents.py", "test_published.py", "test_published_tasks.py", "test_cli_files.py",
+                 "test_mujoco.py", "test_batched.py", "test_report.py", "test_fuzz.py", "test_scenarios.py",
+                 "test_vector.py", "test_hardening.py", "test_aggregate.py", "test_recipes.py", "test_jit.py")  # fmt: skip
 
 
 def pytest_collection_modifyitems(config, items):
