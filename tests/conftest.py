@@ -17,11 +17,15 @@ def pytest_configure(config):
     compiling them on a clean clone (about 20 s of CPU each; crobot_gym/model/_jit.py)."""
     if not hasattr(config, "workerinput"):
         warm_the_kernel_cache()
-        # pytest-xdist 3.6+ puts the files in the order of their number of tests (its default
-        # --loadscope-reorder), which undid LONGEST_FIRST below: test_published_tasks.py, the
-        # longest in the whole suite, started at 118 s of 241 and the two workers ended 14 s apart
-        if hasattr(config.option, "loadscopereorder"):
-            config.option.loadscopereorder = False
+        keep_the_collection_order(config)
+
+
+def keep_the_collection_order(config):
+    """Turn off pytest-xdist's ``--loadscope-reorder`` (its default since 3.6: the files in the
+    order of their number of tests), which undid :data:`LONGEST_FIRST`: test_published_tasks.py,
+    the longest in the whole suite, started at 118 s of 241, and the two workers ended 14 s apart."""
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
 
 
 def warm_the_kernel_cache():

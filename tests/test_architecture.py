@@ -159,3 +159,17 @@ def test_every_module_imports_only_its_layer_or_below():
     assert layer_of("crobot_gym.envs.task") == 3 and layer_of("crobot_gym") == 6 and layer_of("crobot_gym.model.arm") == 0
     up = [(m, t) for m, targets in import_graph().items() for t in targets if layer_of(t) > layer_of(m)]
     assert up == [], up
+
+
+def test_the_suites_longest_files_exist_and_run_first(pytestconfig):
+    """``conftest.LONGEST_FIRST`` names test files that exist, and the xdist option that would put
+    the files in another order (by their number of tests) is there and turned off (docs/testing.md)."""
+    import types
+
+    import conftest
+
+    assert all((ROOT / "tests" / name).is_file() for name in conftest.LONGEST_FIRST)
+    assert hasattr(pytestconfig.option, "loadscopereorder")  # pytest-xdist's --loadscope-reorder
+    option = types.SimpleNamespace(loadscopereorder=True)
+    conftest.keep_the_collection_order(types.SimpleNamespace(option=option))
+    assert option.loadscopereorder is False
