@@ -16,8 +16,9 @@ from __future__ import annotations
 import collections
 import functools
 import os
-import tempfile
 import time
+
+from benchmarks import session_log
 
 #: ``(module, function)``: what is timed.
 TIMED = (("crobot_gym.report", "render"), ("crobot_gym.plotting", "paper_figures"),
@@ -43,13 +44,10 @@ def _timed(fn, name: str, log: str):
 def pytest_configure(config):
     import importlib
 
-    if not hasattr(config, "workerinput") and _LOG not in os.environ:  # the controller, or no xdist
-        fd, path = tempfile.mkstemp(prefix="figure_time-", suffix=".tsv")
-        os.close(fd)
-        os.environ[_LOG] = path  # the workers start after this and inherit it
+    log = session_log.make(config, _LOG, "figure_time-")
     for module, name in TIMED:
         mod = importlib.import_module(module)
-        setattr(mod, name, _timed(getattr(mod, name), name, os.environ[_LOG]))
+        setattr(mod, name, _timed(getattr(mod, name), name, log))
 
 
 def summary(lines: list[str], top: int = 10) -> list[str]:
@@ -70,11 +68,4 @@ def summary(lines: list[str], top: int = 10) -> list[str]:
 
 
 def pytest_terminal_summary(terminalreporter, config):
-    if hasattr(config, "workerinput"):
-        return
-    path = os.environ[_LOG]
-    with open(path) as f:
-        lines = f.readlines()
-    os.unlink(path)
-    for line in summary(lines) if lines else ["figure time: no test drew a figure or a results page"]:
-        terminalreporter.write_line(line)
+    session_log.report(terminalreporter, config, _LOG, summary, "figure time: no test drew a figure or a results page")

@@ -15,8 +15,9 @@ process's files.
 from __future__ import annotations
 
 import os
-import tempfile
 import time
+
+from benchmarks import session_log
 
 _LOG = "CROBOT_WORKER_TIMELINE_LOG"
 _logging = False  # whether this process logs: a worker, or a run without xdist (not its controller)
@@ -24,13 +25,9 @@ _logging = False  # whether this process logs: a worker, or a run without xdist 
 
 def pytest_configure(config):
     global _logging
-    worker = hasattr(config, "workerinput")
-    if not worker and _LOG not in os.environ:  # the controller, or no xdist
-        fd, path = tempfile.mkstemp(prefix="worker_timeline-", suffix=".tsv")
-        os.close(fd)
-        os.environ[_LOG] = path  # the workers start after this and inherit it
+    session_log.make(config, _LOG, "worker_timeline-")
     # xdist's controller calls the log hooks too, as its workers report: only the workers log then
-    _logging = worker or getattr(config.option, "dist", "no") == "no"
+    _logging = hasattr(config, "workerinput") or getattr(config.option, "dist", "no") == "no"
 
 
 def _log(event: str, nodeid: str) -> None:
@@ -69,11 +66,4 @@ def summary(lines: list[str]) -> list[str]:
 
 
 def pytest_terminal_summary(terminalreporter, config):
-    if hasattr(config, "workerinput"):
-        return
-    path = os.environ[_LOG]
-    with open(path) as f:
-        lines = f.readlines()
-    os.unlink(path)
-    for line in summary(lines) if lines else ["worker timeline: no test ran"]:
-        terminalreporter.write_line(line)
+    session_log.report(terminalreporter, config, _LOG, summary, "worker timeline: no test ran")

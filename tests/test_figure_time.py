@@ -7,8 +7,7 @@ from types import SimpleNamespace
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import figure_time
+from benchmarks import figure_time
 
 
 def test_a_timed_call_logs_its_test_and_keeps_its_result_and_its_error(tmp_path, monkeypatch):

@@ -2,12 +2,10 @@
 xdist's workers: what it logs and how it reports it."""
 
 import os
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import worker_timeline
+from benchmarks import worker_timeline
 
 
 def test_the_summary_gives_each_workers_files_in_order_and_its_wait_at_the_end():
