@@ -41,3 +41,20 @@ def test_the_workers_log_where_the_controller_said_and_the_controller_logs_nothi
     rows = [line.split("\t") for line in told.read_text().splitlines()]
     assert [r[1:] for r in rows] == [["gw1", "start", "tests/test_a.py::t"], ["gw1", "end", "tests/test_a.py::t"]]
     assert float(rows[0][0]) <= float(rows[1][0])
+
+
+def test_the_controller_prints_the_report_and_removes_the_log_and_a_worker_does_neither(tmp_path, monkeypatch):
+    from benchmarks import session_log
+
+    log = tmp_path / "log.tsv"
+    log.write_text("a\nb\n")
+    monkeypatch.setenv("CROBOT_TEST_LOG", str(log))
+    printed = []
+    reporter = SimpleNamespace(write_line=printed.append)
+    session_log.report(reporter, SimpleNamespace(workerinput={}), "CROBOT_TEST_LOG", lambda lines: ["never"], "none")
+    assert log.exists() and printed == []
+    session_log.report(reporter, SimpleNamespace(), "CROBOT_TEST_LOG", lambda lines: [f"{len(lines)} lines"], "none")
+    assert not log.exists() and printed == ["2 lines"]
+    log.write_text("")
+    session_log.report(reporter, SimpleNamespace(), "CROBOT_TEST_LOG", lambda lines: ["never"], "nothing logged")
+    assert printed == ["2 lines", "nothing logged"]
