@@ -26,6 +26,7 @@ increases. For the paper's circle centred on joint 1 this is ``q2 > 0`` (``q2* =
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -41,6 +42,17 @@ from crobot_gym.model.params import ArmParams
 def wrap_angle(x):
     """Wrap angles [rad] to ``[-pi, pi)``."""
     return (x + np.pi) % (2 * np.pi) - np.pi
+
+
+@functools.lru_cache(maxsize=4)
+def _sigma_grid(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ``n + 1`` directions of :meth:`Surface.solve_last_link_angle`'s grid and their cosines
+    and sines (read-only: made once, not at every call)."""
+    beta = np.linspace(-np.pi, np.pi, n + 1)
+    out = beta, np.cos(beta), np.sin(beta)
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def _pick(cond, a, b):
@@ -131,22 +143,25 @@ class Surface:
         first crossing from ``beta = -pi`` is taken."""
         ex, ey = np.asarray(ex, dtype=float), np.asarray(ey, dtype=float)
         l2 = float(length)
-        beta = np.linspace(-np.pi, np.pi, SIGMA_GRID + 1)
-        g = np.asarray(self.phi(ex[..., None] + l2 * np.cos(beta), ey[..., None] + l2 * np.sin(beta)), dtype=float)
+        beta, cos_beta, sin_beta = _sigma_grid(SIGMA_GRID)
+        g = np.asarray(self.phi(ex[..., None] + l2 * cos_beta, ey[..., None] + l2 * sin_beta), dtype=float)
         g = np.broadcast_to(g, ex.shape + beta.shape)
         if self.elbow == 1:
             cross = (g[..., :-1] > 0) & (g[..., 1:] <= 0)
         else:
             cross = (g[..., :-1] < 0) & (g[..., 1:] >= 0)
-        found = cross.any(-1)
-        j = np.argmax(cross, axis=-1)
-        lo, hi = beta[j], beta[j + 1]
-        glo = np.take_along_axis(g, j[..., None], -1)[..., 0]
-        ghi = np.take_along_axis(g, (j + 1)[..., None], -1)[..., 0]
-        if ex.ndim == 0:  # one point (the single env): the steps below on floats, the same bits, 3-5x faster
-            if not found:
+        if ex.ndim == 0:  # one point (the single env): the first crossing, then the steps below on floats
+            first = cross.nonzero()[0]  # the same bits as on an array, 4-7x faster
+            if first.size == 0:
                 return math.nan
-            ex, ey, lo, hi, glo, ghi = float(ex), float(ey), float(lo), float(hi), float(glo), float(ghi)
+            j = int(first[0])
+            ex, ey, lo, hi, glo, ghi = float(ex), float(ey), float(beta[j]), float(beta[j + 1]), float(g[j]), float(g[j + 1])
+        else:
+            found = cross.any(-1)
+            j = np.argmax(cross, axis=-1)
+            lo, hi = beta[j], beta[j + 1]
+            glo = np.take_along_axis(g, j[..., None], -1)[..., 0]
+            ghi = np.take_along_axis(g, (j + 1)[..., None], -1)[..., 0]
         with np.errstate(invalid="ignore", divide="ignore"):
             b = _pick(glo != ghi, lo + _ratio((hi - lo) * glo, glo - ghi), 0.5 * (lo + hi))
             for _ in range(SIGMA_NEWTON_STEPS):
