@@ -213,7 +213,7 @@ def load_sb3(path: Path, algo: str | None = None):
 class _ZooLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
     """YAML's safe loader plus the one Python tag rl-zoo3 writes (``OrderedDict``, as a list of pairs).
     On libyaml's parser where PyYAML has it, as :func:`~crobot_gym.scenario_io.read_yaml`'s default:
-    Python's took 4 s to refuse a 3 000-deep nesting (at its recursion limit), libyaml 15 ms."""
+    Python's took 4 s to refuse a 3 000-deep nesting (at its recursion limit), libyaml 1.4 ms."""
 
 
 def _ordered_dict(loader, node):

@@ -105,6 +105,17 @@ def test_the_numeric_solve_gives_a_float_the_bits_of_an_array(surface):
     assert np.array_equal([surface.last_link_angle(float(a), float(b), 0.7) for a, b in zip(ex, ey)], batch, equal_nan=True)
 
 
+def test_a_user_function_that_makes_arrays_of_floats_still_gets_its_numeric_solve():
+    """A user's phi and grad that give ``(1,)`` arrays for floats turn the float path's steps into
+    array steps: the answer is the array one's, not an error."""
+    def one(v):
+        return np.asarray(v)[None] if np.ndim(v) == 0 else np.asarray(v)
+
+    s = UserSurface(lambda x, y: one(_parabola_phi(x, y)), lambda x, y: tuple(map(one, _parabola_grad(x, y))), _parabola_hess)
+    beta = s.last_link_angle(0.5, 0.5, 0.7)
+    assert beta.shape == (1,) and np.array_equal(beta, MODELS["parabola"].surface.last_link_angle(np.array([0.5]), np.array([0.5]), 0.7))
+
+
 @pytest.mark.parametrize("surface", [Circle(radius=0.9, centre=(0.6, 0.3)), Circle(1.2, (0.3, -0.4), elbow=-1),
                                      Wall.table(1.2), Wall((-1.0, -0.5), -1.1, elbow=-1)])
 def test_explicit_sigma_equals_the_numeric_solve(surface):

@@ -150,11 +150,11 @@ class Surface:
             cross = (g[..., :-1] > 0) & (g[..., 1:] <= 0)
         else:
             cross = (g[..., :-1] < 0) & (g[..., 1:] >= 0)
-        if ex.ndim == 0:  # one point (the single env): the first crossing, then the steps below on floats
-            first = cross.nonzero()[0]  # the same bits as on an array, 4-7x faster
+        if ex.ndim == 0:  # one point (the single env): the first crossing by index, and the steps below
+            first = cross.nonzero()[0]  # on Python floats: an array's bits, about 10x faster than on NumPy scalars
             if first.size == 0:
                 return math.nan
-            j = int(first[0])
+            j, found = int(first[0]), True
             ex, ey, lo, hi, glo, ghi = float(ex), float(ey), float(beta[j]), float(beta[j + 1]), float(g[j]), float(g[j + 1])
         else:
             found = cross.any(-1)
