@@ -22,8 +22,9 @@ def pytest_configure(config):
 
 def keep_the_collection_order(config):
     """Turn off pytest-xdist's ``--loadscope-reorder`` (its default since 3.6: the files in the
-    order of their number of tests), which undid :data:`LONGEST_FIRST`: test_published_tasks.py,
-    the longest in the whole suite, started at 118 s of 241, and the two workers ended 14 s apart."""
+    order of their number of tests), which undid :data:`LONGEST_FIRST`: on 1227c5b's tree
+    test_published_tasks.py, the longest file, started at 81 s of 203, and one worker ended 16.8 s
+    before the other (``-p benchmarks.worker_timeline``, docs/testing.md)."""
     if hasattr(config.option, "loadscopereorder"):
         config.option.loadscopereorder = False
 
