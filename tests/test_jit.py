@@ -469,6 +469,78 @@ def planar_circle():
     return Circle(radius=1.3, centre=(0.0, 1.0))
 
 
+WORKSPACE_VIEWS = ("kinematics_views", "dynamics_views", "manifold_views", "terms_views")
+
+
+def _arrays(views):
+    """The arrays of a (nested) tuple of views."""
+    return [a for v in views for a in (_arrays(v) if isinstance(v, tuple) else [v])]
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 7])
+def test_a_workspaces_views_are_distinct_arrays_of_its_memory(n):
+    """Every array the n-joint functions write in a workspace is a view of it, of the shape the
+    functions take, and no two named arrays share an element (the vectors are rows after the
+    matrices, however many joints: a miscounted row would make two of them one)."""
+    ws = planar.workspace.py_func(n)
+    k = n - 1
+    named = [a for name in WORKSPACE_VIEWS for a in _arrays(getattr(planar, name).py_func(ws))]
+    named += [planar._vector.py_func(ws, 6), planar._vector.py_func(ws, 7)[0:k], ws[0][planar._DL, :, 0:k],
+              ws[0][planar._A, 0:k, 0:k], ws[0][planar._M, 0:k, 0:k]]  # forward_into's  # fmt: skip
+    # the same array named twice (manifold_views holds kinematics_views') counts once
+    views = list({(a.__array_interface__["data"][0], a.shape, a.strides): a for a in named}.values())
+    assert len(views) == 19  # c, s, p, J, J', D, B, G, q, q', Jc, L, L', B1, and forward_into's five
+    c, _, p, J = planar.kinematics_views.py_func(ws)
+    assert (c.shape, p.shape, J.shape) == ((n,), (n, 2), (n, 2, n))
+    assert planar.terms_views.py_func(ws)[2].shape == planar.manifold_views.py_func(ws)[4].shape == (n, k)
+    for a in views:
+        assert any(np.shares_memory(a, w) for w in ws)
+    for i, a in enumerate(views):
+        for b in views[i + 1 :]:
+            assert not np.shares_memory(a, b), (a.shape, b.shape)
+
+
+@pytest.mark.parametrize("name", list(PLANAR_SURFACES))
+def test_what_a_workspace_held_before_does_not_reach_the_results(name):
+    """The batched loops' compiled functions (``*_rows``, without reference counts) given a
+    workspace full of NaN write the bits of the kernels that make a new one: each ``*_into``
+    function zeroes what it sums into."""
+    model = PlanarConstrainedModel(PlanarArmParams.three_link(), PLANAR_SURFACES[name])
+    l, mass, rotor, g, surface = model._arm_args
+    with np.errstate(all="ignore"):
+        q1, qd1, q, qd, u = _planar_states(model)
+        N = len(q1)
+
+        def dirty():
+            ws = planar.workspace.py_func(3)
+            for a in ws:
+                a.fill(np.nan)
+            return ws
+
+        qdd1, lam = np.full((N, 2), np.nan), np.full(N, np.nan)
+        planar._forward_rows(l, mass, rotor, g, surface, q1, qd1, u, dirty(), qdd1, lam)
+        terms = [np.full(x.shape, np.nan) for x in planar._terms_kernel(*model._arm_args, q, qd)]
+        planar._terms_rows(l, mass, rotor, g, surface, q, qd, dirty(), *terms)
+        state = np.full((N, 3), np.nan), np.full((N, 3), np.nan)
+        planar._state_rows(l, surface, q1, qd1, dirty(), *state)
+        res = np.full((2, N), np.nan)
+        planar._residual_rows(l, surface, q, dirty(), res)
+        fresh = [*planar._forward_kernel(*model._arm_args, q1, qd1, u), *planar._terms_kernel(*model._arm_args, q, qd),
+                 *planar._state_kernel(l, surface, q1, qd1), planar._residual_kernel(l, surface, q)]  # fmt: skip
+    for a, b in zip([qdd1, lam, *terms, *state, res], fresh):
+        assert np.array_equal(a, b, equal_nan=True), name
+    assert np.isfinite(lam).sum() > 30
+
+
+def test_the_batched_loops_run_without_reference_counts():
+    """The n-joint model's loops over a batch's arms, and the RK4 stage's evaluation, are compiled
+    uncounted (docs/speed.md: the counts were a third of the three-link period's time)."""
+    for name in ("_arm_rows", "_terms_rows", "_state_rows", "_forward_rows", "_sigma_rows", "_residual_rows",
+                 "_pack_rows", "_stage_forward"):  # fmt: skip
+        assert getattr(planar, name).targetoptions.get("_nrt") is False, name
+    assert planar._forward_kernel.targetoptions.get("_nrt", True) is True  # the loops that make the outputs count
+
+
 def test_an_ellipse_runs_the_n_joint_functions_in_python():
     from crobot_gym.model import Ellipse
 

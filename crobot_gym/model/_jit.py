@@ -111,6 +111,18 @@ def inlined(fn):
     return kernel(fn, inline="always")
 
 
+def uncounted(fn):
+    """``fn`` compiled as :func:`kernel` compiles it, without numba's reference counts of arrays
+    (its ``_nrt=False``): for the loops over a batch's arms that a kernel calls once, which make
+    no array (theirs are views of the outputs and the workspace they are given) and return none.
+    In a counted function every array passed on, every view and every tuple of arrays unpacked
+    costs an atomic increment and decrement of a count (``perf`` showed a third of the ``n``-joint
+    period's time in the two functions that do it, docs/speed.md); without the counts a view is an
+    index computation. An ``uncounted`` function that made an array would leak it, and one that
+    returned a view would free its base too early: do neither."""
+    return kernel(fn, _nrt=False)
+
+
 def compiled_as(py_fn):
     """Register the decorated function as what kernels run for ``py_fn`` (an ``overload`` whose
     implementation does not depend on the argument types)."""

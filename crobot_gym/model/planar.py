@@ -36,6 +36,12 @@ one call of a kernel that numba compiles from them (:mod:`crobot_gym.model._jit`
 a wall, or in a Python loop over the arms on another surface (the same functions, slower);
 ``tests/test_jit.py`` checks that the two give the same bits. One compiled call replaces the
 hundred-odd ``einsum`` calls a batched RK4 step of the NumPy form made (docs/speed.md).
+
+**In a workspace.** Each function has an ``*_into`` form that writes in arrays it is given: the
+views of a workspace of two arrays (:func:`workspace`) that a batched loop makes once and passes
+to a function compiled without numba's reference counts (``_jit.uncounted``), which runs every arm
+of the batch. Where the model made its arrays at every evaluation, their allocations and the
+atomic counts of their views were about two thirds of its time (docs/speed.md).
 """
 
 from __future__ import annotations
@@ -46,7 +52,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from crobot_gym.model._jit import inlined, jitable, kernel, kernel_array
+from crobot_gym.model._jit import inlined, jitable, kernel, kernel_array, uncounted
 from crobot_gym.model.constrained import ReducedTerms
 from crobot_gym.model.integrator import PeriodEnd, rk4_period
 from crobot_gym.model.params import ArmParams
@@ -118,28 +124,102 @@ class PlanarArmParams:
 # ------------------------------------------------------------------ the model, once
 # Functions of one arm (``q`` of shape ``(n,)``) that Python runs as they are and numba compiles
 # into the batched kernels below (crobot_gym.model._jit): the model's one source.
+#
+# Each ``*_into`` function writes its arrays in views it is given and zeroes those that must start
+# at zero; ``*_views(ws)`` names them in a workspace of two arrays (:func:`workspace`), and the
+# functions named without ``_into`` make their own. The batched loops run the ``*_into``
+# functions for every arm in one workspace, in one call of a function compiled without numba's
+# reference counts (``uncounted``, the ``*_rows`` functions below): the arrays the model made at
+# every evaluation, the views of them and each view's count were most of its time (docs/speed.md).
 @inlined
-def arm_kinematics(l, q):
-    """``(cos th, sin th, p, J)`` of one arm: the absolute link directions ``th = cumsum(q)``, the
-    tips ``p`` ``(n, 2)`` and their Jacobians ``J`` ``(n, 2, n)``: column ``j`` of ``J_i`` is
-    ``sum_{a=j..i} l_a (-sin th_a, cos th_a)``."""
-    n = q.shape[0]
-    buf = np.zeros(4 * n + 2 * n * n)  # one allocation for the four (a kernel's allocations cost more than its loops)
-    c, s, p, J = buf[0:n], buf[n : 2 * n], buf[2 * n : 4 * n].reshape((n, 2)), buf[4 * n :].reshape((n, 2, n))
-    th, x, y = 0.0, 0.0, 0.0
-    for a in range(n):
+def workspace(n):
+    """What an arm of ``n`` joints is evaluated in: ``(W, P)``, ``W`` of shape ``(M, n, n)`` for the
+    matrices (the tips ``(n, 2)``, ``D``, ``B``, the ``(n, k)`` and ``(k, k)`` ones in the corner
+    of theirs, ``k = n - 1``) and, after them, eight vectors of ``n`` as rows; ``P`` ``(2, n, 2, n)``
+    for the point Jacobians. A view of them is an index into them: no array is made."""
+    return np.empty((_FIRST_ROW + (8 + n - 1) // n, n, n)), np.empty((2, n, 2, n))
+
+
+#: The matrices' places in a workspace's ``W`` (the vectors are rows after them, :func:`_vector`).
+_TIPS, _D, _B, _L, _L_DOT, _B1, _DL, _A, _M, _FIRST_ROW = range(10)
+
+
+@inlined
+def _vector(ws, v):
+    """Vector ``v`` (0-7) of the workspace ``ws``: a row of ``W`` after its matrices."""
+    n = ws[0].shape[1]
+    return ws[0][_FIRST_ROW + v // n, v % n]
+
+
+@inlined
+def kinematics_views(ws):
+    """``(c, s, p, J)`` in the workspace ``ws``."""
+    return _vector(ws, 0), _vector(ws, 1), ws[0][_TIPS, :, 0:2], ws[1][0]
+
+
+@inlined
+def dynamics_views(ws):
+    """``(J', D, B, G)`` in ``ws``."""
+    return ws[1][1], ws[0][_D], ws[0][_B], _vector(ws, 2)
+
+
+@inlined
+def manifold_views(ws):
+    """``(q, q', kinematics, Jc, L)`` in ``ws``."""
+    k = ws[0].shape[1] - 1
+    return _vector(ws, 3), _vector(ws, 4), kinematics_views(ws), _vector(ws, 5), ws[0][_L, :, 0:k]
+
+
+@inlined
+def terms_views(ws):
+    """``(dynamics, L', B1)`` in ``ws``."""
+    k = ws[0].shape[1] - 1
+    return dynamics_views(ws), ws[0][_L_DOT, :, 0:k], ws[0][_B1, :, 0:k]
+
+
+@inlined
+def _links(l, q, c, s, p, start, stop, th, x, y):
+    """Links ``start .. stop - 1`` of one arm: their absolute directions (``th`` summing ``q``)
+    and tips ``p``, from the running ``th, x, y`` of the links before; returns those after."""
+    for a in range(start, stop):
         th += q[a]
         c[a], s[a] = math.cos(th), math.sin(th)
         x += l[a] * c[a]
         y += l[a] * s[a]
         p[a, 0], p[a, 1] = x, y
+    return th, x, y
+
+
+@inlined
+def _jacobians(l, c, s, J):
+    """``J_i`` of every tip from the links' directions: column ``j`` of ``J_i`` is
+    ``sum_{a=j..i} l_a (-sin th_a, cos th_a)``, and 0 where ``j > i``."""
+    n = c.shape[0]
     for i in range(n):
         jx, jy = 0.0, 0.0
         for j in range(i, -1, -1):
             jx -= l[j] * s[j]
             jy += l[j] * c[j]
             J[i, 0, j], J[i, 1, j] = jx, jy
-    return c, s, p, J
+        for j in range(i + 1, n):
+            J[i, 0, j], J[i, 1, j] = 0.0, 0.0
+
+
+@inlined
+def arm_kinematics(l, q):
+    """``(cos th, sin th, p, J)`` of one arm: the absolute link directions ``th = cumsum(q)``, the
+    tips ``p`` ``(n, 2)`` and their Jacobians ``J`` ``(n, 2, n)``: column ``j`` of ``J_i`` is
+    ``sum_{a=j..i} l_a (-sin th_a, cos th_a)``."""
+    return kinematics_into(l, q, kinematics_views(workspace(q.shape[0])))
+
+
+@inlined
+def kinematics_into(l, q, kin):
+    """:func:`arm_kinematics` written in ``kin`` (:func:`kinematics_views`)."""
+    c, s, p, J = kin
+    _links(l, q, c, s, p, 0, q.shape[0], 0.0, 0.0, 0.0)
+    _jacobians(l, c, s, J)
+    return kin
 
 
 @inlined
@@ -147,27 +227,46 @@ def arm_dynamics(l, mass, rotor, g, c, s, J, qd):
     """``(J', D, B, G)`` of one arm from :func:`arm_kinematics`: ``J_i'`` along ``qd`` (each link's
     term times its absolute angular velocity ``w_a``), ``D = sum m_i J_i^T J_i + diag(rotor)``,
     ``B = sum m_i J_i^T J_i'`` (``D' - 2B`` skew) and ``G = -g sum m_i J_i^T e_y``."""
+    return dynamics_into(l, mass, rotor, g, c, s, J, qd, dynamics_views(workspace(qd.shape[0])))
+
+
+@inlined
+def dynamics_into(l, mass, rotor, g, c, s, J, qd, dyn):
+    """:func:`arm_dynamics` written in ``dyn`` (:func:`dynamics_views`). The sums run over the
+    links and tips in the same order as the formulas' (the bits of a sum over every tip, zeros
+    included: a zero of ``J`` only adds 0); ``D`` is symmetric, its lower half copied."""
     n = qd.shape[0]
-    buf = np.zeros(4 * n * n + n)  # one allocation for the four
-    Jd, D = buf[0 : 2 * n * n].reshape((n, 2, n)), buf[2 * n * n : 3 * n * n].reshape((n, n))
-    B, G = buf[3 * n * n : 4 * n * n].reshape((n, n)), buf[4 * n * n :]
+    Jd, D, B, G = dyn
     w = 0.0
-    for a in range(n):
+    for a in range(n):  # link a lies between joint j <= a and tip i >= a: J_i' = sum_{a=j..i} -l_a w_a (cos, sin)
         w += qd[a]
-        for i in range(a, n):  # link a lies between joint j <= a and tip i >= a
-            for j in range(a + 1):
-                Jd[i, 0, j] -= l[a] * c[a] * w
-                Jd[i, 1, j] -= l[a] * s[a] * w
-    for i in range(n):
+        dx, dy = l[a] * c[a] * w, l[a] * s[a] * w
         for j in range(n):
-            G[j] += mass[i] * J[i, 1, j]
-            for k in range(n):
-                D[j, k] += mass[i] * (J[i, 0, j] * J[i, 0, k] + J[i, 1, j] * J[i, 1, k])
-                B[j, k] += mass[i] * (J[i, 0, j] * Jd[i, 0, k] + J[i, 1, j] * Jd[i, 1, k])
+            if j > a:
+                Jd[a, 0, j], Jd[a, 1, j] = 0.0, 0.0
+            elif a == 0 or j == a:
+                Jd[a, 0, j], Jd[a, 1, j] = 0.0 - dx, 0.0 - dy
+            else:
+                Jd[a, 0, j], Jd[a, 1, j] = Jd[a - 1, 0, j] - dx, Jd[a - 1, 1, j] - dy
     for j in range(n):
+        acc = 0.0
+        for i in range(j, n):  # J_i's column j is 0 for i < j
+            acc += mass[i] * J[i, 1, j]
+        G[j] = acc * -g
+        for k in range(n):
+            if k < j:
+                D[j, k] = D[k, j]
+            else:
+                acc = 0.0
+                for i in range(k, n):  # column k of J_i is 0 for i < k
+                    acc += mass[i] * (J[i, 0, j] * J[i, 0, k] + J[i, 1, j] * J[i, 1, k])
+                D[j, k] = acc
+            acc = 0.0
+            for i in range(n):
+                acc += mass[i] * (J[i, 0, j] * Jd[i, 0, k] + J[i, 1, j] * Jd[i, 1, k])
+            B[j, k] = acc
         D[j, j] += rotor[j]
-        G[j] *= -g
-    return Jd, D, B, G
+    return dyn
 
 
 @inlined
@@ -186,10 +285,15 @@ def last_joint(l, q1, surface):
 def constraint_row(surface, p, J):
     """``(x, y, gx, gy, Jc)``: the end-effector, the surface's gradient there and the constraint
     Jacobian ``Jc = grad phi . dp/dq`` ``(n,)`` of one arm."""
+    return constraint_row_into(surface, p, J, np.empty(J.shape[2]))
+
+
+@inlined
+def constraint_row_into(surface, p, J, Jc):
+    """:func:`constraint_row` with ``Jc`` written in ``Jc``."""
     n = J.shape[2]
     x, y = p[n - 1, 0], p[n - 1, 1]
     gx, gy = surface_grad(surface, x, y)
-    Jc = np.empty(n)
     for j in range(n):
         Jc[j] = gx * J[n - 1, 0, j] + gy * J[n - 1, 1, j]
     return x, y, gx, gy, Jc
@@ -199,8 +303,16 @@ def constraint_row(surface, p, J):
 def manifold_basis(Jc):
     """``L = [I_k ; -J_f / J_n]`` ``(n, k)``: ``q' = L q1'`` keeps ``Jc q' = 0``."""
     n = Jc.shape[0]
-    L = np.zeros((n, n - 1))
+    return basis_into(Jc, np.empty((n, n - 1)))
+
+
+@inlined
+def basis_into(Jc, L):
+    """:func:`manifold_basis` written in ``L``."""
+    n = Jc.shape[0]
     for c in range(n - 1):
+        for r in range(n - 1):
+            L[r, c] = 0.0
         L[c, c] = 1.0
         L[n - 1, c] = -Jc[c] / Jc[n - 1]
     return L
@@ -210,41 +322,57 @@ def manifold_basis(Jc):
 def constrained_terms(l, mass, rotor, g, surface, q, qd):
     """``(D, B, G, Jc, L, L', B1)`` of (6) for one arm at ``q, q'``, with ``B1 = D L' + B L``
     and ``L' = [0 ; -(Jc' L) / J_n]``."""
-    kin = arm_kinematics(l, q)
-    row = constraint_row(surface, kin[2], kin[3])
-    return terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, manifold_basis(row[4]))
+    ws = workspace(q.shape[0])
+    _, _, kin, Jc, L = manifold_views(ws)
+    return constrained_terms_into(l, mass, rotor, g, surface, q, qd, kin, Jc, L, terms_views(ws))
+
+
+@inlined
+def constrained_terms_into(l, mass, rotor, g, surface, q, qd, kin, Jc, L, terms):
+    """:func:`constrained_terms` written in ``kin``, ``Jc``, ``L`` and ``terms``
+    (:func:`manifold_views`, :func:`terms_views`)."""
+    kinematics_into(l, q, kin)
+    row = constraint_row_into(surface, kin[2], kin[3], Jc)
+    return terms_into(l, mass, rotor, g, surface, qd, kin, row, basis_into(Jc, L), terms)
 
 
 @inlined
 def terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, L):
     """:func:`constrained_terms` from the kinematics at ``q`` already evaluated: ``kin`` of
     :func:`arm_kinematics`, ``row`` of :func:`constraint_row` and ``L`` of :func:`manifold_basis`
-    (:func:`forward_of` has them from :func:`manifold_kinematics`)."""
+    (:func:`forward_into` has them from :func:`manifold_into`)."""
+    return terms_into(l, mass, rotor, g, surface, qd, kin, row, L, terms_views(workspace(qd.shape[0])))
+
+
+@inlined
+def terms_into(l, mass, rotor, g, surface, qd, kin, row, L, terms):
+    """:func:`terms_at_kinematics` written in ``terms`` (:func:`terms_views`)."""
     n = qd.shape[0]
     c, s, p, J = kin
     x, y, gx, gy, Jc = row
-    Jd, D, B, G = arm_dynamics(l, mass, rotor, g, c, s, J, qd)
+    dyn, L_dot, B1 = terms
+    Jd, D, B, G = dynamics_into(l, mass, rotor, g, c, s, J, qd, dyn)
     pdx, pdy = 0.0, 0.0
     for j in range(n):
         pdx += J[n - 1, 0, j] * qd[j]
         pdy += J[n - 1, 1, j] * qd[j]
     hx, hy = surface_hess_times(surface, x, y, pdx, pdy)
-    L_dot = np.zeros((n, n - 1))
     for col in range(n - 1):
+        for r in range(n - 1):
+            L_dot[r, col] = 0.0
         acc = 0.0
         for j in range(n):
             Jcd = hx * J[n - 1, 0, j] + hy * J[n - 1, 1, j] + gx * Jd[n - 1, 0, j] + gy * Jd[n - 1, 1, j]
             acc += Jcd * L[j, col]
         L_dot[n - 1, col] = -acc / Jc[n - 1]
-    B1 = _mat_mul_add(D, L_dot, B, L)
+    _mat_mul_add(D, L_dot, B, L, B1)
     return D, B, G, Jc, L, L_dot, B1
 
 
 @inlined
-def _mat_mul(A, X):
-    """``A X`` by loops (the same order in Python and in a kernel)."""
+def _mat_mul(A, X, out):
+    """``A X`` by loops (the same order in Python and in a kernel), written in ``out``."""
     n, k = X.shape
-    out = np.zeros((A.shape[0], k))
     for i in range(A.shape[0]):
         for col in range(k):
             acc = 0.0
@@ -255,10 +383,9 @@ def _mat_mul(A, X):
 
 
 @inlined
-def _mat_mul_add(A, X, C, Y):
-    """``A X + C Y`` by loops: each product's sums as :func:`_mat_mul` runs them, then added."""
+def _mat_mul_add(A, X, C, Y, out):
+    """``A X + C Y`` by loops, written in ``out``: each product's sums as :func:`_mat_mul` runs them, then added."""
     n, k = X.shape
-    out = np.empty((A.shape[0], k))
     for i in range(A.shape[0]):
         for col in range(k):
             ax, cy = 0.0, 0.0
@@ -275,15 +402,25 @@ def manifold_kinematics(l, surface, q1, qd1):
     """``(q, q', kin, row, L)`` of one arm from the free joints' ``q1, q1'``: every joint's
     ``q`` and ``q' = L q1'``, and the kinematics at ``q`` that gave them (:func:`arm_kinematics`,
     :func:`constraint_row`, :func:`manifold_basis`), for :func:`terms_at_kinematics`."""
+    return manifold_into(l, surface, q1, qd1, manifold_views(workspace(q1.shape[0] + 1)))
+
+
+@inlined
+def manifold_into(l, surface, q1, qd1, views):
+    """:func:`manifold_kinematics` written in ``views`` (:func:`manifold_views`). The links up to
+    the last joint are evaluated once: their tip is the point ``e`` of :func:`last_joint` (the
+    same sums), from which the last joint follows."""
     k = q1.shape[0]
-    both = np.empty(2 * (k + 1))  # q and q' in one allocation
-    q, qd = both[0 : k + 1], both[k + 1 :]
+    q, qd, kin, Jc, L = views
+    c, s, p, J = kin
     for j in range(k):
         q[j] = q1[j]
-    q[k] = last_joint(l, q1, surface)
-    kin = arm_kinematics(l, q)
-    row = constraint_row(surface, kin[2], kin[3])
-    L = manifold_basis(row[4])
+    th, x, y = _links(l, q, c, s, p, 0, k, 0.0, 0.0, 0.0)
+    q[k] = wrap_angle(last_link_angle(surface, x, y, l[k]) - th)
+    _links(l, q, c, s, p, k, k + 1, th, x, y)
+    _jacobians(l, c, s, J)
+    row = constraint_row_into(surface, p, J, Jc)
+    basis_into(Jc, L)
     for j in range(k + 1):
         acc = 0.0
         for col in range(k):
@@ -303,24 +440,36 @@ def manifold_state(l, surface, q1, qd1):
 def forward_of(l, mass, rotor, g, surface, q1, qd1, u):
     """``(q1'', lambda)`` of one arm on the manifold under the joint torques ``u``:
     ``A q1'' = L^T (u - B1 q1' - G)``, ``A = L^T D L``, and
-    ``lambda = (Jc Jc^T)^-1 Jc (D L q1'' + B1 q1' + G - u)``."""
-    q, qd, kin, row, L = manifold_kinematics(l, surface, q1, qd1)
-    D, B, G, Jc, L, L_dot, B1 = terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, L)
-    n, k = L.shape
-    buf = np.zeros(n + k * k + k)  # B1 q1' + G, A and the right-hand side in one allocation
-    cv, A, rhs = buf[0:n], buf[n : n + k * k].reshape((k, k)), buf[n + k * k :]
+    ``lambda = (Jc Jc^T)^-1 Jc (D L q1'' + B1 q1' + G - u)`` (:func:`forward_into`)."""
+    qdd1 = np.empty(q1.shape[0])
+    return qdd1, forward_into(l, mass, rotor, g, surface, q1, qd1, u, workspace(q1.shape[0] + 1), qdd1)
+
+
+@inlined
+def forward_into(l, mass, rotor, g, surface, q1, qd1, u, ws, qdd1):
+    """:func:`forward_of` in the workspace ``ws`` (:func:`workspace`), ``q1''`` written in ``qdd1``;
+    returns ``lambda``."""
+    k = q1.shape[0]
+    n = k + 1
+    q, qd, kin, row, L = manifold_into(l, surface, q1, qd1, manifold_views(ws))
+    D, B, G, Jc, L, L_dot, B1 = terms_into(l, mass, rotor, g, surface, qd, kin, row, L, terms_views(ws))
+    cv, rhs = _vector(ws, 6), _vector(ws, 7)[0:k]  # B1 q1' + G, and A q1'' = rhs
+    DL, A, M = ws[0][_DL, :, 0:k], ws[0][_A, 0:k, 0:k], ws[0][_M, 0:k, 0:k]
     for j in range(n):
         acc = G[j]
         for col in range(k):
             acc += B1[j, col] * qd1[col]
         cv[j] = acc
-    DL = _mat_mul(D, L)
+    _mat_mul(D, L, DL)
     for a in range(k):
+        rhs[a] = 0.0
+        for b in range(k):
+            A[a, b] = 0.0
         for j in range(n):
             rhs[a] += L[j, a] * (u[j] - cv[j])
             for b in range(k):
                 A[a, b] += L[j, a] * DL[j, b]
-    qdd1 = solve_small(A, rhs)
+    solve_into(A, rhs, M, qdd1)
     num, den = 0.0, 0.0
     for j in range(n):
         acc = cv[j] - u[j]
@@ -328,7 +477,7 @@ def forward_of(l, mass, rotor, g, surface, q1, qd1, u):
             acc += DL[j, col] * qdd1[col]
         num += Jc[j] * acc
         den += Jc[j] * Jc[j]
-    return qdd1, num / den
+    return num / den
 
 
 @inlined
@@ -336,8 +485,13 @@ def solve_small(A, b):
     """``A^-1 b`` by Gaussian elimination with partial pivoting (``A`` a few rows; a singular or
     non-finite ``A`` gives inf or NaN, as the rest of the model does, not an exception)."""
     k = b.shape[0]
-    buf = np.empty(k * k + k)  # M and x in one allocation
-    M, x = buf[0 : k * k].reshape((k, k)), buf[k * k :]
+    return solve_into(A, b, np.empty((k, k)), np.empty(k))
+
+
+@inlined
+def solve_into(A, b, M, x):
+    """:func:`solve_small` with ``M`` ``(k, k)`` and ``x`` ``(k,)`` given (overwritten); returns ``x``."""
+    k = b.shape[0]
     for r in range(k):
         x[r] = b[r]
         for c2 in range(k):
@@ -373,26 +527,11 @@ def _put(out, i, x):
         flat_out[i, j] = flat_x[j]
 
 
-@kernel
-def _arm_kernel(l, mass, rotor, g, q, qd):
-    """:func:`arm_kinematics` and :func:`arm_dynamics` of every arm of a batch ``q, qd`` ``(N, n)``."""
-    N, n = q.shape
-    p, J, Jd = np.empty((N, n, 2)), np.empty((N, n, 2, n)), np.empty((N, n, 2, n))
-    D, B, G = np.empty((N, n, n)), np.empty((N, n, n)), np.empty((N, n))
-    for i in range(N):
-        c, s, pi, Ji = arm_kinematics(l, q[i])
-        Jdi, Di, Bi, Gi = arm_dynamics(l, mass, rotor, g, c, s, Ji, qd[i])
-        for out, x in ((J, Ji), (Jd, Jdi)):
-            _put(out, i, x)
-        for out, x in ((p, pi), (D, Di), (B, Bi)):
-            _put(out, i, x)
-        _put(G, i, Gi)
-    return p, J, Jd, D, B, G
-
-
 # The loops take the arm's constants as tables of rows (``l``, ``mass``, ``rotor`` ``(P, n)``, ``g``
 # ``(P,)``, and in a kernel the surface's ``(kind, (P, m))``): one row for one plant, or one per arm
-# for a family's plants stacked (StackedPlanarModel).
+# for a family's plants stacked (StackedPlanarModel). Each loop makes its outputs and a workspace,
+# and runs the arms in one ``*_rows`` function, which writes every arm's results in its rows of
+# the outputs.
 @inlined
 def _plant_row(P, N, i):
     """The row of arm ``i``'s constants in tables of ``P`` rows for a batch of ``N`` arms."""
@@ -403,63 +542,134 @@ def _plant_row(P, N, i):
     return i
 
 
+@uncounted
+def _arm_rows(l, mass, rotor, g, q, qd, ws, p, J, Jd, D, B, G):
+    """:func:`arm_kinematics` and :func:`arm_dynamics` of every arm, in its rows of the outputs."""
+    c, s, _, _ = kinematics_views(ws)
+    for i in range(q.shape[0]):
+        kinematics_into(l, q[i], (c, s, p[i], J[i]))
+        dynamics_into(l, mass, rotor, g, c, s, J[i], qd[i], (Jd[i], D[i], B[i], G[i]))
+
+
+@kernel
+def _arm_kernel(l, mass, rotor, g, q, qd):
+    """:func:`arm_kinematics` and :func:`arm_dynamics` of every arm of a batch ``q, qd`` ``(N, n)``."""
+    N, n = q.shape
+    p, J, Jd = np.empty((N, n, 2)), np.empty((N, n, 2, n)), np.empty((N, n, 2, n))
+    D, B, G = np.empty((N, n, n)), np.empty((N, n, n)), np.empty((N, n))
+    _arm_rows(l, mass, rotor, g, q, qd, workspace(n), p, J, Jd, D, B, G)
+    return p, J, Jd, D, B, G
+
+
+@uncounted
+def _terms_rows(l, mass, rotor, g, surface, q, qd, ws, D, B, G, Jc, L, L_dot, B1):
+    """:func:`constrained_terms` of every arm, in its rows of the outputs."""
+    kin, Jd = kinematics_views(ws), dynamics_views(ws)[0]
+    for i in range(q.shape[0]):
+        r = _plant_row(l.shape[0], q.shape[0], i)
+        constrained_terms_into(l[r], mass[r], rotor[r], g[r], surface_of_arm(surface, r), q[i], qd[i], kin, Jc[i], L[i],
+                               ((Jd, D[i], B[i], G[i]), L_dot[i], B1[i]))  # fmt: skip
+
+
 def _terms_loop(l, mass, rotor, g, surface, q, qd):
     """:func:`constrained_terms` of every arm of a batch."""
     N, n = q.shape
     D, B, G, Jc = np.empty((N, n, n)), np.empty((N, n, n)), np.empty((N, n)), np.empty((N, n))
     L, L_dot, B1 = np.empty((N, n, n - 1)), np.empty((N, n, n - 1)), np.empty((N, n, n - 1))
-    for i in range(N):
-        r = _plant_row(l.shape[0], N, i)
-        Di, Bi, Gi, Jci, Li, Ldi, B1i = constrained_terms(l[r], mass[r], rotor[r], g[r], surface_of_arm(surface, r), q[i],
-                                                          qd[i])  # fmt: skip
-        for out, x in ((D, Di), (B, Bi), (L, Li), (L_dot, Ldi), (B1, B1i)):
-            _put(out, i, x)
-        _put(G, i, Gi)
-        _put(Jc, i, Jci)
+    _terms_rows(l, mass, rotor, g, surface, q, qd, workspace(n), D, B, G, Jc, L, L_dot, B1)
     return D, B, G, Jc, L, L_dot, B1
+
+
+@uncounted
+def _state_rows(l, surface, q1, qd1, ws, q, qd):
+    """:func:`manifold_state` of every arm, in its rows of ``q, qd``."""
+    _, _, kin, Jc, L = manifold_views(ws)
+    for i in range(q1.shape[0]):
+        r = _plant_row(l.shape[0], q1.shape[0], i)
+        manifold_into(l[r], surface_of_arm(surface, r), q1[i], qd1[i], (q[i], qd[i], kin, Jc, L))
 
 
 def _state_loop(l, surface, q1, qd1):
     """:func:`manifold_state` of every arm of a batch."""
     N, k = q1.shape
     q, qd = np.empty((N, k + 1)), np.empty((N, k + 1))
-    for i in range(N):
-        r = _plant_row(l.shape[0], N, i)
-        qi, qdi = manifold_state(l[r], surface_of_arm(surface, r), q1[i], qd1[i])
-        _put(q, i, qi)
-        _put(qd, i, qdi)
+    _state_rows(l, surface, q1, qd1, workspace(k + 1), q, qd)
     return q, qd
+
+
+@uncounted
+def _forward_rows(l, mass, rotor, g, surface, q1, qd1, u, ws, qdd1, lam):
+    """:func:`forward_of` of every arm, in its rows of ``qdd1, lam``."""
+    for i in range(q1.shape[0]):
+        r = _plant_row(l.shape[0], q1.shape[0], i)
+        lam[i] = forward_into(l[r], mass[r], rotor[r], g[r], surface_of_arm(surface, r), q1[i], qd1[i], u[i], ws, qdd1[i])
 
 
 def _forward_loop(l, mass, rotor, g, surface, q1, qd1, u):
     """:func:`forward_of` of every arm of a batch."""
     N, k = q1.shape
     qdd1, lam = np.empty((N, k)), np.empty(N)
-    for i in range(N):
-        r = _plant_row(l.shape[0], N, i)
-        a, lm = forward_of(l[r], mass[r], rotor[r], g[r], surface_of_arm(surface, r), q1[i], qd1[i], u[i])
-        _put(qdd1, i, a)
-        lam[i] = lm
+    _forward_rows(l, mass, rotor, g, surface, q1, qd1, u, workspace(k + 1), qdd1, lam)
     return qdd1, lam
+
+
+@uncounted
+def _sigma_rows(l, surface, q1, out):
+    """:func:`last_joint` of every arm, in ``out``."""
+    for i in range(q1.shape[0]):
+        r = _plant_row(l.shape[0], q1.shape[0], i)
+        out[i] = last_joint(l[r], q1[i], surface_of_arm(surface, r))
 
 
 def _sigma_loop(l, surface, q1):
     """:func:`last_joint` of every arm of a batch."""
     out = np.empty(q1.shape[0])
-    for i in range(q1.shape[0]):
-        r = _plant_row(l.shape[0], q1.shape[0], i)
-        out[i] = last_joint(l[r], q1[i], surface_of_arm(surface, r))
+    _sigma_rows(l, surface, q1, out)
     return out
+
+
+#: One arm's constants and held torque in a row (:func:`_arm_row_views`): the kernels' RK4 stage
+#: passes two arrays (this row and the workspace's) where it passed nine, each a count to keep.
+@inlined
+def _arm_row_size(n, m):
+    return 4 * n + 1 + m
+
+
+@inlined
+def _arm_row_views(row, n):
+    """``(l, mass, rotor, g, surface constants, u)`` in an arm's row."""
+    return row[0:n], row[n : 2 * n], row[2 * n : 3 * n], row[3 * n], row[3 * n + 1 : row.shape[0] - n], row[row.shape[0] - n :]
+
+
+@uncounted
+def _pack_rows(l, mass, rotor, g, surface, u, rows):
+    """Every arm's constants and held torque ``u`` in its row of ``rows`` (:func:`_arm_row_views`)."""
+    n, m = u.shape[1], surface[1].shape[1]
+    for i in range(u.shape[0]):
+        r = _plant_row(l.shape[0], u.shape[0], i)
+        for j in range(n):
+            rows[i, j], rows[i, n + j], rows[i, 2 * n + j], rows[i, 3 * n + 1 + m + j] = l[r, j], mass[r, j], rotor[r, j], u[i, j]
+        rows[i, 3 * n] = g[r]
+        for j in range(m):
+            rows[i, 3 * n + 1 + j] = surface[1][r, j]
+
+
+@uncounted
+def _stage_forward(data, q1, qd1, qdd1):
+    """:func:`forward_into` of the arm of ``data = (kind, row, ws)`` (its surface's kind, its row
+    of :func:`_pack_rows`, the workspace)."""
+    kind, row, ws = data
+    l, mass, rotor, g, k, u = _arm_row_views(row, q1.shape[0] + 1)
+    return forward_into(l, mass, rotor, g, (kind, k), q1, qd1, u, ws, qdd1)
 
 
 @jitable
 def planar_stage(data, t, q1, qd1, cache, cached):
     """One stage of :func:`~crobot_gym.model.integrator.rk4_period` for one arm in a kernel:
-    :func:`forward_of` under the held torque, ``data = (l, mass, rotor, g, surface, u)`` (no cache:
-    the ``n``-joint model has none to pass on)."""
-    l, mass, rotor, g, surface, u = data
-    qdd1, lam = forward_of(l, mass, rotor, g, surface, q1, qd1, u)
-    return qdd1, lam, cache
+    :func:`forward_of` under the held torque (:func:`_stage_forward`, ``data = (kind, row, ws)``;
+    no cache: the ``n``-joint model has none to pass on)."""
+    qdd1 = np.empty(q1.shape[0])  # a new array: the RK4 keeps every stage's
+    return qdd1, _stage_forward(data, q1, qd1, qdd1), cache
 
 
 @kernel
@@ -471,50 +681,58 @@ def _period_kernel(l, mass, rotor, g, surface, q1, qd1, u, dt, n_substeps, t0):
     N, k = q1.shape
     q_out, v_out, lam = np.empty((N, k)), np.empty((N, k)), np.empty(N)
     q_all, qd_all, res = np.empty((N, k + 1)), np.empty((N, k + 1)), np.empty((2, N))
+    ws = workspace(k + 1)
+    rows = np.empty((N, _arm_row_size(k + 1, surface[1].shape[1])))
+    _pack_rows(l, mass, rotor, g, surface, u, rows)
     for i in range(N):
-        r = _plant_row(l.shape[0], N, i)
-        sr = surface_of_arm(surface, r)
-        q, v, lm, _ = rk4_period(planar_stage, (l[r], mass[r], rotor[r], g[r], sr, u[i]), q1[i], qd1[i], dt, n_substeps,
-                                 t0[i], 0.0, False)  # fmt: skip
+        q, v, lm, _ = rk4_period(planar_stage, (surface[0], rows[i], ws), q1[i], qd1[i], dt, n_substeps, t0[i], 0.0, False)
         _put(q_out, i, q)
         _put(v_out, i, v)
         lam[i] = lm
-        qa, qda = manifold_state(l[r], sr, q, v)
-        _put(q_all, i, qa)
-        _put(qd_all, i, qda)
-        res[0, i], res[1, i] = _residual_of(l[r], sr, qa)
+    _state_rows(l, surface, q_out, v_out, ws, q_all, qd_all)
+    _residual_rows(l, surface, q_all, ws, res)
     return q_out, v_out, lam, q_all, qd_all, res
 
 
-@kernel
-def _residual_of(l, surface, q):
-    """``(psi, |grad phi|)`` at the end-effector of one arm at ``q``."""
-    p = arm_kinematics(l, q)[2]
+@inlined
+def _residual_of(l, surface, q, kin):
+    """``(psi, |grad phi|)`` at the end-effector of one arm at ``q`` (``kin`` :func:`kinematics_views`)."""
+    p = kinematics_into(l, q, kin)[2]
     x, y = p[p.shape[0] - 1, 0], p[p.shape[0] - 1, 1]
     gx, gy = surface_grad(surface, x, y)
     return surface_phi(surface, x, y), math.sqrt(gx * gx + gy * gy)
+
+
+@uncounted
+def _residual_rows(l, surface, q, ws, out):
+    """:func:`_residual_of` of every arm, in the columns of ``out`` ``(2, N)``."""
+    kin = kinematics_views(ws)
+    for i in range(q.shape[0]):
+        r = _plant_row(l.shape[0], q.shape[0], i)
+        out[0, i], out[1, i] = _residual_of(l[r], surface_of_arm(surface, r), q[i], kin)
 
 
 @kernel
 def _residual_kernel(l, surface, q):
     """``(psi, |grad phi|)`` at the end-effector of every arm of a batch ``q`` ``(N, n)``, as ``(2, N)``."""
     out = np.empty((2, q.shape[0]))
-    for i in range(q.shape[0]):
-        r = _plant_row(l.shape[0], q.shape[0], i)
-        out[0, i], out[1, i] = _residual_of(l[r], surface_of_arm(surface, r), q[i])
+    _residual_rows(l, surface, q, workspace(q.shape[1]), out)
     return out
 
 
 # The loops compiled, for the surfaces a kernel takes. For the others, the loops and every function
 # of one arm above run in Python: their twins, the same code objects with the compiled functions'
 # names bound to the twins. Each function of one arm is a compiled function of its own; the small
-# ones (``inlined``) are also inlined into the kernels that call them, and forward_of,
-# constrained_terms and manifold_state, called once per arm, are called.
+# ones (``inlined``) are also inlined into the functions that call them, and the ``*_rows``
+# functions, one call per loop, are called.
 _terms_kernel, _state_kernel = kernel(_terms_loop), kernel(_state_loop)
 _forward_kernel, _sigma_kernel = kernel(_forward_loop), kernel(_sigma_loop)
-_ONE_ARM = ("arm_kinematics", "arm_dynamics", "last_joint", "constraint_row", "manifold_basis", "constrained_terms",
-            "terms_at_kinematics", "_mat_mul", "_mat_mul_add", "manifold_kinematics", "manifold_state", "forward_of",
-            "solve_small", "_put", "_plant_row")  # fmt: skip
+_ONE_ARM = ("workspace", "_vector", "kinematics_views", "dynamics_views", "manifold_views", "terms_views", "_links",
+            "_jacobians", "arm_kinematics", "kinematics_into", "arm_dynamics", "dynamics_into", "last_joint",
+            "constraint_row", "constraint_row_into", "manifold_basis", "basis_into", "constrained_terms",
+            "constrained_terms_into", "terms_at_kinematics", "terms_into", "_mat_mul", "_mat_mul_add",
+            "manifold_kinematics", "manifold_into", "manifold_state", "forward_of", "forward_into", "solve_small",
+            "solve_into", "_put", "_plant_row", "_terms_rows", "_state_rows", "_forward_rows", "_sigma_rows")  # fmt: skip
 
 
 def _python_twins(names: tuple, loops: tuple) -> tuple:
