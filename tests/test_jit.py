@@ -469,30 +469,17 @@ def planar_circle():
     return Circle(radius=1.3, centre=(0.0, 1.0))
 
 
-WORKSPACE_VIEWS = ("kinematics_views", "dynamics_views", "manifold_views", "terms_views")
-
-
-def _arrays(views):
-    """The arrays of a (nested) tuple of views."""
-    return [a for v in views for a in (_arrays(v) if isinstance(v, tuple) else [v])]
-
-
 @pytest.mark.parametrize("n", [2, 3, 4, 7])
 def test_a_workspaces_views_are_distinct_arrays_of_its_memory(n):
     """Every array the n-joint functions write in a workspace is a view of it, of the shape the
-    functions take, and no two named arrays share an element (the vectors are rows after the
-    matrices, however many joints: a miscounted row would make two of them one)."""
+    functions take, and no two share an element (the vectors are rows after the matrices, however
+    many joints: a miscounted row would make two of them one)."""
     ws = planar.workspace.py_func(n)
+    views = planar.workspace_views.py_func(ws)
     k = n - 1
-    named = [a for name in WORKSPACE_VIEWS for a in _arrays(getattr(planar, name).py_func(ws))]
-    named += [planar._vector.py_func(ws, 6), planar._vector.py_func(ws, 7)[0:k], ws[0][planar._DL, :, 0:k],
-              ws[0][planar._A, 0:k, 0:k], ws[0][planar._M, 0:k, 0:k]]  # forward_into's  # fmt: skip
-    # the same array named twice (manifold_views holds kinematics_views') counts once
-    views = list({(a.__array_interface__["data"][0], a.shape, a.strides): a for a in named}.values())
-    assert len(views) == 19  # c, s, p, J, J', D, B, G, q, q', Jc, L, L', B1, and forward_into's five
-    c, _, p, J = planar.kinematics_views.py_func(ws)
-    assert (c.shape, p.shape, J.shape) == ((n,), (n, 2), (n, 2, n))
-    assert planar.terms_views.py_func(ws)[2].shape == planar.manifold_views.py_func(ws)[4].shape == (n, k)
+    shapes = [(n,), (n,), (n, 2), (n, 2, n), (n, 2, n), (n, n), (n, n), (n,), (n,), (n,), (n,), (n, k), (n, k), (n, k),
+              (n,), (k,), (n, k), (k, k), (k, k)]  # fmt: skip
+    assert [v.shape for v in views] == shapes
     for a in views:
         assert any(np.shares_memory(a, w) for w in ws)
     for i, a in enumerate(views):
@@ -533,10 +520,9 @@ def test_what_a_workspace_held_before_does_not_reach_the_results(name):
 
 
 def test_the_batched_loops_run_without_reference_counts():
-    """The n-joint model's loops over a batch's arms, and the RK4 stage's evaluation, are compiled
+    """The n-joint model's loops over a batch's arms (the RK4 stage's among them) are compiled
     uncounted (docs/speed.md: the counts were a third of the three-link period's time)."""
-    for name in ("_arm_rows", "_terms_rows", "_state_rows", "_forward_rows", "_sigma_rows", "_residual_rows",
-                 "_pack_rows", "_stage_forward"):  # fmt: skip
+    for name in ("_arm_rows", "_terms_rows", "_state_rows", "_forward_rows", "_sigma_rows", "_residual_rows"):
         assert getattr(planar, name).targetoptions.get("_nrt") is False, name
     assert planar._forward_kernel.targetoptions.get("_nrt", True) is True  # the loops that make the outputs count
 

@@ -126,8 +126,8 @@ class PlanarArmParams:
 # into the batched kernels below (crobot_gym.model._jit): the model's one source.
 #
 # Each ``*_into`` function writes its arrays in views it is given and zeroes those that must start
-# at zero; ``*_views(ws)`` names them in a workspace of two arrays (:func:`workspace`), and the
-# functions named without ``_into`` make their own. The batched loops run the ``*_into``
+# at zero; :func:`workspace_views` names them in a workspace of two arrays (:func:`workspace`),
+# and the functions named without ``_into`` make their own. The batched loops run the ``*_into``
 # functions for every arm in one workspace, in one call of a function compiled without numba's
 # reference counts (``uncounted``, the ``*_rows`` functions below): the arrays the model made at
 # every evaluation, the views of them and each view's count were most of its time (docs/speed.md).
@@ -140,41 +140,25 @@ def workspace(n):
     return np.empty((_FIRST_ROW + (8 + n - 1) // n, n, n)), np.empty((2, n, 2, n))
 
 
-#: The matrices' places in a workspace's ``W`` (the vectors are rows after them, :func:`_vector`).
+#: The matrices' places in a workspace's ``W``; the vectors are rows after them.
 _TIPS, _D, _B, _L, _L_DOT, _B1, _DL, _A, _M, _FIRST_ROW = range(10)
 
 
 @inlined
-def _vector(ws, v):
-    """Vector ``v`` (0-7) of the workspace ``ws``: a row of ``W`` after its matrices."""
-    n = ws[0].shape[1]
-    return ws[0][_FIRST_ROW + v // n, v % n]
-
-
-@inlined
-def kinematics_views(ws):
-    """``(c, s, p, J)`` in the workspace ``ws``."""
-    return _vector(ws, 0), _vector(ws, 1), ws[0][_TIPS, :, 0:2], ws[1][0]
-
-
-@inlined
-def dynamics_views(ws):
-    """``(J', D, B, G)`` in ``ws``."""
-    return ws[1][1], ws[0][_D], ws[0][_B], _vector(ws, 2)
-
-
-@inlined
-def manifold_views(ws):
-    """``(q, q', kinematics, Jc, L)`` in ``ws``."""
-    k = ws[0].shape[1] - 1
-    return _vector(ws, 3), _vector(ws, 4), kinematics_views(ws), _vector(ws, 5), ws[0][_L, :, 0:k]
-
-
-@inlined
-def terms_views(ws):
-    """``(dynamics, L', B1)`` in ``ws``."""
-    k = ws[0].shape[1] - 1
-    return dynamics_views(ws), ws[0][_L_DOT, :, 0:k], ws[0][_B1, :, 0:k]
+def workspace_views(ws):
+    """Every array the model writes, as views of the workspace ``ws``: ``(c, s, p, J, J', D, B, G,
+    q, q', Jc, L, L', B1, cv, rhs, D L, A, M)`` (the links' cosines and sines, the tips, the point
+    Jacobians and their rates, :func:`arm_dynamics`'s, every joint's state, the constraint row,
+    :func:`manifold_basis`, :func:`terms_into`'s and :func:`forward_into`'s own). One call, by
+    indices into the two arrays: the loops take them once for all their arms."""
+    W, P = ws
+    n = W.shape[1]
+    k = n - 1
+    f = _FIRST_ROW
+    return (W[f, 0], W[f + 1 // n, 1 % n], W[_TIPS, :, 0:2], P[0], P[1], W[_D], W[_B], W[f + 2 // n, 2 % n],
+            W[f + 3 // n, 3 % n], W[f + 4 // n, 4 % n], W[f + 5 // n, 5 % n], W[_L, :, 0:k], W[_L_DOT, :, 0:k],
+            W[_B1, :, 0:k], W[f + 6 // n, 6 % n], W[f + 7 // n, 7 % n][0:k], W[_DL, :, 0:k], W[_A, 0:k, 0:k],
+            W[_M, 0:k, 0:k])  # fmt: skip
 
 
 @inlined
@@ -210,12 +194,12 @@ def arm_kinematics(l, q):
     """``(cos th, sin th, p, J)`` of one arm: the absolute link directions ``th = cumsum(q)``, the
     tips ``p`` ``(n, 2)`` and their Jacobians ``J`` ``(n, 2, n)``: column ``j`` of ``J_i`` is
     ``sum_{a=j..i} l_a (-sin th_a, cos th_a)``."""
-    return kinematics_into(l, q, kinematics_views(workspace(q.shape[0])))
+    return kinematics_into(l, q, workspace_views(workspace(q.shape[0]))[0:4])
 
 
 @inlined
 def kinematics_into(l, q, kin):
-    """:func:`arm_kinematics` written in ``kin`` (:func:`kinematics_views`)."""
+    """:func:`arm_kinematics` written in ``kin = (c, s, p, J)`` (views: :func:`workspace_views`)."""
     c, s, p, J = kin
     _links(l, q, c, s, p, 0, q.shape[0], 0.0, 0.0, 0.0)
     _jacobians(l, c, s, J)
@@ -227,13 +211,13 @@ def arm_dynamics(l, mass, rotor, g, c, s, J, qd):
     """``(J', D, B, G)`` of one arm from :func:`arm_kinematics`: ``J_i'`` along ``qd`` (each link's
     term times its absolute angular velocity ``w_a``), ``D = sum m_i J_i^T J_i + diag(rotor)``,
     ``B = sum m_i J_i^T J_i'`` (``D' - 2B`` skew) and ``G = -g sum m_i J_i^T e_y``."""
-    return dynamics_into(l, mass, rotor, g, c, s, J, qd, dynamics_views(workspace(qd.shape[0])))
+    return dynamics_into(l, mass, rotor, g, c, s, J, qd, workspace_views(workspace(qd.shape[0]))[4:8])
 
 
 @inlined
 def dynamics_into(l, mass, rotor, g, c, s, J, qd, dyn):
-    """:func:`arm_dynamics` written in ``dyn`` (:func:`dynamics_views`). The sums run over the
-    links and tips in the same order as the formulas' (the bits of a sum over every tip, zeros
+    """:func:`arm_dynamics` written in ``dyn = (J', D, B, G)`` (:func:`workspace_views`). The sums
+    run over the links and tips in the same order as the formulas' (the bits of a sum over every tip, zeros
     included: a zero of ``J`` only adds 0); ``D`` is symmetric, its lower half copied."""
     n = qd.shape[0]
     Jd, D, B, G = dyn
@@ -322,15 +306,14 @@ def basis_into(Jc, L):
 def constrained_terms(l, mass, rotor, g, surface, q, qd):
     """``(D, B, G, Jc, L, L', B1)`` of (6) for one arm at ``q, q'``, with ``B1 = D L' + B L``
     and ``L' = [0 ; -(Jc' L) / J_n]``."""
-    ws = workspace(q.shape[0])
-    _, _, kin, Jc, L = manifold_views(ws)
-    return constrained_terms_into(l, mass, rotor, g, surface, q, qd, kin, Jc, L, terms_views(ws))
+    v = workspace_views(workspace(q.shape[0]))
+    return constrained_terms_into(l, mass, rotor, g, surface, q, qd, v[0:4], v[10], v[11], (v[4:8], v[12], v[13]))
 
 
 @inlined
 def constrained_terms_into(l, mass, rotor, g, surface, q, qd, kin, Jc, L, terms):
     """:func:`constrained_terms` written in ``kin``, ``Jc``, ``L`` and ``terms``
-    (:func:`manifold_views`, :func:`terms_views`)."""
+    (views of a workspace, :func:`workspace_views`)."""
     kinematics_into(l, q, kin)
     row = constraint_row_into(surface, kin[2], kin[3], Jc)
     return terms_into(l, mass, rotor, g, surface, qd, kin, row, basis_into(Jc, L), terms)
@@ -341,12 +324,14 @@ def terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, L):
     """:func:`constrained_terms` from the kinematics at ``q`` already evaluated: ``kin`` of
     :func:`arm_kinematics`, ``row`` of :func:`constraint_row` and ``L`` of :func:`manifold_basis`
     (:func:`forward_into` has them from :func:`manifold_into`)."""
-    return terms_into(l, mass, rotor, g, surface, qd, kin, row, L, terms_views(workspace(qd.shape[0])))
+    v = workspace_views(workspace(qd.shape[0]))
+    return terms_into(l, mass, rotor, g, surface, qd, kin, row, L, (v[4:8], v[12], v[13]))
 
 
 @inlined
 def terms_into(l, mass, rotor, g, surface, qd, kin, row, L, terms):
-    """:func:`terms_at_kinematics` written in ``terms`` (:func:`terms_views`)."""
+    """:func:`terms_at_kinematics` written in ``terms = ((J', D, B, G), L', B1)`` (views:
+    :func:`workspace_views`)."""
     n = qd.shape[0]
     c, s, p, J = kin
     x, y, gx, gy, Jc = row
@@ -402,14 +387,15 @@ def manifold_kinematics(l, surface, q1, qd1):
     """``(q, q', kin, row, L)`` of one arm from the free joints' ``q1, q1'``: every joint's
     ``q`` and ``q' = L q1'``, and the kinematics at ``q`` that gave them (:func:`arm_kinematics`,
     :func:`constraint_row`, :func:`manifold_basis`), for :func:`terms_at_kinematics`."""
-    return manifold_into(l, surface, q1, qd1, manifold_views(workspace(q1.shape[0] + 1)))
+    v = workspace_views(workspace(q1.shape[0] + 1))
+    return manifold_into(l, surface, q1, qd1, (v[8], v[9], v[0:4], v[10], v[11]))
 
 
 @inlined
 def manifold_into(l, surface, q1, qd1, views):
-    """:func:`manifold_kinematics` written in ``views`` (:func:`manifold_views`). The links up to
-    the last joint are evaluated once: their tip is the point ``e`` of :func:`last_joint` (the
-    same sums), from which the last joint follows."""
+    """:func:`manifold_kinematics` written in ``views = (q, q', kin, Jc, L)`` (views:
+    :func:`workspace_views`). The links up to the last joint are evaluated once: their tip is the
+    point ``e`` of :func:`last_joint` (the same sums), from which the last joint follows."""
     k = q1.shape[0]
     q, qd, kin, Jc, L = views
     c, s, p, J = kin
@@ -442,19 +428,19 @@ def forward_of(l, mass, rotor, g, surface, q1, qd1, u):
     ``A q1'' = L^T (u - B1 q1' - G)``, ``A = L^T D L``, and
     ``lambda = (Jc Jc^T)^-1 Jc (D L q1'' + B1 q1' + G - u)`` (:func:`forward_into`)."""
     qdd1 = np.empty(q1.shape[0])
-    return qdd1, forward_into(l, mass, rotor, g, surface, q1, qd1, u, workspace(q1.shape[0] + 1), qdd1)
+    lam = forward_into(l, mass, rotor, g, surface, q1, qd1, u, workspace_views(workspace(q1.shape[0] + 1)), qdd1)
+    return qdd1, lam
 
 
 @inlined
-def forward_into(l, mass, rotor, g, surface, q1, qd1, u, ws, qdd1):
-    """:func:`forward_of` in the workspace ``ws`` (:func:`workspace`), ``q1''`` written in ``qdd1``;
-    returns ``lambda``."""
+def forward_into(l, mass, rotor, g, surface, q1, qd1, u, v, qdd1):
+    """:func:`forward_of` in the views ``v`` of a workspace (:func:`workspace_views`), ``q1''``
+    written in ``qdd1``; returns ``lambda``."""
     k = q1.shape[0]
     n = k + 1
-    q, qd, kin, row, L = manifold_into(l, surface, q1, qd1, manifold_views(ws))
-    D, B, G, Jc, L, L_dot, B1 = terms_into(l, mass, rotor, g, surface, qd, kin, row, L, terms_views(ws))
-    cv, rhs = _vector(ws, 6), _vector(ws, 7)[0:k]  # B1 q1' + G, and A q1'' = rhs
-    DL, A, M = ws[0][_DL, :, 0:k], ws[0][_A, 0:k, 0:k], ws[0][_M, 0:k, 0:k]
+    q, qd, kin, row, L = manifold_into(l, surface, q1, qd1, (v[8], v[9], v[0:4], v[10], v[11]))
+    D, B, G, Jc, L, L_dot, B1 = terms_into(l, mass, rotor, g, surface, qd, kin, row, L, (v[4:8], v[12], v[13]))
+    cv, rhs, DL, A, M = v[14:19]  # B1 q1' + G, A q1'' = rhs, D L, and the solve's M
     for j in range(n):
         acc = G[j]
         for col in range(k):
@@ -545,7 +531,7 @@ def _plant_row(P, N, i):
 @uncounted
 def _arm_rows(l, mass, rotor, g, q, qd, ws, p, J, Jd, D, B, G):
     """:func:`arm_kinematics` and :func:`arm_dynamics` of every arm, in its rows of the outputs."""
-    c, s, _, _ = kinematics_views(ws)
+    c, s = workspace_views(ws)[0:2]
     for i in range(q.shape[0]):
         kinematics_into(l, q[i], (c, s, p[i], J[i]))
         dynamics_into(l, mass, rotor, g, c, s, J[i], qd[i], (Jd[i], D[i], B[i], G[i]))
@@ -564,7 +550,8 @@ def _arm_kernel(l, mass, rotor, g, q, qd):
 @uncounted
 def _terms_rows(l, mass, rotor, g, surface, q, qd, ws, D, B, G, Jc, L, L_dot, B1):
     """:func:`constrained_terms` of every arm, in its rows of the outputs."""
-    kin, Jd = kinematics_views(ws), dynamics_views(ws)[0]
+    v = workspace_views(ws)
+    kin, Jd = v[0:4], v[4]
     for i in range(q.shape[0]):
         r = _plant_row(l.shape[0], q.shape[0], i)
         constrained_terms_into(l[r], mass[r], rotor[r], g[r], surface_of_arm(surface, r), q[i], qd[i], kin, Jc[i], L[i],
@@ -583,7 +570,8 @@ def _terms_loop(l, mass, rotor, g, surface, q, qd):
 @uncounted
 def _state_rows(l, surface, q1, qd1, ws, q, qd):
     """:func:`manifold_state` of every arm, in its rows of ``q, qd``."""
-    _, _, kin, Jc, L = manifold_views(ws)
+    v = workspace_views(ws)
+    kin, Jc, L = v[0:4], v[10], v[11]
     for i in range(q1.shape[0]):
         r = _plant_row(l.shape[0], q1.shape[0], i)
         manifold_into(l[r], surface_of_arm(surface, r), q1[i], qd1[i], (q[i], qd[i], kin, Jc, L))
@@ -600,9 +588,10 @@ def _state_loop(l, surface, q1, qd1):
 @uncounted
 def _forward_rows(l, mass, rotor, g, surface, q1, qd1, u, ws, qdd1, lam):
     """:func:`forward_of` of every arm, in its rows of ``qdd1, lam``."""
+    v = workspace_views(ws)
     for i in range(q1.shape[0]):
         r = _plant_row(l.shape[0], q1.shape[0], i)
-        lam[i] = forward_into(l[r], mass[r], rotor[r], g[r], surface_of_arm(surface, r), q1[i], qd1[i], u[i], ws, qdd1[i])
+        lam[i] = forward_into(l[r], mass[r], rotor[r], g[r], surface_of_arm(surface, r), q1[i], qd1[i], u[i], v, qdd1[i])
 
 
 def _forward_loop(l, mass, rotor, g, surface, q1, qd1, u):
@@ -628,75 +617,36 @@ def _sigma_loop(l, surface, q1):
     return out
 
 
-#: One arm's constants and held torque in a row (:func:`_arm_row_views`): the kernels' RK4 stage
-#: passes two arrays (this row and the workspace's) where it passed nine, each a count to keep.
-@inlined
-def _arm_row_size(n, m):
-    return 4 * n + 1 + m
-
-
-@inlined
-def _arm_row_views(row, n):
-    """``(l, mass, rotor, g, surface constants, u)`` in an arm's row."""
-    return row[0:n], row[n : 2 * n], row[2 * n : 3 * n], row[3 * n], row[3 * n + 1 : row.shape[0] - n], row[row.shape[0] - n :]
-
-
-@uncounted
-def _pack_rows(l, mass, rotor, g, surface, u, rows):
-    """Every arm's constants and held torque ``u`` in its row of ``rows`` (:func:`_arm_row_views`)."""
-    n, m = u.shape[1], surface[1].shape[1]
-    for i in range(u.shape[0]):
-        r = _plant_row(l.shape[0], u.shape[0], i)
-        for j in range(n):
-            rows[i, j], rows[i, n + j], rows[i, 2 * n + j], rows[i, 3 * n + 1 + m + j] = l[r, j], mass[r, j], rotor[r, j], u[i, j]
-        rows[i, 3 * n] = g[r]
-        for j in range(m):
-            rows[i, 3 * n + 1 + j] = surface[1][r, j]
-
-
-@uncounted
-def _stage_forward(data, q1, qd1, qdd1):
-    """:func:`forward_into` of the arm of ``data = (kind, row, ws)`` (its surface's kind, its row
-    of :func:`_pack_rows`, the workspace)."""
-    kind, row, ws = data
-    l, mass, rotor, g, k, u = _arm_row_views(row, q1.shape[0] + 1)
-    return forward_into(l, mass, rotor, g, (kind, k), q1, qd1, u, ws, qdd1)
-
-
 @jitable
 def planar_stage(data, t, q1, qd1, cache, cached):
-    """One stage of :func:`~crobot_gym.model.integrator.rk4_period` for one arm in a kernel:
-    :func:`forward_of` under the held torque (:func:`_stage_forward`, ``data = (kind, row, ws)``;
-    no cache: the ``n``-joint model has none to pass on)."""
-    qdd1 = np.empty(q1.shape[0])  # a new array: the RK4 keeps every stage's
-    return qdd1, _stage_forward(data, q1, qd1, qdd1), cache
+    """One stage of :func:`~crobot_gym.model.integrator.rk4_period` for a batch of arms in a
+    kernel: :func:`forward_of` of every arm under its held torque (:func:`_forward_rows`, ``data =
+    (l, mass, rotor, g, surface, u, ws)``; no cache: the ``n``-joint model has none to pass on)."""
+    l, mass, rotor, g, surface, u, ws = data
+    qdd1, lam = np.empty(q1.shape), np.empty(q1.shape[0])  # new arrays: the RK4 keeps every stage's
+    _forward_rows(l, mass, rotor, g, surface, q1, qd1, u, ws, qdd1, lam)
+    return qdd1, lam, cache
 
 
 @kernel
 def _period_kernel(l, mass, rotor, g, surface, q1, qd1, u, dt, n_substeps, t0):
-    """:func:`~crobot_gym.model.integrator.rk4_period` of :func:`planar_stage` for every arm of a
-    batch, and what an env reads at the end of the period: ``(q1, q1', lambda, q, q', psi, |grad
-    phi|)`` (every joint's state by :func:`manifold_state`, the residual and the force scale at
-    ``q`` as :func:`_residual_kernel` gives them)."""
+    """:func:`~crobot_gym.model.integrator.rk4_period` of :func:`planar_stage` on a batch (the RK4's
+    arithmetic on the batch's arrays, element by element: each arm's bits as alone), and what an
+    env reads at the end of the period: ``(q1, q1', lambda, q, q', psi, |grad phi|)`` (every
+    joint's state by :func:`manifold_state`, the residual and the force scale at ``q`` as
+    :func:`_residual_kernel` gives them)."""
     N, k = q1.shape
-    q_out, v_out, lam = np.empty((N, k)), np.empty((N, k)), np.empty(N)
     q_all, qd_all, res = np.empty((N, k + 1)), np.empty((N, k + 1)), np.empty((2, N))
     ws = workspace(k + 1)
-    rows = np.empty((N, _arm_row_size(k + 1, surface[1].shape[1])))
-    _pack_rows(l, mass, rotor, g, surface, u, rows)
-    for i in range(N):
-        q, v, lm, _ = rk4_period(planar_stage, (surface[0], rows[i], ws), q1[i], qd1[i], dt, n_substeps, t0[i], 0.0, False)
-        _put(q_out, i, q)
-        _put(v_out, i, v)
-        lam[i] = lm
-    _state_rows(l, surface, q_out, v_out, ws, q_all, qd_all)
+    q, v, lam, _ = rk4_period(planar_stage, (l, mass, rotor, g, surface, u, ws), q1, qd1, dt, n_substeps, t0, 0.0, False)
+    _state_rows(l, surface, q, v, ws, q_all, qd_all)
     _residual_rows(l, surface, q_all, ws, res)
-    return q_out, v_out, lam, q_all, qd_all, res
+    return q, v, lam, q_all, qd_all, res
 
 
 @inlined
 def _residual_of(l, surface, q, kin):
-    """``(psi, |grad phi|)`` at the end-effector of one arm at ``q`` (``kin`` :func:`kinematics_views`)."""
+    """``(psi, |grad phi|)`` at the end-effector of one arm at ``q`` (``kin``: :func:`workspace_views`)."""
     p = kinematics_into(l, q, kin)[2]
     x, y = p[p.shape[0] - 1, 0], p[p.shape[0] - 1, 1]
     gx, gy = surface_grad(surface, x, y)
@@ -706,7 +656,7 @@ def _residual_of(l, surface, q, kin):
 @uncounted
 def _residual_rows(l, surface, q, ws, out):
     """:func:`_residual_of` of every arm, in the columns of ``out`` ``(2, N)``."""
-    kin = kinematics_views(ws)
+    kin = workspace_views(ws)[0:4]
     for i in range(q.shape[0]):
         r = _plant_row(l.shape[0], q.shape[0], i)
         out[0, i], out[1, i] = _residual_of(l[r], surface_of_arm(surface, r), q[i], kin)
@@ -727,10 +677,9 @@ def _residual_kernel(l, surface, q):
 # functions, one call per loop, are called.
 _terms_kernel, _state_kernel = kernel(_terms_loop), kernel(_state_loop)
 _forward_kernel, _sigma_kernel = kernel(_forward_loop), kernel(_sigma_loop)
-_ONE_ARM = ("workspace", "_vector", "kinematics_views", "dynamics_views", "manifold_views", "terms_views", "_links",
-            "_jacobians", "arm_kinematics", "kinematics_into", "arm_dynamics", "dynamics_into", "last_joint",
-            "constraint_row", "constraint_row_into", "manifold_basis", "basis_into", "constrained_terms",
-            "constrained_terms_into", "terms_at_kinematics", "terms_into", "_mat_mul", "_mat_mul_add",
+_ONE_ARM = ("workspace", "workspace_views", "_links", "_jacobians", "arm_kinematics", "kinematics_into", "arm_dynamics",
+            "dynamics_into", "last_joint", "constraint_row", "constraint_row_into", "manifold_basis", "basis_into",
+            "constrained_terms", "constrained_terms_into", "terms_at_kinematics", "terms_into", "_mat_mul", "_mat_mul_add",
             "manifold_kinematics", "manifold_into", "manifold_state", "forward_of", "forward_into", "solve_small",
             "solve_into", "_put", "_plant_row", "_terms_rows", "_state_rows", "_forward_rows", "_sigma_rows")  # fmt: skip
 
