@@ -447,14 +447,16 @@ def forward_into(l, mass, rotor, g, surface, q1, qd1, u, v, qdd1):
             acc += B1[j, col] * qd1[col]
         cv[j] = acc
     _mat_mul(D, L, DL)
-    for a in range(k):
-        rhs[a] = 0.0
-        for b in range(k):
-            A[a, b] = 0.0
+    for a in range(k):  # each sum over the joints in order, in a local (the views may alias, for all the compiler knows)
+        acc = 0.0
         for j in range(n):
-            rhs[a] += L[j, a] * (u[j] - cv[j])
-            for b in range(k):
-                A[a, b] += L[j, a] * DL[j, b]
+            acc += L[j, a] * (u[j] - cv[j])
+        rhs[a] = acc
+        for b in range(k):
+            acc = 0.0
+            for j in range(n):
+                acc += L[j, a] * DL[j, b]
+            A[a, b] = acc
     solve_into(A, rhs, M, qdd1)
     num, den = 0.0, 0.0
     for j in range(n):
