@@ -519,6 +519,32 @@ def test_what_a_workspace_held_before_does_not_reach_the_results(name):
     assert np.isfinite(lam).sum() > 30
 
 
+@pytest.mark.parametrize("name", list(PLANAR_SURFACES))
+def test_the_functions_of_one_arm_give_their_rows_of_the_batched_kernels(name):
+    """forward_of, constrained_terms, manifold_state and arm_kinematics with arm_dynamics, the
+    model's functions of one arm (each makes its own workspace), run by Python on one arm: the bits
+    of that arm's rows of the compiled batched kernels."""
+    model = PlanarConstrainedModel(PlanarArmParams.three_link(), PLANAR_SURFACES[name])
+    l, mass, rotor, g, _ = model._arm_args
+    one = planar._python_twins(planar._ONE_ARM, tuple(getattr(planar, f).py_func for f in
+                                                      ("forward_of", "constrained_terms", "manifold_state", "arm_kinematics",
+                                                       "arm_dynamics")))  # fmt: skip
+    forward_of, constrained_terms, manifold_state, arm_kinematics, arm_dynamics = one
+    with np.errstate(all="ignore"):
+        q1, qd1, q, qd, u = _planar_states(model)
+        batch = (planar._forward_kernel(*model._arm_args, q1, qd1, u), planar._terms_kernel(*model._arm_args, q, qd),
+                 planar._state_kernel(l, model._arm_args[4], q1, qd1), planar._arm_kernel(l[0], mass[0], rotor[0], g[0], q, qd))  # fmt: skip
+        for i in range(0, len(q1), 7):
+            kin = arm_kinematics(l[0], q[i])
+            arm = (kin[2], kin[3], *arm_dynamics(l[0], mass[0], rotor[0], g[0], kin[0], kin[1], kin[3], qd[i]))
+            alone = (forward_of(l[0], mass[0], rotor[0], g[0], model.surface, q1[i], qd1[i], u[i]),
+                     constrained_terms(l[0], mass[0], rotor[0], g[0], model.surface, q[i], qd[i]),
+                     manifold_state(l[0], model.surface, q1[i], qd1[i]), arm)  # fmt: skip
+            for rows, values in zip(batch, alone):
+                for a, b in zip(rows, values):
+                    assert np.array_equal(a[i], b, equal_nan=True), (name, i)
+
+
 def test_the_batched_loops_run_without_reference_counts():
     """The n-joint model's loops over a batch's arms (the RK4 stage's among them) are compiled
     uncounted (docs/speed.md: the counts were a third of the three-link period's time)."""
@@ -540,9 +566,10 @@ def test_the_small_solve_matches_numpy_and_gives_inf_not_an_exception_when_singu
     rng = np.random.default_rng(7)
     for k in (1, 2, 3, 5):
         A, b = rng.normal(size=(k, k)) + k * np.eye(k), rng.normal(size=k)
-        np.testing.assert_allclose(planar.solve_small(A, b), np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(planar.solve_into(A, b, np.empty((k, k)), np.empty(k)), np.linalg.solve(A, b), rtol=1e-12,
+                                   atol=1e-12)  # fmt: skip
     with np.errstate(all="ignore"):
-        x = planar.solve_small(np.zeros((2, 2)), np.ones(2))
+        x = planar.solve_into(np.zeros((2, 2)), np.ones(2), np.empty((2, 2)), np.empty(2))
     assert not np.isfinite(x).all()
 
 
@@ -564,9 +591,8 @@ def test_compile_kernels_compiles_the_one_version_of_each_kernel_the_package_cal
     compile_kernels()
     perturbations.compile_kernels()
     before = versions()
-    # (a function a cached kernel calls is loaded with it: 0; planar._put, which copies a row into
-    # arrays of 2, 3 and 4 dimensions, has a version per rank when compiled in this process)
-    assert before and max(v for k, v in before.items() if k != "crobot_gym.model.planar._put") == 1
+    # (a function a cached kernel calls is loaded with it: 0)
+    assert before and max(before.values()) == 1
     with np.errstate(all="ignore"):
         for engine in ("batched", "serial"):
             evaluate(["computed_torque", "regressor_adaptive"], ["test_hard", "wall:test_hard", "wall3:test_hard"], seeds=[0],

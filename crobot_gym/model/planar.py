@@ -40,8 +40,8 @@ hundred-odd ``einsum`` calls a batched RK4 step of the NumPy form made (docs/spe
 **In a workspace.** Each function has an ``*_into`` form that writes in arrays it is given: the
 views of a workspace of two arrays (:func:`workspace`) that a batched loop makes once and passes
 to a function compiled without numba's reference counts (``_jit.uncounted``), which runs every arm
-of the batch. Where the model made its arrays at every evaluation, their allocations and the
-atomic counts of their views were about two thirds of its time (docs/speed.md).
+of the batch. Where the model made its arrays at every evaluation, the atomic counts of their
+views had a third of the three-link period's samples under ``perf`` (docs/speed.md).
 """
 
 from __future__ import annotations
@@ -129,8 +129,8 @@ class PlanarArmParams:
 # at zero; :func:`workspace_views` names them in a workspace of two arrays (:func:`workspace`),
 # and the functions named without ``_into`` make their own. The batched loops run the ``*_into``
 # functions for every arm in one workspace, in one call of a function compiled without numba's
-# reference counts (``uncounted``, the ``*_rows`` functions below): the arrays the model made at
-# every evaluation, the views of them and each view's count were most of its time (docs/speed.md).
+# reference counts (``uncounted``, the ``*_rows`` functions below): the counts of the views of the
+# arrays the model made at every evaluation had a third of its time (docs/speed.md).
 @inlined
 def workspace(n):
     """What an arm of ``n`` joints is evaluated in: ``(W, P)``, ``W`` of shape ``(M, n, n)`` for the
@@ -149,7 +149,7 @@ def workspace_views(ws):
     """Every array the model writes, as views of the workspace ``ws``: ``(c, s, p, J, J', D, B, G,
     q, q', Jc, L, L', B1, cv, rhs, D L, A, M)`` (the links' cosines and sines, the tips, the point
     Jacobians and their rates, :func:`arm_dynamics`'s, every joint's state, the constraint row,
-    :func:`manifold_basis`, :func:`terms_into`'s and :func:`forward_into`'s own). One call, by
+    :func:`basis_into`, :func:`terms_into`'s and :func:`forward_into`'s own). One call, by
     indices into the two arrays: the loops take them once for all their arms."""
     W, P = ws
     n = W.shape[1]
@@ -217,8 +217,8 @@ def arm_dynamics(l, mass, rotor, g, c, s, J, qd):
 @inlined
 def dynamics_into(l, mass, rotor, g, c, s, J, qd, dyn):
     """:func:`arm_dynamics` written in ``dyn = (J', D, B, G)`` (:func:`workspace_views`). The sums
-    run over the links and tips in the same order as the formulas' (the bits of a sum over every tip, zeros
-    included: a zero of ``J`` only adds 0); ``D`` is symmetric, its lower half copied."""
+    run over the links and tips in the same order as the formulas' (the bits of a sum over every
+    tip, zeros included: a zero of ``J`` only adds 0); ``D`` is symmetric, its lower half copied."""
     n = qd.shape[0]
     Jd, D, B, G = dyn
     w = 0.0
@@ -266,15 +266,9 @@ def last_joint(l, q1, surface):
 
 
 @inlined
-def constraint_row(surface, p, J):
-    """``(x, y, gx, gy, Jc)``: the end-effector, the surface's gradient there and the constraint
-    Jacobian ``Jc = grad phi . dp/dq`` ``(n,)`` of one arm."""
-    return constraint_row_into(surface, p, J, np.empty(J.shape[2]))
-
-
-@inlined
 def constraint_row_into(surface, p, J, Jc):
-    """:func:`constraint_row` with ``Jc`` written in ``Jc``."""
+    """``(x, y, gx, gy, Jc)``: the end-effector, the surface's gradient there and the constraint
+    Jacobian ``Jc = grad phi . dp/dq`` ``(n,)`` of one arm, written in ``Jc``."""
     n = J.shape[2]
     x, y = p[n - 1, 0], p[n - 1, 1]
     gx, gy = surface_grad(surface, x, y)
@@ -284,15 +278,8 @@ def constraint_row_into(surface, p, J, Jc):
 
 
 @inlined
-def manifold_basis(Jc):
-    """``L = [I_k ; -J_f / J_n]`` ``(n, k)``: ``q' = L q1'`` keeps ``Jc q' = 0``."""
-    n = Jc.shape[0]
-    return basis_into(Jc, np.empty((n, n - 1)))
-
-
-@inlined
 def basis_into(Jc, L):
-    """:func:`manifold_basis` written in ``L``."""
+    """``L = [I_k ; -J_f / J_n]`` ``(n, k)``, written in ``L``: ``q' = L q1'`` keeps ``Jc q' = 0``."""
     n = Jc.shape[0]
     for c in range(n - 1):
         for r in range(n - 1):
@@ -320,18 +307,10 @@ def constrained_terms_into(l, mass, rotor, g, surface, q, qd, kin, Jc, L, terms)
 
 
 @inlined
-def terms_at_kinematics(l, mass, rotor, g, surface, qd, kin, row, L):
-    """:func:`constrained_terms` from the kinematics at ``q`` already evaluated: ``kin`` of
-    :func:`arm_kinematics`, ``row`` of :func:`constraint_row` and ``L`` of :func:`manifold_basis`
-    (:func:`forward_into` has them from :func:`manifold_into`)."""
-    v = workspace_views(workspace(qd.shape[0]))
-    return terms_into(l, mass, rotor, g, surface, qd, kin, row, L, (v[4:8], v[12], v[13]))
-
-
-@inlined
 def terms_into(l, mass, rotor, g, surface, qd, kin, row, L, terms):
-    """:func:`terms_at_kinematics` written in ``terms = ((J', D, B, G), L', B1)`` (views:
-    :func:`workspace_views`)."""
+    """:func:`constrained_terms` from the kinematics at ``q`` already evaluated (``kin``, ``row`` of
+    :func:`constraint_row_into` and ``L`` of :func:`basis_into`), written in ``terms = ((J', D, B,
+    G), L', B1)`` (views: :func:`workspace_views`)."""
     n = qd.shape[0]
     c, s, p, J = kin
     x, y, gx, gy, Jc = row
@@ -383,18 +362,10 @@ def _mat_mul_add(A, X, C, Y, out):
 
 
 @inlined
-def manifold_kinematics(l, surface, q1, qd1):
-    """``(q, q', kin, row, L)`` of one arm from the free joints' ``q1, q1'``: every joint's
-    ``q`` and ``q' = L q1'``, and the kinematics at ``q`` that gave them (:func:`arm_kinematics`,
-    :func:`constraint_row`, :func:`manifold_basis`), for :func:`terms_at_kinematics`."""
-    v = workspace_views(workspace(q1.shape[0] + 1))
-    return manifold_into(l, surface, q1, qd1, (v[8], v[9], v[0:4], v[10], v[11]))
-
-
-@inlined
 def manifold_into(l, surface, q1, qd1, views):
-    """:func:`manifold_kinematics` written in ``views = (q, q', kin, Jc, L)`` (views:
-    :func:`workspace_views`). The links up to the last joint are evaluated once: their tip is the
+    """``(q, q', kin, row, L)`` of one arm from the free joints' ``q1, q1'``: every joint's ``q`` and
+    ``q' = L q1'``, and the kinematics at ``q`` that gave them (for :func:`terms_into`), written in
+    ``views = (q, q', kin, Jc, L)`` (views: :func:`workspace_views`). The links up to the last joint are evaluated once: their tip is the
     point ``e`` of :func:`last_joint` (the same sums), from which the last joint follows."""
     k = q1.shape[0]
     q, qd, kin, Jc, L = views
@@ -418,7 +389,8 @@ def manifold_into(l, surface, q1, qd1, views):
 @kernel
 def manifold_state(l, surface, q1, qd1):
     """``(q, q')`` of every joint from the free joints' ``q1, q1'`` of one arm."""
-    q, qd, _, _, _ = manifold_kinematics(l, surface, q1, qd1)
+    v = workspace_views(workspace(q1.shape[0] + 1))
+    q, qd, _, _, _ = manifold_into(l, surface, q1, qd1, (v[8], v[9], v[0:4], v[10], v[11]))
     return q, qd
 
 
@@ -469,16 +441,10 @@ def forward_into(l, mass, rotor, g, surface, q1, qd1, u, v, qdd1):
 
 
 @inlined
-def solve_small(A, b):
-    """``A^-1 b`` by Gaussian elimination with partial pivoting (``A`` a few rows; a singular or
-    non-finite ``A`` gives inf or NaN, as the rest of the model does, not an exception)."""
-    k = b.shape[0]
-    return solve_into(A, b, np.empty((k, k)), np.empty(k))
-
-
-@inlined
 def solve_into(A, b, M, x):
-    """:func:`solve_small` with ``M`` ``(k, k)`` and ``x`` ``(k,)`` given (overwritten); returns ``x``."""
+    """``A^-1 b`` by Gaussian elimination with partial pivoting (``A`` a few rows; a singular or
+    non-finite ``A`` gives inf or NaN, as the rest of the model does, not an exception), in ``M``
+    ``(k, k)`` and ``x`` ``(k,)`` (overwritten); returns ``x``."""
     k = b.shape[0]
     for r in range(k):
         x[r] = b[r]
@@ -507,14 +473,6 @@ def solve_into(A, b, M, x):
 
 
 # ---------------------------------------------------------------- batched kernels
-@inlined
-def _put(out, i, x):
-    """``out[i] = x`` by loops (a compiled slice assignment costs seconds to compile)."""
-    flat_out, flat_x = out.reshape(out.shape[0], -1), x.reshape(-1)
-    for j in range(flat_x.shape[0]):
-        flat_out[i, j] = flat_x[j]
-
-
 # The loops take the arm's constants as tables of rows (``l``, ``mass``, ``rotor`` ``(P, n)``, ``g``
 # ``(P,)``, and in a kernel the surface's ``(kind, (P, m))``): one row for one plant, or one per arm
 # for a family's plants stacked (StackedPlanarModel). Each loop makes its outputs and a workspace,
@@ -680,10 +638,10 @@ def _residual_kernel(l, surface, q):
 _terms_kernel, _state_kernel = kernel(_terms_loop), kernel(_state_loop)
 _forward_kernel, _sigma_kernel = kernel(_forward_loop), kernel(_sigma_loop)
 _ONE_ARM = ("workspace", "workspace_views", "_links", "_jacobians", "arm_kinematics", "kinematics_into", "arm_dynamics",
-            "dynamics_into", "last_joint", "constraint_row", "constraint_row_into", "manifold_basis", "basis_into",
-            "constrained_terms", "constrained_terms_into", "terms_at_kinematics", "terms_into", "_mat_mul", "_mat_mul_add",
-            "manifold_kinematics", "manifold_into", "manifold_state", "forward_of", "forward_into", "solve_small",
-            "solve_into", "_put", "_plant_row", "_terms_rows", "_state_rows", "_forward_rows", "_sigma_rows")  # fmt: skip
+            "dynamics_into", "last_joint", "constraint_row_into", "basis_into", "constrained_terms",
+            "constrained_terms_into", "terms_into", "_mat_mul", "_mat_mul_add", "manifold_into", "manifold_state",
+            "forward_of", "forward_into", "solve_into", "_plant_row", "_terms_rows", "_state_rows", "_forward_rows",
+            "_sigma_rows")  # fmt: skip
 
 
 def _python_twins(names: tuple, loops: tuple) -> tuple:
