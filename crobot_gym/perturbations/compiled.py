@@ -41,12 +41,14 @@ def step_on(t, t0, t1):
 
 
 @jitable
-def pulse_sign(t, start, ends, sign):
-    """The sign of the first pulse on at ``t`` (``start <= t < ends``; where pulses overlap, the
-    first one wins), 0.0 where none is; ``start``, ``ends``, ``sign``: one arm's pulses."""
-    for p in range(start.shape[0]):
-        if start[p] <= t and t < ends[p]:
-            return sign[p]
+def pulse_sign(t, start, ends, sign, i):
+    """The sign of arm ``i``'s first pulse on at ``t`` (``start <= t < ends``; where pulses overlap,
+    the first one wins), 0.0 where none is; ``start``, ``ends``, ``sign``: ``(arms, pulses)``, the
+    arm's row read in place (a row's view, made at every stage of every arm, cost more than the
+    comparisons: docs/speed.md)."""
+    for p in range(start.shape[1]):
+        if start[i, p] <= t and t < ends[i, p]:
+            return sign[i, p]
     return 0.0
 
 
@@ -147,6 +149,7 @@ def timed_torques(t, joints, order, sa, s0, s1, ps, pe, psg, pa, seqs, member, r
     :func:`~crobot_gym.perturbations.batching.stacked_torque_fn` sums them."""
     n = t.shape[0]
     tau = np.zeros((joints, n))
+    held, seq = -1, seqs[0] if len(seqs) > 0 else np.zeros((0, 0, 0))
     for code in order:
         for i in range(n):
             if code == STEP:
@@ -154,14 +157,16 @@ def timed_torques(t, joints, order, sa, s0, s1, ps, pe, psg, pa, seqs, member, r
                 for d in range(joints):
                     tau[d, i] = tau[d, i] + (sa[d, i] if on else 0.0)
             elif code == PULSES:
-                s = pulse_sign(t[i], ps[i], pe[i], psg[i])
+                s = pulse_sign(t[i], ps, pe, psg, i)
                 for d in range(joints):
                     tau[d, i] = tau[d, i] + pa[d, i] * s
             elif member[i] < 0:  # NOISE, on an arm of a member without it
                 for d in range(joints):
                     tau[d, i] = tau[d, i] + 0.0
             else:
-                seq, k = seqs[member[i]], noise_index(t[i], ndt, top[i])
+                if member[i] != held:  # a member's arms are consecutive: its sequences taken once
+                    held, seq = member[i], seqs[member[i]]
+                k = noise_index(t[i], ndt, top[i])
                 for d in range(joints):
                     tau[d, i] = tau[d, i] + seq[row[i], k, d]
     return tau

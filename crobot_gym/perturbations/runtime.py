@@ -331,7 +331,7 @@ def _pulse_kernel(t, start, ends, sign, a):
     0 where none is (``a * 0.0``: -0.0 for a negative ``a``, as NumPy's product gave)."""
     out = np.empty(a.shape)
     for i in range(start.shape[0]):
-        s = pulse_sign(t[i], start[i], ends[i], sign[i])
+        s = pulse_sign(t[i], start, ends, sign, i)
         for d in range(a.shape[0]):
             out[d, i] = a[d, i] * s
     return out
