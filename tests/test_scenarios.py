@@ -183,6 +183,53 @@ def test_the_noise_filter_gives_scipys_lfilter_bits():
         assert np.array_equal(x.view(np.int64), y.view(np.int64)), (trial, n, d, a)
 
 
+@pytest.mark.parametrize("chunk", [1, 7, 256])
+def test_a_normal_stream_draws_one_standard_normal_call_per_draw_whatever_its_chunk(chunk):
+    """NormalStream draws each arm's generator in chunks; its values are those of one
+    ``rng.standard_normal(d)`` call per draw (what its docstring and the sensors' bits rely on),
+    for one arm and a batch's arms, across several refills."""
+    from crobot_gym.perturbations.runtime import NormalStream
+
+    stream = NormalStream(4, 3, chunk=chunk)
+    for i in range(4):
+        stream.reset(i, np.random.default_rng(i))
+    want = [np.random.default_rng(i) for i in range(4)]
+    for step in range(40):
+        arms = np.array([0, 2, 3]) if step % 3 else np.arange(4)
+        got = stream.draw(int(arms[0])) if step % 5 == 4 else stream.draw(arms)
+        expected = want[arms[0]].standard_normal(3) if step % 5 == 4 else np.array([want[i].standard_normal(3) for i in arms])
+        assert np.array_equal(got, expected), step
+
+
+def test_the_batch_sensors_and_actuators_give_each_arms_one_arm_bits():
+    """A batch's sensors and actuators in their compiled loops (the force sensor with and without
+    noise, the encoders' noise with its draws in the same loop, the delay, the lag) against one
+    runtime per arm called with the arm's index and row (the single env's NumPy arithmetic), bit
+    for bit, over 600 steps (past two refills of the noise streams' 256-draw chunks), on the
+    batch's arms and on a member's subset of them."""
+    from crobot_gym.perturbations import EpisodePerturbations
+
+    sensors = [P.ForceSensor(noise_std=0.3, bias=0.5, time_constant=0.01), P.ForceSensor(noise_std=0.0, time_constant=0.004),
+               P.EncoderNoise(1e-3, 1e-2), P.Delay(3)]  # fmt: skip
+    actuators = [P.ActuatorLag(0.02), P.Saturation(5.0)]
+    n, rng = 5, np.random.default_rng(3)
+    batch = EpisodePerturbations(sensors + actuators, n)
+    ones = [EpisodePerturbations(sensors + actuators, 1) for _ in range(n)]
+    for i in range(n):
+        batch.reset(i, np.random.default_rng(10 + i))
+        ones[i].reset(0, np.random.default_rng(10 + i))
+    arms = np.arange(n)
+    for k in range(600):
+        idx = arms if k < 300 else np.array([1, 2, 4])  # every arm, then a member's arms
+        m, u = rng.normal(0.0, 2.0, (len(idx), 5)), rng.normal(0.0, 8.0, (len(idx), 2))
+        steps = np.full(len(idx), k, dtype=np.int64)
+        got_m, got_u = batch.sense(idx, steps, m), batch.actuate(idx, steps, u)
+        for r, i in enumerate(idx):
+            want_m, want_u = ones[i].sense(0, k, m[r]), ones[i].actuate(0, k, u[r])
+            assert np.array_equal(got_m[r].view(np.int64), np.asarray(want_m).view(np.int64)), (k, i)
+            assert np.array_equal(got_u[r].view(np.int64), np.asarray(want_u).view(np.int64)), (k, i)
+
+
 def test_contact_properties_reach_mujoco_only():
     pert = P.ContactProperties(stiffness=1234.0, damping=5.0, friction=0.3)
     env = make([pert], backend="mujoco", surface_model="contact").unwrapped

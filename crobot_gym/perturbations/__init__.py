@@ -48,8 +48,8 @@ def compile_kernels() -> None:
     """Compile the plant torques' kernels (or load them from numba's disk cache) for the one set of
     argument types each is called with, as :func:`crobot_gym.model.compile_kernels` does for the
     model's: a period of two arms under every built-in kind of plant torque
-    (:func:`~crobot_gym.perturbations.compiled.torque_period`, the stacked forms' loops) and the
-    noise's filter."""
+    (:func:`~crobot_gym.perturbations.compiled.torque_period`, the stacked forms' loops), the
+    noise's filter and the sensors' and the actuator lag's loops on a batch."""
     import numpy as np
 
     from crobot_gym.model import ArmParams, ConstrainedModel, Wall
@@ -76,4 +76,6 @@ def compile_kernels() -> None:
     for i in range(2):
         sensors.reset(i, np.random.default_rng(i))
     sensors.sense(arms, np.zeros(2, dtype=np.int64), np.zeros((2, 5)))
+    lag = EpisodePerturbations([specs.ActuatorLag()], 2)
+    lag.actuate(arms, np.zeros(2, dtype=np.int64), np.zeros((2, 2)))
 

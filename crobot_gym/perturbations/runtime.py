@@ -68,7 +68,7 @@ class NormalStream:
     in chunks: the values are those of one ``rng.standard_normal(d)`` call per draw (numpy's
     generators give the same numbers in chunks), without a Python call per arm and step."""
 
-    def __init__(self, n: int, d: int, chunk: int = 64):
+    def __init__(self, n: int, d: int, chunk: int = 256):
         self.d, self.chunk = d, chunk
         self.rngs: list = [None] * n
         self.buf = np.zeros((n, chunk, d))
@@ -90,12 +90,19 @@ class NormalStream:
             p = self.pos[idx]
             self.pos[idx] = p + 1
             return self.buf[idx, p]
+        return self.draw_with(_draw_kernel, idx)
+
+    def draw_with(self, fn, idx, *args) -> np.ndarray:
+        """``fn(buf, pos, arms, *args)``'s result, a kernel that draws each arm of ``idx``'s next
+        sample as :func:`_draw_kernel` does and computes with it in the same loop (a sensor's
+        arithmetic), or returns ``(empty, False)``, nothing drawn, when an arm's chunk is used up:
+        those arms are then refilled and ``fn`` called again."""
         arms = kernel_index(idx)
-        out, ok = _draw_kernel(self.buf, self.pos, arms)
+        out, ok = fn(self.buf, self.pos, arms, *args)
         if not ok:  # an arm's chunk is used up (every chunk steps): refill those, then draw
             for i in arms[self.pos[arms] >= self.chunk]:
                 self._refill(i)
-            out, ok = _draw_kernel(self.buf, self.pos, arms)
+            out, ok = fn(self.buf, self.pos, arms, *args)
         return out
 
 
@@ -368,7 +375,7 @@ class _Saturation(Runtime):
         self.lim = p.limit
 
     def actuate(self, idx, k, u):
-        return np.clip(u, -self.lim, self.lim)
+        return np.minimum(np.maximum(u, -self.lim), self.lim)  # np.clip's values without its wrapper's 1-2 us
 
 
 class _Lag(Runtime):
@@ -383,10 +390,27 @@ class _Lag(Runtime):
         self.state[i] = 0.0
 
     def actuate(self, idx, k, u):
+        if isinstance(idx, np.ndarray) and np.ndim(u) == 2:  # a batch's arms: one compiled loop, the same arithmetic
+            return _lag_kernel(self.state, kernel_index(idx), kernel_array(u), self.alpha)
         s = self.state[idx]
         s = s + self.alpha * (u - s)
         self.state[idx] = s
         return s
+
+
+@kernel
+def _lag_kernel(state, idx, u, alpha):
+    """:meth:`_Lag.actuate` on a batch's rows ``u``: each arm's ``s + alpha (u - s)``, kept in
+    ``state`` and returned (a new array)."""
+    out = np.empty(u.shape)
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        for d in range(u.shape[1]):
+            s = state[i, d]
+            s = s + alpha * (u[r, d] - s)
+            state[i, d] = s
+            out[r, d] = s
+    return out
 
 
 class _Force(Runtime):
@@ -406,9 +430,10 @@ class _Force(Runtime):
 
     def sense(self, idx, k, m):
         if isinstance(idx, np.ndarray) and m.ndim == 2:  # a batch's arms: one compiled loop, the same arithmetic
-            z = self.noise.draw(idx) if self.noise is not None else m[:0]
-            return _force_kernel(self.filt, kernel_index(idx), kernel_array(m), self.alpha, self.p.bias,
-                                 self.p.noise_std, z, self.noise is not None)  # fmt: skip
+            args = (self.filt, kernel_array(m), self.alpha, self.p.bias, self.p.noise_std)
+            if self.noise is not None:
+                return self.noise.draw_with(_force_kernel, idx, *args, True)
+            return _force_kernel(_NO_DRAWS, _NO_POSITIONS, kernel_index(idx), *args, False)[0]
         f = self.filt[idx]
         f = f + self.alpha * (m[..., -1] - f)  # lambda, the last entry
         self.filt[idx] = f
@@ -418,9 +443,16 @@ class _Force(Runtime):
 
 
 @kernel
-def _force_kernel(filt, idx, m, alpha, bias, std, z, noisy):
+def _force_kernel(buf, pos, idx, filt, m, alpha, bias, std, noisy):
     """:meth:`_Force.sense` on a batch's rows ``m``: the filter on lambda (the last entry), the
-    bias and ``std`` times the first column of the draws ``z`` (if ``noisy``), on a copy of ``m``."""
+    bias and (if ``noisy``) ``std`` times each arm's next draw of its stream (``buf``, ``pos``:
+    :class:`NormalStream`'s, drawn as :func:`_draw_kernel` draws), on a copy of ``m``; with
+    ``(empty, False)``, nothing changed, when a noisy arm's chunk is used up
+    (:meth:`NormalStream.draw_with`)."""
+    if noisy:
+        for i in idx:
+            if pos[i] >= buf.shape[1]:
+                return np.empty((0, m.shape[1])), False
     out = m.copy()
     last = m.shape[1] - 1
     for r in range(idx.shape[0]):
@@ -428,8 +460,16 @@ def _force_kernel(filt, idx, m, alpha, bias, std, z, noisy):
         f = filt[i]
         f = f + alpha * (m[r, last] - f)
         filt[i] = f
-        out[r, last] = f + bias + (std * z[r, 0] if noisy else 0.0)
-    return out
+        if noisy:
+            out[r, last] = f + bias + std * buf[i, pos[i], 0]
+            pos[i] += 1
+        else:
+            out[r, last] = f + bias + 0.0
+    return out, True
+
+
+#: The draws :func:`_force_kernel` reads of a sensor without noise (none: ``noisy`` is False).
+_NO_DRAWS, _NO_POSITIONS = np.zeros((0, 1, 1)), np.zeros(0, dtype=np.int64)
 
 
 class _Encoder(Runtime):
@@ -444,7 +484,27 @@ class _Encoder(Runtime):
         self.noise.reset(i, rng)
 
     def sense(self, idx, k, m):
+        if isinstance(idx, np.ndarray) and np.ndim(m) == 2:  # a batch's arms: the draws and the sum in one compiled loop
+            return self.noise.draw_with(_encoder_kernel, idx, kernel_array(m), self.std)
         return m + self.std * self.noise.draw(idx)
+
+
+@kernel
+def _encoder_kernel(buf, pos, idx, m, std):
+    """:meth:`_Encoder.sense` on a batch's rows ``m``: ``m + std z``, ``z`` each arm's next draw of
+    its stream (``buf``, ``pos``: :class:`NormalStream`'s, drawn as :func:`_draw_kernel` draws), or
+    ``(empty, False)``, nothing drawn, when an arm's chunk is used up (:meth:`NormalStream.draw_with`)."""
+    for i in idx:
+        if pos[i] >= buf.shape[1]:
+            return np.empty((0, m.shape[1])), False
+    out = np.empty(m.shape)
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        p = pos[i]
+        for c in range(m.shape[1]):
+            out[r, c] = m[r, c] + std[c] * buf[i, p, c]
+        pos[i] = p + 1
+    return out, True
 
 
 class _Delay(Runtime):
