@@ -56,6 +56,7 @@ class RegressorAdaptive(Controller):
         self.K_lambda = as_matrix(g.K_lambda, m.m, "K_lambda")
         self.theta0 = m.arm.theta()
         self.Gamma = np.broadcast_to(np.asarray(g.Gamma, dtype=float), self.theta0.shape).copy()
+        self.dt_Gamma = self.dt * self.Gamma  # the Euler step of theta_hat'
 
     @property
     def n_adapted(self) -> int:
@@ -75,16 +76,15 @@ class RegressorAdaptive(Controller):
         t = m.terms_at(o.q, o.qd)
         L, L_dot = t.L, t.L_dot
         e, ed = o.q[..., :k] - o.q1d, o.qd[..., :k] - o.qd1d
-        s1 = ed + e @ self.Lam.T
-        qd_r1 = o.qd1d - e @ self.Lam.T
-        qdd_r1 = o.qdd1d - ed @ self.Lam.T
-        Y = m.arm.regressor(o.q, o.qd, mv(L, qd_r1), mv(L, qdd_r1) + mv(L_dot, qd_r1))
+        e_Lam = e @ self.Lam.T
+        s1, qd_r1, qdd_r1 = ed + e_Lam, o.qd1d - e_Lam, o.qdd1d - ed @ self.Lam.T
+        Ls1, L_qd_r1, L_qdd_r1 = mv(L, np.array((s1, qd_r1, qdd_r1)))  # L s1, L q_r1', L q_r1''
+        Y = m.arm.regressor(o.q, o.qd, L_qd_r1, L_qdd_r1 + mv(L_dot, qd_r1))
         lam_c = self.force_command(o, self.K_lambda)
         theta = self.state["theta_hat"]
-        Ls1 = mv(L, s1)
         u = mv(Y, theta) - Ls1 @ self.K_d.T - mtv(t.J, lam_c)
         self.signals = {"s1": s1, "lambda_c": lam_c, "theta_hat": theta.copy()}
-        self.state["theta_hat"] = theta - self.dt * self.Gamma * mtv(Y, Ls1)
+        self.state["theta_hat"] = theta - self.dt_Gamma * mtv(Y, Ls1)
         return u
 
 

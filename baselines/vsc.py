@@ -103,6 +103,7 @@ class VariableStructureController(Controller):
         self.Lam = as_matrix(gains.Lambda, m.k, "Lambda")
         self.K_lambda = as_matrix(gains.K_lambda, m.m, "K_lambda")
         self.eta = np.asarray(gains.eta, dtype=float)
+        self.dt_eta = self.dt * self.eta  # (14)-(16)'s Euler step, dt eta_i
 
     def initial_state(self) -> dict[str, np.ndarray]:
         return {"rho_hat": np.asarray(self.gains.rho0, dtype=float)}
@@ -116,28 +117,30 @@ class VariableStructureController(Controller):
         g, m = self.gains, self.model
         k = m.k
         J, L = m.constraint_matrices(o.q)
-        q1, qd1 = o.q[..., :k], o.qd[..., :k]
-        e = q1 - o.q1d
-        ed = qd1 - o.qd1d
-        s1 = ed + e @ self.Lam.T
-        qd_r = o.qd1d - e @ self.Lam.T
-        qdd_r = o.qdd1d - ed @ self.Lam.T
-        n_s, n_qdr, n_qddr, n_qd1 = (np.sqrt((v * v).sum(-1)) for v in (s1, qd_r, qdd_r, qd1))
+        qd1 = o.qd[..., :k]
+        e, ed = o.q[..., :k] - o.q1d, qd1 - o.qd1d
+        e_Lam = e @ self.Lam.T
+        s1, qd_r, qdd_r = ed + e_Lam, o.qd1d - e_Lam, o.qdd1d - ed @ self.Lam.T
+        # |s1|, |q_r'|, |q_r''|, |q1'| and |x|^2 = |e|^2 + |e'|^2, the squares summed in one pass
+        v = np.array((s1, qd_r, qdd_r, qd1, e, ed))
+        squares = (v * v).sum(-1)
+        n_s, n_qdr, n_qddr, n_qd1 = np.sqrt(squares[:4])
         factors = np.empty(n_s.shape + (3,))
         factors[..., 0], factors[..., 1], factors[..., 2] = n_qddr, (1.0 + g.beta3) * n_qd1 * n_qdr, 1.0
         rho = self.state["rho_hat"]
         gain = (rho * factors).sum(-1)
         lam_c = self.force_command(o, self.K_lambda)
-        sat = s1 / (n_s + g.delta)[..., None]
-        u = -mv(L, s1) @ self.K_d.T - (g.beta2 / g.beta1) * gain[..., None] * mv(L, sat) - mtv(J, lam_c)
+        boundary = n_s + g.delta
+        L_s1, L_sat = mv(L, np.array((s1, s1 / boundary[..., None])))  # L s1 and L s1/(|s1|+delta)
+        u = -L_s1 @ self.K_d.T - (g.beta2 / g.beta1) * gain[..., None] * L_sat - mtv(J, lam_c)
 
-        x_norm = np.sqrt((e * e).sum(-1) + (ed * ed).sum(-1))
+        x_norm = np.sqrt(squares[4] + squares[5])
         ramp = (x_norm - g.modulation_inner) / (g.modulation_outer - g.modulation_inner)
         mod = np.minimum(np.maximum(ramp, 0.0), 1.0)
         self.signals = {"s1": s1, "rho_hat": rho.copy(), "lambda_c": lam_c, "modulation": mod, "x_norm": x_norm}
         if g.adapt:  # m = 0 in the dead zone: the update adds exactly 0 there
-            w = g.beta2 * mod * n_s * n_s / (n_s + g.delta)
-            self.state["rho_hat"] = rho + self.dt * self.eta * w[..., None] * factors
+            w = g.beta2 * mod * n_s * n_s / boundary
+            self.state["rho_hat"] = rho + self.dt_eta * w[..., None] * factors
         return u
 
 
