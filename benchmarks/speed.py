@@ -396,12 +396,18 @@ def evaluation_section(seeds: int) -> None:
     for engine in ("batched", "serial"):  # warm-up: imports and first-call costs are not the engine's
         evaluate(names, ["test"], range(2), engine=engine, env_kwargs={"duration": 0.01})
     # then issue 27 item 2's smaller job: the five baselines x the test family x 4 seeds (80 episodes)
+    # The batched engine's time is the median of 3 runs (a second or a few each, where one slow spell
+    # of the shared machine moves one run by a third); the serial engine's is one run of minutes.
     for label, (ctrls, n_seeds) in {"": (names, seeds), " (five baselines, 4 seeds)": (BASELINES, 4)}.items():
-        for engine in ("batched", "serial"):
-            t0 = time.perf_counter()
-            recs = evaluate(list(ctrls), ["test"], range(n_seeds), engine=engine).records
-            walls[engine] = time.perf_counter() - t0
-            print(f"   {engine:8s} {len(recs)} episodes in {walls[engine]:7.1f} s{label}")
+        for engine, runs in (("batched", 3), ("serial", 1)):
+            times = []
+            for _ in range(runs):
+                t0 = time.perf_counter()
+                recs = evaluate(list(ctrls), ["test"], range(n_seeds), engine=engine).records
+                times.append(time.perf_counter() - t0)
+            walls[engine] = statistics.median(times)
+            each = f" (median of {', '.join(f'{t:.2f}' for t in times)})" if runs > 1 else ""
+            print(f"   {engine:8s} {len(recs)} episodes in {walls[engine]:7.2f} s{each}{label}")
         print(f"   batched engine / serial engine speed-up: {walls['serial'] / walls['batched']:.1f}x")
 
 
