@@ -201,19 +201,29 @@ def test_a_normal_stream_draws_one_standard_normal_call_per_draw_whatever_its_ch
         assert np.array_equal(got, expected), step
 
 
-def test_the_batch_sensors_and_actuators_give_each_arms_one_arm_bits():
-    """A batch's sensors and actuators in their compiled loops (the force sensor with and without
-    noise, the encoders' noise with its draws in the same loop, the delay, the lag) against one
-    runtime per arm called with the arm's index and row (the single env's NumPy arithmetic), bit
-    for bit, over 600 steps (past two refills of the noise streams' 256-draw chunks), on the
-    batch's arms and on a member's subset of them."""
+SENSOR_CHAINS = {
+    "force, encoder, delay": [P.ForceSensor(noise_std=0.3, bias=0.5, time_constant=0.01), P.EncoderNoise(1e-3, 1e-2), P.Delay(3)],
+    "delay, force without noise": [P.Delay(2), P.ForceSensor(noise_std=0.0, time_constant=0.004)],
+    "two force sensors (one by one)": [P.ForceSensor(noise_std=0.3, bias=0.5, time_constant=0.01),
+                                       P.ForceSensor(noise_std=0.0, time_constant=0.004), P.EncoderNoise(1e-3, 1e-2), P.Delay(3)],
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("chain", list(SENSOR_CHAINS))
+def test_the_batch_sensors_and_actuators_give_each_arms_one_arm_bits(chain):
+    """A batch's sensors and actuators in their compiled loops (a member's sensors in one call
+    where each is a built-in kind once, else one by one: the force sensor with and without noise,
+    the encoders' noise with its draws in the same loop, the delay; the lag) against one runtime
+    per arm called with the arm's index and row (the single env's NumPy arithmetic), bit for bit,
+    over 600 steps (past two refills of the noise streams' 256-draw chunks), on the batch's arms
+    and on a member's subset of them."""
     from crobot_gym.perturbations import EpisodePerturbations
 
-    sensors = [P.ForceSensor(noise_std=0.3, bias=0.5, time_constant=0.01), P.ForceSensor(noise_std=0.0, time_constant=0.004),
-               P.EncoderNoise(1e-3, 1e-2), P.Delay(3)]  # fmt: skip
+    sensors = SENSOR_CHAINS[chain]
     actuators = [P.ActuatorLag(0.02), P.Saturation(5.0)]
     n, rng = 5, np.random.default_rng(3)
     batch = EpisodePerturbations(sensors + actuators, n)
+    assert (batch._sense_plan is None) == ("one by one" in chain)
     ones = [EpisodePerturbations(sensors + actuators, 1) for _ in range(n)]
     for i in range(n):
         batch.reset(i, np.random.default_rng(10 + i))

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from crobot_gym.model._jit import kernel, kernel_array
+from crobot_gym.model._jit import jitable, kernel, kernel_array
 from crobot_gym.perturbations.batching import _summed
 from crobot_gym.perturbations.compiled import noise_index, pulse_sign, step_on, typed_sequences
 
@@ -100,10 +100,14 @@ class NormalStream:
         arms = kernel_index(idx)
         out, ok = fn(self.buf, self.pos, arms, *args)
         if not ok:  # an arm's chunk is used up (every chunk steps): refill those, then draw
-            for i in arms[self.pos[arms] >= self.chunk]:
-                self._refill(i)
+            self.refill_spent(arms)
             out, ok = fn(self.buf, self.pos, arms, *args)
         return out
+
+    def refill_spent(self, arms: np.ndarray) -> None:
+        """Refill the chunks of those of ``arms`` that have no draw left in theirs."""
+        for i in arms[self.pos[arms] >= self.chunk]:
+            self._refill(i)
 
 
 def kernel_index(idx) -> np.ndarray:
@@ -442,29 +446,65 @@ class _Force(Runtime):
         return m
 
 
+@jitable
+def has_draws(idx, buf, pos) -> bool:
+    """Whether every arm of ``idx`` has a draw left in its chunk of a :class:`NormalStream`'s
+    ``buf``, ``pos``."""
+    for i in idx:
+        if pos[i] >= buf.shape[1]:
+            return False
+    return True
+
+
+# The sensors' arithmetic on row ``r`` of a batch's measurements ``out`` (arm ``i``), in place: what
+# each sensor's kernel and the sensor chain's (:func:`_sense_chain_kernel`) run, the arithmetic of
+# the sensor's NumPy path for one arm. A draw is the arm's next one of its stream (``buf``, ``pos``).
+@jitable
+def force_row(out, r, i, filt, alpha, bias, std, noisy, buf, pos):
+    """:meth:`_Force.sense`: the filter on lambda (the last entry), the bias and ``std`` times a draw."""
+    last = out.shape[1] - 1
+    f = filt[i]
+    f = f + alpha * (out[r, last] - f)
+    filt[i] = f
+    if noisy:
+        out[r, last] = f + bias + std * buf[i, pos[i], 0]
+        pos[i] += 1
+    else:
+        out[r, last] = f + bias + 0.0
+
+
+@jitable
+def encoder_row(out, r, i, std, buf, pos):
+    """:meth:`_Encoder.sense`: ``m + std z``, ``z`` a draw."""
+    p = pos[i]
+    for c in range(out.shape[1]):
+        out[r, c] = out[r, c] + std[c] * buf[i, p, c]
+    pos[i] = p + 1
+
+
+@jitable
+def delay_row(out, r, i, kr, buf):
+    """:meth:`_Delay.sense` at step ``kr``: the row written at slot ``kr mod len`` of the arm's ring
+    ``buf[i]`` and the one ``len - 1`` steps behind read (slot 0 until then)."""
+    n, width = buf.shape[1], buf.shape[2]
+    w = kr % n
+    for c in range(width):
+        buf[i, w, c] = out[r, c]
+    s = (kr - (n - 1)) % n if kr >= n - 1 else 0
+    for c in range(width):
+        out[r, c] = buf[i, s, c]
+
+
 @kernel
 def _force_kernel(buf, pos, idx, filt, m, alpha, bias, std, noisy):
-    """:meth:`_Force.sense` on a batch's rows ``m``: the filter on lambda (the last entry), the
-    bias and (if ``noisy``) ``std`` times each arm's next draw of its stream (``buf``, ``pos``:
-    :class:`NormalStream`'s, drawn as :func:`_draw_kernel` draws), on a copy of ``m``; with
-    ``(empty, False)``, nothing changed, when a noisy arm's chunk is used up
-    (:meth:`NormalStream.draw_with`)."""
-    if noisy:
-        for i in idx:
-            if pos[i] >= buf.shape[1]:
-                return np.empty((0, m.shape[1])), False
+    """:meth:`_Force.sense` on a batch's rows ``m`` (:func:`force_row`, ``noisy``: with the
+    stream ``buf``, ``pos``), a copy; or ``(empty, False)``, nothing changed, when a noisy arm's
+    chunk is used up (:meth:`NormalStream.draw_with`)."""
+    if noisy and not has_draws(idx, buf, pos):
+        return np.empty((0, m.shape[1])), False
     out = m.copy()
-    last = m.shape[1] - 1
     for r in range(idx.shape[0]):
-        i = idx[r]
-        f = filt[i]
-        f = f + alpha * (m[r, last] - f)
-        filt[i] = f
-        if noisy:
-            out[r, last] = f + bias + std * buf[i, pos[i], 0]
-            pos[i] += 1
-        else:
-            out[r, last] = f + bias + 0.0
+        force_row(out, r, idx[r], filt, alpha, bias, std, noisy, buf, pos)
     return out, True
 
 
@@ -491,19 +531,13 @@ class _Encoder(Runtime):
 
 @kernel
 def _encoder_kernel(buf, pos, idx, m, std):
-    """:meth:`_Encoder.sense` on a batch's rows ``m``: ``m + std z``, ``z`` each arm's next draw of
-    its stream (``buf``, ``pos``: :class:`NormalStream`'s, drawn as :func:`_draw_kernel` draws), or
+    """:meth:`_Encoder.sense` on a batch's rows ``m`` (:func:`encoder_row`), a copy; or
     ``(empty, False)``, nothing drawn, when an arm's chunk is used up (:meth:`NormalStream.draw_with`)."""
-    for i in idx:
-        if pos[i] >= buf.shape[1]:
-            return np.empty((0, m.shape[1])), False
-    out = np.empty(m.shape)
+    if not has_draws(idx, buf, pos):
+        return np.empty((0, m.shape[1])), False
+    out = m.copy()
     for r in range(idx.shape[0]):
-        i = idx[r]
-        p = pos[i]
-        for c in range(m.shape[1]):
-            out[r, c] = m[r, c] + std[c] * buf[i, p, c]
-        pos[i] = p + 1
+        encoder_row(out, r, idx[r], std, buf, pos)
     return out, True
 
 
@@ -528,19 +562,64 @@ class _Delay(Runtime):
 
 @kernel
 def _delay_kernel(buf, idx, k, m):
-    """:meth:`_Delay.sense` on a batch's rows: each arm's row written at slot ``k mod len`` and
-    the one ``len - 1`` steps behind read (slot 0 until then), a copy."""
-    n, width = buf.shape[1], buf.shape[2]
-    out = np.empty((idx.shape[0], width))
+    """:meth:`_Delay.sense` on a batch's rows ``m`` at their steps ``k`` (:func:`delay_row`), a copy."""
+    out = m.copy()
     for r in range(idx.shape[0]):
-        i, kr = idx[r], k[r]
-        w = kr % n
-        for c in range(width):
-            buf[i, w, c] = m[r, c]
-        s = (kr - (n - 1)) % n if kr >= n - 1 else 0
-        for c in range(width):
-            out[r, c] = buf[i, s, c]
+        delay_row(out, r, idx[r], k[r], buf)
     return out
+
+
+#: The codes of the sensors in a chain's ``order`` (:func:`sense_plan`).
+FORCE, ENCODER, DELAY = 1, 2, 3
+
+
+def sense_plan(sensors: list) -> tuple | None:
+    """The arguments of :func:`_sense_chain_kernel` after its rows for a member's sensors, in their
+    order, and the noise streams to refill: ``(plan, streams)``; or None where a sensor is not a
+    built-in kind's or a kind appears twice (the sensors then run one by one). The plan holds the
+    runtimes' own arrays (filters, streams, rings: each updated in place), so it stays valid for as
+    long as they live."""
+    kinds = [type(r) for r in sensors]
+    if not sensors or len(set(kinds)) != len(kinds) or not set(kinds) <= {_Force, _Encoder, _Delay}:
+        return None
+    by = dict(zip(kinds, sensors))
+    order = np.array([{_Force: FORCE, _Encoder: ENCODER, _Delay: DELAY}[t] for t in kinds], dtype=np.int64)
+    f, e, d = by.get(_Force), by.get(_Encoder), by.get(_Delay)
+    f_noise = f.noise if f is not None else None
+    plan = (order,
+            f.filt if f is not None else _NO_FLOATS, f.alpha if f is not None else 0.0,
+            float(f.p.bias) if f is not None else 0.0, float(f.p.noise_std) if f is not None else 0.0, f_noise is not None,
+            f_noise.buf if f_noise is not None else _NO_DRAWS, f_noise.pos if f_noise is not None else _NO_POSITIONS,
+            e.std if e is not None else _NO_FLOATS, e.noise.buf if e is not None else _NO_DRAWS,
+            e.noise.pos if e is not None else _NO_POSITIONS, d.buf if d is not None else _NO_DRAWS)  # fmt: skip
+    return plan, [x.noise for x in (f, e) if x is not None and x.noise is not None]
+
+
+@kernel
+def _sense_chain_kernel(idx, k, m, order, f_filt, f_alpha, f_bias, f_std, f_noisy, f_buf, f_pos, e_std, e_buf, e_pos,
+                        d_buf):  # fmt: skip
+    """A member's sensors on a batch's rows ``m`` (arms ``idx`` at their steps ``k``) in one call, in
+    ``order`` (:func:`sense_plan`): each sensor's row function on the rows the one before it gave,
+    as the sensors one by one compute them; a copy. Or ``(empty, False)``, nothing changed, when a
+    stream has an arm whose chunk is used up (:meth:`EpisodePerturbations.sense` refills it)."""
+    for code in order:
+        if (code == FORCE and f_noisy and not has_draws(idx, f_buf, f_pos)) or (
+                code == ENCODER and not has_draws(idx, e_buf, e_pos)):  # fmt: skip
+            return np.empty((0, m.shape[1])), False
+    out = m.copy()
+    for code in order:
+        for r in range(idx.shape[0]):
+            if code == FORCE:
+                force_row(out, r, idx[r], f_filt, f_alpha, f_bias, f_std, f_noisy, f_buf, f_pos)
+            elif code == ENCODER:
+                encoder_row(out, r, idx[r], e_std, e_buf, e_pos)
+            else:
+                delay_row(out, r, idx[r], k[r], d_buf)
+    return out, True
+
+
+#: What :func:`sense_plan` passes for a kind the member has not (not read).
+_NO_FLOATS = np.zeros(0)
 
 
 class EpisodePerturbations:
@@ -562,6 +641,7 @@ class EpisodePerturbations:
         self.actuators = [r for _, r in self._slots if r.has_actuate]
         self.torques = [r for _, r in self._slots if r.has_torque]
         self.sensors = [r for _, r in self._slots if r.has_sense]
+        self._sense_plan = sense_plan(self.sensors)
 
     def reset(self, i: int, rng: np.random.Generator) -> None:
         """Start arm ``i``'s episode: one child generator per perturbation, in order."""
@@ -577,6 +657,14 @@ class EpisodePerturbations:
         return u
 
     def sense(self, idx, k, m):
+        if self._sense_plan is not None and isinstance(idx, np.ndarray) and np.ndim(m) == 2:  # a batch's arms: one call
+            (plan, streams), arms, steps, rows = self._sense_plan, kernel_index(idx), kernel_index(k), kernel_array(m)
+            out, ok = _sense_chain_kernel(arms, steps, rows, *plan)
+            if not ok:  # a stream's chunk is used up (every chunk steps): refill, then sense
+                for stream in streams:
+                    stream.refill_spent(arms)
+                out, ok = _sense_chain_kernel(arms, steps, rows, *plan)
+            return out
         for r in self.sensors:
             m = r.sense(idx, k, m)
         return m
