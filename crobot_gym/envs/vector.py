@@ -194,6 +194,7 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         self._episodes = 0  # episodes started (by any arm): what the step's kept draws depend on
         self._groups_kept = None  # (episodes, the members' groups of all arms): see _live_groups
         self._stacked = None  # the last live arms' stacked plants (self._stack)
+        self._stacked_at = -1  # the episodes started when they were checked for every arm (-1: not)
         self._torques_kept: tuple | None = None  # (episodes, live arms, their stacked plant torques)
         # The arm's state and physics, chosen by the arm as in the single env: the paper's two links
         # on (N,) arrays and the entry-wise model, or n joints on (N, k) arrays and the n-joint model.
@@ -446,11 +447,16 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         pass
 
     def _stacked_model(self, live: np.ndarray):
-        """The family's plants stacked for the live arms (``self._stack``, kept while their members stay)."""
-        member = self.member[live]
+        """The family's plants stacked for the live arms (``self._stack``, kept while their members
+        stay: checked arm by arm, or known where every arm is live and no episode has started since
+        the last check, an arm's member being drawn as its episode starts)."""
         cached = self._stacked
+        if cached is not None and live is self._all_arms and self._stacked_at == self._episodes:
+            return cached
+        member = self.member[live]
         if cached is None or not np.array_equal(cached.index, member):
             cached = self._stacked = self._stack(self.plants, member)
+        self._stacked_at = self._episodes if live is self._all_arms else -1
         return cached
 
     def _stacked_torques(self, live: np.ndarray, groups: list):
@@ -459,11 +465,11 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
         same episodes: it holds the arms' draws of their episodes (pulse times, noise sequences),
         so a reset of any arm builds it anew."""
         kept = self._torques_kept
-        if kept is None or kept[0] != self._episodes or not np.array_equal(kept[1], live):
+        if kept is None or kept[0] != self._episodes or not (live is kept[1] or np.array_equal(kept[1], live)):
             pos = np.empty(self.num_envs, dtype=np.int64)
             pos[live] = np.arange(len(live))
             fn = stacked_torque_fn([(self._perts[m], pos[idx], idx) for m, idx in groups], len(live))
-            kept = self._torques_kept = (self._episodes, live.copy(), fn)
+            kept = self._torques_kept = (self._episodes, live if live is self._all_arms else live.copy(), fn)
         return kept[2]
 
     def _sense_stacked(self, live: np.ndarray, groups: list, pos: np.ndarray, k: np.ndarray, true: np.ndarray) -> None:
@@ -505,8 +511,11 @@ class ConstrainedArmVectorEnv(gym.vector.VectorEnv):
                 ph, true, k = self._advance(self.plants[m], torque_fn, idx, applied[sel], True)
                 self.meas[sel] = self._perts[m].sense(idx, k, true)
                 return ph
-            pos = np.empty(self.num_envs, dtype=np.int64)
-            pos[live] = np.arange(len(live))
+            if live is self._all_arms:  # each arm's place among the live ones
+                pos = self._all_arms
+            else:
+                pos = np.empty(self.num_envs, dtype=np.int64)
+                pos[live] = np.arange(len(live))
             if self._stackable:  # one call for all members' arms, each member's sensors on its own
                 sel = self._rows(live)
                 model, torque_fn = self._stacked_model(live), self._stacked_torques(live, groups)
