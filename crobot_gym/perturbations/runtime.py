@@ -434,7 +434,7 @@ class _Force(Runtime):
 
     def sense(self, idx, k, m):
         if isinstance(idx, np.ndarray) and m.ndim == 2:  # a batch's arms: one compiled loop, the same arithmetic
-            args = (self.filt, kernel_array(m), self.alpha, self.p.bias, self.p.noise_std)
+            args = (self.filt, kernel_array(m), self.alpha, float(self.p.bias), float(self.p.noise_std))
             if self.noise is not None:
                 return self.noise.draw_with(_force_kernel, idx, *args, True)
             return _force_kernel(_NO_DRAWS, _NO_POSITIONS, kernel_index(idx), *args, False)[0]
