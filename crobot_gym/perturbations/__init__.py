@@ -49,8 +49,8 @@ def compile_kernels() -> None:
     argument types each is called with, as :func:`crobot_gym.model.compile_kernels` does for the
     model's: a period of two arms under every built-in kind of plant torque
     (:func:`~crobot_gym.perturbations.compiled.torque_period`, the stacked forms' loops), the
-    noise's filter and the sensors' (a member's chain in one call, and one by one) and the actuator
-    lag's loops on a batch."""
+    noise's filter and the sensors' (a member's chain in one call) and the actuator lag's loops on
+    a batch."""
     import numpy as np
 
     from crobot_gym.model import ArmParams, ConstrainedModel, Wall
@@ -76,9 +76,7 @@ def compile_kernels() -> None:
     sensors = EpisodePerturbations([specs.ForceSensor(noise_std=0.1), specs.EncoderNoise(), specs.Delay()], 2)
     for i in range(2):
         sensors.reset(i, np.random.default_rng(i))
-    sensors.sense(arms, np.zeros(2, dtype=np.int64), np.zeros((2, 5)))  # the chain in one call
-    for r in (*sensors.sensors, specs.ForceSensor(noise_std=0.0).runtime(2, 0.002, 1.0)):  # and one by one
-        r.sense(arms, np.zeros(2, dtype=np.int64), np.zeros((2, 5)))
+    sensors.sense(arms, np.zeros(2, dtype=np.int64), np.zeros((2, 5)))  # the chain (one sensor's own is one too)
     lag = EpisodePerturbations([specs.ActuatorLag()], 2)
     lag.actuate(arms, np.zeros(2, dtype=np.int64), np.zeros((2, 2)))
 

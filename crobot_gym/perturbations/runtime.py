@@ -90,18 +90,11 @@ class NormalStream:
             p = self.pos[idx]
             self.pos[idx] = p + 1
             return self.buf[idx, p]
-        return self.draw_with(_draw_kernel, idx)
-
-    def draw_with(self, fn, idx, *args) -> np.ndarray:
-        """``fn(buf, pos, arms, *args)``'s result, a kernel that draws each arm of ``idx``'s next
-        sample as :func:`_draw_kernel` does and computes with it in the same loop (a sensor's
-        arithmetic), or returns ``(empty, False)``, nothing drawn, when an arm's chunk is used up:
-        those arms are then refilled and ``fn`` called again."""
         arms = kernel_index(idx)
-        out, ok = fn(self.buf, self.pos, arms, *args)
+        out, ok = _draw_kernel(self.buf, self.pos, arms)
         if not ok:  # an arm's chunk is used up (every chunk steps): refill those, then draw
             self.refill_spent(arms)
-            out, ok = fn(self.buf, self.pos, arms, *args)
+            out, ok = _draw_kernel(self.buf, self.pos, arms)
         return out
 
     def refill_spent(self, arms: np.ndarray) -> None:
@@ -426,6 +419,7 @@ class _Force(Runtime):
         self.alpha = 1.0 if p.time_constant == 0 else 1.0 - math.exp(-dt / p.time_constant)
         self.filt = np.zeros(n)
         self.noise = NormalStream(n, 1) if p.noise_std else None
+        self._plan = sense_plan([self])
 
     def reset(self, i, rng):
         self.filt[i] = 0.0
@@ -434,10 +428,7 @@ class _Force(Runtime):
 
     def sense(self, idx, k, m):
         if isinstance(idx, np.ndarray) and m.ndim == 2:  # a batch's arms: one compiled loop, the same arithmetic
-            args = (self.filt, kernel_array(m), self.alpha, float(self.p.bias), float(self.p.noise_std))
-            if self.noise is not None:
-                return self.noise.draw_with(_force_kernel, idx, *args, True)
-            return _force_kernel(_NO_DRAWS, _NO_POSITIONS, kernel_index(idx), *args, False)[0]
+            return sense_batch(self._plan, idx, k, m)
         f = self.filt[idx]
         f = f + self.alpha * (m[..., -1] - f)  # lambda, the last entry
         self.filt[idx] = f
@@ -457,8 +448,8 @@ def has_draws(idx, buf, pos) -> bool:
 
 
 # The sensors' arithmetic on row ``r`` of a batch's measurements ``out`` (arm ``i``), in place: what
-# each sensor's kernel and the sensor chain's (:func:`_sense_chain_kernel`) run, the arithmetic of
-# the sensor's NumPy path for one arm. A draw is the arm's next one of its stream (``buf``, ``pos``).
+# the sensor chain's kernel (:func:`_sense_chain_kernel`, a member's sensors or one sensor's own) runs,
+# the arithmetic of the sensor's NumPy path for one arm. A draw is the arm's next one of its stream (``buf``, ``pos``).
 @jitable
 def force_row(out, r, i, filt, alpha, bias, std, noisy, buf, pos):
     """:meth:`_Force.sense`: the filter on lambda (the last entry), the bias and ``std`` times a draw."""
@@ -495,20 +486,7 @@ def delay_row(out, r, i, kr, buf):
         out[r, c] = buf[i, s, c]
 
 
-@kernel
-def _force_kernel(buf, pos, idx, filt, m, alpha, bias, std, noisy):
-    """:meth:`_Force.sense` on a batch's rows ``m`` (:func:`force_row`, ``noisy``: with the
-    stream ``buf``, ``pos``), a copy; or ``(empty, False)``, nothing changed, when a noisy arm's
-    chunk is used up (:meth:`NormalStream.draw_with`)."""
-    if noisy and not has_draws(idx, buf, pos):
-        return np.empty((0, m.shape[1])), False
-    out = m.copy()
-    for r in range(idx.shape[0]):
-        force_row(out, r, idx[r], filt, alpha, bias, std, noisy, buf, pos)
-    return out, True
-
-
-#: The draws :func:`_force_kernel` reads of a sensor without noise (none: ``noisy`` is False).
+#: The draws and positions :func:`sense_plan` passes for a stream a member has not (not read).
 _NO_DRAWS, _NO_POSITIONS = np.zeros((0, 1, 1)), np.zeros(0, dtype=np.int64)
 
 
@@ -519,26 +497,15 @@ class _Encoder(Runtime):
         super().__init__(n, dt, duration, joints)
         self.std = np.array([p.angle_std] * joints + [p.velocity_std] * joints + [0.0])
         self.noise = NormalStream(n, 2 * joints + 1)
+        self._plan = sense_plan([self])
 
     def reset(self, i, rng):
         self.noise.reset(i, rng)
 
     def sense(self, idx, k, m):
         if isinstance(idx, np.ndarray) and np.ndim(m) == 2:  # a batch's arms: the draws and the sum in one compiled loop
-            return self.noise.draw_with(_encoder_kernel, idx, kernel_array(m), self.std)
+            return sense_batch(self._plan, idx, k, m)
         return m + self.std * self.noise.draw(idx)
-
-
-@kernel
-def _encoder_kernel(buf, pos, idx, m, std):
-    """:meth:`_Encoder.sense` on a batch's rows ``m`` (:func:`encoder_row`), a copy; or
-    ``(empty, False)``, nothing drawn, when an arm's chunk is used up (:meth:`NormalStream.draw_with`)."""
-    if not has_draws(idx, buf, pos):
-        return np.empty((0, m.shape[1])), False
-    out = m.copy()
-    for r in range(idx.shape[0]):
-        encoder_row(out, r, idx[r], std, buf, pos)
-    return out, True
 
 
 class _Delay(Runtime):
@@ -551,22 +518,14 @@ class _Delay(Runtime):
         super().__init__(n, dt, duration, joints)
         self.len = p.steps + 1
         self.buf = np.zeros((n, self.len, 2 * joints + 1))
+        self._plan = sense_plan([self])
 
     def sense(self, idx, k, m):
         n = self.len
         if isinstance(idx, np.ndarray) and m.ndim == 2:  # a batch's arms: one compiled loop
-            return _delay_kernel(self.buf, kernel_index(idx), kernel_index(k), kernel_array(m))
+            return sense_batch(self._plan, idx, k, m)
         self.buf[idx, k % n] = m
         return self.buf[idx, np.where(k >= n - 1, (k - (n - 1)) % n, 0)].copy()
-
-
-@kernel
-def _delay_kernel(buf, idx, k, m):
-    """:meth:`_Delay.sense` on a batch's rows ``m`` at their steps ``k`` (:func:`delay_row`), a copy."""
-    out = m.copy()
-    for r in range(idx.shape[0]):
-        delay_row(out, r, idx[r], k[r], buf)
-    return out
 
 
 #: The codes of the sensors in a chain's ``order`` (:func:`sense_plan`).
@@ -574,9 +533,10 @@ FORCE, ENCODER, DELAY = 1, 2, 3
 
 
 def sense_plan(sensors: list) -> tuple | None:
-    """The arguments of :func:`_sense_chain_kernel` after its rows for a member's sensors, in their
-    order, and the noise streams to refill: ``(plan, streams)``; or None where a sensor is not a
-    built-in kind's or a kind appears twice (the sensors then run one by one). The plan holds the
+    """The arguments of :func:`_sense_chain_kernel` after its rows for a member's sensors (or one
+    sensor's: its own batch path), in their order, and the noise streams to refill: ``(plan,
+    streams)``; or None where a sensor is not a built-in kind's or a kind appears twice (the
+    sensors then run one by one, each its own plan). The plan holds the
     runtimes' own arrays (filters, streams, rings: each updated in place), so it stays valid for as
     long as they live."""
     kinds = [type(r) for r in sensors]
@@ -622,6 +582,19 @@ def _sense_chain_kernel(idx, k, m, order, f_filt, f_alpha, f_bias, f_std, f_nois
 _NO_FLOATS = np.zeros(0)
 
 
+def sense_batch(plan: tuple, idx, k, m) -> np.ndarray:
+    """A batch's rows ``m`` (arms ``idx`` at their steps ``k``) through the sensors of ``plan``
+    (:func:`sense_plan`: a member's chain, or one sensor's own) in one compiled call, the streams
+    whose chunks an arm has used up refilled first."""
+    (args, streams), arms, steps, rows = plan, kernel_index(idx), kernel_index(k), kernel_array(m)
+    out, ok = _sense_chain_kernel(arms, steps, rows, *args)
+    if not ok:  # a stream's chunk is used up (every chunk steps): refill, then sense
+        for stream in streams:
+            stream.refill_spent(arms)
+        out, ok = _sense_chain_kernel(arms, steps, rows, *args)
+    return out
+
+
 class EpisodePerturbations:
     """The runtimes of a scenario's perturbations for ``n`` arms, composed in order.
 
@@ -658,13 +631,7 @@ class EpisodePerturbations:
 
     def sense(self, idx, k, m):
         if self._sense_plan is not None and isinstance(idx, np.ndarray) and np.ndim(m) == 2:  # a batch's arms: one call
-            (plan, streams), arms, steps, rows = self._sense_plan, kernel_index(idx), kernel_index(k), kernel_array(m)
-            out, ok = _sense_chain_kernel(arms, steps, rows, *plan)
-            if not ok:  # a stream's chunk is used up (every chunk steps): refill, then sense
-                for stream in streams:
-                    stream.refill_spent(arms)
-                out, ok = _sense_chain_kernel(arms, steps, rows, *plan)
-            return out
+            return sense_batch(self._sense_plan, idx, k, m)
         for r in self.sensors:
             m = r.sense(idx, k, m)
         return m
