@@ -1,7 +1,26 @@
 """Test isolation: a test that registers a scenario, family or policy does not leave it for the
 next (the registries are module globals; tests that depended on their order failed under
 mutmut's order). The slow checks: marked ``slow``, skipped unless ``--run-slow`` (CI passes it;
-docs/testing.md)."""
+docs/testing.md). Bytecode caches written where the shell says not to (:func:`write_bytecode_caches`)."""
+
+import os
+import sys
+
+
+def write_bytecode_caches(environ=os.environ) -> None:
+    """Write Python's bytecode caches (the git-ignored ``__pycache__`` folders, pytest's rewritten
+    test modules among them) even where the shell sets ``PYTHONDONTWRITEBYTECODE``, as this
+    machine's does: otherwise the two workers and the processes the tests start compile again,
+    every run, each module that has no up-to-date cache (every one edited since, and on a clean
+    clone all of them). Collecting the suite in one process, every cache removed first, took
+    6.2-7.0 s run after run without this and 4.3-5.2 s from the second run with it, alternated
+    (docs/testing.md, 2026-12-25, the twenty-third session). Run as this file is imported, before
+    the package is, and the workers and the tests' processes inherit the environment."""
+    if environ.pop("PYTHONDONTWRITEBYTECODE", None) is not None:
+        sys.dont_write_bytecode = False
+
+
+write_bytecode_caches()
 
 import crobot_gym._blas  # noqa: F401  (first: the published tables' BLAS kernels, set before NumPy loads; crobot_gym/_blas.py)
 import pytest

@@ -173,3 +173,22 @@ def test_the_suites_longest_files_exist_and_run_first(pytestconfig):
     option = types.SimpleNamespace(loadscopereorder=True)
     conftest.keep_the_collection_order(types.SimpleNamespace(option=option))
     assert option.loadscopereorder is False
+
+
+def test_the_suite_writes_bytecode_caches_where_the_shell_says_not_to(monkeypatch):
+    """``conftest.write_bytecode_caches``: ``PYTHONDONTWRITEBYTECODE`` taken out of the environment
+    the workers and the tests' processes inherit, and this process writing its caches; an
+    environment without it is left as it is (docs/testing.md)."""
+    import os
+    import sys
+
+    import conftest
+
+    assert "PYTHONDONTWRITEBYTECODE" not in os.environ  # this run's, whatever the shell set
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)
+    environ = {"PYTHONDONTWRITEBYTECODE": "1", "HOME": "/root"}
+    conftest.write_bytecode_caches(environ)
+    assert environ == {"HOME": "/root"} and not sys.dont_write_bytecode
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)  # -B given on the command line: left as asked
+    conftest.write_bytecode_caches(environ)
+    assert environ == {"HOME": "/root"} and sys.dont_write_bytecode
