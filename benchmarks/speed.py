@@ -1,7 +1,7 @@
 """Speed, measured side by side in one run: single envs, batched vs SyncVectorEnv, baselines,
 the evaluation engines and residual PPO training.
 
-    python benchmarks/speed.py [--quick] [--sections 1,2,3,4,5,6] [--targets]
+    python benchmarks/speed.py [--quick] [--sections 1,2,3,4,5,6] [--targets] [--model]
 
 Prints medians over interleaved repeats and ratios; asserts nothing (shared, noisy machines:
 read the ratios). Sections:
@@ -9,7 +9,9 @@ read the ratios). Sections:
 2. vector env steps/s at N = 1, 64, 1024, 8192 on the paper scenario, and at N = 1024 on the
    test family: the batched env (gym.make_vec's default) against
    gym.make_vec(..., vectorization_mode="sync") of the single env; then us per arm-step of the
-   three-link arm against the two-link arm, and of each two-link task's test family;
+   three-link arm against the two-link arm, and of each two-link task's test family; the model
+   alone, us per arm-period: the two-link arm's closed form, the n-joint model on the same two
+   links, and the three-link arm;
 3. per baseline on the paper scenario: wall time of one episode, controller time per call
    (compute_us_per_step) on one arm and on 16, and the number of adapted parameters; then each
    shipped residual policy's time per call against its base's, on one arm and per arm in a batch
@@ -28,8 +30,9 @@ read the ratios). Sections:
    --help`` and ``--list`` (medians of 5).
 
 ``--targets`` prints issue 27's targets alone: sections 1 and 2 (4 000 and 2 000 steps, 3
-repeats; section 2 ends with the test family's plant torques per RK4 stage) and section 3's gate
-lines (docs/speed.md, "Issue 27's targets").
+repeats; section 2 ends with the model alone and the test family's plant torques per period) and
+section 3's gate lines (docs/speed.md, "Issue 27's targets"); ``--model`` the model-alone lines
+of section 2.
 """
 
 from __future__ import annotations
@@ -84,11 +87,17 @@ def main() -> None:
     p.add_argument("--quick", action="store_true", help="fewer steps and repeats (a smoke run)")
     p.add_argument("--sections", default="1,2,3,4,5,6", help="comma-separated sections to run (default: all)")
     p.add_argument("--targets", action="store_true", help="issue 27's targets alone (sections 1, 2 and the gate lines)")
+    p.add_argument("--model", action="store_true", help="the model alone: a control period, us per arm (issue 27 item 1)")
     args = p.parse_args()
+    if args.model:
+        print(f"machine: {platform.machine()}, Python {platform.python_version()}, NumPy {np.__version__}; medians of 3 repeats")
+        model_period_section(3)
+        return
     if args.targets:
         print(f"machine: {platform.machine()}, Python {platform.python_version()}, NumPy {np.__version__}; medians of 3 repeats\n")
         single_env_section(4000, 3)
         vector_section(2000, 3)
+        model_period_section(3)
         plant_torque_section(3)
         gate_section(3)
         return
@@ -101,6 +110,7 @@ def main() -> None:
         single_env_section(steps, repeats)
     if 2 in sections:
         vector_section(steps, repeats)
+        model_period_section(repeats)
         plant_torque_section(repeats)
     if 3 in sections:
         baseline_section(repeats)
@@ -292,6 +302,48 @@ def policy_cost_section(env, ctx, repeats: int, batch: int = 64) -> None:
         one, many = (statistics.median(cost[name][k]) for k in ("one", "batch"))
         b_one, b_many = (statistics.median(cost[base][k]) for k in ("one", "batch"))
         print(f"   {name:38s} {one:8.1f} {one / b_one:7.2f} {many:8.2f} {many / b_many:7.2f}   (base {base}: {b_one:.1f}, {b_many:.2f})")
+
+
+def model_period_section(repeats: int, n: int = 64, calls: int = 300) -> None:
+    """The model alone: one control period (``model.advance``: two RK4 substeps and the state at
+    their end, no plant torque) of ``n`` arms of the wall tasks' paper scenario, us per
+    arm-period: the two-link arm's closed-form model (``ConstrainedModel``, what
+    ``ConstrainedArmWall-v1`` steps), the ``n``-joint model (``PlanarConstrainedModel``, the one
+    the three-link env steps) given the same two links at the same states, and the three-link
+    arm (``ConstrainedArm3Wall-v1``). Issue 27 item 1's second line asks the three-link arm
+    batched at the two-link arm's cost per arm-step: the ratios say how much of the gap is the
+    third joint and how much the closed form."""
+    from crobot_gym.model.planar import PlanarArmParams, PlanarConstrainedModel
+
+    def start(env_id):
+        env = gym.make_vec(env_id, num_envs=n, scenario="paper").unwrapped
+        env.reset(seed=0)
+        return env, env.plants[0], env.q1.copy(), env.qd1.copy()
+
+    wall, closed, q1, qd1 = start("ConstrainedArmWall-v1")
+    planar2 = PlanarConstrainedModel(PlanarArmParams.from_two_link(closed.params), closed.surface)
+    three_env, three, q13, qd13 = start("ConstrainedArm3Wall-v1")
+    cases = {"two-link, closed form": (closed, q1, qd1, np.zeros((n, 2))),
+             "two links, n-joint model": (planar2, q1[:, None], qd1[:, None], np.zeros((n, 2))),
+             "three-link, n-joint model": (three, q13, qd13, np.zeros((n, 3)))}  # fmt: skip
+
+    def per_arm(model, a, b, u) -> float:
+        model.advance(a, b, u, wall.dt, wall.n_substeps)  # loaded before the clock starts
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            model.advance(a, b, u, wall.dt, wall.n_substeps)
+        return 1e6 * (time.perf_counter() - t0) / calls / n
+
+    times = {k: [] for k in cases}
+    for _ in range(repeats):  # interleaved
+        for k, case in cases.items():
+            times[k].append(per_arm(*case))
+    base = statistics.median(times["two-link, closed form"])
+    print(f"\n   the model alone: a control period of {n} arms (wall tasks' paper scenario), us per arm-period")
+    for k, v in times.items():
+        print(f"   {k:28s} {statistics.median(v):7.2f}   ({statistics.median(v) / base:.2f}x the closed form)")
+    wall.close()
+    three_env.close()
 
 
 def plant_torque_section(repeats: int, n: int = 16, calls: int = 2000) -> None:
