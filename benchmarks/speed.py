@@ -90,7 +90,8 @@ def main() -> None:
     p.add_argument("--model", action="store_true", help="the model alone: a control period, us per arm (issue 27 item 1)")
     args = p.parse_args()
     if args.model:
-        print(f"machine: {platform.machine()}, Python {platform.python_version()}, NumPy {np.__version__}; medians of 3 repeats")
+        print(f"machine: {platform.machine()}, Python {platform.python_version()}, NumPy {np.__version__}; "
+              "medians of 3 repeats")  # fmt: skip
         model_period_section(3)
         return
     if args.targets:

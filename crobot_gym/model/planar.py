@@ -365,8 +365,9 @@ def _mat_mul_add(A, X, C, Y, out):
 def manifold_into(l, surface, q1, qd1, views):
     """``(q, q', kin, row, L)`` of one arm from the free joints' ``q1, q1'``: every joint's ``q`` and
     ``q' = L q1'``, and the kinematics at ``q`` that gave them (for :func:`terms_into`), written in
-    ``views = (q, q', kin, Jc, L)`` (views: :func:`workspace_views`). The links up to the last joint are evaluated once: their tip is the
-    point ``e`` of :func:`last_joint` (the same sums), from which the last joint follows."""
+    ``views = (q, q', kin, Jc, L)`` (views: :func:`workspace_views`). The links up to the last
+    joint are evaluated once: their tip is the point ``e`` of :func:`last_joint` (the same sums),
+    from which the last joint follows."""
     k = q1.shape[0]
     q, qd, kin, Jc, L = views
     c, s, p, J = kin

@@ -486,8 +486,9 @@ def delay_row(out, r, i, kr, buf):
         out[r, c] = buf[i, s, c]
 
 
-#: The draws and positions :func:`sense_plan` passes for a stream a member has not (not read).
-_NO_DRAWS, _NO_POSITIONS = np.zeros((0, 1, 1)), np.zeros(0, dtype=np.int64)
+#: What :func:`sense_plan` passes for a sensor a member has not (not read): its floats, and the
+#: draws and positions of its stream.
+_NO_FLOATS, _NO_DRAWS, _NO_POSITIONS = np.zeros(0), np.zeros((0, 1, 1)), np.zeros(0, dtype=np.int64)
 
 
 class _Encoder(Runtime):
@@ -576,10 +577,6 @@ def _sense_chain_kernel(idx, k, m, order, f_filt, f_alpha, f_bias, f_std, f_nois
             else:
                 delay_row(out, r, idx[r], k[r], d_buf)
     return out, True
-
-
-#: What :func:`sense_plan` passes for a kind the member has not (not read).
-_NO_FLOATS = np.zeros(0)
 
 
 def sense_batch(plan: tuple, idx, k, m) -> np.ndarray:
